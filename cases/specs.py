@@ -1,0 +1,299 @@
+"""Test-case specifications of the BOPTEST cases ``bestest_air`` and ``multizone_office_simple_air``.
+
+A :class:`CaseSpec` is built from BOPTEST's own metadata vendored in ``cases/data/<case>/``
+(``config.json``, ``days.json``, ``kpis.json`` and the exact ``/inputs``, ``/measurements``,
+``/forecast_points`` payloads) plus what the MPC drives (DESIGN.md section 7).
+
+Example
+-------
+>>> from cases.specs import get_spec, list_cases
+>>> list_cases()
+('bestest_air', 'multizone_office_simple_air')
+>>> spec = get_spec("bestest_air")
+>>> spec.area_m2, spec.step_s, spec.days["peak_heat_day"]
+(48.0, 3600.0, 341)
+>>> spec.control_inputs
+('fcu_oveTSup_u', 'fcu_oveFan_u')
+>>> spec.comfort[0].lower_bound, spec.comfort[0].upper_bound
+('LowerSetp[1]', 'UpperSetp[1]')
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+__all__ = [
+    "CaseSpec",
+    "ComfortSignal",
+    "InputSpec",
+    "PointSpec",
+    "DATA_DIR",
+    "WEATHER_POINTS",
+    "get_spec",
+    "list_cases",
+]
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+
+#: The 23 weather forecast points (linearly interpolated by BOPTEST, BOPTEST.md section 1.5.7).
+WEATHER_POINTS: tuple[str, ...] = (
+    "TDryBul", "TDewPoi", "TWetBul", "TBlaSky", "relHum", "pAtm", "HGloHor", "HDirNor", "HDifHor",
+    "HHorIR", "winSpe", "winDir", "nTot", "nOpa", "ceiHei", "lat", "lon", "cloTim", "solTim",
+    "solZen", "solAlt", "solDec", "solHouAng",
+)
+
+_CASES: tuple[str, ...] = ("bestest_air", "multizone_office_simple_air")
+_MZ_ZONES: tuple[str, ...] = ("cor", "eas", "nor", "sou", "wes")
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """A BOPTEST control input ``<stem>_u`` (its partner is ``<stem>_activate``).
+
+    Attributes
+    ----------
+    name : str
+        ``<stem>_u``.
+    unit : str
+        BOPTEST unit string (``"K"``, ``"1"``, ``"Pa"``).
+    minimum, maximum : float
+        Bounds; ``advance`` clips to ``[minimum, maximum]``.
+    description : str
+        BOPTEST description.
+    """
+
+    name: str
+    unit: str
+    minimum: float
+    maximum: float
+    description: str
+
+    @property
+    def stem(self) -> str:
+        """Name without the ``_u`` suffix."""
+        return self.name[:-2]
+
+    @property
+    def activate(self) -> str:
+        """Name of the ``_activate`` partner."""
+        return self.stem + "_activate"
+
+
+@dataclass(frozen=True)
+class PointSpec:
+    """A measurement (``_y``) or forecast point: name, unit and description."""
+
+    name: str
+    unit: str
+    description: str
+
+
+@dataclass(frozen=True)
+class ComfortSignal:
+    """A comfort-constrained output and the forecast points giving its bounds.
+
+    Attributes
+    ----------
+    zone : str
+        BOPTEST zone id (``"1"``, ``"cor"``...).
+    measurement : str
+        Zone temperature measurement (K).
+    lower_bound, upper_bound : str
+        Forecast points of the comfort band (``LowerSetp[z]``, ``UpperSetp[z]``, K).
+    co2_measurement : str
+        Zone CO2 measurement (ppm), bounded above by ``co2_upper_bound``.
+    co2_upper_bound : str
+        Forecast point ``UpperCO2[z]`` (ppm).
+    """
+
+    zone: str
+    measurement: str
+    lower_bound: str
+    upper_bound: str
+    co2_measurement: str
+    co2_upper_bound: str
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """Specification of one BOPTEST test case (frozen; built by :func:`get_spec`).
+
+    Attributes
+    ----------
+    name : str
+        BOPTEST test-case name.
+    area_m2 : float
+        Floor area used to normalise KPIs (``config.json``).
+    step_s : float
+        Default control step (s).
+    start_time_s, warmup_period_s : float
+        ``config.json`` defaults used by ``select`` (both 0).
+    days : Mapping[str, int]
+        Scenario ``time_period`` -> day of year (``days.json``).
+    inputs : Mapping[str, InputSpec]
+        Every ``_u`` input (BOPTEST order).
+    inputs_payload, measurements_payload, forecast_points_payload : Mapping
+        BOPTEST's exact ``/inputs``, ``/measurements``, ``/forecast_points`` payloads.
+    measurements : Mapping[str, PointSpec]
+        Every measurement.
+    forecast_points : Mapping[str, PointSpec]
+        Every forecast point (BOPTEST key order).
+    kpi_signals : Mapping[str, tuple[str, ...]]
+        ``kpis.json``: source label -> measurement names.
+    control_inputs : tuple[str, ...]
+        ``_u`` inputs the MPC drives (DESIGN.md section 7).
+    power_signals : Mapping[str, tuple[str, ...]]
+        Priced power measurements (W) by source (``ElectricPower``, ``GasPower``).
+    comfort : tuple[ComfortSignal, ...]
+        Per zone: temperature/CO2 measurements and their bound forecast points.
+    weather_prefix : str
+        Prefix of the weather-station measurements (``zon_weaSta_`` or ``weaSta_``).
+    """
+
+    name: str
+    area_m2: float
+    step_s: float
+    start_time_s: float
+    warmup_period_s: float
+    days: Mapping[str, int]
+    inputs: Mapping[str, InputSpec]
+    measurements: Mapping[str, PointSpec]
+    forecast_points: Mapping[str, PointSpec]
+    inputs_payload: Mapping[str, Mapping[str, Any]]
+    measurements_payload: Mapping[str, Mapping[str, Any]]
+    forecast_points_payload: Mapping[str, Mapping[str, Any]]
+    kpi_signals: Mapping[str, tuple[str, ...]]
+    control_inputs: tuple[str, ...]
+    power_signals: Mapping[str, tuple[str, ...]]
+    comfort: tuple[ComfortSignal, ...]
+    weather_prefix: str
+
+    @property
+    def data_dir(self) -> Path:
+        """Folder of the vendored BOPTEST data of this case."""
+        return DATA_DIR / self.name
+
+    @property
+    def zones(self) -> tuple[str, ...]:
+        """Zone ids in ``comfort`` order."""
+        return tuple(c.zone for c in self.comfort)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """All ``/advance`` keys: every ``_u`` and ``_activate`` (BOPTEST order)."""
+        return tuple(self.inputs_payload)
+
+    def weather_measurement(self, point: str) -> str:
+        """Weather-station measurement of a weather forecast point, e.g. ``TDryBul``."""
+        if point not in WEATHER_POINTS:
+            raise ValueError(f"point: expected one of {WEATHER_POINTS}, received {point!r}")
+        key = point[0].upper() + point[1:]
+        return f"{self.weather_prefix}reaWea{key}_y"
+
+
+def _load_json(path: Path) -> Any:
+    with path.open() as fh:
+        return json.load(fh)
+
+
+def _freeze(d: Mapping[str, Any]) -> Mapping[str, Any]:
+    return MappingProxyType(dict(d))
+
+
+def _control_inputs(name: str) -> tuple[str, ...]:
+    if name == "bestest_air":
+        return ("fcu_oveTSup_u", "fcu_oveFan_u")
+    zones = [z.capitalize() for z in _MZ_ZONES]
+    per_zone = [f"hvac_oveZonAct{z}_{k}_u" for z in zones for k in ("yDam", "yReaHea")]
+    return tuple(per_zone) + ("hvac_oveAhu_yHea_u", "hvac_oveAhu_yCoo_u")
+
+
+@lru_cache(maxsize=None)
+def get_spec(name: str) -> CaseSpec:
+    """Return the :class:`CaseSpec` of a BOPTEST test case.
+
+    Parameters
+    ----------
+    name : str
+        ``"bestest_air"`` or ``"multizone_office_simple_air"``.
+
+    Returns
+    -------
+    CaseSpec
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the valid names.
+
+    Examples
+    --------
+    >>> get_spec("multizone_office_simple_air").area_m2
+    1662.66
+    """
+    if name not in _CASES:
+        raise ValueError(f"name: expected one of {list(_CASES)}, received {name!r}")
+    d = DATA_DIR / name
+    config = _load_json(d / "config.json")
+    days = _load_json(d / "days.json")
+    kpis = _load_json(d / "kpis.json")
+    inputs_payload = _load_json(d / "get_inputs.json")
+    meas_payload = _load_json(d / "get_measurements.json")
+    fc_payload = _load_json(d / "get_forecast_points.json")
+
+    inputs = {
+        k: InputSpec(k, str(v["Unit"]), float(v["Minimum"]), float(v["Maximum"]), v["Description"])
+        for k, v in inputs_payload.items()
+        if k.endswith("_u")
+    }
+    measurements = {
+        k: PointSpec(k, str(v["Unit"]), v["Description"]) for k, v in meas_payload.items()
+    }
+    forecast_points = {
+        k: PointSpec(k, str(v["Unit"]), v["Description"]) for k, v in fc_payload.items()
+    }
+    kpi_signals = {k: tuple(v) for k, v in kpis.items()}
+    power = {k: tuple(kpi_signals[k]) for k in ("ElectricPower", "GasPower", "DistrictHeatingPower")
+             if k in kpi_signals}
+    temp = {k.split("[")[1][:-1]: v[0] for k, v in kpi_signals.items()
+            if k.startswith("AirZoneTemperature")}
+    co2 = {k.split("[")[1][:-1]: v[0] for k, v in kpi_signals.items()
+           if k.startswith("CO2Concentration")}
+    zone_order = ("1",) if name == "bestest_air" else _MZ_ZONES
+    comfort = tuple(
+        ComfortSignal(z, temp[z], f"LowerSetp[{z}]", f"UpperSetp[{z}]", co2[z], f"UpperCO2[{z}]")
+        for z in zone_order
+    )
+    control = _control_inputs(name)
+    missing = [u for u in control if u not in inputs]
+    if missing:  # data consistency, not user input
+        raise RuntimeError(f"vendored inputs of {name} lack {missing}")
+    return CaseSpec(
+        name=str(config["name"]),
+        area_m2=float(config["area"]),
+        step_s=float(config["step"]),
+        start_time_s=float(config["start_time"]),
+        warmup_period_s=float(config["warmup_period"]),
+        days=_freeze({k: int(v) for k, v in days.items()}),
+        inputs=_freeze(inputs),
+        measurements=_freeze(measurements),
+        forecast_points=_freeze(forecast_points),
+        inputs_payload=_freeze(inputs_payload),
+        measurements_payload=_freeze(meas_payload),
+        forecast_points_payload=_freeze(fc_payload),
+        kpi_signals=_freeze(kpi_signals),
+        control_inputs=control,
+        power_signals=_freeze(power),
+        comfort=comfort,
+        weather_prefix="zon_weaSta_" if name == "bestest_air" else "weaSta_",
+    )
+
+
+def list_cases() -> tuple[str, ...]:
+    """Names of the available test cases."""
+    return _CASES
