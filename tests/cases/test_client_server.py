@@ -1,0 +1,501 @@
+"""The BOPTEST REST client against the BOPTEST-compatible server, over real loopback HTTP."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+import requests
+
+from cases.client import (
+    BoptestClient,
+    BoptestConnectionError,
+    BoptestRequestError,
+    BoptestTestIdError,
+)
+from cases.interface import BoptestError, BoptestWarning, Emulator
+from cases.server import BoptestServer, create_app
+
+try:
+    from fake_emulator import FakeEmulator
+except ImportError:  # pragma: no cover - package-style test layout
+    from tests.cases.fake_emulator import FakeEmulator  # type: ignore[no-redef]
+
+FAST = {"retries": 0, "timeout_s": 10.0, "connect_timeout_s": 2.0}
+
+
+class FlakyEmulator(FakeEmulator):
+    """Fails the next ``fail[method]`` calls of a method with a BOPTEST 500."""
+
+    def __init__(self, name: str = "flaky_zone") -> None:
+        super().__init__(name)
+        self.fail: dict[str, int] = {}
+        self.calls: dict[str, int] = {}
+
+    def _maybe_fail(self, method: str) -> None:
+        self.calls[method] = self.calls.get(method, 0) + 1
+        if self.fail.get(method, 0) > 0:
+            self.fail[method] -= 1
+            raise BoptestError(500, f"Failed to {method}: transient failure", "Traceback ...")
+
+    def get_kpis(self) -> dict[str, float | None]:
+        self._maybe_fail("get_kpis")
+        return super().get_kpis()
+
+    def advance(self, u: Any = None) -> dict[str, float]:
+        self._maybe_fail("advance")
+        return super().advance(u)
+
+
+class Factory:
+    """Emulator factory keyed by name; remembers what it built."""
+
+    names = ("fake_zone", "slow_zone", "flaky_zone", "broken_zone")
+
+    def __init__(self) -> None:
+        self.built: list[FakeEmulator] = []
+        self.lock = threading.Lock()
+
+    def __call__(self, name: str) -> Emulator:
+        if name == "slow_zone":
+            emu: FakeEmulator = FakeEmulator(name, advance_delay_s=0.2)
+        elif name == "flaky_zone":
+            emu = FlakyEmulator(name)
+        elif name == "broken_zone":
+            raise RuntimeError("model file missing")
+        else:
+            emu = FakeEmulator(name)
+        with self.lock:
+            self.built.append(emu)
+        return emu
+
+    def last(self) -> FakeEmulator:
+        return self.built[-1]
+
+
+@pytest.fixture(scope="module")
+def factory() -> Factory:
+    return Factory()
+
+
+@pytest.fixture(scope="module")
+def server(factory: Factory) -> Iterator[BoptestServer]:
+    with BoptestServer(port=0, factory=factory, testcases=Factory.names, max_tests=12) as srv:
+        yield srv
+
+
+@pytest.fixture()
+def http() -> Iterator[requests.Session]:
+    with requests.Session() as session:
+        yield session
+
+
+@pytest.fixture()
+def testid(server: BoptestServer, http: requests.Session) -> Iterator[str]:
+    resp = http.post(f"{server.url}/testcases/fake_zone/select", timeout=10)
+    assert resp.status_code == 200
+    tid = resp.json()["testid"]
+    yield tid
+    http.put(f"{server.url}/stop/{tid}", timeout=10).close()
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+# ----------------------------------------------------------------------------- round trips
+
+
+def test_client_round_trip(server: BoptestServer, factory: Factory) -> None:
+    with BoptestClient(server.url, testcase="fake_zone", **FAST) as test:
+        assert isinstance(test, Emulator)
+        assert test.status() == "Running"
+        emu = factory.last()
+        assert test.get_name() == {"name": "fake_zone"}
+        assert test.last_message == "Queried the name of the test case successfully."
+        assert test.get_version() == {"version": "1.0.0-dev"}
+        assert set(test.get_inputs()) == {"oveHea_u", "oveHea_activate"}
+        assert test.get_inputs()["oveHea_u"]["Maximum"] == 1
+        assert set(test.get_measurements()) == {"zon_T_y", "hea_P_y"}
+        assert "TDryBul" in test.get_forecast_points()
+        assert test.get_step() == 3600.0
+        assert test.set_step(1800) == {"step": 1800.0}
+        assert test.get_step() == 1800.0
+
+        state = test.initialize(start_time=7200, warmup_period=3600)
+        assert state["time"] == 7200.0
+        assert test.last_message.startswith("Test simulation initialized successfully to 7200")
+        state = test.advance({"oveHea_u": 1.0, "oveHea_activate": 1})
+        assert state["time"] == 9000.0 and state["oveHea_u"] == 1.0
+        assert state["oveHea_activate"] == 1.0
+        state = test.advance()  # overrides are sticky
+        assert state["oveHea_u"] == 1.0
+
+        res = test.get_results(["zon_T_y"], -math.inf, math.inf)  # " Infinity" tokens
+        assert res["time"] == [3600.0, 7200.0, 9000.0, 10800.0]
+        assert len(res["zon_T_y"]) == 4
+        res = test.get_results("hea_P_y", 9000, 9000)
+        assert res == {"time": [9000.0], "hea_P_y": [2000.0]}
+
+        fc = test.get_forecast(["TDryBul", "LowerSetp[zon]"], horizon=7200, interval=3600)
+        assert fc["time"] == [10800, 14400, 18000]
+        assert len(fc["LowerSetp[zon]"]) == 3
+
+        assert test.get_scenario()["electricity_price"] == "constant"
+        out = test.set_scenario({"electricity_price": "dynamic", "time_period": "peak_heat_day"})
+        assert out["electricity_price"] == "dynamic"
+        assert out["time_period"]["time"] == 3 * 86400.0
+        kpis = test.get_kpis()
+        assert set(kpis) >= {"ener_tot", "cost_tot", "time_rat"} and kpis["pele_tot"] is None
+        tid = test.testid
+    assert test.testid is None and emu.stopped  # stop on exit
+    with BoptestClient(server.url, testid=tid, **FAST) as stale:
+        with pytest.raises(BoptestTestIdError, match=f"Invalid testid: {tid}"):
+            stale.get_name()
+
+
+def test_clipping_warning_reaches_the_client(server: BoptestServer) -> None:
+    with BoptestClient(server.url, testcase="fake_zone", **FAST) as test:
+        with pytest.warns(BoptestWarning, match="above maximum of 1"):
+            state = test.advance({"oveHea_u": 3.0, "oveHea_activate": 1})
+        assert state["oveHea_u"] == 1.0
+        assert test.last_message.startswith("WARNING: value of 3.0 for oveHea_u")
+
+
+def test_scenario_end_and_submit_dry_run(server: BoptestServer) -> None:
+    with BoptestClient(server.url, testcase="fake_zone", **FAST) as test:
+        test.initialize(0, 0, final_time=7200)
+        with pytest.raises(BoptestRequestError, match="has not been completed") as info:
+            test.submit("key", ["a"], unit_test=True)
+        assert info.value.status == 500
+        steps = 0
+        while test.advance({}):
+            steps += 1
+        assert steps == 2
+        assert test.last_message == "End of test case scenario time period reached."
+        dry = test.submit("valid_api_key", ["baseline", "unit_test"], unit_test=True)
+        result = dry["payload"]["results"][0]
+        assert result["buildingType"] == {"uid": "fake_zone"}
+        assert result["tags"] == ["baseline", "unit_test"]
+        assert result["account"] == {"apiKey": "valid_api_key"}
+        assert result["scenario"]["seed"] == "none"
+        with pytest.raises(BoptestRequestError, match="not supported") as info:
+            test.submit("valid_api_key")
+        assert info.value.status == 501
+
+
+def test_select_async_and_status(server: BoptestServer) -> None:
+    with BoptestClient(server.url, **FAST) as test:
+        test.select("fake_zone", wait=False)
+        assert test.status() in ("Queued", "Running")
+        assert test.get_name() == {"name": "fake_zone"}  # waits for the start-up
+        assert test.status() == "Running"
+        with pytest.raises(RuntimeError, match="already drives test"):
+            test.select("fake_zone")
+
+
+def test_single_test_case_api() -> None:
+    with BoptestServer(port=0, factory=Factory(), single_test_case="fake_zone") as srv:
+        with BoptestClient(srv.url, api="single", **FAST) as test:
+            assert test.get_name() == {"name": "fake_zone"}
+            assert test.initialize(3600, 0)["time"] == 3600.0
+            assert test.advance({})["time"] == 7200.0
+            with pytest.raises(RuntimeError, match="api='single'"):
+                test.select("fake_zone")
+        with requests.Session() as http:
+            assert http.get(f"{srv.url}/testcases", timeout=5).status_code == 404
+            assert http.get(f"{srv.url}/step", timeout=5).json()["payload"] == 3600.0
+
+
+# ----------------------------------------------------------------------------- BOPTEST errors
+
+
+def test_unknown_testid_express_validator_body(
+    server: BoptestServer, http: requests.Session
+) -> None:
+    for method, path in (("GET", "name"), ("POST", "advance"), ("GET", "status"), ("PUT", "stop")):
+        resp = http.request(method, f"{server.url}/{path}/not-a-test", timeout=5)
+        assert resp.status_code == 400
+        assert resp.json() == {
+            "errors": [
+                {
+                    "value": "not-a-test",
+                    "msg": "Invalid testid: not-a-test",
+                    "param": "testid",
+                    "location": "params",
+                }
+            ]
+        }
+
+
+def test_missing_key_is_bad_request_envelope(
+    server: BoptestServer, http: requests.Session, testid: str
+) -> None:
+    resp = http.put(f"{server.url}/step/{testid}", json={}, timeout=5)
+    assert resp.status_code == 400
+    assert resp.json() == {"status": 400, "message": "Bad Request", "payload": "'step'"}
+    resp = http.put(f"{server.url}/results/{testid}", json={"start_time": 0}, timeout=5)
+    assert resp.json() == {"status": 400, "message": "Bad Request", "payload": "'point_names'"}
+    # other / missing content type: an empty parameter dict, as in BOPTEST
+    resp = http.put(f"{server.url}/step/{testid}", data="step=5", timeout=5,
+                    headers={"Content-Type": "text/plain"})
+    assert resp.json()["payload"] == "'step'"
+
+
+def test_emulator_errors_pass_through(
+    server: BoptestServer, http: requests.Session, testid: str
+) -> None:
+    resp = http.post(f"{server.url}/advance/{testid}", json={"time": 0}, timeout=5)
+    assert resp.status_code == 400
+    assert resp.json() == {
+        "status": 400,
+        "message": "Unexpected input variable: time.",
+        "payload": None,
+    }
+    resp = http.put(f"{server.url}/step/{testid}", json={"step": -1}, timeout=5)
+    assert resp.status_code == 400 and "must not be negative" in resp.json()["message"]
+    with BoptestClient(server.url, testid=testid, **FAST) as test:
+        with pytest.raises(BoptestRequestError, match="Unexpected input variable: bogus_u") as info:
+            test.advance({"bogus_u": 1})
+        assert info.value.status == 400
+        assert info.value.message == "Unexpected input variable: bogus_u."
+        assert isinstance(info.value, BoptestError) and info.value.url.endswith(testid)
+
+
+def test_unknown_route_and_method_are_express_404(
+    server: BoptestServer, http: requests.Session, testid: str
+) -> None:
+    resp = http.get(f"{server.url}/kpi_disaggregated/{testid}", timeout=5)
+    assert resp.status_code == 404
+    assert f"Cannot GET /kpi_disaggregated/{testid}" in resp.text
+    resp = http.get(f"{server.url}/advance/{testid}", timeout=5)
+    assert resp.status_code == 404 and "Cannot GET /advance/" in resp.text
+    with BoptestClient(server.url, testid=testid, **FAST) as test:
+        with pytest.raises(BoptestRequestError, match="Cannot GET") as info:
+            test._call("GET", "kpi_disaggregated")
+        assert info.value.status == 404
+
+
+def test_select_unknown_or_failing_testcase(server: BoptestServer, http: requests.Session) -> None:
+    resp = http.post(f"{server.url}/testcases/no_such_case/select", timeout=5)
+    assert (resp.status_code, resp.text) == (404, "Not Found")
+    with BoptestClient(server.url, **FAST) as client:
+        with pytest.raises(BoptestRequestError, match="available: fake_zone") as info:
+            client.select("no_such_case")
+        assert info.value.status == 404
+        with pytest.raises(BoptestRequestError, match="model file missing") as info:
+            client.select("broken_zone")
+        assert info.value.status == 500 and client.testid is None
+
+
+def test_bodies_json_infinity_form_and_size_limit(
+    server: BoptestServer, http: requests.Session, testid: str
+) -> None:
+    raw = '{"point_names": ["zon_T_y"], "start_time": -Infinity, "final_time": Infinity}'
+    resp = http.put(f"{server.url}/results/{testid}", data=raw, timeout=5,
+                    headers={"Content-Type": "application/json"})
+    assert resp.status_code == 200 and resp.json()["payload"]["time"] == [0.0]
+    resp = http.put(f"{server.url}/step/{testid}", data={"step": "900"}, timeout=5)
+    assert resp.json() == {
+        "status": 200,
+        "message": "Control step set successfully.",
+        "payload": {"step": 900.0},
+    }
+    resp = http.put(f"{server.url}/forecast/{testid}", timeout=5,
+                    data={"point_names": "TDryBul", "horizon": "1800", "interval": "900"})
+    assert resp.json()["payload"]["time"] == [0, 900, 1800]  # single name wrapped in a list
+    resp = http.put(f"{server.url}/step/{testid}", data='{"step": ', timeout=5,
+                    headers={"Content-Type": "application/json"})
+    assert resp.status_code == 400 and "SyntaxError" in resp.text
+    resp = http.post(f"{server.url}/advance/{testid}", json={"x": "y" * (2 << 20)}, timeout=5)
+    assert resp.status_code == 413
+
+
+def test_status_and_stop(server: BoptestServer, http: requests.Session, factory: Factory) -> None:
+    tid = http.post(f"{server.url}/testcases/fake_zone/select", timeout=5).json()["testid"]
+    emu = factory.last()
+    assert http.get(f"{server.url}/status/{tid}", timeout=5).json() == "Running"
+    resp = http.put(f"{server.url}/stop/{tid}", timeout=5)
+    assert (resp.status_code, resp.text) == (200, "OK") and emu.stopped
+    assert http.put(f"{server.url}/stop/{tid}", timeout=5).status_code == 400
+    client = BoptestClient(server.url, testid=tid, **FAST)
+    client.stop()  # already stopped: not an error
+    assert client.testid is None and "already stopped" in client.last_message
+    client.close()
+
+
+def test_version_and_testcases(server: BoptestServer, http: requests.Session) -> None:
+    resp = http.get(f"{server.url}/version", timeout=5)
+    assert resp.json() == {
+        "status": 200,
+        "message": "Queried the version number successfully.",
+        "payload": {"version": "1.0.0-dev"},
+    }
+    assert http.get(f"{server.url}/testcases", timeout=5).json()[0] == {"testcaseid": "fake_zone"}
+    assert http.get(f"{server.url}/testcases/ibpsa", timeout=5).status_code == 200
+    assert http.get(f"{server.url}/testcases/other", timeout=5).status_code == 404
+    with BoptestClient(server.url, **FAST) as client:
+        assert client.get_testcases() == list(Factory.names)
+
+
+# ----------------------------------------------------------------------------- client transport
+
+
+def test_unreachable_server_names_the_url() -> None:
+    url = f"http://127.0.0.1:{_free_port()}"
+    with BoptestClient(url, retries=1, backoff_s=0.0, connect_timeout_s=1.0) as client:
+        with pytest.raises(BoptestConnectionError, match=f"cannot reach BOPTEST at {url}") as info:
+            client.select("bestest_air")
+        assert info.value.url == f"{url}/testcases/bestest_air/select"
+        assert isinstance(info.value, ConnectionError)
+
+
+def test_retries_on_5xx_only_for_idempotent_requests(
+    server: BoptestServer, factory: Factory
+) -> None:
+    with BoptestClient(server.url, testcase="flaky_zone", retries=2, backoff_s=0.01) as test:
+        emu = factory.last()
+        assert isinstance(emu, FlakyEmulator)
+        emu.fail["get_kpis"] = 2
+        assert "ener_tot" in test.get_kpis()  # GET: retried twice, then succeeds
+        assert emu.calls["get_kpis"] == 3
+        emu.fail["advance"] = 1
+        with pytest.raises(BoptestRequestError, match="transient failure") as info:
+            test.advance({})  # POST /advance: never resent
+        assert info.value.status == 500 and emu.calls["advance"] == 1
+        emu.fail["get_kpis"] = 5
+        with pytest.raises(BoptestRequestError, match="transient failure"):
+            test.get_kpis()  # retries exhausted: BOPTEST's message surfaces
+        assert emu.calls["get_kpis"] == 6
+
+
+def test_client_validates_options_and_arguments() -> None:
+    with pytest.raises(ValueError, match="base_url"):
+        BoptestClient("localhost:8000")
+    with pytest.raises(ValueError, match="retries"):
+        BoptestClient(retries=-1)
+    with pytest.raises(ValueError, match="api"):
+        BoptestClient(api="cloud")  # type: ignore[arg-type]
+    client = BoptestClient()
+    assert client.base_url == "http://127.0.0.1:8000"
+    assert BoptestClient(api="single").base_url == "http://127.0.0.1:5000"
+    with pytest.raises(RuntimeError, match="call select"):
+        client.get_name()
+    with pytest.raises(TypeError, match="start_time"):
+        client.initialize("soon", 0)  # type: ignore[arg-type]
+    client.close()
+
+
+def test_body_serialises_infinity_like_python_json() -> None:
+    body = json.dumps({"start_time": -math.inf, "final_time": math.inf})
+    assert body == '{"start_time": -Infinity, "final_time": Infinity}'  # " Infinity" tokens
+
+
+# ----------------------------------------------------------------------------- server limits
+
+
+def test_idle_tests_time_out(factory: Factory) -> None:
+    with BoptestServer(port=0, factory=factory, testcases=["fake_zone"], idle_timeout_s=0.3) as srv:
+        with BoptestClient(srv.url, testcase="fake_zone", **FAST) as test:
+            emu = factory.last()
+            test.advance({})
+            time.sleep(0.15)
+            test.get_step()  # activity keeps it alive
+            time.sleep(0.15)
+            assert test.status() == "Running"
+            deadline = time.monotonic() + 5
+            while not emu.stopped and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert emu.stopped  # the reaper stopped it
+            with pytest.raises(BoptestTestIdError, match="idle"):
+                test.get_name()
+        assert test.testid is None  # exit: stop() of an expired test is quiet
+
+
+def test_max_tests_limit() -> None:
+    with BoptestServer(port=0, factory=Factory(), testcases=["fake_zone"], max_tests=2) as srv:
+        a = BoptestClient(srv.url, testcase="fake_zone", **FAST)
+        b = BoptestClient(srv.url, testcase="fake_zone", **FAST)
+        with BoptestClient(srv.url, **FAST) as c:
+            with pytest.raises(BoptestRequestError, match="max_tests") as info:
+                c.select("fake_zone")
+            assert info.value.status == 503
+            a.stop()
+            c.select("fake_zone")  # room again
+        for client in (a, b):
+            client.stop()
+            client.close()
+
+
+def test_concurrent_test_ids_run_in_parallel(server: BoptestServer, factory: Factory) -> None:
+    clients = [BoptestClient(server.url, testcase="slow_zone", **FAST) for _ in range(4)]
+    emus = factory.built[-4:]
+    results: list[float] = []
+    errors: list[BaseException] = []
+
+    def run(client: BoptestClient) -> None:
+        try:
+            results.append(client.advance({"oveHea_u": 0.2, "oveHea_activate": 1})["time"])
+        except BaseException as exc:  # noqa: BLE001
+            errors.append(exc)
+
+    t0 = time.monotonic()
+    threads = [threading.Thread(target=run, args=(c,)) for c in clients]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10)
+    elapsed = time.monotonic() - t0
+    assert not errors and results == [3600.0] * 4
+    assert elapsed < 4 * 0.2 * 0.9, f"4 tests of 0.2 s took {elapsed:.2f} s: not concurrent"
+    assert len({c.testid for c in clients}) == 4 and all(e.max_in_advance == 1 for e in emus)
+    for c in clients:
+        c.stop()
+        c.close()
+
+
+def test_requests_to_one_test_are_serialised(server: BoptestServer, factory: Factory) -> None:
+    with BoptestClient(server.url, testcase="slow_zone", **FAST) as test:
+        emu = factory.last()
+        times: list[float] = []
+        threads = [
+            threading.Thread(target=lambda: times.append(test.advance({})["time"]))
+            for _ in range(3)
+        ]
+        t0 = time.monotonic()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(10)
+        assert time.monotonic() - t0 >= 3 * 0.2 * 0.95
+        assert emu.max_in_advance == 1
+        assert sorted(times) == [3600.0, 7200.0, 10800.0]
+
+
+def test_create_app_validates_limits() -> None:
+    with pytest.raises(ValueError, match="max_tests"):
+        create_app(Factory(), max_tests=0)
+    with pytest.raises(ValueError, match="idle_timeout_s"):
+        create_app(Factory(), idle_timeout_s=-1)
+    with pytest.raises(ValueError, match="testcases"):
+        create_app(Factory(), testcases=[])
+
+
+def test_importing_cases_does_not_import_requests_or_flask() -> None:
+    code = (
+        "import sys, cases, cases.client, cases.server\n"
+        "bad = [m for m in ('requests', 'flask', 'werkzeug', 'urllib3') if m in sys.modules]\n"
+        "print(bad)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
