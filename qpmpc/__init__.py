@@ -1,0 +1,37 @@
+"""qpmpc: fast convex-QP model predictive control for buildings.
+
+Import cost: numpy, scipy and this package only; solver backends load lazily.
+"""
+
+from __future__ import annotations
+
+from qpmpc.arx import ARXModel
+from qpmpc.build import Layout, QPBuilder, StepVectors, build_qp
+from qpmpc.errors import BackendNotFound, ProblemError, QPMPCError, SolveFailed
+from qpmpc.options import TOLERANCE_TABLE, SolverOptions
+from qpmpc.problem import MPCProblem, StepData
+from qpmpc.qp import QP, kkt_residuals
+from qpmpc.solution import QPResult, Solution, Status
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ARXModel",
+    "BackendNotFound",
+    "Layout",
+    "MPCProblem",
+    "ProblemError",
+    "QP",
+    "QPBuilder",
+    "QPMPCError",
+    "QPResult",
+    "Solution",
+    "SolveFailed",
+    "SolverOptions",
+    "Status",
+    "StepData",
+    "StepVectors",
+    "TOLERANCE_TABLE",
+    "build_qp",
+    "kkt_residuals",
+]

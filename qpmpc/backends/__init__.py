@@ -1,0 +1,60 @@
+"""Solver backends, loaded lazily by name.
+
+========================= ==================================================================
+name                      backend
+========================= ==================================================================
+``"osqp"``                native OSQP (ADMM), updates + warm start
+``"clarabel"``            native Clarabel (interior point), in-place data updates
+``"piqp"``                native PIQP (proximal interior point), in-place updates
+``"qpsolvers:<solver>"``  any installed qpsolvers solver (a new solver per call)
+========================= ==================================================================
+
+cvxpy is not a QP backend here but an independent reference formulation:
+:class:`qpmpc.reference.CvxpyReference`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+from qpmpc.backends.base import Backend
+from qpmpc.errors import BackendNotFound, ProblemError
+from qpmpc.options import SolverOptions
+
+__all__ = ["Backend", "available_backends", "make_backend"]
+
+_NATIVE = {"osqp": ("osqp", "osqp_", "OSQPBackend"), "clarabel": ("clarabel", "clarabel_", "ClarabelBackend"),
+           "piqp": ("piqp", "piqp_", "PIQPBackend")}
+
+
+def available_backends() -> list[str]:
+    """Names of installed backends (checked with ``find_spec``, nothing imported)."""
+    names = [n for n, (mod, _, _) in _NATIVE.items() if importlib.util.find_spec(mod) is not None]
+    if importlib.util.find_spec("qpsolvers") is not None:
+        import qpsolvers
+
+        names += [f"qpsolvers:{s}" for s in sorted(qpsolvers.available_solvers)]
+    return names
+
+
+def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
+    """A fresh backend by name.
+
+    Examples
+    --------
+    >>> make_backend("osqp").name
+    'osqp'
+    """
+    if not isinstance(name, str):
+        raise ProblemError(f"backend: expected a backend name such as 'osqp', got {type(name).__name__}")
+    if name in _NATIVE:
+        mod, file, cls = _NATIVE[name]
+        if importlib.util.find_spec(mod) is None:
+            raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{mod}]\"")
+        module = importlib.import_module(f"qpmpc.backends.{file}")
+        return getattr(module, cls)(options)
+    if name.startswith("qpsolvers:"):
+        from qpmpc.backends.qpsolvers_ import QpsolversBackend
+
+        return QpsolversBackend(name.split(":", 1)[1], options)
+    raise ProblemError(f"backend: expected one of {sorted(_NATIVE)} or 'qpsolvers:<solver>', got {name!r}")

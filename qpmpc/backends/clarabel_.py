@@ -1,0 +1,160 @@
+r"""Native Clarabel backend (interior point), set up once and updated in place.
+
+Translation of ``l ≤ Az ≤ u`` to Clarabel's ``Ãz + s = b, s ∈ K``: equality rows go to the zero
+cone, each finite upper side to a non-negative row ``a_iᵀz ≤ u_i``, each finite lower side to
+``-a_iᵀz ≤ -l_i``. Infinite sides are dropped at setup, so presolve never removes rows and data
+updates stay allowed.
+
+What it cannot update: the sparsity pattern, the cone structure (which rows are equalities and
+which sides are finite: a change raises ``ProblemError``; build a new solver), and it has no
+warm start (interior-point methods restart from their own central point).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from qpmpc.backends.base import Backend, import_optional, nan_result
+from qpmpc.errors import ProblemError
+from qpmpc.options import native_settings
+from qpmpc.qp import QP
+from qpmpc.solution import QPResult, Status
+
+__all__ = ["ClarabelBackend"]
+
+_STATUS = {
+    "Solved": Status.SOLVED,
+    "AlmostSolved": Status.INACCURATE,
+    "PrimalInfeasible": Status.INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.INFEASIBLE,
+    "DualInfeasible": Status.ERROR,
+    "AlmostDualInfeasible": Status.ERROR,
+    "MaxIterations": Status.MAX_ITERATIONS,
+    "MaxTime": Status.TIME_LIMIT,
+    "NumericalError": Status.ERROR,
+    "InsufficientProgress": Status.INACCURATE,
+    "CallbackTerminated": Status.ERROR,
+    "Unsolved": Status.ERROR,
+}
+
+
+class _RowMap:
+    """Signed row selection ``Ã = S A`` with a gather map for the values of ``A``."""
+
+    def __init__(self, qp: QP) -> None:
+        lo, up = qp.lower, qp.upper
+        eq = qp.equality if qp.equality is not None else (lo == up)
+        self.eq = np.flatnonzero(eq)
+        self.up = np.flatnonzero(~eq & np.isfinite(up))
+        self.lo = np.flatnonzero(~eq & np.isfinite(lo))
+        self.fin_lo = np.isfinite(lo) | eq
+        self.fin_up = np.isfinite(up) | eq
+        rows = np.concatenate((self.eq, self.up, self.lo))
+        sign = np.concatenate((np.ones(self.eq.size + self.up.size), -np.ones(self.lo.size)))
+        S = sp.csr_matrix((sign, (np.arange(rows.size), rows)), shape=(rows.size, qp.m))
+        tagged = sp.csc_matrix((np.arange(1, qp.A.nnz + 1, dtype=np.float64), qp.A.indices, qp.A.indptr), shape=qp.A.shape)
+        At = (S @ tagged).tocsc()
+        At.sort_indices()
+        self.src = np.abs(At.data).astype(np.int64) - 1
+        self.sign = np.sign(At.data)
+        self.indices, self.indptr, self.shape = At.indices, At.indptr, At.shape
+
+    def matrix(self, A_data: np.ndarray) -> sp.csc_matrix:
+        return sp.csc_matrix((self.values(A_data), self.indices, self.indptr), shape=self.shape)
+
+    def values(self, A_data: np.ndarray) -> np.ndarray:
+        return self.sign * A_data[self.src]
+
+    def b(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        if not (np.array_equal(np.isfinite(lower) | self._eqmask(lower.size), self.fin_lo)
+                and np.array_equal(np.isfinite(upper) | self._eqmask(upper.size), self.fin_up)):
+            bad = np.flatnonzero((np.isfinite(lower) != self.fin_lo) | (np.isfinite(upper) != self.fin_up))
+            raise ProblemError(
+                f"lower/upper: Clarabel cannot change which bounds are finite (row {int(bad[0])}); build a new solver"
+            )
+        return np.concatenate((lower[self.eq], upper[self.up], -lower[self.lo]))
+
+    def _eqmask(self, m: int) -> np.ndarray:
+        mask = np.zeros(m, bool)
+        mask[self.eq] = True
+        return mask
+
+    def dual(self, z: np.ndarray, m: int) -> np.ndarray:
+        y = np.zeros(m)
+        ne, nu = self.eq.size, self.up.size
+        y[self.eq] = z[:ne]
+        y[self.up] += z[ne:ne + nu]
+        y[self.lo] -= z[ne + nu:]
+        return y
+
+
+class ClarabelBackend(Backend):
+    """Clarabel (interior point) with in-place data updates (presolve off).
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> from qpmpc import QP
+    >>> qp = QP(sp.csc_matrix(np.eye(1)), np.array([-2.0]), sp.csc_matrix(np.eye(1)), np.zeros(1), np.ones(1))
+    >>> b = ClarabelBackend(); b.setup(qp); r = b.solve()
+    >>> (r.status.value, round(float(r.x[0]), 6))
+    ('solved', 1.0)
+    """
+
+    name = "clarabel"
+
+    def _setup(self, qp: QP) -> None:
+        clarabel = import_optional("clarabel", "clarabel")
+        self._cl = clarabel
+        names = frozenset(a for a in dir(clarabel.DefaultSettings()) if not a.startswith("_"))
+        settings = clarabel.DefaultSettings()
+        for k, v in native_settings("clarabel", self.options, names).items():
+            if k == "max_iter" and v is None:
+                continue
+            if k == "time_limit" and v is None:
+                continue
+            setattr(settings, k, v)
+        settings.presolve_enable = False
+        settings.chordal_decomposition_enable = False
+        self._rows = _RowMap(qp)
+        cones = []
+        if self._rows.eq.size:
+            cones.append(clarabel.ZeroConeT(int(self._rows.eq.size)))
+        if self._rows.up.size + self._rows.lo.size:
+            cones.append(clarabel.NonnegativeConeT(int(self._rows.up.size + self._rows.lo.size)))
+        self._solver = clarabel.DefaultSolver(qp.P, qp.q, self._rows.matrix(qp.A.data),
+                                              self._rows.b(qp.lower, qp.upper), cones, settings)
+
+    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+        kw = {}
+        if q is not None:
+            kw["q"] = np.asarray(q, dtype=np.float64)
+        if lower is not None or upper is not None:
+            kw["b"] = self._rows.b(new.lower, new.upper)
+        if A_values is not None:
+            kw["A"] = self._rows.values(np.asarray(A_values, dtype=np.float64))
+        if P_values is not None:
+            kw["P"] = np.asarray(P_values, dtype=np.float64)
+        if kw:
+            if not self._solver.is_data_update_allowed():  # pragma: no cover - presolve is off
+                raise ProblemError("Clarabel refused a data update (presolve or chordal decomposition active)")
+            self._solver.update(**kw)
+
+    def solve(self) -> QPResult:
+        qp = self.qp
+        t0 = time.perf_counter()
+        try:
+            r = self._solver.solve()
+        except Exception as exc:  # noqa: BLE001
+            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"clarabel raised {exc!r}")
+        status = _STATUS.get(str(r.status), Status.ERROR)
+        x = np.array(r.x)
+        if not status.has_solution or not np.all(np.isfinite(x)):
+            status = status if not status.has_solution else Status.ERROR
+            return nan_result(status, qp.n, qp.m, iterations=int(r.iterations), solve_time_s=float(r.solve_time), message=str(r.status))
+        y = self._rows.dual(np.array(r.z), qp.m)
+        return QPResult(status, x, y, float(r.obj_val) + qp.offset, int(r.iterations), float(r.solve_time),
+                        float(r.r_prim), float(r.r_dual), str(r.status))

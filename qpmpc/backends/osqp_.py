@@ -1,0 +1,97 @@
+"""Native OSQP backend: set up once, ``update`` vectors and matrix values, warm start."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qpmpc.backends.base import Backend, import_optional, nan_result
+from qpmpc.options import native_settings
+from qpmpc.qp import QP
+from qpmpc.solution import QPResult, Status
+
+__all__ = ["OSQPBackend"]
+
+_STATUS = {
+    "solved": Status.SOLVED,
+    "solved inaccurate": Status.INACCURATE,
+    "primal infeasible": Status.INFEASIBLE,
+    "primal infeasible inaccurate": Status.INFEASIBLE,
+    "dual infeasible": Status.ERROR,
+    "dual infeasible inaccurate": Status.ERROR,
+    "maximum iterations reached": Status.MAX_ITERATIONS,
+    "run time limit reached": Status.TIME_LIMIT,
+    "problem non convex": Status.ERROR,
+    "interrupted": Status.ERROR,
+    "unsolved": Status.ERROR,
+}
+
+#: settings of OSQP 1.x accepted in ``backend_options``
+OSQP_SETTINGS = frozenset({
+    "adaptive_rho", "adaptive_rho_fraction", "adaptive_rho_interval", "adaptive_rho_tolerance", "alpha",
+    "check_dualgap", "check_termination", "delta", "eps_abs", "eps_dual_inf", "eps_prim_inf", "eps_rel",
+    "max_iter", "polish_refine_iter", "polishing", "rho", "scaled_termination", "scaling", "sigma",
+    "time_limit", "verbose", "warm_starting",
+})
+
+
+class OSQPBackend(Backend):
+    """OSQP 1.x (ADMM). Updates: ``q, l, u`` and the values of ``P``/``A``; warm start x and y.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> from qpmpc import QP, SolverOptions
+    >>> qp = QP(sp.csc_matrix(np.eye(1)), np.array([-2.0]), sp.csc_matrix(np.eye(1)), np.zeros(1), np.ones(1))
+    >>> b = OSQPBackend(SolverOptions(eps_abs=1e-8, eps_rel=1e-8)); b.setup(qp)
+    >>> r = b.solve(); (r.status.value, round(float(r.x[0]), 6))
+    ('solved', 1.0)
+    """
+
+    name = "osqp"
+    supports_warm_start = True
+
+    def _setup(self, qp: QP) -> None:
+        osqp = import_optional("osqp", "osqp")
+        settings = native_settings("osqp", self.options, OSQP_SETTINGS)
+        if self.options.time_limit_s is None:
+            settings.pop("time_limit", None)
+        if self.options.max_iter is None:
+            settings.pop("max_iter", None)
+        self._solver = osqp.OSQP()
+        self._solver.setup(qp.P, qp.q, qp.A, qp.lower, qp.upper, **settings)
+
+    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+        kw = {}
+        if q is not None:
+            kw["q"] = q
+        if lower is not None:
+            kw["l"] = lower
+        if upper is not None:
+            kw["u"] = upper
+        if A_values is not None:
+            kw["Ax"] = A_values
+        if P_values is not None:
+            kw["Px"] = P_values
+        if kw:
+            self._solver.update(**kw)
+
+    def warm_start(self, x, y=None) -> None:  # type: ignore[no-untyped-def]
+        if y is None:
+            self._solver.warm_start(x=x)
+        else:
+            self._solver.warm_start(x=x, y=y)
+
+    def solve(self) -> QPResult:
+        qp = self.qp
+        try:
+            r = self._solver.solve(raise_error=False)
+        except Exception as exc:  # noqa: BLE001 - a solver failure is a status
+            return nan_result(Status.ERROR, qp.n, qp.m, message=f"osqp raised {exc!r}")
+        info = r.info
+        status = _STATUS.get(str(info.status), Status.ERROR)
+        t = float(info.solve_time + info.update_time + getattr(info, "polish_time", 0.0))
+        if not status.has_solution or r.x is None or not np.all(np.isfinite(r.x)):
+            status = status if not status.has_solution else Status.ERROR
+            return nan_result(status, qp.n, qp.m, iterations=int(info.iter), solve_time_s=t, message=str(info.status))
+        return QPResult(status, np.array(r.x), np.array(r.y), float(info.obj_val) + qp.offset, int(info.iter), t,
+                        float(info.prim_res), float(info.dual_res), str(info.status))

@@ -1,0 +1,301 @@
+r"""The canonical MPC problem (DESIGN §3) and the per-step data of a receding horizon.
+
+.. math::
+
+    \min_{u, y, s}\; \sum_{t<N} c_u[t]^\top u[t] + c_y[t]^\top y[t+1]
+        + (u[t]-u[t-1])^\top R\,(u[t]-u[t-1])
+        + (y[t+1]-y_{ref}[t])^\top Q\,(y[t+1]-y_{ref}[t])
+        + \gamma[t]^\top s[t] + \tfrac12 \rho^\top s[t]^2
+
+subject to the ARX dynamics, ``u_min ≤ u[t] ≤ u_max`` (hard), optional
+``du_min ≤ u[t]-u[t-1] ≤ du_max`` and ``y_min ≤ y[t+1] ≤ y_max`` (hard), and for each soft
+output ``y_lo[t] - s[t] ≤ y[t+1] ≤ y_hi[t] + s[t]``, ``s[t] ≥ 0``. One slack serves both
+sides, so ``γ·s`` equals the ReLU penalty ``γ(max(y_lo-y, 0) + max(y-y_hi, 0))``.
+
+Which bounds are finite is fixed by the :class:`MPCProblem` (it fixes the QP's sparsity);
+the :class:`StepData` of each step may change their values but not their finiteness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from qpmpc._validate import as_array, broadcast_time, check_int
+from qpmpc.arx import ARXModel
+from qpmpc.errors import ProblemError
+
+__all__ = ["MPCProblem", "StepData", "ResolvedStep"]
+
+_INF = np.inf
+
+
+def _psd(name: str, M: NDArray[np.float64]) -> None:
+    if not np.allclose(M, M.T, atol=1e-12 * max(1.0, float(np.abs(M).max(initial=0.0)))):
+        raise ProblemError(f"{name}: expected a symmetric matrix, got an asymmetric one (max |M - Mᵀ| = {np.abs(M - M.T).max():.3g})")
+    w = np.linalg.eigvalsh(M)
+    if w.min(initial=0.0) < -1e-10 * max(1.0, abs(w).max(initial=0.0)):
+        raise ProblemError(f"{name}: expected a positive semidefinite matrix, got smallest eigenvalue {w.min():.3g}")
+
+
+@dataclass(frozen=True, eq=False)
+class MPCProblem:
+    """An MPC problem: model, horizon, weights and bounds (frozen, validated).
+
+    Per-step arrays accept a scalar, an ``(n,)`` vector (constant over the horizon) or a
+    time-major ``(N, n)`` array; they are stored as ``(N, n)``.
+
+    Parameters
+    ----------
+    model : ARXModel
+        Prediction model (LTI, or LTV with horizon ``N``).
+    horizon : int
+        ``N`` ≥ 1.
+    soft_outputs : tuple of int
+        Indices of outputs with slack-relaxed bounds (``ns`` of them).
+    c_u, c_y : array_like
+        Default linear costs (``(N, nu)``, ``(N, ny)``), e.g. price × power.
+    R : array_like, optional
+        ``(nu, nu)`` PSD move-suppression weight.
+    Q : array_like, optional
+        ``(ny, ny)`` or ``(N, ny, ny)`` PSD tracking weight (``y_ref`` then comes with each step).
+    gamma, rho : array_like
+        L1 and L2 slack weights, ``(N, ns)``; ``gamma ≥ 0``, ``rho ≥ 0``.
+    u_min, u_max : array_like
+        Hard input bounds ``(N, nu)``; ``±inf`` where absent.
+    y_lo, y_hi : array_like
+        Default soft bounds ``(N, ns)`` on the soft outputs; ``±inf`` where absent.
+    y_min, y_max : array_like, optional
+        Hard output bounds ``(N, ny)``.
+    du_min, du_max : array_like, optional
+        Hard input-rate bounds ``(N, nu)`` on ``u[t] - u[t-1]``.
+    dense_coefficients : bool
+        Reserve every coefficient of the model in the QP's sparsity pattern (needed when the
+        values of an LTV model change and zeros may become non-zero, as in SQP). Default:
+        True for LTV models, False for LTI models (only structural non-zeros).
+
+    Examples
+    --------
+    >>> from qpmpc import ARXModel, MPCProblem
+    >>> m = ARXModel(A=[[[0.9]]], B=[[[0.1, -0.2]]], C=[[[0.05]]])
+    >>> pb = MPCProblem(m, horizon=10, soft_outputs=(0,), c_u=[1.0, 3.0], u_min=0.0, u_max=1.0,
+    ...                 y_lo=21.0, y_hi=24.0)
+    >>> pb.ns, pb.u_max.shape
+    (1, (10, 2))
+    """
+
+    model: ARXModel
+    horizon: int
+    soft_outputs: tuple[int, ...] = ()
+    c_u: ArrayLike = 0.0
+    c_y: ArrayLike = 0.0
+    R: ArrayLike | None = None
+    Q: ArrayLike | None = None
+    gamma: ArrayLike = 100.0
+    rho: ArrayLike = 1.0
+    u_min: ArrayLike = -_INF
+    u_max: ArrayLike = _INF
+    y_lo: ArrayLike = -_INF
+    y_hi: ArrayLike = _INF
+    y_min: ArrayLike | None = None
+    y_max: ArrayLike | None = None
+    du_min: ArrayLike | None = None
+    du_max: ArrayLike | None = None
+    dense_coefficients: bool | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, ARXModel):
+            raise ProblemError(f"model: expected an ARXModel, got {type(self.model).__name__}")
+        N = check_int("horizon", self.horizon, 1)
+        m = self.model
+        if m.time_varying and m.horizon != N:
+            raise ProblemError(f"model: expected an LTV model with horizon {N}, got one with {m.horizon} steps")
+        soft = tuple(self.soft_outputs)
+        for j in soft:
+            if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 0 <= j < m.ny:
+                raise ProblemError(f"soft_outputs: expected output indices in [0, {m.ny}), got {soft}")
+        if len(set(soft)) != len(soft):
+            raise ProblemError(f"soft_outputs: expected distinct indices, got {soft}")
+        ns = len(soft)
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("soft_outputs", tuple(int(j) for j in soft))
+        set_("c_u", broadcast_time("c_u", self.c_u, N, m.nu))
+        set_("c_y", broadcast_time("c_y", self.c_y, N, m.ny))
+        R = np.zeros((m.nu, m.nu)) if self.R is None else as_array("R", self.R, (m.nu, m.nu))
+        _psd("R", R)
+        set_("R", R)
+        if self.Q is not None:
+            Q = np.asarray(self.Q, dtype=np.float64)
+            Q = np.broadcast_to(as_array("Q", Q, (m.ny, m.ny)), (N, m.ny, m.ny)).copy() if Q.ndim == 2 else as_array("Q", Q, (N, m.ny, m.ny))
+            for t in range(N):
+                _psd(f"Q[{t}]", Q[t])
+            set_("Q", Q)
+        gamma = broadcast_time("gamma", self.gamma, N, ns)
+        rho = broadcast_time("rho", self.rho, N, ns)
+        if (gamma < 0).any() or (rho < 0).any():
+            raise ProblemError(f"gamma/rho: expected non-negative slack weights, got min gamma {gamma.min(initial=0)}, min rho {rho.min(initial=0)}")
+        set_("gamma", gamma)
+        set_("rho", rho)
+        for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", ns), ("y_min", "y_max", m.ny), ("du_min", "du_max", m.nu)):
+            lv, hv = getattr(self, lo), getattr(self, hi)
+            if lv is None and hv is None:
+                continue
+            lv = broadcast_time(lo, -_INF if lv is None else lv, N, width, allow_inf=True)
+            hv = broadcast_time(hi, _INF if hv is None else hv, N, width, allow_inf=True)
+            _check_order(lo, hi, lv, hv)
+            set_(lo, lv)
+            set_(hi, hv)
+        if self.dense_coefficients is None:
+            set_("dense_coefficients", m.time_varying)
+
+    @property
+    def ns(self) -> int:
+        """Number of soft-bounded outputs (slacks per step)."""
+        return len(self.soft_outputs)
+
+    @property
+    def nu(self) -> int:
+        return self.model.nu
+
+    @property
+    def ny(self) -> int:
+        return self.model.ny
+
+    @property
+    def nd(self) -> int:
+        return self.model.nd
+
+
+def _check_order(lo: str, hi: str, lv: NDArray[np.float64], hv: NDArray[np.float64]) -> None:
+    bad = lv > hv
+    if bad.any():
+        t, i = (int(v) for v in np.argwhere(bad)[0])
+        raise ProblemError(f"{lo}/{hi}: expected {lo} <= {hi}, got {lo}[{t}, {i}]={lv[t, i]} > {hi}[{t}, {i}]={hv[t, i]}")
+
+
+@dataclass(frozen=True, eq=False)
+class StepData:
+    """Data of one receding-horizon step.
+
+    Parameters
+    ----------
+    y_past : array_like
+        ``(p, ny)`` measured outputs, chronological; the last row is ``y[0]`` (now).
+    u_past : array_like
+        ``(max(q-1, 1), nu)`` applied inputs, chronological; the last row is ``u[-1]``, the
+        last applied input (used by the move weight and rate bounds).
+    d_forecast : array_like
+        ``(N, nd)`` disturbance forecast ``d[0..N-1]``.
+    d_past : array_like, optional
+        ``(r-1, nd)`` past disturbances, chronological; the last row is ``d[-1]``.
+    c_u, c_y, y_lo, y_hi, u_min, u_max, y_ref, gamma : array_like, optional
+        Per-step overrides of the problem's defaults (same shapes; ``y_ref`` is ``(N, ny)``).
+    model : ARXModel, optional
+        A model with the same sizes and lags replacing the problem's (e.g. the LTV
+        linearisation of an SQP iteration); only the values of the QP's matrices change.
+    """
+
+    y_past: ArrayLike
+    u_past: ArrayLike
+    d_forecast: ArrayLike
+    d_past: ArrayLike | None = None
+    c_u: ArrayLike | None = None
+    c_y: ArrayLike | None = None
+    y_lo: ArrayLike | None = None
+    y_hi: ArrayLike | None = None
+    u_min: ArrayLike | None = None
+    u_max: ArrayLike | None = None
+    y_ref: ArrayLike | None = None
+    gamma: ArrayLike | None = None
+    model: ARXModel | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedStep:
+    """StepData validated against a problem, with every array at full size."""
+
+    y_past: NDArray[np.float64]
+    u_past: NDArray[np.float64]
+    d_past: NDArray[np.float64]
+    d: NDArray[np.float64]
+    c_u: NDArray[np.float64]
+    c_y: NDArray[np.float64]
+    y_lo: NDArray[np.float64]
+    y_hi: NDArray[np.float64]
+    u_min: NDArray[np.float64]
+    u_max: NDArray[np.float64]
+    y_ref: NDArray[np.float64] | None
+    gamma: NDArray[np.float64]
+    model: ARXModel
+    extra: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+
+    @property
+    def u_prev(self) -> NDArray[np.float64]:
+        """``u[-1]``, the last applied input."""
+        return self.u_past[-1]
+
+    @classmethod
+    def from_data(cls, problem: MPCProblem, data: StepData) -> ResolvedStep:
+        """Validate ``data`` against ``problem`` (shapes, finiteness pattern, order of bounds)."""
+        if not isinstance(data, StepData):
+            raise ProblemError(f"data: expected a StepData, got {type(data).__name__}")
+        pb, m, N = problem, problem.model, problem.horizon
+        y_past = as_array("y_past", data.y_past, (m.p, m.ny))
+        u_past = as_array("u_past", data.u_past, (max(m.q - 1, 1), m.nu))
+        d_past = as_array("d_past", np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past, (m.r - 1, m.nd))
+        d = as_array("d_forecast", data.d_forecast, (N, m.nd))
+
+        def pick(name: str, width: int, allow_inf: bool = False) -> NDArray[np.float64]:
+            v = getattr(data, name)
+            return getattr(pb, name) if v is None else broadcast_time(name, v, N, width, allow_inf=allow_inf)
+
+        out: dict[str, NDArray[np.float64]] = {}
+        for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", pb.ns)):
+            lv, hv = pick(lo, width, True), pick(hi, width, True)
+            for name, new, ref in ((lo, lv, getattr(pb, lo)), (hi, hv, getattr(pb, hi))):
+                changed = np.isfinite(new) != np.isfinite(ref)
+                if changed.any():
+                    t, i = (int(v) for v in np.argwhere(changed)[0])
+                    raise ProblemError(
+                        f"{name}[{t}, {i}]: expected a {'finite value' if np.isfinite(ref[t, i]) else 'infinite value'} "
+                        f"as in the MPCProblem (which bounds exist fixes the QP's sparsity; build a new solver to change it), got {new[t, i]}"
+                    )
+            _check_order(lo, hi, lv, hv)
+            out[lo], out[hi] = lv, hv
+        gamma = pick("gamma", pb.ns)
+        if (gamma < 0).any():
+            raise ProblemError(f"gamma: expected non-negative values, got min {gamma.min()}")
+        y_ref = None
+        if data.y_ref is not None:
+            y_ref = broadcast_time("y_ref", data.y_ref, N, m.ny)
+        elif pb.Q is not None:
+            raise ProblemError("y_ref: expected an (N, ny) reference because the problem has a tracking weight Q, got None")
+        model = m
+        if data.model is not None:
+            model = _check_model(pb, data.model)
+        return cls(y_past, u_past, d_past, d, pick("c_u", m.nu), pick("c_y", m.ny), out["y_lo"], out["y_hi"],
+                   out["u_min"], out["u_max"], y_ref, gamma, model)
+
+
+def _check_model(pb: MPCProblem, new: ARXModel) -> ARXModel:
+    if not isinstance(new, ARXModel):
+        raise ProblemError(f"model: expected an ARXModel, got {type(new).__name__}")
+    ref = pb.model
+    for attr in ("ny", "nu", "nd", "p", "q", "r"):
+        if getattr(new, attr) != getattr(ref, attr):
+            raise ProblemError(f"model.{attr}: expected {getattr(ref, attr)} as in the MPCProblem, got {getattr(new, attr)}")
+    if new.time_varying and new.horizon != pb.horizon:
+        raise ProblemError(f"model: expected an LTV model with horizon {pb.horizon}, got {new.horizon} steps")
+    if not pb.dense_coefficients:
+        for name in ("A", "B"):
+            new_nz = np.abs(getattr(new, name)).reshape(-1, *getattr(new, name).shape[-3:]).max(axis=0) != 0 if new.time_varying else getattr(new, name) != 0
+            ref_arr = getattr(ref, name)
+            ref_nz = (np.abs(ref_arr).max(axis=0) != 0) if ref.time_varying else ref_arr != 0
+            if (new_nz & ~ref_nz).any():
+                raise ProblemError(
+                    f"model.{name}: a coefficient that is zero in the MPCProblem's model is non-zero here; "
+                    "build the problem with dense_coefficients=True to reserve every coefficient in the QP"
+                )
+    return new

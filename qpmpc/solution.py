@@ -1,0 +1,101 @@
+"""Solver outcome: a canonical status and the solution of one MPC (or QP) solve."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["QPResult", "Solution", "Status"]
+
+
+class Status(enum.Enum):
+    """Canonical status of a solve, mapped from every backend's own codes."""
+
+    SOLVED = "solved"
+    INACCURATE = "inaccurate"
+    INFEASIBLE = "infeasible"
+    MAX_ITERATIONS = "max_iterations"
+    TIME_LIMIT = "time_limit"
+    ERROR = "error"
+
+    @property
+    def ok(self) -> bool:
+        """True only for :attr:`SOLVED`."""
+        return self is Status.SOLVED
+
+    @property
+    def has_solution(self) -> bool:
+        """True when the primal vector is meaningful (solved or inaccurate)."""
+        return self in (Status.SOLVED, Status.INACCURATE)
+
+
+@dataclass(frozen=True, eq=False)
+class QPResult:
+    """What a backend returns for one QP solve (vectors in the QP's own variable order).
+
+    ``x`` and ``y`` are NaN-filled when the status carries no solution, never stale values.
+    ``y`` follows OSQP's sign convention for ``l ≤ Az ≤ u``.
+    """
+
+    status: Status
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    objective: float
+    iterations: int
+    solve_time_s: float
+    primal_residual: float = float("nan")
+    dual_residual: float = float("nan")
+    message: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """Solution of one MPC problem.
+
+    Attributes
+    ----------
+    status : Status
+        Canonical status; arrays are NaN when ``not status.has_solution``.
+    objective : float
+        MPC objective (including constants) at the returned point.
+    u : ndarray
+        ``(N, nu)`` planned inputs.
+    y : ndarray
+        ``(N, ny)`` predicted outputs ``y[1..N]``.
+    slack : ndarray
+        ``(N, ns)`` comfort slacks of the soft-bounded outputs.
+    iterations : int
+        Solver iterations.
+    setup_time_s, update_time_s, solve_time_s : float
+        Wall times of the (first) setup, the value update of this step and the solve.
+    primal_residual, dual_residual : float
+        KKT residuals reported by (or computed for) the backend.
+    backend : str
+        Backend name.
+    z, dual : ndarray
+        Raw QP primal and dual vectors (for warm starts and embedding).
+    """
+
+    status: Status
+    objective: float
+    u: NDArray[np.float64]
+    y: NDArray[np.float64]
+    slack: NDArray[np.float64]
+    iterations: int
+    setup_time_s: float
+    update_time_s: float
+    solve_time_s: float
+    primal_residual: float
+    dual_residual: float
+    backend: str
+    z: NDArray[np.float64] = field(repr=False)
+    dual: NDArray[np.float64] = field(repr=False)
+    message: str = ""
+
+    @property
+    def first_input(self) -> NDArray[np.float64]:
+        """``u[0]``, the input to apply now."""
+        return self.u[0]
