@@ -75,6 +75,7 @@ DEFAULT_SINGLE_URL = "http://127.0.0.1:5000"
 
 _IDEMPOTENT = frozenset({"GET", "PUT", "HEAD", "OPTIONS", "DELETE"})
 _ENVELOPE_KEYS = frozenset({"status", "message", "payload"})
+_WARNING_RE = re.compile(r"\bWARNING\b")
 
 
 class BoptestRequestError(BoptestError):
@@ -274,7 +275,11 @@ class BoptestClient:
         self._session: requests.Session | None = session
         self._testcase: str | None = None
         if testcase is not None:
-            self.select(testcase)
+            try:
+                self.select(testcase)
+            except BaseException:
+                self.close()
+                raise
 
     # ------------------------------------------------------------------ transport
     @property
@@ -401,7 +406,7 @@ class BoptestClient:
                     method=method,
                     url=url,
                 )
-            if "WARNING" in message.upper():
+            if _WARNING_RE.search(message):
                 warnings.warn(message, BoptestWarning, stacklevel=5)
             return body.get("payload")
         if code >= 400:

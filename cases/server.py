@@ -859,6 +859,7 @@ class BoptestServer:
         self._server = self._make_server()
         self._reaper = threading.Thread(target=self._reap_loop, name="boptest-reaper", daemon=True)
         self._reaper.start()
+        _log.info("BOPTEST-compatible server (embedded emulators) listening on %s", self.url)
         try:
             self._server.serve_forever()
         except KeyboardInterrupt:
@@ -931,7 +932,6 @@ def serve(
         single_test_case=single_test_case,
         quiet=quiet,
     )
-    _log.warning("BOPTEST-compatible server (embedded emulators) on %s", server.url)
     server.serve_forever()
 
 
@@ -960,9 +960,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="test case to offer (repeatable; default: all embedded ones)")
     parser.add_argument("--quiet", action="store_true", help="do not log every request")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     try:
-        serve(
+        server = BoptestServer(
             args.host,
             args.port,
             testcases=args.testcase,
@@ -972,8 +971,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             single_test_case=args.single_test_case,
             quiet=args.quiet,
         )
-    except (ValueError, LookupError, OSError) as exc:
+    except (ValueError, LookupError) as exc:
         parser.error(str(exc))
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    try:
+        server.serve_forever()
+    except OSError as exc:  # e.g. address already in use
+        parser.error(f"cannot listen on {args.host}:{args.port}: {exc}")
     return 0
 
 

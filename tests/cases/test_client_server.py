@@ -22,7 +22,7 @@ from cases.client import (
     BoptestTestIdError,
 )
 from cases.interface import BoptestError, BoptestWarning, Emulator
-from cases.server import BoptestServer, create_app
+from cases.server import BoptestServer, create_app, main
 
 try:
     from fake_emulator import FakeEmulator
@@ -88,7 +88,9 @@ def factory() -> Factory:
 
 @pytest.fixture(scope="module")
 def server(factory: Factory) -> Iterator[BoptestServer]:
-    with BoptestServer(port=0, factory=factory, testcases=Factory.names, max_tests=12) as srv:
+    with BoptestServer(
+        port=0, factory=factory, testcases=Factory.names, max_tests=12, max_request_bytes=16384
+    ) as srv:
         yield srv
 
 
@@ -317,7 +319,7 @@ def test_bodies_json_infinity_form_and_size_limit(
     resp = http.put(f"{server.url}/step/{testid}", data='{"step": ', timeout=5,
                     headers={"Content-Type": "application/json"})
     assert resp.status_code == 400 and "SyntaxError" in resp.text
-    resp = http.post(f"{server.url}/advance/{testid}", json={"x": "y" * (2 << 20)}, timeout=5)
+    resp = http.post(f"{server.url}/advance/{testid}", json={"x": "y" * 32768}, timeout=5)
     assert resp.status_code == 413
 
 
@@ -499,3 +501,12 @@ def test_importing_cases_does_not_import_requests_or_flask() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_command_line_rejects_bad_limits(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--max-tests", "0", "--port", "0"])
+    assert info.value.code == 2 and "max_tests" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0 and "--idle-timeout-s" in capsys.readouterr().out
