@@ -342,7 +342,8 @@ def _stop_emulator(test: _Test) -> None:
         if emu is None:
             return
         try:
-            emu.stop()
+            with _quiet_boptest_warnings():
+                emu.stop()
         except Exception:  # noqa: BLE001 - a failing stop must not take the server down
             _log.exception("stop() of test %s (%s) failed", test.testid, test.name)
 
@@ -350,7 +351,8 @@ def _stop_emulator(test: _Test) -> None:
 def _start_emulator(test: _Test, factory: EmulatorFactory) -> None:
     """Build the emulator of a queued test (the BOPTEST worker's start-up)."""
     try:
-        test.emulator = factory(test.name)
+        with _quiet_boptest_warnings():
+            test.emulator = factory(test.name)
     except Exception as exc:  # noqa: BLE001 - reported to the client
         test.failed = f"{type(exc).__name__}: {exc}"
         _log.exception("could not start test case %s", test.name)

@@ -321,6 +321,8 @@ def test_bodies_json_infinity_form_and_size_limit(
     assert resp.status_code == 400 and "SyntaxError" in resp.text
     resp = http.post(f"{server.url}/advance/{testid}", json={"x": "y" * 32768}, timeout=5)
     assert resp.status_code == 413
+    resp = http.get(f"{server.url}/step/{testid}", timeout=5)  # same connection still usable
+    assert resp.json()["payload"] == 900.0
 
 
 def test_status_and_stop(server: BoptestServer, http: requests.Session, factory: Factory) -> None:
