@@ -506,6 +506,27 @@ class BoptestClient:
         self._require_service("status")
         return str(self._call("GET", "status"))
 
+    def wait_until_running(self, timeout_s: float = 600.0, poll_s: float = 1.0) -> None:
+        """Poll :meth:`status` until the test is ``"Running"`` (after ``select(wait=False)``).
+
+        Raises
+        ------
+        BoptestTimeoutError
+            If the test is still queued after ``timeout_s`` seconds.
+        """
+        import time
+
+        timeout = _number("timeout_s", timeout_s)
+        poll = _number("poll_s", poll_s)
+        deadline = time.monotonic() + timeout
+        while self.status() != "Running":
+            if time.monotonic() >= deadline:
+                raise BoptestTimeoutError(
+                    f"test {self.testid} on {self.base_url} still queued after {timeout} s",
+                    url=self._url("status"),
+                )
+            time.sleep(poll)
+
     def stop(self) -> None:
         """Stop the test (``PUT /stop/<testid>``); idempotent.
 

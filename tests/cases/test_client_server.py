@@ -200,6 +200,7 @@ def test_select_async_and_status(server: BoptestServer) -> None:
     with BoptestClient(server.url, **FAST) as test:
         test.select("fake_zone", wait=False)
         assert test.status() in ("Queued", "Running")
+        test.wait_until_running(timeout_s=5, poll_s=0.01)
         assert test.get_name() == {"name": "fake_zone"}  # waits for the start-up
         assert test.status() == "Running"
         with pytest.raises(RuntimeError, match="already drives test"):
@@ -512,3 +513,62 @@ def test_command_line_rejects_bad_limits(capsys: pytest.CaptureFixture[str]) -> 
     with pytest.raises(SystemExit) as info:
         main(["--help"])
     assert info.value.code == 0 and "--idle-timeout-s" in capsys.readouterr().out
+
+
+class _HangUpServer:
+    """Loopback TCP server that reads each request and closes without answering."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.sock.settimeout(0.1)
+        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.accepted = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except TimeoutError:
+                continue
+            with conn:
+                self.accepted += 1
+                conn.settimeout(2)
+                data = b""
+                while b"\r\n\r\n" not in data:
+                    chunk = conn.recv(65536)
+                    if not chunk:
+                        break
+                    data += chunk
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.sock.close()
+
+
+def test_advance_is_never_resent_after_a_dropped_connection() -> None:
+    hang = _HangUpServer()
+    try:
+        with BoptestClient(hang.url, testid="t1", retries=2, backoff_s=0.0) as test:
+            with pytest.raises(BoptestConnectionError, match="never once sent"):
+                test.advance({})
+            assert hang.accepted == 1  # POST /advance: sent once, not resent
+            with pytest.raises(BoptestConnectionError, match=f"cannot reach BOPTEST at {hang.url}"):
+                test.get_step()
+            assert hang.accepted == 1 + 3  # GET: the first try and 2 retries
+    finally:
+        hang.close()
+
+
+def test_payloads_are_plain_json_with_null_for_non_finite() -> None:
+    import numpy as np
+
+    from cases.server import _jsonable
+
+    payload = {"a": float("nan"), "b": [np.float64(1.5), np.inf], "c": np.arange(2), "d": None}
+    assert _jsonable(payload) == {"a": None, "b": [1.5, None], "c": [0, 1], "d": None}
