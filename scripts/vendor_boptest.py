@@ -111,7 +111,9 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
         for name in sorted(arrays):
             buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            arr = np.asarray(arrays[name])
+            arr = np.ascontiguousarray(arr) if arr.ndim else arr
+            np.lib.format.write_array(buf, arr, allow_pickle=False)
             info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
@@ -197,7 +199,24 @@ def vendor_boundary_zoh(
     return counts
 
 
-def vendor_mos(mos: Path, dst: Path) -> None:
+# put_forecast_all.csv column -> (stored .mos column, conversion back to .mos units)
+FIRST_ROW_FROM_FORECAST = {
+    "TDryBul": ("TDryBul_degC", lambda v: v - 273.15),
+    "TDewPoi": ("TDewPoi_degC", lambda v: v - 273.15),
+    "relHum": ("relHum_percent", lambda v: v * 100.0),
+    "HHorIR": ("HHorIR_Wh_m2", lambda v: v),
+    "HGloHor": ("HGloHor_Wh_m2", lambda v: v),
+    "HDirNor": ("HDirNor_Wh_m2", lambda v: v),
+    "HDifHor": ("HDifHor_Wh_m2", lambda v: v),
+    "winDir": ("winDir_deg", lambda v: np.rad2deg(v)),
+    "winSpe": ("winSpe_m_s", lambda v: v),
+    "nTot": ("nTot_tenths", lambda v: v * 10.0),
+    "nOpa": ("nOpa_tenths", lambda v: v * 10.0),
+    "ceiHei": ("ceiHei_m", lambda v: v),
+}
+
+
+def vendor_mos(mos: Path, dst: Path, forecast_all: Path | None = None) -> None:
     lat = lon = tz = None
     rows: list[list[float]] = []
     for line in mos.read_text(errors="replace").splitlines():
@@ -213,6 +232,16 @@ def vendor_mos(mos: Path, dst: Path) -> None:
     arrays["latitude_deg"] = np.asarray(lat)
     arrays["longitude_deg"] = np.asarray(lon)
     arrays["timezone_h"] = np.asarray(tz)
+    if data[0, 0] > 0.0 and forecast_all is not None:
+        # The .mos starts after t = 0 (DRYCOLD: 3600 s). BOPTEST's reader then reports, at t = 0,
+        # values that are neither the first nor the last row, and varies linearly to the first
+        # row over [0, first time). They are taken from BOPTEST's own t = 0 forecast.
+        header, fc = read_csv_columns(forecast_all)
+        row0 = {h: fc[0, i] for i, h in enumerate(header)}
+        if row0["time"] != 0.0:
+            raise ValueError(f"{forecast_all}: first row time expected 0, received {row0['time']}")
+        for point, (col, conv) in FIRST_ROW_FROM_FORECAST.items():
+            arrays["t0." + col] = np.asarray(float(conv(row0[point])))
     write_npz(dst, arrays)
 
 
@@ -226,7 +255,8 @@ def vendor_case(case: str, src: Path, dst: Path) -> dict[str, object]:
         copy_file(s / name, d / name)
     for name in ("get_inputs.json", "get_measurements.json", "get_forecast_points.json"):
         copy_file(s / "reference" / name, d / name)
-    vendor_mos(s / "resources" / MOS_FILES[case], d / "weather_mos.npz")
+    vendor_mos(s / "resources" / MOS_FILES[case], d / "weather_mos.npz",
+               s / "reference" / "put_forecast_all.csv")
     tables = boundary_tables(case, s / "resources")
     step = grid_step(tables, 900.0)
     counts = vendor_boundary_zoh(tables, step, d / "boundary_zoh.npz")

@@ -1,0 +1,388 @@
+"""BOPTEST boundary data: weather, prices, emission factors, comfort bounds, gains, occupancy.
+
+Reproduces BOPTEST's boundary-data pipeline (BOPTEST.md section 2.3) from the data vendored in
+``cases/data/<case>/``:
+
+* **Weather reader curve** (what the weather station measures). For every ``.mos`` column an
+  Akima spline (:class:`scipy.interpolate.Akima1DInterpolator`) through the hourly values,
+  periodic over the 365-day year; the short-wave radiation columns (``HGloHor``, ``HDirNor``,
+  ``HDifHor``) are shifted 1800 s earlier and clipped at 0. Conversions: K = degC + 273.15,
+  ``relHum`` % / 100, sky covers tenths / 10, ``winDir`` deg -> rad, ``pAtm`` = 101325 Pa. A file
+  starting after t = 0 (DRYCOLD, 3600 s) is linear over ``[0, t_first]`` from BOPTEST's
+  t = 0 values (vendored). Derived quantities as the Modelica Buildings reader computes them:
+
+  - ``TBlaSky = TDryBul * eps^(1/4)``, ``eps = (0.787 + 0.764 ln(TDewPoi/273.15))
+    (1 + 0.0224 n - 0.0035 n^2 + 0.00028 n^3)``, n = opaque sky cover in tenths;
+  - ``cloTim = t``; ``solTim = t - tz + lon * 43200/pi + E(t)``,
+    ``E = 60 (9.87 sin 2B - 7.53 cos B - 1.5 sin B)``, ``B = pi ((t + 86400)/86400 - 81)/182``;
+  - ``solDec = -asin(sin(23.45 deg) cos(2 pi (t + 10 d)/(365.25 d)))``,
+    ``solHouAng = 2 pi solTim / 86400 - pi``,
+    ``cos solZen = cos lat cos dec cos h + sin lat sin dec``, ``solAlt = pi/2 - solZen``;
+  - ``TWetBul`` by adiabatic saturation at ``pAtm`` (Buildings ``TWetBul_TDryBulPhi``).
+
+* **Forecast weather**: the curve sampled every 900 s (BOPTEST's ``weather.csv``), put on the
+  internal grid (600 s bestest_air, 900 s multizone) by linear interpolation, then linearly
+  interpolated again at the requested times. Both coincide at multiples of 1800 s.
+* **Everything else** (prices, emissions, set points, CO2 limits, gains, occupancy): zero-order
+  hold from the internal grid, ``v(t) = v_grid[floor(t / dt)]`` (a change exactly at t is
+  visible at t).
+* Times are seconds of the 365-day year; queries wrap: ``t mod 31 536 000``.
+
+Example
+-------
+>>> from cases.boundary import BoundaryData
+>>> bd = BoundaryData.for_case("bestest_air")
+>>> fc = bd.forecast(["TDryBul", "LowerSetp[1]"], t_now=0.0, horizon=7200.0, interval=3600.0)
+>>> fc["time"], fc["LowerSetp[1]"]
+([0, 3600, 7200], [288.15, 288.15, 288.15])
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import Akima1DInterpolator
+
+from cases.specs import DATA_DIR, WEATHER_POINTS, get_spec
+
+__all__ = ["BoundaryData", "YEAR_S", "ZohTable", "forecast_times"]
+
+YEAR_S = 31_536_000.0
+WEATHER_SAMPLE_S = 900.0
+_P_ATM = 101325.0
+_SHORT_WAVE = ("HGloHor", "HDirNor", "HDifHor")
+_MOS_POINT = {
+    "TDryBul": ("TDryBul_degC", lambda v: v + 273.15),
+    "TDewPoi": ("TDewPoi_degC", lambda v: v + 273.15),
+    "relHum": ("relHum_percent", lambda v: v / 100.0),
+    "HHorIR": ("HHorIR_Wh_m2", lambda v: v),
+    "HGloHor": ("HGloHor_Wh_m2", lambda v: v),
+    "HDirNor": ("HDirNor_Wh_m2", lambda v: v),
+    "HDifHor": ("HDifHor_Wh_m2", lambda v: v),
+    "winDir": ("winDir_deg", np.deg2rad),
+    "winSpe": ("winSpe_m_s", lambda v: v),
+    "nTot": ("nTot_tenths", lambda v: v / 10.0),
+    "nOpa": ("nOpa_tenths", lambda v: v / 10.0),
+    "ceiHei": ("ceiHei_m", lambda v: v),
+}
+
+
+def forecast_times(t_now: float, horizon: float, interval: float) -> np.ndarray:
+    """BOPTEST's forecast time vector ``int(numpy.arange(t, t + horizon + 0.1, interval))``."""
+    return np.arange(t_now, t_now + horizon + 0.1, interval).astype(int)
+
+
+# ----------------------------------------------------------------------------------------------
+# psychrometrics (Modelica Buildings library formulas)
+# ----------------------------------------------------------------------------------------------
+def _p_sat_liquid(t_k: np.ndarray) -> np.ndarray:
+    return 611.657 * np.exp(17.2799 - 4102.99 / (t_k - 35.719))
+
+
+def _x_p_sat(p_sat: np.ndarray, p: float, phi: np.ndarray | float) -> np.ndarray:
+    k = 0.621964713077499
+    return phi * k / (k * phi + p / p_sat - phi)
+
+
+def _wet_bulb(t_dry: np.ndarray, phi: np.ndarray, p: float = _P_ATM) -> np.ndarray:
+    """Wet-bulb temperature (K): Buildings ``TWetBul_TDryBulPhi`` energy balance, by Newton.
+
+    ``(Tw - Tr)((1-Xd) cpA + Xs' cpS + (Xd-Xs') cpW) = (Td - Tr)((1-Xd) cpA + Xd cpS)
+    + (Xd - Xs') h_fg`` with ``Xs' = (1-Xd) Xs/(1-Xs)``, ``Xs = X(pSatLiq(Tw), p, 1)``,
+    ``Xd = X(pSatLiq(Td), p, phi)``, Tr = 273.15 K.
+    """
+    cp_a, cp_s, cp_w, h_fg, t_ref = 1006.0, 1860.0, 4184.0, 2501014.5, 273.15
+    t_dry = np.asarray(t_dry, dtype=float)
+    x_d = _x_p_sat(_p_sat_liquid(t_dry), p, phi)
+    rhs = (t_dry - t_ref) * ((1 - x_d) * cp_a + x_d * cp_s)
+
+    def resid(tw: np.ndarray) -> np.ndarray:
+        x_s = _x_p_sat(_p_sat_liquid(tw), p, 1.0)
+        x_sr = (1 - x_d) * x_s / (1 - x_s)
+        lhs = (tw - t_ref) * ((1 - x_d) * cp_a + x_sr * cp_s + (x_d - x_sr) * cp_w)
+        return lhs - rhs - (x_d - x_sr) * h_fg
+
+    tw = t_dry - 2.0
+    for _ in range(60):
+        r = resid(tw)
+        step = r / ((resid(tw + 1e-6) - r) / 1e-6)
+        tw = tw - step
+        if np.max(np.abs(step)) < 1e-11:
+            break
+    return tw
+
+
+# ----------------------------------------------------------------------------------------------
+# the data
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _ZohSeries:
+    t: np.ndarray  # change-point times on the grid (s), ascending, t[0] = 0
+    v: np.ndarray
+
+    def __call__(self, times: np.ndarray, step: float) -> np.ndarray:
+        tg = np.floor(np.mod(times, YEAR_S) / step + 1e-9) * step
+        idx = np.searchsorted(self.t, tg, side="right") - 1
+        return self.v[np.clip(idx, 0, len(self.v) - 1)]
+
+
+class ZohTable:
+    """Zero-order-hold boundary columns on a regular one-year grid, stored as change points.
+
+    ``v(t) = v_grid[floor((t mod year) / grid_step)]``: the value of the last grid row at or
+    before ``t`` (BOPTEST's ``interp1d(kind='zero')`` on its internal grid).
+
+    Parameters
+    ----------
+    grid_step_s : float
+        Grid spacing (s).
+    columns : mapping
+        Name -> (change-point times on the grid (s), values).
+    """
+
+    def __init__(self, grid_step_s: float, columns: dict[str, tuple[np.ndarray, np.ndarray]]
+                 ) -> None:
+        self.grid_step_s = float(grid_step_s)
+        self._cols = {k: _ZohSeries(np.asarray(t, float), np.asarray(v, float))
+                      for k, (t, v) in columns.items()}
+
+    @classmethod
+    def from_npz(cls, path: Path | str) -> "ZohTable":
+        """Load a ``boundary_zoh.npz`` written by ``scripts/vendor_boptest.py``."""
+        z = np.load(path)
+        cols = {k[:-2]: (z[k], z[k[:-2] + ".v"]) for k in z.files if k.endswith(".t")}
+        return cls(float(z["grid_step_s"]), cols)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Column names."""
+        return tuple(self._cols)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._cols
+
+    def lookup_zoh(self, name: str, times: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Zero-order-hold values of column ``name`` at ``times`` (s, wrapped modulo a year)."""
+        if name not in self._cols:
+            raise ValueError(f"name: expected one of {sorted(self._cols)}, received {name!r}")
+        return self._cols[name](np.asarray(times, dtype=float), self.grid_step_s)
+
+
+class BoundaryData:
+    """Boundary data of one BOPTEST test case on BOPTEST's internal one-year grid.
+
+    Parameters
+    ----------
+    case : str
+        Test-case name (see :func:`cases.specs.list_cases`).
+    data_dir : Path, optional
+        Folder with the vendored ``weather_mos.npz`` and ``boundary_zoh.npz``; default
+        ``cases/data/<case>``.
+
+    Attributes
+    ----------
+    grid_step_s : float
+        Internal grid spacing (600 s bestest_air, 900 s multizone).
+    point_names : tuple[str, ...]
+        Every forecast point (BOPTEST's ``/forecast_points`` order).
+    """
+
+    def __init__(self, case: str, data_dir: Path | None = None) -> None:
+        spec = get_spec(case)
+        self.case = case
+        d = Path(data_dir) if data_dir is not None else DATA_DIR / case
+        self.zoh = ZohTable.from_npz(d / "boundary_zoh.npz")
+        self.grid_step_s = self.zoh.grid_step_s
+        m = np.load(d / "weather_mos.npz")
+        self._mos = {k: np.asarray(m[k]) for k in m.files}
+        self.latitude_rad = math.radians(float(self._mos["latitude_deg"]))
+        self.longitude_rad = math.radians(float(self._mos["longitude_deg"]))
+        self.timezone_s = float(self._mos["timezone_h"]) * 3600.0
+        self._splines: dict[str, tuple[Akima1DInterpolator, float]] = {}
+        self.point_names: tuple[str, ...] = tuple(spec.forecast_points)
+        missing = [p for p in self.point_names if p not in self.zoh and p not in WEATHER_POINTS]
+        if missing:  # data consistency
+            raise RuntimeError(f"vendored boundary data of {case} lack {missing}")
+        self._grid_cache: dict[str, np.ndarray] = {}
+
+    @classmethod
+    @lru_cache(maxsize=None)
+    def for_case(cls, case: str) -> "BoundaryData":
+        """Shared (cached) instance for a test case; the object is read-only."""
+        return cls(case)
+
+    # ------------------------------------------------------------------ weather reader curve
+    def _spline(self, point: str) -> tuple[Akima1DInterpolator, float]:
+        if point not in self._splines:
+            col, conv = _MOS_POINT[point]
+            t = self._mos["time"]
+            v = np.asarray(conv(self._mos[col]), dtype=float)
+            shift = -1800.0 if point in _SHORT_WAVE else 0.0
+            # Akima with its natural end conditions at the first row (as Modelica's table);
+            # periodic continuation past the last row.
+            k = 4
+            tt = np.concatenate([t + shift, t[:k] + shift + YEAR_S])
+            vv = np.concatenate([v, v[:k]])
+            self._splines[point] = (Akima1DInterpolator(tt, vv), float(t[0]))
+        return self._splines[point]
+
+    def _mos_curve(self, point: str, times: np.ndarray) -> np.ndarray:
+        f, t_first = self._spline(point)
+        out = f(times)
+        if t_first > 0.0 and ("t0." + _MOS_POINT[point][0]) in self._mos:
+            col, conv = _MOS_POINT[point]
+            early = times < t_first
+            if np.any(early):
+                v0 = float(conv(np.asarray(self._mos["t0." + col])))
+                v1 = float(conv(self._mos[col][0]))
+                lin = v0 + (v1 - v0) * times / t_first
+                if point in _SHORT_WAVE:  # shifted curve: linear only before its first knot
+                    early = times < t_first - 1800.0
+                    lin = np.full_like(times, v0)
+                out = np.where(early, lin, out)
+        if point in _SHORT_WAVE:
+            out = np.maximum(out, 0.0)
+        return out
+
+    def weather_measured(self, name: str, times: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Weather-station value (smooth reader curve) of a weather point at ``times`` (s).
+
+        Parameters
+        ----------
+        name : str
+            Weather forecast point, e.g. ``"TDryBul"`` (K) or ``"HGloHor"`` (W/m2).
+        times : array_like
+            Seconds of the year (wrapped modulo 365 days).
+
+        Returns
+        -------
+        numpy.ndarray
+            Values in BOPTEST units, shape of ``times``.
+        """
+        if name not in WEATHER_POINTS:
+            raise ValueError(f"name: expected a weather point {WEATHER_POINTS}, received {name!r}")
+        t = np.mod(np.asarray(times, dtype=float), YEAR_S)
+        return self._weather_curve(name, t)
+
+    def _weather_curve(self, name: str, t: np.ndarray) -> np.ndarray:
+        if name in _MOS_POINT:
+            return self._mos_curve(name, t)
+        if name == "pAtm":
+            return np.full_like(t, _P_ATM)
+        if name == "lat":
+            return np.full_like(t, self.latitude_rad)
+        if name == "lon":
+            return np.full_like(t, self.longitude_rad)
+        if name == "cloTim":
+            return t.copy()
+        if name == "TBlaSky":
+            t_dry = self._mos_curve("TDryBul", t)
+            t_dew = self._mos_curve("TDewPoi", t)
+            n = self._mos_curve("nOpa", t) * 10.0
+            eps = (0.787 + 0.764 * np.log(t_dew / 273.15)) * (
+                1 + 0.0224 * n - 0.0035 * n**2 + 0.00028 * n**3)
+            return t_dry * eps**0.25
+        if name == "TWetBul":
+            return _wet_bulb(self._mos_curve("TDryBul", t), self._mos_curve("relHum", t))
+        b = math.pi * ((t + 86400.0) / 86400.0 - 81.0) / 182.0
+        sol_tim = (t - self.timezone_s + self.longitude_rad * 43200.0 / math.pi
+                   + 60.0 * (9.87 * np.sin(2 * b) - 7.53 * np.cos(b) - 1.5 * np.sin(b)))
+        if name == "solTim":
+            return sol_tim
+        hou = sol_tim * 2 * math.pi / 86400.0 - math.pi
+        if name == "solHouAng":
+            return hou
+        dec = -np.arcsin(math.sin(math.radians(23.45))
+                         * np.cos((t + 10 * 86400.0) * 2 * math.pi / (365.25 * 86400.0)))
+        if name == "solDec":
+            return dec
+        lat = self.latitude_rad
+        cos_zen = np.cos(lat) * np.cos(dec) * np.cos(hou) + np.sin(lat) * np.sin(dec)
+        zen = np.arccos(np.clip(cos_zen, -1.0, 1.0))
+        if name == "solZen":
+            return zen
+        if name == "solAlt":
+            return math.pi / 2 - zen
+        raise ValueError(f"name: expected a weather point {WEATHER_POINTS}, received {name!r}")
+
+    # ------------------------------------------------------------------ internal grid
+    def _weather_grid(self, name: str) -> np.ndarray:
+        """Weather point on the internal grid (0 .. one year inclusive)."""
+        if name not in self._grid_cache:
+            samples_t = np.arange(0.0, YEAR_S + 1.0, WEATHER_SAMPLE_S)
+            samples = self._weather_curve(name, samples_t)
+            grid_t = np.arange(0.0, YEAR_S + 1.0, self.grid_step_s)
+            self._grid_cache[name] = np.interp(grid_t, samples_t, samples)
+        return self._grid_cache[name]
+
+    def _check_name(self, name: str) -> None:
+        if name not in self.zoh and name not in WEATHER_POINTS:
+            raise ValueError(
+                f"name: expected a forecast point of {self.case}, received {name!r}")
+
+    def lookup_zoh(self, name: str, times: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Zero-order-hold value of a non-weather point at ``times`` (s), as BOPTEST's KPIs use.
+
+        ``v(t) = v_grid[floor((t mod year) / grid_step)]``.
+
+        Examples
+        --------
+        >>> bd = BoundaryData.for_case("bestest_air")
+        >>> bd.lookup_zoh("LowerSetp[1]", [28799.0, 28800.0]).tolist()
+        [288.15, 294.15]
+        """
+        if name not in self.zoh:
+            raise ValueError(
+                f"name: expected a non-weather boundary point of {self.case} "
+                f"{sorted(self.zoh.names)}, received {name!r}")
+        return self.zoh.lookup_zoh(name, times)
+
+    def lookup(self, name: str, times: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Forecast value of any point at ``times`` (weather linear, others zero-order hold)."""
+        self._check_name(name)
+        t = np.asarray(times, dtype=float)
+        if name in self.zoh:
+            return self.zoh.lookup_zoh(name, t)
+        grid = self._weather_grid(name)
+        tm = np.mod(t, YEAR_S)
+        grid_t = np.arange(len(grid)) * self.grid_step_s
+        return np.interp(tm, grid_t, grid)
+
+    def forecast(
+        self, point_names: Sequence[str], t_now: float, horizon: float, interval: float
+    ) -> dict[str, list[float] | list[int]]:
+        """Deterministic forecast exactly as BOPTEST's ``PUT /forecast`` payload.
+
+        Parameters
+        ----------
+        point_names : sequence of str
+            Forecast points (any order; unknown names raise ``ValueError``).
+        t_now : float
+            Current simulation time (s).
+        horizon : float
+            Horizon (s), >= 0.
+        interval : float
+            Interval (s), > 0.
+
+        Returns
+        -------
+        dict
+            ``{"time": [int, ...], <point>: [float, ...]}`` with the time vector
+            ``int(numpy.arange(t_now, t_now + horizon + 0.1, interval))``.
+        """
+        if not (horizon >= 0):
+            raise ValueError(f"horizon: expected >= 0, received {horizon!r}")
+        if not (interval > 0):
+            raise ValueError(f"interval: expected > 0, received {interval!r}")
+        for p in point_names:
+            self._check_name(p)
+        times = forecast_times(float(t_now), float(horizon), float(interval))
+        out: dict[str, list[float] | list[int]] = {"time": [int(x) for x in times]}
+        for p in point_names:
+            out[p] = [float(x) for x in self.lookup(p, times.astype(float))]
+        return out
