@@ -1,0 +1,143 @@
+"""Boundary-data pipeline against BOPTEST's own forecasts and weather-station outputs."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cases.boundary import YEAR_S, BoundaryData, forecast_times
+from cases.specs import DATA_DIR, WEATHER_POINTS, get_spec
+
+CASES = ("bestest_air", "multizone_office_simple_air")
+
+
+def _table(path: Path) -> dict[str, np.ndarray]:
+    with path.open() as fh:
+        rows = list(csv.reader(fh))
+    data = np.array([[float(x) for x in r] for r in rows[1:]])
+    return {h: data[:, i] for i, h in enumerate(rows[0])}
+
+
+@pytest.fixture(scope="module", params=CASES)
+def bd(request: pytest.FixtureRequest) -> BoundaryData:
+    return BoundaryData.for_case(request.param)
+
+
+def test_grid_steps() -> None:
+    assert BoundaryData.for_case("bestest_air").grid_step_s == 600.0
+    assert BoundaryData.for_case("multizone_office_simple_air").grid_step_s == 900.0
+
+
+def test_deterministic_weather_forecasts_denver() -> None:
+    """BOPTEST's hourly TDryBul / HGloHor forecasts for DRYCOLD, 1000 issue times x 49 leads."""
+    bd = BoundaryData.for_case("bestest_air")
+    ref = np.load(DATA_DIR / "weather_check" / "deterministic_forecasts.npz")
+    for point, tol in (("TDryBul", 1e-9), ("HGloHor", 1e-8)):
+        issue = ref[point + "_issue_time_s"]
+        times = issue[:, None] + 3600.0 * np.arange(49)[None, :]
+        got = bd.lookup(point, times.ravel()).reshape(times.shape)
+        assert np.max(np.abs(got - ref[point])) < tol, point
+        fc = bd.forecast([point], float(issue[7]), 48 * 3600.0, 3600.0)
+        assert np.max(np.abs(np.array(fc[point]) - ref[point][7])) < tol
+
+
+def test_put_forecast_all_reference(bd: BoundaryData) -> None:
+    """``put_forecast_all.csv``: every forecast point, horizon 7200 s, interval 1800 s, t = 0."""
+    ref = _table(DATA_DIR / bd.case / "reference" / "put_forecast_all.csv")
+    fc = bd.forecast(list(bd.point_names), 0.0, 7200.0, 1800.0)
+    assert fc["time"] == [0, 1800, 3600, 5400, 7200]
+    assert set(fc) == set(ref)
+    for p in bd.point_names:
+        got, exp = np.array(fc[p]), ref[p]
+        assert np.all(np.abs(got - exp) <= 1e-9 * np.maximum(1.0, np.abs(exp))), p
+
+
+def test_put_forecast_one_reference(bd: BoundaryData) -> None:
+    ref = _table(DATA_DIR / bd.case / "reference" / "put_forecast_one.csv")
+    fc = bd.forecast(["EmissionsElectricPower"], 0.0, 7200.0, 1800.0)
+    assert list(fc) == ["time", "EmissionsElectricPower"]
+    assert fc["EmissionsElectricPower"] == ref["EmissionsElectricPower"].tolist()
+
+
+# max deviation of the smooth reader curve from the (500-point, linearly re-interpolated)
+# weather-station references, BOPTEST.md section 2.3: radiation 0.03 W/m2, dry bulb / dew point
+# 0.08 K, relative humidity 0.002, sky covers 0.03; derived quantities (computed here).
+STATION_TOL = {"TDryBul": 0.1, "TDewPoi": 0.1, "relHum": 0.002, "HGloHor": 0.03,
+               "HDirNor": 0.03, "HDifHor": 0.03, "HHorIR": 1.0, "nTot": 0.03, "nOpa": 0.03,
+               "pAtm": 1e-9, "lat": 1e-7, "lon": 1e-7, "cloTim": 0.01, "solTim": 0.01,
+               "solDec": 1e-6, "solHouAng": 1e-5, "solZen": 1e-5, "solAlt": 1e-5,
+               "TBlaSky": 0.5, "TWetBul": 0.5}
+
+
+@pytest.mark.parametrize("which", ["results_initialize_initial", "results_initialize_advance"])
+def test_weather_station_measurements(bd: BoundaryData, which: str) -> None:
+    """Weather-station outputs of the real emulator over days 0-1.5 (both climates)."""
+    spec = get_spec(bd.case)
+    ref = _table(DATA_DIR / bd.case / "reference" / f"{which}.csv")
+    t = ref["time"]
+    for p, tol in STATION_TOL.items():
+        got = bd.weather_measured(p, t)
+        err = np.max(np.abs(got - ref[spec.weather_measurement(p)]))
+        assert err <= tol, (p, err)
+
+
+def test_forecast_time_vector_semantics(bd: BoundaryData) -> None:
+    assert bd.forecast(["TDryBul"], 100.0, 0.0, 3600.0)["time"] == [100]
+    fc = bd.forecast(["TDryBul"], 0.0, 5000.0, 1800.0)
+    assert fc["time"] == [0, 1800, 3600]  # floor(horizon/interval) + 1 points
+    assert fc["time"] == forecast_times(0.0, 5000.0, 1800.0).tolist()
+    assert all(isinstance(x, int) for x in fc["time"])
+    with pytest.raises(ValueError, match="horizon"):
+        bd.forecast(["TDryBul"], 0.0, -1.0, 1.0)
+    with pytest.raises(ValueError, match="interval"):
+        bd.forecast(["TDryBul"], 0.0, 10.0, 0.0)
+    with pytest.raises(ValueError, match="'nope'"):
+        bd.forecast(["nope"], 0.0, 10.0, 1.0)
+
+
+def test_year_end_wraps(bd: BoundaryData) -> None:
+    names = list(bd.point_names)
+    late = bd.forecast(names, YEAR_S - 3600.0, 7200.0, 1800.0)
+    early = bd.forecast(names, 0.0, 3600.0, 1800.0)
+    for p in names:
+        if p != "cloTim":  # clock time restarts with the year as well
+            np.testing.assert_allclose(late[p][2:], early[p], rtol=1e-9, atol=1e-9)
+
+
+def test_zero_order_hold_and_occupancy_artefact() -> None:
+    """bestest_air: occupied band over [08:00, 18:10) as in BOPTEST's CSV (BOPTEST.md 2.1)."""
+    bd = BoundaryData.for_case("bestest_air")
+    t = np.array([28799.0, 28800.0, 18 * 3600.0 + 300.0, 18 * 3600.0 + 600.0])
+    assert bd.lookup_zoh("LowerSetp[1]", t).tolist() == [288.15, 294.15, 294.15, 288.15]
+    assert bd.lookup("Occupancy[1]", t).tolist() == [0.0, 2.0, 2.0, 0.0]
+    fc = bd.forecast(["UpperCO2[1]"], 28200.0, 1200.0, 300.0)
+    assert fc["UpperCO2[1]"] == [1500.0, 1500.0, 894.0, 894.0, 894.0]
+    with pytest.raises(ValueError, match="non-weather"):
+        bd.lookup_zoh("TDryBul", t)
+
+
+def test_multizone_setpoints_gains_occupancy() -> None:
+    """Rebuilt from sim.csv (BOPTEST.md 2.3 item 4); values of BOPTEST.md 2.2."""
+    bd = BoundaryData.for_case("multizone_office_simple_air")
+    noon, night = np.array([13.5 * 3600.0]), np.array([2 * 3600.0])
+    for z in ("cor", "eas", "nor", "sou", "wes"):
+        assert bd.lookup(f"LowerSetp[{z}]", noon)[0] == 293.15
+        assert bd.lookup(f"LowerSetp[{z}]", night)[0] == 285.15
+        assert bd.lookup(f"UpperSetp[{z}]", night)[0] == 303.15
+        assert bd.lookup(f"UpperCO2[{z}]", night)[0] == 894.0
+    assert bd.lookup("Occupancy[cor]", noon)[0] == 49.0
+    assert bd.lookup("Occupancy[cor]", night)[0] == 2.0
+    assert bd.lookup("Occupancy[nor]", noon)[0] == 10.0
+    assert bd.lookup("InternalGainsRad[cor]", night)[0] == pytest.approx(393.8688)
+    assert bd.lookup("InternalGainsRad[cor]", noon)[0] == pytest.approx(7877.376)
+    prices = bd.lookup("PriceElectricPowerConstant", np.array([0.0, 1e7]))
+    assert prices.tolist() == [0.094, 0.094]
+
+
+def test_weather_point_validation(bd: BoundaryData) -> None:
+    with pytest.raises(ValueError, match="weather point"):
+        bd.weather_measured("LowerSetp[1]", [0.0])
+    assert set(WEATHER_POINTS) <= set(bd.point_names)
