@@ -12,6 +12,7 @@ from qpmpc.options import TOLERANCE_TABLE, SolverOptions
 from qpmpc.problem import MPCProblem, StepData
 from qpmpc.qp import QP, kkt_residuals
 from qpmpc.solution import QPResult, Solution, Status
+from qpmpc.solver import MPCSolver
 
 __version__ = "0.1.0"
 
@@ -20,6 +21,7 @@ __all__ = [
     "BackendNotFound",
     "Layout",
     "MPCProblem",
+    "MPCSolver",
     "ProblemError",
     "QP",
     "QPBuilder",

@@ -14,6 +14,14 @@ def _shape_str(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("?" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
 
+def to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """``np.asarray(value, float)`` with a ProblemError naming the field on failure."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"{name}: expected a numeric array, got {type(value).__name__} ({exc})") from None
+
+
 def as_array(
     name: str,
     value: ArrayLike,
@@ -46,6 +54,10 @@ def broadcast_time(
     if arr.ndim == 0:
         arr = np.full((horizon, width), float(arr))
     elif arr.ndim == 1:
+        if arr.shape != (width,):
+            raise ProblemError(
+                f"{name}: expected a scalar, shape ({width},) (constant over time) or time-major ({horizon}, {width}), got {arr.shape}"
+            )
         arr = as_array(name, arr, (width,), allow_inf=allow_inf)
         arr = np.broadcast_to(arr, (horizon, width))
     else:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from qpmpc._validate import as_array
+from qpmpc._validate import as_array, to_float_array
 from qpmpc.errors import ProblemError
 
 __all__ = ["ARXModel"]
@@ -49,18 +49,18 @@ class ARXModel:
     e: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        A = np.asarray(self.A, dtype=np.float64)
+        A = to_float_array("A", self.A)
         ltv = A.ndim == 4
         if A.ndim not in (3, 4) or A.shape[-1] != A.shape[-2]:
             raise ProblemError(f"A: expected shape (p, ny, ny) or (N, p, ny, ny), got {A.shape}")
         lead = A.shape[:1] if ltv else ()
         ny = A.shape[-1]
         A = as_array("A", A, (*lead, None, ny, ny))
-        B = np.asarray(self.B, dtype=np.float64)
+        B = to_float_array("B", self.B)
         if B.ndim != A.ndim:
             raise ProblemError(f"B: expected {A.ndim} dimensions like A ({'(N, q, ny, nu)' if ltv else '(q, ny, nu)'}), got shape {B.shape}")
         B = as_array("B", B, (*lead, None, ny, None))
-        C = np.asarray(self.C, dtype=np.float64)
+        C = to_float_array("C", self.C)
         if C.ndim != A.ndim:
             raise ProblemError(f"C: expected {A.ndim} dimensions like A ({'(N, r, ny, nd)' if ltv else '(r, ny, nd)'}), got shape {C.shape}")
         C = as_array("C", C, (*lead, None, ny, None))

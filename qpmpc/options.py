@@ -3,7 +3,7 @@
 =========== ==================== ======================== ============== =============== ===============
 ours        osqp                 clarabel                 piqp           proxqp          daqp / highs
 =========== ==================== ======================== ============== =============== ===============
-eps_abs     eps_abs              tol_gap_abs, tol_feas    eps_abs        eps_abs         (fixed) / dual/primal_feasibility_tolerance
+eps_abs     eps_abs              tol_gap_abs, tol_feas    eps_abs        eps_abs+gap       (fixed) / dual/primal_feasibility_tolerance
 eps_rel     eps_rel              tol_gap_rel              eps_rel        eps_rel         (fixed) / –
 max_iter    max_iter             max_iter                 max_iter       max_iter        iter_limit / –
 time_limit  time_limit           time_limit               –              –               – / time_limit
@@ -83,7 +83,7 @@ TOLERANCE_TABLE: Mapping[str, Mapping[str, tuple[str, ...] | None]] = MappingPro
                      "time_limit_s": ("time_limit",), "verbose": ("verbose",), "warm_start": None},
         "piqp": {"eps_abs": ("eps_abs",), "eps_rel": ("eps_rel",), "max_iter": ("max_iter",),
                  "time_limit_s": None, "verbose": ("verbose",), "warm_start": None},
-        "proxqp": {"eps_abs": ("eps_abs",), "eps_rel": ("eps_rel",), "max_iter": ("max_iter",),
+        "proxqp": {"eps_abs": ("eps_abs", "eps_duality_gap_abs"), "eps_rel": ("eps_rel", "eps_duality_gap_rel"), "max_iter": ("max_iter",),
                    "time_limit_s": None, "verbose": ("verbose",), "warm_start": None},
         "daqp": {"eps_abs": None, "eps_rel": None, "max_iter": ("iter_limit",), "time_limit_s": None,
                  "verbose": None, "warm_start": None},
@@ -128,5 +128,7 @@ def native_settings(
             raise TypeError(
                 f"backend_options: unknown {solver} setting(s) {unknown}; valid names: {sorted(valid_names)}"
             )
+    if solver == "proxqp":
+        out["check_duality_gap"] = True  # without it proxqp stops with objective errors ~1e-3 (measured)
     out.update(options.backend_options)
     return out

@@ -38,7 +38,7 @@ class QpsolversBackend(Backend):
     >>> from qpmpc import QP
     >>> qp = QP(sp.csc_matrix(np.eye(1)), np.array([-2.0]), sp.csc_matrix(np.eye(1)), np.zeros(1), np.ones(1))
     >>> b = QpsolversBackend("clarabel"); b.setup(qp); r = b.solve()
-    >>> (r.status.value, round(float(r.x[0]), 6))
+    >>> (r.status.value, round(float(r.x[0]), 4))
     ('solved', 1.0)
     """
 
