@@ -58,6 +58,9 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import expm
 
+from cases.emulators.base import sample_times
+from cases.specs import get_spec
+
 __all__ = [
     "BestestAirModel",
     "BestestAirParams",
@@ -690,7 +693,8 @@ def _control(
     """Baseline thermostat at one sample: returns fan, T_sup and the updated PI/hysteresis state.
 
     PI (reverse or direct acting): ``v = k (e + I)``, ``y = clamp(v, 0, 1)``,
-    ``dI/dt = (e + (y - v) / (k Ni)) / Ti``; the integrators advance by ``dt`` after the output.
+    ``dI/dt = (e + (y - v) / (k Ni)) / Ti``; the integrators advance by ``dt`` after the output
+    (explicit while unsaturated, exact exponential relaxation while saturated).
     """
     # hysteresis on the schedule (not the overwritten set point)
     d = ta - t_coo_sched
@@ -706,9 +710,17 @@ def _control(
     v_c = _PI_K * (e_c + i_coo)
     y_c = 0.0 if v_c < 0.0 else (1.0 if v_c > 1.0 else v_c)
     if dt > 0.0:
-        c = dt / _PI_TI_S
-        i_hea += c * (e_h + (y_h - v_h) / (_PI_K * _PI_NI))
-        i_coo += c * (e_c + (y_c - v_c) / (_PI_K * _PI_NI))
+        # unsaturated: dI/dt = e / Ti (Euler); saturated at y: exact relaxation to I* = e (Ni - 1) + y / k
+        if y_h == v_h:
+            i_hea += dt / _PI_TI_S * e_h
+        else:
+            i_star = e_h * (_PI_NI - 1.0) + y_h / _PI_K
+            i_hea = i_star + (i_hea - i_star) * math.exp(-dt / (_PI_NI * _PI_TI_S))
+        if y_c == v_c:
+            i_coo += dt / _PI_TI_S * e_c
+        else:
+            i_star = e_c * (_PI_NI - 1.0) + y_c / _PI_K
+            i_coo = i_star + (i_coo - i_star) * math.exp(-dt / (_PI_NI * _PI_TI_S))
     if ov_fan is None:
         s = y_h + y_c
         fan = 1.0 if s > 1.0 else s
@@ -780,7 +792,6 @@ class BestestAirPhysics:
     """
 
     def __init__(self, params: BestestAirParams | None = None) -> None:
-        from cases.specs import get_spec
 
         self.spec = get_spec("bestest_air")
         self.model = BestestAirModel(params)
@@ -822,7 +833,7 @@ class BestestAirPhysics:
     def simulate(
         self, t0_s: float, t1_s: float, overrides: Mapping[str, float], boundary: object
     ) -> dict[str, np.ndarray]:
-        """Advance from ``t0_s`` to ``t1_s``; samples at ``t0 + 30, ..., t1`` (last one at ``t1``).
+        """Advance from ``t0_s`` to ``t1_s``; samples at BOPTEST's storage times (30 s, last at ``t1``).
 
         Parameters
         ----------
@@ -843,10 +854,7 @@ class BestestAirPhysics:
             raise ValueError(f"t0_s: expected the current time {st.time_s}, received {t0_s}")
         if not t1_s > t0_s:
             raise ValueError(f"t1_s: expected > t0_s = {t0_s}, received {t1_s}")
-        times = np.arange(float(t0_s) + SAMPLE_S, float(t1_s) + 1e-6, SAMPLE_S)
-        if times.size == 0 or times[-1] < t1_s - 1e-6:
-            times = np.append(times, float(t1_s))
-        times[-1] = float(t1_s)
+        times = sample_times(float(t0_s), float(t1_s))
         wx = self._weather(boundary, np.concatenate([[float(t0_s)], times]))
         res = self.model.run(st, times, wx, overrides)
         out: dict[str, np.ndarray] = {"time": times}
