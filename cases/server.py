@@ -98,6 +98,17 @@ def _default_factory(name: str) -> Emulator:
     return make_emulator(name)
 
 
+def _default_testcases() -> tuple[str, ...]:
+    """Test cases with embedded physics (``cases.emulators.available_emulators``), if any."""
+    try:
+        from cases.emulators import available_emulators  # type: ignore[attr-defined]
+
+        names = tuple(available_emulators())
+    except ImportError:  # pragma: no cover - depends on the emulator package state
+        return DEFAULT_TESTCASES
+    return names or DEFAULT_TESTCASES
+
+
 def _jsonable(obj: Any) -> Any:
     """Convert a payload to plain JSON types; non-finite floats become ``None`` (like Node)."""
     if obj is None or isinstance(obj, (str, bool, int)):
@@ -384,7 +395,8 @@ def create_app(
         once per ``select``.  Default: ``cases.emulators.make_emulator`` (imported lazily).
     testcases
         Names listed by ``GET /testcases`` and accepted by ``select``; any other name answers
-        ``404``.  Default :data:`DEFAULT_TESTCASES`.
+        ``404``.  Default: with the default factory, the test cases that have embedded physics
+        (``cases.emulators.available_emulators()``); otherwise :data:`DEFAULT_TESTCASES`.
     max_tests
         Maximum number of live (queued or running) tests; ``select`` beyond it answers ``503``.
     max_request_bytes
@@ -432,6 +444,8 @@ def create_app(
     for label, value in (("idle_timeout_s", idle_timeout_s), ("queue_wait_s", queue_wait_s)):
         if not isinstance(value, (int, float)) or not value > 0:
             raise ValueError(f"{label}: expected a number > 0 (seconds), received {value!r}")
+    if testcases is None and factory is None:
+        testcases = _default_testcases()
     names = tuple(DEFAULT_TESTCASES if testcases is None else testcases)
     if not names or not all(isinstance(n, str) and n for n in names):
         raise ValueError(f"testcases: expected non-empty test-case names, received {testcases!r}")

@@ -572,3 +572,56 @@ def test_payloads_are_plain_json_with_null_for_non_finite() -> None:
 
     payload = {"a": float("nan"), "b": [np.float64(1.5), np.inf], "c": np.arange(2), "d": None}
     assert _jsonable(payload) == {"a": None, "b": [1.5, None], "c": [0, 1], "d": None}
+
+
+# ----------------------------------------------------------------------------- end to end
+
+
+def test_end_to_end_embedded_bestest_air_matches_in_process() -> None:
+    """The real embedded emulator behind the server answers exactly as it does in-process."""
+    from cases.emulators import make_emulator
+
+    local = make_emulator("bestest_air")
+    with BoptestServer(port=0) as srv:  # default factory: cases.emulators.make_emulator
+        with BoptestClient(srv.url, **FAST) as client:
+            assert "bestest_air" in client.get_testcases()
+            with pytest.raises(BoptestRequestError, match="available: bestest_air"):
+                client.select("no_such_case")
+        with BoptestClient(srv.url, testcase="bestest_air", **FAST) as remote:
+            assert remote.get_name() == local.get_name() == {"name": "bestest_air"}
+            assert remote.get_inputs() == local.get_inputs()
+            assert remote.get_measurements() == local.get_measurements()
+            assert remote.set_step(1800) == local.set_step(1800)
+            start, warmup = 10 * 86400.0, 86400.0
+            args = (start, warmup, start + 3 * 1800.0)
+            assert remote.initialize(*args) == local.initialize(*args)
+            assert remote.last_message == local.last_message
+            u = {"fcu_oveTSup_u": 400.0, "fcu_oveTSup_activate": 1}  # above maximum: clipped
+            with pytest.warns(BoptestWarning, match="above maximum"):
+                got = remote.advance(u)
+            with pytest.warns(BoptestWarning, match="above maximum"):
+                want = local.advance(u)
+            assert got == want and remote.last_message == local.last_message
+            assert remote.advance({"fcu_oveFan_u": 0.5, "fcu_oveFan_activate": 1}) == local.advance(
+                {"fcu_oveFan_u": 0.5, "fcu_oveFan_activate": 1}
+            )
+            points = ["zon_reaTRooAir_y", "fcu_oveTSup_u"]
+            assert remote.get_results(points, -math.inf, math.inf) == local.get_results(
+                points, -math.inf, math.inf
+            )
+            fc = ["TDryBul", "LowerSetp[1]"]
+            assert remote.get_forecast(fc, 7200, 1800) == local.get_forecast(fc, 7200, 1800)
+            while remote.advance({}):
+                pass
+            assert remote.last_message == "End of test case scenario time period reached."
+            kpis = remote.get_kpis()
+            assert set(kpis) == {
+                "tdis_tot", "idis_tot", "ener_tot", "cost_tot", "emis_tot",
+                "pele_tot", "pgas_tot", "pdih_tot", "time_rat",
+            }
+            dry = remote.submit("valid_api_key", ["unit_test"], unit_test=True)
+            assert dry["payload"]["results"][0]["buildingType"] == {"uid": "bestest_air"}
+            assert remote.set_scenario({"electricity_price": "dynamic"})["electricity_price"] == (
+                "dynamic"
+            )
+            assert remote.get_scenario()["electricity_price"] == "dynamic"
