@@ -430,8 +430,6 @@ class EmbeddedEmulator:
             import traceback
             raise self._fail(500, f"Failed to advance simulation: {exc}",
                              traceback.format_exc()) from exc
-        if t1 > t0 and not parsed:
-            pass
         self._time = t1
         if self._time >= self._end_time:
             self.scenario_end = True
