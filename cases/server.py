@@ -42,6 +42,7 @@ import html
 import json
 import logging
 import math
+import signal
 import threading
 import time
 import uuid
@@ -990,6 +991,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, LookupError) as exc:
         parser.error(str(exc))
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+
+    def _terminate(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt  # stop serving and stop every test, as on Ctrl-C
+
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         server.serve_forever()
     except OSError as exc:  # e.g. address already in use

@@ -625,3 +625,35 @@ def test_end_to_end_embedded_bestest_air_matches_in_process() -> None:
                 "dynamic"
             )
             assert remote.get_scenario()["electricity_price"] == "dynamic"
+
+
+def test_end_to_end_concurrent_embedded_tests_are_isolated() -> None:
+    """Several bestest_air test ids advanced concurrently each match their in-process twin."""
+    from cases.emulators import make_emulator
+
+    plans = [{"fcu_oveFan_u": f, "fcu_oveFan_activate": 1} for f in (0.2, 0.6, 1.0)]
+    want = []
+    for u in plans:
+        emu = make_emulator("bestest_air")
+        want.append([emu.advance(u) for _ in range(3)])
+    got: list[list[dict[str, float]] | None] = [None] * len(plans)
+    errors: list[BaseException] = []
+    with BoptestServer(port=0) as srv:
+        clients = [BoptestClient(srv.url, testcase="bestest_air", **FAST) for _ in plans]
+
+        def run(i: int) -> None:
+            try:
+                got[i] = [clients[i].advance(plans[i]) for _ in range(3)]
+            except BaseException as exc:  # noqa: BLE001
+                errors.append(exc)
+
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(len(plans))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30)
+        for c in clients:
+            c.stop()
+            c.close()
+    assert not errors
+    assert got == want
