@@ -50,7 +50,14 @@ from scipy.interpolate import Akima1DInterpolator
 
 from cases.specs import DATA_DIR, WEATHER_POINTS, get_spec
 
-__all__ = ["BoundaryData", "YEAR_S", "ZohTable", "forecast_times"]
+__all__ = [
+    "UNCERTAINTY_PARAMS",
+    "BoundaryData",
+    "YEAR_S",
+    "ZohTable",
+    "forecast_times",
+    "uncertain_forecast",
+]
 
 YEAR_S = 31_536_000.0
 WEATHER_SAMPLE_S = 900.0
@@ -386,3 +393,99 @@ class BoundaryData:
         for p in point_names:
             out[p] = [float(x) for x in self.lookup(p, times.astype(float))]
         return out
+
+
+# ----------------------------------------------------------------------------------------------
+# uncertain forecasts (BOPTEST.md section 1.5.7)
+# ----------------------------------------------------------------------------------------------
+#: ``forecast_uncertainty_params.json`` of BOPTEST: temperature AR(1) Gaussian (F0, K0, F, K, mu)
+#: and solar AR(1) Laplace (ag0, bg0, phi, ag, bg) error parameters per level.
+UNCERTAINTY_PARAMS: dict[str, dict[str, float]] = {
+    "low": {"F0": 0.0, "K0": 0.6, "F": 0.92, "K": 0.4, "mu": 0.0,
+            "ag0": 4.44, "bg0": 57.42, "phi": 0.62, "ag": 1.86, "bg": 45.64},
+    "medium": {"F0": 0.15, "K0": 1.2, "F": 0.93, "K": 0.6, "mu": 0.0,
+               "ag0": 15.02, "bg0": 122.6, "phi": 0.63, "ag": 4.44, "bg": 91.97},
+    "high": {"F0": -0.58, "K0": 1.5, "F": 0.95, "K": 0.7, "mu": -0.015,
+             "ag0": 32.09, "bg0": 119.94, "phi": 0.67, "ag": 10.63, "bg": 87.44},
+}
+_SOLAR_TRIES = 200
+
+
+def _rng(seed: int | None) -> np.random.RandomState:
+    # RandomState(s) draws the same stream as numpy.random.seed(s) + numpy.random.<dist>
+    return np.random.RandomState(seed)
+
+
+def uncertain_forecast(
+    point: str, level: str, deterministic: np.ndarray, horizon: float, seed: int | None
+) -> np.ndarray:
+    """Hourly uncertain forecast of ``TDryBul`` or ``HGloHor`` (BOPTEST.md section 1.5.7).
+
+    ``forecast = deterministic - e`` at the hourly points ``t_h, t_h + 3600, ...`` (t_h = current
+    time floored to the hour, ``len = int((horizon + 3600)/3600 + 1)``):
+
+    * temperature: ``e_0 ~ N(F0, K0)``, ``e_k ~ N(F e_{k-1} + mu, K)``, one draw sequence seeded
+      with ``seed``;
+    * solar: ``e_0 ~ Laplace(ag0, bg0)``, ``e_k ~ Laplace(phi e_{k-1} + ag, bg)``, attempt i
+      (i = 0..199) seeded with ``seed + i**2`` until the forecast lies within
+      ``[0.2, 2] x deterministic`` wherever deterministic > 50 W/m2; then a 3-point moving mean of
+      the non-zero points and clipping to ``[0.2, 2] x deterministic`` (night stays 0).
+
+    Parameters
+    ----------
+    point : {"TDryBul", "HGloHor"}
+    level : {"low", "medium", "high"}
+    deterministic : numpy.ndarray
+        Deterministic forecast at the hourly points.
+    horizon : float
+        Requested horizon (s); sets the error length.
+    seed : int or None
+        ``int(scenario seed + current time)``, or ``None`` for an unseeded draw.
+
+    Returns
+    -------
+    numpy.ndarray
+        Uncertain forecast at the hourly points (same shape as ``deterministic``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> det = np.full(4, 280.0)
+    >>> a = uncertain_forecast("TDryBul", "low", det, 7200.0, seed=7)
+    >>> bool(np.all(a == uncertain_forecast("TDryBul", "low", det, 7200.0, seed=7)))
+    True
+    """
+    if level not in UNCERTAINTY_PARAMS:
+        raise ValueError(f"level: expected one of {list(UNCERTAINTY_PARAMS)}, received {level!r}")
+    if point not in ("TDryBul", "HGloHor"):
+        raise ValueError(f"point: expected 'TDryBul' or 'HGloHor', received {point!r}")
+    det = np.asarray(deterministic, dtype=float)
+    n = int((horizon + 3600.0) / 3600.0 + 1)
+    if det.shape != (n,):
+        raise ValueError(f"deterministic: expected shape ({n},) for horizon {horizon}, "
+                         f"received {det.shape}")
+    prm = UNCERTAINTY_PARAMS[level]
+    if point == "TDryBul":
+        rng = _rng(seed)
+        e = np.empty(n)
+        e[0] = rng.normal(prm["F0"], prm["K0"])
+        for k in range(1, n):
+            e[k] = rng.normal(prm["F"] * e[k - 1] + prm["mu"], prm["K"])
+        return det - e
+    day = det > 50.0
+    fc = det.copy()
+    for i in range(_SOLAR_TRIES):
+        rng = _rng(None if seed is None else seed + i**2)
+        e = np.empty(n)
+        e[0] = rng.laplace(prm["ag0"], prm["bg0"])
+        for k in range(1, n):
+            e[k] = rng.laplace(prm["phi"] * e[k - 1] + prm["ag"], prm["bg"])
+        fc = det - e
+        if np.all((fc[day] >= 0.2 * det[day]) & (fc[day] <= 2.0 * det[day])):
+            break
+    smooth = fc.copy()
+    for k in range(n):
+        if fc[k] != 0.0:
+            lo, hi = max(k - 1, 0), min(k + 2, n)
+            smooth[k] = float(np.mean(fc[lo:hi]))
+    return np.clip(smooth, 0.2 * det, 2.0 * det)

@@ -141,3 +141,35 @@ def test_weather_point_validation(bd: BoundaryData) -> None:
     with pytest.raises(ValueError, match="weather point"):
         bd.weather_measured("LowerSetp[1]", [0.0])
     assert set(WEATHER_POINTS) <= set(bd.point_names)
+
+
+def test_uncertain_temperature_error_statistics() -> None:
+    """AR(1) Gaussian error of BOPTEST.md 1.5.7 (forecast = deterministic - error)."""
+    from cases.boundary import UNCERTAINTY_PARAMS, uncertain_forecast
+
+    det = np.full(26, 270.0)
+    errs = np.array([det - uncertain_forecast("TDryBul", "medium", det, 24 * 3600.0, s)
+                     for s in range(3000)])
+    prm = UNCERTAINTY_PARAMS["medium"]
+    assert abs(errs[:, 0].mean() - prm["F0"]) < 4 * prm["K0"] / np.sqrt(3000)
+    assert errs[:, 0].std() == pytest.approx(prm["K0"], rel=0.06)
+    resid = errs[:, 1:] - prm["F"] * errs[:, :-1]
+    assert resid.std() == pytest.approx(prm["K"], rel=0.03)
+    np.testing.assert_array_equal(errs[5], det - uncertain_forecast("TDryBul", "medium", det,
+                                                                      24 * 3600.0, 5))
+
+
+def test_uncertain_solar_bounds_and_night() -> None:
+    from cases.boundary import uncertain_forecast
+
+    bd = BoundaryData.for_case("bestest_air")
+    hours = np.arange(0.0, 49 * 3600.0 + 0.1, 3600.0)
+    det = bd.lookup("HGloHor", hours)
+    for seed in (1, 2, 3):
+        fc = uncertain_forecast("HGloHor", "high", det, 48 * 3600.0, seed)
+        assert np.all(fc[det == 0.0] == 0.0)
+        assert np.all(fc >= 0.2 * det - 1e-12) and np.all(fc <= 2.0 * det + 1e-12)
+    with pytest.raises(ValueError, match="level"):
+        uncertain_forecast("HGloHor", "extreme", det, 48 * 3600.0, 1)
+    with pytest.raises(ValueError, match="shape"):
+        uncertain_forecast("TDryBul", "low", det, 24 * 3600.0, 1)

@@ -430,3 +430,31 @@ def test_registry_errors() -> None:
         make_emulator("nope")
     with pytest.raises(NotImplementedError, match="multizone_office_simple_air"):
         make_emulator("multizone_office_simple_air")
+
+
+def test_uncertain_forecasts(emu: EmbeddedEmulator) -> None:
+    """BOPTEST.md 1.5.7: seeded, fixed within the hour, 48-h limit, hourly-interval warning."""
+    emu.set_step(300)
+    emu.set_scenario({"temperature_uncertainty": "medium", "solar_uncertainty": "low",
+                      "seed": 1})
+    names = ["TDryBul", "HGloHor", "LowerSetp[1]"]
+    f1 = emu.get_forecast(names, 24 * 3600, 3600)
+    det = BoundaryData.for_case("bestest_air").forecast(names, 0.0, 24 * 3600.0, 3600.0)
+    assert f1["LowerSetp[1]"] == det["LowerSetp[1]"]
+    assert f1["TDryBul"] != det["TDryBul"]
+    assert emu.get_forecast(names, 24 * 3600, 3600) == f1
+    emu.advance({})  # +300 s, same hour: same hourly errors, interpolated at the new times
+    f2 = emu.get_forecast(names, 24 * 3600, 3600)
+    exp = np.interp(np.array(f2["time"][:24], float), np.array(f1["time"], float),
+                    np.array(f1["TDryBul"]))
+    np.testing.assert_allclose(f2["TDryBul"][:24], exp, rtol=0, atol=1e-9)
+    assert emu.last_message == "Queried the forecast data successfully."
+    emu.get_forecast(["TDryBul"], 3600, 1800)
+    assert "hourly" in emu.last_message
+    with pytest.raises(BoptestError) as ei:
+        emu.get_forecast(["TDryBul"], 49 * 3600, 3600)
+    assert ei.value.message == ("Invalid value 176400 for parameter horizon. Value must <= 48 "
+                                "hours in a temperature_uncertainty scenario.")
+    other = EmbeddedEmulator(FirstOrderZone())
+    other.set_scenario({"temperature_uncertainty": "medium", "seed": 2})
+    assert other.get_forecast(["TDryBul"], 24 * 3600, 3600)["TDryBul"] != f1["TDryBul"]
