@@ -336,6 +336,10 @@ class _Registry:
                     test.busy -= 1
                     test.last_used = time.monotonic()
 
+    def __contains__(self, testid: object) -> bool:
+        with self._lock:
+            return testid in self._tests
+
     def pop(self, testid: str) -> _Test | None:
         with self._lock:
             return self._tests.pop(testid, None)
@@ -655,6 +659,8 @@ def create_app(
                 _start_emulator(test, make)
                 if test.failed is not None:
                     registry.pop(test.testid)
+                elif test.testid not in registry:  # stopped while it was starting
+                    _stop_emulator(test)
 
             threading.Thread(
                 target=start_async, name=f"boptest-start-{test.testid}", daemon=True

@@ -427,6 +427,16 @@ def test_idle_tests_time_out(factory: Factory) -> None:
         assert test.testid is None  # exit: stop() of an expired test is quiet
 
 
+def test_busy_tests_are_not_reaped() -> None:
+    def slow(name: str) -> Emulator:
+        return FakeEmulator(name, advance_delay_s=0.6)
+
+    with BoptestServer(port=0, factory=slow, testcases=["fake_zone"], idle_timeout_s=0.3) as srv:
+        with BoptestClient(srv.url, testcase="fake_zone", **FAST) as test:
+            assert test.advance({})["time"] == 3600.0  # longer than the idle timeout
+            assert test.get_step() == 3600.0  # still alive: idle time counts from the answer
+
+
 def test_max_tests_limit() -> None:
     with BoptestServer(port=0, factory=Factory(), testcases=["fake_zone"], max_tests=2) as srv:
         a = BoptestClient(srv.url, testcase="fake_zone", **FAST)
