@@ -737,6 +737,7 @@ class _WeatherCache:
     """Weather-station curves on the 30-s grid, evaluated one day at a time and cached."""
 
     BLOCK_S = 86400.0
+    MAX_BLOCKS = 4
 
     def __init__(self, boundary: object, names: tuple[str, ...]) -> None:
         self.boundary = boundary
@@ -746,8 +747,8 @@ class _WeatherCache:
     def _block(self, b: int) -> dict[str, np.ndarray]:
         hit = self._blocks.get(b)
         if hit is None:
-            if len(self._blocks) > 64:
-                self._blocks.clear()
+            if len(self._blocks) >= self.MAX_BLOCKS:  # drop the oldest day (runs are chronological)
+                del self._blocks[next(iter(self._blocks))]
             t = b * self.BLOCK_S + np.arange(int(self.BLOCK_S / SAMPLE_S) + 1) * SAMPLE_S
             hit = {k: self.boundary.weather_measured(k, t) for k in self.names}  # type: ignore[attr-defined]
             self._blocks[b] = hit
