@@ -145,8 +145,7 @@ def _quiet_boptest_warnings() -> Iterator[None]:
     global _WARN_GATE_DEPTH
     with _WARN_GATE_LOCK:
         if _WARN_GATE_DEPTH == 0:
-            warnings.filters.insert(0, _WARN_GATE_ENTRY)  # type: ignore[arg-type]
-            warnings._filters_mutated()  # type: ignore[attr-defined]
+            warnings.filterwarnings("ignore", category=BoptestWarning)  # == _WARN_GATE_ENTRY
         _WARN_GATE_DEPTH += 1
     try:
         yield
@@ -158,7 +157,9 @@ def _quiet_boptest_warnings() -> Iterator[None]:
                     warnings.filters.remove(_WARN_GATE_ENTRY)  # type: ignore[arg-type]
                 except ValueError:  # filters were replaced meanwhile (catch_warnings elsewhere)
                     pass
-                warnings._filters_mutated()  # type: ignore[attr-defined]
+                mutated = getattr(warnings, "_filters_mutated", None)  # invalidates caches
+                if callable(mutated):
+                    mutated()
 
 
 class _BodyError(Exception):

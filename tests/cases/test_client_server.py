@@ -667,3 +667,19 @@ def test_end_to_end_concurrent_embedded_tests_are_isolated() -> None:
             c.close()
     assert not errors
     assert got == want
+
+
+def test_server_warning_gate_is_reference_counted() -> None:
+    import warnings
+
+    from cases.server import _quiet_boptest_warnings
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with _quiet_boptest_warnings():
+            with _quiet_boptest_warnings():
+                warnings.warn("inner", BoptestWarning)
+            warnings.warn("outer", BoptestWarning)
+            warnings.warn("other", UserWarning)
+        warnings.warn("after", BoptestWarning)
+    assert [str(w.message) for w in seen] == ["other", "after"]
