@@ -8,7 +8,8 @@ override with ``--src``) and writes ``cases/data/``:
 * ``cases/data/<case>/get_inputs.json, get_measurements.json, get_forecast_points.json`` --
   BOPTEST's exact ``/inputs``, ``/measurements``, ``/forecast_points`` payloads (copies).
 * ``cases/data/<case>/weather_mos.npz`` -- the hourly TMY3 columns the weather reader needs
-  (raw ``.mos`` values, float64, original units) plus the location header.
+  (raw ``.mos`` values, float64, original units) plus the location header; for a file that starts
+  after t = 0 (DRYCOLD), BOPTEST's t = 0 reader values (``t0.<column>``, from its t = 0 forecast).
 * ``cases/data/<case>/boundary_zoh.npz`` -- every non-weather boundary column (prices, emission
   factors, set points, CO2 limits, gains, occupancy) already put on BOPTEST's internal one-year
   grid by zero-order hold (BOPTEST.md section 2.3 item 1), stored losslessly as change points
@@ -310,7 +311,9 @@ Contents (per test case `bestest_air/`, `multizone_office_simple_air/`):
 * `weather_mos.npz`: hourly TMY3 columns of the `.mos` weather file (raw values and units:
   time s, temperatures degC, RH %, pressure Pa, radiation Wh/m2, wind deg and m/s, sky cover
   tenths, ceiling m) and the location (lat/lon deg, time zone h). `cases.boundary` turns them into
-  BOPTEST's weather (Akima spline, BOPTEST.md section 2.3).
+  BOPTEST's weather (Akima spline, BOPTEST.md section 2.3). bestest_air only: `t0.<column>`, the
+  values BOPTEST's reader reports at t = 0 (DRYCOLD starts at 3600 s; taken from BOPTEST's t = 0
+  forecast `reference/put_forecast_all.csv`), between which and the first row the reader is linear.
 * `boundary_zoh.npz`: every non-weather boundary column on BOPTEST's internal one-year grid
   (`grid_step_s`: 600 s bestest_air, 900 s multizone), zero-order hold, stored as change points
   `<column>.t` / `<column>.v` (lossless). Multizone `internal_setpoints_occupancy` rebuilt from

@@ -154,3 +154,35 @@ def test_validation_errors(tc2) -> None:
         compute_kpis(t, sig, kpis, zoh, 0.0)
     with pytest.raises(ValueError, match="missing"):
         compute_kpis(t, {"time": t}, kpis, zoh, 48.0)
+
+
+@pytest.mark.parametrize("period", ["peak_heat_day", "typical_cool_day"])
+def test_bestest_two_day_kpis_from_resampled_results(period: str) -> None:
+    """``kpis_<period>_<price>.csv`` (first two test days) from ``results_<period>.csv``.
+
+    ``results_<period>.csv`` holds the KPI signals of bestest_air over the 7-day warmup and the
+    first 2 test days, but re-interpolated by BOPTEST's harness onto 500 points (~1558 s apart,
+    BOPTEST.md section 4.2): not raw data, so only ener/cost/emis (5 %), idis (2 %) and the
+    price-scenario cost ratios (1 %, which isolate the price look-ups) can be compared.
+    """
+    spec = get_spec("bestest_air")
+    ref_dir = DATA_DIR / "bestest_air" / "reference"
+    with (ref_dir / f"results_{period}.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    data = np.array([[float(x) for x in r] for r in rows[1:]])
+    sig = {h: data[:, i] for i, h in enumerate(rows[0])}
+    m = sig["time"] >= (spec.days[period] - 7) * 86400.0
+    sig = {k: v[m] for k, v in sig.items()}
+    bd = BoundaryData.for_case("bestest_air")
+    costs = {}
+    for price in ("constant", "dynamic", "highly_dynamic"):
+        rep = compute_kpis(sig["time"], sig, spec.kpi_signals, bd, 48.0, price)
+        ref = _keyvals(ref_dir / f"kpis_{period}_{price}.csv")
+        for k, tol in (("ener_tot", 0.05), ("cost_tot", 0.05), ("emis_tot", 0.05),
+                       ("idis_tot", 0.02)):
+            assert rep.totals[k] == pytest.approx(ref[k], rel=tol), (price, k)
+        costs[price] = (rep.totals["cost_tot"], ref["cost_tot"])
+    for price in ("dynamic", "highly_dynamic"):
+        got = costs[price][0] / costs["constant"][0]
+        exp = costs[price][1] / costs["constant"][1]
+        assert got == pytest.approx(exp, rel=0.01), price
