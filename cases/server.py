@@ -24,8 +24,18 @@ Deviations from the real service (all deliberate):
   the BOPTEST dashboard and answers ``501`` with a clear envelope message.
 * JSON bodies may carry ``Infinity``/``-Infinity``/``NaN`` tokens anywhere (BOPTEST accepts only
   `` Infinity`` preceded by a space); they reach the emulator as floats, not strings.
-* There are no user accounts, private test cases or namespaces other than ``ibpsa``.
+* There are no user accounts, private test cases or namespaces other than ``ibpsa``
+  (``/users/...`` routes answer 404), no ``/ws`` websocket and no ``/openapi.yaml``.
 * Non-finite floats in payloads are sent as ``null``, as Node's ``JSON.stringify`` does.
+* ``select-async`` builds the emulator in a thread; requests to a still-``Queued`` test wait
+  for it (up to ``queue_wait_s``) instead of queueing in Redis.
+* The single-test-case mode answers with the same envelope and parsing as the service; it does
+  not reproduce Flask-RESTful's ``{"message": "Unknown arguments: ..."}`` bodies of v0.6.
+
+As in BOPTEST, ``GET /kpi_disaggregated/<testid>`` is an unknown route (404), and an exception
+other than :class:`~cases.interface.BoptestError` raised by a hosted emulator answers ``400``
+``{"message": "Bad Request", "payload": "<exception text>"}``.  The test registry lives in
+memory: run one process (with threads), not several pre-forked workers.
 
 Examples
 --------
