@@ -216,6 +216,7 @@ class BoundaryData:
         if missing:  # data consistency
             raise RuntimeError(f"vendored boundary data of {case} lack {missing}")
         self._grid_cache: dict[str, np.ndarray] = {}
+        self._grid_t = np.arange(0.0, YEAR_S + 1.0, self.grid_step_s)
 
     @classmethod
     @lru_cache(maxsize=None)
@@ -323,8 +324,7 @@ class BoundaryData:
         if name not in self._grid_cache:
             samples_t = np.arange(0.0, YEAR_S + 1.0, WEATHER_SAMPLE_S)
             samples = self._weather_curve(name, samples_t)
-            grid_t = np.arange(0.0, YEAR_S + 1.0, self.grid_step_s)
-            self._grid_cache[name] = np.interp(grid_t, samples_t, samples)
+            self._grid_cache[name] = np.interp(self._grid_t, samples_t, samples)
         return self._grid_cache[name]
 
     def _check_name(self, name: str) -> None:
@@ -356,9 +356,7 @@ class BoundaryData:
         if name in self.zoh:
             return self.zoh.lookup_zoh(name, t)
         grid = self._weather_grid(name)
-        tm = np.mod(t, YEAR_S)
-        grid_t = np.arange(len(grid)) * self.grid_step_s
-        return np.interp(tm, grid_t, grid)
+        return np.interp(np.mod(t, YEAR_S), self._grid_t, grid)
 
     def forecast(
         self, point_names: Sequence[str], t_now: float, horizon: float, interval: float

@@ -373,8 +373,10 @@ class EmbeddedEmulator:
             try:
                 f = _to_float(value)
             except (TypeError, ValueError):
+                f = math.nan
+            if math.isnan(f):  # BOPTEST would hand NaN to the model and fail with a 500
                 raise self._fail(400, f"Invalid value {value} for input {key}. {_FLOAT_MSG} "
-                                      f"{type(value)}.") from None
+                                      f"{type(value)}.")
             spec = self.spec.inputs[key]
             if f > spec.maximum:
                 warns.append(f"WARNING: value of {value} for {key} is above maximum of "

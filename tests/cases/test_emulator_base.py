@@ -249,6 +249,8 @@ def test_advance_bad_u(emu: EmbeddedEmulator) -> None:
                                 "float, integer, or string able to be converted to a float, "
                                 "but is <class 'str'>.")
     assert emu.time == 0.0  # nothing applied
+    with pytest.raises(BoptestError, match="Invalid value nan for input fcu_oveFan_u"):
+        emu.advance({"fcu_oveFan_u": "nan"})
 
 
 def test_advance_clips_with_warning(emu: EmbeddedEmulator) -> None:
