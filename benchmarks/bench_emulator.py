@@ -61,6 +61,26 @@ def _emulator_runner() -> tuple[str, Callable[[], float]] | None:
     return "make_emulator('bestest_air'): initialize(start, 7 d) + 1344 x advance({})", run
 
 
+def _override_runner() -> tuple[str, Callable[[], float]] | None:
+    """Same, with MPC-like overrides of supply temperature and fan at every step."""
+    try:
+        from cases.emulators import make_emulator
+    except ImportError:
+        return None
+
+    def run() -> float:
+        emu = make_emulator("bestest_air")
+        t = time.perf_counter()
+        emu.set_step(STEP_S)
+        emu.initialize(TEST_START_S, WARMUP_S)
+        for k in range(int(TEST_S / STEP_S)):
+            emu.advance({"fcu_oveTSup_activate": 1, "fcu_oveTSup_u": 295.15 + 10.0 * ((k * 7) % 10) / 10,
+                         "fcu_oveFan_activate": 1, "fcu_oveFan_u": ((k * 3) % 10) / 10})
+        return time.perf_counter() - t
+
+    return "make_emulator('bestest_air'): initialize(start, 7 d) + 1344 x advance(TSup, fan overrides)", run
+
+
 def _physics_runner() -> tuple[str, Callable[[], float]]:
     from cases.boundary import BoundaryData
     from cases.emulators.bestest_air import BestestAirPhysics
@@ -84,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--write", action="store_true", help="write benchmarks/RESULTS_emulator.md")
     args = ap.parse_args(argv)
-    runners = [r for r in (_emulator_runner(), _physics_runner()) if r is not None]
+    runners = [r for r in (_emulator_runner(), _override_runner(), _physics_runner()) if r is not None]
     rows = []
     for label, fn in runners:
         times = [fn() for _ in range(args.repeat)]
@@ -105,6 +125,11 @@ def main(argv: list[str] | None = None) -> int:
             "",
             "Case `bestest_air`, scenario `peak_heat_day`: 7-day warmup + 14-day test = 21 simulated "
             "days at 900-s control steps, baseline control, 30-s result samples. Target: <= 3 s wall.",
+            "",
+            "Each run builds a fresh emulator (fresh physics and weather cache); the emulator paths "
+            "share `BoundaryData.for_case` (weather splines built once per process), the physics "
+            "path builds its own `BoundaryData` inside the timing. The override path sends "
+            "`fcu_oveTSup_u`/`fcu_oveFan_u` (+ activates) at every step, as an MPC does.",
             "",
             "| path | median (s) | min (s) | max (s) | target |",
             "|---|---|---|---|---|",

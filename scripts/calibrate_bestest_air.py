@@ -373,6 +373,37 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
             f"{np.sqrt(np.mean(dc**2)):.1f} | {'met' if rmse <= 0.5 else f'missed by {rmse - 0.5:.2f} K'} |")
     add("")
 
+    # --- validation-only series and initial states
+    add("Not used by the fit: `results_set_scenario` (the 7-day warmup of `peak_heat_day`, "
+        "500 points, all non-weather points), and BOPTEST's initial-state payloads.")
+    add("")
+    ref = read_series("results_set_scenario")
+    res = ev.scen["peak_heat_day"]
+    add("| `results_set_scenario` point | RMSE | mean ref / ours |")
+    add("|---|---|---|")
+    for k in ("zon_reaTRooAir_y", "fcu_reaPHea_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_oveFan_u",
+              "fcu_oveTSup_u", "zon_reaCO2RooAir_y"):
+        d = resample(res, k, ref["time"]) - ref[k]
+        add(f"| `{k}` | {np.sqrt(np.mean(d**2)):.3g} | {np.mean(ref[k]):.4g} / "
+            f"{np.mean(resample(res, k, ref['time'])):.4g} |")
+    add("")
+    from cases.emulators import make_emulator
+
+    emu = make_emulator("bestest_air")
+    iv = emu.initialize(43200.0, 43200.0)
+    emu2 = make_emulator("bestest_air")
+    emu2.initialize(0.0, 0.0)
+    emu2.set_step(3600.0)
+    nd = emu2.advance({})
+    add("| initial-state reference | point | BOPTEST | ours |")
+    add("|---|---|---|---|")
+    for label, fname, got in (("`initialize(43200, 43200)`", "initial_values", iv),
+                              ("`initialize(0, 0)` + 3600 s", "advance_no_data", nd)):
+        refv = read_kpis(fname)
+        for k in ("zon_reaTRooAir_y", "zon_reaCO2RooAir_y", "fcu_oveTSup_u", "fcu_reaPHea_y"):
+            add(f"| {label} | `{k}` | {refv[k]:.5g} | {got[k]:.5g} |")
+    add("")
+
     # --- exact short-window KPIs
     add("## Short-window KPIs against BOPTEST's exact references")
     add("")
