@@ -410,13 +410,13 @@ def test_body_serialises_infinity_like_python_json() -> None:
 
 
 def test_idle_tests_time_out(factory: Factory) -> None:
-    with BoptestServer(port=0, factory=factory, testcases=["fake_zone"], idle_timeout_s=0.3) as srv:
+    with BoptestServer(port=0, factory=factory, testcases=["fake_zone"], idle_timeout_s=0.5) as srv:
         with BoptestClient(srv.url, testcase="fake_zone", **FAST) as test:
             emu = factory.last()
             test.advance({})
-            time.sleep(0.15)
+            time.sleep(0.3)
             test.get_step()  # activity keeps it alive
-            time.sleep(0.15)
+            time.sleep(0.3)
             assert test.status() == "Running"
             deadline = time.monotonic() + 5
             while not emu.stopped and time.monotonic() < deadline:
