@@ -288,7 +288,7 @@ class EmbeddedEmulator:
             raise self._fail(400, f"Invalid value {step} for parameter step. {_FLOAT_MSG} "
                                   f"{type(step)}.") from None
         if value < 0 or math.isnan(value):
-            raise self._fail(400, f"Invalid value {step} for parameter step. Value must not "
+            raise self._fail(400, f"Invalid value {value} for parameter step. Value must not "
                                   "be negative.")
         self._step = value
         self.last_message = "Control step set successfully."
@@ -324,14 +324,14 @@ class EmbeddedEmulator:
         vals = []
         for key, v in (("start_time", start_time), ("warmup_period", warmup_period)):
             try:
-                f = _to_float(v)
+                vals.append(_to_float(v))
             except (TypeError, ValueError):
                 raise self._fail(400, f"Invalid value {v} for parameter {key}. {_FLOAT_MSG} "
                                       f"{type(v)}.") from None
+        for key, f in zip(("start_time", "warmup_period"), vals):
             if f < 0 or math.isnan(f):
-                raise self._fail(400, f"Invalid value {v} for parameter {key}. Value must not "
+                raise self._fail(400, f"Invalid value {f} for parameter {key}. Value must not "
                                       "be negative.")
-            vals.append(f)
         final = None
         if final_time is not None:
             try:
@@ -344,7 +344,7 @@ class EmbeddedEmulator:
         except BoptestError:
             raise
         except Exception as exc:  # simulation failure
-            raise self._fail(500, f"Failed to initialize test simulation: {exc}") from exc
+            raise self._fail(500, f"Failed to initialize test simulation: {exc}.") from exc
         self.last_message = (f"Test simulation initialized successfully to {vals[0]}s with "
                              f"warmup period of {vals[1]}s.")
         return payload
@@ -367,7 +367,9 @@ class EmbeddedEmulator:
                     f = math.nan
                 if f not in (0.0, 1.0):
                     raise self._fail(400, f"Invalid value {value} and/or type {type(value)} for "
-                                          f"input {key}. Value must be 0, 1, True, or False.")
+                                          f"input {key}. Input must be a boolean, float, integer,"
+                                          " string, or unicode able to be converted to a 1 or 0 "
+                                          "(or 'T[t]rue' or 'F[f]alse').")
                 parsed[key] = f
                 continue
             try:
@@ -378,14 +380,18 @@ class EmbeddedEmulator:
                 raise self._fail(400, f"Invalid value {value} for input {key}. {_FLOAT_MSG} "
                                       f"{type(value)}.")
             spec = self.spec.inputs[key]
+            meta = self.spec.inputs_payload[key]
+            msg = None
             if f > spec.maximum:
-                warns.append(f"WARNING: value of {value} for {key} is above maximum of "
-                             f"{spec.maximum}.  Using {spec.maximum}. ;")
+                msg = (f"WARNING: value of {f} for {key} is above maximum of {meta['Maximum']}.  "
+                       f"Using {meta['Maximum']}. ")
                 f = spec.maximum
             elif f < spec.minimum:
-                warns.append(f"WARNING: value of {value} for {key} is below minimum of "
-                             f"{spec.minimum}.  Using {spec.minimum}. ;")
+                msg = (f"WARNING: value of {f} for {key} is below minimum of {meta['Minimum']}.  "
+                       f"Using {meta['Minimum']}. ")
                 f = spec.minimum
+            if msg is not None:
+                warns.insert(0, msg + ";")  # BOPTEST: alert = message + ';' + alert
             parsed[key] = f
         return parsed, warns
 
@@ -420,7 +426,6 @@ class EmbeddedEmulator:
         if self._time >= self._end_time:
             self.scenario_end = True
             self.last_message = "End of test case scenario time period reached."
-            self._tic = self._clock()
             return {}
         for k, v in parsed.items():
             self._fmu[k] = v
@@ -430,7 +435,7 @@ class EmbeddedEmulator:
             self._run(t0, t1, self._overrides())
         except Exception as exc:
             import traceback
-            raise self._fail(500, f"Failed to advance simulation: {exc}",
+            raise self._fail(500, f"Failed to advance simulation: {exc}.",
                              traceback.format_exc()) from exc
         self._time = t1
         if self._time >= self._end_time:
@@ -463,11 +468,16 @@ class EmbeddedEmulator:
         out: dict[str, list[float]] = {}
         if names:
             t, d = self._stored()
-            m = (t >= bounds[0]) & (t <= bounds[1])
-            out["time"] = [float(x) for x in t[m]]
+            lo, hi = bounds
+            if (t[0] < lo and not np.any(t >= lo)) or (t[-1] > hi and not np.any(t <= hi)):
+                # BOPTEST indexes the first sample >= start / last <= final: IndexError -> 500
+                raise self._fail(500, "Failed to query simulation results: no stored sample in "
+                                      f"the window [{lo}, {hi}] (stored {t[0]} to {t[-1]}).")
+            m = (t >= lo) & (t <= hi)
             for p in names:
                 out[p] = [float(x) for x in d[p][m]]
-        self.last_message = f"Queried results data successfully for point names {names}"
+            out["time"] = [float(x) for x in t[m]]
+        self.last_message = f"Queried results data successfully for point names {names}."
         return out
 
     def get_forecast(
@@ -482,7 +492,7 @@ class EmbeddedEmulator:
             raise self._fail(400, f"Invalid value {horizon} for parameter horizon. {_FLOAT_MSG} "
                                   f"{type(horizon)}.") from None
         if h < 0 or math.isnan(h):
-            raise self._fail(400, f"Invalid value {horizon} for parameter horizon. Value must "
+            raise self._fail(400, f"Invalid value {h} for parameter horizon. Value must "
                                   "not be negative.")
         try:
             dt = _to_float(interval)
@@ -490,11 +500,11 @@ class EmbeddedEmulator:
             raise self._fail(400, f"Invalid value {interval} for parameter interval. "
                                   f"{_FLOAT_MSG} {type(interval)}.") from None
         if not dt > 0:
-            raise self._fail(400, f"Invalid value {interval} for parameter interval. Value must "
+            raise self._fail(400, f"Invalid value {dt} for parameter interval. Value must "
                                   "be positive.")
-        invalid = [p for p in names if p not in self.spec.forecast_points]
+        invalid = [str(p) for p in names if p not in self.spec.forecast_points]
         if invalid:
-            raise self._fail(400, f"Invalid point name(s) {invalid} in parameter point_names. "
+            raise self._fail(400, f"Invalid point name(s) {invalid} in parameter point_names.  "
                                   "Check list of available forecast points.")
         message = "Queried the forecast data successfully."
         unc = {"TDryBul": self.scenario["temperature_uncertainty"],
@@ -503,12 +513,11 @@ class EmbeddedEmulator:
             if level is not None and p in names:
                 kind = "temperature" if p == "TDryBul" else "solar"
                 if h > 48 * 3600.0:
-                    raise self._fail(400, f"Invalid value {horizon} for parameter horizon. Value "
+                    raise self._fail(400, f"Invalid value {h} for parameter horizon. Value "
                                           f"must <= 48 hours in a {kind}_uncertainty scenario.")
                 if dt != 3600.0:
-                    message = ("Queried the forecast data successfully. WARNING: the error "
-                               "model of uncertain forecasts was validated at hourly intervals "
-                               f"only; interval is {dt}s.")
+                    message = (f"Value {dt} for parameter interval. Note that error model for "
+                               f"{kind}_uncertainty scenario validated at hourly intervals.")
         out = self.boundary.forecast(names, self._time, h, dt)
         for p, level in unc.items():
             if level is not None and p in names:
@@ -537,11 +546,19 @@ class EmbeddedEmulator:
     def get_scenario(self) -> dict[str, Any]:
         """Current scenario dict (``time_period`` is the period name or ``None``)."""
         self._check_alive()
-        self.last_message = "Queried the test case scenario successfully."
+        self.last_message = "Queried current test case for scenario successfully."
         return dict(self.scenario)
 
     def set_scenario(self, scenario: Mapping[str, Any]) -> dict[str, Any]:
-        """Set the scenario with BOPTEST's validation order and reset rules (section 1.5.8)."""
+        """Set the scenario with BOPTEST's validation order and reset rules (section 1.5.8).
+
+        Keys are handled in order (price, time period, temperature and solar uncertainty, seed);
+        a 400 on a later key leaves earlier keys applied. An omitted price or period is kept,
+        omitted uncertainties and seed are reset to ``None``; seed 0 counts as omitted. A given
+        ``time_period`` initialises a 7-day warmup + 14-day test around the scenario day. The
+        payload echoes the values set by this call (``None`` for the others) with
+        ``time_period`` = the initialisation state.
+        """
         self._check_alive()
         if not isinstance(scenario, Mapping):
             raise self._fail(400, f"Invalid scenario: expected a mapping, received "
@@ -549,47 +566,55 @@ class EmbeddedEmulator:
         sc = {k: scenario.get(k) for k in ("electricity_price", "time_period",
                                            "temperature_uncertainty", "solar_uncertainty",
                                            "seed")}
-        for key, point in (("temperature_uncertainty", "TDryBul"),
-                           ("solar_uncertainty", "HGloHor")):
-            if sc[key] not in (None, "none") and point not in self.spec.forecast_points:
-                raise self._fail(400, f"Scenario parameter {key} is {sc[key]}, but {point} is "
-                                      "not a forecast point of this test case.")
+        payload: dict[str, Any] = {k: None for k in sc}
+        missing = [f"{p} for {kind} uncertainty"
+                   for key, p, kind in (("temperature_uncertainty", "TDryBul", "temperature"),
+                                        ("solar_uncertainty", "HGloHor", "solar"))
+                   if sc[key] and p not in self.spec.forecast_points]
+        if missing:
+            raise self._fail(400, "Scenario parameters are set for uncertainty, but the forecast "
+                                  f"variables do not include: {', '.join(missing)}.")
         price = sc["electricity_price"]
-        if price is not None:
+        if price:
             if price not in PRICE_SCENARIOS:
                 raise self._fail(400, f"Scenario parameter electricy_price is {price}, but "
-                                      "should be constant, dynamic, or highly_dynamic.")
+                                      "should be 'constant', 'dynamic', or 'highly_dynamic'.")
             self.scenario["electricity_price"] = price
+            payload["electricity_price"] = price
         period = sc["time_period"]
-        if period is not None:
+        if period:
             if period not in self.spec.days:
                 raise self._fail(400, f"Scenario parameter time_period is {period}, but should "
-                                      f"be one of {list(self.spec.days)}.")
+                                      f"be one of the following: {list(self.spec.days)}.")
             self.scenario["time_period"] = period
         for key in ("temperature_uncertainty", "solar_uncertainty"):
             level = sc[key]
-            if level is not None and level not in _UNCERTAINTY_LEVELS:
-                raise self._fail(400, f"Scenario parameter {key} is {level}, but should be "
-                                      f"one of {list(_UNCERTAINTY_LEVELS)}.")
-            self.scenario[key] = None if level in (None, "none") else level
+            if level:
+                if level not in _UNCERTAINTY_LEVELS:
+                    raise self._fail(400, f"Scenario parameter {key} is {level}, but should be "
+                                          "'none', 'low', 'medium', or 'high'.")
+                self.scenario[key] = None if level == "none" else level
+                payload[key] = self.scenario[key]
+            else:
+                self.scenario[key] = None
         seed = sc["seed"]
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
-                                 or seed < 0):
-            raise self._fail(400, f"Scenario parameter seed is {seed}, but should be a "
-                                  "non-negative integer.")
-        self.scenario["seed"] = seed if seed else None
+        if seed:
+            if not (isinstance(seed, int) and seed >= 0):
+                raise self._fail(400, f"Scenario parameter seed is {seed}, but should be a "
+                                      "non-negative integer.")
+            self.scenario["seed"] = seed
+            payload["seed"] = seed
+        else:
+            self.scenario["seed"] = None
         self._uncertain_cache = {}
-        out = dict(self.scenario)
-        if period is not None:
+        if period:
             start = self.spec.days[period] * 86400.0 - _WARMUP_S
             try:
-                out["time_period"] = self._initialize(start, _WARMUP_S, start + _TEST_S)
+                payload["time_period"] = self._initialize(start, _WARMUP_S, start + _TEST_S)
             except Exception as exc:
-                raise self._fail(500, f"Failed to initialize test simulation: {exc}") from exc
-        else:
-            out["time_period"] = None
+                raise self._fail(500, f"Failed to initialize test simulation: {exc}.") from exc
         self.last_message = "Test case scenario was set successfully."
-        return out
+        return payload
 
     def kpi_report(self) -> KpiReport:
         """KPIs with their per-element breakdowns (``kpi_disaggregated``)."""

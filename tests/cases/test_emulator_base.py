@@ -164,8 +164,10 @@ def test_initialize_warmup_clamped_at_zero(emu: EmbeddedEmulator) -> None:
 @pytest.mark.parametrize("args, msg", [
     (("a", 0), "Invalid value a for parameter start_time. Value must be a float, integer, or "
                "string able to be converted to a float, but is <class 'str'>."),
-    ((0, -1), "Invalid value -1 for parameter warmup_period. Value must not be negative."),
-    ((-5, 0), "Invalid value -5 for parameter start_time. Value must not be negative."),
+    ((0, -1), "Invalid value -1.0 for parameter warmup_period. Value must not be negative."),
+    ((-5, 0), "Invalid value -5.0 for parameter start_time. Value must not be negative."),
+    ((-5, "b"), "Invalid value b for parameter warmup_period. Value must be a float, integer, "
+                "or string able to be converted to a float, but is <class 'str'>."),
 ])
 def test_initialize_validation(emu: EmbeddedEmulator, args, msg: str) -> None:
     with pytest.raises(BoptestError) as ei:
@@ -257,9 +259,10 @@ def test_advance_clips_with_warning(emu: EmbeddedEmulator) -> None:
     with pytest.warns(BoptestWarning) as rec:
         y = emu.advance({"fcu_oveTSup_u": 400, "fcu_oveTSup_activate": 1,
                          "fcu_oveFan_u": -1, "fcu_oveFan_activate": 1})
-    msg = ("WARNING: value of 400 for fcu_oveTSup_u is above maximum of 313.15.  Using "
-           "313.15. ;WARNING: value of -1 for fcu_oveFan_u is below minimum of 0.0.  Using "
-           "0.0. ;")
+    # BOPTEST prepends each new warning: alert = message + ';' + alert
+    msg = ("WARNING: value of -1.0 for fcu_oveFan_u is below minimum of 0.  Using 0. ;"
+           "WARNING: value of 400.0 for fcu_oveTSup_u is above maximum of 313.15.  Using "
+           "313.15. ;")
     assert emu.last_message == msg and str(rec[0].message) == msg
     assert y["fcu_oveTSup_u"] == 313.15 and y["fcu_oveFan_u"] == 0.0
     assert y["time"] == 3600.0
@@ -307,7 +310,7 @@ def test_simulation_failure_is_500(emu: EmbeddedEmulator) -> None:
     with pytest.raises(BoptestError) as ei:
         emu.advance({})
     assert ei.value.status == 500
-    assert ei.value.message == "Failed to advance simulation: diverged"
+    assert ei.value.message == "Failed to advance simulation: diverged."
     assert "diverged" in ei.value.payload
 
 
@@ -321,7 +324,11 @@ def test_results_window_and_errors(emu: EmbeddedEmulator) -> None:
     r = emu.get_results(["fcu_oveFan_u"], "-Infinity", "Infinity")
     assert len(r["time"]) == 121
     assert emu.get_results([], 0, 10) == {}
-    assert emu.last_message == "Queried results data successfully for point names []"
+    assert emu.last_message == "Queried results data successfully for point names []."
+    assert emu.get_results(["fcu_oveFan_u"], 2000, 1000) == {"fcu_oveFan_u": [], "time": []}
+    with pytest.raises(BoptestError) as ei:  # no stored sample >= start: BOPTEST fails (500)
+        emu.get_results(["fcu_oveFan_u"], 1e6, 2e6)
+    assert ei.value.status == 500
     with pytest.raises(BoptestError) as ei:
         emu.get_results(["bad"], 0, 10)
     assert ei.value.message == ("Invalid point name bad in parameter point_names.  Check lists "
@@ -345,7 +352,7 @@ def test_forecast_matches_boundary_and_validates(emu: EmbeddedEmulator) -> None:
         emu.get_forecast(["TDryBul"], 10, 0)
     with pytest.raises(BoptestError) as ei:
         emu.get_forecast(["TDryBul", "x"], 10, 1)
-    assert ei.value.message == ("Invalid point name(s) ['x'] in parameter point_names. Check "
+    assert ei.value.message == ("Invalid point name(s) ['x'] in parameter point_names.  Check "
                                 "list of available forecast points.")
 
 
@@ -356,11 +363,17 @@ def test_scenario_rules(emu: EmbeddedEmulator) -> None:
     assert out == {"electricity_price": "dynamic", "time_period": None,
                    "temperature_uncertainty": "low", "solar_uncertainty": None, "seed": 5}
     assert emu.last_message == "Test case scenario was set successfully."
-    out = emu.set_scenario({})  # price kept, uncertainties and seed reset
-    assert out == {"electricity_price": "dynamic", "time_period": None,
+    out = emu.set_scenario({})  # price kept, uncertainties and seed reset; payload echoes
+    assert out == {"electricity_price": None, "time_period": None,
                    "temperature_uncertainty": None, "solar_uncertainty": None, "seed": None}
+    assert emu.get_scenario() == {"electricity_price": "dynamic", "time_period": None,
+                                  "temperature_uncertainty": None, "solar_uncertainty": None,
+                                  "seed": None}
     assert emu.set_scenario({"solar_uncertainty": "none", "seed": 0})["seed"] is None
+    assert emu.last_message == "Test case scenario was set successfully."
     assert emu.get_scenario()["solar_uncertainty"] is None
+    emu.get_scenario()
+    assert emu.last_message == "Queried current test case for scenario successfully."
 
 
 @pytest.mark.parametrize("sc, fragment", [
@@ -368,7 +381,6 @@ def test_scenario_rules(emu: EmbeddedEmulator) -> None:
     ({"time_period": "summer"}, "Scenario parameter time_period is summer"),
     ({"temperature_uncertainty": "huge"}, "Scenario parameter temperature_uncertainty is huge"),
     ({"seed": "3"}, "seed"), ({"seed": 1.5}, "seed"), ({"seed": -1}, "seed"),
-    ({"seed": True}, "seed"),
 ])
 def test_scenario_validation(emu: EmbeddedEmulator, sc, fragment: str) -> None:
     with pytest.raises(BoptestError) as ei:
@@ -380,6 +392,10 @@ def test_scenario_partial_application(emu: EmbeddedEmulator) -> None:
     with pytest.raises(BoptestError, match="peak_heat_day"):
         emu.set_scenario({"electricity_price": "highly_dynamic", "time_period": "bad"})
     assert emu.get_scenario()["electricity_price"] == "highly_dynamic"
+    # time_period stored, but the failing later key prevents the initialisation
+    with pytest.raises(BoptestError, match="temperature_uncertainty is bad"):
+        emu.set_scenario({"time_period": "mix_day", "temperature_uncertainty": "bad"})
+    assert emu.get_scenario()["time_period"] == "mix_day" and emu.time == 0.0
 
 
 def test_scenario_time_period_initialises_test(emu: EmbeddedEmulator) -> None:
@@ -452,11 +468,13 @@ def test_uncertain_forecasts(emu: EmbeddedEmulator) -> None:
     np.testing.assert_allclose(f2["TDryBul"][:24], exp, rtol=0, atol=1e-9)
     assert emu.last_message == "Queried the forecast data successfully."
     emu.get_forecast(["TDryBul"], 3600, 1800)
-    assert "hourly" in emu.last_message
+    assert emu.last_message == ("Value 1800.0 for parameter interval. Note that error model "
+                                "for temperature_uncertainty scenario validated at hourly "
+                                "intervals.")
     with pytest.raises(BoptestError) as ei:
         emu.get_forecast(["TDryBul"], 49 * 3600, 3600)
-    assert ei.value.message == ("Invalid value 176400 for parameter horizon. Value must <= 48 "
-                                "hours in a temperature_uncertainty scenario.")
+    assert ei.value.message == ("Invalid value 176400.0 for parameter horizon. Value must <= "
+                                "48 hours in a temperature_uncertainty scenario.")
     other = EmbeddedEmulator(FirstOrderZone())
     other.set_scenario({"temperature_uncertainty": "medium", "seed": 2})
     assert other.get_forecast(["TDryBul"], 24 * 3600, 3600)["TDryBul"] != f1["TDryBul"]
