@@ -56,6 +56,9 @@ __all__ = [
     "YEAR_S",
     "ZohTable",
     "forecast_times",
+    "mean_filter3",
+    "solar_error",
+    "temperature_error",
     "uncertain_forecast",
 ]
 
@@ -409,13 +412,42 @@ UNCERTAINTY_PARAMS: dict[str, dict[str, float]] = {
 _SOLAR_TRIES = 200
 
 
-def _rng(seed: int | None) -> np.random.RandomState:
-    # RandomState(s) draws the same stream as numpy.random.seed(s) + numpy.random.<dist>
-    return np.random.RandomState(seed)
+def temperature_error(level: str, n: int, rng: np.random.RandomState) -> np.ndarray:
+    """AR(1) Gaussian hourly temperature error: ``e_0 ~ N(F0, K0)``, ``e_k ~ N(F e_{k-1} + mu, K)``.
+
+    Drawn in BOPTEST's call order (``numpy.random.normal`` once per point).
+    """
+    prm = UNCERTAINTY_PARAMS[level]
+    e = np.zeros(n)
+    e[0] = rng.normal(prm["F0"], prm["K0"])
+    for k in range(n - 1):
+        e[k + 1] = rng.normal(e[k] * prm["F"] + prm["mu"], prm["K"])
+    return e
+
+
+def solar_error(level: str, n: int, rng: np.random.RandomState) -> np.ndarray:
+    """AR(1) Laplace hourly GHI error: ``e_0 ~ L(ag0, bg0)``, ``e_k ~ L(phi e_{k-1} + ag, bg)``."""
+    prm = UNCERTAINTY_PARAMS[level]
+    e = np.zeros(n)
+    e[0] = rng.laplace(prm["ag0"], prm["bg0"])
+    for k in range(1, n):
+        e[k] = rng.laplace(e[k - 1] * prm["phi"] + prm["ag"], prm["bg"])
+    return e
+
+
+def mean_filter3(data: np.ndarray) -> np.ndarray:
+    """BOPTEST's 3-point moving mean of the interior non-zero points (ends untouched)."""
+    out = np.array(data, dtype=float, copy=True)
+    for i in range(1, len(data) - 1):
+        if data[i] == 0:
+            continue
+        out[i] = (data[i - 1] + data[i] + data[i + 1]) / 3
+    return out
 
 
 def uncertain_forecast(
-    point: str, level: str, deterministic: np.ndarray, horizon: float, seed: int | None
+    point: str, level: str, deterministic: np.ndarray, horizon: float, seed: int | None,
+    rng: np.random.RandomState | None = None,
 ) -> np.ndarray:
     """Hourly uncertain forecast of ``TDryBul`` or ``HGloHor`` (BOPTEST.md section 1.5.7).
 
@@ -425,9 +457,12 @@ def uncertain_forecast(
     * temperature: ``e_0 ~ N(F0, K0)``, ``e_k ~ N(F e_{k-1} + mu, K)``, one draw sequence seeded
       with ``seed``;
     * solar: ``e_0 ~ Laplace(ag0, bg0)``, ``e_k ~ Laplace(phi e_{k-1} + ag, bg)``, attempt i
-      (i = 0..199) seeded with ``seed + i**2`` until the forecast lies within
-      ``[0.2, 2] x deterministic`` wherever deterministic > 50 W/m2; then a 3-point moving mean of
-      the non-zero points and clipping to ``[0.2, 2] x deterministic`` (night stays 0).
+      (i = 0..199) seeded with ``seed + i**2`` until no hour with deterministic > 50 W/m2 lies
+      outside ``[0.2, 2] x deterministic``; then the 3-point mean filter of the interior
+      non-zero points and clipping to ``[0.2, 2] x deterministic`` (night stays 0).
+
+    ``numpy.random.RandomState(s)`` draws the same numbers as BOPTEST's
+    ``numpy.random.seed(s)`` followed by ``numpy.random.normal`` / ``laplace``.
 
     Parameters
     ----------
@@ -439,6 +474,8 @@ def uncertain_forecast(
         Requested horizon (s); sets the error length.
     seed : int or None
         ``int(scenario seed + current time)``, or ``None`` for an unseeded draw.
+    rng : numpy.random.RandomState, optional
+        Generator used when ``seed`` is ``None`` (default: a fresh, entropy-seeded one).
 
     Returns
     -------
@@ -462,28 +499,15 @@ def uncertain_forecast(
     if det.shape != (n,):
         raise ValueError(f"deterministic: expected shape ({n},) for horizon {horizon}, "
                          f"received {det.shape}")
-    prm = UNCERTAINTY_PARAMS[level]
+    unseeded = rng if rng is not None else np.random.RandomState()
     if point == "TDryBul":
-        rng = _rng(seed)
-        e = np.empty(n)
-        e[0] = rng.normal(prm["F0"], prm["K0"])
-        for k in range(1, n):
-            e[k] = rng.normal(prm["F"] * e[k - 1] + prm["mu"], prm["K"])
-        return det - e
-    day = det > 50.0
-    fc = det.copy()
+        r = unseeded if seed is None else np.random.RandomState(seed)
+        return det - temperature_error(level, n, r)
+    day = np.where(det > 50)[0]
+    fc = det
     for i in range(_SOLAR_TRIES):
-        rng = _rng(None if seed is None else seed + i**2)
-        e = np.empty(n)
-        e[0] = rng.laplace(prm["ag0"], prm["bg0"])
-        for k in range(1, n):
-            e[k] = rng.laplace(prm["phi"] * e[k - 1] + prm["ag"], prm["bg"])
-        fc = det - e
-        if np.all((fc[day] >= 0.2 * det[day]) & (fc[day] <= 2.0 * det[day])):
+        r = unseeded if seed is None else np.random.RandomState(seed + i * i)
+        fc = det - solar_error(level, n, r)
+        if not np.any((fc[day] > 2 * det[day]) | (fc[day] < 0.2 * det[day])):
             break
-    smooth = fc.copy()
-    for k in range(n):
-        if fc[k] != 0.0:
-            lo, hi = max(k - 1, 0), min(k + 2, n)
-            smooth[k] = float(np.mean(fc[lo:hi]))
-    return np.clip(smooth, 0.2 * det, 2.0 * det)
+    return np.clip(mean_filter3(fc), 0.2 * det, 2 * det)

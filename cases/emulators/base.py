@@ -75,7 +75,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from cases.boundary import BoundaryData
+from cases.boundary import BoundaryData, temperature_error, uncertain_forecast
 from cases.interface import BoptestError, BoptestWarning
 from cases.kpi import PRICE_SCENARIOS, KpiReport, compute_kpis
 from cases.specs import CaseSpec
@@ -172,7 +172,8 @@ class EmbeddedEmulator:
         self.scenario: dict[str, Any] = {
             "electricity_price": "constant", "time_period": None,
             "temperature_uncertainty": None, "solar_uncertainty": None, "seed": None}
-        self._uncertain_cache: dict[str, tuple[tuple[float, float], np.ndarray, np.ndarray]] = {}
+        self._forecaster_state: dict[str, Any] = {}
+        self._rng = np.random.RandomState()
         self._initialize(float(self.spec.start_time_s), float(self.spec.warmup_period_s), None)
         self.last_message = ""
 
@@ -248,7 +249,6 @@ class EmbeddedEmulator:
         self._cache: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
         self._elapsed_ratios: list[float] = []
         self._tic: float | None = None
-        self._uncertain_cache = {}
         t_w = max(start - warmup, 0.0)
         init = self.physics.reset(t_w, self.boundary)
         state = {k: float(init[k]) for k in self._measurements + self._u_names}
@@ -519,29 +519,47 @@ class EmbeddedEmulator:
                     message = (f"Value {dt} for parameter interval. Note that error model for "
                                f"{kind}_uncertainty scenario validated at hourly intervals.")
         out = self.boundary.forecast(names, self._time, h, dt)
-        for p, level in unc.items():
-            if level is not None and p in names:
-                out[p] = self._uncertain(p, level, h, np.asarray(out["time"], dtype=float))
+        self._apply_uncertainty(names, h, out)
         self.last_message = message
         return out
 
-    def _uncertain(self, point: str, level: str, horizon: float, times: np.ndarray
-                   ) -> list[float]:
-        from cases.boundary import uncertain_forecast
+    def _apply_uncertainty(self, names: Sequence[str], horizon: float,
+                           out: dict[str, Any]) -> None:
+        """BOPTEST's ``Forecaster`` uncertainty logic, including its persistent state.
 
-        t_h = math.floor(self._time / 3600.0) * 3600.0
-        key = (t_h, horizon)
-        cached = self._uncertain_cache.get(point)
-        if cached is None or cached[0] != key:
-            hours = np.arange(t_h, t_h + horizon + 3600.0 + 0.1, 3600.0)
-            det = self.boundary.lookup(point, hours)
-            seed = self.scenario["seed"]
-            values = uncertain_forecast(point, level, det, horizon,
-                                        None if seed is None else int(seed + self._time))
-            cached = (key, hours, values)
-            self._uncertain_cache[point] = cached
-        _, hours, values = cached
-        return [float(x) for x in np.interp(times, hours, values)]
+        The hourly error is regenerated only when the hour-floored time or the horizon changes
+        (a state shared by both variables and kept across ``initialize``/``scenario`` calls, as
+        BOPTEST's forecaster object is); the seed applied is ``int(seed + current time)``.
+        """
+        temp = self.scenario["temperature_uncertainty"]
+        sol = self.scenario["solar_uncertainty"]
+        if temp is None and sol is None:
+            return
+        st = self._forecaster_state
+        start = self._time - (self._time % 3600.0)
+        stop = start + horizon
+        index = np.arange(start, stop + 0.1 + 3600.0, 3600.0).astype(int)
+        if "start" not in st:
+            st["start"], st["stop"] = start, stop
+        update = (start != st["start"]) or (stop != st["stop"])
+        if update:
+            st["start"], st["stop"] = start, stop
+        seed = self.scenario["seed"]
+        applied = None if seed is None else int(seed + self._time)
+        n = int((horizon + 3600.0) / 3600.0 + 1)
+        times = np.asarray(out["time"], dtype=float)
+        if "TDryBul" in names and temp is not None:
+            if "temp_error" not in st or update:
+                rng = self._rng if applied is None else np.random.RandomState(applied)
+                st["temp_error"] = temperature_error(temp, n, rng)
+            det = self.boundary.lookup("TDryBul", index.astype(float))
+            out["TDryBul"] = np.interp(times, index, det - st["temp_error"]).tolist()
+        if "HGloHor" in names and sol is not None:
+            if "solar" not in st or update:
+                det = self.boundary.lookup("HGloHor", index.astype(float))
+                st["solar"] = uncertain_forecast("HGloHor", sol, det, horizon, applied,
+                                                 rng=self._rng)
+            out["HGloHor"] = np.interp(times, index, st["solar"]).tolist()
 
     def get_scenario(self) -> dict[str, Any]:
         """Current scenario dict (``time_period`` is the period name or ``None``)."""
@@ -606,7 +624,6 @@ class EmbeddedEmulator:
             payload["seed"] = seed
         else:
             self.scenario["seed"] = None
-        self._uncertain_cache = {}
         if period:
             start = self.spec.days[period] * 86400.0 - _WARMUP_S
             try:
