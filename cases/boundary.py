@@ -26,7 +26,8 @@ Reproduces BOPTEST's boundary-data pipeline (BOPTEST.md section 2.3) from the da
 * **Everything else** (prices, emissions, set points, CO2 limits, gains, occupancy): zero-order
   hold from the internal grid, ``v(t) = v_grid[floor(t / dt)]`` (a change exactly at t is
   visible at t).
-* Times are seconds of the 365-day year; queries wrap: ``t mod 31 536 000``.
+* Times are seconds of the 365-day year. Forecast/KPI look-ups wrap as BOPTEST's data manager
+  does (:func:`wrap_year`); the measured (reader) curve is periodic, ``t mod 31 536 000``.
 
 Example
 -------
@@ -60,6 +61,7 @@ __all__ = [
     "solar_error",
     "temperature_error",
     "uncertain_forecast",
+    "wrap_year",
 ]
 
 YEAR_S = 31_536_000.0
@@ -130,22 +132,37 @@ def _wet_bulb(t_dry: np.ndarray, phi: np.ndarray, p: float = _P_ATM) -> np.ndarr
 # ----------------------------------------------------------------------------------------------
 # the data
 # ----------------------------------------------------------------------------------------------
+def wrap_year(times: np.ndarray) -> np.ndarray:
+    """BOPTEST's year wrap of a look-up time vector (``data_manager.get_data``).
+
+    ``n = t - floor(t_0 / year) * year`` relative to the year of the first time ``t_0``; times
+    past that year's end (``n > year``) wrap once to ``n - year``. (So the end point of the year
+    itself, 31 536 000 s, reads the grid's last row unless the request starts there.)
+    """
+    t = np.asarray(times, dtype=float)
+    if t.size == 0:
+        return t
+    n = t - math.floor(float(t.flat[0]) / YEAR_S) * YEAR_S
+    return np.where(n > YEAR_S, n - YEAR_S, n)
+
+
 @dataclass(frozen=True)
 class _ZohSeries:
     t: np.ndarray  # change-point times on the grid (s), ascending, t[0] = 0
     v: np.ndarray
 
-    def __call__(self, times: np.ndarray, step: float) -> np.ndarray:
-        tg = np.floor(np.mod(times, YEAR_S) / step + 1e-9) * step
-        idx = np.searchsorted(self.t, tg, side="right") - 1
+    def __call__(self, times_norm: np.ndarray) -> np.ndarray:
+        # last change point <= t (change points lie on the grid, so this equals the grid row at
+        # floor(t / step)); clipped to the first/last row outside the year
+        idx = np.searchsorted(self.t, times_norm, side="right") - 1
         return self.v[np.clip(idx, 0, len(self.v) - 1)]
 
 
 class ZohTable:
     """Zero-order-hold boundary columns on a regular one-year grid, stored as change points.
 
-    ``v(t) = v_grid[floor((t mod year) / grid_step)]``: the value of the last grid row at or
-    before ``t`` (BOPTEST's ``interp1d(kind='zero')`` on its internal grid).
+    ``v(t) = v_grid[floor(t / grid_step)]`` (after :func:`wrap_year`): the value of the last grid
+    row at or before ``t`` (BOPTEST's ``interp0`` on its internal grid).
 
     Parameters
     ----------
@@ -180,7 +197,7 @@ class ZohTable:
         """Zero-order-hold values of column ``name`` at ``times`` (s, wrapped modulo a year)."""
         if name not in self._cols:
             raise ValueError(f"name: expected one of {sorted(self._cols)}, received {name!r}")
-        return self._cols[name](np.asarray(times, dtype=float), self.grid_step_s)
+        return self._cols[name](wrap_year(np.asarray(times, dtype=float)))
 
 
 class BoundaryData:
@@ -338,7 +355,7 @@ class BoundaryData:
     def lookup_zoh(self, name: str, times: Sequence[float] | np.ndarray) -> np.ndarray:
         """Zero-order-hold value of a non-weather point at ``times`` (s), as BOPTEST's KPIs use.
 
-        ``v(t) = v_grid[floor((t mod year) / grid_step)]``.
+        ``v(t) = v_grid[floor(t / grid_step)]`` with BOPTEST's year wrap (:func:`wrap_year`).
 
         Examples
         --------
@@ -359,7 +376,7 @@ class BoundaryData:
         if name in self.zoh:
             return self.zoh.lookup_zoh(name, t)
         grid = self._weather_grid(name)
-        return np.interp(np.mod(t, YEAR_S), self._grid_t, grid)
+        return np.interp(wrap_year(t), self._grid_t, grid)
 
     def forecast(
         self, point_names: Sequence[str], t_now: float, horizon: float, interval: float

@@ -99,12 +99,17 @@ def test_forecast_time_vector_semantics(bd: BoundaryData) -> None:
 
 
 def test_year_end_wraps(bd: BoundaryData) -> None:
+    """Requests crossing the year end wrap to its start (BOPTEST's data manager): times past
+    31 536 000 s read the start of the grid, the year end itself reads the grid's last row."""
     names = list(bd.point_names)
-    late = bd.forecast(names, YEAR_S - 3600.0, 7200.0, 1800.0)
-    early = bd.forecast(names, 0.0, 3600.0, 1800.0)
+    late = bd.forecast(names, YEAR_S - 3600.0, 9000.0, 1800.0)
+    early = bd.forecast(names, 0.0, 5400.0, 1800.0)
+    assert late["time"][-1] == YEAR_S + 5400
     for p in names:
-        if p != "cloTim":  # clock time restarts with the year as well
-            np.testing.assert_allclose(late[p][2:], early[p], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(late[p][3:], early[p][1:], rtol=1e-9, atol=1e-9)
+    end = bd.forecast(["TDryBul", "cloTim"], YEAR_S, 0.0, 1.0)  # starts in the next year
+    assert end["cloTim"] == [0.0]
+    assert late["cloTim"][2] == YEAR_S
 
 
 def test_zero_order_hold_and_occupancy_artefact() -> None:
