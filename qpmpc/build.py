@@ -16,6 +16,7 @@ condensed form with tracking).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -149,6 +150,9 @@ class QPBuilder:
         self._build_P_structure()
         self._equality = np.zeros(m, bool)
         self._equality[self._rows["dynamics"]] = True
+        self._prepare_vectors()
+        if form == "sparse":
+            self._prepare_fast()
 
     # --- structure -------------------------------------------------------------------------
     def _coeff_masks(self) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
@@ -342,68 +346,286 @@ class QPBuilder:
         """Validate step data against the problem (idempotent)."""
         return data if isinstance(data, ResolvedStep) else ResolvedStep.from_data(self.problem, data)
 
+    def _history_map(self, model: ARXModel) -> tuple[object, NDArray[np.float64]]:
+        """Linear map ``θ = [y_past, u_past, d_past, d] ↦ rhs`` (sparse form) or ``↦ ψ`` (condensed).
+
+        Both are affine in the data for a fixed model, so the per-step work is one mat-vec.
+        Built from unit vectors through the direct formulas :meth:`_rhs`/:meth:`_free_response`.
+        """
+        cached = self._maps.get(id(model))
+        if cached is not None and cached[0] is model:
+            return cached[1], cached[2]
+        pb = self.problem
+        N, ny = pb.horizon, pb.ny
+        shapes = ((model.p, model.ny), (max(model.q - 1, 1), model.nu), (model.r - 1, model.nd), (N, model.nd))
+        sizes = [a * b for a, b in shapes]
+        K = sum(sizes)
+
+        def f(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+            parts, o = [], 0
+            for (a, b), s in zip(shapes, sizes):
+                parts.append(theta[o:o + s].reshape(a, b))
+                o += s
+            st = ResolvedStep(parts[0], parts[1], parts[2], parts[3], pb.c_u, pb.c_y, pb.y_lo, pb.y_hi, pb.u_min,
+                              pb.u_max, None, pb.gamma, model)
+            rhs = self._rhs(st, N)
+            return (rhs if self.form == "sparse" else self._free_response(st, rhs)).ravel()
+
+        base = f(np.zeros(K))
+        M = np.empty((N * ny, K))
+        unit = np.zeros(K)
+        for k in range(K):
+            unit[k] = 1.0
+            M[:, k] = f(unit) - base
+            unit[k] = 0.0
+        M[np.abs(M) < 1e-300] = 0.0
+        # dense for small maps (scipy's per-call overhead dominates there), CSR for large sparse ones
+        op: object = sp.csr_matrix(M) if M.size > 20000 and np.count_nonzero(M) < 0.3 * M.size else M
+        self._maps = {id(model): (model, op, base)}  # keep only the current model
+        return op, base
+
     def vectors(self, data: StepData | ResolvedStep) -> StepVectors:
         """``q``, ``lower``, ``upper`` and the objective offset for one step."""
         st = self.resolve(data)
         pb, lay, rows = self.problem, self.layout, self._rows
         N, ny = pb.horizon, pb.ny
-        Rm = np.asarray(pb.R)
-        u_prev = st.u_prev
-        q = np.zeros(lay.n)
-        cu = st.c_u.copy()
-        cu[0] -= 2.0 * Rm @ u_prev
-        offset = float(u_prev @ Rm @ u_prev)
-        cy = st.c_y.copy()
+        Rm = pb.R
+        u_prev = st.u_past[-1]
+        op, base = self._history_map(st.model)
+        theta = np.concatenate((st.y_past.ravel(), st.u_past.ravel(), st.d_past.ravel(), st.d.ravel()))
+        lin = op @ theta + base  # rhs (sparse form) or ψ (condensed), flattened (N·ny,)
+        q = np.empty(lay.n)
+        cu = st.c_u.ravel().copy()
+        if self._has_R:
+            Ru = Rm @ u_prev
+            cu[: pb.nu] -= 2.0 * Ru
+            offset = float(u_prev @ Ru)
+        else:
+            offset = 0.0
+        cy = st.c_y.ravel()
         if pb.Q is not None:
-            ref = st.y_ref  # validated non-None
-            cy -= 2.0 * np.einsum("tab,tb->ta", pb.Q, ref)
-            offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
-        q[lay.s_idx] = st.gamma
-        lower = np.empty(lay.m)
-        upper = np.empty(lay.m)
-        rhs = self._rhs(st, N)
+            ref = st.y_ref
+            Qr = np.einsum("tab,tb->ta", pb.Q, ref)  # type: ignore[arg-type]
+            cy = cy - 2.0 * Qr.ravel()
+            offset += float(ref.ravel() @ Qr.ravel())  # type: ignore[union-attr]
+        q[self._s_flat] = st.gamma.ravel()
+        lower = self._lower0.copy()
+        upper = self._upper0.copy()
         psi = None
         if self.form == "sparse":
-            q[lay.u_idx] = cu
-            q[lay.y_idx] = cy  # type: ignore[index]
-            lower[rows["dynamics"]] = rhs.ravel()
-            upper[rows["dynamics"]] = rhs.ravel()
-            shift = np.zeros((N, ny))
+            q[self._u_flat] = cu
+            q[self._y_flat] = cy
+            lower[rows["dynamics"]] = lin
+            upper[rows["dynamics"]] = lin
+            shift = None
         else:
-            psi = self._free_response(st, rhs)
+            psi = lin.reshape(N, ny)
             Phi = self._prediction_matrix(st.model)
-            gy = cy.ravel()
-            offset += float(st.c_y.ravel() @ psi.ravel())
+            gy = cy
             if pb.Q is not None:
-                dev = (psi - st.y_ref).ravel()  # type: ignore[operator]
-                Qbar = sp.block_diag(list(pb.Q)).tocsr()
-                gy = st.c_y.ravel() + 2.0 * (Qbar @ dev)
-                offset = float(u_prev @ Rm @ u_prev + st.c_y.ravel() @ psi.ravel() + dev @ (Qbar @ dev))
-            q[self._u_flat] = cu.ravel() + Phi.T @ gy
-            shift = psi
-        mk = self._mask
-        lower[rows["input_box"]] = st.u_min[mk["input_box"]]
-        upper[rows["input_box"]] = st.u_max[mk["input_box"]]
+                Qp = np.einsum("tab,tb->ta", pb.Q, psi).ravel()
+                gy = cy + 2.0 * Qp
+                offset += float(psi.ravel() @ Qp) - 2.0 * float(psi.ravel() @ Qr.ravel())
+            offset += float(st.c_y.ravel() @ lin)
+            q[self._u_flat] = cu + Phi.T @ gy
+            shift = lin
+        sel = self._sel
+        lower[rows["input_box"]] = st.u_min.ravel()[sel["input_box"]]
+        upper[rows["input_box"]] = st.u_max.ravel()[sel["input_box"]]
         if pb.du_min is not None:
-            mr = mk["input_rate"]
-            dlo, dhi = pb.du_min.copy(), pb.du_max.copy()
-            dlo[0] += u_prev
-            dhi[0] += u_prev
-            lower[rows["input_rate"]] = dlo[mr]
-            upper[rows["input_rate"]] = dhi[mr]
+            r0 = self._rate_first
+            lower[rows["input_rate"]] = self._du_lo
+            upper[rows["input_rate"]] = self._du_hi
+            lower[r0[0]] += u_prev[r0[1]]
+            upper[r0[0]] += u_prev[r0[1]]
         if pb.y_min is not None:
-            mh = mk["output_hard"]
-            lower[rows["output_hard"]] = (pb.y_min - shift)[mh]
-            upper[rows["output_hard"]] = (pb.y_max - shift)[mh]
-        soft = list(pb.soft_outputs)
-        sh = shift[:, soft]
-        lower[rows["soft_lower"]] = (st.y_lo - sh)[mk["soft_lower"]]
-        upper[rows["soft_lower"]] = np.inf
-        lower[rows["soft_upper"]] = -np.inf
-        upper[rows["soft_upper"]] = (st.y_hi - sh)[mk["soft_upper"]]
-        lower[rows["slack"]] = 0.0
-        upper[rows["slack"]] = np.inf
+            if shift is None:
+                lower[rows["output_hard"]] = self._yh_lo
+                upper[rows["output_hard"]] = self._yh_hi
+            else:
+                lower[rows["output_hard"]] = self._yh_lo - shift[sel["output_hard"]]
+                upper[rows["output_hard"]] = self._yh_hi - shift[sel["output_hard"]]
+        lo_v = st.y_lo.ravel()[sel["soft_lower"]]
+        hi_v = st.y_hi.ravel()[sel["soft_upper"]]
+        if shift is not None:
+            lo_v = lo_v - shift[self._soft_lin["soft_lower"]]
+            hi_v = hi_v - shift[self._soft_lin["soft_upper"]]
+        lower[rows["soft_lower"]] = lo_v
+        upper[rows["soft_upper"]] = hi_v
         return StepVectors(q, lower, upper, offset, psi)
+
+    # --- fast per-step path ---------------------------------------------------------------
+    _THETA = ("y_past", "u_past", "d_past", "d_forecast", "c_u", "c_y", "y_lo", "y_hi", "u_min", "u_max", "gamma", "y_ref")
+
+    def _prepare_fast(self) -> None:
+        """Sparse form: ``[q; lower; upper] = M θ + base`` for the model-independent part, where
+        ``θ`` stacks every per-step array; the dynamics rows add ``K θ_hist`` (model-dependent).
+
+        The same ``θ`` is validated in a few vectorised checks; anything unusual falls back to
+        :meth:`ResolvedStep.from_data`, which raises the precise error.
+        """
+        pb, lay, rows = self.problem, self.layout, self._rows
+        m = pb.model
+        N, nu, ny, ns = pb.horizon, pb.nu, pb.ny, pb.ns
+        nup = max(m.q - 1, 1)
+        shapes = {"y_past": (m.p, ny), "u_past": (nup, nu), "d_past": (m.r - 1, m.nd), "d_forecast": (N, m.nd),
+                  "c_u": (N, nu), "c_y": (N, ny), "y_lo": (N, ns), "y_hi": (N, ns), "u_min": (N, nu), "u_max": (N, nu),
+                  "gamma": (N, ns), "y_ref": (N, ny)}
+        if pb.Q is None:
+            del shapes["y_ref"]
+        off: dict[str, int] = {}
+        o = 0
+        for k, s in shapes.items():
+            off[k] = o
+            o += s[0] * s[1]
+        self._theta_shapes, self._theta_off, self._theta_len = shapes, off, o
+        n, mm = lay.n, lay.m
+        R_: list[np.ndarray] = []
+        C_: list[np.ndarray] = []
+        V_: list[np.ndarray] = []
+
+        def add(r, c, v) -> None:  # type: ignore[no-untyped-def]
+            r, c = np.asarray(r).ravel(), np.asarray(c).ravel()
+            R_.append(r)
+            C_.append(c)
+            v = np.asarray(v, np.float64)
+            V_.append(np.broadcast_to(v.ravel() if v.ndim else v, r.shape))
+
+        ar = lambda k, size: off[k] + np.arange(size)  # noqa: E731
+        add(self._u_flat, ar("c_u", N * nu), 1.0)
+        if self._has_R:
+            ii, jj = np.meshgrid(np.arange(nu), np.arange(nu), indexing="ij")
+            add(lay.u_idx[0][ii], off["u_past"] + (nup - 1) * nu + jj, -2.0 * pb.R)
+        add(self._y_flat, ar("c_y", N * ny), 1.0)
+        if pb.Q is not None:
+            t, a, b = np.meshgrid(np.arange(N), np.arange(ny), np.arange(ny), indexing="ij")
+            add(lay.y_idx[t, a], off["y_ref"] + t * ny + b, -2.0 * pb.Q)  # type: ignore[index]
+        add(self._s_flat, ar("gamma", N * ns), 1.0)
+        sel = self._sel
+        add(n + rows["input_box"], off["u_min"] + sel["input_box"], 1.0)
+        add(n + mm + rows["input_box"], off["u_max"] + sel["input_box"], 1.0)
+        add(n + rows["soft_lower"], off["y_lo"] + sel["soft_lower"], 1.0)
+        add(n + mm + rows["soft_upper"], off["y_hi"] + sel["soft_upper"], 1.0)
+        base = np.concatenate((np.zeros(n), self._lower0, self._upper0))
+        for r in (n + rows["input_box"], n + mm + rows["input_box"], n + rows["soft_lower"], n + mm + rows["soft_upper"]):
+            base[r] = 0.0  # these entries come from θ (±inf where a side is absent)
+        if pb.du_min is not None:
+            r0, i0 = self._rate_first
+            base[n + rows["input_rate"]] = self._du_lo
+            base[n + mm + rows["input_rate"]] = self._du_hi
+            add(n + r0, off["u_past"] + (nup - 1) * nu + i0, 1.0)
+            add(n + mm + r0, off["u_past"] + (nup - 1) * nu + i0, 1.0)
+        if pb.y_min is not None:
+            base[n + rows["output_hard"]] = self._yh_lo
+            base[n + mm + rows["output_hard"]] = self._yh_hi
+        r, c, v = np.concatenate(R_), np.concatenate(C_), np.concatenate(V_)
+        self._M0 = sp.csr_matrix((v, (r, c)), shape=(n + 2 * mm, o))
+        self._base0 = base
+        dyn = rows["dynamics"]
+        self._dyn_l, self._dyn_u = n + dyn, n + mm + dyn
+        self._hist_len = off["c_u"]  # θ[:hist_len] = [y_past, u_past, d_past, d]
+        # validation index sets on θ
+        fin = np.ones(o, bool)
+        absent = np.zeros(o, bool)
+        for k in ("u_min", "u_max", "y_lo", "y_hi"):
+            mask = pb._finite[k].ravel()  # noqa: SLF001
+            fin[off[k] + np.flatnonzero(~mask)] = False
+            absent[off[k] + np.flatnonzero(~mask)] = True
+        self._theta_fin = np.flatnonzero(fin)
+        self._theta_absent = np.flatnonzero(absent)
+        self._theta_all_finite = not absent.any()
+        pairs = []
+        for lo, hi in (("u_min", "u_max"), ("y_lo", "y_hi")):
+            both = np.flatnonzero(pb._finite[lo].ravel() & pb._finite[hi].ravel())  # noqa: SLF001
+            pairs.append((off[lo] + both, off[hi] + both))
+        self._theta_pairs = (np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
+        g = off["gamma"]
+        self._theta_gamma = slice(g, g + N * ns)
+
+    def _theta(self, data: StepData) -> NDArray[np.float64] | None:
+        """Stack the step data into θ, or ``None`` when the fast path does not apply."""
+        pb = self.problem
+        if data.model is not None and data.model is not pb.model:
+            return None
+        parts = []
+        for k, shape in self._theta_shapes.items():
+            v = getattr(data, k)
+            if v is None:
+                if k == "d_past" and shape[0] == 0:
+                    continue
+                if k in ("c_u", "c_y", "y_lo", "y_hi", "u_min", "u_max", "gamma"):
+                    v = getattr(pb, k)
+                else:
+                    return None
+            if type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != shape:
+                return None
+            parts.append(v.ravel())
+        theta = np.concatenate(parts)
+        if self._theta_all_finite:
+            if not math.isfinite(theta.sum()):
+                return None
+        elif not (math.isfinite(theta[self._theta_fin].sum()) and np.isinf(theta[self._theta_absent]).all()):
+            return None
+        lo, hi = self._theta_pairs
+        if (theta[lo] > theta[hi]).any() or (theta[self._theta_gamma] < 0).any():
+            return None
+        return theta
+
+    def step_vectors(self, data: StepData | ResolvedStep) -> tuple[StepVectors, ARXModel]:
+        """Per-step vectors and the model in effect; the fast path for plain arrays.
+
+        Equal to :meth:`vectors` (a test checks it); invalid data raise the same errors.
+        """
+        if self.form == "sparse" and isinstance(data, StepData):
+            theta = self._theta(data)
+            if theta is not None:
+                pb = self.problem
+                out = self._M0 @ theta + self._base0
+                op, base = self._history_map(pb.model)
+                rhs = op @ theta[: self._hist_len] + base
+                out[self._dyn_l] = rhs
+                out[self._dyn_u] = rhs
+                n, mm = self.layout.n, self.layout.m
+                u_prev = theta[self._theta_off["u_past"] + (self._theta_shapes["u_past"][0] - 1) * pb.nu:
+                               self._theta_off["u_past"] + self._theta_shapes["u_past"][0] * pb.nu]
+                offset = float(u_prev @ pb.R @ u_prev) if self._has_R else 0.0
+                if pb.Q is not None:
+                    ref = theta[self._theta_off["y_ref"]:].reshape(pb.horizon, pb.ny)
+                    offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
+                return StepVectors(out[:n], out[n:n + mm], out[n + mm:], offset, None), pb.model
+        st = self.resolve(data)
+        return self.vectors(st), st.model
+
+    def _prepare_vectors(self) -> None:
+        """Constant parts of the vectors and flat index maps (called once)."""
+        pb, lay, rows = self.problem, self.layout, self._rows
+        N, ny = pb.horizon, pb.ny
+        self._maps: dict[int, tuple[ARXModel, object, NDArray[np.float64]]] = {}
+        self._has_R = bool(np.any(pb.R))
+        self._s_flat = lay.s_idx.ravel()
+        self._y_flat = lay.y_idx.ravel() if lay.y_idx is not None else None
+        self._sel = {f: np.flatnonzero(self._mask[f]) for f in _FAMILIES}
+        lower0 = np.full(lay.m, -np.inf)
+        upper0 = np.full(lay.m, np.inf)
+        lower0[rows["slack"]] = 0.0
+        self._lower0, self._upper0 = lower0, upper0
+        if pb.du_min is not None:
+            sel = self._sel["input_rate"]
+            self._du_lo = pb.du_min.ravel()[sel]
+            self._du_hi = pb.du_max.ravel()[sel]
+            t = sel // pb.nu
+            first = np.flatnonzero(t == 0)
+            self._rate_first = (rows["input_rate"][first], sel[first] % pb.nu)
+        if pb.y_min is not None:
+            sel = self._sel["output_hard"]
+            self._yh_lo = pb.y_min.ravel()[sel]
+            self._yh_hi = pb.y_max.ravel()[sel]
+        soft = np.asarray(pb.soft_outputs, np.int64)
+        self._soft_lin = {}
+        for fam in ("soft_lower", "soft_upper"):
+            t, k = np.nonzero(self._mask[fam])
+            self._soft_lin[fam] = t * ny + soft[k]
+        del N
 
     def A_values(self, model: ARXModel | None = None) -> NDArray[np.float64]:
         """Values of ``A`` on the fixed pattern (CSC data order) for ``model``."""

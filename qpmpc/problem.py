@@ -18,6 +18,7 @@ the :class:`StepData` of each step may change their values but not their finiten
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,6 +150,8 @@ class MPCProblem:
             set_(hi, hv)
         if self.dense_coefficients is None:
             set_("dense_coefficients", m.time_varying)
+        # finiteness masks of the bounds, used to check step data cheaply
+        set_("_finite", {k: np.isfinite(getattr(self, k)) for k in ("u_min", "u_max", "y_lo", "y_hi")})
 
     @property
     def ns(self) -> int:
@@ -238,45 +241,64 @@ class ResolvedStep:
 
     @classmethod
     def from_data(cls, problem: MPCProblem, data: StepData) -> ResolvedStep:
-        """Validate ``data`` against ``problem`` (shapes, finiteness pattern, order of bounds)."""
+        """Validate ``data`` against ``problem`` (shapes, finiteness pattern, order of bounds).
+
+        Arrays already of the final shape and dtype take a fast path (a few numpy calls each);
+        anything else goes through the general converters, which also write the messages.
+        """
         if not isinstance(data, StepData):
             raise ProblemError(f"data: expected a StepData, got {type(data).__name__}")
         pb, m, N = problem, problem.model, problem.horizon
-        y_past = as_array("y_past", data.y_past, (m.p, m.ny))
-        u_past = as_array("u_past", data.u_past, (max(m.q - 1, 1), m.nu))
-        d_past = as_array("d_past", np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past, (m.r - 1, m.nd))
-        d = as_array("d_forecast", data.d_forecast, (N, m.nd))
 
-        def pick(name: str, width: int, allow_inf: bool = False) -> NDArray[np.float64]:
+        def fixed(name: str, v: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float64]:
+            # a finite sum means finite entries (an overflowing sum falls back to the full check)
+            if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == shape and math.isfinite(v.sum()):
+                return v
+            return as_array(name, v, shape)
+
+        def timed(name: str, width: int, default: NDArray[np.float64], allow_inf: bool = False) -> NDArray[np.float64]:
             v = getattr(data, name)
-            return getattr(pb, name) if v is None else broadcast_time(name, v, N, width, allow_inf=allow_inf)
-
-        out: dict[str, NDArray[np.float64]] = {}
-        for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", pb.ns)):
-            lv, hv = pick(lo, width, True), pick(hi, width, True)
-            for name, new, ref in ((lo, lv, getattr(pb, lo)), (hi, hv, getattr(pb, hi))):
-                changed = np.isfinite(new) != np.isfinite(ref)
+            if v is None:
+                return default
+            if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (N, width):
+                if allow_inf:
+                    if (np.isfinite(v) == pb._finite[name]).all():  # noqa: SLF001
+                        return v
+                elif math.isfinite(v.sum()):
+                    return v
+            a = broadcast_time(name, v, N, width, allow_inf=allow_inf)
+            if allow_inf:
+                changed = np.isfinite(a) != np.isfinite(default)
                 if changed.any():
-                    t, i = (int(v) for v in np.argwhere(changed)[0])
+                    t, i = (int(k) for k in np.argwhere(changed)[0])
                     raise ProblemError(
-                        f"{name}[{t}, {i}]: expected a {'finite value' if np.isfinite(ref[t, i]) else 'infinite value'} "
-                        f"as in the MPCProblem (which bounds exist fixes the QP's sparsity; build a new solver to change it), got {new[t, i]}"
+                        f"{name}[{t}, {i}]: expected {'a finite value' if np.isfinite(default[t, i]) else 'an infinite value'} "
+                        f"as in the MPCProblem (which bounds exist fixes the QP's sparsity; build a new solver to change it), got {a[t, i]}"
                     )
-            _check_order(lo, hi, lv, hv)
-            out[lo], out[hi] = lv, hv
-        gamma = pick("gamma", pb.ns)
-        if (gamma < 0).any():
+            return a
+
+        y_past = fixed("y_past", data.y_past, (m.p, m.ny))
+        u_past = fixed("u_past", data.u_past, (max(m.q - 1, 1), m.nu))
+        d_past = fixed("d_past", np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past, (m.r - 1, m.nd))
+        d = fixed("d_forecast", data.d_forecast, (N, m.nd))
+        bounds = {}
+        for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", pb.ns)):
+            lv = timed(lo, width, getattr(pb, lo), True)
+            hv = timed(hi, width, getattr(pb, hi), True)
+            if (lv is not getattr(pb, lo) or hv is not getattr(pb, hi)) and (lv > hv).any():
+                _check_order(lo, hi, lv, hv)
+            bounds[lo], bounds[hi] = lv, hv
+        gamma = timed("gamma", pb.ns, pb.gamma)
+        if data.gamma is not None and (gamma < 0).any():
             raise ProblemError(f"gamma: expected non-negative values, got min {gamma.min()}")
         y_ref = None
         if data.y_ref is not None:
-            y_ref = broadcast_time("y_ref", data.y_ref, N, m.ny)
+            y_ref = timed("y_ref", m.ny, np.zeros((N, m.ny)))
         elif pb.Q is not None:
             raise ProblemError("y_ref: expected an (N, ny) reference because the problem has a tracking weight Q, got None")
-        model = m
-        if data.model is not None:
-            model = _check_model(pb, data.model)
-        return cls(y_past, u_past, d_past, d, pick("c_u", m.nu), pick("c_y", m.ny), out["y_lo"], out["y_hi"],
-                   out["u_min"], out["u_max"], y_ref, gamma, model)
+        model = m if data.model is None or data.model is m else _check_model(pb, data.model)
+        return cls(y_past, u_past, d_past, d, timed("c_u", m.nu, pb.c_u), timed("c_y", m.ny, pb.c_y),
+                   bounds["y_lo"], bounds["y_hi"], bounds["u_min"], bounds["u_max"], y_ref, gamma, model)
 
 
 def _check_model(pb: MPCProblem, new: ARXModel) -> ARXModel:

@@ -85,6 +85,15 @@ class QP:
                 i = int(np.argmax(bad))
                 raise ProblemError(f"equality: row {i} is marked equality but lower={self.lower[i]} != upper={self.upper[i]}")
 
+    @classmethod
+    def unchecked(cls, P: sp.csc_matrix, q: NDArray[np.float64], A: sp.csc_matrix, lower: NDArray[np.float64],
+                  upper: NDArray[np.float64], equality: NDArray[np.bool_] | None = None, offset: float = 0.0) -> QP:
+        """Construct without validation (for internal hot paths whose inputs are already checked)."""
+        obj = object.__new__(cls)
+        for k, v in (("P", P), ("q", q), ("A", A), ("lower", lower), ("upper", upper), ("equality", equality), ("offset", offset)):
+            object.__setattr__(obj, k, v)
+        return obj
+
     @property
     def n(self) -> int:
         """Number of variables."""
@@ -116,7 +125,7 @@ class QP:
         A = self.A
         if A_values is not None:
             A = sp.csc_matrix((A_values, A.indices, A.indptr), shape=A.shape)
-        return QP(
+        return QP.unchecked(
             self.P,
             self.q if q is None else q,
             A,

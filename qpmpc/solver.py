@@ -107,23 +107,22 @@ class MPCSolver:
     def solve(self, data: StepData) -> Solution:
         """Solve one step. Never raises on solver failure unless ``raise_on_failure``."""
         t0 = time.perf_counter()
-        st: ResolvedStep = self.builder.resolve(data)
-        v: StepVectors = self.builder.vectors(st)
+        v, model = self.builder.step_vectors(data)
         if not self._is_setup:
-            qp = self.builder.build(st)
+            qp = self.builder.build(data)
             ts = time.perf_counter()
             self.backend.setup(qp)
             self._setup_time = time.perf_counter() - ts
             self._is_setup = True
-            self._model = st.model
+            self._model = model
             update_time = 0.0
         else:
             kw: dict[str, object] = {"q": v.q, "lower": v.lower, "upper": v.upper, "offset": v.offset}
-            if st.model is not self._model:
-                kw["A_values"] = self.builder.A_values(st.model)
+            if model is not self._model:
+                kw["A_values"] = self.builder.A_values(model)
                 if self.builder.P_depends_on_model:
-                    kw["P_values"] = self.builder.P_values(st.model)
-                self._model = st.model
+                    kw["P_values"] = self.builder.P_values(model)
+                self._model = model
             self.backend.update(**kw)  # type: ignore[arg-type]
             self._warm()
             update_time = time.perf_counter() - t0
@@ -132,7 +131,7 @@ class MPCSolver:
         solve_time = time.perf_counter() - ts
         if res.status.has_solution:
             self._last = res
-            u, y, s = self.builder.split(res.x, v, st.model)
+            u, y, s = self.builder.split(res.x, v, model)
         else:
             N, pb = self.problem.horizon, self.problem
             u, y, s = np.full((N, pb.nu), np.nan), np.full((N, pb.ny), np.nan), np.full((N, pb.ns), np.nan)

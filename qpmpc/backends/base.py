@@ -86,7 +86,7 @@ class Backend(abc.ABC):
             import scipy.sparse as sp
 
             P = sp.csc_matrix((P_values, qp.P.indices, qp.P.indptr), shape=qp.P.shape)
-            new = QP(P, new.q, new.A, new.lower, new.upper, new.equality, new.offset)
+            new = QP.unchecked(P, new.q, new.A, new.lower, new.upper, new.equality, new.offset)
         self._update(new, q=q, lower=lower, upper=upper, A_values=A_values, P_values=P_values)
         self._qp = new
 

@@ -59,8 +59,24 @@ class OSQPBackend(Backend):
             settings.pop("max_iter", None)
         self._solver = osqp.OSQP()
         self._solver.setup(qp.P, qp.q, qp.A, qp.lower, qp.upper, **settings)
+        # OSQP 1.x's Python wrapper rebuilds an info namespace and re-imports a constant on
+        # every call (about 30 µs, measured); its extension object offers the same calls
+        # without that overhead. Fall back to the public API if the layout ever changes.
+        ext = getattr(self._solver, "_solver", None)
+        needed = ("update_data_vec", "update_data_mat", "solve", "warm_start")
+        self._ext = ext if ext is not None and all(hasattr(ext, a) for a in needed) else None
+        self._inf = float(osqp.constant("OSQP_INFTY")) if self._ext is not None else np.inf
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+        ext = self._ext
+        if ext is not None:
+            inf = self._inf
+            if q is not None or lower is not None or upper is not None:
+                ext.update_data_vec(q=q, l=None if lower is None else np.maximum(lower, -inf),
+                                    u=None if upper is None else np.minimum(upper, inf))
+            if A_values is not None or P_values is not None:
+                ext.update_data_mat(P_x=P_values, P_i=None, A_x=A_values, A_i=None)
+            return
         kw = {}
         if q is not None:
             kw["q"] = q
@@ -76,7 +92,9 @@ class OSQPBackend(Backend):
             self._solver.update(**kw)
 
     def warm_start(self, x, y=None) -> None:  # type: ignore[no-untyped-def]
-        if y is None:
+        if self._ext is not None:
+            self._ext.warm_start(x, y)
+        elif y is None:
             self._solver.warm_start(x=x)
         else:
             self._solver.warm_start(x=x, y=y)
@@ -84,14 +102,19 @@ class OSQPBackend(Backend):
     def solve(self) -> QPResult:
         qp = self.qp
         try:
-            r = self._solver.solve(raise_error=False)
+            if self._ext is not None:
+                self._ext.solve()
+                info, sol = self._ext.info, self._ext.solution
+                x, y = sol.x, sol.y
+            else:
+                r = self._solver.solve(raise_error=False)
+                info, x, y = r.info, r.x, r.y
         except Exception as exc:  # noqa: BLE001 - a solver failure is a status
             return nan_result(Status.ERROR, qp.n, qp.m, message=f"osqp raised {exc!r}")
-        info = r.info
         status = _STATUS.get(str(info.status), Status.ERROR)
         t = float(info.solve_time + info.update_time + getattr(info, "polish_time", 0.0))
-        if not status.has_solution or r.x is None or not np.all(np.isfinite(r.x)):
+        if not status.has_solution or x is None or not np.all(np.isfinite(x)):
             status = status if not status.has_solution else Status.ERROR
             return nan_result(status, qp.n, qp.m, iterations=int(info.iter), solve_time_s=t, message=str(info.status))
-        return QPResult(status, np.array(r.x), np.array(r.y), float(info.obj_val) + qp.offset, int(info.iter), t,
+        return QPResult(status, np.array(x), np.array(y), float(info.obj_val) + qp.offset, int(info.iter), t,
                         float(info.prim_res), float(info.dual_res), str(info.status))

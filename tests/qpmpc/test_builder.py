@@ -133,3 +133,31 @@ def test_changing_which_bounds_exist_is_rejected() -> None:
     bad[2, 1] = np.inf
     with pytest.raises(ProblemError, match=r"u_max\[2, 1\]: expected a finite value.*got inf"):
         b.build(StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, u_max=bad))
+
+
+@pytest.mark.parametrize("kw", CASES + [dict(seed=13, tracking=True, rate=True, hard_y=True, inf_bounds=True)])
+def test_fast_step_path_equals_direct_vectors(kw) -> None:  # type: ignore[no-untyped-def]
+    """The affine per-step map gives the same vectors as the direct formulas."""
+    pb, data = random_problem(**kw)
+    b = QPBuilder(pb)
+    rng = np.random.default_rng(5)
+    for d in (data, random_step(pb, rng), random_step(pb, rng)):
+        fast, _ = b.step_vectors(d)
+        slow = b.vectors(ResolvedStep.from_data(pb, d))
+        np.testing.assert_allclose(fast.q, slow.q, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(np.isinf(fast.lower), np.isinf(slow.lower))
+        np.testing.assert_allclose(fast.lower, slow.lower, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.upper, slow.upper, rtol=1e-12, atol=1e-12)
+        assert fast.offset == pytest.approx(slow.offset, rel=1e-12, abs=1e-12)
+
+
+def test_fast_path_rejects_what_the_slow_path_rejects() -> None:
+    pb, data = random_problem(14)
+    b = QPBuilder(pb)
+    bad = np.array(data.y_lo)
+    bad[0, 0] = np.nan
+    with pytest.raises(ProblemError, match=r"y_lo"):
+        b.step_vectors(StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, y_lo=bad))
+    lo = np.where(np.isfinite(pb.u_min), pb.u_max + 1.0, -np.inf)
+    with pytest.raises(ProblemError, match=r"u_min/u_max: expected u_min <= u_max"):
+        b.step_vectors(StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, u_min=lo))

@@ -1,0 +1,226 @@
+"""Receding-horizon QP benchmark: backends side by side on the same sequences of problems.
+
+Each size is a closed loop of ``steps`` MPC steps on a building-shaped ARX model
+(:func:`qpmpc.examples.building_problem`); the sequence of step data is generated once and
+fed identically to every configuration. Per step we time the whole ``solve`` call (value
+update + warm start + solve, "update+solve") and the solver call alone ("solve"), and compare
+the objective to an independent reference (cvxpy + Clarabel at 1e-9).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from qpmpc.backends import available_backends, make_backend
+from qpmpc.examples import building_problem
+from qpmpc.options import SolverOptions
+from qpmpc.problem import MPCProblem, StepData
+from qpmpc.solver import MPCSolver
+
+__all__ = ["SIZES", "main", "run_size"]
+
+SIZES = {"S1": (1, 2, 10), "S2": (5, 13, 10), "S3": (5, 13, 96)}
+
+#: OSQP settings chosen by the study in benchmarks/RESULTS.md
+OSQP_TUNED = {"check_termination": 5, "adaptive_rho_interval": 25}
+
+
+@dataclass
+class Row:
+    size: str
+    name: str
+    total_ms: list[float]
+    solve_ms: list[float]
+    iters: list[int]
+    gaps: list[float]
+    failures: int
+
+    def stats(self) -> dict[str, float]:
+        t = np.asarray(self.total_ms)
+        s = np.asarray(self.solve_ms)
+        g = np.asarray(self.gaps) if self.gaps else np.asarray([np.nan])
+        return {"median": float(np.median(t)), "p90": float(np.percentile(t, 90)), "solve_median": float(np.median(s)),
+                "solve_p90": float(np.percentile(s, 90)), "iters": float(np.median(self.iters)) if self.iters else float("nan"),
+                "gap_median": float(np.nanmedian(g)), "gap_max": float(np.nanmax(g)), "failures": self.failures}
+
+
+def sequence(size: str, steps: int, seed: int = 0) -> tuple[MPCProblem, list[StepData]]:
+    """The closed-loop sequence of step data for one size (policy: Clarabel at 1e-9)."""
+    ny, nu, N = SIZES[size]
+    sc = building_problem(ny, nu, N, seed=seed)
+    policy = MPCSolver(sc.problem, "clarabel", options=SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
+    return sc.problem, [d for d, _ in sc.closed_loop(steps, lambda d: policy.solve(d).u[0])]
+
+
+def _run_mpc(size: str, name: str, make: Callable[[], MPCSolver], seq: Sequence[StepData], ref: Sequence[float]) -> Row:
+    solver = make()
+    solver.solve(seq[0])  # set up (not timed: setup is once per closed loop)
+    row = Row(size, name, [], [], [], [], 0)
+    for data, r in zip(seq, ref):
+        t0 = time.perf_counter()
+        sol = solver.solve(data)
+        row.total_ms.append((time.perf_counter() - t0) * 1e3)
+        row.solve_ms.append(sol.solve_time_s * 1e3)
+        row.iters.append(sol.iterations)
+        if sol.status.has_solution:
+            row.gaps.append(abs(sol.objective - r) / max(1.0, abs(r)))
+        else:
+            row.failures += 1
+    return row
+
+
+def _run_resetup(size: str, name: str, pb: MPCProblem, backend: str, options: SolverOptions,
+                 seq: Sequence[StepData], ref: Sequence[float]) -> Row:
+    """A new solver set up for every step (the builder is shared: only the solver is rebuilt)."""
+    base = MPCSolver(pb, backend, options=options)
+    row = Row(size, name, [], [], [], [], 0)
+    for data, r in zip(seq, ref):
+        t0 = time.perf_counter()
+        qp = base.builder.build(data)
+        b = make_backend(backend, options)
+        b.setup(qp)
+        ts = time.perf_counter()
+        res = b.solve()
+        t1 = time.perf_counter()
+        row.total_ms.append((t1 - t0) * 1e3)
+        row.solve_ms.append((t1 - ts) * 1e3)
+        row.iters.append(res.iterations)
+        if res.status.has_solution:
+            row.gaps.append(abs(res.objective - r) / max(1.0, abs(r)))
+        else:
+            row.failures += 1
+    return row
+
+
+def _run_cvxpy(size: str, name: str, pb: MPCProblem, solver: str, options: SolverOptions,
+               seq: Sequence[StepData], ref: Sequence[float]) -> Row:
+    from qpmpc.reference import CvxpyReference
+
+    cv = CvxpyReference(pb, solver, options)
+    cv.solve(seq[0])  # compile once
+    row = Row(size, name, [], [], [], [], 0)
+    for data, r in zip(seq, ref):
+        t0 = time.perf_counter()
+        sol = cv.solve(data)
+        row.total_ms.append((time.perf_counter() - t0) * 1e3)
+        stats = cv._prob.solver_stats  # noqa: SLF001 - the solver's own time
+        row.solve_ms.append((stats.solve_time or sol.solve_time_s) * 1e3)
+        row.iters.append(sol.iterations)
+        if sol.status.has_solution:
+            row.gaps.append(abs(sol.objective - r) / max(1.0, abs(r)))
+        else:
+            row.failures += 1
+    return row
+
+
+def osqp_options(eps: float, tuned: bool = True) -> SolverOptions:
+    return SolverOptions(eps_abs=eps, eps_rel=eps, max_iter=4000, backend_options=OSQP_TUNED if tuned else {})
+
+
+def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, progress: bool = True) -> list[Row]:
+    """Every configuration on one size."""
+    pb, seq = sequence(size, steps)
+    from qpmpc.reference import CvxpyReference
+
+    refsolver = CvxpyReference(pb, "CLARABEL", SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
+    ref = [refsolver.solve(d).objective for d in seq]
+    ipm = SolverOptions(eps_abs=1e-8, eps_rel=1e-8)
+    oo = osqp_options(eps)
+    backends = available_backends()
+    plan: list[tuple[str, Callable[[], Row]]] = [
+        ("qpmpc osqp (tuned)", lambda: _run_mpc(size, "qpmpc osqp (tuned)", lambda: MPCSolver(pb, "osqp", options=oo), seq, ref)),
+        ("cvxpy + OSQP", lambda: _run_cvxpy(size, "cvxpy + OSQP", pb, "OSQP", oo, seq, ref)),
+    ]
+    if not quick:
+        plan += [
+            ("qpmpc osqp (defaults)", lambda: _run_mpc(size, "qpmpc osqp (defaults)", lambda: MPCSolver(pb, "osqp", options=osqp_options(eps, False), warm_start="previous"), seq, ref)),
+            ("qpmpc osqp condensed", lambda: _run_mpc(size, "qpmpc osqp condensed", lambda: MPCSolver(pb, "osqp", options=oo, form="condensed"), seq, ref)),
+            ("qpmpc clarabel", lambda: _run_mpc(size, "qpmpc clarabel", lambda: MPCSolver(pb, "clarabel", options=ipm), seq, ref)),
+            ("qpmpc piqp", lambda: _run_mpc(size, "qpmpc piqp", lambda: MPCSolver(pb, "piqp", options=ipm), seq, ref)),
+            ("qpmpc piqp multistage", lambda: _run_mpc(size, "qpmpc piqp multistage", lambda: MPCSolver(
+                pb, "piqp", options=dataclasses.replace(ipm, backend_options={"kkt_solver": "sparse_multistage"})), seq, ref)),
+            ("qpmpc piqp condensed", lambda: _run_mpc(size, "qpmpc piqp condensed", lambda: MPCSolver(pb, "piqp", options=ipm, form="condensed"), seq, ref)),
+            ("cvxpy + Clarabel", lambda: _run_cvxpy(size, "cvxpy + Clarabel", pb, "CLARABEL", ipm, seq, ref)),
+            ("re-setup osqp", lambda: _run_resetup(size, "re-setup osqp", pb, "osqp", oo, seq, ref)),
+            ("re-setup clarabel", lambda: _run_resetup(size, "re-setup clarabel", pb, "clarabel", ipm, seq, ref)),
+        ]
+        for name in ("osqp", "clarabel", "piqp", "proxqp", "daqp"):
+            key = f"qpsolvers:{name}"
+            if key not in backends or (name == "daqp" and size == "S3"):
+                continue
+            opts = oo if name == "osqp" else ipm
+            form = "condensed" if name == "daqp" else "sparse"
+            label = f"qpsolvers {name}" + (" condensed" if form == "condensed" else "")
+            plan.append((label, lambda key=key, opts=opts, form=form, label=label: _run_mpc(
+                size, label, lambda: MPCSolver(pb, key, options=opts, form=form), seq, ref)))
+    rows = []
+    for label, fn in plan:
+        t0 = time.perf_counter()
+        rows.append(fn())
+        if progress:
+            st = rows[-1].stats()
+            print(f"  {size} {label:28s} median {st['median']:8.3f} ms  p90 {st['p90']:8.3f} ms  gap {st['gap_max']:.1e}  "
+                  f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+    return rows
+
+
+def machine() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+        model = next((ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name")), platform.processor())
+    except OSError:
+        model = platform.processor()
+    import os
+
+    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def table(rows: Sequence[Row]) -> str:
+    lines = ["| size | configuration | update+solve median (ms) | p90 (ms) | solve median (ms) | solve p90 (ms) | iters | rel. gap median | rel. gap max | failures |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        s = r.stats()
+        lines.append(f"| {r.size} | {r.name} | {s['median']:.3f} | {s['p90']:.3f} | {s['solve_median']:.3f} | {s['solve_p90']:.3f} | "
+                     f"{s['iters']:.0f} | {s['gap_median']:.1e} | {s['gap_max']:.1e} | {s['failures']} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``qpmpc bench``: run the benchmark, print the table, optionally write it to a file."""
+    ap = argparse.ArgumentParser(prog="qpmpc bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smallest size, OSQP native vs cvxpy only")
+    ap.add_argument("--steps", type=int, default=200, help="receding-horizon steps per size (default 200)")
+    ap.add_argument("--sizes", default=None, help="comma-separated subset of S1,S2,S3")
+    ap.add_argument("--eps", type=float, default=1e-4, help="OSQP tolerance (eps_abs = eps_rel) for native and cvxpy")
+    ap.add_argument("--output", default=None, help="write the Markdown table to this file")
+    args = ap.parse_args(argv)
+    sizes = ["S1"] if args.quick else (args.sizes.split(",") if args.sizes else list(SIZES))
+    for s in sizes:
+        if s not in SIZES:
+            ap.error(f"--sizes: expected names among {sorted(SIZES)}, got {s!r}")
+    rows: list[Row] = []
+    for s in sizes:
+        rows += run_size(s, args.steps, quick=args.quick, eps=args.eps)
+    text = table(rows)
+    print(text)
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    if "S1" in sizes:
+        native = next(r for r in rows if r.size == "S1" and r.name == "qpmpc osqp (tuned)").stats()["median"]
+        cvx = next(r for r in rows if r.size == "S1" and r.name == "cvxpy + OSQP").stats()["median"]
+        print(f"speedup_vs_cvxpy_small={cvx / native:.1f}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
