@@ -195,16 +195,24 @@ class EmbeddedEmulator:
         return out
 
     def _store(self, times: np.ndarray, values: Mapping[str, np.ndarray]) -> None:
-        self._chunks.append((np.asarray(times, dtype=float),
-                             {k: np.asarray(values[k], dtype=float) for k in self._store_keys}))
-        self._cache = None
+        """Append samples to the growable, time-major result store (amortised O(1))."""
+        m = len(times)
+        need = self._n + m
+        if need > self._buf.shape[0]:
+            cap = max(need, 2 * self._buf.shape[0], 1024)
+            buf = np.empty((cap, self._buf.shape[1]))
+            buf[: self._n] = self._buf[: self._n]
+            self._buf = buf
+        self._buf[self._n:need, 0] = times
+        for j, k in enumerate(self._store_keys, start=1):
+            self._buf[self._n:need, j] = values[k]
+        self._n = need
 
     def _stored(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        if self._cache is None:
-            t = np.concatenate([c[0] for c in self._chunks])
-            d = {k: np.concatenate([c[1][k] for c in self._chunks]) for k in self._store_keys}
-            self._cache = (t, d)
-        return self._cache
+        """Stored ``time`` and signals (read-only views of the first ``n`` rows)."""
+        view = self._buf[: self._n]
+        t = view[:, 0]
+        return t, {k: view[:, j] for j, k in enumerate(self._store_keys, start=1)}
 
     def _activate_values(self) -> dict[str, float]:
         return {u[:-2] + "_activate": float(self._fmu[u[:-2] + "_activate"]) for u in self._u_names}
@@ -245,8 +253,8 @@ class EmbeddedEmulator:
         self._fmu: dict[str, float | None] = {n: (0.0 if n.endswith("_activate") else None)
                                               for n in self._input_names}
         self._store_keys = self._measurements + self._input_names
-        self._chunks: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
-        self._cache: tuple[np.ndarray, dict[str, np.ndarray]] | None = None
+        self._buf = np.empty((0, 1 + len(self._store_keys)))
+        self._n = 0
         self._elapsed_ratios: list[float] = []
         self._tic: float | None = None
         t_w = max(start - warmup, 0.0)
@@ -462,7 +470,7 @@ class EmbeddedEmulator:
                 raise self._fail(400, f"Invalid value {v} for parameter {key}. {_FLOAT_MSG} "
                                       f"{type(v)}.") from None
         for p in names:
-            if p not in self._store_keys:
+            if p != "time" and p not in self._store_keys:
                 raise self._fail(400, f"Invalid point name {p} in parameter point_names.  Check "
                                       "lists of available inputs and measurements.")
         out: dict[str, list[float]] = {}
@@ -475,7 +483,7 @@ class EmbeddedEmulator:
                                       f"the window [{lo}, {hi}] (stored {t[0]} to {t[-1]}).")
             m = (t >= lo) & (t <= hi)
             for p in names:
-                out[p] = [float(x) for x in d[p][m]]
+                out[p] = [float(x) for x in (t if p == "time" else d[p])[m]]
             out["time"] = [float(x) for x in t[m]]
         self.last_message = f"Queried results data successfully for point names {names}."
         return out
@@ -675,6 +683,6 @@ class EmbeddedEmulator:
     def stop(self) -> None:
         """Stop the test; later calls raise ``BoptestError(400)`` (as an expired testid)."""
         self._stopped = True
-        self._chunks = []
-        self._cache = None
+        self._buf = np.empty((0, 1 + len(self._store_keys)))
+        self._n = 0
         self.last_message = "Test stopped."
