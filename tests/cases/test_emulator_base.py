@@ -324,8 +324,8 @@ def test_results_window_and_errors(emu: EmbeddedEmulator) -> None:
     r = emu.get_results(["fcu_oveFan_u"], "-Infinity", "Infinity")
     assert len(r["time"]) == 121
     assert emu.get_results([], 0, 10) == {}
-    assert emu.get_results(["time"], 0, 60) == {"time": [0.0, 30.0, 60.0]}
     assert emu.last_message == "Queried results data successfully for point names []."
+    assert emu.get_results(["time"], 0, 60) == {"time": [0.0, 30.0, 60.0]}
     assert emu.get_results(["fcu_oveFan_u"], 2000, 1000) == {"fcu_oveFan_u": [], "time": []}
     with pytest.raises(BoptestError) as ei:  # no stored sample >= start: BOPTEST fails (500)
         emu.get_results(["fcu_oveFan_u"], 1e6, 2e6)
