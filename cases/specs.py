@@ -153,6 +153,15 @@ class CaseSpec:
         Per zone: temperature/CO2 measurements and their bound forecast points.
     weather_prefix : str
         Prefix of the weather-station measurements (``zon_weaSta_`` or ``weaSta_``).
+    outputs : tuple[str, ...]
+        Default MPC outputs ``y``: zone temperatures, priced powers, plus (multizone) the AHU
+        supply-air temperature the paper bounds.
+    disturbances : tuple[str, ...]
+        Default disturbance forecast points ``d``: TDryBul, the three short-wave radiation
+        components, and per zone the internal gains and occupancy.
+    output_bounds : Mapping[str, tuple[float, float]]
+        Constant bounds of non-comfort outputs (K), e.g. multizone ``hvac_reaAhu_TSup_y`` in
+        [5, 20] degC as in the paper; comfort bounds come from the forecast points instead.
     """
 
     name: str
@@ -172,6 +181,9 @@ class CaseSpec:
     power_signals: Mapping[str, tuple[str, ...]]
     comfort: tuple[ComfortSignal, ...]
     weather_prefix: str
+    outputs: tuple[str, ...]
+    disturbances: tuple[str, ...]
+    output_bounds: Mapping[str, tuple[float, float]]
 
     @property
     def data_dir(self) -> Path:
@@ -270,6 +282,14 @@ def get_spec(name: str) -> CaseSpec:
         for z in zone_order
     )
     control = _control_inputs(name)
+    zone_outputs = tuple(c.measurement for c in comfort)
+    powers = tuple(x for sigs in power.values() for x in sigs)
+    extra = ("hvac_reaAhu_TSup_y",) if name == "multizone_office_simple_air" else ()
+    disturbances = ("TDryBul", "HGloHor", "HDirNor", "HDifHor") + tuple(
+        f"{v}[{z}]" for z in zone_order
+        for v in ("InternalGainsRad", "InternalGainsCon", "InternalGainsLat", "Occupancy"))
+    output_bounds = ({"hvac_reaAhu_TSup_y": (278.15, 293.15)}
+                     if name == "multizone_office_simple_air" else {})
     missing = [u for u in control if u not in inputs]
     if missing:  # data consistency, not user input
         raise RuntimeError(f"vendored inputs of {name} lack {missing}")
@@ -291,6 +311,9 @@ def get_spec(name: str) -> CaseSpec:
         power_signals=_freeze(power),
         comfort=comfort,
         weather_prefix="zon_weaSta_" if name == "bestest_air" else "weaSta_",
+        outputs=zone_outputs + powers + extra,
+        disturbances=disturbances,
+        output_bounds=_freeze(output_bounds),
     )
 
 

@@ -45,6 +45,9 @@ def test_spec_matches_boptest_metadata(case: str) -> None:
         assert c.measurement in spec.measurements and c.co2_measurement in spec.measurements
         for b in (c.lower_bound, c.upper_bound, c.co2_upper_bound):
             assert b in spec.forecast_points
+    assert all(o in spec.measurements for o in spec.outputs)
+    assert all(d in spec.forecast_points for d in spec.disturbances)
+    assert all(o in spec.outputs for o in spec.output_bounds)
     for sigs in spec.power_signals.values():
         assert all(s in spec.measurements and spec.measurements[s].unit == "W" for s in sigs)
 
