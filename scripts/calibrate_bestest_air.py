@@ -16,8 +16,10 @@ The CO2 initial value and sensor time constant are fitted separately on the firs
 
 Usage::
 
-    nice .venv/bin/python scripts/calibrate_bestest_air.py            # fit + report
+    nice .venv/bin/python scripts/calibrate_bestest_air.py            # fit (from params.json) + report
+    nice .venv/bin/python scripts/calibrate_bestest_air.py --from-prior   # fit from the priors
     nice .venv/bin/python scripts/calibrate_bestest_air.py --report   # report from params.json
+    nice .venv/bin/python scripts/calibrate_bestest_air.py --holdout --report  # + hold-out check
 
 Outputs: ``cases/data/bestest_air/calibration/params.json``, ``docs/calibration/bestest_air.md``
 and ``docs/calibration/bestest_air_*.png``.
@@ -219,7 +221,7 @@ class Calibrator:
             "results_initialize_advance": ev.init,
         }[name]
 
-    def residuals(self, ev: Evaluation) -> np.ndarray:
+    def residuals(self, ev: Evaluation, with_14day: bool = True) -> np.ndarray:
         parts: list[np.ndarray] = []
         for name, ref in self.series.items():
             res = self.series_result(ev, name)
@@ -232,7 +234,7 @@ class Calibrator:
             e.append(W_ENERGY * (k["ener_tot"] / ref["ener_tot"] - 1.0))
         k = kpis(ev.init, self.bd, 43200.0, 129600.0)
         e.append(W_ENERGY * (k["ener_tot"] / self.kpi_adv["ener_tot"] - 1.0))
-        for s in ev.scen:
+        for s in (ev.scen if with_14day else ()):
             k = kpis(ev.scen[s], self.bd, TEST_START_S[s])
             pub = self.published[s]
             e.append(W_ENERGY * (k["ener_tot"] / pub["ener_tot"] - 1.0))
@@ -257,8 +259,10 @@ def fit_co2(cal: Calibrator, params: BestestAirParams) -> BestestAirParams:
     return replace(params, co2_initial_ppm=float(sol.x[0]), co2_sensor_tau_s=float(sol.x[1]))
 
 
-def fit(cal: Calibrator, start: BestestAirParams, max_nfev: int) -> tuple[BestestAirParams, dict[str, float]]:
-    """Least-squares fit of the thermal parameters in :data:`FIT`."""
+def fit(cal: Calibrator, start: BestestAirParams, max_nfev: int,
+        with_14day: bool = True) -> tuple[BestestAirParams, dict[str, float]]:
+    """Least-squares fit of the thermal parameters in :data:`FIT` (optionally without the 14-day KPIs)."""
+    scen = SCENARIOS if with_14day else ("peak_heat_day", "typical_cool_day")
     names = list(FIT)
     lo = np.array([FIT[n][0] for n in names])
     hi = np.array([FIT[n][1] for n in names])
@@ -268,7 +272,7 @@ def fit(cal: Calibrator, start: BestestAirParams, max_nfev: int) -> tuple[Bestes
 
     def fun(x: np.ndarray) -> np.ndarray:
         p = replace(start, **{n: float(v) for n, v in zip(names, x)})
-        r = cal.residuals(cal.run(p))
+        r = cal.residuals(cal.run(p, scen), with_14day)
         count[0] += 1
         if count[0] % 10 == 1:
             print(f"  eval {count[0]:4d}  cost {0.5 * float(r @ r):.5f}  {time.time() - t_start:.0f} s  "
@@ -336,7 +340,8 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
         add(f"| `{f.name}` | {_fmt(getattr(prior, f.name))} | {_fmt(getattr(params, f.name))} | {bounds} |")
     add("")
     if info:
-        add("Fit statistics: " + ", ".join(f"{k} = {_fmt(float(v))}" for k, v in info.items()) + ".")
+        add("Fit statistics: " + ", ".join(
+            f"{k} = {v if isinstance(v, str) else _fmt(float(v))}" for k, v in info.items()) + ".")
         add("")
 
     # --- per-series table
@@ -554,6 +559,9 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
         f"`ener_tot` {(k2['ener_tot'] / r2['ener_tot'] - 1) * 100:+.0f} % off: errors of single "
         "days partly cancel over 14 days.")
     add("")
+    add("## Hold-out check")
+    add("")
+    lines.extend(holdout_section())
     add("## Why the fitted values are effective, not physical")
     add("")
     add(f"* `u_window_w_m2k` = {params.u_window_w_m2k:.2f} W/m²K is far below the ≈ 2.8–3 W/m²K of "
@@ -576,11 +584,63 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
         "powers are unaffected), fan heat (off in BOPTEST's compiled model), wind-driven "
         "infiltration (constant 0.5 ACH as in BOPTEST). Controllers are sampled every 30 s "
         "(BOPTEST: continuous), which is fine for `k = 0.1`, `Ti = 120 s`.")
-    add("* The 14-day targets are in-sample (they are in the fit). Out-of-sample evidence is limited "
-        "to the quantities that were not fitted: CO2, peak powers, per-series powers and the "
-        "other KPIs above.")
+    add("* The 14-day targets of the main calibration are in-sample (they are in the fit). "
+        "Out-of-sample evidence: the hold-out check above, and the quantities that were never "
+        "fitted (CO2 after day 0.5, peak powers, per-series powers, `results_set_scenario`, "
+        "initial states, the other KPIs).")
     add("")
     return "\n".join(lines) + "\n", rmse_all, kpi_rows  # type: ignore[return-value]
+
+
+HOLDOUT_PATH = PARAMS_PATH.parent / "holdout.json"
+
+
+def holdout(cal: Calibrator, max_nfev: int) -> dict[str, object]:
+    """Refit from the prior without any 14-day KPI and score the 14-day KPIs out of sample."""
+    start = fit_co2(cal, BestestAirParams())
+    params, info = fit(cal, start, max_nfev, with_14day=False)
+    ev = cal.run(params)
+    rows = {}
+    for s in SCENARIOS:
+        k = kpis(ev.scen[s], cal.bd, TEST_START_S[s])
+        pub = cal.published[s]
+        rows[s] = {n: {"published": pub[n], "ours": k[n]} for n in ("ener_tot", "tdis_tot")}
+    rmse = {}
+    for name, ref in cal.series.items():
+        d = resample(cal.series_result(ev, name), "zon_reaTRooAir_y", ref["time"]) - ref["zon_reaTRooAir_y"]
+        rmse[name] = float(np.sqrt(np.mean(d**2)))
+    out = {"command": "nice .venv/bin/python scripts/calibrate_bestest_air.py --holdout",
+           "fit": info, "params": params.to_dict(), "kpis_14day": rows, "rmse_k": rmse}
+    HOLDOUT_PATH.write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def holdout_section() -> list[str]:
+    """Report lines of the hold-out check (from ``holdout.json``)."""
+    if not HOLDOUT_PATH.exists():
+        return ["Hold-out check not run (`--holdout`)."]
+    h = json.loads(HOLDOUT_PATH.read_text())
+    lines = [
+        "Parameters refitted **from the prior without any 14-day KPI** (only the four temperature "
+        "series and the 2-day / 24-h energy references), then scored on the 14-day KPIs of all five "
+        "scenarios (`typical_heat_day`, `peak_cool_day`, `mix_day` are not in that fit at all; "
+        f"`{h['command']}`, stored in `cases/data/bestest_air/calibration/holdout.json`). The "
+        "emulator itself uses the full calibration above.",
+        "",
+        "| scenario | ener_tot published / hold-out (error) | tdis_tot published / hold-out (error) |",
+        "|---|---|---|",
+    ]
+    for s, r in h["kpis_14day"].items():
+        cells = []
+        for n in ("ener_tot", "tdis_tot"):
+            pub, our = r[n]["published"], r[n]["ours"]
+            cells.append(f"{pub:.4g} / {our:.4g} ({(our / pub - 1) * 100:+.1f} %)")
+        lines.append(f"| {s} | {cells[0]} | {cells[1]} |")
+    lines.append("")
+    lines.append("Hold-out zone-temperature RMSE (K): " + ", ".join(
+        f"`{k}` {v:.3f}" for k, v in h["rmse_k"].items()) + ".")
+    lines.append("")
+    return lines
 
 
 def write_params(params: BestestAirParams, info: dict[str, object]) -> None:
@@ -595,19 +655,27 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--report", action="store_true", help="only regenerate the report from params.json")
     ap.add_argument("--max-nfev", type=int, default=120, help="function evaluations of the fit")
+    ap.add_argument("--from-prior", action="store_true",
+                    help="start the fit from the dataclass priors instead of params.json")
+    ap.add_argument("--holdout", action="store_true",
+                    help="also refit without the 14-day KPIs and score them out of sample")
     args = ap.parse_args(argv)
     cal = Calibrator()
+    if args.holdout:
+        print("hold-out fit ...", flush=True)
+        holdout(cal, args.max_nfev)
     info: dict[str, object] = {}
     if args.report:
         params = load_calibrated_params()
         if PARAMS_PATH.exists():
             info = json.loads(PARAMS_PATH.read_text()).get("fit", {})
     else:
-        start = load_calibrated_params()
+        start = BestestAirParams() if args.from_prior else load_calibrated_params()
         print("fitting CO2 ...", flush=True)
         start = fit_co2(cal, start)
         print("fitting thermal parameters ...", flush=True)
         params, info = fit(cal, start, args.max_nfev)
+        info["start"] = "prior" if args.from_prior or not PARAMS_PATH.exists() else "params.json"
         write_params(params, info)
         print(json.dumps(params.to_dict(), indent=1))
     text, rmse, _ = report(cal, params, info)  # type: ignore[misc]

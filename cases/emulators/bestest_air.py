@@ -51,13 +51,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
 
+from cases.boundary import BoundaryData
 from cases.emulators.base import sample_times
 from cases.specs import get_spec
 
@@ -739,7 +740,7 @@ class _WeatherCache:
     BLOCK_S = 86400.0
     MAX_BLOCKS = 4
 
-    def __init__(self, boundary: object, names: tuple[str, ...]) -> None:
+    def __init__(self, boundary: BoundaryData, names: tuple[str, ...]) -> None:
         self.boundary = boundary
         self.names = names
         self._blocks: dict[int, dict[str, np.ndarray]] = {}
@@ -750,7 +751,7 @@ class _WeatherCache:
             if len(self._blocks) >= self.MAX_BLOCKS:  # drop the oldest day (runs are chronological)
                 del self._blocks[next(iter(self._blocks))]
             t = b * self.BLOCK_S + np.arange(int(self.BLOCK_S / SAMPLE_S) + 1) * SAMPLE_S
-            hit = {k: self.boundary.weather_measured(k, t) for k in self.names}  # type: ignore[attr-defined]
+            hit = {k: self.boundary.weather_measured(k, t) for k in self.names}
             self._blocks[b] = hit
         return hit
 
@@ -775,7 +776,7 @@ class _WeatherCache:
                     for k in self.names:
                         out[k][sel] = blk[k][j]
             return out
-        return {k: self.boundary.weather_measured(k, times) for k in self.names}  # type: ignore[attr-defined]
+        return {k: self.boundary.weather_measured(k, times) for k in self.names}
 
 
 class BestestAirPhysics:
@@ -798,7 +799,7 @@ class BestestAirPhysics:
         self.model = BestestAirModel(params)
         self._state: BestestAirState | None = None
         self._cache: _WeatherCache | None = None
-        self._cache_owner: object | None = None
+        self._cache_owner: BoundaryData | None = None
         self._weather_names = tuple(sorted(set(WEATHER_MEASUREMENTS.values()) | set(PHYSICS_WEATHER)))
 
     @property
@@ -808,23 +809,21 @@ class BestestAirPhysics:
             raise RuntimeError("call reset() before simulate()")
         return self._state
 
-    def _weather(self, boundary: object, times: np.ndarray) -> dict[str, np.ndarray]:
+    def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
         if self._cache is None or self._cache_owner is not boundary:
             self._cache = _WeatherCache(boundary, self._weather_names)
             self._cache_owner = boundary
         return self._cache.at(times)
 
-    def reset(self, start_time_s: float, boundary: object | None = None) -> dict[str, float]:
+    def reset(self, start_time_s: float, boundary: BoundaryData | None = None) -> dict[str, float]:
         """Initial state (20 degC everywhere, CO2 sensor 0 ppm, controllers at rest) at ``start_time_s``.
 
-        Returns every measurement and ``_u`` input at ``start_time_s``; weather-station values
-        need ``boundary`` (else they are NaN).
+        Returns ``time``, every measurement and every ``_u`` input at ``start_time_s``
+        (weather-station values from ``boundary``, default the vendored bestest_air data).
         """
         self._state = self.model.initial_state(float(start_time_s))
         out = self.model.outputs_at_state(self._state, {})
         if boundary is None:
-            from cases.boundary import BoundaryData
-
             boundary = BoundaryData.for_case("bestest_air")
         wx = self._weather(boundary, np.array([float(start_time_s)]))
         for meas, point in WEATHER_MEASUREMENTS.items():
@@ -832,7 +831,7 @@ class BestestAirPhysics:
         return {"time": float(start_time_s), **{k: out[k] for k in MEASUREMENTS + INPUTS}}
 
     def simulate(
-        self, t0_s: float, t1_s: float, overrides: Mapping[str, float], boundary: object
+        self, t0_s: float, t1_s: float, overrides: Mapping[str, float], boundary: BoundaryData
     ) -> dict[str, np.ndarray]:
         """Advance from ``t0_s`` to ``t1_s``; samples at BOPTEST's storage times (30 s, last at ``t1``).
 
