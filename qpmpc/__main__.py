@@ -1,0 +1,3 @@
+from qpmpc.cli import main
+
+raise SystemExit(main())
