@@ -315,7 +315,7 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
         f"(report only: `--report`). Machine: {platform.machine()}, Python {platform.python_version()}.")
     add("")
     add("The embedded emulator (`cases/emulators/bestest_air.py`) is a **reduced-order** model: "
-        "5 thermal capacities (zone air incl. furniture, exterior-wall block as two nodes, roof inner "
+        "5 thermal capacities (zone air with a fitted capacity factor, exterior-wall block as two nodes, roof inner "
         "layer, floor slab), beam/diffuse solar on the 12 m² south glazing (Fresnel double glazing) "
         "and on every opaque surface (sol-air temperature with sky long-wave loss), 0.5 ACH "
         "infiltration, the BOPTEST internal-gain schedule, the ideal fan-coil unit and the baseline "

@@ -445,6 +445,9 @@ class BestestAirModel:
         hit = self._modal_cache.get(key)
         if hit is not None:
             return hit
+        if len(self._modal_cache) > 256:  # arbitrary step sizes: keep the cache bounded
+            self._modal_cache.clear()
+            self._disc_cache.clear()
         phi, gam = self._discrete(dt)
         vinv = self._v_inv
         ed_th = np.exp(self._lam * dt)

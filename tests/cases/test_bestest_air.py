@@ -24,8 +24,9 @@ from cases.specs import DATA_DIR
 
 REF = DATA_DIR / "bestest_air" / "reference"
 CP_AIR = 1006.0
-#: Zone-temperature RMSE bound on the vendored reference series (calibration report).
-RMSE_BOUND_K = 0.5
+#: Zone-temperature RMSE bound on the vendored reference series (target 0.5 K; the calibration
+#: report docs/calibration/bestest_air.md gives 0.21 K on both series).
+RMSE_BOUND_K = 0.3
 
 
 @pytest.fixture(scope="module")
@@ -179,3 +180,19 @@ def test_calibrated_params_are_the_default() -> None:
     assert BestestAirPhysics().model.params == p
     with pytest.raises(ValueError, match="unknown"):
         BestestAirParams.from_dict({"nope": 1.0})
+
+
+def test_emulator_initial_state_matches_boptest() -> None:
+    """``initialize(43200, 43200)`` through the emulator API against BOPTEST's initial_values.csv."""
+    from cases.emulators import make_emulator
+
+    with (REF / "initial_values.csv").open() as fh:
+        ref = {r[0]: float(r[1]) for r in list(csv.reader(fh))[1:]}
+    emu = make_emulator("bestest_air")
+    got = emu.initialize(43200.0, 43200.0)
+    assert got["zon_reaTRooAir_y"] == pytest.approx(ref["zon_reaTRooAir_y"], abs=0.2)
+    assert got["zon_reaCO2RooAir_y"] == pytest.approx(ref["zon_reaCO2RooAir_y"], abs=5.0)
+    for k in ("fcu_oveTSup_u", "fcu_oveFan_u", "con_oveTSetHea_u", "con_oveTSetCoo_u",
+              "zon_reaPLig_y", "zon_reaPPlu_y", "zon_weaSta_reaWeaTDryBul_y",
+              "zon_weaSta_reaWeaSolHouAng_y"):
+        assert got[k] == pytest.approx(ref[k], rel=1e-4, abs=1e-6), k
