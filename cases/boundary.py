@@ -4,9 +4,17 @@ Reproduces BOPTEST's boundary-data pipeline (BOPTEST.md section 2.3) from the da
 ``cases/data/<case>/``:
 
 * **Weather reader curve** (what the weather station measures). For every ``.mos`` column an
-  Akima spline (:class:`scipy.interpolate.Akima1DInterpolator`) through the hourly values,
-  periodic over the 365-day year; the short-wave radiation columns (``HGloHor``, ``HDirNor``,
-  ``HDifHor``) are shifted 1800 s earlier and clipped at 0. Conversions: K = degC + 273.15,
+  Akima spline through the hourly values in the file's own units, as Modelica's
+  ``CombiTimeTable`` (``ContinuousDerivative``) computes it: divided differences
+  ``d_i = (y_{i+1} - y_i)/(t_{i+1} - t_i)``, two extrapolated differences at each end
+  (``2 d_1 - d_2`` ...), slopes ``c_i = (w1 d_{i-1} + w2 d_i)/(w1 + w2)`` with
+  ``w1 = |d_{i+1} - d_i|``, ``w2 = |d_{i-1} - d_{i-2}|`` and ``(d_{i-1} + d_i)/2`` only when
+  ``w1 + w2 == 0`` exactly (no tolerance: with floating-point noise in the differences this picks
+  one side, which BOPTEST's outputs show, and which ``scipy``'s Akima with its relative tolerance
+  does not reproduce); cubic Hermite between the knots; periodic beyond the last row. The
+  short-wave radiation columns (``HGloHor``, ``HDirNor``, ``HDifHor``) are shifted 1800 s earlier. The reader's limiters clip radiation, ``HHorIR``,
+  ``winSpe``, ``ceiHei`` at 0, ``relHum``, ``nTot``, ``nOpa`` to [0, 1] and ``winDir`` to
+  [0, 2 pi]. Conversions (after the spline): K = degC + 273.15,
   ``relHum`` % / 100, sky covers tenths / 10, ``winDir`` deg -> rad, ``pAtm`` = 101325 Pa. A file
   starting after t = 0 (DRYCOLD, 3600 s) is linear over ``[0, t_first]`` from BOPTEST's
   t = 0 values (vendored). Derived quantities as the Modelica Buildings reader computes them:
@@ -47,7 +55,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import Akima1DInterpolator
+from scipy.interpolate import CubicHermiteSpline
 
 from cases.specs import DATA_DIR, WEATHER_POINTS, get_spec
 
@@ -68,6 +76,12 @@ YEAR_S = 31_536_000.0
 WEATHER_SAMPLE_S = 900.0
 _P_ATM = 101325.0
 _SHORT_WAVE = ("HGloHor", "HDirNor", "HDifHor")
+# the reader's limiter blocks (after unit conversion)
+_LIMITS: dict[str, tuple[float, float]] = {
+    "HGloHor": (0.0, np.inf), "HDirNor": (0.0, np.inf), "HDifHor": (0.0, np.inf),
+    "HHorIR": (0.0, np.inf), "relHum": (0.0, 1.0), "nTot": (0.0, 1.0), "nOpa": (0.0, 1.0),
+    "winSpe": (0.0, np.inf), "winDir": (0.0, 2 * math.pi), "ceiHei": (0.0, np.inf),
+}
 _MOS_POINT = {
     "TDryBul": ("TDryBul_degC", lambda v: v + 273.15),
     "TDewPoi": ("TDewPoi_degC", lambda v: v + 273.15),
@@ -127,6 +141,23 @@ def _wet_bulb(t_dry: np.ndarray, phi: np.ndarray, p: float = _P_ATM) -> np.ndarr
         if np.max(np.abs(step)) < 1e-11:
             break
     return tw
+
+
+def _modelica_akima_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Knot slopes of Modelica's Akima spline (``ModelicaStandardTables``), see module doc."""
+    n = len(t)
+    d = np.empty(n + 3)
+    d[2:n + 1] = (y[1:] - y[:-1]) / (t[1:] - t[:-1])
+    d[1] = 2.0 * d[2] - d[3]
+    d[0] = 2.0 * d[1] - d[2]
+    d[n + 1] = 2.0 * d[n] - d[n - 1]
+    d[n + 2] = 2.0 * d[n + 1] - d[n]
+    w1 = np.abs(d[3:n + 3] - d[2:n + 2])
+    w2 = np.abs(d[1:n + 1] - d[0:n])
+    w = w1 + w2
+    degenerate = w == 0.0
+    c = (w1 * d[1:n + 1] + w2 * d[2:n + 2]) / np.where(degenerate, 1.0, w)
+    return np.where(degenerate, 0.5 * (d[1:n + 1] + d[2:n + 2]), c)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -230,7 +261,7 @@ class BoundaryData:
         self.latitude_rad = math.radians(float(self._mos["latitude_deg"]))
         self.longitude_rad = math.radians(float(self._mos["longitude_deg"]))
         self.timezone_s = float(self._mos["timezone_h"]) * 3600.0
-        self._splines: dict[str, tuple[Akima1DInterpolator, float]] = {}
+        self._splines: dict[str, tuple[CubicHermiteSpline, float, float]] = {}
         self.point_names: tuple[str, ...] = tuple(spec.forecast_points)
         missing = [p for p in self.point_names if p not in self.zoh and p not in WEATHER_POINTS]
         if missing:  # data consistency
@@ -245,25 +276,24 @@ class BoundaryData:
         return cls(case)
 
     # ------------------------------------------------------------------ weather reader curve
-    def _spline(self, point: str) -> tuple[Akima1DInterpolator, float]:
+    def _spline(self, point: str) -> tuple[CubicHermiteSpline, float, float]:
+        """Modelica-Akima spline of a ``.mos`` column, native units, (spline, t_first, t_last)."""
         if point not in self._splines:
-            col, conv = _MOS_POINT[point]
-            t = self._mos["time"]
-            v = np.asarray(conv(self._mos[col]), dtype=float)
+            col, _ = _MOS_POINT[point]
             shift = -1800.0 if point in _SHORT_WAVE else 0.0
-            # Akima with its natural end conditions at the first row (as Modelica's table);
-            # periodic continuation past the last row.
-            k = 4
-            tt = np.concatenate([t + shift, t[:k] + shift + YEAR_S])
-            vv = np.concatenate([v, v[:k]])
-            self._splines[point] = (Akima1DInterpolator(tt, vv), float(t[0]))
+            t = self._mos["time"] + shift
+            v = np.asarray(self._mos[col], dtype=float)
+            self._splines[point] = (CubicHermiteSpline(t, v, _modelica_akima_slopes(t, v)),
+                                    float(t[0]), float(t[-1]))
         return self._splines[point]
 
     def _mos_curve(self, point: str, times: np.ndarray) -> np.ndarray:
-        f, t_first = self._spline(point)
-        out = f(times)
-        if t_first > 0.0 and ("t0." + _MOS_POINT[point][0]) in self._mos:
-            col, conv = _MOS_POINT[point]
+        f, t_lo, t_hi = self._spline(point)
+        col, conv = _MOS_POINT[point]
+        tt = np.where(times > t_hi, t_lo + np.mod(times - t_lo, t_hi - t_lo), times)
+        out = np.asarray(conv(f(tt)), dtype=float)
+        t_first = float(self._mos["time"][0])
+        if t_first > 0.0 and ("t0." + col) in self._mos:
             early = times < t_first
             if np.any(early):
                 v0 = float(conv(np.asarray(self._mos["t0." + col])))
@@ -273,9 +303,8 @@ class BoundaryData:
                     early = times < t_first - 1800.0
                     lin = np.full_like(times, v0)
                 out = np.where(early, lin, out)
-        if point in _SHORT_WAVE:
-            out = np.maximum(out, 0.0)
-        return out
+        lo, hi = _LIMITS.get(point, (-np.inf, np.inf))
+        return np.clip(out, lo, hi)
 
     def weather_measured(self, name: str, times: Sequence[float] | np.ndarray) -> np.ndarray:
         """Weather-station value (smooth reader curve) of a weather point at ``times`` (s).

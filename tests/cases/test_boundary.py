@@ -62,22 +62,24 @@ def test_put_forecast_one_reference(bd: BoundaryData) -> None:
     assert fc["EmissionsElectricPower"] == ref["EmissionsElectricPower"].tolist()
 
 
-# max deviation of the smooth reader curve from the (500-point, linearly re-interpolated)
-# weather-station references, BOPTEST.md section 2.3: radiation 0.03 W/m2, dry bulb / dew point
-# 0.08 K, relative humidity 0.002, sky covers 0.03; derived quantities (computed here).
-STATION_TOL = {"TDryBul": 0.1, "TDewPoi": 0.1, "relHum": 0.002, "HGloHor": 0.03,
-               "HDirNor": 0.03, "HDifHor": 0.03, "HHorIR": 1.0, "nTot": 0.03, "nOpa": 0.03,
-               "pAtm": 1e-9, "lat": 1e-7, "lon": 1e-7, "cloTim": 0.01, "solTim": 0.01,
-               "solDec": 1e-6, "solHouAng": 1e-5, "solZen": 1e-5, "solAlt": 1e-5,
-               "TBlaSky": 0.5, "TWetBul": 0.5}
+# Max deviation of the reader curve from the weather-station references (500 points,
+# 8 significant digits, linearly re-interpolated from 30-s samples): the references' own
+# resolution, except radiation near sunrise/sunset (interpolation of a kinked curve).
+STATION_TOL = {"TDryBul": 1e-3, "TDewPoi": 1e-3, "TWetBul": 1e-3, "TBlaSky": 1e-3,
+               "relHum": 1e-4, "nTot": 1e-4, "nOpa": 1e-4, "winSpe": 1e-3, "winDir": 1e-3,
+               "HGloHor": 0.01, "HDirNor": 0.03, "HDifHor": 0.005, "HHorIR": 0.002,
+               "ceiHei": 4.0, "pAtm": 1e-9, "lat": 1e-7, "lon": 1e-7, "cloTim": 0.01,
+               "solTim": 0.01, "solDec": 1e-6, "solHouAng": 1e-5, "solZen": 1e-5,
+               "solAlt": 1e-5}
 
 
 @pytest.mark.parametrize("which", ["results_initialize_initial", "results_initialize_advance"])
 def test_weather_station_measurements(bd: BoundaryData, which: str) -> None:
-    """Weather-station outputs of the real emulator over days 0-1.5 (both climates)."""
+    """All 23 weather-station outputs of the real emulator over days 0-1.5 (both climates)."""
     spec = get_spec(bd.case)
     ref = _table(DATA_DIR / bd.case / "reference" / f"{which}.csv")
     t = ref["time"]
+    assert set(STATION_TOL) == set(WEATHER_POINTS)
     for p, tol in STATION_TOL.items():
         got = bd.weather_measured(p, t)
         err = np.max(np.abs(got - ref[spec.weather_measurement(p)]))
@@ -178,3 +180,20 @@ def test_uncertain_solar_bounds_and_night() -> None:
         uncertain_forecast("HGloHor", "extreme", det, 48 * 3600.0, 1)
     with pytest.raises(ValueError, match="shape"):
         uncertain_forecast("TDryBul", "low", det, 24 * 3600.0, 1)
+
+
+@pytest.mark.parametrize("period", ["peak_heat_day", "typical_cool_day"])
+def test_weather_station_over_scenario_periods(bd: BoundaryData, period: str) -> None:
+    """Dry bulb (and, multizone, global horizontal) over 9 days of each reference period.
+
+    Checks the Modelica Akima rule (exact-zero degenerate test in the file's units) where the
+    hourly data have equal consecutive slopes: scipy's Akima is off by up to 0.38 K there.
+    """
+    spec = get_spec(bd.case)
+    ref = _table(DATA_DIR / bd.case / "reference" / f"results_{period}.csv")
+    t = ref["time"]
+    err = np.abs(bd.weather_measured("TDryBul", t) - ref[spec.weather_measurement("TDryBul")])
+    assert err.max() < 1e-3
+    key = spec.weather_measurement("HGloHor")
+    if key in ref:
+        assert np.abs(bd.weather_measured("HGloHor", t) - ref[key]).max() < 0.05
