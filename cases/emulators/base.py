@@ -348,6 +348,8 @@ class EmbeddedEmulator:
                 raise self._fail(400, f"Invalid value {final_time} for parameter final_time. "
                                       f"{_FLOAT_MSG} {type(final_time)}.") from None
         try:
+            if not (math.isfinite(vals[0]) and math.isfinite(vals[1])):
+                raise ValueError("start_time and warmup_period must be finite")
             payload = self._initialize(vals[0], vals[1], final)
         except BoptestError:
             raise
@@ -440,6 +442,9 @@ class EmbeddedEmulator:
         t0 = self._time
         t1 = min(t0 + self._step, self._end_time)
         try:
+            if not math.isfinite(t1):
+                raise ValueError(f"cannot simulate to t = {t1} (step {self._step}, end time "
+                                 f"{self._end_time})")
             self._run(t0, t1, self._overrides())
         except Exception as exc:
             import traceback
@@ -526,8 +531,13 @@ class EmbeddedEmulator:
                 if dt != 3600.0:
                     message = (f"Value {dt} for parameter interval. Note that error model for "
                                f"{kind}_uncertainty scenario validated at hourly intervals.")
-        out = self.boundary.forecast(names, self._time, h, dt)
-        self._apply_uncertainty(names, h, out)
+        try:
+            if not math.isfinite(h) or h / dt > 1e7:
+                raise ValueError(f"forecast of {h} s at {dt} s intervals is too long")
+            out = self.boundary.forecast(names, self._time, h, dt)
+            self._apply_uncertainty(names, h, out)
+        except Exception as exc:
+            raise self._fail(500, f"Failed to query the test case forecast data: {exc}") from exc
         self.last_message = message
         return out
 

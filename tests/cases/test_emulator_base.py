@@ -479,3 +479,18 @@ def test_uncertain_forecasts(emu: EmbeddedEmulator) -> None:
     other = EmbeddedEmulator(FirstOrderZone())
     other.set_scenario({"temperature_uncertainty": "medium", "seed": 2})
     assert other.get_forecast(["TDryBul"], 24 * 3600, 3600)["TDryBul"] != f1["TDryBul"]
+
+
+def test_non_finite_requests_fail_cleanly(emu: EmbeddedEmulator) -> None:
+    """Where BOPTEST's simulator/forecaster would fail (500), never hang or exhaust memory."""
+    with pytest.raises(BoptestError) as ei:
+        emu.get_forecast(["TDryBul"], "Infinity", 3600)
+    assert ei.value.status == 500
+    with pytest.raises(BoptestError) as ei:
+        emu.initialize("Infinity", 0)
+    assert ei.value.status == 500
+    emu.initialize(0, 0)
+    emu.set_step("Infinity")
+    with pytest.raises(BoptestError) as ei:
+        emu.advance({})
+    assert ei.value.status == 500 and emu.time == 0.0
