@@ -80,7 +80,7 @@ from cases.interface import BoptestError, BoptestWarning
 from cases.kpi import PRICE_SCENARIOS, KpiReport, compute_kpis
 from cases.specs import CaseSpec
 
-__all__ = ["CasePhysics", "EmbeddedEmulator", "BOPTEST_VERSION", "SAMPLE_S"]
+__all__ = ["BOPTEST_VERSION", "SAMPLE_S", "CasePhysics", "EmbeddedEmulator", "sample_times"]
 
 #: Version string reported by ``get_version`` (BOPTEST's at the vendored snapshot).
 BOPTEST_VERSION = "1.0.0-dev"
