@@ -149,6 +149,7 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
             ("qpmpc piqp multistage", lambda: _run_mpc(size, "qpmpc piqp multistage", lambda: MPCSolver(
                 pb, "piqp", options=dataclasses.replace(ipm, backend_options={"kkt_solver": "sparse_multistage"})), seq, ref)),
             ("qpmpc piqp condensed", lambda: _run_mpc(size, "qpmpc piqp condensed", lambda: MPCSolver(pb, "piqp", options=ipm, form="condensed"), seq, ref)),
+            ("qpmpc daqp condensed", lambda: _run_mpc(size, "qpmpc daqp condensed", lambda: MPCSolver(pb, "daqp", form="condensed"), seq, ref)),
             ("cvxpy + Clarabel", lambda: _run_cvxpy(size, "cvxpy + Clarabel", pb, "CLARABEL", ipm, seq, ref)),
             ("re-setup osqp", lambda: _run_resetup(size, "re-setup osqp", pb, "osqp", oo, seq, ref)),
             ("re-setup clarabel", lambda: _run_resetup(size, "re-setup clarabel", pb, "clarabel", ipm, seq, ref)),

@@ -6,6 +6,7 @@ name                      backend
 ``"osqp"``                native OSQP (ADMM), updates + warm start
 ``"clarabel"``            native Clarabel (interior point), in-place data updates
 ``"piqp"``                native PIQP (proximal interior point), in-place updates
+``"daqp"``                native DAQP (dense dual active set), best with ``form="condensed"``
 ``"qpsolvers:<solver>"``  any installed qpsolvers solver (a new solver per call)
 ========================= ==================================================================
 
@@ -24,7 +25,7 @@ from qpmpc.options import SolverOptions
 __all__ = ["Backend", "available_backends", "make_backend"]
 
 _NATIVE = {"osqp": ("osqp", "osqp_", "OSQPBackend"), "clarabel": ("clarabel", "clarabel_", "ClarabelBackend"),
-           "piqp": ("piqp", "piqp_", "PIQPBackend")}
+           "piqp": ("piqp", "piqp_", "PIQPBackend"), "daqp": ("daqp", "daqp_", "DAQPBackend")}
 
 
 def available_backends() -> list[str]:
@@ -50,7 +51,8 @@ def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
     if name in _NATIVE:
         mod, file, cls = _NATIVE[name]
         if importlib.util.find_spec(mod) is None:
-            raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{mod}]\"")
+            extra = "qpsolvers" if mod == "daqp" else mod
+            raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{extra}]\"")
         module = importlib.import_module(f"qpmpc.backends.{file}")
         return getattr(module, cls)(options)
     if name.startswith("qpsolvers:"):

@@ -93,15 +93,16 @@ class PIQPBackend(Backend):
             st = self._solver.solve()
         except Exception as exc:  # noqa: BLE001
             return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"piqp raised {exc!r}")
+        dt = time.perf_counter() - t0  # PIQP reports run_time only with compute_timings on
         res = self._solver.result
         info = res.info
         status = _STATUS.get(st.name, Status.ERROR)
         x = np.array(res.x)
         if not status.has_solution or not np.all(np.isfinite(x)):
             status = status if not status.has_solution else Status.ERROR
-            return nan_result(status, qp.n, qp.m, iterations=int(info.iter), solve_time_s=float(info.run_time), message=st.name)
+            return nan_result(status, qp.n, qp.m, iterations=int(info.iter), solve_time_s=dt, message=st.name)
         y = np.zeros(qp.m)
         y[self._eq] = np.array(res.y)
         y[self._in] = np.array(res.z_u) - np.array(res.z_l)
-        return QPResult(status, x, y, qp.objective(x), int(info.iter), float(info.run_time),
+        return QPResult(status, x, y, qp.objective(x), int(info.iter), dt,
                         float(info.primal_res), float(info.dual_res), st.name)

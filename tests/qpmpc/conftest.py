@@ -5,7 +5,7 @@ import pytest
 from qpmpc.backends import available_backends
 
 # Every installed backend that returns solutions at tight tolerances.
-BACKENDS = [b for b in ("osqp", "clarabel", "piqp") if b in available_backends()]
+BACKENDS = [b for b in ("osqp", "clarabel", "piqp", "daqp") if b in available_backends()]
 QPSOLVERS = [b for b in available_backends() if b.startswith("qpsolvers:") and b not in ("qpsolvers:scs", "qpsolvers:ecos")]
 HAS_CVXPY = importlib.util.find_spec("cvxpy") is not None
 

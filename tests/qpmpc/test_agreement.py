@@ -16,6 +16,7 @@ TIGHT = {
     "osqp": SolverOptions(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, backend_options={"polishing": True}),
     "clarabel": SolverOptions(eps_abs=1e-10, eps_rel=1e-10),
     "piqp": SolverOptions(eps_abs=1e-10, eps_rel=1e-10),
+    "daqp": SolverOptions(),
 }
 REF = SolverOptions(eps_abs=1e-10, eps_rel=1e-10)
 

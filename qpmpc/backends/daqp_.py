@@ -1,0 +1,92 @@
+"""Native DAQP backend (dual active set, dense), set up once, updated, warm-started.
+
+DAQP solves ``min ½xᵀHx + fᵀx s.t. blower ≤ Ax ≤ bupper`` with dense matrices; equality rows
+are marked with sense 5. It suits small QPs, especially the condensed form (outputs
+eliminated, ``H`` positive definite when ``R ≻ 0`` and ``ρ > 0``). After ``update`` DAQP
+starts from the previous active set, which is its warm start. A singular ``H`` (sparse form
+without tracking) is handled by DAQP's automatic proximal regularisation (``eps_prox < 0``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from qpmpc.backends._rows import equality_rows
+from qpmpc.backends.base import Backend, import_optional, nan_result
+from qpmpc.options import native_settings
+from qpmpc.qp import QP
+from qpmpc.solution import QPResult, Status
+
+__all__ = ["DAQPBackend"]
+
+_BIG = 1e30
+DAQP_SETTINGS = frozenset({"primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
+                           "fval_bound", "eps_prox", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt", "sing_tol",
+                           "refactor_tol", "eq_reduction", "presolve"})
+
+
+class DAQPBackend(Backend):
+    """DAQP (dense dual active-set).
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> from qpmpc import QP
+    >>> qp = QP(sp.csc_matrix(np.eye(1)), np.array([-2.0]), sp.csc_matrix(np.eye(1)), np.zeros(1), np.ones(1))
+    >>> b = DAQPBackend(); b.setup(qp); r = b.solve()
+    >>> (r.status.value, round(float(r.x[0]), 6))
+    ('solved', 1.0)
+    """
+
+    name = "daqp"
+    supports_warm_start = False  # the active set carries over by itself
+
+    def _setup(self, qp: QP) -> None:
+        daqp = import_optional("daqp", "qpsolvers")
+        self._model = daqp.Model()
+        eq = equality_rows(qp)
+        self._sense = np.where(eq, 5, 0).astype(np.int32)
+        H = qp.full_P().toarray()
+        A = qp.A.toarray()
+        st = native_settings("daqp", self.options, DAQP_SETTINGS)
+        st.setdefault("eps_prox", -1.0)  # automatic regularisation for singular H
+        self._model.setup(H, qp.q.copy(), A, np.minimum(qp.upper, _BIG), np.maximum(qp.lower, -_BIG), self._sense)
+        settings = dict(self._model.settings)
+        settings.update({k: v for k, v in st.items() if v is not None})
+        self._model.settings = settings
+        self._H, self._A = H, A
+
+    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+        kw: dict[str, object] = {}
+        if q is not None:
+            kw["f"] = np.asarray(q, dtype=np.float64)
+        if upper is not None:
+            kw["bupper"] = np.minimum(new.upper, _BIG)
+        if lower is not None:
+            kw["blower"] = np.maximum(new.lower, -_BIG)
+        if A_values is not None:
+            self._A = new.A.toarray()
+            kw["A"] = self._A
+        if P_values is not None:
+            self._H = new.full_P().toarray()
+            kw["H"] = self._H
+        if kw:
+            self._model.update(**kw)
+
+    def solve(self) -> QPResult:
+        qp = self.qp
+        t0 = time.perf_counter()
+        try:
+            x, fval, flag, info = self._model.solve()
+        except Exception as exc:  # noqa: BLE001
+            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"daqp raised {exc!r}")
+        dt = time.perf_counter() - t0
+        status = Status.SOLVED if flag in (1, 2) else Status.INFEASIBLE if flag == -1 else Status.MAX_ITERATIONS if flag == -4 else Status.ERROR
+        x = np.asarray(x, dtype=np.float64)
+        if not status.has_solution or not np.all(np.isfinite(x)):
+            status = status if not status.has_solution else Status.ERROR
+            return nan_result(status, qp.n, qp.m, iterations=int(info.get("iterations", 0)), solve_time_s=dt, message=f"exitflag {flag}")
+        y = np.asarray(info.get("lam", np.zeros(qp.m)), dtype=np.float64)
+        return QPResult(status, x, y, qp.objective(x), int(info.get("iterations", 0)), dt, message=f"exitflag {flag}")
