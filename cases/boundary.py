@@ -11,13 +11,13 @@ Reproduces BOPTEST's boundary-data pipeline (BOPTEST.md section 2.3) from the da
   ``w1 = |d_{i+1} - d_i|``, ``w2 = |d_{i-1} - d_{i-2}|`` and ``(d_{i-1} + d_i)/2`` only when
   ``w1 + w2 == 0`` exactly (no tolerance: with floating-point noise in the differences this picks
   one side, which BOPTEST's outputs show, and which ``scipy``'s Akima with its relative tolerance
-  does not reproduce); cubic Hermite between the knots; periodic beyond the last row. The
+  does not reproduce); cubic Hermite between the knots, linear with the end slopes outside the table. The
   short-wave radiation columns (``HGloHor``, ``HDirNor``, ``HDifHor``) are shifted 1800 s earlier. The reader's limiters clip radiation, ``HHorIR``,
   ``winSpe``, ``ceiHei`` at 0, ``relHum``, ``nTot``, ``nOpa`` to [0, 1] and ``winDir`` to
   [0, 2 pi]. Conversions (after the spline): K = degC + 273.15,
-  ``relHum`` % / 100, sky covers tenths / 10, ``winDir`` deg -> rad, ``pAtm`` = 101325 Pa. A file
-  starting after t = 0 (DRYCOLD, 3600 s) is linear over ``[0, t_first]`` from BOPTEST's
-  t = 0 values (vendored). Derived quantities as the Modelica Buildings reader computes them:
+  ``relHum`` % / 100, sky covers tenths / 10, ``winDir`` deg -> rad, ``pAtm`` = 101325 Pa. So a file
+  starting after t = 0 (DRYCOLD, 3600 s) is linear over ``[0, t_first]`` (as BOPTEST's station
+  outputs are). Derived quantities as the Modelica Buildings reader computes them:
 
   - ``TBlaSky = TDryBul * eps^(1/4)``, ``eps = (0.787 + 0.764 ln(TDewPoi/273.15))
     (1 + 0.0224 n - 0.0035 n^2 + 0.00028 n^3)``, n = opaque sky cover in tenths;
@@ -261,7 +261,7 @@ class BoundaryData:
         self.latitude_rad = math.radians(float(self._mos["latitude_deg"]))
         self.longitude_rad = math.radians(float(self._mos["longitude_deg"]))
         self.timezone_s = float(self._mos["timezone_h"]) * 3600.0
-        self._splines: dict[str, tuple[CubicHermiteSpline, float, float]] = {}
+        self._splines: dict[str, tuple[CubicHermiteSpline, np.ndarray, np.ndarray]] = {}
         self.point_names: tuple[str, ...] = tuple(spec.forecast_points)
         missing = [p for p in self.point_names if p not in self.zoh and p not in WEATHER_POINTS]
         if missing:  # data consistency
@@ -276,33 +276,27 @@ class BoundaryData:
         return cls(case)
 
     # ------------------------------------------------------------------ weather reader curve
-    def _spline(self, point: str) -> tuple[CubicHermiteSpline, float, float]:
-        """Modelica-Akima spline of a ``.mos`` column, native units, (spline, t_first, t_last)."""
+    def _spline(self, point: str) -> tuple[CubicHermiteSpline, np.ndarray, np.ndarray]:
+        """Modelica-Akima spline of a ``.mos`` column in its own units: (spline, knots, slopes)."""
         if point not in self._splines:
             col, _ = _MOS_POINT[point]
             shift = -1800.0 if point in _SHORT_WAVE else 0.0
             t = self._mos["time"] + shift
             v = np.asarray(self._mos[col], dtype=float)
-            self._splines[point] = (CubicHermiteSpline(t, v, _modelica_akima_slopes(t, v)),
-                                    float(t[0]), float(t[-1]))
+            c = _modelica_akima_slopes(t, v)
+            self._splines[point] = (CubicHermiteSpline(t, v, c), t, c)
         return self._splines[point]
 
     def _mos_curve(self, point: str, times: np.ndarray) -> np.ndarray:
-        f, t_lo, t_hi = self._spline(point)
+        f, knots, slopes = self._spline(point)
         col, conv = _MOS_POINT[point]
-        tt = np.where(times > t_hi, t_lo + np.mod(times - t_lo, t_hi - t_lo), times)
-        out = np.asarray(conv(f(tt)), dtype=float)
-        t_first = float(self._mos["time"][0])
-        if t_first > 0.0 and ("t0." + col) in self._mos:
-            early = times < t_first
-            if np.any(early):
-                v0 = float(conv(np.asarray(self._mos["t0." + col])))
-                v1 = float(conv(self._mos[col][0]))
-                lin = v0 + (v1 - v0) * times / t_first
-                if point in _SHORT_WAVE:  # shifted curve: linear only before its first knot
-                    early = times < t_first - 1800.0
-                    lin = np.full_like(times, v0)
-                out = np.where(early, lin, out)
+        y = self._mos[col]
+        # outside the table: linear extrapolation with the end slopes (what BOPTEST's reader
+        # shows over DRYCOLD's [0, 3600 s) before its first row)
+        out = np.where(times < knots[0], y[0] + slopes[0] * (times - knots[0]),
+                       np.where(times > knots[-1], y[-1] + slopes[-1] * (times - knots[-1]),
+                                f(np.clip(times, knots[0], knots[-1]))))
+        out = np.asarray(conv(out), dtype=float)
         lo, hi = _LIMITS.get(point, (-np.inf, np.inf))
         return np.clip(out, lo, hi)
 

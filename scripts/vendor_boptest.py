@@ -8,8 +8,7 @@ override with ``--src``) and writes ``cases/data/``:
 * ``cases/data/<case>/get_inputs.json, get_measurements.json, get_forecast_points.json`` --
   BOPTEST's exact ``/inputs``, ``/measurements``, ``/forecast_points`` payloads (copies).
 * ``cases/data/<case>/weather_mos.npz`` -- the hourly TMY3 columns the weather reader needs
-  (raw ``.mos`` values, float64, original units) plus the location header; for a file that starts
-  after t = 0 (DRYCOLD), BOPTEST's t = 0 reader values (``t0.<column>``, from its t = 0 forecast).
+  (raw ``.mos`` values, float64, original units) plus the location header.
 * ``cases/data/<case>/boundary_zoh.npz`` -- every non-weather boundary column (prices, emission
   factors, set points, CO2 limits, gains, occupancy) already put on BOPTEST's internal one-year
   grid by zero-order hold (BOPTEST.md section 2.3 item 1), stored losslessly as change points
@@ -200,24 +199,7 @@ def vendor_boundary_zoh(
     return counts
 
 
-# put_forecast_all.csv column -> (stored .mos column, conversion back to .mos units)
-FIRST_ROW_FROM_FORECAST = {
-    "TDryBul": ("TDryBul_degC", lambda v: v - 273.15),
-    "TDewPoi": ("TDewPoi_degC", lambda v: v - 273.15),
-    "relHum": ("relHum_percent", lambda v: v * 100.0),
-    "HHorIR": ("HHorIR_Wh_m2", lambda v: v),
-    "HGloHor": ("HGloHor_Wh_m2", lambda v: v),
-    "HDirNor": ("HDirNor_Wh_m2", lambda v: v),
-    "HDifHor": ("HDifHor_Wh_m2", lambda v: v),
-    "winDir": ("winDir_deg", lambda v: np.rad2deg(v)),
-    "winSpe": ("winSpe_m_s", lambda v: v),
-    "nTot": ("nTot_tenths", lambda v: v * 10.0),
-    "nOpa": ("nOpa_tenths", lambda v: v * 10.0),
-    "ceiHei": ("ceiHei_m", lambda v: v),
-}
-
-
-def vendor_mos(mos: Path, dst: Path, forecast_all: Path | None = None) -> None:
+def vendor_mos(mos: Path, dst: Path) -> None:
     lat = lon = tz = None
     rows: list[list[float]] = []
     for line in mos.read_text(errors="replace").splitlines():
@@ -233,16 +215,6 @@ def vendor_mos(mos: Path, dst: Path, forecast_all: Path | None = None) -> None:
     arrays["latitude_deg"] = np.asarray(lat)
     arrays["longitude_deg"] = np.asarray(lon)
     arrays["timezone_h"] = np.asarray(tz)
-    if data[0, 0] > 0.0 and forecast_all is not None:
-        # The .mos starts after t = 0 (DRYCOLD: 3600 s). BOPTEST's reader then reports, at t = 0,
-        # values that are neither the first nor the last row, and varies linearly to the first
-        # row over [0, first time). They are taken from BOPTEST's own t = 0 forecast.
-        header, fc = read_csv_columns(forecast_all)
-        row0 = {h: fc[0, i] for i, h in enumerate(header)}
-        if row0["time"] != 0.0:
-            raise ValueError(f"{forecast_all}: first row time expected 0, received {row0['time']}")
-        for point, (col, conv) in FIRST_ROW_FROM_FORECAST.items():
-            arrays["t0." + col] = np.asarray(float(conv(row0[point])))
     write_npz(dst, arrays)
 
 
@@ -256,8 +228,7 @@ def vendor_case(case: str, src: Path, dst: Path) -> dict[str, object]:
         copy_file(s / name, d / name)
     for name in ("get_inputs.json", "get_measurements.json", "get_forecast_points.json"):
         copy_file(s / "reference" / name, d / name)
-    vendor_mos(s / "resources" / MOS_FILES[case], d / "weather_mos.npz",
-               s / "reference" / "put_forecast_all.csv")
+    vendor_mos(s / "resources" / MOS_FILES[case], d / "weather_mos.npz")
     tables = boundary_tables(case, s / "resources")
     step = grid_step(tables, 900.0)
     counts = vendor_boundary_zoh(tables, step, d / "boundary_zoh.npz")
@@ -311,9 +282,7 @@ Contents (per test case `bestest_air/`, `multizone_office_simple_air/`):
 * `weather_mos.npz`: hourly TMY3 columns of the `.mos` weather file (raw values and units:
   time s, temperatures degC, RH %, pressure Pa, radiation Wh/m2, wind deg and m/s, sky cover
   tenths, ceiling m) and the location (lat/lon deg, time zone h). `cases.boundary` turns them into
-  BOPTEST's weather (Akima spline, BOPTEST.md section 2.3). bestest_air only: `t0.<column>`, the
-  values BOPTEST's reader reports at t = 0 (DRYCOLD starts at 3600 s; taken from BOPTEST's t = 0
-  forecast `reference/put_forecast_all.csv`), between which and the first row the reader is linear.
+  BOPTEST's weather (Modelica's Akima spline, BOPTEST.md section 2.3).
 * `boundary_zoh.npz`: every non-weather boundary column on BOPTEST's internal one-year grid
   (`grid_step_s`: 600 s bestest_air, 900 s multizone), zero-order hold, stored as change points
   `<column>.t` / `<column>.v` (lossless). Multizone `internal_setpoints_occupancy` rebuilt from
