@@ -45,6 +45,7 @@ sys.path.insert(0, str(ROOT))
 from cases.boundary import BoundaryData  # noqa: E402
 from cases.emulators.bestest_air import (  # noqa: E402
     PARAMS_PATH,
+    PRIOR_PARAMS,
     BestestAirModel,
     BestestAirParams,
     BestestAirPhysics,
@@ -77,7 +78,7 @@ FIT: dict[str, tuple[float, float]] = {
     "envelope_conductance_factor": (0.4, 2.5),
     "mass_factor": (0.2, 3.0),
     "floor_solar_fraction": (0.05, 0.95),
-    "solar_absorptance": (0.2, 0.95),
+    "h_out_w_m2k": (3.0, 100.0),
 }
 W_ENERGY = 3.0  # weight of a relative energy error (10 % ~ 0.3 K of RMSE)
 W_TDIS = 1.0
@@ -333,7 +334,7 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
     add("")
     add("| parameter | prior | calibrated | fit bounds |")
     add("|---|---|---|---|")
-    prior = BestestAirParams()
+    prior = BestestAirParams.from_dict(PRIOR_PARAMS)
     for f in fields(BestestAirParams):
         b = FIT.get(f.name)
         bounds = f"[{b[0]}, {b[1]}]" if b else ("fit (CO2, separate)" if f.name.startswith("co2") else "fixed")
@@ -571,12 +572,16 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
         "envelope (acts through the masses). The window has no thermal node and the interior "
         "long-wave exchange between surfaces is lumped into one film coefficient "
         f"(`h_in_w_m2k` = {params.h_in_w_m2k:.2f} W/m²K, convective-like).")
-    add(f"* `solar_absorptance` = {params.solar_absorptance:.2f} (BESTEST: 0.6) and "
-        f"`solar_transmittance_factor` = {params.solar_transmittance_factor:.2f} absorb the "
-        "differences of our sky model (isotropic diffuse, fixed exterior film 10 W/m²K plus "
-        "linearised radiation, constant sky view factors) from Modelica Buildings' exterior "
-        "surface models (wind-dependent convection, Perez diffuse radiation, sky temperature "
-        "exchange).")
+    add(f"* `h_out_w_m2k` = {params.h_out_w_m2k:.0f} W/m²K is fitted while the BESTEST solar "
+        f"absorptance {params.solar_absorptance:.1f} is kept: the value is far above a physical "
+        "exterior convection coefficient (≈ 10–30 W/m²K in Denver's wind). It makes the opaque "
+        "exterior surfaces track the outdoor air more closely than our sol-air model would, damping "
+        "both absorbed solar and sky long-wave loss, and stands in for what is not modelled: the "
+        "exterior siding node, wind-dependent convection, Perez diffuse radiation and the nonlinear "
+        "sky exchange of Modelica Buildings. (An earlier variant fitted the absorptance with "
+        "`h_out` = 10 W/m²K fixed: it converged to an absorptance of 0.23 at a 29 % higher cost.) "
+        f"`solar_transmittance_factor` = {params.solar_transmittance_factor:.2f} scales our Fresnel "
+        "glazing model (which omits the inward-flowing share of the glass-absorbed solar).")
     add(f"* `air_capacity_factor` = {params.air_capacity_factor:.2f} sits at its lower bound "
         "(the air alone): the morning heating spikes (fan 1, 40 °C supply, 13 kW) want a fast "
         "air node; BOPTEST's air volume has no furniture mass either.")
@@ -597,7 +602,7 @@ HOLDOUT_PATH = PARAMS_PATH.parent / "holdout.json"
 
 def holdout(cal: Calibrator, max_nfev: int) -> dict[str, object]:
     """Refit from the prior without any 14-day KPI and score the 14-day KPIs out of sample."""
-    start = fit_co2(cal, BestestAirParams())
+    start = fit_co2(cal, BestestAirParams.from_dict(PRIOR_PARAMS))
     params, info = fit(cal, start, max_nfev, with_14day=False)
     ev = cal.run(params)
     rows = {}
@@ -670,7 +675,7 @@ def main(argv: list[str] | None = None) -> int:
         if PARAMS_PATH.exists():
             info = json.loads(PARAMS_PATH.read_text()).get("fit", {})
     else:
-        start = BestestAirParams() if args.from_prior else load_calibrated_params()
+        start = BestestAirParams.from_dict(PRIOR_PARAMS) if args.from_prior else load_calibrated_params()
         print("fitting CO2 ...", flush=True)
         start = fit_co2(cal, start)
         print("fitting thermal parameters ...", flush=True)

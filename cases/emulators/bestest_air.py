@@ -72,6 +72,7 @@ __all__ = [
     "fan_power_w",
     "load_calibrated_params",
     "PARAMS_PATH",
+    "PRIOR_PARAMS",
 ]
 
 PARAMS_PATH = Path(__file__).resolve().parents[1] / "data" / "bestest_air" / "calibration" / "params.json"
@@ -182,9 +183,42 @@ def fan_power_w(fan: np.ndarray | float) -> np.ndarray:
     return m / _RHO_AIR * _DP_DESIGN_PA * (f * f) / _ETA_FAN
 
 
+#: Prior (uncalibrated) parameter values: BESTEST 900 physics where stated (BOPTEST.md 2.1),
+#: engineering guesses otherwise. The calibration starts from these.
+PRIOR_PARAMS: dict[str, float] = {
+    "air_capacity_factor": 2.0,
+    "h_in_w_m2k": 3.0,
+    "u_window_w_m2k": 3.0,
+    "solar_transmittance_factor": 1.0,
+    "envelope_conductance_factor": 1.0,
+    "mass_factor": 1.0,
+    "solar_absorptance": 0.6,
+    "floor_solar_fraction": 0.6,
+    "infiltration_ach_per_h": 0.5,
+    "h_out_w_m2k": 10.0,
+    "co2_initial_ppm": 253.0,
+    "co2_sensor_tau_s": 30.0,
+}
+
+
+def _calibrated_values(path: Path) -> dict[str, float]:
+    """Calibrated values from ``params.json`` over the priors (priors if the file is absent)."""
+    out = dict(PRIOR_PARAMS)
+    if path.exists():
+        with path.open() as fh:
+            stored = json.load(fh)["params"]
+        out.update({k: float(v) for k, v in stored.items() if k in out})
+    return out
+
+
+# Calibrated defaults: written by `nice .venv/bin/python scripts/calibrate_bestest_air.py`.
+_CAL = _calibrated_values(PARAMS_PATH)
+
+
 @dataclass(frozen=True)
 class BestestAirParams:
-    """Physical parameters (calibrated defaults in ``cases/data/bestest_air/calibration/params.json``).
+    """Physical parameters; the defaults are the calibrated values of
+    ``cases/data/bestest_air/calibration/params.json`` (:data:`PRIOR_PARAMS` are the priors).
 
     Attributes
     ----------
@@ -214,18 +248,18 @@ class BestestAirParams:
         Time constant of the CO2 sensor, s.
     """
 
-    air_capacity_factor: float = 2.0
-    h_in_w_m2k: float = 3.0
-    u_window_w_m2k: float = 3.0
-    solar_transmittance_factor: float = 1.0
-    envelope_conductance_factor: float = 1.0
-    mass_factor: float = 1.0
-    solar_absorptance: float = 0.6
-    floor_solar_fraction: float = 0.6
-    infiltration_ach_per_h: float = 0.5
-    h_out_w_m2k: float = 10.0
-    co2_initial_ppm: float = 253.0
-    co2_sensor_tau_s: float = 30.0
+    air_capacity_factor: float = _CAL["air_capacity_factor"]
+    h_in_w_m2k: float = _CAL["h_in_w_m2k"]
+    u_window_w_m2k: float = _CAL["u_window_w_m2k"]
+    solar_transmittance_factor: float = _CAL["solar_transmittance_factor"]
+    envelope_conductance_factor: float = _CAL["envelope_conductance_factor"]
+    mass_factor: float = _CAL["mass_factor"]
+    solar_absorptance: float = _CAL["solar_absorptance"]
+    floor_solar_fraction: float = _CAL["floor_solar_fraction"]
+    infiltration_ach_per_h: float = _CAL["infiltration_ach_per_h"]
+    h_out_w_m2k: float = _CAL["h_out_w_m2k"]
+    co2_initial_ppm: float = _CAL["co2_initial_ppm"]
+    co2_sensor_tau_s: float = _CAL["co2_sensor_tau_s"]
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -242,15 +276,11 @@ class BestestAirParams:
 
 
 def load_calibrated_params(path: Path = PARAMS_PATH) -> BestestAirParams:
-    """Calibrated parameters from ``params.json`` (written by ``scripts/calibrate_bestest_air.py``).
+    """Calibrated parameters read from ``params.json`` (the priors where the file lacks a value).
 
-    Falls back to the dataclass defaults when the file does not exist.
+    ``load_calibrated_params()`` equals ``BestestAirParams()`` unless the file changed after import.
     """
-    if not path.exists():
-        return BestestAirParams()
-    with path.open() as fh:
-        data = json.load(fh)
-    return BestestAirParams.from_dict(data["params"])
+    return BestestAirParams.from_dict(_calibrated_values(path))
 
 
 @dataclass

@@ -14,6 +14,7 @@ from cases.emulators.bestest_air import (
     INPUTS,
     MEASUREMENTS,
     PARAMS_PATH,
+    PRIOR_PARAMS,
     BestestAirModel,
     BestestAirParams,
     BestestAirPhysics,
@@ -177,7 +178,9 @@ def test_baseline_matches_boptest_reference(bd: BoundaryData, name: str) -> None
 def test_calibrated_params_are_the_default() -> None:
     assert Path(PARAMS_PATH).exists()
     p = load_calibrated_params()
+    assert BestestAirParams() == p
     assert BestestAirPhysics().model.params == p
+    assert BestestAirParams.from_dict(PRIOR_PARAMS) != p
     with pytest.raises(ValueError, match="unknown"):
         BestestAirParams.from_dict({"nope": 1.0})
 
