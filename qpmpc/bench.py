@@ -151,18 +151,26 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
             ("qpmpc piqp condensed", lambda: _run_mpc(size, "qpmpc piqp condensed", lambda: MPCSolver(pb, "piqp", options=ipm, form="condensed"), seq, ref)),
             ("qpmpc daqp condensed", lambda: _run_mpc(size, "qpmpc daqp condensed", lambda: MPCSolver(pb, "daqp", form="condensed"), seq, ref)),
             ("cvxpy + Clarabel", lambda: _run_cvxpy(size, "cvxpy + Clarabel", pb, "CLARABEL", ipm, seq, ref)),
+            ("cvxpy + PIQP", lambda: _run_cvxpy(size, "cvxpy + PIQP", pb, "PIQP", ipm, seq, ref)),
             ("re-setup osqp", lambda: _run_resetup(size, "re-setup osqp", pb, "osqp", oo, seq, ref)),
             ("re-setup clarabel", lambda: _run_resetup(size, "re-setup clarabel", pb, "clarabel", ipm, seq, ref)),
+            ("re-setup piqp", lambda: _run_resetup(size, "re-setup piqp", pb, "piqp", ipm, seq, ref)),
         ]
         for name in ("osqp", "clarabel", "piqp", "proxqp", "daqp"):
             key = f"qpsolvers:{name}"
-            if key not in backends or (name == "daqp" and size == "S3"):
+            if key not in backends:
                 continue
             opts = oo if name == "osqp" else ipm
             form = "condensed" if name == "daqp" else "sparse"
             label = f"qpsolvers {name}" + (" condensed" if form == "condensed" else "")
             plan.append((label, lambda key=key, opts=opts, form=form, label=label: _run_mpc(
                 size, label, lambda: MPCSolver(pb, key, options=opts, form=form), seq, ref)))
+    import cvxpy
+
+    installed = set(cvxpy.installed_solvers())
+    plan = [(label, fn) for label, fn in plan if not label.startswith("cvxpy + ") or label[8:].upper() in installed]
+    if size == "S3":  # dense condensed forms of a 1248-input horizon take seconds per step
+        plan = [(label, fn) for label, fn in plan if "condensed" not in label]
     rows = []
     for label, fn in plan:
         t0 = time.perf_counter()

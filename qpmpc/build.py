@@ -151,8 +151,7 @@ class QPBuilder:
         self._equality = np.zeros(m, bool)
         self._equality[self._rows["dynamics"]] = True
         self._prepare_vectors()
-        if form == "sparse":
-            self._prepare_fast()
+        self._prepare_fast()
 
     # --- structure -------------------------------------------------------------------------
     def _coeff_masks(self) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
@@ -479,51 +478,58 @@ class QPBuilder:
             off[k] = o
             o += s[0] * s[1]
         self._theta_shapes, self._theta_off, self._theta_len = shapes, off, o
-        n, mm = lay.n, lay.m
-        R_: list[np.ndarray] = []
-        C_: list[np.ndarray] = []
-        V_: list[np.ndarray] = []
+        if self.form == "sparse":
+            n, mm = lay.n, lay.m
+            R_: list[np.ndarray] = []
+            C_: list[np.ndarray] = []
+            V_: list[np.ndarray] = []
 
-        def add(r, c, v) -> None:  # type: ignore[no-untyped-def]
-            r, c = np.asarray(r).ravel(), np.asarray(c).ravel()
-            R_.append(r)
-            C_.append(c)
-            v = np.asarray(v, np.float64)
-            V_.append(np.broadcast_to(v.ravel() if v.ndim else v, r.shape))
+            def add(r, c, v) -> None:  # type: ignore[no-untyped-def]
+                r, c = np.asarray(r).ravel(), np.asarray(c).ravel()
+                R_.append(r)
+                C_.append(c)
+                v = np.asarray(v, np.float64)
+                V_.append(np.broadcast_to(v.ravel() if v.ndim else v, r.shape))
 
-        ar = lambda k, size: off[k] + np.arange(size)  # noqa: E731
-        add(self._u_flat, ar("c_u", N * nu), 1.0)
-        if self._has_R:
-            ii, jj = np.meshgrid(np.arange(nu), np.arange(nu), indexing="ij")
-            add(lay.u_idx[0][ii], off["u_past"] + (nup - 1) * nu + jj, -2.0 * pb.R)
-        add(self._y_flat, ar("c_y", N * ny), 1.0)
-        if pb.Q is not None:
-            t, a, b = np.meshgrid(np.arange(N), np.arange(ny), np.arange(ny), indexing="ij")
-            add(lay.y_idx[t, a], off["y_ref"] + t * ny + b, -2.0 * pb.Q)  # type: ignore[index]
-        add(self._s_flat, ar("gamma", N * ns), 1.0)
-        sel = self._sel
-        add(n + rows["input_box"], off["u_min"] + sel["input_box"], 1.0)
-        add(n + mm + rows["input_box"], off["u_max"] + sel["input_box"], 1.0)
-        add(n + rows["soft_lower"], off["y_lo"] + sel["soft_lower"], 1.0)
-        add(n + mm + rows["soft_upper"], off["y_hi"] + sel["soft_upper"], 1.0)
-        base = np.concatenate((np.zeros(n), self._lower0, self._upper0))
-        for r in (n + rows["input_box"], n + mm + rows["input_box"], n + rows["soft_lower"], n + mm + rows["soft_upper"]):
-            base[r] = 0.0  # these entries come from θ (±inf where a side is absent)
-        if pb.du_min is not None:
-            r0, i0 = self._rate_first
-            base[n + rows["input_rate"]] = self._du_lo
-            base[n + mm + rows["input_rate"]] = self._du_hi
-            add(n + r0, off["u_past"] + (nup - 1) * nu + i0, 1.0)
-            add(n + mm + r0, off["u_past"] + (nup - 1) * nu + i0, 1.0)
-        if pb.y_min is not None:
-            base[n + rows["output_hard"]] = self._yh_lo
-            base[n + mm + rows["output_hard"]] = self._yh_hi
-        r, c, v = np.concatenate(R_), np.concatenate(C_), np.concatenate(V_)
-        self._M0 = sp.csr_matrix((v, (r, c)), shape=(n + 2 * mm, o))
-        self._base0 = base
-        dyn = rows["dynamics"]
-        self._dyn_l, self._dyn_u = n + dyn, n + mm + dyn
+            ar = lambda k, size: off[k] + np.arange(size)  # noqa: E731
+            add(self._u_flat, ar("c_u", N * nu), 1.0)
+            if self._has_R:
+                ii, jj = np.meshgrid(np.arange(nu), np.arange(nu), indexing="ij")
+                add(lay.u_idx[0][ii], off["u_past"] + (nup - 1) * nu + jj, -2.0 * pb.R)
+            add(self._y_flat, ar("c_y", N * ny), 1.0)
+            if pb.Q is not None:
+                t, a, b = np.meshgrid(np.arange(N), np.arange(ny), np.arange(ny), indexing="ij")
+                add(lay.y_idx[t, a], off["y_ref"] + t * ny + b, -2.0 * pb.Q)  # type: ignore[index]
+            add(self._s_flat, ar("gamma", N * ns), 1.0)
+            sel = self._sel
+            add(n + rows["input_box"], off["u_min"] + sel["input_box"], 1.0)
+            add(n + mm + rows["input_box"], off["u_max"] + sel["input_box"], 1.0)
+            add(n + rows["soft_lower"], off["y_lo"] + sel["soft_lower"], 1.0)
+            add(n + mm + rows["soft_upper"], off["y_hi"] + sel["soft_upper"], 1.0)
+            base = np.concatenate((np.zeros(n), self._lower0, self._upper0))
+            for r in (n + rows["input_box"], n + mm + rows["input_box"], n + rows["soft_lower"], n + mm + rows["soft_upper"]):
+                base[r] = 0.0  # these entries come from θ (±inf where a side is absent)
+            if pb.du_min is not None:
+                r0, i0 = self._rate_first
+                base[n + rows["input_rate"]] = self._du_lo
+                base[n + mm + rows["input_rate"]] = self._du_hi
+                add(n + r0, off["u_past"] + (nup - 1) * nu + i0, 1.0)
+                add(n + mm + r0, off["u_past"] + (nup - 1) * nu + i0, 1.0)
+            if pb.y_min is not None:
+                base[n + rows["output_hard"]] = self._yh_lo
+                base[n + mm + rows["output_hard"]] = self._yh_hi
+            r, c, v = np.concatenate(R_), np.concatenate(C_), np.concatenate(V_)
+            M0 = sp.coo_matrix((v, (r, c)), shape=(n + 2 * mm, o)).tocsr()
+            M0.sum_duplicates()
+            coo = M0.tocoo()
+            # M θ as a gather-scale-scatter (np.bincount): cheaper than a sparse mat-vec call here
+            self._M0_dst, self._M0_src, self._M0_val = coo.row.astype(np.int64), coo.col.astype(np.int64), coo.data
+            self._M0_len = n + 2 * mm
+            self._base0 = base
+            dyn = rows["dynamics"]
+            self._dyn_l, self._dyn_u = n + dyn, n + mm + dyn
         self._hist_len = off["c_u"]  # θ[:hist_len] = [y_past, u_past, d_past, d]
+        self._fast = self.form == "sparse"
         # validation index sets on θ
         fin = np.ones(o, bool)
         absent = np.zeros(o, bool)
@@ -541,23 +547,64 @@ class QPBuilder:
         self._theta_pairs = (np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
         g = off["gamma"]
         self._theta_gamma = slice(g, g + N * ns)
+        self._theta_gamma_check = N * ns > 0
+        defaults = {k: getattr(pb, k) for k in ("c_u", "c_y", "y_lo", "y_hi", "u_min", "u_max", "gamma")}
+        self._theta_plan = [(("d_forecast" if k == "d_forecast" else k), shape, defaults.get(k)) for k, shape in shapes.items()]
+        if self.form == "condensed" and o <= 3000:
+            self._probe_condensed()
+
+    def _probe_condensed(self) -> None:
+        """Condensed form: ``[q; lower; upper]`` is affine in θ too (ψ is linear in the history);
+        probe :meth:`vectors` once per θ entry to get the map (small problems only)."""
+        pb, lay = self.problem, self.layout
+        n, mm, o = lay.n, lay.m, self._theta_len
+        theta0 = np.zeros(o)
+        for key in ("u_min", "u_max", "y_lo", "y_hi"):
+            vals = getattr(pb, key).ravel()
+            absent = np.flatnonzero(~pb._finite[key].ravel())  # noqa: SLF001
+            theta0[self._theta_off[key] + absent] = vals[absent]
+
+        def f(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+            parts, k = {}, 0
+            for name, shape in self._theta_shapes.items():
+                size = shape[0] * shape[1]
+                parts[name] = theta[k:k + size].reshape(shape)
+                k += size
+            st = ResolvedStep(parts["y_past"], parts["u_past"], parts["d_past"], parts["d_forecast"], parts["c_u"],
+                              parts["c_y"], parts["y_lo"], parts["y_hi"], parts["u_min"], parts["u_max"],
+                              parts.get("y_ref"), parts["gamma"], pb.model)
+            v = self.vectors(st)
+            return np.concatenate((v.q, v.lower, v.upper))
+
+        base = f(theta0)
+        inf = ~np.isfinite(base)
+        M = np.empty((n + 2 * mm, o))
+        for k in range(o):
+            e = theta0.copy()
+            e[k] += 1.0
+            with np.errstate(invalid="ignore"):  # ±inf sides: inf - inf, masked next
+                col = f(e) - base
+            col[inf] = 0.0
+            M[:, k] = col
+        M[:, self._theta_absent] = 0.0
+        self._Mc = sp.csr_matrix(M) if M.size > 200000 else M
+        self._Mc_base = base
+        self._fast = True
 
     def _theta(self, data: StepData) -> NDArray[np.float64] | None:
         """Stack the step data into θ, or ``None`` when the fast path does not apply."""
-        pb = self.problem
-        if data.model is not None and data.model is not pb.model:
+        if data.model is not None and data.model is not self.problem.model:
             return None
         parts = []
-        for k, shape in self._theta_shapes.items():
-            v = getattr(data, k)
+        for name, shape, default in self._theta_plan:
+            v = getattr(data, name)
             if v is None:
-                if k == "d_past" and shape[0] == 0:
-                    continue
-                if k in ("c_u", "c_y", "y_lo", "y_hi", "u_min", "u_max", "gamma"):
-                    v = getattr(pb, k)
-                else:
+                if default is None:
+                    if shape[0] == 0:
+                        continue
                     return None
-            if type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != shape:
+                v = default
+            elif type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != shape:
                 return None
             parts.append(v.ravel())
         theta = np.concatenate(parts)
@@ -567,7 +614,9 @@ class QPBuilder:
         elif not (math.isfinite(theta[self._theta_fin].sum()) and np.isinf(theta[self._theta_absent]).all()):
             return None
         lo, hi = self._theta_pairs
-        if (theta[lo] > theta[hi]).any() or (theta[self._theta_gamma] < 0).any():
+        if lo.size and (theta[lo] > theta[hi]).any():
+            return None
+        if self._theta_gamma_check and theta[self._theta_gamma].min() < 0:
             return None
         return theta
 
@@ -576,11 +625,32 @@ class QPBuilder:
 
         Equal to :meth:`vectors` (a test checks it); invalid data raise the same errors.
         """
+        if self._fast and self.form == "condensed" and isinstance(data, StepData):
+            theta = self._theta(data)
+            if theta is not None:
+                pb = self.problem
+                theta_c = theta.copy()
+                theta_c[self._theta_absent] = 0.0
+                out = self._Mc @ theta_c + self._Mc_base
+                op, base = self._history_map(pb.model)
+                psi = (op @ theta[: self._hist_len] + base)
+                n, mm = self.layout.n, self.layout.m
+                u_prev = theta[self._theta_off["u_past"] + (self._theta_shapes["u_past"][0] - 1) * pb.nu:
+                               self._theta_off["u_past"] + self._theta_shapes["u_past"][0] * pb.nu]
+                c_y = theta[self._theta_off["c_y"]:self._theta_off["c_y"] + pb.horizon * pb.ny]
+                offset = float(c_y @ psi)
+                if self._has_R:
+                    offset += float(u_prev @ pb.R @ u_prev)
+                if pb.Q is not None:
+                    dev = (psi - theta[self._theta_off["y_ref"]:]).reshape(pb.horizon, pb.ny)
+                    offset += float(np.einsum("ta,tab,tb->", dev, pb.Q, dev))
+                return StepVectors(out[:n], out[n:n + mm], out[n + mm:], offset, psi.reshape(pb.horizon, pb.ny)), pb.model
         if self.form == "sparse" and isinstance(data, StepData):
             theta = self._theta(data)
             if theta is not None:
                 pb = self.problem
-                out = self._M0 @ theta + self._base0
+                out = np.bincount(self._M0_dst, theta[self._M0_src] * self._M0_val, self._M0_len)
+                out += self._base0
                 op, base = self._history_map(pb.model)
                 rhs = op @ theta[: self._hist_len] + base
                 out[self._dyn_l] = rhs
@@ -599,7 +669,7 @@ class QPBuilder:
     def _prepare_vectors(self) -> None:
         """Constant parts of the vectors and flat index maps (called once)."""
         pb, lay, rows = self.problem, self.layout, self._rows
-        N, ny = pb.horizon, pb.ny
+        ny = pb.ny
         self._maps: dict[int, tuple[ARXModel, object, NDArray[np.float64]]] = {}
         self._has_R = bool(np.any(pb.R))
         self._s_flat = lay.s_idx.ravel()
@@ -625,7 +695,6 @@ class QPBuilder:
         for fam in ("soft_lower", "soft_upper"):
             t, k = np.nonzero(self._mask[fam])
             self._soft_lin[fam] = t * ny + soft[k]
-        del N
 
     def A_values(self, model: ARXModel | None = None) -> NDArray[np.float64]:
         """Values of ``A`` on the fixed pattern (CSC data order) for ``model``."""

@@ -77,10 +77,13 @@ class Backend(abc.ABC):
     ) -> None:
         """Change values only: vectors, and the non-zeros of ``A``/``P`` on the fixed pattern."""
         qp = self.qp
-        for name, v, size in (("q", q, qp.n), ("lower", lower, qp.m), ("upper", upper, qp.m),
-                              ("A_values", A_values, qp.A.nnz), ("P_values", P_values, qp.P.nnz)):
-            if v is not None and np.shape(v) != (size,):
-                raise ProblemError(f"{name}: expected shape ({size},), got {np.shape(v)}")
+        n, m = qp.q.shape[0], qp.lower.shape[0]
+        if (q is not None and np.shape(q) != (n,)) or (lower is not None and np.shape(lower) != (m,)) or (
+                upper is not None and np.shape(upper) != (m,)) or A_values is not None or P_values is not None:
+            for name, v, size in (("q", q, n), ("lower", lower, m), ("upper", upper, m),
+                                  ("A_values", A_values, qp.A.nnz), ("P_values", P_values, qp.P.nnz)):
+                if v is not None and np.shape(v) != (size,):
+                    raise ProblemError(f"{name}: expected shape ({size},), got {np.shape(v)}")
         new = qp.with_vectors(q=q, lower=lower, upper=upper, A_values=A_values, offset=offset)
         if P_values is not None:
             import scipy.sparse as sp

@@ -1,7 +1,8 @@
 """Native PIQP backend (proximal interior point), set up once and updated in place.
 
-``l ≤ Az ≤ u`` maps to PIQP's ``A_eq z = b`` (equality rows) and ``h_l ≤ G z ≤ h_u`` (all other
-rows, infinite sides allowed). Updates: vectors and the values of ``P``, ``A``, ``G`` on the same
+``l ≤ Az ≤ u`` maps to PIQP's ``A_eq z = b`` (equality rows), ``x_l ≤ z ≤ x_u`` (rows with a
+single coefficient 1, at most one per variable: input boxes and slack signs, which PIQP treats
+more cheaply than general rows) and ``h_l ≤ G z ≤ h_u`` (all other rows, infinite sides allowed). Updates: vectors and the values of ``P``, ``A``, ``G`` on the same
 pattern. No warm start in PIQP's Python interface. ``backend_options`` may set
 ``kkt_solver`` by name (e.g. ``"sparse_multistage"``).
 """
@@ -14,6 +15,7 @@ import numpy as np
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
+from qpmpc.errors import ProblemError
 from qpmpc.options import native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
@@ -59,14 +61,42 @@ class PIQPBackend(Backend):
             setattr(st, k, v)
         eq = equality_rows(qp)
         self._eq = np.flatnonzero(eq)
-        self._in = np.flatnonzero(~eq)
+        Ar = qp.A.tocsr()
+        counts = np.diff(Ar.indptr)
+        single = (~eq) & (counts == 1)
+        first = Ar.indptr[:-1]
+        cand = np.flatnonzero(single)
+        cand = cand[Ar.data[first[cand]] == 1.0]
+        cols = Ar.indices[first[cand]]
+        _, pick = np.unique(cols, return_index=True)  # at most one box row per variable
+        self._box_rows = cand[pick]
+        self._box_cols = cols[pick]
+        self._box_nz = np.sort(self._csc_positions(qp, self._box_rows, self._box_cols))
+        is_box = np.zeros(qp.m, bool)
+        is_box[self._box_rows] = True
+        self._in = np.flatnonzero(~eq & ~is_box)
         self._A = RowSelection(qp.A, self._eq, np.ones(self._eq.size))
         self._G = RowSelection(qp.A, self._in, np.ones(self._in.size))
         args = self._args(qp, full=True)
         self._solver.setup(**args)
 
+    @staticmethod
+    def _csc_positions(qp: QP, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Positions in ``A.data`` (CSC order) of the entries ``(rows[k], cols[k])``."""
+        pos = np.empty(rows.size, np.int64)
+        A = qp.A
+        for k, (r, c) in enumerate(zip(rows, cols)):
+            lo, hi = A.indptr[c], A.indptr[c + 1]
+            pos[k] = lo + int(np.flatnonzero(A.indices[lo:hi] == r)[0])
+        return pos
+
     def _args(self, qp: QP, *, full: bool, A_values: bool = False) -> dict[str, object]:
         out: dict[str, object] = {"c": qp.q}
+        x_l = np.full(qp.n, -np.inf)
+        x_u = np.full(qp.n, np.inf)
+        x_l[self._box_cols] = qp.lower[self._box_rows]
+        x_u[self._box_cols] = qp.upper[self._box_rows]
+        out["x_l"], out["x_u"] = x_l, x_u
         if self._eq.size:
             out["b"] = qp.lower[self._eq]
             if full or A_values:
@@ -81,6 +111,8 @@ class PIQPBackend(Backend):
         return out
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+        if A_values is not None and not np.all(np.asarray(A_values)[self._box_nz] == 1.0):
+            raise ProblemError("A_values: a coefficient of a bound row changed from 1; build a new PIQP solver")
         args = self._args(new, full=False, A_values=A_values is not None)
         if P_values is not None:
             args["P"] = new.P
@@ -104,5 +136,6 @@ class PIQPBackend(Backend):
         y = np.zeros(qp.m)
         y[self._eq] = np.array(res.y)
         y[self._in] = np.array(res.z_u) - np.array(res.z_l)
+        y[self._box_rows] = (np.array(res.z_bu) - np.array(res.z_bl))[self._box_cols]
         return QPResult(status, x, y, qp.objective(x), int(info.iter), dt,
                         float(info.primal_res), float(info.dual_res), st.name)

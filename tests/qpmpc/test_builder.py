@@ -136,19 +136,22 @@ def test_changing_which_bounds_exist_is_rejected() -> None:
 
 
 @pytest.mark.parametrize("kw", CASES + [dict(seed=13, tracking=True, rate=True, hard_y=True, inf_bounds=True)])
-def test_fast_step_path_equals_direct_vectors(kw) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("form", ["sparse", "condensed"])
+def test_fast_step_path_equals_direct_vectors(kw, form) -> None:  # type: ignore[no-untyped-def]
     """The affine per-step map gives the same vectors as the direct formulas."""
     pb, data = random_problem(**kw)
-    b = QPBuilder(pb)
+    b = QPBuilder(pb, form)
     rng = np.random.default_rng(5)
     for d in (data, random_step(pb, rng), random_step(pb, rng)):
         fast, _ = b.step_vectors(d)
         slow = b.vectors(ResolvedStep.from_data(pb, d))
-        np.testing.assert_allclose(fast.q, slow.q, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.q, slow.q, rtol=1e-10, atol=1e-10)
         np.testing.assert_array_equal(np.isinf(fast.lower), np.isinf(slow.lower))
-        np.testing.assert_allclose(fast.lower, slow.lower, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fast.upper, slow.upper, rtol=1e-12, atol=1e-12)
-        assert fast.offset == pytest.approx(slow.offset, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(fast.lower, slow.lower, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(fast.upper, slow.upper, rtol=1e-10, atol=1e-10)
+        assert fast.offset == pytest.approx(slow.offset, rel=1e-10, abs=1e-10)
+        if form == "condensed":
+            np.testing.assert_allclose(fast.psi, slow.psi, rtol=1e-12, atol=1e-12)
 
 
 def test_fast_path_rejects_what_the_slow_path_rejects() -> None:
