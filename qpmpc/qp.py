@@ -105,9 +105,13 @@ class QP:
         return int(self.A.shape[0])
 
     def objective(self, z: NDArray[np.float64]) -> float:
-        """Objective value ``½zᵀPz + qᵀz + offset`` (P stored as upper triangle)."""
-        Pz = self.P @ z + self.P.T @ z - self.P.diagonal() * z
-        return float(0.5 * z @ Pz + self.q @ z + self.offset)
+        """Objective value ``½zᵀPz + qᵀz + offset`` (P stored as upper triangle ``U``:
+        ``½zᵀPz = zᵀUz - ½ Σ U_ii z_i²``)."""
+        diag = self.__dict__.get("_diag")
+        if diag is None:
+            diag = self.P.diagonal()
+            object.__setattr__(self, "_diag", diag)
+        return float(z @ (self.P @ z) - 0.5 * (diag * z) @ z + self.q @ z + self.offset)
 
     def full_P(self) -> sp.csc_matrix:
         """The symmetric Hessian (both triangles)."""
