@@ -22,6 +22,8 @@ __all__ = ["CasePhysics", "EmbeddedEmulator", "available_emulators", "make_emula
 # case -> (module, physics class); a case missing here has no embedded physics yet.
 _PHYSICS: dict[str, tuple[str, str]] = {
     "bestest_air": ("cases.emulators.bestest_air", "BestestAirPhysics"),
+    "multizone_office_simple_air": ("cases.emulators.multizone_office_simple_air",
+                                    "MultizonePhysics"),
 }
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cases.boundary import BoundaryData
-from cases.emulators import make_emulator
+from cases.emulators import available_emulators, make_emulator
 from cases.emulators.base import CasePhysics, EmbeddedEmulator, sample_times
 from cases.interface import BoptestError, BoptestWarning, Emulator
 from cases.kpi import compute_kpis
@@ -447,8 +447,7 @@ def test_stop(emu: EmbeddedEmulator) -> None:
 def test_registry_errors() -> None:
     with pytest.raises(ValueError, match="bestest_air"):
         make_emulator("nope")
-    with pytest.raises(NotImplementedError, match="multizone_office_simple_air"):
-        make_emulator("multizone_office_simple_air")
+    assert "multizone_office_simple_air" in available_emulators()
 
 
 def test_uncertain_forecasts(emu: EmbeddedEmulator) -> None:

@@ -1,0 +1,932 @@
+"""Reduced-order physics of BOPTEST's ``multizone_office_simple_air`` (5-zone VAV with reheat, Chicago).
+
+A lumped-parameter model written for this project, calibrated against BOPTEST's reference
+results (``docs/calibration/multizone_office_simple_air.md``). It is *not* the Modelica model:
+the envelope is an RC network, the HVAC components are static maps and the baseline loops
+C1-C3 are simplified (ideal sequencing where BOPTEST has PI loops on fast variables).
+
+Model
+-----
+Zones ``z`` in {cor, eas, nor, sou, wes} (floor areas, design flows, minimum outdoor air and
+reheat loads of BOPTEST.md 2.2; height 2.74 m; perimeter depth 4.57 m, facades 49.91 m N/S and
+33.27 m E/W, window-to-wall ratio 0.33). Thermal states (K): zone air ``T_a,z`` (air plus
+furnishings, ``C_a = f_air rho c_p V``), internal mass ``T_m,z`` (floor slab / ceiling /
+partitions, ``C_m = c_m A``) and, for the four perimeter zones, the exterior wall ``T_w,z``::
+
+    C_a dT_a/dt = H_am (T_m - T_a) + H_aw (T_w - T_a) + U_g A_g (T_out - T_a)
+                  + sum_j G_iz (T_a,j - T_a) + Q_con + f_sa Q_sol + Q_hvac + Q_inf
+    C_m dT_m/dt = H_am (T_a - T_m) + Q_rad + (1 - f_sa) Q_sol
+    C_w dT_w/dt = H_aw (T_a - T_w) + H_wo (T_sa - T_w)
+
+with ``H_am = h_m A``, ``H_aw = h_in A_opaque``, ``H_wo = U_w A_opaque``, the inter-zone
+coupling ``G_iz`` through the open doorways between each perimeter zone and the core, the
+sol-air temperature ``T_sa = T_out + (alpha I - eps F_sky h_r (T_out - T_sky)) / h_o`` and the
+transmitted solar ``Q_sol = f_shgc SHGC A_g (I_b K(theta) + I_d 0.9)`` (ASHRAE incidence
+modifier ``K = 1 - 0.1 (1/cos(theta) - 1)``); ``I`` = beam + isotropic sky diffuse + ground
+reflected (albedo 0.2) irradiance on the facade. Wind-driven infiltration of the perimeter zones
+``Q_inf = rho c_p V (ach / 3600) (v_wind / 4 m/s) (T_out - T_a)``. Terminal units deliver
+``Q_hvac = rho c_p V_z (T_dis,z - T_a,z)``.
+
+CO2 (ppm), explicit per sample, with ``g`` = 8.64e-6 kg/s per person as ppm m3/s::
+
+    V dC/dt = V_z (C_sup - C) + V_inf (400 - C) + sum_j V_iz (C_j - C) + n_occ g
+    C_sup = f_oa 400 + (1 - f_oa) C_ret
+
+Humidity (latent coil load only): ``w_ret = w_sup + sum Q_lat / (m h_fg)``,
+``w_mix = f_oa w_out + (1 - f_oa) w_ret``, the cooling coil dries the air to saturation at
+``T_sup - 1 K``.
+
+HVAC (static maps):
+
+* VAV boxes (pressure-independent in baseline): ``V_z = V_des,z y_dam,z sqrt(dp / dp_n)``;
+  reheat ``Q_rh = y_rh k_rh Q_rh,des`` (discharge at most 45 degC);
+  ``T_dis = T_sup + Q_rh / (rho c_p V_z)``.
+* Fan/duct: ``dp_fan = dp + k_s V^2 = y_fan^2 dp_0``; so a commanded fan speed gives
+  ``dp = y_fan^2 dp_0 / (1 + k_s S^2)`` with ``S = sum V_des y_dam / sqrt(dp_n)``, and a
+  baseline fan tracking ``dp_set`` runs at ``y_fan = sqrt((dp_set + k_s V^2) / dp_0)`` in
+  [0.1, 1]. Power ``P_fan = V (dp + k_ahu V^2) / (0.7 * 0.7)``.
+* AHU mixing: outdoor-air fraction ``f_oa = g y_oa / (g y_oa + y_ret)``; minimum damper
+  0.47 at fan 0.44 to 0.32 at fan 1 (linear); coils ``Q_hea = y_hea Q_hea,max``,
+  ``Q_coo = y_coo Q_coo,max`` limited by the water temperatures (45 degC, 6 degC).
+* Plant: heat pump ``P = Q_hp / (0.3 T_con / (T_con - T_eva))`` with ``T_con`` = 318.15 K,
+  ``T_eva = T_out - dT_eva``; chiller ``P = Q_chi / COP``, ``COP = 3.1 (35 degC - 6 degC) /
+  (T_out - 6 degC)`` clipped to [0.5, 2] x 3.1 (a Carnot-ratio stand-in for the ElectricEIR
+  curves); distribution pumps ``P = V_w 45 kPa / 0.49`` with ``V_w = Q / (rho_w c_w dT_w)``;
+  AHU coil pumps ``P = P_nom y_pum``.
+
+Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
+
+* Modes: occupied 06:00-19:00 (20/24 degC, fan on, supply 12 degC, economiser, minimum OA);
+  otherwise off (12/30 degC) unless: setback (min zone T < 12 degC, until > 13 degC and at
+  least 30 min; supply 35 degC), set-up (max > 30 degC, until < 29 degC, 30 min), warm-up
+  (05:30-06:00, mean T < 20 degC: 20/30 degC, 35 degC), pre-cool (05:30-06:00, outdoor
+  < 13 degC, mean > 24 degC: 12/24 degC, 12 degC, economiser); zero minimum OA when unoccupied.
+* C1 per zone: PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
+  ``y_h``; dual maximum: airflow ratio ``r = max(r_min + (1 - r_min) y_c, r_hea)`` with
+  ``r_hea = 0.3`` while ``y_h > 0`` (else ``r_min``), ``r_min = max(1.5 V_oa / V_des, 0.15)``;
+  reheat valve ``y_rh = y_h``.
+* C2: duct pressure reset ``dp_set = clip(dp_n (max_z y_dam / 0.9)^2, 50, 410)`` (static
+  form of the PI that keeps the most open damper at 0.9) with the baseline damper
+  ``y_dam = r / sqrt(dp_set / dp_n)``.
+* C3: ideal sequencing to the supply set point: heating coil, then economiser (outdoor
+  air fraction from the minimum up to 1, only when ``T_out < T_ret``), then cooling coil;
+  coil pumps on with their coil (heating pump also whenever the fan runs below 10 degC outdoor).
+
+Numerics: the linear thermal network is discretised exactly for each 30-s sample (ZOH of the
+averaged disturbances); HVAC heat, infiltration and CO2 enter explicitly from the state at
+the start of each sample; controllers update at the samples.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import expm
+
+from cases.boundary import BoundaryData
+from cases.emulators.base import sample_times
+from cases.emulators.bestest_air import _WeatherCache
+from cases.specs import get_spec
+
+__all__ = [
+    "INPUTS",
+    "MEASUREMENTS",
+    "MultizoneModel",
+    "MultizoneParams",
+    "MultizonePhysics",
+    "MultizoneState",
+    "PARAMS_PATH",
+    "PRIOR_PARAMS",
+    "WEATHER_MEASUREMENTS",
+    "ZONES",
+    "load_calibrated_params",
+]
+
+CASE = "multizone_office_simple_air"
+PARAMS_PATH = (Path(__file__).resolve().parents[1] / "data" / CASE / "calibration"
+               / "params.json")
+SAMPLE_S = 30.0
+
+#: Zones in BOPTEST's KPI order and their capitalised point-name stems.
+ZONES: tuple[str, ...] = ("cor", "eas", "nor", "sou", "wes")
+_CAP = ("Cor", "Eas", "Nor", "Sou", "Wes")
+
+_WEATHER_POINTS = ("ceiHei", "cloTim", "HDifHor", "HDirNor", "HGloHor", "HHorIR", "lat", "lon",
+                   "nOpa", "nTot", "pAtm", "relHum", "solAlt", "solDec", "solHouAng", "solTim",
+                   "solZen", "TBlaSky", "TDewPoi", "TDryBul", "TWetBul", "winDir", "winSpe")
+#: The 23 weather-station measurements (name -> weather point).
+WEATHER_MEASUREMENTS: dict[str, str] = {
+    f"weaSta_reaWea{p[0].upper() + p[1:]}_y": p for p in _WEATHER_POINTS}
+
+#: Non-weather measurements, in the order of a model output row.
+_PHYS: tuple[str, ...] = (
+    "chi_reaFloSup_y", "chi_reaPChi_y", "chi_reaPPumDis_y", "chi_reaTRet_y", "chi_reaTSup_y",
+    "heaPum_reaFloSup_y", "heaPum_reaPHeaPum_y", "heaPum_reaPPumDis_y", "heaPum_reaTRet_y",
+    "heaPum_reaTSup_y", "hvac_reaAhu_PFanSup_y", "hvac_reaAhu_PPumCoo_y", "hvac_reaAhu_PPumHea_y",
+    "hvac_reaAhu_TCooCoiRet_y", "hvac_reaAhu_TCooCoiSup_y", "hvac_reaAhu_THeaCoiRet_y",
+    "hvac_reaAhu_THeaCoiSup_y", "hvac_reaAhu_TMix_y", "hvac_reaAhu_TRet_y", "hvac_reaAhu_TSup_y",
+    "hvac_reaAhu_V_flow_ret_y", "hvac_reaAhu_V_flow_sup_y", "hvac_reaAhu_dp_sup_y",
+) + tuple(f"hvac_reaZon{c}_{q}" for c in _CAP for q in ("CO2Zon_y", "TSup_y", "TZon_y",
+                                                         "V_flow_y"))
+#: All 66 measurements in BOPTEST's ``get_measurements.json`` order (sorted).
+MEASUREMENTS: tuple[str, ...] = tuple(sorted(_PHYS + tuple(WEATHER_MEASUREMENTS)))
+_AHU_U = ("TSupSet", "dpSet", "yCoo", "yFan", "yHea", "yOA", "yPumCoo", "yPumHea", "yRet")
+#: The 29 ``_u`` inputs (BOPTEST order), in the order of a model output row after ``_PHYS``.
+INPUTS: tuple[str, ...] = (tuple(f"hvac_oveAhu_{a}_u" for a in _AHU_U)
+                           + tuple(f"hvac_oveZonAct{c}_{a}_u" for c in _CAP
+                                   for a in ("yDam", "yReaHea"))
+                           + tuple(f"hvac_oveZonSup{c}_{a}_u" for c in _CAP
+                                   for a in ("TZonCooSet", "TZonHeaSet")))
+_ROW = _PHYS + INPUTS
+_PHYSICS_WEATHER = ("TDryBul", "TDewPoi", "TBlaSky", "winSpe", "HDirNor", "HDifHor", "HGloHor",
+                    "solDec", "solHouAng")
+
+# ---------------------------------------------------------------------- geometry (BOPTEST.md 2.2)
+_AREA = (984.672, 131.416, 207.58, 207.58, 131.416)
+_HEIGHT = 2.74
+_VOL = tuple(a * _HEIGHT for a in _AREA)
+_V_DES = (4.49667, 0.90020, 0.94795, 0.94795, 0.70016)
+_V_OA = (0.52311, 0.06981, 0.11028, 0.11028, 0.06981)
+_Q_RH_DES = (32.6e3, 6.52e3, 6.87e3, 6.87e3, 5.07e3)
+_R_MIN = tuple(max(1.5 * o / v, 0.15) for o, v in zip(_V_OA, _V_DES))
+_R_HEA_MAX = 0.3
+# perimeter facades: zone index, facade length (m), azimuth (rad, south 0, west +pi/2)
+_FACADES = ((1, 33.27, -math.pi / 2), (2, 49.91, math.pi), (3, 49.91, 0.0), (4, 33.27, math.pi / 2))
+_WWR = 0.33
+_SHGC = 0.39      # ASHRAE 90.1-2004, climate 5A, non-residential vertical glazing
+_H_IN = 3.0       # interior film of the exterior wall, W/m2K
+_ALPHA_WALL = 0.6
+_H_O = 20.0       # exterior film (convective + radiative), W/m2K
+_H_R_OUT = 4.0 * 0.9 * 5.670374419e-8 * 283.0**3
+_RHO = 1.2
+_CP = 1006.0
+_RHO_W = 995.0
+_CP_W = 4184.0
+_H_FG = 2.45e6
+_CO2_OUT = 400.0
+_CO2_GEN = 8.64e-6 / _RHO * (28.97 / 44.01) * 1e6   # ppm m3/s per person
+_T_HW = 318.15
+_T_CHW = 279.15
+_DP_PUMP = 45e3
+_ETA_PUMP = 0.49
+_ETA_FAN = 0.49
+_Q_HEA_AHU_MAX = 122e3 / 0.85 - sum(_Q_RH_DES)
+_Q_COO_MAX = 101e3
+_DT_HW = 20.0
+_DT_CHW = 5.0
+_COIL_FLOW_HW = 2.9 / _RHO_W
+_COIL_FLOW_CHW = 4.3 / _RHO_W
+
+# baseline controller
+_PI_K = 0.1
+_PI_TI = 120.0
+_PI_NI = 0.9
+_OCC = 0
+_OFF = 1
+_SETBACK = 2
+_SETUP = 3
+_WARMUP = 4
+_PRECOOL = 5
+_MODE_NAMES = ("occupied", "off", "setback", "setup", "warmup", "precool")
+
+#: Prior parameter values (BOPTEST.md 2.2 where stated, engineering estimates otherwise).
+PRIOR_PARAMS: dict[str, float] = {
+    "air_capacity_factor": 5.0,
+    "mass_capacity_j_m2k": 1.5e5,
+    "h_mass_w_m2k": 5.0,
+    "u_wall_w_m2k": 0.7,
+    "u_window_w_m2k": 3.24,
+    "shgc_factor": 1.0,
+    "solar_to_air_fraction": 0.2,
+    "infiltration_ach_per_h": 0.2,
+    "interzone_w_k": 500.0,
+    "reheat_gain": 1.7,
+    "dp_nominal_pa": 46.2,
+    "fan_dp0_pa": 1196.0,
+    "fan_k_s_pa_s2_m6": 31.6,
+    "ahu_k_pa_s2_m6": 19.0,
+    "oa_damper_gain": 0.645,
+    "hp_evaporator_approach_k": 1.5,
+    "pump_heating_coil_w": 29.4,
+    "pump_cooling_coil_w": 43.6,
+}
+
+
+def _calibrated_values(path: Path) -> dict[str, float]:
+    """Calibrated values from ``params.json`` over the priors (priors if the file is absent)."""
+    out = dict(PRIOR_PARAMS)
+    if path.exists():
+        with path.open() as fh:
+            stored = json.load(fh)["params"]
+        out.update({k: float(v) for k, v in stored.items() if k in out})
+    return out
+
+
+_CAL = _calibrated_values(PARAMS_PATH)
+
+
+@dataclass(frozen=True)
+class MultizoneParams:
+    """Physical parameters; defaults are the calibrated values of
+    ``cases/data/multizone_office_simple_air/calibration/params.json`` (:data:`PRIOR_PARAMS`
+    are the priors).
+
+    Attributes
+    ----------
+    air_capacity_factor : float
+        Zone air-node capacity / air capacity (furnishings, light surfaces).
+    mass_capacity_j_m2k : float
+        Internal-mass capacity per floor area, J/m2K.
+    h_mass_w_m2k : float
+        Air to internal-mass conductance per floor area, W/m2K.
+    u_wall_w_m2k : float
+        Exterior-wall node to sol-air conductance per opaque area, W/m2K.
+    u_window_w_m2k : float
+        Window U value, W/m2K.
+    shgc_factor : float
+        Multiplier on the solar heat gain coefficient 0.39.
+    solar_to_air_fraction : float
+        Share of transmitted solar given directly to the air node.
+    infiltration_ach_per_h : float
+        Perimeter infiltration at 4 m/s wind, air changes per hour.
+    interzone_w_k : float
+        Conductance (air exchange) between each perimeter zone and the core, W/K.
+    reheat_gain : float
+        Reheat capacity at full valve / design reheat load.
+    dp_nominal_pa : float
+        Duct pressure at which a fully open damper passes the design flow, Pa.
+    fan_dp0_pa : float
+        Fan pressure at full speed and zero flow, Pa.
+    fan_k_s_pa_s2_m6 : float
+        Quadratic flow term of the fan/system curve, Pa s2/m6.
+    ahu_k_pa_s2_m6 : float
+        AHU internal pressure loss coefficient (fan power), Pa s2/m6.
+    oa_damper_gain : float
+        Outdoor vs return damper authority ``g`` in ``f_oa = g y_oa / (g y_oa + y_ret)``.
+    hp_evaporator_approach_k : float
+        Heat-pump evaporator temperature below outdoor air, K.
+    pump_heating_coil_w, pump_cooling_coil_w : float
+        AHU coil pump powers at full signal, W.
+    """
+
+    air_capacity_factor: float = _CAL["air_capacity_factor"]
+    mass_capacity_j_m2k: float = _CAL["mass_capacity_j_m2k"]
+    h_mass_w_m2k: float = _CAL["h_mass_w_m2k"]
+    u_wall_w_m2k: float = _CAL["u_wall_w_m2k"]
+    u_window_w_m2k: float = _CAL["u_window_w_m2k"]
+    shgc_factor: float = _CAL["shgc_factor"]
+    solar_to_air_fraction: float = _CAL["solar_to_air_fraction"]
+    infiltration_ach_per_h: float = _CAL["infiltration_ach_per_h"]
+    interzone_w_k: float = _CAL["interzone_w_k"]
+    reheat_gain: float = _CAL["reheat_gain"]
+    dp_nominal_pa: float = _CAL["dp_nominal_pa"]
+    fan_dp0_pa: float = _CAL["fan_dp0_pa"]
+    fan_k_s_pa_s2_m6: float = _CAL["fan_k_s_pa_s2_m6"]
+    ahu_k_pa_s2_m6: float = _CAL["ahu_k_pa_s2_m6"]
+    oa_damper_gain: float = _CAL["oa_damper_gain"]
+    hp_evaporator_approach_k: float = _CAL["hp_evaporator_approach_k"]
+    pump_heating_coil_w: float = _CAL["pump_heating_coil_w"]
+    pump_cooling_coil_w: float = _CAL["pump_cooling_coil_w"]
+
+    def to_dict(self) -> dict[str, float]:
+        """Parameters as a plain ``dict``."""
+        return {k: float(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, float]) -> MultizoneParams:
+        """Build from a mapping (unknown keys raise ``ValueError``)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"unknown MultizoneParams fields: {unknown}")
+        return replace(cls(), **{k: float(v) for k, v in values.items()})
+
+
+def load_calibrated_params(path: Path = PARAMS_PATH) -> MultizoneParams:
+    """Calibrated parameters read from ``params.json`` (the priors where the file lacks one)."""
+    return MultizoneParams.from_dict(_calibrated_values(path))
+
+
+@dataclass
+class MultizoneState:
+    """Mutable simulation state: thermal vector, CO2, humidity and controller memory."""
+
+    time_s: float
+    x: np.ndarray
+    co2: list[float]
+    w_sup: float = 0.006
+    i_coo: list[float] = field(default_factory=lambda: [0.0] * 5)
+    i_hea: list[float] = field(default_factory=lambda: [0.0] * 5)
+    mode: int = _OFF
+    mode_since_s: float = 0.0
+
+    def copy(self) -> MultizoneState:
+        """Deep copy."""
+        return MultizoneState(self.time_s, self.x.copy(), list(self.co2), self.w_sup,
+                              list(self.i_coo), list(self.i_hea), self.mode, self.mode_since_s)
+
+
+def _cos_incidence(dec: np.ndarray, hour_angle: np.ndarray, lat: float,
+                   azimuth: float) -> np.ndarray:
+    """Cosine of the beam incidence on a vertical surface of azimuth ``azimuth`` (clipped at 0)."""
+    sd, cd = np.sin(dec), np.cos(dec)
+    sl, cl = math.sin(lat), math.cos(lat)
+    ca, sa = math.cos(azimuth), math.sin(azimuth)
+    c = -sd * cl * ca + cd * sl * ca * np.cos(hour_angle) + cd * sa * np.sin(hour_angle)
+    return np.maximum(c, 0.0)
+
+
+def _cos_zenith(dec: np.ndarray, hour_angle: np.ndarray, lat: float) -> np.ndarray:
+    return math.sin(lat) * np.sin(dec) + math.cos(lat) * np.cos(dec) * np.cos(hour_angle)
+
+
+def _humidity_ratio(t_dew_k: np.ndarray | float) -> np.ndarray:
+    """Humidity ratio (kg/kg) at the dew point ``t_dew_k`` and 101325 Pa (Magnus formula)."""
+    tc = np.asarray(t_dew_k, dtype=float) - 273.15
+    p_v = 611.2 * np.exp(17.62 * tc / (243.12 + tc))
+    return 0.622 * p_v / (101325.0 - p_v)
+
+
+def _w_sat(t_k: float) -> float:
+    tc = t_k - 273.15
+    p_v = 611.2 * math.exp(17.62 * tc / (243.12 + tc))
+    return 0.622 * p_v / (101325.0 - p_v)
+
+
+def _pi(e: float, i: float, dt: float) -> tuple[float, float]:
+    """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator update over ``dt``."""
+    v = _PI_K * (e + i)
+    y = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+    if dt > 0.0:
+        if y == v:
+            i += dt / _PI_TI * e
+        else:
+            i_star = e * (_PI_NI - 1.0) + y / _PI_K
+            i = i_star + (i - i_star) * math.exp(-dt / (_PI_NI * _PI_TI))
+    return y, i
+
+
+class MultizoneModel:
+    """Time-stepping model of ``multizone_office_simple_air`` (equations: module docstring).
+
+    Parameters
+    ----------
+    params : MultizoneParams, optional
+        Physical parameters; the calibrated ones by default.
+    latitude_rad : float
+        Site latitude (Chicago O'Hare 41.98 deg).
+    """
+
+    N_STATE = 14
+
+    def __init__(self, params: MultizoneParams | None = None,
+                 latitude_rad: float = math.radians(41.98)) -> None:
+        self.params = load_calibrated_params() if params is None else params
+        self.latitude_rad = float(latitude_rad)
+        self._build()
+        self._disc_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ linear network
+    def _build(self) -> None:
+        p = self.params
+        n = self.N_STATE
+        cap = np.zeros(n)
+        g = np.zeros((n, n))
+        # inputs: T_out, T_sa (4 facades), Q_con (5), Q_rad (5), Q_sol (4 facades), Q_hvac (5)
+        self.n_dist = 19
+        b = np.zeros((n, self.n_dist + 5))
+
+        def link(i: int, j: int, h: float) -> None:
+            g[i, i] -= h
+            g[j, j] -= h
+            g[i, j] += h
+            g[j, i] += h
+
+        for z in range(5):
+            cap[z] = p.air_capacity_factor * _RHO * _CP * _VOL[z]
+            cap[5 + z] = p.mass_capacity_j_m2k * _AREA[z]
+            link(z, 5 + z, p.h_mass_w_m2k * _AREA[z])
+            b[z, 5 + z] = 1.0           # convective gains
+            b[5 + z, 10 + z] = 1.0      # radiant gains
+            b[z, 19 + z] = 1.0          # HVAC heat
+        for f, (z, length, _az) in enumerate(_FACADES):
+            a_gross = length * _HEIGHT
+            a_win = _WWR * a_gross
+            a_op = a_gross - a_win
+            w = 10 + f
+            cap[w] = 2.0e4 * a_op  # light steel-framed wall (per opaque area)
+            link(z, w, _H_IN * a_op)
+            g[w, w] -= p.u_wall_w_m2k * a_op
+            b[w, 1 + f] = p.u_wall_w_m2k * a_op
+            g[z, z] -= p.u_window_w_m2k * a_win
+            b[z, 0] += p.u_window_w_m2k * a_win
+            b[z, 15 + f] = p.solar_to_air_fraction
+            b[5 + z, 15 + f] = 1.0 - p.solar_to_air_fraction
+            link(0, z, p.interzone_w_k)
+        self._a = g / cap[:, None]
+        self._b = b / cap[:, None]
+        self._a_win = tuple(_WWR * length * _HEIGHT for _, length, _ in _FACADES)
+
+    def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact ZOH discretisation over ``dt``: (Phi, Gamma_dist, Gamma_hvac)."""
+        key = round(float(dt), 9)
+        hit = self._disc_cache.get(key)
+        if hit is not None:
+            return hit
+        if len(self._disc_cache) > 256:
+            self._disc_cache.clear()
+        n, m = self._b.shape
+        aug = np.zeros((n + m, n + m))
+        aug[:n, :n] = self._a * dt
+        aug[:n, n:] = self._b * dt
+        e = expm(aug)
+        out = (e[:n, :n].copy(), e[:n, n:n + self.n_dist].copy(), e[:n, n + self.n_dist:].copy())
+        self._disc_cache[key] = out
+        return out
+
+    # ------------------------------------------------------------------ disturbances
+    def disturbances(self, times_s: np.ndarray, weather: Mapping[str, np.ndarray],
+                     gains: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Disturbance matrix (len(times), 19) of the linear network."""
+        t_out = weather["TDryBul"]
+        t_sky = weather["TBlaSky"]
+        dni = weather["HDirNor"]
+        dif = weather["HDifHor"]
+        ghi = weather["HGloHor"]
+        dec, hou = weather["solDec"], weather["solHouAng"]
+        p = self.params
+        out = np.empty((times_s.size, self.n_dist))
+        out[:, 0] = t_out
+        sky_term = 0.9 * 0.5 * _H_R_OUT * (t_out - t_sky)
+        for f, (z, _length, az) in enumerate(_FACADES):
+            cos_t = _cos_incidence(dec, hou, self.latitude_rad, az)
+            beam = dni * cos_t
+            diffuse = 0.5 * dif + 0.5 * 0.2 * ghi
+            i_tot = beam + diffuse
+            out[:, 1 + f] = t_out + (_ALPHA_WALL * i_tot - sky_term) / _H_O
+            k_iam = np.where(cos_t > 0.05, 1.0 - 0.1 * (1.0 / np.maximum(cos_t, 0.05) - 1.0), 0.0)
+            out[:, 15 + f] = (p.shgc_factor * _SHGC * self._a_win[f]
+                              * (beam * np.maximum(k_iam, 0.0) + 0.9 * diffuse))
+        for z, zn in enumerate(ZONES):
+            out[:, 5 + z] = gains[f"InternalGainsCon[{zn}]"]
+            out[:, 10 + z] = gains[f"InternalGainsRad[{zn}]"]
+        return out
+
+    # ------------------------------------------------------------------ state
+    def initial_state(self, time_s: float) -> MultizoneState:
+        """All temperatures 293.15 K, CO2 400 ppm, controllers at rest (BOPTEST.md 2.2)."""
+        return MultizoneState(float(time_s), np.full(self.N_STATE, 293.15), [_CO2_OUT] * 5,
+                              mode=_OFF, mode_since_s=float(time_s) - 3600.0)
+
+    # ------------------------------------------------------------------ controller + HVAC
+    def _evaluate(self, st: MultizoneState, t: float, t_out: float, w_out: float,
+                  wind: float, lat_gain: float, ov: Mapping[str, float], dt: float,
+                  commit: bool) -> tuple[tuple[float, ...], list[float], list[float], float]:
+        """Baseline control and HVAC at the state ``st`` at time ``t``.
+
+        Returns the output row (``_PHYS`` then ``INPUTS``), the zone heat inputs
+        ``Q_hvac + Q_inf`` (W), the zone supply flows (m3/s) and the supply CO2 (ppm); updates
+        the controller memory of ``st`` over ``dt`` when ``commit``.
+        """
+        p = self.params
+        x = st.x
+        ta = [float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4])]
+        # ---- operating mode
+        tod = t % 86400.0
+        occupied = 21600.0 <= tod < 68400.0
+        t_min = min(ta)
+        t_max = max(ta)
+        t_mean = sum(ta) / 5.0
+        mode = st.mode
+        held = t - st.mode_since_s
+        if occupied:
+            new = _OCC
+        elif 19800.0 <= tod < 21600.0 and t_mean < 293.15:
+            new = _WARMUP
+        elif 19800.0 <= tod < 21600.0 and t_out < 286.15 and t_mean > 297.15:
+            new = _PRECOOL
+        elif mode == _SETBACK and (t_min < 286.15 or held < 1800.0):
+            new = _SETBACK
+        elif mode == _SETUP and (t_max > 302.15 or held < 1800.0):
+            new = _SETUP
+        elif t_min < 285.15:
+            new = _SETBACK
+        elif t_max > 303.15:
+            new = _SETUP
+        else:
+            new = _OFF
+        if commit and new != mode:
+            st.mode = new
+            st.mode_since_s = t
+        mode = new
+        if mode == _OCC:
+            hea_s, coo_s = 293.15, 297.15
+        elif mode == _WARMUP:
+            hea_s, coo_s = 293.15, 303.15
+        elif mode == _PRECOOL:
+            hea_s, coo_s = 285.15, 297.15
+        else:
+            hea_s, coo_s = 285.15, 303.15
+        fan_sched = mode != _OFF
+        tsup_set_s = 308.15 if mode in (_WARMUP, _SETBACK, _SETUP) else 285.15
+        econ_mode = mode in (_OCC, _PRECOOL, _SETUP)
+        # ---- C1: zone loops
+        ov_get = ov.get
+        y_dam = [0.0] * 5
+        y_rh = [0.0] * 5
+        r_set = [0.0] * 5
+        t_hea = [0.0] * 5
+        t_coo = [0.0] * 5
+        i_coo = st.i_coo
+        i_hea = st.i_hea
+        for z in range(5):
+            c = _CAP[z]
+            th = ov_get(f"hvac_oveZonSup{c}_TZonHeaSet_u", hea_s)
+            tc = ov_get(f"hvac_oveZonSup{c}_TZonCooSet_u", coo_s)
+            t_hea[z] = th
+            t_coo[z] = tc
+            yc, ic = _pi(ta[z] - tc, i_coo[z], dt)
+            yh, ih = _pi(th - ta[z], i_hea[z], dt)
+            if commit:
+                i_coo[z] = ic
+                i_hea[z] = ih
+            rm = _R_MIN[z]
+            r = rm + (1.0 - rm) * yc
+            if yh > 0.0 and r < _R_HEA_MAX:
+                r = _R_HEA_MAX
+            r_set[z] = r
+            y_rh[z] = yh
+        # ---- C2: duct pressure reset and damper positions
+        dp_n = p.dp_nominal_pa
+        r_max = max(r_set)
+        dp_set_b = dp_n * (r_max / 0.9) ** 2
+        dp_set_b = 50.0 if dp_set_b < 50.0 else (410.0 if dp_set_b > 410.0 else dp_set_b)
+        dp_set = ov_get("hvac_oveAhu_dpSet_u", dp_set_b)
+        sq_set = math.sqrt(dp_set / dp_n)
+        for z in range(5):
+            c = _CAP[z]
+            yd = r_set[z] / sq_set
+            yd = 1.0 if yd > 1.0 else yd
+            y_dam[z] = ov_get(f"hvac_oveZonAct{c}_yDam_u", yd)
+            y_rh[z] = ov_get(f"hvac_oveZonAct{c}_yReaHea_u", y_rh[z])
+        s_coef = sum(_V_DES[z] * y_dam[z] for z in range(5)) / math.sqrt(dp_n)
+        ks = p.fan_k_s_pa_s2_m6
+        dp0 = p.fan_dp0_pa
+        fan_ov = ov_get("hvac_oveAhu_yFan_u")
+        if fan_ov is not None:
+            y_fan = fan_ov
+            dp = y_fan * y_fan * dp0 / (1.0 + ks * s_coef * s_coef)
+        elif fan_sched:
+            dp = dp_set
+            v_tot = s_coef * math.sqrt(dp)
+            y_fan = math.sqrt((dp + ks * v_tot * v_tot) / dp0)
+            if y_fan < 0.1 or y_fan > 1.0:
+                y_fan = 0.1 if y_fan < 0.1 else 1.0
+                dp = y_fan * y_fan * dp0 / (1.0 + ks * s_coef * s_coef)
+        else:
+            y_fan = 0.0
+            dp = 0.0
+        sq = math.sqrt(dp / dp_n) if dp > 0.0 else 0.0
+        vz = [_V_DES[z] * y_dam[z] * sq for z in range(5)]
+        v_tot = vz[0] + vz[1] + vz[2] + vz[3] + vz[4]
+        m_tot = _RHO * v_tot
+        if v_tot > 1e-9:
+            t_ret = sum(vz[z] * ta[z] for z in range(5)) / v_tot
+            c_ret = sum(vz[z] * st.co2[z] for z in range(5)) / v_tot
+        else:
+            t_ret = t_mean
+            c_ret = sum(st.co2) / 5.0
+        # ---- C3: supply temperature, economiser, coils
+        tsup_set = ov_get("hvac_oveAhu_TSupSet_u", tsup_set_s)
+        g_oa = p.oa_damper_gain
+        if fan_sched or fan_ov is not None:
+            f_fan = y_fan
+            f_fan = 0.44 if f_fan < 0.44 else (1.0 if f_fan > 1.0 else f_fan)
+            y_oa_min = (0.47 + (0.32 - 0.47) * (f_fan - 0.44) / 0.56) if mode == _OCC else 0.0
+        else:
+            y_oa_min = 0.0
+        q_hea_b = 0.0
+        q_coo_b = 0.0
+        y_oa_b = y_oa_min
+        if m_tot > 1e-9:
+            f_min = g_oa * y_oa_min / (g_oa * y_oa_min + 1.0 - y_oa_min)
+            t_mix_min = f_min * t_out + (1.0 - f_min) * t_ret
+            if t_mix_min < tsup_set:
+                q_hea_b = min(m_tot * _CP * (tsup_set - t_mix_min), _Q_HEA_AHU_MAX)
+            else:
+                f = f_min
+                if econ_mode and t_out < t_ret - 0.01:
+                    f_need = (t_ret - tsup_set) / (t_ret - t_out)
+                    f = f_min if f_need < f_min else (1.0 if f_need > 1.0 else f_need)
+                    y_oa_b = f / (g_oa - g_oa * f + f)
+                t_mix_b = f * t_out + (1.0 - f) * t_ret
+                if t_mix_b > tsup_set:
+                    q_coo_b = min(m_tot * _CP * (t_mix_b - tsup_set), _Q_COO_MAX)
+        y_oa = ov_get("hvac_oveAhu_yOA_u", y_oa_b)
+        y_ret = ov_get("hvac_oveAhu_yRet_u", 1.0 - y_oa_b)
+        den = g_oa * y_oa + y_ret
+        f_oa = g_oa * y_oa / den if den > 1e-9 else 1.0
+        t_mix = f_oa * t_out + (1.0 - f_oa) * t_ret if m_tot > 1e-9 else t_ret
+        y_hea = ov_get("hvac_oveAhu_yHea_u", q_hea_b / _Q_HEA_AHU_MAX)
+        y_coo = ov_get("hvac_oveAhu_yCoo_u", q_coo_b / _Q_COO_MAX)
+        mcp = m_tot * _CP
+        q_hea = y_hea * _Q_HEA_AHU_MAX
+        if mcp > 0.0:
+            lim = mcp * (_T_HW - 3.0 - t_mix)
+            q_hea = 0.0 if lim <= 0.0 else (lim if q_hea > lim else q_hea)
+            t_after = t_mix + q_hea / mcp
+            q_coo = y_coo * _Q_COO_MAX
+            lim = mcp * (t_after - _T_CHW - 3.0)
+            q_coo = 0.0 if lim <= 0.0 else (lim if q_coo > lim else q_coo)
+            t_sup = t_after - q_coo / mcp
+        else:
+            q_hea = q_coo = 0.0
+            t_sup = t_mix
+        pum_hea_b = 1.0 if (y_hea > 0.0 or ((fan_sched or fan_ov is not None) and t_out < 283.15)) \
+            else 0.0
+        pum_coo_b = 1.0 if y_coo > 0.0 else 0.0
+        y_pum_hea = ov_get("hvac_oveAhu_yPumHea_u", pum_hea_b)
+        y_pum_coo = ov_get("hvac_oveAhu_yPumCoo_u", pum_coo_b)
+        if y_pum_hea <= 0.0 and q_hea > 0.0:
+            t_sup -= q_hea / mcp
+            q_hea = 0.0
+        if y_pum_coo <= 0.0 and q_coo > 0.0:
+            t_sup += q_coo / mcp
+            q_coo = 0.0
+        # latent load on the cooling coil
+        q_lat_coil = 0.0
+        w_sup = st.w_sup
+        if m_tot > 1e-9:
+            w_ret = w_sup + lat_gain / (m_tot * _H_FG)
+            w_mix = f_oa * w_out + (1.0 - f_oa) * w_ret
+            w_new = w_mix
+            if q_coo > 0.0:
+                ws = _w_sat(t_sup - 1.0)
+                if w_mix > ws:
+                    q_lat_coil = m_tot * _H_FG * (w_mix - ws)
+                    w_new = ws
+            if commit:
+                st.w_sup = w_new
+        elif commit:
+            st.w_sup = w_out
+        # ---- terminal units
+        q_zone = [0.0] * 5
+        t_dis = [0.0] * 5
+        q_rh_tot = 0.0
+        kr = p.reheat_gain
+        inf_fac = p.infiltration_ach_per_h / 3600.0 * wind / 4.0
+        for z in range(5):
+            v = vz[z]
+            q_rh = y_rh[z] * kr * _Q_RH_DES[z]
+            if v > 1e-9:
+                mc = _RHO * v * _CP
+                lim = mc * (_T_HW - t_sup)
+                if q_rh > lim:
+                    q_rh = lim if lim > 0.0 else 0.0
+                td = t_sup + q_rh / mc
+                q = mc * (td - ta[z])
+            else:
+                q_rh = 0.0
+                td = ta[z]
+                q = 0.0
+            q_rh_tot += q_rh
+            t_dis[z] = td
+            if z > 0:
+                q += _RHO * _CP * _VOL[z] * inf_fac * (t_out - ta[z])
+            q_zone[z] = q
+        # ---- plant
+        q_hp = q_hea + q_rh_tot
+        t_eva = t_out - p.hp_evaporator_approach_k
+        cop_hp = 0.3 * _T_HW / max(_T_HW - t_eva, 5.0)
+        p_hp = q_hp / cop_hp
+        v_hw = q_hp / (_RHO_W * _CP_W * _DT_HW)
+        q_chi = q_coo + q_lat_coil
+        ratio = (308.15 - _T_CHW) / max(t_out - _T_CHW, 1.0)
+        ratio = 0.5 if ratio < 0.5 else (2.0 if ratio > 2.0 else ratio)
+        p_chi = q_chi / (3.1 * ratio)
+        v_chw = q_chi / (_RHO_W * _CP_W * _DT_CHW)
+        p_fan = v_tot * (dp + p.ahu_k_pa_s2_m6 * v_tot * v_tot) / _ETA_FAN
+        if q_hea > 0.0:
+            thc_sup = _T_HW
+            thc_ret = _T_HW - q_hea / (_RHO_W * _CP_W * _COIL_FLOW_HW)
+        else:
+            thc_sup = thc_ret = t_mix
+        if q_coo > 0.0:
+            tcc_sup = _T_CHW
+            tcc_ret = _T_CHW + (q_coo + q_lat_coil) / (_RHO_W * _CP_W * _COIL_FLOW_CHW)
+        else:
+            tcc_sup = tcc_ret = t_sup
+        co2 = st.co2
+        c_sup = f_oa * _CO2_OUT + (1.0 - f_oa) * c_ret
+        row = (
+            v_chw, p_chi, v_chw * _DP_PUMP / _ETA_PUMP, _T_CHW + (_DT_CHW if q_chi > 0.0 else 0.0),
+            _T_CHW,
+            v_hw, p_hp, v_hw * _DP_PUMP / _ETA_PUMP, _T_HW - (_DT_HW if q_hp > 0.0 else 0.0), _T_HW,
+            p_fan, p.pump_cooling_coil_w * y_pum_coo, p.pump_heating_coil_w * y_pum_hea,
+            tcc_ret, tcc_sup, thc_ret, thc_sup, t_mix, t_ret, t_sup,
+            0.895 * v_tot, v_tot, dp,
+            co2[0], t_dis[0], ta[0], vz[0],
+            co2[1], t_dis[1], ta[1], vz[1],
+            co2[2], t_dis[2], ta[2], vz[2],
+            co2[3], t_dis[3], ta[3], vz[3],
+            co2[4], t_dis[4], ta[4], vz[4],
+            tsup_set, dp_set, y_coo, y_fan, y_hea, y_oa, y_pum_coo, y_pum_hea, y_ret,
+            y_dam[0], y_rh[0], y_dam[1], y_rh[1], y_dam[2], y_rh[2], y_dam[3], y_rh[3],
+            y_dam[4], y_rh[4],
+            t_coo[0], t_hea[0], t_coo[1], t_hea[1], t_coo[2], t_hea[2], t_coo[3], t_hea[3],
+            t_coo[4], t_hea[4],
+        )
+        return row, q_zone, vz, c_sup
+
+    # ------------------------------------------------------------------ simulation
+    def run(self, state: MultizoneState, times_s: np.ndarray, weather: Mapping[str, np.ndarray],
+            gains: Mapping[str, np.ndarray], overrides: Mapping[str, float]
+            ) -> dict[str, np.ndarray]:
+        """Advance ``state`` (in place) through the sample times ``times_s``.
+
+        Parameters
+        ----------
+        state : MultizoneState
+            State at ``state.time_s``; updated to ``times_s[-1]``.
+        times_s : numpy.ndarray
+            Increasing sample times (> ``state.time_s``).
+        weather : Mapping[str, numpy.ndarray]
+            Weather points (at least ``TDryBul, TDewPoi, TBlaSky, winSpe, HDirNor, HDifHor,
+            HGloHor, solDec, solHouAng``) at ``[state.time_s, *times_s]``.
+        gains : Mapping[str, numpy.ndarray]
+            ``InternalGains{Con,Rad,Lat}[z]`` (W) at ``[state.time_s, *times_s]``.
+        overrides : Mapping[str, float]
+            ``{"<stem>_u": value}`` of the overridden inputs (already clipped).
+
+        Returns
+        -------
+        dict[str, numpy.ndarray]
+            Non-weather measurements and the 29 ``_u`` inputs at ``times_s``.
+        """
+        times = np.asarray(times_s, dtype=float)
+        n = times.size
+        t_all = np.concatenate([[state.time_s], times])
+        dist = self.disturbances(t_all, weather, gains)
+        mid = 0.5 * (dist[1:] + dist[:-1])
+        dts = np.diff(t_all)
+        phi, gam_d, gam_q = self._discrete(SAMPLE_S)
+        w = mid @ gam_d.T
+        special = {}
+        for k in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
+            phi_k, gd_k, gq_k = self._discrete(float(dts[k]))
+            w[k] = gd_k @ mid[k]
+            special[int(k)] = (phi_k, gq_k)
+        t_out_l = weather["TDryBul"].tolist()
+        w_out_l = _humidity_ratio(weather["TDewPoi"]).tolist()
+        wind_l = weather["winSpe"].tolist()
+        lat = sum(gains[f"InternalGainsLat[{zn}]"] for zn in ZONES)
+        lat_l = lat.tolist()
+        occ = [(gains[f"InternalGainsLat[{zn}]"] / 80.0 * _CO2_GEN).tolist() for zn in ZONES]
+        t_l = t_all.tolist()
+        dts_l = dts.tolist()
+        rows: list[tuple[float, ...]] = []
+        x = state.x
+        co2 = state.co2
+        vol = _VOL
+        v_iz = self.params.interzone_w_k / (_RHO * _CP)
+        inf_base = self.params.infiltration_ach_per_h / 3600.0 / 4.0
+        ev = self._evaluate
+        for k in range(n):
+            dt = dts_l[k]
+            row, q, vz, c_sup = ev(state, t_l[k], t_out_l[k], w_out_l[k], wind_l[k], lat_l[k],
+                                   overrides, dt, True)
+            if k > 0:
+                rows.append(row)
+            sp = special.get(k)
+            if sp is None:
+                x = phi @ x + gam_q @ q + w[k]
+            else:
+                x = sp[0] @ x + sp[1] @ q + w[k]
+            state.x = x
+            # CO2 (explicit)
+            c0 = co2[0]
+            vinf = inf_base * wind_l[k]
+            new = [0.0] * 5
+            ex0 = 0.0
+            for z in range(1, 5):
+                cz = co2[z]
+                ex0 += v_iz * (cz - c0)
+                new[z] = cz + dt / vol[z] * (vz[z] * (c_sup - cz) + vinf * vol[z] * (_CO2_OUT - cz)
+                                             + v_iz * (c0 - cz) + occ[z][k])
+            new[0] = c0 + dt / vol[0] * (vz[0] * (c_sup - c0) + ex0 + occ[0][k])
+            co2 = new
+            state.co2 = co2
+            state.time_s = t_l[k + 1]
+        row, _, _, _ = ev(state, t_l[n], t_out_l[n], w_out_l[n], wind_l[n], lat_l[n], overrides,
+                          0.0, False)
+        rows.append(row)
+        arr = np.array(rows)
+        return {name: arr[:, j] for j, name in enumerate(_ROW)}
+
+    def outputs_at_state(self, state: MultizoneState, weather: Mapping[str, np.ndarray],
+                         gains: Mapping[str, np.ndarray], overrides: Mapping[str, float]
+                         ) -> dict[str, float]:
+        """Non-weather measurements and inputs in effect at ``state.time_s`` (weather and gains
+        given as one-element arrays at that time)."""
+        lat = float(sum(gains[f"InternalGainsLat[{zn}]"][0] for zn in ZONES))
+        row, _, _, _ = self._evaluate(
+            state.copy(), state.time_s, float(weather["TDryBul"][0]),
+            float(_humidity_ratio(weather["TDewPoi"][0])), float(weather["winSpe"][0]), lat,
+            overrides, 0.0, False)
+        return {name: float(v) for name, v in zip(_ROW, row)}
+
+
+_GAIN_POINTS = tuple(f"InternalGains{k}[{z}]" for z in ZONES for k in ("Con", "Rad", "Lat"))
+
+
+class MultizonePhysics:
+    """``CasePhysics`` plug-in of the embedded ``multizone_office_simple_air`` emulator.
+
+    Parameters
+    ----------
+    params : MultizoneParams, optional
+        Physical parameters (calibrated defaults).
+
+    Notes
+    -----
+    ``simulate`` returns 30-s samples of all 66 measurements (weather-station outputs from
+    ``boundary.weather_measured``) and of the 29 ``_u`` inputs in effect. Internal gains are
+    the boundary data's ``InternalGains*`` points (rebuilt from BOPTEST's ``sim.csv``).
+    """
+
+    def __init__(self, params: MultizoneParams | None = None) -> None:
+        self.spec = get_spec(CASE)
+        self.model = MultizoneModel(params)
+        self._state: MultizoneState | None = None
+        self._cache: _WeatherCache | None = None
+        self._cache_owner: BoundaryData | None = None
+        self._weather_names = tuple(sorted(set(WEATHER_MEASUREMENTS.values())
+                                           | set(_PHYSICS_WEATHER)))
+
+    @property
+    def state(self) -> MultizoneState:
+        """Current simulation state (after ``reset``)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before simulate()")
+        return self._state
+
+    def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
+        if self._cache is None or self._cache_owner is not boundary:
+            self._cache = _WeatherCache(boundary, self._weather_names)
+            self._cache_owner = boundary
+        return self._cache.at(times)
+
+    @staticmethod
+    def _gains(boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
+        return {g: boundary.lookup_zoh(g, times) for g in _GAIN_POINTS}
+
+    def reset(self, start_time_s: float, boundary: BoundaryData | None = None
+              ) -> dict[str, float]:
+        """Initial state at ``start_time_s``: every measurement and ``_u`` input there."""
+        if boundary is None:
+            boundary = BoundaryData.for_case(CASE)
+        self._state = self.model.initial_state(float(start_time_s))
+        t = np.array([float(start_time_s)])
+        wx = self._weather(boundary, t)
+        out = self.model.outputs_at_state(self._state, wx, self._gains(boundary, t), {})
+        for meas, point in WEATHER_MEASUREMENTS.items():
+            out[meas] = float(wx[point][0])
+        return {"time": float(start_time_s), **{k: out[k] for k in MEASUREMENTS + INPUTS}}
+
+    def simulate(self, t0_s: float, t1_s: float, overrides: Mapping[str, float],
+                 boundary: BoundaryData) -> dict[str, np.ndarray]:
+        """Advance from ``t0_s`` to ``t1_s``; samples at BOPTEST's 30-s storage times.
+
+        Parameters
+        ----------
+        t0_s, t1_s : float
+            Interval (s); ``t0_s`` must be the current state time.
+        overrides : Mapping[str, float]
+            ``{"<stem>_u": value}`` for the activated inputs (already clipped).
+        boundary : cases.boundary.BoundaryData
+            Boundary data (weather-station curves, internal gains).
+
+        Returns
+        -------
+        dict[str, numpy.ndarray]
+            ``"time"``, every measurement and every ``_u`` input.
+        """
+        st = self.state
+        if abs(st.time_s - float(t0_s)) > 1e-6:
+            raise ValueError(f"t0_s: expected the current time {st.time_s}, received {t0_s}")
+        if not t1_s > t0_s:
+            raise ValueError(f"t1_s: expected > t0_s = {t0_s}, received {t1_s}")
+        times = sample_times(float(t0_s), float(t1_s))
+        t_all = np.concatenate([[float(t0_s)], times])
+        wx = self._weather(boundary, t_all)
+        res = self.model.run(st, times, wx, self._gains(boundary, t_all), overrides)
+        out: dict[str, np.ndarray] = {"time": times}
+        for meas, point in WEATHER_MEASUREMENTS.items():
+            out[meas] = wx[point][1:]
+        out.update(res)
+        return out
