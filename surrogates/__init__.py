@@ -1,3 +1,51 @@
-"""PyTorch surrogates (Linear/MLP/LSTM with lags): training, rollout, linearisation."""
+"""PyTorch surrogates of BOPTEST buildings (Linear ARX, MLP, LSTM with lags) for qpmpc.
 
-__all__: list[str] = []
+Data generation from an emulator (:func:`generate_dataset`), training (:meth:`Surrogate.fit`),
+multi-step prediction (:meth:`Surrogate.predict`), batched ``torch.func`` linearisation into
+``qpmpc.ARXModel`` / prediction matrices (:meth:`Surrogate.linearize`,
+:meth:`Surrogate.prediction_matrix`), evaluation (:func:`evaluate`) and persistence
+(:func:`save`, :func:`load`). qpmpc receives plain numpy arrays and never imports torch.
+"""
+
+from __future__ import annotations
+
+from surrogates.data import (
+    DATASET_VERSION,
+    EmbeddedFactory,
+    GenerationConfig,
+    TrajectoryDataset,
+    generate_dataset,
+    generate_trajectory,
+)
+from surrogates.errors import NotFittedError, SurrogateError
+from surrogates.evaluate import evaluate, format_table, lag_study, plot_predictions, rollout_mse
+from surrogates.linearize import Linearization
+from surrogates.models import KINDS, Normalizer, SurrogateConfig
+from surrogates.persist import load, save
+from surrogates.surrogate import Surrogate
+from surrogates.training import History, TrainConfig
+
+__all__ = [
+    "DATASET_VERSION",
+    "EmbeddedFactory",
+    "GenerationConfig",
+    "History",
+    "KINDS",
+    "Linearization",
+    "Normalizer",
+    "NotFittedError",
+    "Surrogate",
+    "SurrogateConfig",
+    "SurrogateError",
+    "TrainConfig",
+    "TrajectoryDataset",
+    "evaluate",
+    "format_table",
+    "generate_dataset",
+    "generate_trajectory",
+    "lag_study",
+    "load",
+    "plot_predictions",
+    "rollout_mse",
+    "save",
+]

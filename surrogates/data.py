@@ -1,0 +1,540 @@
+r"""Training data: random-input trajectories from a BOPTEST emulator, and the dataset they form.
+
+Protocol (the paper's, DESIGN section 7): for trajectory ``k = 0..K-1``
+
+1. start day of year ``s_k`` stratified over the year
+   (:math:`s_k = (k + \xi_k)\,S/K`, :math:`\xi_k \sim U(0, 1)`, ``S`` the usable span), then
+   ``initialize(start, warmup)``: the warmup runs under the baseline controller;
+2. ``T`` steps of inputs drawn uniformly from each MPC input's box ``[Minimum, Maximum]`` (spec),
+   each held for a random number of steps in ``hold_steps`` (excites slow dynamics too);
+3. record outputs ``y[0..T]`` (measurements), applied inputs ``u[0..T-1]``, disturbances
+   ``d[0..T-1]`` (the forecast points the MPC later uses, read once per trajectory from the
+   emulator's deterministic forecast) and extra forecast points (comfort bounds).
+
+Trajectories are split into train/val/test **by trajectory** (seeded permutation, so every split
+spans the seasons). Each trajectory is written atomically (temporary file + ``os.replace``) as
+soon as it is done: a killed run resumes with the finished ones kept, and a half-written file
+never enters the set.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from surrogates.errors import SurrogateError
+
+__all__ = [
+    "DATASET_VERSION",
+    "EmbeddedFactory",
+    "GenerationConfig",
+    "TrajectoryDataset",
+    "generate_dataset",
+    "generate_trajectory",
+]
+
+#: Version of the on-disk dataset format.
+DATASET_VERSION = "1"
+_SPLITS = ("train", "val", "test")
+
+
+# ------------------------------------------------------------------------------------- dataset
+@dataclass(frozen=True, eq=False)
+class TrajectoryDataset:
+    """``K`` trajectories of equal length ``T`` (time-major arrays, physical units).
+
+    Parameters
+    ----------
+    y : ndarray
+        ``(K, T+1, ny)`` outputs ``y[0..T]``.
+    u : ndarray
+        ``(K, T, nu)`` inputs ``u[0..T-1]`` (``u[t]`` applied over ``[t, t+1)``).
+    d : ndarray
+        ``(K, T, nd)`` disturbances ``d[0..T-1]``.
+    time_s : ndarray
+        ``(K, T+1)`` times (s of the year) of the ``y`` samples.
+    split : tuple of str
+        ``K`` labels in ``{"train", "val", "test"}``.
+    output_names, input_names, disturbance_names : tuple of str
+        Signal names (BOPTEST point names).
+    units : Mapping[str, str]
+        Unit of every signal.
+    extra : ndarray
+        ``(K, T, ne)`` extra forecast points (e.g. comfort bounds), not model inputs.
+    extra_names : tuple of str
+        Their names.
+    metadata : Mapping[str, Any]
+        JSON-serialisable: case, step, seeds, generation config, version.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ds = TrajectoryDataset(np.zeros((2, 4, 1)), np.zeros((2, 3, 1)), np.zeros((2, 3, 0)),
+    ...                        np.zeros((2, 4)), ("train", "test"), ("y",), ("u",), ())
+    >>> ds.select("train").n_trajectories, ds.n_steps
+    (1, 3)
+    """
+
+    y: NDArray[np.float64]
+    u: NDArray[np.float64]
+    d: NDArray[np.float64]
+    time_s: NDArray[np.float64]
+    split: tuple[str, ...]
+    output_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    disturbance_names: tuple[str, ...]
+    units: Mapping[str, str] = field(default_factory=dict)
+    extra: NDArray[np.float64] | None = None
+    extra_names: tuple[str, ...] = ()
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        y = _float_array("y", self.y, 3)
+        K, T1, ny = y.shape
+        if T1 < 2:
+            raise SurrogateError(f"y: expected at least 2 samples per trajectory, received shape {y.shape}")
+        u = _float_array("u", self.u, 3)
+        d = _float_array("d", self.d, 3)
+        for name, a in (("u", u), ("d", d)):
+            if a.shape[:2] != (K, T1 - 1):
+                raise SurrogateError(f"{name}: expected shape ({K}, {T1 - 1}, n) to match y {y.shape}, received {a.shape}")
+        t = _float_array("time_s", self.time_s, 2)
+        if t.shape != (K, T1):
+            raise SurrogateError(f"time_s: expected shape ({K}, {T1}), received {t.shape}")
+        split = tuple(str(s) for s in self.split)
+        if len(split) != K or any(s not in _SPLITS for s in split):
+            raise SurrogateError(f"split: expected {K} labels in {_SPLITS}, received {split[:5]}... ({len(split)})")
+        for name, names, n in (("output_names", self.output_names, ny), ("input_names", self.input_names, u.shape[2]),
+                               ("disturbance_names", self.disturbance_names, d.shape[2])):
+            if len(tuple(names)) != n:
+                raise SurrogateError(f"{name}: expected {n} names, received {len(tuple(names))}")
+        extra = np.zeros((K, T1 - 1, 0)) if self.extra is None else _float_array("extra", self.extra, 3, allow_nan=True)
+        if extra.shape[:2] != (K, T1 - 1) or extra.shape[2] != len(self.extra_names):
+            raise SurrogateError(f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}")
+        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        s("y", y), s("u", u), s("d", d), s("time_s", t), s("split", split), s("extra", extra)
+        s("output_names", tuple(self.output_names)), s("input_names", tuple(self.input_names))
+        s("disturbance_names", tuple(self.disturbance_names)), s("extra_names", tuple(self.extra_names))
+        s("units", dict(self.units)), s("metadata", dict(self.metadata))
+
+    @property
+    def n_trajectories(self) -> int:
+        return int(self.y.shape[0])
+
+    @property
+    def n_steps(self) -> int:
+        """``T``, the number of transitions per trajectory."""
+        return int(self.u.shape[1])
+
+    @property
+    def sizes(self) -> tuple[int, int, int]:
+        """``(ny, nu, nd)``."""
+        return int(self.y.shape[2]), int(self.u.shape[2]), int(self.d.shape[2])
+
+    def select(self, split: str | Sequence[str]) -> TrajectoryDataset:
+        """The trajectories of one split (or several)."""
+        wanted = (split,) if isinstance(split, str) else tuple(split)
+        for s in wanted:
+            if s not in _SPLITS:
+                raise SurrogateError(f"split: expected one of {_SPLITS}, received {s!r}")
+        idx = np.array([i for i, s in enumerate(self.split) if s in wanted], dtype=int)
+        if idx.size == 0:
+            raise SurrogateError(f"split: no trajectory labelled {wanted} in this dataset (labels: {sorted(set(self.split))})")
+        return TrajectoryDataset(self.y[idx], self.u[idx], self.d[idx], self.time_s[idx],
+                                 tuple(self.split[i] for i in idx), self.output_names, self.input_names,
+                                 self.disturbance_names, self.units, self.extra[idx], self.extra_names, self.metadata)
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write one ``.npz`` (no pickles; metadata as a JSON string), atomically."""
+        path = Path(path)
+        meta = {"version": DATASET_VERSION, "split": list(self.split), "output_names": list(self.output_names),
+                "input_names": list(self.input_names), "disturbance_names": list(self.disturbance_names),
+                "extra_names": list(self.extra_names), "units": dict(self.units), "metadata": dict(self.metadata)}
+        _atomic_npz(path, y=self.y, u=self.u, d=self.d, time_s=self.time_s, extra=self.extra,
+                    meta=np.array(json.dumps(meta)))
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> TrajectoryDataset:
+        """Read a dataset written by :meth:`save` (``allow_pickle=False``)."""
+        with np.load(Path(path), allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta.get("version") != DATASET_VERSION:
+                raise SurrogateError(f"version: expected dataset format {DATASET_VERSION}, received {meta.get('version')!r}")
+            return cls(z["y"], z["u"], z["d"], z["time_s"], tuple(meta["split"]), tuple(meta["output_names"]),
+                       tuple(meta["input_names"]), tuple(meta["disturbance_names"]), meta["units"], z["extra"],
+                       tuple(meta["extra_names"]), meta["metadata"])
+
+
+def _float_array(name: str, v: Any, ndim: int, allow_nan: bool = False) -> NDArray[np.float64]:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise SurrogateError(f"{name}: expected a numeric array, received {type(v).__name__} ({exc})") from exc
+    if a.ndim != ndim:
+        raise SurrogateError(f"{name}: expected {ndim} dimensions, received shape {a.shape}")
+    if not allow_nan and not np.isfinite(a).all():
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise SurrogateError(f"{name}: expected finite values, received {a[bad]} at index {bad}")
+    return a
+
+
+def _atomic_npz(path: Path, **arrays: NDArray[Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# ---------------------------------------------------------------------------------- generation
+@dataclass(frozen=True)
+class GenerationConfig:
+    """How to generate a dataset (frozen; validated against the case spec by :func:`generate_dataset`).
+
+    Parameters
+    ----------
+    case : str
+        BOPTEST test case (``cases.specs.get_spec``).
+    n_trajectories : int
+        ``K`` (paper: 120 for bestest_air, 600 for multizone_office_simple_air).
+    n_steps : int
+        ``T`` steps per trajectory (paper: 500, 1000).
+    step_s : float, optional
+        Control step; default the spec's.
+    warmup_s : float
+        Warmup under the baseline controller before each trajectory.
+    hold_steps : tuple of int
+        ``(min, max)`` steps each random input value is held (``(1, 1)``: a new value every step).
+    fractions : tuple of float
+        ``(train, val)`` fractions; the rest is test. Default ``(5/6, 1/12)``: 100/10/10 of 120.
+    inputs, outputs, disturbances, extra_points : tuple of str, optional
+        Signals; default the spec's ``control_inputs``, ``outputs``, ``disturbances`` and the comfort
+        bound forecast points.
+    seed : int
+        Master seed; trajectory ``k`` draws from ``numpy.random.default_rng([seed, k])``, so results
+        do not depend on the executor or the order of completion.
+    """
+
+    case: str
+    n_trajectories: int = 120
+    n_steps: int = 500
+    step_s: float | None = None
+    warmup_s: float = 7 * 86400.0
+    hold_steps: tuple[int, int] = (1, 1)
+    fractions: tuple[float, float] = (5 / 6, 1 / 12)
+    inputs: tuple[str, ...] | None = None
+    outputs: tuple[str, ...] | None = None
+    disturbances: tuple[str, ...] | None = None
+    extra_points: tuple[str, ...] | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("n_trajectories", "n_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise SurrogateError(f"{name}: expected an integer >= 1, received {v!r}")
+        if self.step_s is not None and not (math.isfinite(self.step_s) and self.step_s > 0):
+            raise SurrogateError(f"step_s: expected a positive number of seconds, received {self.step_s!r}")
+        if not (math.isfinite(self.warmup_s) and self.warmup_s >= 0):
+            raise SurrogateError(f"warmup_s: expected a non-negative number of seconds, received {self.warmup_s!r}")
+        lo, hi = self.hold_steps
+        if not (1 <= lo <= hi):
+            raise SurrogateError(f"hold_steps: expected (min, max) with 1 <= min <= max, received {self.hold_steps!r}")
+        ftr, fva = self.fractions
+        if not (0 < ftr and 0 <= fva and ftr + fva <= 1):
+            raise SurrogateError(f"fractions: expected (train, val) with train > 0 and train + val <= 1, received {self.fractions!r}")
+
+    def resolved(self) -> dict[str, Any]:
+        """Plain dict with every default filled in from the case spec (validates signal names)."""
+        from cases.specs import get_spec
+
+        try:
+            spec = get_spec(self.case)
+        except ValueError as exc:
+            raise SurrogateError(f"case: {exc}") from exc
+        out = asdict(self)
+        out["step_s"] = float(self.step_s if self.step_s is not None else spec.step_s)
+        out["inputs"] = list(self.inputs if self.inputs is not None else spec.control_inputs)
+        out["outputs"] = list(self.outputs if self.outputs is not None else spec.outputs)
+        out["disturbances"] = list(self.disturbances if self.disturbances is not None else spec.disturbances)
+        out["extra_points"] = list(self.extra_points if self.extra_points is not None else
+                                   [c.lower_bound for c in spec.comfort] + [c.upper_bound for c in spec.comfort])
+        for key, pool, what in (("inputs", spec.inputs, "inputs (…_u)"), ("outputs", spec.measurements, "measurements"),
+                                ("disturbances", spec.forecast_points, "forecast points"),
+                                ("extra_points", spec.forecast_points, "forecast points")):
+            bad = [s for s in out[key] if s not in pool]
+            if bad:
+                raise SurrogateError(f"{key}: expected {what} of {self.case}, received unknown {bad}")
+        out["bounds"] = {n: [spec.inputs[n].minimum, spec.inputs[n].maximum] for n in out["inputs"]}
+        units = {n: spec.inputs[n].unit for n in out["inputs"]}
+        units.update({n: spec.measurements[n].unit for n in out["outputs"]})
+        units.update({n: spec.forecast_points[n].unit for n in out["disturbances"] + out["extra_points"]})
+        out["units"] = units
+        out["hold_steps"] = list(self.hold_steps)
+        out["fractions"] = list(self.fractions)
+        return out
+
+    def start_times(self) -> NDArray[np.float64]:
+        """``(K,)`` start times (s of the year): stratified over the days that fit a whole trajectory."""
+        step = self.resolved()["step_s"]
+        duration = self.n_steps * step
+        span = max(365 * 86400.0 - duration - self.warmup_s, 86400.0)
+        rng = np.random.default_rng([int(self.seed), 2**31 - 1])
+        xi = rng.uniform(size=self.n_trajectories)
+        k = np.arange(self.n_trajectories)
+        start = self.warmup_s + (k + xi) * span / self.n_trajectories
+        return np.floor(start / step) * step
+
+    def splits(self) -> tuple[str, ...]:
+        """Train/val/test label of every trajectory (seeded permutation)."""
+        K = self.n_trajectories
+        n_tr = max(1, int(round(self.fractions[0] * K)))
+        n_va = min(K - n_tr, int(round(self.fractions[1] * K)))
+        labels = np.array(["test"] * K, dtype=object)
+        perm = np.random.default_rng([int(self.seed), 2**31 - 2]).permutation(K)
+        labels[perm[:n_tr]] = "train"
+        labels[perm[n_tr:n_tr + n_va]] = "val"
+        return tuple(str(s) for s in labels)
+
+
+@dataclass(frozen=True)
+class EmbeddedFactory:
+    """Picklable factory of an embedded emulator (``cases.emulators.make_emulator(case)``)."""
+
+    case: str
+
+    def __call__(self) -> Any:
+        from cases.emulators import make_emulator
+
+        return make_emulator(self.case)
+
+
+def generate_trajectory(
+    factory: Callable[[], Any],
+    config: Mapping[str, Any],
+    index: int,
+    start_s: float,
+) -> dict[str, NDArray[np.float64]]:
+    """Run one trajectory on a fresh emulator from ``factory``; returns its arrays.
+
+    ``config`` is :meth:`GenerationConfig.resolved`. Runs anywhere (process, thread, Dask
+    worker): the emulator is created, used and stopped inside this call.
+    """
+    rng = np.random.default_rng([int(config["seed"]), int(index)])
+    T, step = int(config["n_steps"]), float(config["step_s"])
+    ins, outs = list(config["inputs"]), list(config["outputs"])
+    dists, extra = list(config["disturbances"]), list(config["extra_points"])
+    lo = np.array([config["bounds"][n][0] for n in ins])
+    hi = np.array([config["bounds"][n][1] for n in ins])
+    hmin, hmax = config["hold_steps"]
+    emu = factory()
+    try:
+        emu.set_step(step)
+        state = emu.initialize(float(start_s), float(config["warmup_s"]))
+        fc = emu.get_forecast(dists + extra, T * step, step) if dists + extra else {"time": []}
+        y = np.empty((T + 1, len(outs)))
+        times = np.empty(T + 1)
+        y[0] = [state[n] for n in outs]
+        times[0] = state["time"]
+        u = np.empty((T, len(ins)))
+        value = rng.uniform(lo, hi)
+        left = rng.integers(hmin, hmax + 1, size=len(ins))
+        for t in range(T):
+            renew = left <= 0
+            if renew.any():
+                value = np.where(renew, rng.uniform(lo, hi), value)
+                left = np.where(renew, rng.integers(hmin, hmax + 1, size=len(ins)), left)
+            left = left - 1
+            cmd: dict[str, float] = {}
+            for j, n in enumerate(ins):
+                cmd[n] = float(value[j])
+                cmd[n[:-2] + "_activate"] = 1.0
+            state = emu.advance(cmd)
+            u[t] = [state.get(n, cmd[n]) for n in ins]
+            y[t + 1] = [state[n] for n in outs]
+            times[t + 1] = state["time"]
+        d = np.array([fc[n][:T] for n in dists], dtype=np.float64).T.reshape(T, len(dists))
+        e = np.array([fc[n][:T] for n in extra], dtype=np.float64).T.reshape(T, len(extra))
+    finally:
+        stop = getattr(emu, "stop", None)
+        if callable(stop):
+            try:
+                stop()
+            except Exception:  # noqa: BLE001 - stopping is best effort
+                pass
+    return {"y": y, "u": u, "d": d, "extra": e, "time_s": times,
+            "index": np.array(index), "start_s": np.array(start_s)}
+
+
+def _traj_path(folder: Path, k: int) -> Path:
+    return folder / f"traj_{k:05d}.npz"
+
+
+def _load_traj(path: Path) -> dict[str, NDArray[np.float64]] | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception:  # noqa: BLE001 - a corrupt file is regenerated
+        return None
+
+
+def generate_dataset(
+    config: GenerationConfig,
+    out_dir: str | os.PathLike[str],
+    *,
+    executor: Executor | None = None,
+    max_workers: int | None = None,
+    factory: Callable[[], Any] | None = None,
+    progress: bool | Callable[[int, int], None] = True,
+) -> TrajectoryDataset:
+    """Generate (or resume) a dataset of random-input trajectories; see the module docstring.
+
+    Parameters
+    ----------
+    config : GenerationConfig
+        What to generate.
+    out_dir : path
+        Folder: ``generation.json`` (config), ``trajectories/traj_#####.npz`` (one per finished
+        trajectory) and finally ``dataset.npz``. Rerunning with the same config resumes.
+    executor : concurrent.futures.Executor, optional
+        Where trajectories run (a ``ThreadPoolExecutor`` for a BOPTEST service with many test
+        ids, a Dask ``client.get_executor()``...). Default: a ``ProcessPoolExecutor`` of
+        ``max_workers`` (default ``os.cpu_count()``) processes, shut down at the end.
+    factory : callable, optional
+        Zero-argument, picklable for processes, returning a fresh :class:`cases.Emulator`;
+        default :class:`EmbeddedFactory` of ``config.case``.
+    progress : bool or callable
+        Print progress to stderr, or call ``progress(done, total)``.
+
+    Returns
+    -------
+    TrajectoryDataset
+        Also saved as ``out_dir/dataset.npz``.
+
+    Examples
+    --------
+    >>> from concurrent.futures import ThreadPoolExecutor
+    >>> import tempfile
+    >>> cfg = GenerationConfig("bestest_air", n_trajectories=3, n_steps=4, step_s=900.0,
+    ...                        warmup_s=0.0, fractions=(1/3, 1/3))
+    >>> with ThreadPoolExecutor(1) as ex, tempfile.TemporaryDirectory() as tmp:
+    ...     ds = generate_dataset(cfg, tmp, executor=ex, progress=False)
+    >>> ds.y.shape, sorted(ds.split)
+    ((3, 5, 4), ['test', 'train', 'val'])
+    """
+    if not isinstance(config, GenerationConfig):
+        raise SurrogateError(f"config: expected a GenerationConfig, received {type(config).__name__}")
+    resolved = config.resolved()
+    out = Path(out_dir)
+    folder = out / "trajectories"
+    folder.mkdir(parents=True, exist_ok=True)
+    cfg_path = out / "generation.json"
+    if cfg_path.exists():
+        old = json.loads(cfg_path.read_text())
+        diff = sorted(k for k in set(old) | set(resolved) if old.get(k) != json.loads(json.dumps(resolved)).get(k))
+        if diff:
+            raise SurrogateError(f"out_dir: {out} holds a run with a different config (fields {diff}); "
+                                 "use a new folder or the same config to resume")
+    else:
+        tmp = cfg_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(resolved, indent=1, sort_keys=True))
+        os.replace(tmp, cfg_path)
+    factory = factory if factory is not None else EmbeddedFactory(config.case)
+    starts = config.start_times()
+    K = config.n_trajectories
+    done: dict[int, dict[str, NDArray[np.float64]]] = {}
+    for k in range(K):
+        p = _traj_path(folder, k)
+        if p.exists():
+            arrays = _load_traj(p)
+            if arrays is None or arrays["y"].shape[0] != config.n_steps + 1:
+                p.unlink()
+            else:
+                done[k] = arrays
+    for stale in folder.glob("*.tmp"):
+        stale.unlink()
+    todo = [k for k in range(K) if k not in done]
+    report = _progress_printer(progress, K)
+    report(len(done), K)
+    own = executor is None and todo
+    ex: Executor | None = executor
+    if own:
+        ex = ProcessPoolExecutor(max_workers=max_workers or os.cpu_count() or 1)
+    try:
+        if todo and ex is not None:
+            futures: dict[Future[dict[str, NDArray[np.float64]]], int] = {
+                ex.submit(generate_trajectory, factory, resolved, k, float(starts[k])): k for k in todo}
+            try:
+                for fut in as_completed(futures):
+                    k = futures[fut]
+                    try:
+                        arrays = fut.result()
+                    except Exception as exc:
+                        raise RuntimeError(f"trajectory {k} (start {starts[k]:.0f} s) failed: {exc}; "
+                                           f"finished trajectories are kept in {folder}, rerun to resume") from exc
+                    _atomic_npz(_traj_path(folder, k), **arrays)
+                    done[k] = arrays
+                    report(len(done), K)
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    finally:
+        if own and ex is not None:
+            ex.shutdown(wait=True, cancel_futures=True)
+    stack = lambda key: np.stack([done[k][key] for k in range(K)])  # noqa: E731
+    meta = {"case": config.case, "step_s": resolved["step_s"], "seed": int(config.seed),
+            "generation": resolved, "start_s": [float(s) for s in starts], "dataset_version": DATASET_VERSION,
+            "created_unix": time.time()}
+    try:
+        from importlib.metadata import version as _v
+
+        meta["package_version"] = _v("qpmpc-buildings")
+    except Exception:  # noqa: BLE001 - not installed as a distribution
+        meta["package_version"] = "unknown"
+    ds = TrajectoryDataset(stack("y"), stack("u"), stack("d"), stack("time_s"), config.splits(),
+                           tuple(resolved["outputs"]), tuple(resolved["inputs"]), tuple(resolved["disturbances"]),
+                           resolved["units"], stack("extra"), tuple(resolved["extra_points"]), meta)
+    ds.save(out / "dataset.npz")
+    return ds
+
+
+def _progress_printer(progress: bool | Callable[[int, int], None], total: int) -> Callable[[int, int], None]:
+    if callable(progress):
+        return progress
+    if not progress:
+        return lambda done, tot: None
+    t0 = time.perf_counter()
+    first: list[int] = []
+
+    def show(done: int, tot: int) -> None:
+        if not first:
+            first.append(done)
+        el = time.perf_counter() - t0
+        new = done - first[0]
+        eta = f", ETA {el / new * (tot - done):.0f} s" if new > 0 and done < tot else ""
+        print(f"\r[generate] {done}/{tot} trajectories, {el:.0f} s{eta}   ", end="" if done < tot else "\n",
+              file=sys.stderr, flush=True)
+
+    return show
+

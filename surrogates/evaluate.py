@@ -1,0 +1,209 @@
+r"""Evaluation: the paper's multi-step metric, its tables, a lag study and prediction plots.
+
+Metric (the paper's "average prediction error for 40 steps"): for every window start ``t`` of
+every trajectory of a split (stride ``stride``), roll the model out ``H = 40`` steps from the true
+past with the recorded inputs and disturbances, and average the squared error over windows,
+steps and outputs **in the model's normalised units** (``z = (y - offset) / scale``, offset and
+scale from the training trajectories, :class:`~surrogates.Normalizer`):
+
+.. math::
+
+    \mathrm{MSE}_H = \frac{1}{|W| H n_y} \sum_{w \in W} \sum_{h=1}^{H} \lVert z(\hat y_w[t_w+h]) - z(y_w[t_w+h]) \rVert^2
+
+Tables report ``MSE x 1e5`` like the paper's Tables 1-2.
+
+Command line::
+
+    python -m surrogates.evaluate table DATASET.npz MODEL.pt [MODEL.pt ...]
+    python -m surrogates.evaluate lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from surrogates.data import TrajectoryDataset
+from surrogates.errors import SurrogateError
+from surrogates.models import SurrogateConfig
+from surrogates.training import TrainConfig, make_windows
+
+__all__ = ["evaluate", "format_table", "lag_study", "main", "plot_predictions", "rollout_mse"]
+
+
+def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1, batch: int = 2048) -> float:
+    """Normalised ``horizon``-step rollout MSE over every window of ``dataset`` (see the module docstring).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
+    >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
+    >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
+    >>> rollout_mse(m, ds, horizon=5) < 1e-8
+    True
+    """
+    module = model._check_fitted()  # noqa: SLF001
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise SurrogateError(f"horizon: expected an integer >= 1, received {horizon!r}")
+    names = (tuple(dataset.output_names), tuple(dataset.input_names), tuple(dataset.disturbance_names))
+    want = (model.output_names_, model.input_names_, model.disturbance_names_)
+    for what, got, exp in zip(("output_names", "input_names", "disturbance_names"), names, want):
+        if got != exp:
+            raise SurrogateError(f"dataset.{what}: expected {list(exp)} (the model's signals), received {list(got)}")
+    w = make_windows(module, dataset.y, dataset.u, dataset.d, model.config.lags, int(horizon), stride=stride)
+    total, n = 0.0, 0
+    with torch.no_grad():
+        for s in range(0, w.count, batch):
+            idx = torch.arange(s, min(s + batch, w.count))
+            y_past, u_past, d_past, u, d, target = w.gather(idx)
+            pred = module.rollout_normalized(y_past, u_past, d_past, u, d)
+            total += float(((pred.double() - target.double()) ** 2).sum())
+            n += target.numel()
+    return total / n
+
+
+def evaluate(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1) -> dict[str, float]:
+    """``{split: MSE}`` for every split present in ``dataset`` (train, val, test order)."""
+    out: dict[str, float] = {}
+    for split in ("train", "val", "test"):
+        if split in dataset.split:
+            out[split] = rollout_mse(model, dataset.select(split), horizon, stride)
+    return out
+
+
+def format_table(rows: Sequence[tuple[str, dict[str, float]]], title: str = "", first: str = "Model") -> str:
+    """Markdown table ``| first | Train MSE | Val MSE | Test MSE |`` with MSE x 1e5 (as the paper)."""
+    lines = [f"**{title}**", ""] if title else []
+    lines += [f"| {first} | Train MSE (x1e-5) | Val MSE (x1e-5) | Test MSE (x1e-5) |", "|---|---|---|---|"]
+    for name, res in rows:
+        cells = [f"{res[s] * 1e5:.4g}" if s in res else "-" for s in ("train", "val", "test")]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def lag_study(
+    dataset: TrajectoryDataset,
+    config: SurrogateConfig,
+    lags_grid: Sequence[tuple[int, int, int]],
+    training: TrainConfig,
+    horizon: int = 40,
+    stride: int = 1,
+) -> list[tuple[str, dict[str, float]]]:
+    """Train ``config`` with every lag triple of ``lags_grid`` and evaluate it (the paper's Table 2)."""
+    from surrogates.surrogate import Surrogate
+
+    rows = []
+    for lags in lags_grid:
+        m = Surrogate(replace(config, lags=tuple(lags))).fit(dataset, training)
+        rows.append((str(tuple(lags)), evaluate(m, dataset, horizon, stride)))
+    return rows
+
+
+def plot_predictions(
+    model: Any,
+    dataset: TrajectoryDataset,
+    trajectory: int = 0,
+    output: int | str = 0,
+    horizon: int = 50,
+    every: int = 24,
+    path: str | Path | None = None,
+) -> Any:
+    """Plot ``horizon``-step predictions started every ``every`` steps against the emulator.
+
+    Like the paper's prediction figure: the emulator's output (black), each rollout (orange) from
+    its starting point, and the outdoor temperature below when ``TDryBul`` is a disturbance.
+    Needs matplotlib; returns the figure (saved to ``path`` when given).
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise SurrogateError("plot_predictions needs matplotlib: pip install matplotlib") from exc
+    j = dataset.output_names.index(output) if isinstance(output, str) else int(output)
+    p, q, r = model.config.lags
+    y, u, d = dataset.y[trajectory], dataset.u[trajectory], dataset.d[trajectory]
+    T = dataset.n_steps
+    hours = (dataset.time_s[trajectory] - dataset.time_s[trajectory, 0]) / 3600.0
+    has_t = "TDryBul" in dataset.disturbance_names
+    fig, axes = plt.subplots(2 if has_t else 1, 1, sharex=True, figsize=(10, 5), squeeze=False)
+    ax = axes[0, 0]
+    ax.plot(hours, y[:, j], "k-", lw=1.2, label="emulator")
+    first = True
+    for t in range(max(p, q, r) - 1, T - horizon + 1, every):
+        pred = model.predict(y[t - p + 1:t + 1], u[t - q + 1:t], d[t - r + 1:t], u[t:t + horizon], d[t:t + horizon])
+        ax.plot(hours[t:t + horizon + 1], np.concatenate([[y[t, j]], pred[:, j]]), color="tab:orange", lw=1,
+                label=f"{horizon}-step prediction" if first else None)
+        first = False
+    ax.set_ylabel(f"{dataset.output_names[j]} [{dataset.units.get(dataset.output_names[j], '')}]")
+    ax.legend(loc="best")
+    if has_t:
+        k = dataset.disturbance_names.index("TDryBul")
+        axes[1, 0].plot(hours[:-1], d[:, k], "r-", lw=1)
+        axes[1, 0].set_ylabel("TDryBul [K]")
+    axes[-1, 0].set_xlabel("hours from trajectory start")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
+
+
+def _lags(s: str) -> tuple[int, int, int]:
+    parts = tuple(int(v) for v in s.split(","))
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected p,q,r, received {s!r}")
+    return parts  # type: ignore[return-value]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``table`` (evaluate saved models) and ``lag-study`` (train a grid)."""
+    from surrogates.persist import load
+
+    ap = argparse.ArgumentParser(prog="python -m surrogates.evaluate", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("table", help="evaluate saved models on a dataset")
+    t.add_argument("dataset")
+    t.add_argument("models", nargs="+")
+    t.add_argument("--horizon", type=int, default=40)
+    t.add_argument("--stride", type=int, default=1)
+    s = sub.add_parser("lag-study", help="train one model per lag triple and tabulate")
+    s.add_argument("dataset")
+    s.add_argument("--kind", default="mlp", choices=("linear", "mlp", "lstm"))
+    s.add_argument("--lags", type=_lags, nargs="+", default=[(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5),
+                                                              (5, 1, 5), (5, 5, 1), (5, 5, 5)])
+    s.add_argument("--epochs", type=int, default=1000)
+    s.add_argument("--batch-size", type=int, default=256)
+    s.add_argument("--rollout-horizon", type=int, default=1)
+    s.add_argument("--patience", type=int, default=50)
+    s.add_argument("--horizon", type=int, default=40)
+    s.add_argument("--stride", type=int, default=1)
+    s.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    ds = TrajectoryDataset.load(a.dataset)
+    if a.cmd == "table":
+        rows = []
+        for path in a.models:
+            m = load(path)
+            rows.append((f"{m.config.kind} {m.config.lags}", evaluate(m, ds, a.horizon, a.stride)))
+        print(format_table(rows, f"{a.horizon}-step rollout MSE, {ds.metadata.get('case', '')}"))
+    else:
+        cfg = SurrogateConfig(a.kind, seed=a.seed)
+        tc = TrainConfig(epochs=a.epochs, batch_size=a.batch_size, rollout_horizon=a.rollout_horizon,
+                         patience=a.patience, seed=a.seed)
+        rows = lag_study(ds, cfg, a.lags, tc, a.horizon, a.stride)
+        print(format_table(rows, f"{a.kind} lag study, {a.horizon}-step rollout MSE", first="(M_x, M_u, M_d)"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,204 @@
+r"""Batched linearisation of a surrogate along a trajectory with ``torch.func`` (DESIGN section 4).
+
+At the warm start :math:`\bar U = (\bar u[0..N-1])` with rollout :math:`\bar Y = F(\bar U)`:
+
+* **LTV-ARX** (linear, MLP): with window :math:`\bar z[t] = (\bar y[t-p+1..t], \bar u[t-q+1..t],
+  d[t-r+1..t])` on the rollout, one ``vmap(jacrev(f))`` call over the ``N`` windows gives
+  :math:`J[t] = \partial f/\partial z\,(\bar z[t])`, split into
+
+  .. math::
+
+      y[t+1] \approx \sum_{i<p} A_i[t]\,y[t-i] + \sum_{j<q} B_j[t]\,u[t-j] + \sum_{k<r} C_k[t]\,d[t-k] + e[t],
+      \qquad e[t] = \bar y[t+1] - J[t]\,\bar z[t]
+
+  (physical units, ``qpmpc.ARXModel`` with a leading time axis).
+* **Prediction matrix** (any model, the LSTM's form): :math:`Y \approx \bar Y + G (U - \bar U)`
+  with :math:`G = \partial\,\mathrm{vec}\,F / \partial\,\mathrm{vec}\,U` of shape ``(N ny, N nu)``
+  (stage-major), from one ``jacrev`` or ``jacfwd`` of the whole rollout (whichever has fewer
+  passes: ``N ny`` vs ``N nu``).
+* **Objective and gradient** of DESIGN section 3 on the nonlinear rollout (the GDM/SLSQP baselines).
+
+Everything runs in float64 on a double copy of the model; numpy in, numpy out.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch.func import jacfwd, jacrev, vmap
+
+from surrogates.errors import SurrogateError
+from surrogates.models import ARXNet, PhysicalModel
+
+__all__ = ["Linearization", "ltv_arx", "objective_and_grad", "prediction_matrix"]
+
+
+@dataclass(frozen=True, eq=False)
+class Linearization:
+    """Result of a linearisation along ``(Ū, d)``.
+
+    Attributes
+    ----------
+    y_bar : ndarray
+        ``(N, ny)`` rollout :math:`\\bar Y`.
+    u_bar : ndarray
+        ``(N, nu)`` the inputs linearised about.
+    model : qpmpc.ARXModel or None
+        LTV-ARX model (``A (N, p, ny, ny)``, ``B (N, q, ny, nu)``, ``C (N, r, ny, nd)``, ``e (N, ny)``);
+        ``None`` when only ``G`` was asked for.
+    G : ndarray or None
+        ``(N*ny, N*nu)`` prediction matrix, ``None`` when not computed.
+    """
+
+    y_bar: NDArray[np.float64]
+    u_bar: NDArray[np.float64]
+    model: object | None = None
+    G: NDArray[np.float64] | None = None
+
+
+def _load_forward_ad() -> None:
+    """Import torch's forward-AD decompositions once, handling their known deprecation warning.
+
+    ``torch.autograd.forward_ad`` loads ``torch._decomp.decompositions_for_jvp`` on first use, which
+    calls ``torch.jit.script`` and emits ``DeprecationWarning: torch.jit.script is deprecated``
+    (torch 2.13). It is torch-internal and harmless; we import it here with exactly that warning
+    silenced so user code running with ``-W error`` is not broken by ``jacfwd``.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"`torch\.jit\.script` is deprecated", category=DeprecationWarning)
+        from torch._decomp import decompositions_for_jvp  # noqa: F401
+
+
+def _t(a: NDArray[np.float64]) -> torch.Tensor:
+    return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float64)
+
+
+def ltv_arx(
+    model: PhysicalModel,
+    y_past: NDArray[np.float64],
+    u_past: NDArray[np.float64],
+    d_past: NDArray[np.float64],
+    u: NDArray[np.float64],
+    d: NDArray[np.float64],
+) -> Linearization:
+    """LTV-ARX matrices along the rollout (float64 ``model``; shapes already validated).
+
+    ``y_past (p, ny)``, ``u_past (q-1, nu)``, ``d_past (r-1, nd)`` chronological; ``u (N, nu)``,
+    ``d (N, nd)``.
+    """
+    from qpmpc import ARXModel
+
+    net = model.net
+    if not isinstance(net, ARXNet):
+        raise SurrogateError("model: expected a linear or mlp surrogate for an LTV-ARX linearisation, "
+                             "received an lstm (use prediction_matrix)")
+    p, q, r, ny, nu, nd = net.p, net.q, net.r, net.ny, net.nu, net.nd
+    N = u.shape[0]
+    yp, up, dp, ut, dt = _t(y_past), _t(u_past), _t(d_past), _t(u), _t(d)
+    with torch.no_grad():
+        ybar = model.rollout(yp, up, dp, ut, dt)
+    ys = torch.cat([yp, ybar], 0)          # y[-p+1 .. N]
+    us = torch.cat([up, ut], 0)            # u[-q+1 .. N-1]
+    ds = torch.cat([dp, dt], 0)
+    Z = torch.cat([ys[:N + p - 1].unfold(0, p, 1).transpose(1, 2).flatten(1),
+                   us.unfold(0, q, 1).transpose(1, 2).flatten(1),
+                   ds.unfold(0, r, 1).transpose(1, 2).flatten(1)], 1)  # (N, nz), windows chronological
+    J = vmap(jacrev(model.step_flat))(Z)   # (N, ny, nz)
+    e = ybar - torch.einsum("tij,tj->ti", J, Z)
+    Jn = J.numpy()
+    Jy = Jn[:, :, :p * ny].reshape(N, ny, p, ny)
+    Ju = Jn[:, :, p * ny:p * ny + q * nu].reshape(N, ny, q, nu)
+    Jd = Jn[:, :, p * ny + q * nu:].reshape(N, ny, r, nd)
+    # window index p-1-i is lag i (A[i] multiplies y[t-i])
+    A = np.ascontiguousarray(Jy.transpose(0, 2, 1, 3)[:, ::-1])
+    B = np.ascontiguousarray(Ju.transpose(0, 2, 1, 3)[:, ::-1])
+    C = np.ascontiguousarray(Jd.transpose(0, 2, 1, 3)[:, ::-1])
+    return Linearization(y_bar=ybar.numpy(), u_bar=np.array(u, dtype=np.float64),
+                         model=ARXModel(A, B, C, e.numpy()))
+
+
+def prediction_matrix(
+    model: PhysicalModel,
+    y_past: NDArray[np.float64],
+    u_past: NDArray[np.float64],
+    d_past: NDArray[np.float64],
+    u: NDArray[np.float64],
+    d: NDArray[np.float64],
+    mode: str = "auto",
+) -> Linearization:
+    """``Ȳ`` and ``G`` of the whole rollout in one ``jacrev``/``jacfwd`` call (any model kind)."""
+    N, nu = u.shape
+    ny = int(model.y_offset.shape[0])
+    yp, up, dp, ut, dt = _t(y_past), _t(u_past), _t(d_past), _t(u), _t(d)
+
+    def f(uflat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        y = model.rollout(yp, up, dp, uflat.view(N, nu), dt).reshape(-1)
+        return y, y
+
+    if mode == "auto":
+        mode = "fwd" if N * nu < N * ny else "rev"
+    if mode not in ("fwd", "rev"):
+        raise SurrogateError(f"mode: expected 'auto', 'fwd' or 'rev', received {mode!r}")
+    if mode == "fwd":
+        _load_forward_ad()
+    jac = jacfwd(f, has_aux=True) if mode == "fwd" else jacrev(f, has_aux=True)
+    G, y = jac(ut.reshape(-1))
+    return Linearization(y_bar=y.detach().view(N, ny).numpy(), u_bar=np.array(u, dtype=np.float64),
+                         G=G.detach().numpy())
+
+
+def objective_and_grad(
+    model: PhysicalModel,
+    problem: object,
+    data: object,
+    u: NDArray[np.float64],
+) -> tuple[float, NDArray[np.float64]]:
+    r"""DESIGN section 3 objective on the nonlinear rollout, and its gradient in ``u``.
+
+    .. math::
+
+        J(U) = \sum_t c_u[t]^\top u[t] + c_y[t]^\top y[t+1] + \Delta u[t]^\top R\,\Delta u[t]
+               + (y[t+1]-y_{ref}[t])^\top Q[t] (y[t+1]-y_{ref}[t]) + \gamma[t]^\top s[t] + \tfrac12 \rho[t]^\top s[t]^2
+
+    with ``Y = F(U)`` the surrogate's rollout, ``Δu[t] = u[t] - u[t-1]`` (``u[-1]`` the last applied
+    input) and the exact penalty :math:`s = \max(y_{lo} - y, 0) + \max(y - y_{hi}, 0)` on the soft
+    outputs (the paper's ReLU penalty).
+
+    ``problem``/``data`` are a :class:`qpmpc.MPCProblem` and :class:`qpmpc.StepData` whose model
+    has the surrogate's sizes and lags.
+    """
+    from qpmpc.problem import ResolvedStep
+
+    rs = ResolvedStep.from_data(problem, data)  # type: ignore[arg-type]
+    pb = problem
+    N = pb.horizon  # type: ignore[attr-defined]
+    m = rs.model
+    q, r = m.q, m.r
+    yp = _t(rs.y_past)
+    up = _t(rs.u_past[len(rs.u_past) - (q - 1):] if q > 1 else np.zeros((0, m.nu)))
+    dp = _t(rs.d_past[len(rs.d_past) - (r - 1):] if r > 1 else np.zeros((0, m.nd)))
+    dt = _t(rs.d)
+    soft = list(pb.soft_outputs)  # type: ignore[attr-defined]
+    c_u, c_y, R = _t(rs.c_u), _t(rs.c_y), _t(pb.R)  # type: ignore[attr-defined]
+    gamma, rho = _t(rs.gamma), _t(pb.rho)  # type: ignore[attr-defined]
+    y_lo, y_hi = _t(rs.y_lo), _t(rs.y_hi)
+    u_prev = _t(rs.u_prev)
+    Q = None if pb.Q is None else _t(pb.Q)  # type: ignore[attr-defined]
+    y_ref = None if rs.y_ref is None else _t(rs.y_ref)
+    ut = _t(np.asarray(u, dtype=np.float64)).reshape(N, m.nu).clone().requires_grad_(True)
+    Y = model.rollout(yp, up, dp, ut, dt)
+    du = ut - torch.cat([u_prev[None], ut[:-1]], 0)
+    J = (c_u * ut).sum() + (c_y * Y).sum() + torch.einsum("ti,ij,tj->", du, R, du)
+    if Q is not None and y_ref is not None:
+        err = Y - y_ref
+        J = J + torch.einsum("ti,tij,tj->", err, Q, err)
+    if soft:
+        ys = Y[:, soft]
+        s = torch.relu(y_lo - ys) + torch.relu(ys - y_hi)
+        J = J + (gamma * s).sum() + 0.5 * (rho * s * s).sum()
+    (g,) = torch.autograd.grad(J, ut)
+    return float(J.detach()), g.numpy().copy()
