@@ -392,7 +392,7 @@ def _traj_path(folder: Path, k: int) -> Path:
 
 def _load_traj(path: Path) -> dict[str, NDArray[np.float64]] | None:
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except Exception:  # noqa: BLE001 - a corrupt file is regenerated
         return None

@@ -157,9 +157,10 @@ class Normalizer:
         A constant signal gets scale 1 (so it maps to 0 instead of dividing by zero).
         """
         def stats(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-            x = np.asarray(x, dtype=np.float64).reshape(-1, x.shape[-1])
-            if x.shape[1] == 0:
+            x = np.asarray(x, dtype=np.float64)
+            if x.shape[-1] == 0:
                 return np.zeros(0), np.ones(0)
+            x = x.reshape(-1, x.shape[-1])
             if kind == "standard":
                 off, sc = x.mean(0), x.std(0)
             elif kind == "minmax":

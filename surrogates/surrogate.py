@@ -146,7 +146,7 @@ class Surrogate:
         tr = dataset.select("train")
         va = dataset.select("val") if "val" in dataset.split else None
         ny, nu, nd = tr.sizes
-        norm = Normalizer.fit(tr.y.reshape(-1, ny), tr.u.reshape(-1, nu), tr.d.reshape(-1, nd), self.config.normalization)
+        norm = Normalizer.fit(tr.y, tr.u, tr.d, self.config.normalization)
         module = PhysicalModel(build_network(self.config, ny, nu, nd), norm)
         dev = resolve_device(cfg.device)
         module.to(dev)

@@ -1,0 +1,130 @@
+"""Dataset container and random-input generation on the embedded bestest_air emulator."""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from surrogates import EmbeddedFactory, GenerationConfig, SurrogateError, TrajectoryDataset, generate_dataset
+
+SMALL = dict(n_trajectories=4, n_steps=6, step_s=900.0, warmup_s=3600.0, hold_steps=(1, 3), fractions=(0.5, 0.25), seed=3)
+
+
+def test_generate_small_dataset(tmp_path):
+    cfg = GenerationConfig("bestest_air", **SMALL)
+    seen = []
+    with ThreadPoolExecutor(2) as ex:
+        ds = generate_dataset(cfg, tmp_path, executor=ex, progress=lambda done, tot: seen.append((done, tot)))
+    assert ds.y.shape == (4, 7, 4) and ds.u.shape == (4, 6, 2) and ds.d.shape == (4, 6, 8)
+    assert ds.extra.shape == (4, 6, 2) and ds.extra_names == ("LowerSetp[1]", "UpperSetp[1]")
+    assert sorted(ds.split) == ["test", "train", "train", "val"]
+    assert seen[-1] == (4, 4)
+    lo = np.array([285.15, 0.0])
+    hi = np.array([313.15, 1.0])
+    assert (ds.u >= lo).all() and (ds.u <= hi).all()
+    np.testing.assert_allclose(np.diff(ds.time_s, axis=1), 900.0)
+    # hold times: consecutive equal inputs occur
+    assert (np.diff(ds.u, axis=1) == 0).any()
+    starts = np.array(ds.metadata["start_s"])
+    assert np.all(np.diff(starts) > 0) and starts[-1] - starts[0] > 180 * 86400  # spread over the year
+    assert ds.units["zon_reaTRooAir_y"] == "K" and ds.metadata["case"] == "bestest_air"
+    ds2 = TrajectoryDataset.load(tmp_path / "dataset.npz")
+    np.testing.assert_array_equal(ds2.y, ds.y)
+    assert ds2.split == ds.split and ds2.metadata["generation"]["seed"] == 3
+    # deterministic given the seed, whatever the executor
+    with ThreadPoolExecutor(1) as ex:
+        again = generate_dataset(cfg, tmp_path / "again", executor=ex, progress=False)
+    np.testing.assert_array_equal(again.u, ds.u)
+    np.testing.assert_array_equal(again.y, ds.y)
+
+
+class _FailingFactory:
+    """Emulator factory whose emulator fails on the trajectory starting at ``bad_start``."""
+
+    def __init__(self, bad_start: float) -> None:
+        self.bad_start = bad_start
+        self.inner = EmbeddedFactory("bestest_air")
+
+    def __call__(self):
+        emu = self.inner()
+        bad = self.bad_start
+        init = emu.initialize
+
+        def initialize(start_time, warmup_period, final_time=None):
+            if abs(start_time - bad) < 1:
+                raise RuntimeError("simulated crash")
+            return init(start_time, warmup_period)
+
+        emu.initialize = initialize
+        return emu
+
+
+def test_resume_after_failure_keeps_finished_and_ignores_partial(tmp_path):
+    cfg = GenerationConfig("bestest_air", **SMALL)
+    starts = cfg.start_times()
+    with ThreadPoolExecutor(1) as ex:
+        with pytest.raises(RuntimeError, match="trajectory 2 .* failed: simulated crash.*rerun to resume"):
+            generate_dataset(cfg, tmp_path, executor=ex, factory=_FailingFactory(starts[2]), progress=False)
+    folder = tmp_path / "trajectories"
+    kept = sorted(p.name for p in folder.glob("traj_*.npz"))
+    assert "traj_00002.npz" not in kept and len(kept) >= 1
+    # a half-written file (killed mid-write) and a stale temporary file
+    (folder / "traj_00003.npz").write_bytes(b"PK\x03\x04 truncated")
+    (folder / "traj_00001.npz.123.tmp").write_bytes(b"junk")
+    mtimes = {p.name: p.stat().st_mtime_ns for p in folder.glob("traj_0000[0].npz")}
+    done = []
+    with ThreadPoolExecutor(1) as ex:
+        ds = generate_dataset(cfg, tmp_path, executor=ex, progress=lambda d, t: done.append(d))
+    assert done[0] >= 1  # resumed with finished trajectories counted
+    assert {p.name: p.stat().st_mtime_ns for p in folder.glob("traj_0000[0].npz")} == mtimes  # not regenerated
+    assert not list(folder.glob("*.tmp"))
+    with ThreadPoolExecutor(1) as ex:
+        fresh = generate_dataset(cfg, tmp_path / "fresh", executor=ex, progress=False)
+    np.testing.assert_array_equal(ds.y, fresh.y)
+
+
+def test_resume_with_other_config_is_refused(tmp_path):
+    cfg = GenerationConfig("bestest_air", **SMALL)
+    (tmp_path / "generation.json").write_text(json.dumps({**cfg.resolved(), "seed": 99}))
+    with pytest.raises(SurrogateError, match=r"different config \(fields \['seed'\]\)"):
+        generate_dataset(cfg, tmp_path, progress=False)
+
+
+def test_process_pool_default(tmp_path):
+    cfg = GenerationConfig("bestest_air", n_trajectories=2, n_steps=3, step_s=900.0, warmup_s=0.0, fractions=(0.5, 0.5))
+    ds = generate_dataset(cfg, tmp_path, max_workers=2, progress=False)
+    assert ds.y.shape == (2, 4, 4)
+
+
+def test_bad_generation_inputs():
+    with pytest.raises(SurrogateError, match=r"outputs: expected measurements of bestest_air, received unknown \['nope_y'\]"):
+        GenerationConfig("bestest_air", outputs=("nope_y",)).resolved()
+    with pytest.raises(SurrogateError, match=r"inputs: expected inputs"):
+        GenerationConfig("bestest_air", inputs=("fcu_oveTSup",)).resolved()
+    with pytest.raises(SurrogateError, match="case:"):
+        GenerationConfig("no_such_case").resolved()
+    with pytest.raises(SurrogateError, match="hold_steps"):
+        GenerationConfig("bestest_air", hold_steps=(3, 1))
+    with pytest.raises(SurrogateError, match="n_steps: expected an integer >= 1"):
+        GenerationConfig("bestest_air", n_steps=0)
+
+
+def test_dataset_validation_and_signal_mismatch(fitted, tiny_ds):
+    with pytest.raises(SurrogateError, match=r"u: expected shape \(2, 3, n\)"):
+        TrajectoryDataset(np.zeros((2, 4, 1)), np.zeros((2, 4, 1)), np.zeros((2, 3, 0)), np.zeros((2, 4)),
+                          ("train", "val"), ("y",), ("u",), ())
+    with pytest.raises(SurrogateError, match="split: expected 2 labels"):
+        TrajectoryDataset(np.zeros((2, 4, 1)), np.zeros((2, 3, 1)), np.zeros((2, 3, 0)), np.zeros((2, 4)),
+                          ("train", "holdout"), ("y",), ("u",), ())
+    with pytest.raises(SurrogateError, match="no trajectory labelled"):
+        TrajectoryDataset(np.zeros((1, 4, 1)), np.zeros((1, 3, 1)), np.zeros((1, 3, 0)), np.zeros((1, 4)),
+                          ("train",), ("y",), ("u",), ()).select("test")
+    from surrogates import evaluate
+
+    renamed = TrajectoryDataset(tiny_ds.y, tiny_ds.u, tiny_ds.d, tiny_ds.time_s, tiny_ds.split,
+                                ("T", "Q"), tiny_ds.input_names, tiny_ds.disturbance_names)
+    with pytest.raises(SurrogateError, match=r"dataset.output_names: expected \['T', 'P'\].*received \['T', 'Q'\]"):
+        evaluate(fitted["mlp"], renamed)
