@@ -89,4 +89,4 @@ class DAQPBackend(Backend):
             status = status if not status.has_solution else Status.ERROR
             return nan_result(status, qp.n, qp.m, iterations=int(info.get("iterations", 0)), solve_time_s=dt, message=f"exitflag {flag}")
         y = np.asarray(info.get("lam", np.zeros(qp.m)), dtype=np.float64)
-        return QPResult(status, x, y, float(fval) + qp.offset, int(info.get("iterations", 0)), dt, message=f"exitflag {flag}")
+        return QPResult(status, x, y, qp.objective(x), int(info.get("iterations", 0)), dt, message=f"exitflag {flag}")

@@ -137,5 +137,5 @@ class PIQPBackend(Backend):
         y[self._eq] = np.array(res.y)
         y[self._in] = np.array(res.z_u) - np.array(res.z_l)
         y[self._box_rows] = (np.array(res.z_bu) - np.array(res.z_bl))[self._box_cols]
-        return QPResult(status, x, y, float(info.primal_obj) + qp.offset, int(info.iter), dt,
+        return QPResult(status, x, y, qp.objective(x), int(info.iter), dt,
                         float(info.primal_res), float(info.dual_res), st.name)
