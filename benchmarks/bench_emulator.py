@@ -1,4 +1,4 @@
-"""Benchmark: embedded ``bestest_air`` emulator, 7-day warmup + 14-day scenario at 900-s steps.
+"""Benchmark: embedded emulators (``bestest_air``, ``multizone_office_simple_air``), 7-day warmup + 14-day scenario at 900-s steps.
 
 Times ``initialize`` (warmup included) plus 1344 ``advance`` calls of 900 s under baseline
 control, i.e. 21 simulated days, through the emulator API when ``cases.emulators.base`` provides
@@ -6,7 +6,7 @@ it (else through the physics plug-in directly), and reports the median of severa
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_emulator.py [--repeat 5] [--write]
+    .venv/bin/python benchmarks/bench_emulator.py [--repeat 5] [--write] [--case NAME]
 
 ``--write`` stores the result table in ``benchmarks/RESULTS_emulator.md``.
 """
@@ -26,6 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 TEST_START_S = 28_857_600.0  # peak_heat_day
+MZ_CASE = "multizone_office_simple_air"
+MZ_TEST_START_S = 1_641_600.0  # multizone peak_heat_day (day 19)
+MZ_TARGET_S = 15.0
 WARMUP_S = 7 * 86400.0
 TEST_S = 14 * 86400.0
 STEP_S = 900.0
@@ -99,43 +102,98 @@ def _physics_runner() -> tuple[str, Callable[[], float]]:
     return "BestestAirPhysics: reset + 2016 x simulate(900 s)", run
 
 
+def _multizone_runners() -> list[tuple[str, Callable[[], float]]]:
+    """Multizone: baseline through the emulator, MPC-like overrides, and the physics alone."""
+    from cases.boundary import BoundaryData
+    from cases.emulators import make_emulator
+    from cases.emulators.multizone_office_simple_air import MultizonePhysics
+
+    def run_emu(overrides: bool) -> float:
+        emu = make_emulator(MZ_CASE)
+        t = time.perf_counter()
+        emu.set_step(STEP_S)
+        emu.initialize(MZ_TEST_START_S, WARMUP_S)
+        zones = ("Cor", "Eas", "Nor", "Sou", "Wes")
+        for k in range(int(TEST_S / STEP_S)):
+            u: dict[str, float] = {}
+            if overrides:
+                for i, z in enumerate(zones):
+                    u[f"hvac_oveZonAct{z}_yDam_u"] = 0.2 + 0.1 * ((k + i) % 8)
+                    u[f"hvac_oveZonAct{z}_yDam_activate"] = 1
+                    u[f"hvac_oveZonAct{z}_yReaHea_u"] = ((k * 3 + i) % 10) / 10
+                    u[f"hvac_oveZonAct{z}_yReaHea_activate"] = 1
+                u.update({"hvac_oveAhu_yHea_u": ((k * 7) % 10) / 10, "hvac_oveAhu_yHea_activate": 1,
+                          "hvac_oveAhu_yCoo_u": 0.0, "hvac_oveAhu_yCoo_activate": 1})
+            emu.advance(u)
+        return time.perf_counter() - t
+
+    def run_physics() -> float:
+        bd = BoundaryData(MZ_CASE)
+        ph = MultizonePhysics()
+        t = time.perf_counter()
+        t0 = MZ_TEST_START_S - WARMUP_S
+        ph.reset(t0, bd)
+        for k in range(int((WARMUP_S + TEST_S) / STEP_S)):
+            ph.simulate(t0 + k * STEP_S, t0 + (k + 1) * STEP_S, {}, bd)
+        return time.perf_counter() - t
+
+    return [
+        (f"make_emulator('{MZ_CASE}'): initialize(start, 7 d) + 1344 x advance({{}})",
+         lambda: run_emu(False)),
+        (f"make_emulator('{MZ_CASE}'): initialize(start, 7 d) + 1344 x advance(damper, reheat, "
+         "AHU coil overrides)", lambda: run_emu(True)),
+        ("MultizonePhysics: reset + 2016 x simulate(900 s)", run_physics),
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--write", action="store_true", help="write benchmarks/RESULTS_emulator.md")
+    ap.add_argument("--case", choices=("all", "bestest_air", MZ_CASE), default="all")
     args = ap.parse_args(argv)
-    runners = [r for r in (_emulator_runner(), _override_runner(), _physics_runner()) if r is not None]
+    runners: list[tuple[str, str, float, Callable[[], float]]] = []
+    if args.case in ("all", "bestest_air"):
+        runners += [("bestest_air", label, 3.0, fn) for label, fn in (
+            r for r in (_emulator_runner(), _override_runner(), _physics_runner()) if r is not None)]
+    if args.case in ("all", MZ_CASE):
+        runners += [(MZ_CASE, label, MZ_TARGET_S, fn) for label, fn in _multizone_runners()]
     rows = []
-    for label, fn in runners:
+    for case, label, target, fn in runners:
         times = [fn() for _ in range(args.repeat)]
         med = statistics.median(times)
-        rows.append((label, med, min(times), max(times)))
-        print(f"bestest_air 21 d @ 900 s | {label} | median {med:.3f} s "
-              f"(min {min(times):.3f}, max {max(times):.3f}, n={args.repeat}) | target <= 3 s: "
-              f"{'met' if med <= 3.0 else 'MISSED'}")
+        rows.append((case, label, med, min(times), max(times), target))
+        print(f"{case} 21 d @ 900 s | {label} | median {med:.3f} s "
+              f"(min {min(times):.3f}, max {max(times):.3f}, n={args.repeat}) | target <= "
+              f"{target:g} s: {'met' if med <= target else 'MISSED'}")
     if args.write:
         cpu = _cpu_model()
         lines = [
             "# Embedded emulator speed",
             "",
-            "Command: `.venv/bin/python benchmarks/bench_emulator.py --repeat "
-            f"{args.repeat} --write`",
+            "Command: `nice -n 19 taskset -c 1 .venv/bin/python benchmarks/bench_emulator.py "
+            f"--repeat {args.repeat} --write`",
             "",
             f"Machine: {cpu}, 2 cores (shared), Python {platform.python_version()}.",
             "",
-            "Case `bestest_air`, scenario `peak_heat_day`: 7-day warmup + 14-day test = 21 simulated "
-            "days at 900-s control steps, baseline control, 30-s result samples. Target: <= 3 s wall.",
+            "Scenario `peak_heat_day` of each case: 7-day warmup + 14-day test = 21 simulated "
+            "days at 900-s control steps, baseline control, 30-s result samples. Targets: <= 3 s "
+            "wall (`bestest_air`), <= 15 s wall (`multizone_office_simple_air`, 66 measurements, "
+            "29 inputs).",
             "",
             "Each run builds a fresh emulator (fresh physics and weather cache); the emulator paths "
             "share `BoundaryData.for_case` (weather splines built once per process), the physics "
             "path builds its own `BoundaryData` inside the timing. The override path sends "
-            "`fcu_oveTSup_u`/`fcu_oveFan_u` (+ activates) at every step, as an MPC does.",
+            "`fcu_oveTSup_u`/`fcu_oveFan_u` (+ activates) at every step, as an MPC does; the "
+            "multizone override path sends the paper's MPC inputs (5 dampers, 5 reheat valves, "
+            "AHU heating and cooling valves, + activates).",
             "",
-            "| path | median (s) | min (s) | max (s) | target |",
-            "|---|---|---|---|---|",
+            "| case | path | median (s) | min (s) | max (s) | target |",
+            "|---|---|---|---|---|---|",
         ]
-        for label, med, lo, hi in rows:
-            lines.append(f"| {label} | {med:.3f} | {lo:.3f} | {hi:.3f} | {'met' if med <= 3 else 'missed'} |")
+        for case, label, med, lo, hi, target in rows:
+            lines.append(f"| `{case}` | {label} | {med:.3f} | {lo:.3f} | {hi:.3f} | "
+                         f"<= {target:g} s: {'met' if med <= target else 'missed'} |")
         (ROOT / "benchmarks" / "RESULTS_emulator.md").write_text("\n".join(lines) + "\n")
     return 0
 

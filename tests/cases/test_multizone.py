@@ -1,0 +1,292 @@
+"""Tests of the reduced-order ``multizone_office_simple_air`` physics and its embedded emulator.
+
+Contracts are checked against BOPTEST's vendored references (``cases/data/<case>/reference``),
+never against snapshots of our own output. The accuracy bounds are the calibrated ones of
+``docs/calibration/multizone_office_simple_air.md`` with a small margin.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from cases.boundary import BoundaryData
+from cases.emulators import make_emulator
+from cases.emulators.base import EmbeddedEmulator
+from cases.emulators.multizone_office_simple_air import (
+    INPUTS,
+    MEASUREMENTS,
+    PARAMS_PATH,
+    ZONES,
+    MultizoneParams,
+    MultizonePhysics,
+    load_calibrated_params,
+)
+from cases.interface import BoptestWarning
+from cases.specs import DATA_DIR, get_spec
+
+CASE = "multizone_office_simple_air"
+REF = DATA_DIR / CASE / "reference"
+CAP = {"cor": "Cor", "eas": "Eas", "nor": "Nor", "sou": "Sou", "wes": "Wes"}
+#: Per-zone temperature RMSE bound (K) on the vendored reference series (issue target 0.8 K).
+RMSE_BOUND_K = 0.8
+#: Bound on the heat-pump energy error over the 9-day peak-heat reference series.
+HEAT_ENERGY_REL = 0.25
+
+
+@pytest.fixture(scope="module")
+def bd() -> BoundaryData:
+    return BoundaryData.for_case(CASE)
+
+
+_SIMS: dict[str, tuple[dict[str, np.ndarray], dict[str, np.ndarray]]] = {}
+
+
+def _reference_run(bd: BoundaryData, name: str
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(reference series, baseline simulation over its span), cached per module run."""
+    if name not in _SIMS:
+        ref = _read_series(name)
+        _SIMS[name] = (ref, _run(bd, float(ref["time"][0]), float(ref["time"][-1])))
+    return _SIMS[name]
+
+
+def _read_series(name: str) -> dict[str, np.ndarray]:
+    with (REF / f"{name}.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    data = np.array([[float(v) for v in r] for r in rows[1:]])
+    return {h: data[:, i] for i, h in enumerate(rows[0])}
+
+
+def _read_keys(name: str) -> dict[str, float]:
+    with (REF / name).open() as fh:
+        rows = list(csv.reader(fh))[1:]
+    return {k: (float(v) if v != "" else float("nan")) for k, v in rows}
+
+
+def _run(bd: BoundaryData, t0: float, t1: float, step: float = 86400.0,
+         overrides: dict[str, float] | None = None) -> dict[str, np.ndarray]:
+    ph = MultizonePhysics()
+    first = ph.reset(t0, bd)
+    parts = []
+    t = t0
+    while t < t1 - 1e-6:
+        parts.append(ph.simulate(t, min(t + step, t1), overrides or {}, bd))
+        t = min(t + step, t1)
+    return {k: np.concatenate([[first[k]]] + [p[k] for p in parts]) for k in parts[0]}
+
+
+# ------------------------------------------------------------------------------ points
+def test_points_match_boptest_payloads() -> None:
+    meas = json.loads((DATA_DIR / CASE / "get_measurements.json").read_text())
+    inputs = json.loads((DATA_DIR / CASE / "get_inputs.json").read_text())
+    assert tuple(meas) == MEASUREMENTS and len(MEASUREMENTS) == 66
+    assert set(INPUTS) == {k for k in inputs if k.endswith("_u")} and len(INPUTS) == 29
+    emu = make_emulator(CASE)
+    assert emu.get_measurements() == meas
+    assert emu.get_inputs() == inputs
+    fc = json.loads((DATA_DIR / CASE / "get_forecast_points.json").read_text())
+    assert emu.get_forecast_points() == fc and len(fc) == 62
+    kpis = json.loads((DATA_DIR / CASE / "kpis.json").read_text())
+    assert {k: tuple(v) for k, v in kpis.items()} == dict(get_spec(CASE).kpi_signals)
+    assert all(s in MEASUREMENTS for v in kpis.values() for s in v)
+
+
+def test_reset_and_simulate_return_every_point(bd: BoundaryData) -> None:
+    ph = MultizonePhysics()
+    first = ph.reset(3600.0, bd)
+    assert set(first) == {"time", *MEASUREMENTS, *INPUTS}
+    out = ph.simulate(3600.0, 3600.0 + 95.0, {}, bd)
+    assert out["time"].tolist() == [3600.0 + 95.0 / 3, 3600.0 + 2 * 95.0 / 3, 3695.0]
+    for k in (*MEASUREMENTS, *INPUTS):
+        assert out[k].shape == (3,) and np.all(np.isfinite(out[k])), k
+    with pytest.raises(ValueError, match="t0_s"):
+        ph.simulate(0.0, 100.0, {}, bd)
+    with pytest.raises(RuntimeError, match="reset"):
+        MultizonePhysics().simulate(0.0, 30.0, {}, bd)
+
+
+def test_params_defaults_are_the_calibrated_file() -> None:
+    stored = json.loads(PARAMS_PATH.read_text())["params"]
+    assert MultizoneParams().to_dict() == pytest.approx(stored)
+    assert load_calibrated_params() == MultizoneParams()
+    with pytest.raises(ValueError, match="unknown"):
+        MultizoneParams.from_dict({"no_such_parameter": 1.0})
+
+
+# ------------------------------------------------------------------------------ baseline vs BOPTEST
+def test_initial_values_match_reference() -> None:
+    """``initialize(43200, 43200)`` (12-h cold start) vs BOPTEST's ``initial_values.csv``."""
+    ref = _read_keys("initial_values.csv")
+    emu = make_emulator(CASE)
+    got = emu.initialize(43200, 43200)
+    assert set(got) == set(ref)
+    for z in ZONES:
+        c = CAP[z]
+        assert got[f"hvac_reaZon{c}_TZon_y"] == pytest.approx(ref[f"hvac_reaZon{c}_TZon_y"],
+                                                              abs=1.0)
+        for sp in ("TZonCooSet", "TZonHeaSet"):
+            key = f"hvac_oveZonSup{c}_{sp}_u"
+            assert got[key] == ref[key]
+        assert got[f"hvac_reaZon{c}_CO2Zon_y"] == pytest.approx(
+            ref[f"hvac_reaZon{c}_CO2Zon_y"], rel=0.15)
+    for key, tol in (("hvac_oveAhu_yFan_u", 0.03), ("hvac_oveAhu_yOA_u", 0.01),
+                     ("hvac_oveAhu_yRet_u", 0.01), ("hvac_reaAhu_dp_sup_y", 1.0),
+                     ("hvac_oveAhu_TSupSet_u", 0.0), ("hvac_oveAhu_yPumHea_u", 0.0),
+                     ("hvac_reaAhu_TSup_y", 0.5), ("hvac_reaAhu_TMix_y", 0.5),
+                     ("heaPum_reaTSup_y", 0.0)):
+        assert got[key] == pytest.approx(ref[key], abs=tol), key
+    assert got["hvac_reaAhu_PFanSup_y"] == pytest.approx(ref["hvac_reaAhu_PFanSup_y"], rel=0.1)
+    assert got["hvac_reaAhu_V_flow_sup_y"] == pytest.approx(ref["hvac_reaAhu_V_flow_sup_y"],
+                                                           rel=0.1)
+    # all measurements, also the weather station, are finite
+    assert all(np.isfinite(v) for v in got.values())
+
+
+@pytest.mark.parametrize("name", ["results_initialize_advance", "results_peak_heat_day",
+                                  "results_typical_cool_day"])
+def test_baseline_zone_temperatures_follow_reference(bd: BoundaryData, name: str) -> None:
+    """Per-zone RMSE on BOPTEST's baseline reference series (500-point resamples)."""
+    ref, sim = _reference_run(bd, name)
+    t = ref["time"]
+    zones = [z for z in ZONES if f"hvac_reaZon{CAP[z]}_TZon_y" in ref]
+    assert len(zones) >= 3
+    for z in zones:
+        key = f"hvac_reaZon{CAP[z]}_TZon_y"
+        rmse = float(np.sqrt(np.mean((np.interp(t, sim["time"], sim[key]) - ref[key]) ** 2)))
+        assert rmse <= RMSE_BOUND_K, (z, rmse)
+    # weather station: the smooth reader curve at the same times
+    for key in ("weaSta_reaWeaTDryBul_y", "weaSta_reaWeaHGloHor_y"):
+        tol = 0.1 if "TDry" in key else 1.0
+        assert np.max(np.abs(np.interp(t, sim["time"], sim[key]) - ref[key])) < tol
+
+
+def test_baseline_heat_pump_energy_on_peak_heat_reference(bd: BoundaryData) -> None:
+    ref, sim = _reference_run(bd, "results_peak_heat_day")
+    t = ref["time"]
+    key = "heaPum_reaPHeaPum_y"
+    e_sim = np.trapezoid(np.interp(t, sim["time"], sim[key]), t)
+    e_ref = np.trapezoid(ref[key], t)
+    assert abs(e_sim / e_ref - 1.0) <= HEAT_ENERGY_REL
+    # the chiller is idle in the heating reference and dominant in the cooling one
+    assert np.max(sim["chi_reaPChi_y"]) < 2000.0
+    cool, sim_c = _reference_run(bd, "results_typical_cool_day")
+    tc = cool["time"]
+    e_ref_c = np.trapezoid(cool["chi_reaPChi_y"], tc)
+    e_sim_c = np.trapezoid(np.interp(tc, sim_c["time"], sim_c["chi_reaPChi_y"]), tc)
+    assert 0.5 < e_sim_c / e_ref_c < 1.5
+
+
+def test_short_window_kpis_match_reference() -> None:
+    """KPIs after ``initialize(43200, 43200)`` + one 24-h advance vs ``kpis_initialize_advance``."""
+    ref = _read_keys("kpis_initialize_advance.csv")
+    emu = make_emulator(CASE)
+    emu.initialize(43200, 43200)
+    emu.set_step(86400)
+    emu.advance({})
+    k = emu.get_kpis()
+    assert k["idis_tot"] == ref["idis_tot"] == 0.0
+    assert k["pgas_tot"] is None and k["pdih_tot"] is None
+    assert k["ener_tot"] == pytest.approx(ref["ener_tot"], rel=0.3)
+    assert k["tdis_tot"] == pytest.approx(ref["tdis_tot"], abs=0.6)
+
+
+# ------------------------------------------------------------------------------ API semantics
+def test_forecasts_are_what_is_then_simulated() -> None:
+    """Gains, comfort bounds and weather in the forecast are those the emulator then uses."""
+    emu = make_emulator(CASE)
+    emu.initialize(20 * 86400.0, 86400.0)
+    emu.set_step(1800)
+    names = ["TDryBul", "LowerSetp[nor]", "UpperSetp[nor]", "LowerSetp[cor]",
+             "InternalGainsLat[cor]", "Occupancy[sou]"]
+    fc = emu.get_forecast(names, 86400.0, 1800.0)
+    for _ in range(48):
+        emu.advance({})
+    t = np.asarray(fc["time"], dtype=float)
+    res = emu.get_results(["weaSta_reaWeaTDryBul_y", "hvac_oveZonSupNor_TZonHeaSet_u",
+                           "hvac_oveZonSupNor_TZonCooSet_u", "hvac_oveZonSupCor_TZonHeaSet_u"],
+                          t[0], t[-1])
+    rt = np.asarray(res["time"])
+    idx = np.searchsorted(rt, t)
+    assert np.all(rt[idx] == t)
+    # measured weather = forecast weather at multiples of 1800 s
+    assert np.allclose(np.asarray(res["weaSta_reaWeaTDryBul_y"])[idx], fc["TDryBul"], atol=1e-6)
+    # baseline zone set points = comfort bounds outside the 30-min warm-up window
+    tod = np.mod(t, 86400.0)
+    normal = (tod < 19800.0) | (tod >= 21600.0)
+    for key, point in (("hvac_oveZonSupNor_TZonHeaSet_u", "LowerSetp[nor]"),
+                       ("hvac_oveZonSupNor_TZonCooSet_u", "UpperSetp[nor]"),
+                       ("hvac_oveZonSupCor_TZonHeaSet_u", "LowerSetp[cor]")):
+        assert np.array_equal(np.asarray(res[key])[idx][normal], np.asarray(fc[point])[normal])
+    # occupancy is the integer part of the gain schedule times 0.05 person/m2
+    occ = np.asarray(fc["Occupancy[sou]"])
+    assert np.all(occ == np.floor(occ)) and occ.max() == 10.0
+
+
+def test_overrides_drive_the_hvac() -> None:
+    emu = make_emulator(CASE)
+    emu.initialize(10 * 86400.0 + 36000.0, 86400.0)  # 10:00, heating season
+    emu.set_step(900)
+    base = emu.advance({})
+    assert base["hvac_reaAhu_V_flow_sup_y"] > 1.0 and base["heaPum_reaPHeaPum_y"] > 0.0
+    # closing one damper stops its flow; the others keep theirs
+    s = emu.advance({"hvac_oveZonActNor_yDam_u": 0.0, "hvac_oveZonActNor_yDam_activate": 1})
+    assert s["hvac_reaZonNor_V_flow_y"] == 0.0 and s["hvac_oveZonActNor_yDam_u"] == 0.0
+    assert s["hvac_reaZonSou_V_flow_y"] > 0.0
+    # full reheat in the south zone heats its discharge air above the AHU supply
+    s = emu.advance({"hvac_oveZonActSou_yReaHea_u": 1.0, "hvac_oveZonActSou_yReaHea_activate": 1})
+    assert s["hvac_reaZonSou_TSup_y"] > s["hvac_reaAhu_TSup_y"] + 5.0
+    # fan off: no flow, no fan power (the sticky damper override stays)
+    s = emu.advance({"hvac_oveAhu_yFan_u": 0.0, "hvac_oveAhu_yFan_activate": 1})
+    assert s["hvac_reaAhu_V_flow_sup_y"] == 0.0 and s["hvac_reaAhu_PFanSup_y"] == 0.0
+    # more fan speed (with all dampers commanded open) -> more pressure, flow and power
+    opened = {f"hvac_oveZonAct{c}_yDam_{k}": v for c in CAP.values()
+              for k, v in (("u", 1.0), ("activate", 1))}
+    lo = emu.advance({**opened, "hvac_oveAhu_yFan_u": 0.5})
+    hi = emu.advance({**opened, "hvac_oveAhu_yFan_u": 1.0})
+    for key in ("hvac_reaAhu_dp_sup_y", "hvac_reaAhu_V_flow_sup_y", "hvac_reaAhu_PFanSup_y"):
+        assert hi[key] > lo[key] > 0.0
+    # clipping to the BOPTEST bounds with a warning
+    with pytest.warns(BoptestWarning, match="above maximum"):
+        s = emu.advance({"hvac_oveAhu_TSupSet_u": 400.0, "hvac_oveAhu_TSupSet_activate": 1})
+    assert s["hvac_oveAhu_TSupSet_u"] == 313.15
+    # deactivated: the baseline is back in charge
+    off = {k.replace("_u", "_activate"): 0 for k in INPUTS}
+    s = emu.advance(off)
+    assert s["hvac_oveAhu_TSupSet_u"] == 285.15 and s["hvac_reaZonNor_V_flow_y"] > 0.0
+
+
+def test_cooling_coil_and_economiser_in_summer() -> None:
+    emu = make_emulator(CASE)
+    emu.initialize(199 * 86400.0 + 54000.0, 2 * 86400.0)  # peak cool day, 15:00
+    s = emu.advance({})
+    assert s["chi_reaPChi_y"] > 1000.0 and s["hvac_oveAhu_yCoo_u"] > 0.0
+    assert s["hvac_reaAhu_TSup_y"] < s["hvac_reaAhu_TMix_y"]
+    s = emu.advance({"hvac_oveAhu_yCoo_u": 0.0, "hvac_oveAhu_yCoo_activate": 1})
+    assert s["chi_reaPChi_y"] == 0.0
+    assert s["hvac_reaAhu_TSup_y"] == pytest.approx(s["hvac_reaAhu_TMix_y"])
+
+
+def test_results_do_not_depend_on_the_control_step(bd: BoundaryData) -> None:
+    t0 = 30 * 86400.0 + 5 * 3600.0
+    a = _run(bd, t0, t0 + 4 * 3600.0, step=900.0)
+    b = _run(bd, t0, t0 + 4 * 3600.0, step=3600.0)
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-9, atol=1e-9, err_msg=k)
+
+
+def test_embedded_scenario_runs_through_the_emulator() -> None:
+    emu = make_emulator(CASE)
+    assert isinstance(emu, EmbeddedEmulator)
+    emu.set_step(86400)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        emu.set_scenario({"time_period": "typical_cool_day", "electricity_price": "dynamic"})
+    assert emu.time == 137 * 86400.0 and emu.end_time == 151 * 86400.0
+    emu.advance({})
+    k = emu.get_kpis()
+    assert k["ener_tot"] > 0.0 and k["cost_tot"] > 0.0 and k["pele_tot"] > 0.0
