@@ -77,6 +77,35 @@ def _t(a: NDArray[np.float64]) -> torch.Tensor:
     return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float64)
 
 
+def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], bool]:
+    r"""Layers ``[(W, b), ...]`` of an ARX network with the normalisation folded in (physical units).
+
+    First layer: :math:`W_1' = W_1 \operatorname{diag}(1/s_z)`, :math:`b_1' = b_1 - W_1' o_z`; last layer:
+    :math:`W_L' = \operatorname{diag}(s_y) W_L`, :math:`b_L' = s_y b_L (+ o_y` without ``predict_delta``).
+    Between layers: ``tanh``. Output: ``y[t] + f(z)`` with ``predict_delta``, else ``f(z)``.
+    """
+    net = model.net
+    assert isinstance(net, ARXNet)  # noqa: S101 - internal, checked by the callers
+    p, q, r = net.p, net.q, net.r
+    sc_z = torch.cat([model.y_scale.repeat(p), model.u_scale.repeat(q), model.d_scale.repeat(r)])
+    off_z = torch.cat([model.y_offset.repeat(p), model.u_offset.repeat(q), model.d_offset.repeat(r)])
+    linears = [mod for mod in net.net.modules() if isinstance(mod, torch.nn.Linear)]
+    layers = [(lin.weight, lin.bias) for lin in linears]
+    W, b = layers[0]
+    W = W / sc_z
+    layers[0] = (W, b - W @ off_z)
+    W, b = layers[-1]
+    b = model.y_scale * b + (0.0 if net.predict_delta else model.y_offset)
+    layers[-1] = (model.y_scale[:, None] * W, b)
+    return layers, bool(net.predict_delta)
+
+
+def _apply(layers: list[tuple[torch.Tensor, torch.Tensor]], a: torch.Tensor, start: int = 0) -> torch.Tensor:
+    for W, b in layers[start:]:
+        a = torch.nn.functional.linear(torch.tanh(a), W, b)
+    return a
+
+
 def ltv_arx(
     model: PhysicalModel,
     y_past: NDArray[np.float64],
@@ -85,10 +114,12 @@ def ltv_arx(
     u: NDArray[np.float64],
     d: NDArray[np.float64],
 ) -> Linearization:
-    """LTV-ARX matrices along the rollout (float64 ``model``; shapes already validated).
+    """LTV-ARX matrices along the rollout (shapes already validated; computed in ``model``'s dtype).
 
     ``y_past (p, ny)``, ``u_past (q-1, nu)``, ``d_past (r-1, nd)`` chronological; ``u (N, nu)``,
-    ``d (N, nd)``.
+    ``d (N, nd)``. The rollout uses the normalisation-folded layers, with the input and
+    disturbance part of the first layer computed for all ``N`` steps in one product; the
+    Jacobians come from one ``vmap(jacrev)`` call over the ``N`` windows.
     """
     from qpmpc import ARXModel
 
@@ -98,27 +129,46 @@ def ltv_arx(
                              "received an lstm (use prediction_matrix)")
     p, q, r, ny, nu, nd = net.p, net.q, net.r, net.ny, net.nu, net.nd
     N = u.shape[0]
-    yp, up, dp, ut, dt = _t(y_past), _t(u_past), _t(d_past), _t(u), _t(d)
+    dtype = model.y_offset.dtype
+    cv = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=dtype)  # noqa: E731
     with torch.no_grad():
-        ybar = model.rollout(yp, up, dp, ut, dt)
-    ys = torch.cat([yp, ybar], 0)          # y[-p+1 .. N]
-    us = torch.cat([up, ut], 0)            # u[-q+1 .. N-1]
-    ds = torch.cat([dp, dt], 0)
-    Z = torch.cat([ys[:N + p - 1].unfold(0, p, 1).transpose(1, 2).flatten(1),
-                   us.unfold(0, q, 1).transpose(1, 2).flatten(1),
-                   ds.unfold(0, r, 1).transpose(1, 2).flatten(1)], 1)  # (N, nz), windows chronological
-    J = vmap(jacrev(model.step_flat))(Z)   # (N, ny, nz)
+        layers, delta = _fused_layers(model)
+        W1, b1 = layers[0]
+        ky = p * ny
+        ku = q * nu
+        us = torch.cat([cv(u_past), cv(u)], 0)            # u[-q+1 .. N-1]
+        ds = torch.cat([cv(d_past), cv(d)], 0)            # d[-r+1 .. N-1]
+        Uw = us.unfold(0, q, 1).transpose(1, 2).flatten(1)  # (N, q nu) chronological windows
+        Dw = ds.unfold(0, r, 1).transpose(1, 2).flatten(1)
+        pre = torch.addmm(b1, torch.cat([Uw, Dw], 1), W1[:, ky:].T)  # (N, h1)
+        Wy = W1[:, :ky]
+        ys = list(cv(y_past))
+        for t in range(N):
+            yw = ys[-1] if p == 1 else torch.cat(ys[len(ys) - p:])
+            a = torch.nn.functional.linear(yw, Wy, pre[t])
+            y_next = _apply(layers, a, 1) if len(layers) > 1 else a
+            ys.append(y_next + ys[-1] if delta else y_next)
+        ybar = torch.stack(ys[p:])
+        Yw = torch.stack(ys[:N + p - 1]).unfold(0, p, 1).transpose(1, 2).flatten(1)
+        Z = torch.cat([Yw, Uw, Dw], 1)                     # (N, nz)
+
+    def step(z: torch.Tensor) -> torch.Tensor:
+        a = torch.nn.functional.linear(z, W1, b1)
+        out = _apply(layers, a, 1) if len(layers) > 1 else a
+        return out + z[ky - ny:ky] if delta else out
+
+    J = vmap(jacrev(step))(Z)                              # (N, ny, nz)
     e = ybar - torch.einsum("tij,tj->ti", J, Z)
-    Jn = J.numpy()
-    Jy = Jn[:, :, :p * ny].reshape(N, ny, p, ny)
-    Ju = Jn[:, :, p * ny:p * ny + q * nu].reshape(N, ny, q, nu)
-    Jd = Jn[:, :, p * ny + q * nu:].reshape(N, ny, r, nd)
-    # window index p-1-i is lag i (A[i] multiplies y[t-i])
+    Jn = J.double().numpy()
+    Jy = Jn[:, :, :ky].reshape(N, ny, p, ny)
+    Ju = Jn[:, :, ky:ky + ku].reshape(N, ny, q, nu)
+    Jd = Jn[:, :, ky + ku:].reshape(N, ny, r, nd)
+    # window position p-1-i is lag i (A[i] multiplies y[t-i])
     A = np.ascontiguousarray(Jy.transpose(0, 2, 1, 3)[:, ::-1])
     B = np.ascontiguousarray(Ju.transpose(0, 2, 1, 3)[:, ::-1])
     C = np.ascontiguousarray(Jd.transpose(0, 2, 1, 3)[:, ::-1])
-    return Linearization(y_bar=ybar.numpy(), u_bar=np.array(u, dtype=np.float64),
-                         model=ARXModel(A, B, C, e.numpy()))
+    return Linearization(y_bar=ybar.double().numpy(), u_bar=np.array(u, dtype=np.float64),
+                         model=ARXModel(A, B, C, e.double().numpy()))
 
 
 def prediction_matrix(
@@ -133,7 +183,8 @@ def prediction_matrix(
     """``Ȳ`` and ``G`` of the whole rollout in one ``jacrev``/``jacfwd`` call (any model kind)."""
     N, nu = u.shape
     ny = int(model.y_offset.shape[0])
-    yp, up, dp, ut, dt = _t(y_past), _t(u_past), _t(d_past), _t(u), _t(d)
+    dtype = model.y_offset.dtype
+    yp, up, dp, ut, dt = (torch.as_tensor(np.ascontiguousarray(a), dtype=dtype) for a in (y_past, u_past, d_past, u, d))
 
     def f(uflat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         y = model.rollout(yp, up, dp, uflat.view(N, nu), dt).reshape(-1)
@@ -147,8 +198,8 @@ def prediction_matrix(
         _load_forward_ad()
     jac = jacfwd(f, has_aux=True) if mode == "fwd" else jacrev(f, has_aux=True)
     G, y = jac(ut.reshape(-1))
-    return Linearization(y_bar=y.detach().view(N, ny).numpy(), u_bar=np.array(u, dtype=np.float64),
-                         G=G.detach().numpy())
+    return Linearization(y_bar=y.detach().view(N, ny).double().numpy(), u_bar=np.array(u, dtype=np.float64),
+                         G=G.detach().double().numpy())
 
 
 def objective_and_grad(

@@ -107,20 +107,29 @@ class Surrogate:
         return len(self.output_names_), len(self.input_names_), len(self.disturbance_names_)
 
     def _module64(self) -> PhysicalModel:
-        m = getattr(self, "_m64", None)
+        return self._module_as("float64")
+
+    def _module_as(self, dtype: str) -> PhysicalModel:
+        """Frozen CPU copy of the model in ``dtype`` (cached until the next fit/load)."""
+        if dtype not in ("float64", "float32"):
+            raise SurrogateError(f"dtype: expected 'float64' or 'float32', received {dtype!r}")
+        cache = getattr(self, "_copies", None)
+        if cache is None:
+            cache = self._copies = {}
+        m = cache.get(dtype)
         if m is None:
-            m = copy.deepcopy(self._check_fitted()).double().cpu().eval()
+            m = copy.deepcopy(self._check_fitted()).to(getattr(torch, dtype)).cpu().eval()
             m.set_normalizer(self.normalizer_)
             for prm in m.parameters():
                 prm.requires_grad_(False)
-            self._m64 = m
+            cache[dtype] = m
         return m
 
     def _set_module(self, module: PhysicalModel, names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]) -> None:
         self.module_ = module.float().cpu().eval()
         self.normalizer_ = module.normalizer()
         self.output_names_, self.input_names_, self.disturbance_names_ = names
-        self._m64 = None
+        self._copies: dict[str, PhysicalModel] = {}
 
     # --------------------------------------------------------------------------------- fit
     def fit(self, dataset: TrajectoryDataset, training: TrainConfig | None = None) -> Surrogate:
@@ -215,7 +224,8 @@ class Surrogate:
         return out.double().numpy()
 
     # -------------------------------------------------------------------------- linearize
-    def linearize(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike) -> Linearization:
+    def linearize(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike,
+                  dtype: str = "float64") -> Linearization:
         r"""LTV-ARX model along the rollout of ``u`` (linear and MLP surrogates), float64.
 
         .. math::
@@ -223,7 +233,8 @@ class Surrogate:
             y[t+1] \approx \sum_{i<p} A_i[t] y[t-i] + \sum_{j<q} B_j[t] u[t-j] + \sum_{k<r} C_k[t] d[t-k] + e[t]
 
         One batched ``vmap(jacrev)`` call over the ``N`` windows of the rollout; exact at the
-        trajectory (``e[t]`` makes the model reproduce ``Ȳ``).
+        trajectory (``e[t]`` makes the model reproduce ``Ȳ``). ``dtype="float32"`` trades
+        accuracy (about 1e-6 relative) for speed; results are float64 arrays either way.
 
         Returns
         -------
@@ -232,10 +243,10 @@ class Surrogate:
         """
         self._check_fitted()
         arrs = self._inputs(y_past, u_past, d_past, u, d, False)
-        return ltv_arx(self._module64(), *arrs)
+        return ltv_arx(self._module_as(dtype), *arrs)
 
     def prediction_matrix(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike,
-                          mode: str = "auto") -> Linearization:
+                          mode: str = "auto", dtype: str = "float64") -> Linearization:
         r"""``Ȳ`` and ``G`` with :math:`Y \approx \bar Y + G (U - \bar U)` (any kind, float64).
 
         ``G`` is ``(N ny, N nu)``, stage-major (row ``t*ny + i`` is ``y_i[t+1]``, column
@@ -244,7 +255,7 @@ class Surrogate:
         """
         self._check_fitted()
         arrs = self._inputs(y_past, u_past, d_past, u, d, False)
-        return prediction_matrix(self._module64(), *arrs, mode=mode)
+        return prediction_matrix(self._module_as(dtype), *arrs, mode=mode)
 
     def objective_and_grad(self, problem: Any, data: Any, u: ArrayLike) -> tuple[float, NDArray[np.float64]]:
         """Objective of DESIGN section 3 on the nonlinear rollout and its gradient ``(N, nu)``.

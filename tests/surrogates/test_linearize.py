@@ -117,3 +117,15 @@ def test_objective_gradient_matches_finite_differences(fitted, tiny_ds, kind):
     wrong = MPCProblem(ARXModel(np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), np.zeros((1, 2, 1))), horizon=N)
     with pytest.raises(SurrogateError, match=r"problem.model: expected sizes and lags"):
         m.objective_and_grad(wrong, data, u)
+
+
+def test_float32_linearization_is_close(fitted, tiny_ds):
+    m = fitted["mlp"]
+    h = history(tiny_ds, 0, 7, m.config.lags, N)
+    a, b = m.linearize(*h), m.linearize(*h, dtype="float32")
+    assert b.model.A.dtype == np.float64
+    assert _rel(b.model.B, a.model.B) <= 1e-4
+    g64, g32 = m.prediction_matrix(*h).G, m.prediction_matrix(*h, dtype="float32").G
+    assert _rel(g32, g64) <= 1e-4
+    with pytest.raises(SurrogateError, match="dtype: expected 'float64' or 'float32'"):
+        m.linearize(*h, dtype="float16")

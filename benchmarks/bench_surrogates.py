@@ -1,0 +1,194 @@
+"""Benchmark of the surrogates package: data generation, training, linearisation.
+
+Writes ``benchmarks/RESULTS_surrogates.md`` (or ``--out``). Sections:
+
+1. Data generation throughput per case: emulator steps per second (warmups included) with one
+   worker and with every core (process pool), and the extrapolated time of the paper-size dataset.
+2. Training time per epoch of the paper-size models (Linear 1x, MLP 4x256, LSTM 256) on the
+   paper-size number of windows (one-step and 40-step rollout losses), measured on a few batches.
+3. Linearisation for a 10-step horizon per model and case: LTV-ARX (``vmap(jacrev)``) and the
+   prediction matrix ``G`` (``jacrev``/``jacfwd`` of the rollout), float64, median and p90.
+
+Run (the project's convention on the shared 2-core machine)::
+
+    taskset -c 0 .venv/bin/python benchmarks/bench_surrogates.py            # timings on core 0
+    .venv/bin/python benchmarks/bench_surrogates.py --section generation    # uses every core
+
+Sizes are fixed; seeds are fixed; untrained (seeded) weights are used for timings, which do not
+depend on the weight values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from surrogates import GenerationConfig, Normalizer, SurrogateConfig, generate_dataset
+from surrogates.linearize import ltv_arx, prediction_matrix
+from surrogates.models import PhysicalModel, build_network
+from surrogates.training import TrainConfig, Windows, _loss
+
+PAPER = {"bestest_air": (120, 500), "multizone_office_simple_air": (600, 1000)}
+
+
+def _sizes(case: str) -> tuple[int, int, int]:
+    from cases.specs import get_spec
+
+    s = get_spec(case)
+    return len(s.outputs), len(s.control_inputs), len(s.disturbances)
+
+
+def _stats(ts: list[float]) -> tuple[float, float]:
+    a = np.array(ts) * 1e3
+    return float(np.median(a)), float(np.percentile(a, 90))
+
+
+def machine_line() -> str:
+    a = torch.randn(512, 512, dtype=torch.float64)
+    b = torch.randn(512, 512, dtype=torch.float64)
+    a @ b
+    t = time.perf_counter()
+    for _ in range(10):
+        a @ b
+    gf = 10 * 2 * 512**3 / (time.perf_counter() - t) / 1e9
+    load = os.getloadavg()
+    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
+            f"({torch.get_num_threads()} threads), float64 512x512 matmul {gf:.1f} GFLOP/s, "
+            f"load average {load[0]:.2f} at start")
+
+
+def bench_generation(cases: list[str], steps: int, trajectories: int) -> list[str]:
+    from cases.emulators import available_emulators
+
+    rows = ["| case | workers | trajectories x steps | wall (s) | emulator steps/s | paper-size dataset (extrapolated) |",
+            "|---|---|---|---|---|---|"]
+    for case in cases:
+        if case not in available_emulators():
+            rows.append(f"| {case} | - | - | - | emulator not available | - |")
+            continue
+        for workers in (1, os.cpu_count() or 1):
+            cfg = GenerationConfig(case, n_trajectories=trajectories, n_steps=steps, step_s=900.0, warmup_s=86400.0,
+                                   fractions=(0.5, 0.25), seed=0)
+            with tempfile.TemporaryDirectory() as tmp:
+                t = time.perf_counter()
+                generate_dataset(cfg, tmp, max_workers=workers, progress=False)
+                wall = time.perf_counter() - t
+            rate = trajectories * steps / wall
+            K, T = PAPER[case]
+            rows.append(f"| {case} | {workers} | {trajectories} x {steps} | {wall:.1f} | {rate:.0f} | "
+                        f"{K * T / rate / 60:.1f} min ({K} x {T}, 1-day warmups) |")
+    return rows
+
+
+def _model(kind: str, lags: tuple[int, int, int], sizes: tuple[int, int, int], dtype: torch.dtype) -> PhysicalModel:
+    ny, nu, nd = sizes
+    norm = Normalizer(np.zeros(ny), np.ones(ny), np.zeros(nu), np.ones(nu), np.zeros(nd), np.ones(nd))
+    m = PhysicalModel(build_network(SurrogateConfig(kind, lags=lags), ny, nu, nd), norm).to(dtype)
+    m.set_normalizer(norm)
+    return m
+
+
+def bench_training(cases: list[str], batches: int) -> list[str]:
+    rows = ["| case | model | lags | loss horizon | windows/epoch (paper size) | ms/batch (256) | s/epoch | 1000 epochs (h) |",
+            "|---|---|---|---|---|---|---|---|"]
+    for case in cases:
+        sizes = _sizes(case)
+        K, T = PAPER[case]
+        n_train = int(round(K * 5 / 6))
+        for kind, lags in (("linear", (1, 5, 5)), ("mlp", (1, 5, 5)), ("lstm", (1, 5, 5))):
+            for H in (1, 40):
+                m = _model(kind, lags, sizes, torch.float32)
+                g = torch.Generator().manual_seed(0)
+                ny, nu, nd = sizes
+                Kb = 8
+                w = Windows(torch.randn(Kb, T + 1, ny, generator=g), torch.randn(Kb, T, nu, generator=g),
+                            torch.randn(Kb, T, nd, generator=g), torch.zeros(0, dtype=torch.long),
+                            torch.zeros(0, dtype=torch.long), lags, H)
+                opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+                n_windows = n_train * (T - max(lags) + 1 - H + 1)
+                ts = []
+                for b in range(batches + 2):
+                    k = torch.randint(0, Kb, (256,), generator=g)
+                    t0 = torch.randint(max(lags) - 1, T - H + 1, (256,), generator=g)
+                    wb = Windows(w.y, w.u, w.d, k, t0, lags, H)
+                    t = time.perf_counter()
+                    loss = _loss(m, wb.gather())
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+                    if b >= 2:
+                        ts.append(time.perf_counter() - t)
+                ms = float(np.median(ts)) * 1e3
+                per_epoch = ms / 1e3 * n_windows / 256
+                rows.append(f"| {case} | {kind} | {lags} | {H} | {n_windows} | {ms:.1f} | {per_epoch:.0f} | {per_epoch * 1000 / 3600:.1f} |")
+    return rows
+
+
+def bench_linearization(cases: list[str], reps: int, N: int = 10) -> list[str]:
+    rows = ["| case | model | lags | method | median (ms) | p90 (ms) |", "|---|---|---|---|---|---|"]
+    rng = np.random.default_rng(0)
+    for case in cases:
+        sizes = _sizes(case)
+        ny, nu, nd = sizes
+        for kind, lags in (("linear", (1, 5, 5)), ("mlp", (1, 5, 5)), ("lstm", (1, 5, 5))):
+            m = _model(kind, lags, sizes, torch.float64).eval()
+            for prm in m.parameters():
+                prm.requires_grad_(False)
+            p, q, r = lags
+            args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
+                    rng.uniform(size=(N, nu)), rng.normal(size=(N, nd)))
+            methods = {}
+            if kind != "lstm":
+                methods["LTV-ARX vmap(jacrev)"] = lambda: ltv_arx(m, *args)  # noqa: B023
+            methods["G jacrev"] = lambda: prediction_matrix(m, *args, mode="rev")  # noqa: B023
+            methods["G jacfwd"] = lambda: prediction_matrix(m, *args, mode="fwd")  # noqa: B023
+            for name, f in methods.items():
+                for _ in range(3):
+                    f()
+                ts = []
+                for _ in range(reps):
+                    t = time.perf_counter()
+                    f()
+                    ts.append(time.perf_counter() - t)
+                med, p90 = _stats(ts)
+                rows.append(f"| {case} | {kind} | {lags} | {name} | {med:.2f} | {p90:.2f} |")
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--section", choices=("all", "generation", "training", "linearization"), default="all")
+    ap.add_argument("--cases", nargs="+", default=list(PAPER))
+    ap.add_argument("--gen-steps", type=int, default=200)
+    ap.add_argument("--gen-trajectories", type=int, default=4)
+    ap.add_argument("--batches", type=int, default=10)
+    ap.add_argument("--reps", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads for training/linearisation timings")
+    ap.add_argument("--out", default=None, help="markdown file to write (default: print only)")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    out = [f"Machine: {machine_line()}", ""]
+    if a.section in ("all", "generation"):
+        out += ["### Data generation (step 900 s, 1-day warmup per trajectory)", ""]
+        out += bench_generation(a.cases, a.gen_steps, a.gen_trajectories) + [""]
+    if a.section in ("all", "training"):
+        out += ["### Training time per epoch (Adam, batch 256, float32, paper-size models and windows)", ""]
+        out += bench_training(a.cases, a.batches) + [""]
+    if a.section in ("all", "linearization"):
+        out += ["### Linearisation, horizon N = 10, float64 (includes the rollout)", ""]
+        out += bench_linearization(a.cases, a.reps) + [""]
+    text = "\n".join(out)
+    print(text)
+    if a.out:
+        Path(a.out).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
