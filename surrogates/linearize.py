@@ -34,7 +34,7 @@ from torch.func import jacfwd, jacrev, vmap
 from surrogates.errors import SurrogateError
 from surrogates.models import ARXNet, PhysicalModel
 
-__all__ = ["Linearization", "ltv_arx", "objective_and_grad", "prediction_matrix"]
+__all__ = ["Linearization", "ltv_arx", "objective_and_grad", "prediction_matrix", "prediction_matrix_from_ltv"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +169,33 @@ def ltv_arx(
     C = np.ascontiguousarray(Jd.transpose(0, 2, 1, 3)[:, ::-1])
     return Linearization(y_bar=ybar.double().numpy(), u_bar=np.array(u, dtype=np.float64),
                          model=ARXModel(A, B, C, e.double().numpy()))
+
+
+def prediction_matrix_from_ltv(lin: Linearization) -> Linearization:
+    r"""``G`` from an LTV-ARX linearisation by the recursion (no autograd; numpy).
+
+    .. math::
+
+        G[t, s] = \frac{\partial y[t+1]}{\partial u[s]} = B_{t-s}[t]\,[t-s < q]
+                  + \sum_{1 \le i+1 \le \min(p, t-s)} A_i[t]\, G[t-1-i, s]
+
+    Exact for the same model: the chain rule through the rollout, as ``jacrev`` of the rollout
+    would compute it, at a fraction of the cost for ARX-type surrogates.
+    """
+    m = lin.model
+    if m is None:
+        raise SurrogateError("lin: expected a Linearization with an LTV-ARX model (from ltv_arx)")
+    A, B = m.A, m.B  # type: ignore[attr-defined]
+    N, p, ny, _ = A.shape
+    q, nu = B.shape[1], B.shape[3]
+    G = np.zeros((N, ny, N, nu))
+    for t in range(N):
+        for s in range(t + 1):
+            g = B[t, t - s].copy() if t - s < q else np.zeros((ny, nu))
+            for i in range(min(p, t - s)):
+                g += A[t, i] @ G[t - 1 - i, :, s]
+            G[t, :, s] = g
+    return Linearization(y_bar=lin.y_bar, u_bar=lin.u_bar, model=m, G=G.reshape(N * ny, N * nu))
 
 
 def prediction_matrix(

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from surrogates.data import TrajectoryDataset
 from surrogates.errors import NotFittedError, SurrogateError
-from surrogates.linearize import Linearization, ltv_arx, objective_and_grad, prediction_matrix
+from surrogates.linearize import Linearization, ltv_arx, objective_and_grad, prediction_matrix, prediction_matrix_from_ltv
 from surrogates.models import Normalizer, PhysicalModel, SurrogateConfig, build_network
 from surrogates.training import History, TrainConfig, fit_linear_least_squares, make_windows, resolve_device, train
 
@@ -251,10 +251,17 @@ class Surrogate:
 
         ``G`` is ``(N ny, N nu)``, stage-major (row ``t*ny + i`` is ``y_i[t+1]``, column
         ``s*nu + j`` is ``u_j[s]``); one ``jacrev`` (``mode="rev"``) or ``jacfwd`` (``"fwd"``) of the
-        whole rollout, ``"auto"`` picks the one with fewer passes.
+        whole rollout; ``"ltv"`` (linear and MLP) chains the LTV-ARX matrices of
+        :meth:`linearize` (same result, far cheaper); ``"auto"`` picks ``"ltv"`` for linear and MLP
+        surrogates and otherwise the autograd mode with fewer passes. With ``"ltv"`` the result also
+        carries the LTV-ARX ``model``.
         """
         self._check_fitted()
         arrs = self._inputs(y_past, u_past, d_past, u, d, False)
+        if mode not in ("auto", "rev", "fwd", "ltv"):
+            raise SurrogateError(f"mode: expected 'auto', 'rev', 'fwd' or 'ltv', received {mode!r}")
+        if mode == "ltv" or (mode == "auto" and self.config.kind != "lstm"):
+            return prediction_matrix_from_ltv(ltv_arx(self._module_as(dtype), *arrs))
         return prediction_matrix(self._module_as(dtype), *arrs, mode=mode)
 
     def objective_and_grad(self, problem: Any, data: Any, u: ArrayLike) -> tuple[float, NDArray[np.float64]]:

@@ -62,7 +62,7 @@ def test_ltv_arx_matches_finite_differences(fitted, tiny_ds, kind):
 
 
 @pytest.mark.parametrize("kind", ("linear", "mlp", "lstm"))
-@pytest.mark.parametrize("mode", ("rev", "fwd"))
+@pytest.mark.parametrize("mode", ("rev", "fwd", "auto"))
 def test_prediction_matrix_matches_finite_differences(fitted, tiny_ds, kind, mode):
     m = fitted[kind]
     y_past, u_past, d_past, u, d = history(tiny_ds, 0, 7, m.config.lags, N)
@@ -87,7 +87,8 @@ def test_ltv_and_prediction_matrix_agree(fitted, tiny_ds):
     m = fitted["mlp"]
     h = history(tiny_ds, 1, 9, m.config.lags, N)
     lin = m.linearize(*h)
-    G = m.prediction_matrix(*h).G
+    G = m.prediction_matrix(*h, mode="rev").G
+    np.testing.assert_allclose(m.prediction_matrix(*h, mode="ltv").G, G, rtol=1e-10, atol=1e-12)
     du = 1e-4 * np.random.default_rng(0).normal(size=(N, 2))
     y_ltv = lin.model.simulate(h[0], h[1], h[2], h[3] + du, h[4])
     np.testing.assert_allclose(y_ltv - lin.y_bar, (G @ du.ravel()).reshape(N, 2), rtol=1e-8, atol=1e-12)

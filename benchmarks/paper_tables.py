@@ -1,0 +1,109 @@
+"""Reproduce the paper's surrogate accuracy tables on the embedded emulators.
+
+* Table 1 (``bestest_air``): Linear / MLP / LSTM, 40-step rollout MSE on train/val/test.
+* Table 2 (``multizone_office_simple_air``): MLP over the lag grid ``(M_x, M_u, M_d)``.
+
+Metric: :func:`surrogates.rollout_mse` -- 40-step rollouts from every window start, squared
+error averaged over windows, steps and outputs in the model's normalised units
+(``z = (y - mean) / std`` per output, mean and std over the training trajectories), reported
+x 1e5 as in the paper. (The paper does not state its normalisation; this is ours.)
+
+Usage (datasets from :func:`surrogates.generate_dataset`)::
+
+    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table1 DATA/dataset.npz \
+        --epochs 1000 --out benchmarks/RESULTS_paper_tables.md
+    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table2 DATA/dataset.npz --epochs 1000
+
+Paper settings are the defaults (1000 epochs, Adam 1e-3, MLP 4x256 tanh, LSTM 256 with 2x256
+encoder/decoder); ``--epochs``, ``--windows-per-epoch`` and ``--horizon-*`` reduce the cost.
+Every trained model is saved next to ``--models`` for ``python -m surrogates.evaluate table``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset, evaluate, format_table
+
+GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
+
+
+def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argparse.Namespace) -> tuple[Surrogate, dict]:
+    H = {"linear": 1, "mlp": a.horizon_mlp, "lstm": a.horizon_lstm}[kind]
+    tc = TrainConfig(epochs=a.epochs, lr=a.lr, batch_size=a.batch_size, rollout_horizon=H, patience=a.patience,
+                     windows_per_epoch=a.windows_per_epoch, seed=a.seed, progress=a.progress)
+    t = time.perf_counter()
+    m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed)).fit(ds, tc)
+    fit_s = time.perf_counter() - t
+    res = evaluate(m, ds, horizon=40, stride=a.stride)
+    info = {"kind": kind, "lags": list(lags), "fit_s": fit_s, "epochs_run": len(m.history_.train_loss),
+            "best_epoch": m.history_.best_epoch, "s_per_epoch": m.history_.seconds_per_epoch,
+            "rollout_horizon": H, "mse": res}
+    if a.models:
+        Path(a.models).mkdir(parents=True, exist_ok=True)
+        m.save(Path(a.models) / f"{kind}_{'-'.join(map(str, lags))}.pt")
+    print(json.dumps(info), flush=True)
+    return m, info
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("table", choices=("table1", "table2"))
+    ap.add_argument("dataset")
+    ap.add_argument("--kinds", nargs="+", default=["linear", "mlp", "lstm"])
+    ap.add_argument("--lags", default="1,5,5", help="lags of table1 models")
+    ap.add_argument("--grid", nargs="+", default=None, help="lag triples of table2, e.g. 1,5,5 5,5,5")
+    ap.add_argument("--epochs", type=int, default=1000)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--batch-size", type=int, default=256)
+    ap.add_argument("--patience", type=int, default=50)
+    ap.add_argument("--windows-per-epoch", type=int, default=None)
+    ap.add_argument("--horizon-mlp", type=int, default=1, help="rollout-loss horizon of the MLP")
+    ap.add_argument("--horizon-lstm", type=int, default=40, help="rollout-loss horizon of the LSTM")
+    ap.add_argument("--stride", type=int, default=1, help="stride of the 40-step evaluation windows")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--models", default=None, help="folder for the trained models")
+    ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--out", default=None, help="append the markdown table to this file")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    ds = TrajectoryDataset.load(a.dataset)
+    rows, infos = [], []
+    if a.table == "table1":
+        lags = tuple(int(v) for v in a.lags.split(","))
+        for kind in a.kinds:
+            _, info = _train(ds, kind, lags, a)  # type: ignore[arg-type]
+            rows.append((f"{kind} {lags}", info["mse"]))
+            infos.append(info)
+        title = f"Table 1: {ds.metadata.get('case')} 40-step rollout MSE (x1e-5, normalised)"
+        text = format_table(rows, title)
+    else:
+        grid = [tuple(int(v) for v in g.split(",")) for g in a.grid] if a.grid else GRID
+        for lags in grid:
+            _, info = _train(ds, "mlp", lags, a)  # type: ignore[arg-type]
+            rows.append((str(lags), info["mse"]))
+            infos.append(info)
+        title = f"Table 2: {ds.metadata.get('case')} MLP lag study, 40-step rollout MSE (x1e-5, normalised)"
+        text = format_table(rows, title, first="(M_x, M_u, M_d)")
+    settings = (f"dataset {a.dataset}: {ds.n_trajectories} trajectories x {ds.n_steps} steps "
+                f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
+                f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "
+                f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
+                f"eval stride {a.stride}, seed {a.seed}")
+    details = "\n".join(f"- {i['kind']} {tuple(i['lags'])}: {i['epochs_run']} epochs run (best {i['best_epoch'] + 1}), "
+                        f"{i['s_per_epoch']:.1f} s/epoch, fit {i['fit_s']:.0f} s" for i in infos)
+    block = f"{text}\n\nSettings: {settings}.\n\n{details}\n"
+    print(block)
+    if a.out:
+        with open(a.out, "a") as fh:
+            fh.write(block + "\n")
+
+
+if __name__ == "__main__":
+    main()
