@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from qpmpc import MPCSolver, SolverOptions
 from qpmpc.backends import make_backend
-from qpmpc.bench import Row, sequence, table
+from qpmpc.bench import Row, _record, _run_mpc, sequence, table
 from qpmpc.examples import building_problem
 from qpmpc.qp import QP
 from qpmpc.reference import CvxpyReference
@@ -39,20 +39,8 @@ VARIANTS: list[tuple[str, float, dict[str, object], str, str]] = [
 
 
 def run_variant(size, label, pb, seq, ref, eps, bo, ws, form):  # type: ignore[no-untyped-def]
-    s = MPCSolver(pb, "osqp", options=SolverOptions(eps_abs=eps, eps_rel=eps, max_iter=4000, backend_options=bo), warm_start=ws, form=form)
-    s.solve(seq[0])
-    row = Row(size, label, [], [], [], [], 0)
-    for d, r in zip(seq, ref):
-        t0 = time.perf_counter()
-        sol = s.solve(d)
-        row.total_ms.append((time.perf_counter() - t0) * 1e3)
-        row.solve_ms.append(sol.solve_time_s * 1e3)
-        row.iters.append(sol.iterations)
-        if sol.status.has_solution:
-            row.gaps.append(abs(sol.objective - r) / max(1.0, abs(r)))
-        else:
-            row.failures += 1
-    return row
+    opts = SolverOptions(eps_abs=eps, eps_rel=eps, max_iter=4000, backend_options=bo)
+    return _run_mpc(size, label, lambda: MPCSolver(pb, "osqp", options=opts, warm_start=ws, form=form), seq, ref)
 
 
 def slack_curvature(size: str, steps: int) -> list[Row]:
@@ -97,10 +85,8 @@ def variable_order(size: str, pb, seq) -> list[Row]:  # type: ignore[no-untyped-
                 t0 = time.perf_counter()
                 be.update(q=qp.q, lower=qp.lower, upper=qp.upper)
                 res = be.solve()
-                row.total_ms.append((time.perf_counter() - t0) * 1e3)
-                row.solve_ms.append(res.solve_time_s * 1e3)
-                row.iters.append(res.iterations)
-                row.failures += 0 if res.status.has_solution else 1
+                _record(row, time.perf_counter() - t0, res.solve_time_s, res.iterations, res.status.has_solution,
+                        res.objective, None)  # timing study only: no reference gap
             rows.append(row)
     return rows
 

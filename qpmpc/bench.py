@@ -31,7 +31,7 @@ __all__ = ["SIZES", "main", "run_size"]
 SIZES = {"S1": (1, 2, 10), "S2": (5, 13, 10), "S3": (5, 13, 96)}
 
 #: OSQP settings chosen by the study in benchmarks/RESULTS.md
-OSQP_TUNED = {"check_termination": 5, "adaptive_rho_interval": 25}
+OSQP_TUNED = {"check_termination": 5}
 
 
 @dataclass
@@ -61,20 +61,27 @@ def sequence(size: str, steps: int, seed: int = 0) -> tuple[MPCProblem, list[Ste
     return sc.problem, [d for d, _ in sc.closed_loop(steps, lambda d: policy.solve(d).u[0])]
 
 
+def _record(row: Row, total_s: float, solve_s: float, iterations: int, has_solution: bool, objective: float,
+            ref: float | None) -> None:
+    """Append one step's timings; the gap to the reference when there is one."""
+    row.total_ms.append(total_s * 1e3)
+    row.solve_ms.append(solve_s * 1e3)
+    row.iters.append(iterations)
+    if not has_solution:
+        row.failures += 1
+    elif ref is not None:
+        row.gaps.append(abs(objective - ref) / max(1.0, abs(ref)))
+
+
 def _run_mpc(size: str, name: str, make: Callable[[], MPCSolver], seq: Sequence[StepData], ref: Sequence[float]) -> Row:
+    """A persistent MPCSolver through the closed-loop sequence (setup on the first step, untimed)."""
     solver = make()
-    solver.solve(seq[0])  # set up (not timed: setup is once per closed loop)
+    solver.solve(seq[0])
     row = Row(size, name, [], [], [], [], 0)
     for data, r in zip(seq, ref):
         t0 = time.perf_counter()
         sol = solver.solve(data)
-        row.total_ms.append((time.perf_counter() - t0) * 1e3)
-        row.solve_ms.append(sol.solve_time_s * 1e3)
-        row.iters.append(sol.iterations)
-        if sol.status.has_solution:
-            row.gaps.append(abs(sol.objective - r) / max(1.0, abs(r)))
-        else:
-            row.failures += 1
+        _record(row, time.perf_counter() - t0, sol.solve_time_s, sol.iterations, sol.status.has_solution, sol.objective, r)
     return row
 
 
@@ -85,40 +92,29 @@ def _run_resetup(size: str, name: str, pb: MPCProblem, backend: str, options: So
     row = Row(size, name, [], [], [], [], 0)
     for data, r in zip(seq, ref):
         t0 = time.perf_counter()
-        qp = base.builder.build(data)
         b = make_backend(backend, options)
-        b.setup(qp)
+        b.setup(base.builder.build(data))
         ts = time.perf_counter()
         res = b.solve()
         t1 = time.perf_counter()
-        row.total_ms.append((t1 - t0) * 1e3)
-        row.solve_ms.append((t1 - ts) * 1e3)
-        row.iters.append(res.iterations)
-        if res.status.has_solution:
-            row.gaps.append(abs(res.objective - r) / max(1.0, abs(r)))
-        else:
-            row.failures += 1
+        _record(row, t1 - t0, t1 - ts, res.iterations, res.status.has_solution, res.objective, r)
     return row
 
 
 def _run_cvxpy(size: str, name: str, pb: MPCProblem, solver: str, options: SolverOptions,
                seq: Sequence[StepData], ref: Sequence[float]) -> Row:
+    """cvxpy with Parameters (compiled once, on the first step)."""
     from qpmpc.reference import CvxpyReference
 
     cv = CvxpyReference(pb, solver, options)
-    cv.solve(seq[0])  # compile once
+    cv.solve(seq[0])
     row = Row(size, name, [], [], [], [], 0)
     for data, r in zip(seq, ref):
         t0 = time.perf_counter()
         sol = cv.solve(data)
-        row.total_ms.append((time.perf_counter() - t0) * 1e3)
+        total = time.perf_counter() - t0
         stats = cv._prob.solver_stats  # noqa: SLF001 - the solver's own time
-        row.solve_ms.append((stats.solve_time or sol.solve_time_s) * 1e3)
-        row.iters.append(sol.iterations)
-        if sol.status.has_solution:
-            row.gaps.append(abs(sol.objective - r) / max(1.0, abs(r)))
-        else:
-            row.failures += 1
+        _record(row, total, stats.solve_time or sol.solve_time_s, sol.iterations, sol.status.has_solution, sol.objective, r)
     return row
 
 
@@ -158,8 +154,8 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
         ]
         for name in ("osqp", "clarabel", "piqp", "proxqp", "daqp"):
             key = f"qpsolvers:{name}"
-            if key not in backends:
-                continue
+            if key not in backends or (name == "proxqp" and size == "S3"):
+                continue  # proxqp through qpsolvers takes seconds per S3 step (see RESULTS.md)
             opts = oo if name == "osqp" else ipm
             form = "condensed" if name == "daqp" else "sparse"
             label = f"qpsolvers {name}" + (" condensed" if form == "condensed" else "")

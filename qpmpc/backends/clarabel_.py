@@ -15,8 +15,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
+from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
 from qpmpc.errors import ProblemError
 from qpmpc.options import native_settings
@@ -42,45 +42,29 @@ _STATUS = {
 
 
 class _RowMap:
-    """Signed row selection ``Ã = S A`` with a gather map for the values of ``A``."""
+    """Clarabel's rows ``[A_eq; A_up; -A_lo]`` from ours, with the matching ``b`` and duals."""
 
     def __init__(self, qp: QP) -> None:
         lo, up = qp.lower, qp.upper
-        eq = qp.equality if qp.equality is not None else (lo == up)
+        eq = equality_rows(qp)
         self.eq = np.flatnonzero(eq)
         self.up = np.flatnonzero(~eq & np.isfinite(up))
         self.lo = np.flatnonzero(~eq & np.isfinite(lo))
         self.fin_lo = np.isfinite(lo) | eq
         self.fin_up = np.isfinite(up) | eq
+        self._eq_mask = eq
         rows = np.concatenate((self.eq, self.up, self.lo))
         sign = np.concatenate((np.ones(self.eq.size + self.up.size), -np.ones(self.lo.size)))
-        S = sp.csr_matrix((sign, (np.arange(rows.size), rows)), shape=(rows.size, qp.m))
-        tagged = sp.csc_matrix((np.arange(1, qp.A.nnz + 1, dtype=np.float64), qp.A.indices, qp.A.indptr), shape=qp.A.shape)
-        At = (S @ tagged).tocsc()
-        At.sort_indices()
-        self.src = np.abs(At.data).astype(np.int64) - 1
-        self.sign = np.sign(At.data)
-        self.indices, self.indptr, self.shape = At.indices, At.indptr, At.shape
-
-    def matrix(self, A_data: np.ndarray) -> sp.csc_matrix:
-        return sp.csc_matrix((self.values(A_data), self.indices, self.indptr), shape=self.shape)
-
-    def values(self, A_data: np.ndarray) -> np.ndarray:
-        return self.sign * A_data[self.src]
+        self.sel = RowSelection(qp.A, rows, sign)
 
     def b(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-        if not (np.array_equal(np.isfinite(lower) | self._eqmask(lower.size), self.fin_lo)
-                and np.array_equal(np.isfinite(upper) | self._eqmask(upper.size), self.fin_up)):
+        if not (np.array_equal(np.isfinite(lower) | self._eq_mask, self.fin_lo)
+                and np.array_equal(np.isfinite(upper) | self._eq_mask, self.fin_up)):
             bad = np.flatnonzero((np.isfinite(lower) != self.fin_lo) | (np.isfinite(upper) != self.fin_up))
             raise ProblemError(
                 f"lower/upper: Clarabel cannot change which bounds are finite (row {int(bad[0])}); build a new solver"
             )
         return np.concatenate((lower[self.eq], upper[self.up], -lower[self.lo]))
-
-    def _eqmask(self, m: int) -> np.ndarray:
-        mask = np.zeros(m, bool)
-        mask[self.eq] = True
-        return mask
 
     def dual(self, z: np.ndarray, m: int) -> np.ndarray:
         y = np.zeros(m)
@@ -125,7 +109,7 @@ class ClarabelBackend(Backend):
             cones.append(clarabel.ZeroConeT(int(self._rows.eq.size)))
         if self._rows.up.size + self._rows.lo.size:
             cones.append(clarabel.NonnegativeConeT(int(self._rows.up.size + self._rows.lo.size)))
-        self._solver = clarabel.DefaultSolver(qp.P, qp.q, self._rows.matrix(qp.A.data),
+        self._solver = clarabel.DefaultSolver(qp.P, qp.q, self._rows.sel.matrix(qp.A.data),
                                               self._rows.b(qp.lower, qp.upper), cones, settings)
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
@@ -135,7 +119,7 @@ class ClarabelBackend(Backend):
         if lower is not None or upper is not None:
             kw["b"] = self._rows.b(new.lower, new.upper)
         if A_values is not None:
-            kw["A"] = self._rows.values(np.asarray(A_values, dtype=np.float64))
+            kw["A"] = self._rows.sel.values(np.asarray(A_values, dtype=np.float64))
         if P_values is not None:
             kw["P"] = np.asarray(P_values, dtype=np.float64)
         if kw:
