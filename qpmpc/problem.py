@@ -19,7 +19,7 @@ the :class:`StepData` of each step may change their values but not their finiten
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -232,7 +232,6 @@ class ResolvedStep:
     y_ref: NDArray[np.float64] | None
     gamma: NDArray[np.float64]
     model: ARXModel
-    extra: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
     @property
     def u_prev(self) -> NDArray[np.float64]:

@@ -10,11 +10,11 @@ from numpy.typing import NDArray
 
 from qpmpc.arx import ARXModel
 from qpmpc.backends import Backend, make_backend
-from qpmpc.build import Form, QPBuilder, StepVectors
+from qpmpc.build import Form, QPBuilder
 from qpmpc.errors import ProblemError, SolveFailed
 from qpmpc.options import SolverOptions
-from qpmpc.problem import MPCProblem, ResolvedStep, StepData
-from qpmpc.solution import QPResult, Solution, Status
+from qpmpc.problem import MPCProblem, StepData
+from qpmpc.solution import QPResult, Solution
 
 __all__ = ["MPCSolver", "WarmStart"]
 
@@ -94,7 +94,7 @@ class MPCSolver:
         """First row of each stage (rows are grouped stage by stage)."""
         N = self.problem.horizon
         per = np.zeros(N, np.int64)
-        for fam, rows in self.builder.layout.rows.items():
+        for fam in self.builder.layout.rows:
             mask = self.builder._mask[fam]  # noqa: SLF001 - same package
             per += mask.sum(axis=1)
         return np.concatenate(([0], np.cumsum(per)[:-1]))
