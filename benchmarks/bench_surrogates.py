@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from surrogates import GenerationConfig, Normalizer, SurrogateConfig, generate_dataset
-from surrogates.linearize import ltv_arx, prediction_matrix
+from surrogates.linearize import ltv_arx, prediction_matrix, prediction_matrix_from_ltv
 from surrogates.models import PhysicalModel, build_network
 from surrogates.training import TrainConfig, Windows, _loss
 
@@ -138,17 +138,26 @@ def bench_linearization(cases: list[str], reps: int, N: int = 10) -> list[str]:
         sizes = _sizes(case)
         ny, nu, nd = sizes
         for kind, lags in (("linear", (1, 5, 5)), ("mlp", (1, 5, 5)), ("lstm", (1, 5, 5))):
-            m = _model(kind, lags, sizes, torch.float64).eval()
-            for prm in m.parameters():
-                prm.requires_grad_(False)
+            models = {}
+            for label, dt in (("float64", torch.float64), ("float32", torch.float32)):
+                mm = _model(kind, lags, sizes, dt).eval()
+                for prm in mm.parameters():
+                    prm.requires_grad_(False)
+                models[label] = mm
+            m64, m32 = models["float64"], models["float32"]
             p, q, r = lags
             args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
                     rng.uniform(size=(N, nu)), rng.normal(size=(N, nd)))
             methods = {}
             if kind != "lstm":
-                methods["LTV-ARX vmap(jacrev)"] = lambda: ltv_arx(m, *args)  # noqa: B023
-            methods["G jacrev"] = lambda: prediction_matrix(m, *args, mode="rev")  # noqa: B023
-            methods["G jacfwd"] = lambda: prediction_matrix(m, *args, mode="fwd")  # noqa: B023
+                methods["LTV-ARX vmap(jacrev), float64"] = lambda: ltv_arx(m64, *args)  # noqa: B023
+                methods["LTV-ARX vmap(jacrev), float32"] = lambda: ltv_arx(m32, *args)  # noqa: B023
+                methods["G = LTV-ARX + chain (mode 'ltv'), float64"] = lambda: prediction_matrix_from_ltv(ltv_arx(m64, *args))  # noqa: B023,E501
+            methods["G jacrev of rollout, float64"] = lambda: prediction_matrix(m64, *args, mode="rev")  # noqa: B023
+            methods["G jacfwd of rollout, float64"] = lambda: prediction_matrix(m64, *args, mode="fwd")  # noqa: B023
+            if kind == "lstm":
+                methods["G jacrev of rollout, float32"] = lambda: prediction_matrix(m32, *args, mode="rev")  # noqa: B023
+                methods["G jacfwd of rollout, float32"] = lambda: prediction_matrix(m32, *args, mode="fwd")  # noqa: B023
             for name, f in methods.items():
                 for _ in range(3):
                     f()
@@ -171,7 +180,7 @@ def main() -> None:
     ap.add_argument("--batches", type=int, default=10)
     ap.add_argument("--reps", type=int, default=50)
     ap.add_argument("--threads", type=int, default=1, help="torch threads for training/linearisation timings")
-    ap.add_argument("--out", default=None, help="markdown file to write (default: print only)")
+    ap.add_argument("--out", default=None, help="markdown file to append to (default: print only)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     out = [f"Machine: {machine_line()}", ""]
@@ -182,12 +191,13 @@ def main() -> None:
         out += ["### Training time per epoch (Adam, batch 256, float32, paper-size models and windows)", ""]
         out += bench_training(a.cases, a.batches) + [""]
     if a.section in ("all", "linearization"):
-        out += ["### Linearisation, horizon N = 10, float64 (includes the rollout)", ""]
+        out += ["### Linearisation, horizon N = 10 (includes the rollout; results returned as float64 numpy)", ""]
         out += bench_linearization(a.cases, a.reps) + [""]
     text = "\n".join(out)
     print(text)
     if a.out:
-        Path(a.out).write_text(text + "\n")
+        with Path(a.out).open("a") as fh:
+            fh.write(text + "\n")
 
 
 if __name__ == "__main__":

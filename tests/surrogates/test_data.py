@@ -128,3 +128,14 @@ def test_dataset_validation_and_signal_mismatch(fitted, tiny_ds):
                                 ("T", "Q"), tiny_ds.input_names, tiny_ds.disturbance_names)
     with pytest.raises(SurrogateError, match=r"dataset.output_names: expected \['T', 'P'\].*received \['T', 'Q'\]"):
         evaluate(fitted["mlp"], renamed)
+
+
+def test_dask_executor(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="dask.distributed not installed (pip install 'dask[distributed]')")
+    cfg = GenerationConfig("bestest_air", n_trajectories=2, n_steps=3, step_s=900.0, warmup_s=0.0, fractions=(0.5, 0.5))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        ds = generate_dataset(cfg, tmp_path, executor=client.get_executor(), progress=False)
+    with ThreadPoolExecutor(1) as ex:
+        ref = generate_dataset(cfg, tmp_path / "ref", executor=ex, progress=False)
+    np.testing.assert_array_equal(ds.y, ref.y)
