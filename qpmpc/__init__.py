@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from qpmpc.arx import ARXModel
 from qpmpc.build import Layout, QPBuilder, StepVectors, build_qp
+from qpmpc.controller import MPCController, StepReport
 from qpmpc.errors import BackendNotFound, ProblemError, QPMPCError, SolveFailed
 from qpmpc.options import TOLERANCE_TABLE, SolverOptions
 from qpmpc.problem import MPCProblem, StepData
@@ -20,6 +21,7 @@ __all__ = [
     "ARXModel",
     "BackendNotFound",
     "Layout",
+    "MPCController",
     "MPCProblem",
     "MPCSolver",
     "ProblemError",
@@ -32,6 +34,7 @@ __all__ = [
     "SolverOptions",
     "Status",
     "StepData",
+    "StepReport",
     "StepVectors",
     "TOLERANCE_TABLE",
     "build_qp",

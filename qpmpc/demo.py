@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,6 +10,7 @@ from numpy.typing import NDArray
 from qpmpc.examples import STEP_S, building_problem
 from qpmpc.options import SolverOptions
 from qpmpc.problem import StepData
+from qpmpc.controller import MPCController
 from qpmpc.solver import MPCSolver
 
 __all__ = ["DemoResult", "run_demo"]
@@ -33,8 +33,8 @@ def run_demo(*, zones: int = 1, inputs: int = 2, horizon: int = 24, steps: int =
              seed: int = 0, verbose: bool = True) -> DemoResult:
     """Run MPC in closed loop on a synthetic building and report comfort, cost and solve time.
 
-    A failed solve never stops the loop: the previous plan shifted by one step is applied,
-    else the lower input bound; each fallback is counted.
+    A failed solve never stops the loop (:class:`~qpmpc.controller.MPCController`): the previous
+    plan shifted by one step is applied, else the lower input bound; each fallback is counted.
 
     Examples
     --------
@@ -45,27 +45,17 @@ def run_demo(*, zones: int = 1, inputs: int = 2, horizon: int = 24, steps: int =
     sc = building_problem(zones, inputs, horizon, seed=seed)
     pb = sc.problem
     solver = MPCSolver(pb, backend, options=SolverOptions(eps_abs=1e-4, eps_rel=1e-4, backend_options=_settings(backend)))
-    plan: NDArray[np.float64] | None = None
+    ctl = MPCController(solver, safe_input=pb.u_min[0])
     times: list[float] = []
     statuses: dict[str, int] = {}
-    fallbacks = 0
     viol = 0.0
     cost = 0.0
 
     def policy(data: StepData) -> NDArray[np.float64]:
-        nonlocal plan, fallbacks
-        t0 = time.perf_counter()
-        sol = solver.solve(data)
-        times.append((time.perf_counter() - t0) * 1e3)
-        statuses[sol.status.value] = statuses.get(sol.status.value, 0) + 1
-        if sol.status.has_solution:
-            plan = sol.u
-            return sol.u[0]
-        fallbacks += 1
-        if plan is not None and len(plan) > 1:
-            plan = plan[1:]
-            return plan[0]
-        return np.asarray(pb.u_min[0]).copy()
+        rep = ctl.step(data)
+        times.append(rep.wall_time_s * 1e3)
+        statuses[rep.status] = statuses.get(rep.status, 0) + 1
+        return rep.u
 
     dt_h = STEP_S / 3600.0
     for k, (data, u0) in enumerate(sc.closed_loop(steps, policy)):
@@ -77,7 +67,7 @@ def run_demo(*, zones: int = 1, inputs: int = 2, horizon: int = 24, steps: int =
             hour = (k * STEP_S / 3600.0) % 24
             print(f"  {hour:5.2f} h  T = {np.array2string(y0, precision=2)} °C  band [{lo[0]:.0f}, {hi[0]:.0f}]  u = {np.array2string(u0, precision=2)}")
     t = np.asarray(times)
-    res = DemoResult(steps, viol, cost, float(np.median(t)), float(np.percentile(t, 90)), fallbacks, statuses)
+    res = DemoResult(steps, viol, cost, float(np.median(t)), float(np.percentile(t, 90)), ctl.fallbacks, statuses)
     if verbose:
         print(f"steps {res.steps}, comfort violation {res.comfort_violation_kh:.3f} K·h/zone, energy cost ${res.energy_cost:.2f}, "
               f"solve median {res.solve_ms_median:.3f} ms (p90 {res.solve_ms_p90:.3f} ms), fallbacks {res.fallbacks}, statuses {res.statuses}")

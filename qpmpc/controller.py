@@ -1,0 +1,106 @@
+"""Receding-horizon control with fallbacks (DESIGN §6): a bad step never ends the loop."""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from qpmpc.errors import ProblemError
+from qpmpc.problem import StepData
+from qpmpc.solution import Solution
+from qpmpc.solver import MPCSolver
+
+__all__ = ["MPCController", "StepReport"]
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """What happened at one control step.
+
+    ``source`` is ``"solution"`` (the plan just solved), ``"shifted"`` (the previous plan moved
+    on by one step) or ``"safe"`` (the safe default input).
+    """
+
+    u: NDArray[np.float64]
+    source: str
+    status: str
+    objective: float
+    iterations: int
+    wall_time_s: float
+    message: str = ""
+
+
+@dataclass
+class MPCController:
+    """Apply the first input of each plan; on failure fall back and count it.
+
+    A failed or inaccurate solve (by ``accept``), invalid step data, or a NaN in the data never
+    raise out of :meth:`step`: the previous plan shifted by one step is applied while it lasts,
+    then ``safe_input``.
+
+    Parameters
+    ----------
+    solver : MPCSolver
+    safe_input : array_like
+        ``(nu,)`` input applied when no plan is left (e.g. the baseline controller's choice).
+    accept : tuple of str
+        Statuses whose plan is applied (default: solved and inaccurate).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpmpc import ARXModel, MPCProblem, MPCSolver, StepData
+    >>> m = ARXModel(A=[[[0.9]]], B=[[[0.5]]], C=[[[0.1]]])
+    >>> pb = MPCProblem(m, horizon=5, soft_outputs=(0,), c_u=1.0, u_min=0, u_max=5, y_lo=21, y_hi=24)
+    >>> ctl = MPCController(MPCSolver(pb), safe_input=[0.0])
+    >>> rep = ctl.step(StepData([[20.0]], [[0.0]], np.zeros((5, 1))))
+    >>> rep.source, ctl.fallbacks
+    ('solution', 0)
+    >>> ctl.step(StepData([[np.nan]], [[0.0]], np.zeros((5, 1)))).source
+    'shifted'
+    """
+
+    solver: MPCSolver
+    safe_input: ArrayLike
+    accept: tuple[str, ...] = ("solved", "inaccurate")
+    fallbacks: int = 0
+    sources: Counter[str] = field(default_factory=Counter)
+    _plan: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        nu = self.solver.problem.nu
+        safe = np.asarray(self.safe_input, dtype=np.float64)
+        if safe.shape != (nu,) or not np.all(np.isfinite(safe)):
+            raise ProblemError(f"safe_input: expected {nu} finite values, got {safe.tolist()}")
+        self.safe_input = safe
+
+    def step(self, data: StepData) -> StepReport:
+        """Solve one step and return the input to apply with its provenance."""
+        t0 = time.perf_counter()
+        sol: Solution | None = None
+        message = ""
+        try:
+            sol = self.solver.solve(data)
+        except (ProblemError, ValueError, FloatingPointError) as exc:
+            message = f"invalid step data: {exc}"
+        if sol is not None and sol.status.value in self.accept and sol.status.has_solution:
+            self._plan = sol.u
+            u, source = sol.u[0], "solution"
+        else:
+            self.fallbacks += 1
+            if sol is not None:
+                message = f"solver status {sol.status.value}: {sol.message}"
+            if self._plan is not None and len(self._plan) > 1:
+                self._plan = self._plan[1:]
+                u, source = self._plan[0], "shifted"
+            else:
+                self._plan = None
+                u, source = np.asarray(self.safe_input), "safe"
+        self.sources[source] += 1
+        return StepReport(np.array(u, dtype=np.float64), source, sol.status.value if sol is not None else "error",
+                          sol.objective if sol is not None else float("nan"), sol.iterations if sol is not None else 0,
+                          time.perf_counter() - t0, message)
