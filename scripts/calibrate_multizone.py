@@ -58,8 +58,12 @@ SERIES = ("results_initialize_initial", "results_initialize_advance", "results_s
           "results_peak_heat_day", "results_typical_cool_day")
 FIT_SERIES = ("results_initialize_advance", "results_peak_heat_day", "results_typical_cool_day")
 #: parameters fitted, with (lower, upper) bounds
+#: (``air_capacity_factor`` is not fitted: the 500-point series cannot resolve the fast air
+#: node, so it is fixed at 1.7 from the 86-s resolved 06:00 transient of
+#: ``results_initialize_initial``: the core cools 1.4 K in ~8 min under ~16 kW of cold supply
+#: air, i.e. ~5.5 MJ/K = 1.7 x the air heat capacity.)
+AIR_CAPACITY_FACTOR = 1.7
 FIT_BOUNDS: dict[str, tuple[float, float]] = {
-    "air_capacity_factor": (1.0, 15.0),
     "mass_capacity_j_m2k": (2e4, 6e5),
     "h_mass_w_m2k": (0.5, 20.0),
     "u_wall_w_m2k": (0.1, 3.0),
@@ -129,7 +133,9 @@ class _Budget(Exception):
 
 
 def fit(bd: BoundaryData, max_evals: int) -> tuple[MultizoneParams, dict[str, float]]:
-    """Bounded least squares (scipy ``trf``) in log-parameter space from the priors.
+    """Bounded least squares (scipy ``trf``) in log-parameter space from the current defaults.
+
+    The start is ``MultizoneParams()`` (the stored calibration, or the priors without one).
 
     Stops after ``max_evals`` objective evaluations (Jacobian columns included) and keeps the
     best point seen.
@@ -138,7 +144,8 @@ def fit(bd: BoundaryData, max_evals: int) -> tuple[MultizoneParams, dict[str, fl
 
     refs = {n: read_series(n) for n in FIT_SERIES}
     names = list(FIT_BOUNDS)
-    base = MultizoneParams.from_dict(PRIOR_PARAMS)
+    base = MultizoneParams.from_dict({**MultizoneParams().to_dict(),
+                                      "air_capacity_factor": AIR_CAPACITY_FACTOR})
     x0 = np.log([getattr(base, n) for n in names])
     lo = np.log([FIT_BOUNDS[n][0] for n in names])
     hi = np.log([FIT_BOUNDS[n][1] for n in names])
@@ -150,7 +157,7 @@ def fit(bd: BoundaryData, max_evals: int) -> tuple[MultizoneParams, dict[str, fl
         if count[0] >= max_evals:
             raise _Budget
         count[0] += 1
-        p = MultizoneParams.from_dict({**PRIOR_PARAMS, **dict(zip(names, np.exp(x)))})
+        p = MultizoneParams.from_dict({**base.to_dict(), **dict(zip(names, np.exp(x)))})
         r = residuals(p, refs, bd)
         cost = 0.5 * float(r @ r)
         if cost < float(best["cost"]):  # type: ignore[arg-type]
@@ -169,7 +176,7 @@ def fit(bd: BoundaryData, max_evals: int) -> tuple[MultizoneParams, dict[str, fl
     except _Budget:
         status = -2.0  # evaluation budget spent
     x_best = np.asarray(best["x"])
-    vals = {**PRIOR_PARAMS, **dict(zip(names, np.exp(x_best).tolist()))}
+    vals = {**base.to_dict(), **dict(zip(names, np.exp(x_best).tolist()))}
     info = {"cost": float(best["cost"]), "evaluations": float(count[0]),  # type: ignore[arg-type]
             "seconds": round(time.time() - tic, 1), "status": status}
     return MultizoneParams.from_dict(vals), info
@@ -229,7 +236,8 @@ def annual_loads(params: MultizoneParams, bd: BoundaryData) -> dict[str, object]
         t_out = r["weaSta_reaWeaTDryBul_y"]
         cop = 0.3 * 318.15 / np.maximum(318.15 - (t_out - params.hp_evaporator_approach_k), 5.0)
         q_h.append(r["heaPum_reaPHeaPum_y"] * cop)
-        ratio = np.clip((308.15 - 279.15) / np.maximum(t_out - 279.15, 1.0), 0.5, 2.0)
+        ratio = np.clip((308.15 - 279.15) / np.maximum(t_out - 279.15, 1.0), 0.5,
+                        params.chiller_cop_ratio_max)
         q_c.append(r["chi_reaPChi_y"] * 3.1 * ratio)
         cop_h.append(cop)
         t = t1

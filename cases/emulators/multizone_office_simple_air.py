@@ -50,7 +50,7 @@ HVAC (static maps):
   ``Q_coo = y_coo Q_coo,max`` limited by the water temperatures (45 degC, 6 degC).
 * Plant: heat pump ``P = Q_hp / (0.3 T_con / (T_con - T_eva))`` with ``T_con`` = 318.15 K,
   ``T_eva = T_out - dT_eva``; chiller ``P = Q_chi / COP``, ``COP = 3.1 (35 degC - 6 degC) /
-  (T_out - 6 degC)`` clipped to [0.5, 2] x 3.1 (a Carnot-ratio stand-in for the ElectricEIR
+  (T_out - 6 degC)`` clipped to [0.5, r_max] x 3.1 (a Carnot-ratio stand-in for the ElectricEIR
   curves); distribution pumps ``P = V_w 45 kPa / 0.49`` with ``V_w = Q / (rho_w c_w dT_w)``;
   AHU coil pumps ``P = P_nom y_pum``.
 
@@ -59,7 +59,8 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
 * Modes: occupied 06:00-19:00 (20/24 degC, fan on, supply 12 degC, economiser, minimum OA);
   otherwise off (12/30 degC) unless: setback (min zone T < 12 degC, until > 13 degC and at
   least 30 min; supply 35 degC), set-up (max > 30 degC, until < 29 degC, 30 min), warm-up
-  (05:30-06:00, mean T < 20 degC: 20/30 degC, 35 degC), pre-cool (05:30-06:00, outdoor
+  (05:30-06:00, mean T < 20 degC, ends for the day once the mean reaches 20 degC: 20/30 degC,
+  35 degC), pre-cool (05:30-06:00, outdoor
   < 13 degC, mean > 24 degC: 12/24 degC, 12 degC, economiser); zero minimum OA when unoccupied.
 * C1 per zone: PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
   ``y_h``; dual maximum: airflow ratio ``r = max(r_min + (1 - r_min) y_c, r_hea)`` with
@@ -68,9 +69,11 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
 * C2: duct pressure reset ``dp_set = clip(dp_n (max_z y_dam / 0.9)^2, 50, 410)`` (static
   form of the PI that keeps the most open damper at 0.9) with the baseline damper
   ``y_dam = r / sqrt(dp_set / dp_n)``.
-* C3: ideal sequencing to the supply set point: heating coil, then economiser (outdoor
-  air fraction from the minimum up to 1, only when ``T_out < T_ret``), then cooling coil;
-  coil pumps on with their coil (heating pump also whenever the fan runs below 10 degC outdoor).
+* C3: supply-temperature PI (``k = 0.01, Ti = 120 s``, reset while the fan is off) with
+  output ``u`` in [-1, 1] sequencing the heating valve (``u > 0``), the economiser (outdoor-air
+  fraction from the minimum up to 1 for ``-0.25 <= u < 0``, only when ``T_out < T_ret``) and the
+  cooling valve (``u < -0.25``); coil pumps on with their coil (heating pump also whenever the
+  fan runs below 10 degC outdoor).
 
 Numerics: the linear thermal network is discretised exactly for each 30-s sample (ZOH of the
 averaged disturbances); HVAC heat, infiltration and CO2 enter explicitly from the state at
@@ -186,6 +189,8 @@ _COIL_FLOW_CHW = 4.3 / _RHO_W
 _PI_K = 0.1
 _PI_TI = 120.0
 _PI_NI = 0.9
+_C3_K = 0.01
+_C3_TI = 120.0
 _OCC = 0
 _OFF = 1
 _SETBACK = 2
@@ -214,6 +219,7 @@ PRIOR_PARAMS: dict[str, float] = {
     "hp_evaporator_approach_k": 1.5,
     "pump_heating_coil_w": 29.4,
     "pump_cooling_coil_w": 43.6,
+    "chiller_cop_ratio_max": 1.5,
 }
 
 
@@ -272,6 +278,9 @@ class MultizoneParams:
         Heat-pump evaporator temperature below outdoor air, K.
     pump_heating_coil_w, pump_cooling_coil_w : float
         AHU coil pump powers at full signal, W.
+    chiller_cop_ratio_max : float
+        Upper limit of the chiller COP / nominal COP (the ElectricEIR curves of an air-cooled
+        chiller rise less than the Carnot ratio at low outdoor temperature).
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -292,6 +301,7 @@ class MultizoneParams:
     hp_evaporator_approach_k: float = _CAL["hp_evaporator_approach_k"]
     pump_heating_coil_w: float = _CAL["pump_heating_coil_w"]
     pump_cooling_coil_w: float = _CAL["pump_cooling_coil_w"]
+    chiller_cop_ratio_max: float = _CAL["chiller_cop_ratio_max"]
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -324,11 +334,15 @@ class MultizoneState:
     i_hea: list[float] = field(default_factory=lambda: [0.0] * 5)
     mode: int = _OFF
     mode_since_s: float = 0.0
+    i_sup: float = 0.0
+    t_sup: float = 293.15
+    warmup_done_day: int = -1
 
     def copy(self) -> MultizoneState:
         """Deep copy."""
         return MultizoneState(self.time_s, self.x.copy(), list(self.co2), self.w_sup,
-                              list(self.i_coo), list(self.i_hea), self.mode, self.mode_since_s)
+                              list(self.i_coo), list(self.i_hea), self.mode, self.mode_since_s,
+                              self.i_sup, self.t_sup, self.warmup_done_day)
 
 
 def _cos_incidence(dec: np.ndarray, hour_angle: np.ndarray, lat: float,
@@ -504,9 +518,10 @@ class MultizoneModel:
         t_mean = sum(ta) / 5.0
         mode = st.mode
         held = t - st.mode_since_s
+        day = int(t // 86400.0)
         if occupied:
             new = _OCC
-        elif 19800.0 <= tod < 21600.0 and t_mean < 293.15:
+        elif 19800.0 <= tod < 21600.0 and t_mean < 293.15 and st.warmup_done_day != day:
             new = _WARMUP
         elif 19800.0 <= tod < 21600.0 and t_out < 286.15 and t_mean > 297.15:
             new = _PRECOOL
@@ -520,6 +535,8 @@ class MultizoneModel:
             new = _SETUP
         else:
             new = _OFF
+        if commit and mode == _WARMUP and new != _WARMUP:
+            st.warmup_done_day = day
         if commit and new != mode:
             st.mode = new
             st.mode_since_s = t
@@ -610,30 +627,41 @@ class MultizoneModel:
             y_oa_min = (0.47 + (0.32 - 0.47) * (f_fan - 0.44) / 0.56) if mode == _OCC else 0.0
         else:
             y_oa_min = 0.0
-        q_hea_b = 0.0
-        q_coo_b = 0.0
+        # PI on the supply temperature (k 0.01, Ti 120 s; error from the previous sample),
+        # output u in [-1, 1]: u > 0 heating valve; -0.25 <= u < 0 economiser (outdoor-air
+        # fraction from the minimum to 1, only when enabled); u < -0.25 cooling valve.
+        y_hea_b = 0.0
+        y_coo_b = 0.0
         y_oa_b = y_oa_min
         if m_tot > 1e-9:
-            f_min = g_oa * y_oa_min / (g_oa * y_oa_min + 1.0 - y_oa_min)
-            t_mix_min = f_min * t_out + (1.0 - f_min) * t_ret
-            if t_mix_min < tsup_set:
-                q_hea_b = min(m_tot * _CP * (tsup_set - t_mix_min), _Q_HEA_AHU_MAX)
+            e_sup = tsup_set - st.t_sup
+            v_sup = _C3_K * (e_sup + st.i_sup)
+            u = -1.0 if v_sup < -1.0 else (1.0 if v_sup > 1.0 else v_sup)
+            if commit and dt > 0.0:
+                if u == v_sup:
+                    st.i_sup += dt / _C3_TI * e_sup
+                else:
+                    i_star = e_sup * (_PI_NI - 1.0) + u / _C3_K
+                    st.i_sup = i_star + (st.i_sup - i_star) * math.exp(-dt / (_PI_NI * _C3_TI))
+            if u > 0.0:
+                y_hea_b = u
             else:
-                f = f_min
-                if econ_mode and t_out < t_ret - 0.01:
-                    f_need = (t_ret - tsup_set) / (t_ret - t_out)
-                    f = f_min if f_need < f_min else (1.0 if f_need > 1.0 else f_need)
+                if econ_mode and t_out < t_ret:
+                    f_min = g_oa * y_oa_min / (g_oa * y_oa_min + 1.0 - y_oa_min)
+                    a_e = -u / 0.25
+                    f = f_min + (1.0 - f_min) * (1.0 if a_e > 1.0 else a_e)
                     y_oa_b = f / (g_oa - g_oa * f + f)
-                t_mix_b = f * t_out + (1.0 - f) * t_ret
-                if t_mix_b > tsup_set:
-                    q_coo_b = min(m_tot * _CP * (t_mix_b - tsup_set), _Q_COO_MAX)
+                if u < -0.25:
+                    y_coo_b = (-u - 0.25) / 0.75
+        elif commit:
+            st.i_sup = 0.0
         y_oa = ov_get("hvac_oveAhu_yOA_u", y_oa_b)
         y_ret = ov_get("hvac_oveAhu_yRet_u", 1.0 - y_oa_b)
         den = g_oa * y_oa + y_ret
         f_oa = g_oa * y_oa / den if den > 1e-9 else 1.0
         t_mix = f_oa * t_out + (1.0 - f_oa) * t_ret if m_tot > 1e-9 else t_ret
-        y_hea = ov_get("hvac_oveAhu_yHea_u", q_hea_b / _Q_HEA_AHU_MAX)
-        y_coo = ov_get("hvac_oveAhu_yCoo_u", q_coo_b / _Q_COO_MAX)
+        y_hea = ov_get("hvac_oveAhu_yHea_u", y_hea_b)
+        y_coo = ov_get("hvac_oveAhu_yCoo_u", y_coo_b)
         mcp = m_tot * _CP
         q_hea = y_hea * _Q_HEA_AHU_MAX
         if mcp > 0.0:
@@ -658,6 +686,8 @@ class MultizoneModel:
         if y_pum_coo <= 0.0 and q_coo > 0.0:
             t_sup += q_coo / mcp
             q_coo = 0.0
+        if commit:
+            st.t_sup = t_sup
         # latent load on the cooling coil
         q_lat_coil = 0.0
         w_sup = st.w_sup
@@ -707,7 +737,8 @@ class MultizoneModel:
         v_hw = q_hp / (_RHO_W * _CP_W * _DT_HW)
         q_chi = q_coo + q_lat_coil
         ratio = (308.15 - _T_CHW) / max(t_out - _T_CHW, 1.0)
-        ratio = 0.5 if ratio < 0.5 else (2.0 if ratio > 2.0 else ratio)
+        r_max = p.chiller_cop_ratio_max
+        ratio = 0.5 if ratio < 0.5 else (r_max if ratio > r_max else ratio)
         p_chi = q_chi / (3.1 * ratio)
         v_chw = q_chi / (_RHO_W * _CP_W * _DT_CHW)
         p_fan = v_tot * (dp + p.ahu_k_pa_s2_m6 * v_tot * v_tot) / _ETA_FAN
