@@ -14,13 +14,16 @@ from qpmpc.problem import MPCProblem, StepData
 from qpmpc.qp import QP, kkt_residuals
 from qpmpc.solution import QPResult, Solution, Status
 from qpmpc.solver import MPCSolver
+from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions, SQPResult, SQPSolver
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ARXLinearizable",
     "ARXModel",
     "BackendNotFound",
     "Layout",
+    "Linearizable",
     "MPCController",
     "MPCProblem",
     "MPCSolver",
@@ -29,6 +32,9 @@ __all__ = [
     "QPBuilder",
     "QPMPCError",
     "QPResult",
+    "SQPOptions",
+    "SQPResult",
+    "SQPSolver",
     "Solution",
     "SolveFailed",
     "SolverOptions",

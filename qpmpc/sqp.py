@@ -1,0 +1,255 @@
+r"""Sequential quadratic programming for nonlinear surrogates (DESIGN §4).
+
+At the iterate :math:`\bar U` with rollout :math:`\bar Y = F(\bar U)` the surrogate is
+linearised along the trajectory into an LTV-ARX model (exact at :math:`(\bar U, \bar Y)`),
+which keeps the QP's sparsity: only the values of ``A`` change. The QP (persistent backend,
+warm-started) gives a candidate plan; a backtracking line search on the true objective
+(nonlinear rollout, exact L1 comfort penalty ``γ·max(y_lo-y, y-y_hi, 0) + ½ρ·(·)²``) globalises
+it, optionally inside a trust region ``|U - Ū| ≤ Δ``. One iteration per control step is the
+real-time-iteration mode (``SQPOptions(max_iter=1)``).
+
+The surrogate enters through the numpy-only :class:`Linearizable` protocol, so qpmpc never
+imports torch.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpmpc.arx import ARXModel
+from qpmpc.errors import ProblemError
+from qpmpc.options import SolverOptions
+from qpmpc.problem import MPCProblem, ResolvedStep, StepData
+from qpmpc.solution import Status
+from qpmpc.solver import MPCSolver
+
+__all__ = ["ARXLinearizable", "Linearizable", "SQPOptions", "SQPResult", "SQPSolver", "mpc_objective"]
+
+
+@runtime_checkable
+class Linearizable(Protocol):
+    """A prediction model that qpmpc can roll out and linearise (numpy in, numpy out).
+
+    ``y_past (p, ny)``, ``u_past (max(q-1,1), nu)``, ``d_past (r-1, nd)`` are chronological
+    histories as in :class:`~qpmpc.problem.StepData`; ``u (N, nu)``, ``d (N, nd)``.
+    """
+
+    def rollout(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                u: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Outputs ``y[1..N]`` ``(N, ny)``."""
+        ...
+
+    def linearize(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                  u: NDArray[np.float64], d: NDArray[np.float64]) -> ARXModel:
+        """LTV-ARX model with horizon ``N``, exact (value and first derivatives) along the rollout of ``u``."""
+        ...
+
+
+@dataclass(frozen=True)
+class ARXLinearizable:
+    """A linear ARX model seen as a :class:`Linearizable` (its linearisation is itself)."""
+
+    model: ARXModel
+
+    def rollout(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+        return self.model.simulate(y_past, u_past, d_past, u, d)
+
+    def linearize(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+        return self.model.as_ltv(np.asarray(u).shape[0])
+
+
+@dataclass(frozen=True)
+class SQPOptions:
+    """SQP settings.
+
+    Parameters
+    ----------
+    max_iter : int
+        Iteration cap (1 = real-time iteration).
+    tol_step : float
+        Stop when ``max |ΔU| ≤ tol_step`` (input units; keep it above the QP tolerance).
+    tol_decrease : float
+        Stop when the objective decreases by less than ``tol_decrease · max(1, |J|)``.
+    line_search : bool
+        Backtracking on the true objective (halving ``α`` down to ``min_alpha``).
+    min_alpha : float
+    trust_radius : float or None
+        Bound ``|U - Ū| ≤ trust_radius`` added to the QP's input box (``None``: no trust region).
+    """
+
+    max_iter: int = 10
+    tol_step: float = 1e-4
+    tol_decrease: float = 1e-7
+    line_search: bool = True
+    min_alpha: float = 1.0 / 64
+    trust_radius: float | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ProblemError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
+        for name in ("tol_step", "tol_decrease", "min_alpha"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or v < 0:
+                raise ProblemError(f"{name}: expected a non-negative number, got {v!r}")
+        if self.trust_radius is not None and not (isinstance(self.trust_radius, (int, float)) and self.trust_radius > 0):
+            raise ProblemError(f"trust_radius: expected a positive number or None, got {self.trust_radius!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class SQPResult:
+    """Outcome of one SQP solve: the plan, its true objective, and where the time went."""
+
+    status: Status
+    u: NDArray[np.float64]
+    y: NDArray[np.float64]
+    objective: float
+    iterations: int
+    objectives: tuple[float, ...]
+    linearize_time_s: float
+    solve_time_s: float
+    total_time_s: float
+    message: str
+
+    @property
+    def first_input(self) -> NDArray[np.float64]:
+        return self.u[0]
+
+
+def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> float:
+    """The MPC objective of DESIGN §3 at ``(u, y)`` with optimal slacks ``s = max(y_lo-y, y-y_hi, 0)``.
+
+    Hard output bounds, if any, enter as an L1 penalty with weight ``1e3·max(1, max γ)`` (they
+    are hard in each QP, but a line-search point of a nonlinear model may violate them).
+    """
+    pb = problem
+    prev = np.vstack([st.u_past[-1:], u[:-1]])
+    du = u - prev
+    J = float(np.sum(st.c_u * u) + np.sum(st.c_y * y) + np.einsum("ti,ij,tj->", du, pb.R, du))
+    if pb.Q is not None:
+        dev = y - st.y_ref  # type: ignore[operator]
+        J += float(np.einsum("ti,tij,tj->", dev, pb.Q, dev))
+    if pb.ns:
+        ys = y[:, list(pb.soft_outputs)]
+        with np.errstate(invalid="ignore"):
+            s = np.maximum(np.maximum(st.y_lo - ys, ys - st.y_hi), 0.0)
+        s = np.nan_to_num(s, nan=0.0, posinf=0.0)
+        J += float(np.sum(st.gamma * s) + 0.5 * np.sum(pb.rho * s**2))
+    if pb.y_min is not None:
+        w = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))
+        J += w * float(np.sum(np.maximum(pb.y_min - y, 0.0) + np.maximum(y - pb.y_max, 0.0)))
+    return J
+
+
+class SQPSolver:
+    """SQP-MPC with a persistent QP backend.
+
+    Parameters
+    ----------
+    problem : MPCProblem
+        Sizes, lags, weights and bounds; its model fixes the lag structure. Built with
+        ``dense_coefficients=True`` (or an LTV model) so that every linearisation fits the
+        QP's sparsity pattern.
+    model : Linearizable
+        The nonlinear surrogate.
+    backend, options, form
+        As for :class:`~qpmpc.solver.MPCSolver`.
+    sqp : SQPOptions
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpmpc import ARXModel, MPCProblem, StepData
+    >>> m = ARXModel(A=[[[0.9]]], B=[[[0.5]]], C=[[[0.1]]])
+    >>> pb = MPCProblem(m, horizon=5, soft_outputs=(0,), c_u=1.0, R=[[0.01]], u_min=0, u_max=5,
+    ...                 y_lo=21, y_hi=24, dense_coefficients=True)
+    >>> res = SQPSolver(pb, ARXLinearizable(m)).solve(StepData([[20.0]], [[0.0]], np.zeros((5, 1))))
+    >>> res.status.value, res.message.startswith("converged"), res.objectives[0] > res.objective
+    ('solved', True, True)
+    """
+
+    def __init__(self, problem: MPCProblem, model: Linearizable, backend: str = "osqp", *,
+                 options: SolverOptions | None = None, form: str = "sparse", sqp: SQPOptions | None = None) -> None:
+        if not isinstance(model, Linearizable):
+            raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
+        if not problem.dense_coefficients:
+            raise ProblemError("problem: expected dense_coefficients=True so that every linearisation fits the QP pattern")
+        self.problem = problem
+        self.model = model
+        self.sqp = SQPOptions() if sqp is None else sqp
+        self.qp = MPCSolver(problem, backend, options=options, form=form)  # type: ignore[arg-type]
+        self._last: NDArray[np.float64] | None = None
+
+    def _initial(self, st: ResolvedStep, u_init: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        pb = self.problem
+        if u_init is not None:
+            u = np.asarray(u_init, dtype=np.float64)
+            if u.shape != (pb.horizon, pb.nu):
+                raise ProblemError(f"u_init: expected shape ({pb.horizon}, {pb.nu}), got {u.shape}")
+        elif self._last is not None:
+            u = np.vstack([self._last[1:], self._last[-1:]])  # shifted previous plan
+        else:
+            u = np.repeat(st.u_past[-1:], pb.horizon, axis=0)
+        lo = np.where(np.isfinite(st.u_min), st.u_min, -np.inf)
+        hi = np.where(np.isfinite(st.u_max), st.u_max, np.inf)
+        return np.clip(u, lo, hi)
+
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
+        """Run SQP from ``u_init`` (default: the previous plan shifted by one step)."""
+        t_start = time.perf_counter()
+        pb, opt = self.problem, self.sqp
+        st = ResolvedStep.from_data(pb, data)
+        u = self._initial(st, u_init)
+        args = (st.y_past, st.u_past, st.d_past)
+        y = self.model.rollout(*args, u, st.d)
+        J = mpc_objective(pb, st, u, y)
+        history = [J]
+        t_lin = t_qp = 0.0
+        status, message, it = Status.SOLVED, "iteration cap reached", 0
+        for it in range(1, opt.max_iter + 1):
+            t0 = time.perf_counter()
+            lin = self.model.linearize(*args, u, st.d)
+            t_lin += time.perf_counter() - t0
+            step = replace(data, model=lin)
+            if opt.trust_radius is not None:
+                step = replace(step, u_min=np.maximum(st.u_min, u - opt.trust_radius),
+                               u_max=np.minimum(st.u_max, u + opt.trust_radius))
+            t0 = time.perf_counter()
+            sol = self.qp.solve(step)
+            t_qp += time.perf_counter() - t0
+            if not sol.status.has_solution:
+                # a failure after progress keeps the improved plan, flagged as inaccurate
+                status = Status.INACCURATE if len(history) > 1 else sol.status
+                message = f"QP {sol.status.value} at iteration {it}: {sol.message}"
+                break
+            # hard input boxes hold exactly for the plan (solvers meet them only to tolerance)
+            du = np.clip(sol.u, st.u_min, st.u_max) - u
+            if float(np.max(np.abs(du), initial=0.0)) <= opt.tol_step:
+                message = "converged: step below tol_step"
+                break
+            alpha, accepted = 1.0, False
+            while True:
+                u_try = u + alpha * du
+                y_try = self.model.rollout(*args, u_try, st.d)
+                J_try = mpc_objective(pb, st, u_try, y_try)
+                if J_try < J or not opt.line_search:
+                    accepted = True
+                    break
+                alpha *= 0.5
+                if alpha < opt.min_alpha:
+                    break
+            if not accepted:
+                message = "converged: no decrease along the QP step"
+                break
+            decrease = J - J_try
+            u, y, J = u_try, y_try, J_try
+            history.append(J)
+            if decrease <= opt.tol_decrease * max(1.0, abs(J)):
+                message = "converged: objective decrease below tol_decrease"
+                break
+        self._last = u
+        return SQPResult(status, u, y, J, it, tuple(history), t_lin, t_qp, time.perf_counter() - t_start, message)
