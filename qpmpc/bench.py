@@ -148,6 +148,7 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
             ("qpmpc daqp condensed", lambda: _run_mpc(size, "qpmpc daqp condensed", lambda: MPCSolver(pb, "daqp", form="condensed"), seq, ref)),
             ("cvxpy + Clarabel", lambda: _run_cvxpy(size, "cvxpy + Clarabel", pb, "CLARABEL", ipm, seq, ref)),
             ("cvxpy + PIQP", lambda: _run_cvxpy(size, "cvxpy + PIQP", pb, "PIQP", ipm, seq, ref)),
+            ("cvxpy + DAQP", lambda: _run_cvxpy(size, "cvxpy + DAQP", pb, "DAQP", SolverOptions(), seq, ref)),
             ("re-setup osqp", lambda: _run_resetup(size, "re-setup osqp", pb, "osqp", oo, seq, ref)),
             ("re-setup clarabel", lambda: _run_resetup(size, "re-setup clarabel", pb, "clarabel", ipm, seq, ref)),
             ("re-setup piqp", lambda: _run_resetup(size, "re-setup piqp", pb, "piqp", ipm, seq, ref)),
@@ -164,9 +165,9 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
     import cvxpy
 
     installed = set(cvxpy.installed_solvers())
-    plan = [(label, fn) for label, fn in plan if not label.startswith("cvxpy + ") or label[8:].upper() in installed]
-    if size == "S3":  # dense condensed forms of a 1248-input horizon take seconds per step
-        plan = [(label, fn) for label, fn in plan if "condensed" not in label]
+    plan = [(label, fn) for label, fn in plan if not label.startswith("cvxpy + ") or label[8:].split()[0].upper() in installed]
+    if size == "S3":  # dense forms (condensed QPs, DAQP) of a 1248-input horizon take seconds per step
+        plan = [(label, fn) for label, fn in plan if "condensed" not in label and "daqp" not in label.lower()]
     rows = []
     for label, fn in plan:
         t0 = time.perf_counter()
