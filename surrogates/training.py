@@ -194,9 +194,10 @@ def make_windows(
         raise SurrogateError(f"horizon: expected trajectories of at least max(lags) - 1 + horizon = {t0 + horizon} steps, "
                              f"received {T} steps (lags {lags}, horizon {horizon})")
     dev = device or torch.device("cpu")
+    buf = model.y_offset
     with torch.no_grad():
-        yn, un, dn = model.norm(torch.as_tensor(y, dtype=model.y_offset.dtype), torch.as_tensor(u, dtype=model.y_offset.dtype),
-                                torch.as_tensor(d, dtype=model.y_offset.dtype))
+        yn, un, dn = model.norm(*(torch.as_tensor(np.asarray(a, dtype=np.float64), dtype=buf.dtype, device=buf.device)
+                                  for a in (y, u, d)))
     K = y.shape[0]
     kk = np.repeat(np.arange(K), starts.size)
     tt = np.tile(starts, K)
