@@ -10,6 +10,7 @@ from qpmpc.build import Layout, QPBuilder, StepVectors, build_qp
 from qpmpc.controller import MPCController, StepReport
 from qpmpc.errors import BackendNotFound, ProblemError, QPMPCError, SolveFailed
 from qpmpc.options import TOLERANCE_TABLE, SolverOptions
+from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, StepData
 from qpmpc.qp import QP, kkt_residuals
 from qpmpc.solution import QPResult, Solution, Status
@@ -27,6 +28,7 @@ __all__ = [
     "MPCController",
     "MPCProblem",
     "MPCSolver",
+    "Prediction",
     "ProblemError",
     "QP",
     "QPBuilder",

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
+from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.qp import QP
 
@@ -230,9 +231,11 @@ class QPBuilder:
         self._A_src = Ss[A.data.astype(np.int64) - 1]
         self._A_pattern = A
 
-    def _A_source(self, model: ARXModel) -> NDArray[np.float64]:
+    def _A_source(self, model: ARXModel | Prediction) -> NDArray[np.float64]:
         N = self.problem.horizon
         if self.form == "sparse":
+            if isinstance(model, Prediction):
+                raise ProblemError("model: a Prediction (Y = G U + ψ) needs the condensed form; build with form='condensed'")
             ltv = model.as_ltv(N)
             return np.concatenate(([1.0, -1.0], -ltv.A.ravel(), -ltv.B.ravel()))
         return np.concatenate(([1.0, -1.0], self._prediction_matrix(model).ravel()))
@@ -292,6 +295,8 @@ class QPBuilder:
     # --- model-dependent pieces ---------------------------------------------------------------
     def _prediction_matrix(self, model: ARXModel) -> NDArray[np.float64]:
         """``Φ`` of shape ``(N·ny, N·nu)``: ``∂y[t+1]/∂u[k]`` (zero for ``k > t``)."""
+        if isinstance(model, Prediction):
+            return model.G
         if model is self._model and hasattr(self, "_Phi"):
             return self._Phi
         pb = self.problem
@@ -390,9 +395,14 @@ class QPBuilder:
         N, ny = pb.horizon, pb.ny
         Rm = pb.R
         u_prev = st.u_past[-1]
-        op, base = self._history_map(st.model)
-        theta = np.concatenate((st.y_past.ravel(), st.u_past.ravel(), st.d_past.ravel(), st.d.ravel()))
-        lin = op @ theta + base  # rhs (sparse form) or ψ (condensed), flattened (N·ny,)
+        if isinstance(st.model, Prediction):
+            if self.form != "condensed":
+                raise ProblemError("model: a Prediction (Y = G U + ψ) needs the condensed form; build with form='condensed'")
+            lin = st.model.psi.ravel()
+        else:
+            op, base = self._history_map(st.model)
+            theta = np.concatenate((st.y_past.ravel(), st.u_past.ravel(), st.d_past.ravel(), st.d.ravel()))
+            lin = op @ theta + base  # rhs (sparse form) or ψ (condensed), flattened (N·ny,)
         q = np.empty(lay.n)
         cu = st.c_u.ravel().copy()
         if self._has_R:

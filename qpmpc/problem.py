@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from qpmpc._validate import as_array, broadcast_time, check_int
 from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
+from qpmpc.prediction import Prediction
 
 __all__ = ["MPCProblem", "StepData", "ResolvedStep"]
 
@@ -195,9 +196,10 @@ class StepData:
         ``(r-1, nd)`` past disturbances, chronological; the last row is ``d[-1]``.
     c_u, c_y, y_lo, y_hi, u_min, u_max, y_ref, gamma : array_like, optional
         Per-step overrides of the problem's defaults (same shapes; ``y_ref`` is ``(N, ny)``).
-    model : ARXModel, optional
+    model : ARXModel or Prediction, optional
         A model with the same sizes and lags replacing the problem's (e.g. the LTV
         linearisation of an SQP iteration); only the values of the QP's matrices change.
+        A :class:`~qpmpc.prediction.Prediction` (``Y = G U + ψ``) needs the condensed form.
     """
 
     y_past: ArrayLike
@@ -300,9 +302,15 @@ class ResolvedStep:
                    bounds["y_lo"], bounds["y_hi"], bounds["u_min"], bounds["u_max"], y_ref, gamma, model)
 
 
-def _check_model(pb: MPCProblem, new: ARXModel) -> ARXModel:
+def _check_model(pb: MPCProblem, new: ARXModel | Prediction) -> ARXModel | Prediction:
+    if isinstance(new, Prediction):
+        for attr in ("horizon", "ny", "nu"):
+            want = getattr(pb, attr)
+            if getattr(new, attr) != want:
+                raise ProblemError(f"model.{attr}: expected {want} as in the MPCProblem, got {getattr(new, attr)}")
+        return new
     if not isinstance(new, ARXModel):
-        raise ProblemError(f"model: expected an ARXModel, got {type(new).__name__}")
+        raise ProblemError(f"model: expected an ARXModel or a Prediction, got {type(new).__name__}")
     ref = pb.model
     for attr in ("ny", "nu", "nd", "p", "q", "r"):
         if getattr(new, attr) != getattr(ref, attr):

@@ -114,3 +114,38 @@ def test_sqp_validation() -> None:
         SQPSolver(_problem(m), ARXLinearizable(m)).solve(DATA, u_init=np.zeros((2, 2)))
     with pytest.raises(ProblemError, match="max_iter"):
         SQPOptions(max_iter=0)
+
+
+@dataclass(frozen=True)
+class ToyByPrediction(Toy):
+    """The same toy model, linearised as a prediction matrix (as an LSTM surrogate would be)."""
+
+    def linearize(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+        from qpmpc import Prediction
+        from qpmpc.build import QPBuilder
+
+        lin = Toy.linearize(self, y_past, u_past, d_past, u, d)
+        G = QPBuilder(_problem(lin), "condensed")._prediction_matrix(lin)  # noqa: SLF001 - dY/dU of the LTV chain
+        return Prediction.linearized(G, self.rollout(y_past, u_past, d_past, u, d), u)
+
+
+def test_prediction_matrix_linearisation_gives_the_same_sqp() -> None:
+    toy = Toy()
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    opts = SolverOptions(eps_abs=1e-9, eps_rel=1e-9)
+    a = SQPSolver(_problem(m0), toy, "clarabel", options=opts, form="condensed").solve(DATA)
+    b = SQPSolver(_problem(m0), ToyByPrediction(), "clarabel", options=opts, form="condensed").solve(DATA)
+    assert b.status is Status.SOLVED
+    assert b.objective == pytest.approx(a.objective, rel=1e-8)
+    np.testing.assert_allclose(b.u, a.u, atol=1e-6)
+    with pytest.raises(ProblemError, match="needs the condensed form"):
+        SQPSolver(_problem(m0), ToyByPrediction(), "clarabel").solve(DATA)
+
+
+def test_prediction_validation() -> None:
+    from qpmpc import Prediction
+
+    with pytest.raises(ProblemError, match="causal"):
+        Prediction(np.ones((2, 2)), np.zeros((2, 1)))
+    with pytest.raises(ProblemError, match=r"G: expected shape \(2, \?\)"):
+        Prediction(np.ones((3, 2)), np.zeros((2, 1)))
