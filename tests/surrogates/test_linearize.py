@@ -130,3 +130,17 @@ def test_float32_linearization_is_close(fitted, tiny_ds):
     assert _rel(g32, g64) <= 1e-4
     with pytest.raises(SurrogateError, match="dtype: expected 'float64' or 'float32'"):
         m.linearize(*h, dtype="float16")
+
+
+def test_ltv_linearization_drives_a_qpmpc_solve(fitted, tiny_ds):
+    """One SQP-style step: the LTV-ARX model of the MLP goes straight into qpmpc (numpy only)."""
+    from qpmpc import MPCProblem, MPCSolver, StepData
+
+    m = fitted["mlp"]
+    y_past, u_past, d_past, u, d = history(tiny_ds, 0, 7, m.config.lags, N)
+    lin = m.linearize(y_past, u_past, d_past, u, d)
+    pb = MPCProblem(lin.model, horizon=N, soft_outputs=(0,), c_u=[0.0, 1.0], u_min=[285.0, 0.0], u_max=[313.0, 1.0],
+                    y_lo=293.0, y_hi=294.0)
+    sol = MPCSolver(pb).solve(StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past))
+    assert sol.status.value == "solved"
+    np.testing.assert_allclose(sol.y, lin.model.simulate(y_past, u_past, d_past, sol.u, d), atol=1e-3)
