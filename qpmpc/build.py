@@ -32,7 +32,7 @@ from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.qp import QP
 
-__all__ = ["Layout", "QPBuilder", "StepVectors", "build_qp"]
+__all__ = ["Layout", "QPBuilder", "StepVectors", "build_qp", "prediction_matrix"]
 
 Form = Literal["sparse", "condensed"]
 _FAMILIES = ("dynamics", "input_box", "input_rate", "output_hard", "soft_lower", "soft_upper", "slack")
@@ -293,24 +293,13 @@ class QPBuilder:
         return P.data
 
     # --- model-dependent pieces ---------------------------------------------------------------
-    def _prediction_matrix(self, model: ARXModel) -> NDArray[np.float64]:
+    def _prediction_matrix(self, model: ARXModel | Prediction) -> NDArray[np.float64]:
         """``Φ`` of shape ``(N·ny, N·nu)``: ``∂y[t+1]/∂u[k]`` (zero for ``k > t``)."""
         if isinstance(model, Prediction):
             return model.G
         if model is self._model and hasattr(self, "_Phi"):
             return self._Phi
-        pb = self.problem
-        N, nu, ny = pb.horizon, pb.nu, pb.ny
-        G = np.zeros((N, ny, N * nu))
-        for t in range(N):
-            A, B, _, _ = model.at(t)
-            for i in range(model.p):
-                if t - i >= 1:
-                    G[t] += A[i] @ G[t - i - 1]
-            for j in range(model.q):
-                if t - j >= 0:
-                    G[t][:, (t - j) * nu:(t - j + 1) * nu] += B[j]
-        return G.reshape(N * ny, N * nu)
+        return prediction_matrix(model, self.problem.horizon)
 
     @staticmethod
     def _rhs(step: ResolvedStep, N: int) -> NDArray[np.float64]:
@@ -741,6 +730,28 @@ class QPBuilder:
             Phi = self._prediction_matrix(self._model if model is None else model)
             y = (Phi @ u.ravel()).reshape(pb.horizon, pb.ny) + vectors.psi  # type: ignore[operator]
         return u, y, s
+
+
+def prediction_matrix(model: ARXModel, horizon: int) -> NDArray[np.float64]:
+    """``Φ = ∂Y/∂U`` of an ARX model over ``horizon`` steps, ``(N·ny, N·nu)``, causal.
+
+    Examples
+    --------
+    >>> from qpmpc import ARXModel
+    >>> prediction_matrix(ARXModel(A=[[[0.5]]], B=[[[1.0]]], C=[[[0.0]]]), 2).tolist()
+    [[1.0, 0.0], [0.5, 1.0]]
+    """
+    N, nu, ny = horizon, model.nu, model.ny
+    G = np.zeros((N, ny, N * nu))
+    for t in range(N):
+        A, B, _, _ = model.at(t)
+        for i in range(model.p):
+            if t - i >= 1:
+                G[t] += A[i] @ G[t - i - 1]
+        for j in range(model.q):
+            if t - j >= 0:
+                G[t][:, (t - j) * nu:(t - j + 1) * nu] += B[j]
+    return G.reshape(N * ny, N * nu)
 
 
 def build_qp(problem: MPCProblem, data: StepData, form: Form = "sparse") -> tuple[QP, Layout]:

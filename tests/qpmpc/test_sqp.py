@@ -122,10 +122,10 @@ class ToyByPrediction(Toy):
 
     def linearize(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
         from qpmpc import Prediction
-        from qpmpc.build import QPBuilder
+        from qpmpc.build import prediction_matrix
 
         lin = Toy.linearize(self, y_past, u_past, d_past, u, d)
-        G = QPBuilder(_problem(lin), "condensed")._prediction_matrix(lin)  # noqa: SLF001 - dY/dU of the LTV chain
+        G = prediction_matrix(lin, len(u))  # dY/dU of the LTV chain
         return Prediction.linearized(G, self.rollout(y_past, u_past, d_past, u, d), u)
 
 

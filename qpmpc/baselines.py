@@ -1,0 +1,199 @@
+r"""The paper's baselines on the same objective: GDM (projected Adam) and SciPy SLSQP (DESIGN §5).
+
+Both minimise the MPC objective of DESIGN §3 over the inputs ``U`` with the outputs given by
+the nonlinear rollout ``Y = F(U)`` and the comfort penalty in ReLU form
+(:func:`qpmpc.sqp.mpc_objective`), input boxes as bounds. The gradient is
+
+.. math::  \nabla_U J = \partial_U J + (\partial Y/\partial U)^\top \partial_Y J,
+
+with the vector-Jacobian product from the model's ``rollout_vjp`` when it has one (a torch
+surrogate: one backward pass), else from its linearisation (``G`` of a
+:class:`~qpmpc.prediction.Prediction` or of the LTV-ARX chain).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qpmpc.arx import ARXModel
+from qpmpc.build import prediction_matrix
+from qpmpc.errors import ProblemError
+from qpmpc.prediction import Prediction
+from qpmpc.problem import MPCProblem, ResolvedStep, StepData
+from qpmpc.solution import Status
+from qpmpc.sqp import Linearizable, SQPResult, mpc_objective
+
+__all__ = ["GDMOptions", "SLSQPOptions", "objective_gradient", "solve_gdm", "solve_slsqp"]
+
+
+@dataclass(frozen=True)
+class GDMOptions:
+    """Projected Adam: ``iterations`` updates of step ``lr`` (input units), clamped to the box."""
+
+    iterations: int = 100
+    lr: float = 0.01
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+
+    def __post_init__(self) -> None:
+        if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:
+            raise ProblemError(f"iterations: expected a positive integer, got {self.iterations!r}")
+        if not self.lr > 0:
+            raise ProblemError(f"lr: expected a positive step size, got {self.lr!r}")
+
+
+@dataclass(frozen=True)
+class SLSQPOptions:
+    """``scipy.optimize.minimize(method="SLSQP")`` settings."""
+
+    maxiter: int = 100
+    ftol: float = 1e-6
+
+
+def _dJ(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Partial derivatives of :func:`mpc_objective` in ``u`` and ``y`` (ReLU subgradient 0 at the kink)."""
+    pb = problem
+    prev = np.vstack([st.u_past[-1:], u[:-1]])
+    du = u - prev
+    gu = st.c_u + 2.0 * du @ pb.R
+    gu[:-1] -= 2.0 * du[1:] @ pb.R
+    gy = st.c_y.copy()
+    if pb.Q is not None:
+        gy += 2.0 * np.einsum("tij,tj->ti", pb.Q, y - st.y_ref)  # type: ignore[operator]
+    if pb.ns:
+        soft = list(pb.soft_outputs)
+        ys = y[:, soft]
+        with np.errstate(invalid="ignore"):
+            below, above = st.y_lo - ys, ys - st.y_hi
+        s = np.maximum(np.maximum(below, above), 0.0)
+        w = st.gamma + pb.rho * s
+        sign = np.where(s > 0, np.where(below >= above, -1.0, 1.0), 0.0)
+        for k, j in enumerate(soft):
+            gy[:, j] += w[:, k] * sign[:, k]
+    if pb.y_min is not None:
+        wh = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))
+        gy += wh * (np.where(y > pb.y_max, 1.0, 0.0) - np.where(y < pb.y_min, 1.0, 0.0))
+    return gu, gy
+
+
+def objective_gradient(problem: MPCProblem, model: Linearizable, st: ResolvedStep,
+                       u: NDArray[np.float64]) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """Objective, its gradient in ``U`` ``(N, nu)`` and the rollout ``Y``."""
+    args = (st.y_past, st.u_past, st.d_past)
+    y = model.rollout(*args, u, st.d)
+    J = mpc_objective(problem, st, u, y)
+    gu, gy = _dJ(problem, st, u, y)
+    vjp = getattr(model, "rollout_vjp", None)
+    if vjp is not None:
+        gu = gu + np.asarray(vjp(*args, u, st.d, gy), dtype=np.float64).reshape(u.shape)
+    else:
+        lin = model.linearize(*args, u, st.d)
+        if isinstance(lin, Prediction):
+            G = lin.G
+        elif isinstance(lin, ARXModel):
+            G = prediction_matrix(lin, problem.horizon)
+        else:
+            raise ProblemError(f"model.linearize: expected an ARXModel or a Prediction, got {type(lin).__name__}")
+        gu = gu + (G.T @ gy.ravel()).reshape(u.shape)
+    return J, gu, y
+
+
+def _start(problem: MPCProblem, st: ResolvedStep, u_init: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    if u_init is None:
+        u = np.repeat(st.u_past[-1:], problem.horizon, axis=0)
+    else:
+        u = np.asarray(u_init, dtype=np.float64)
+        if u.shape != (problem.horizon, problem.nu):
+            raise ProblemError(f"u_init: expected shape ({problem.horizon}, {problem.nu}), got {u.shape}")
+    return np.clip(u, st.u_min, st.u_max)
+
+
+def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: NDArray[np.float64] | None = None,
+              options: GDMOptions | None = None) -> SQPResult:
+    """GDM baseline: projected Adam on ``U`` for a fixed number of iterations.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpmpc import ARXModel, MPCProblem, StepData
+    >>> from qpmpc.sqp import ARXLinearizable
+    >>> m = ARXModel(A=[[[0.9]]], B=[[[0.5]]], C=[[[0.1]]])
+    >>> pb = MPCProblem(m, horizon=5, soft_outputs=(0,), c_u=1.0, u_min=0, u_max=5, y_lo=21, y_hi=24)
+    >>> r = solve_gdm(pb, ARXLinearizable(m), StepData([[20.0]], [[0.0]], np.zeros((5, 1))))
+    >>> r.iterations, r.objectives[-1] < r.objectives[0]
+    (100, True)
+    """
+    opt = GDMOptions() if options is None else options
+    t0 = time.perf_counter()
+    st = ResolvedStep.from_data(problem, data)
+    u = _start(problem, st, u_init)
+    m1 = np.zeros_like(u)
+    m2 = np.zeros_like(u)
+    b1, b2 = opt.betas
+    history = []
+    best = (np.inf, u, None)
+    t_grad = 0.0
+    for k in range(1, opt.iterations + 1):
+        tg = time.perf_counter()
+        J, g, y = objective_gradient(problem, model, st, u)
+        t_grad += time.perf_counter() - tg
+        history.append(J)
+        if J < best[0]:
+            best = (J, u, y)
+        m1 = b1 * m1 + (1 - b1) * g
+        m2 = b2 * m2 + (1 - b2) * g * g
+        step = opt.lr * (m1 / (1 - b1**k)) / (np.sqrt(m2 / (1 - b2**k)) + opt.eps)
+        u = np.clip(u - step, st.u_min, st.u_max)
+    y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
+    J = mpc_objective(problem, st, u, y)
+    history.append(J)
+    if best[0] < J:  # report the best iterate seen
+        J, u, y = best
+    status = Status.SOLVED if np.isfinite(J) else Status.ERROR
+    return SQPResult(status, u, y, float(J), opt.iterations, tuple(history), t_grad, 0.0, time.perf_counter() - t0,
+                     f"{opt.iterations} projected Adam iterations")
+
+
+def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init: NDArray[np.float64] | None = None,
+                options: SLSQPOptions | None = None) -> SQPResult:
+    """SLSQP baseline: ``scipy.optimize.minimize(method="SLSQP")`` with the exact gradient and box bounds.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpmpc import ARXModel, MPCProblem, StepData
+    >>> from qpmpc.sqp import ARXLinearizable
+    >>> m = ARXModel(A=[[[0.9]]], B=[[[0.5]]], C=[[[0.1]]])
+    >>> pb = MPCProblem(m, horizon=5, soft_outputs=(0,), c_u=1.0, u_min=0, u_max=5, y_lo=21, y_hi=24)
+    >>> solve_slsqp(pb, ARXLinearizable(m), StepData([[20.0]], [[0.0]], np.zeros((5, 1)))).status.value
+    'solved'
+    """
+    from scipy.optimize import minimize
+
+    opt = SLSQPOptions() if options is None else options
+    t0 = time.perf_counter()
+    st = ResolvedStep.from_data(problem, data)
+    u0 = _start(problem, st, u_init)
+    shape = u0.shape
+    history: list[float] = []
+    t_grad = [0.0]
+
+    def fun(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        tg = time.perf_counter()
+        J, g, _ = objective_gradient(problem, model, st, x.reshape(shape))
+        t_grad[0] += time.perf_counter() - tg
+        history.append(J)
+        return J, g.ravel()
+
+    lo, hi = st.u_min.ravel(), st.u_max.ravel()
+    bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b) for a, b in zip(lo, hi, strict=True)]
+    res = minimize(fun, u0.ravel(), jac=True, method="SLSQP", bounds=bounds, options={"maxiter": opt.maxiter, "ftol": opt.ftol})
+    u = np.clip(res.x.reshape(shape), st.u_min, st.u_max)
+    y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
+    J = mpc_objective(problem, st, u, y)
+    status = Status.SOLVED if res.success else Status.MAX_ITERATIONS if res.status == 9 else Status.INACCURATE
+    return SQPResult(status, u, y, float(J), int(res.nit), tuple(history), t_grad[0], 0.0, time.perf_counter() - t0, str(res.message))
