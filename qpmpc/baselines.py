@@ -27,7 +27,7 @@ from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
 from qpmpc.sqp import Linearizable, SQPResult, mpc_objective
 
-__all__ = ["GDMOptions", "SLSQPOptions", "objective_gradient", "solve_gdm", "solve_slsqp"]
+__all__ = ["GDMOptions", "GDMSolver", "SLSQPOptions", "SLSQPSolver", "objective_gradient", "solve_gdm", "solve_slsqp"]
 
 
 @dataclass(frozen=True)
@@ -197,3 +197,45 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
     J = mpc_objective(problem, st, u, y)
     status = Status.SOLVED if res.success else Status.MAX_ITERATIONS if res.status == 9 else Status.INACCURATE
     return SQPResult(status, u, y, float(J), int(res.nit), tuple(history), t_grad[0], 0.0, time.perf_counter() - t0, str(res.message))
+
+
+class _WarmStarted:
+    """Shared warm start of the baseline planners: the previous plan shifted by one step."""
+
+    def __init__(self, problem: MPCProblem, model: Linearizable) -> None:
+        if not isinstance(model, Linearizable):
+            raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
+        self.problem = problem
+        self.model = model
+        self._last: NDArray[np.float64] | None = None
+
+    def _warm(self, u_init: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
+        if u_init is None and self._last is not None:
+            return np.vstack([self._last[1:], self._last[-1:]])
+        return u_init
+
+
+class GDMSolver(_WarmStarted):
+    """:func:`solve_gdm` as a planner with ``solve(data, u_init=None)`` (same interface as SQPSolver)."""
+
+    def __init__(self, problem: MPCProblem, model: Linearizable, options: GDMOptions | None = None) -> None:
+        super().__init__(problem, model)
+        self.options = options
+
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
+        res = solve_gdm(self.problem, self.model, data, self._warm(u_init), self.options)
+        self._last = res.u
+        return res
+
+
+class SLSQPSolver(_WarmStarted):
+    """:func:`solve_slsqp` as a planner with ``solve(data, u_init=None)``."""
+
+    def __init__(self, problem: MPCProblem, model: Linearizable, options: SLSQPOptions | None = None) -> None:
+        super().__init__(problem, model)
+        self.options = options
+
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
+        res = solve_slsqp(self.problem, self.model, data, self._warm(u_init), self.options)
+        self._last = res.u
+        return res

@@ -5,16 +5,17 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpmpc.errors import ProblemError
-from qpmpc.problem import StepData
+from qpmpc.problem import MPCProblem, StepData
 from qpmpc.solution import Solution
-from qpmpc.solver import MPCSolver
+from qpmpc.sqp import SQPResult
 
-__all__ = ["MPCController", "StepReport"]
+__all__ = ["MPCController", "Planner", "StepReport"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,17 @@ class StepReport:
     message: str = ""
 
 
+class Planner(Protocol):
+    """Anything with ``problem`` and ``solve(data)`` returning a result with ``status``, ``u``,
+    ``objective``, ``iterations`` and ``message``: :class:`~qpmpc.solver.MPCSolver`,
+    :class:`~qpmpc.sqp.SQPSolver`, :class:`~qpmpc.baselines.GDMSolver`,
+    :class:`~qpmpc.baselines.SLSQPSolver`."""
+
+    problem: MPCProblem
+
+    def solve(self, data: StepData) -> Solution | SQPResult: ...
+
+
 @dataclass
 class MPCController:
     """Apply the first input of each plan; on failure fall back and count it.
@@ -44,7 +56,8 @@ class MPCController:
 
     Parameters
     ----------
-    solver : MPCSolver
+    solver : Planner
+        QP (:class:`~qpmpc.solver.MPCSolver`), SQP or a baseline planner.
     safe_input : array_like
         ``(nu,)`` input applied when no plan is left (e.g. the baseline controller's choice).
     accept : tuple of str
@@ -64,7 +77,7 @@ class MPCController:
     'shifted'
     """
 
-    solver: MPCSolver
+    solver: Planner
     safe_input: ArrayLike
     accept: tuple[str, ...] = ("solved", "inaccurate")
     fallbacks: int = 0
@@ -81,7 +94,7 @@ class MPCController:
     def step(self, data: StepData) -> StepReport:
         """Solve one step and return the input to apply with its provenance."""
         t0 = time.perf_counter()
-        sol: Solution | None = None
+        sol: Solution | SQPResult | None = None
         message = ""
         try:
             sol = self.solver.solve(data)

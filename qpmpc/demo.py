@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qpmpc.controller import MPCController
 from qpmpc.examples import STEP_S, building_problem
 from qpmpc.options import SolverOptions
 from qpmpc.problem import StepData
-from qpmpc.controller import MPCController
 from qpmpc.solver import MPCSolver
 
 __all__ = ["DemoResult", "run_demo"]

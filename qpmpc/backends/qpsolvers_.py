@@ -16,7 +16,7 @@ import numpy as np
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
 from qpmpc.errors import BackendNotFound, ProblemError
-from qpmpc.options import SolverOptions, TOLERANCE_TABLE, native_settings
+from qpmpc.options import TOLERANCE_TABLE, SolverOptions, native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
 

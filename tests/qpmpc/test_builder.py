@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qpmpc import ARXModel, MPCProblem, MPCSolver, ProblemError, QPBuilder, SolverOptions, StepData
+from qpmpc import (
+    ARXModel,
+    MPCProblem,
+    MPCSolver,
+    ProblemError,
+    QPBuilder,
+    SolverOptions,
+    StepData,
+)
 from qpmpc.problem import ResolvedStep
 
 from .problems import mpc_cost, random_problem, random_step

@@ -41,3 +41,16 @@ def test_solver_failure_falls_back() -> None:
 def test_safe_input_is_validated() -> None:
     with pytest.raises(ProblemError, match=r"safe_input: expected 1 finite values"):
         MPCController(MPCSolver(_problem()), safe_input=[np.nan])
+
+
+def test_every_planner_plugs_into_the_controller() -> None:
+    from qpmpc.baselines import GDMSolver, SLSQPSolver
+    from qpmpc.sqp import ARXLinearizable, SQPSolver
+
+    pb = _problem(dense_coefficients=True)
+    model = ARXLinearizable(pb.model)
+    for planner in (MPCSolver(pb), SQPSolver(pb, model), GDMSolver(pb, model), SLSQPSolver(pb, model)):
+        ctl = MPCController(planner, safe_input=[0.0])
+        reports = [ctl.step(GOOD), ctl.step(BAD), ctl.step(GOOD)]
+        assert [r.source for r in reports] == ["solution", "shifted", "solution"], type(planner).__name__
+        assert np.all(reports[0].u >= 0.0) and np.all(reports[0].u <= 5.0)

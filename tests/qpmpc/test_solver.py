@@ -8,7 +8,16 @@ import sys
 import numpy as np
 import pytest
 
-from qpmpc import (ARXModel, BackendNotFound, MPCProblem, MPCSolver, SolveFailed, SolverOptions, Status, StepData)
+from qpmpc import (
+    ARXModel,
+    BackendNotFound,
+    MPCProblem,
+    MPCSolver,
+    SolveFailed,
+    SolverOptions,
+    Status,
+    StepData,
+)
 from qpmpc.backends import available_backends, make_backend
 from qpmpc.build import QPBuilder
 from qpmpc.examples import building_problem

@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from qpmpc import ARXModel, MPCProblem, MPCSolver, ProblemError, SolverOptions, StepData, Status
+from qpmpc import (
+    ARXModel,
+    MPCProblem,
+    MPCSolver,
+    ProblemError,
+    SolverOptions,
+    Status,
+    StepData,
+)
 from qpmpc.problem import ResolvedStep
 from qpmpc.sqp import ARXLinearizable, SQPOptions, SQPSolver, mpc_objective
 
