@@ -37,13 +37,19 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
     H = {"linear": 1, "mlp": a.horizon_mlp, "lstm": a.horizon_lstm}[kind]
     tc = TrainConfig(epochs=a.epochs, lr=a.lr, batch_size=a.batch_size, rollout_horizon=H, patience=a.patience,
                      windows_per_epoch=a.windows_per_epoch, seed=a.seed, progress=a.progress)
+    if a.delta == "all":
+        delta: bool | tuple[bool, ...] = True
+    elif a.delta == "none":
+        delta = False
+    else:  # increments for temperatures (unit K), absolute values for powers and the rest
+        delta = tuple(ds.units.get(n) == "K" for n in ds.output_names)
     t = time.perf_counter()
-    m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed)).fit(ds, tc)
+    m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed, predict_delta=delta)).fit(ds, tc)
     fit_s = time.perf_counter() - t
     res = evaluate(m, ds, horizon=40, stride=a.stride)
     info = {"kind": kind, "lags": list(lags), "fit_s": fit_s, "epochs_run": len(m.history_.train_loss),
             "best_epoch": m.history_.best_epoch, "s_per_epoch": m.history_.seconds_per_epoch,
-            "rollout_horizon": H, "mse": res}
+            "rollout_horizon": H, "predict_delta": a.delta, "mse": res}
     if a.models:
         Path(a.models).mkdir(parents=True, exist_ok=True)
         m.save(Path(a.models) / f"{kind}_{'-'.join(map(str, lags))}.pt")
@@ -66,6 +72,8 @@ def main() -> None:
     ap.add_argument("--horizon-mlp", type=int, default=1, help="rollout-loss horizon of the MLP")
     ap.add_argument("--horizon-lstm", type=int, default=40, help="rollout-loss horizon of the LSTM")
     ap.add_argument("--stride", type=int, default=1, help="stride of the 40-step evaluation windows")
+    ap.add_argument("--delta", choices=("temperatures", "all", "none"), default="temperatures",
+                    help="outputs predicted as increments: temperatures (unit K), all, or none")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--models", default=None, help="folder for the trained models")
@@ -95,7 +103,7 @@ def main() -> None:
                 f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
                 f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "
                 f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
-                f"eval stride {a.stride}, seed {a.seed}")
+                f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}")
     details = "\n".join(f"- {i['kind']} {tuple(i['lags'])}: {i['epochs_run']} epochs run (best {i['best_epoch'] + 1}), "
                         f"{i['s_per_epoch']:.1f} s/epoch, fit {i['fit_s']:.0f} s" for i in infos)
     block = f"{text}\n\nSettings: {settings}.\n\n{details}\n"

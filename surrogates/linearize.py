@@ -77,12 +77,12 @@ def _t(a: NDArray[np.float64]) -> torch.Tensor:
     return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float64)
 
 
-def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], bool]:
+def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
     r"""Layers ``[(W, b), ...]`` of an ARX network with the normalisation folded in (physical units).
 
     First layer: :math:`W_1' = W_1 \operatorname{diag}(1/s_z)`, :math:`b_1' = b_1 - W_1' o_z`; last layer:
-    :math:`W_L' = \operatorname{diag}(s_y) W_L`, :math:`b_L' = s_y b_L (+ o_y` without ``predict_delta``).
-    Between layers: ``tanh``. Output: ``y[t] + f(z)`` with ``predict_delta``, else ``f(z)``.
+    :math:`W_L' = \operatorname{diag}(s_y) W_L`, :math:`b_L' = s_y b_L + (1 - m) o_y` with the
+    ``predict_delta`` mask ``m``. Between layers: ``tanh``. Output: ``m y[t] + f(z)``.
     """
     net = model.net
     assert isinstance(net, ARXNet)  # noqa: S101 - internal, checked by the callers
@@ -95,9 +95,10 @@ def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.
     W = W / sc_z
     layers[0] = (W, b - W @ off_z)
     W, b = layers[-1]
-    b = model.y_scale * b + (0.0 if net.predict_delta else model.y_offset)
+    mask = net.delta_mask.to(W.dtype)
+    b = model.y_scale * b + (1.0 - mask) * model.y_offset
     layers[-1] = (model.y_scale[:, None] * W, b)
-    return layers, bool(net.predict_delta)
+    return layers, mask
 
 
 def _apply(layers: list[tuple[torch.Tensor, torch.Tensor]], a: torch.Tensor, start: int = 0) -> torch.Tensor:
@@ -147,7 +148,7 @@ def ltv_arx(
             yw = ys[-1] if p == 1 else torch.cat(ys[len(ys) - p:])
             a = torch.nn.functional.linear(yw, Wy, pre[t])
             y_next = _apply(layers, a, 1) if len(layers) > 1 else a
-            ys.append(y_next + ys[-1] if delta else y_next)
+            ys.append(y_next + delta * ys[-1])
         ybar = torch.stack(ys[p:])
         Yw = torch.stack(ys[:N + p - 1]).unfold(0, p, 1).transpose(1, 2).flatten(1)
         Z = torch.cat([Yw, Uw, Dw], 1)                     # (N, nz)
@@ -155,7 +156,7 @@ def ltv_arx(
     def step(z: torch.Tensor) -> torch.Tensor:
         a = torch.nn.functional.linear(z, W1, b1)
         out = _apply(layers, a, 1) if len(layers) > 1 else a
-        return out + z[ky - ny:ky] if delta else out
+        return out + delta * z[ky - ny:ky]
 
     J = vmap(jacrev(step))(Z)                              # (N, ny, nz)
     e = ybar - torch.einsum("tij,tj->ti", J, Z)

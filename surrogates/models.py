@@ -16,7 +16,9 @@ lag convention of :class:`qpmpc.ARXModel` (``p, q, r`` lagged values, the paper'
   decoder (``dec_layers`` x ``hidden``) maps each hidden state to ``y[k+1]``.
 
 With ``predict_delta`` the network output is the increment ``y[k+1] - y[k]`` (in normalised
-units), which keeps the one-step map close to the identity for slow thermal states.
+units), which keeps the one-step map close to the identity for slow thermal states. It may be
+given per output (a tuple of bools): increments for states such as temperatures, absolute values
+for algebraic outputs such as powers, whose errors would otherwise integrate along a rollout.
 
 Every network works in normalised units; :class:`PhysicalModel` wraps it with the
 normalisation (``z = (x - offset) / scale`` per signal, stored as buffers) so that its methods
@@ -58,8 +60,9 @@ class SurrogateConfig:
         Hidden layers of the LSTM's encoder and decoder MLPs (paper: 2 each).
     lstm_hidden : int
         Dimension of the LSTM hidden and cell states (paper: 256).
-    predict_delta : bool
-        Predict ``y[t+1] - y[t]`` instead of ``y[t+1]`` (normalised units).
+    predict_delta : bool or tuple of bool
+        Predict ``y[t+1] - y[t]`` instead of ``y[t+1]`` (normalised units), for every output or
+        per output (a tuple of ``ny`` bools, checked against the data at fit time).
     normalization : {"standard", "minmax"}
         ``standard``: ``(x - mean) / std`` over the training set; ``minmax``: ``(x - min) /
         (max - min)`` onto ``[0, 1]``.
@@ -79,7 +82,7 @@ class SurrogateConfig:
     enc_layers: int = 2
     dec_layers: int = 2
     lstm_hidden: int = 256
-    predict_delta: bool = True
+    predict_delta: bool | tuple[bool, ...] = True
     normalization: Literal["standard", "minmax"] = "standard"
     seed: int = 0
 
@@ -94,6 +97,13 @@ class SurrogateConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise SurrogateError(f"{name}: expected an integer >= 1, received {v!r}")
+        pd = self.predict_delta
+        if isinstance(pd, (list, tuple)):
+            if not pd or not all(isinstance(v, (bool, np.bool_)) for v in pd):
+                raise SurrogateError(f"predict_delta: expected a bool or a non-empty tuple of bools, received {pd!r}")
+            object.__setattr__(self, "predict_delta", tuple(bool(v) for v in pd))
+        elif not isinstance(pd, (bool, np.bool_)):
+            raise SurrogateError(f"predict_delta: expected a bool or a tuple of bools, received {pd!r}")
         if self.normalization not in ("standard", "minmax"):
             raise SurrogateError(f"normalization: expected 'standard' or 'minmax', received {self.normalization!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
@@ -189,6 +199,15 @@ class Normalizer:
 _NORM_FIELDS = ("y_offset", "y_scale", "u_offset", "u_scale", "d_offset", "d_scale")
 
 
+def _delta_mask(config: SurrogateConfig, ny: int) -> Tensor:
+    pd = config.predict_delta
+    if isinstance(pd, tuple):
+        if len(pd) != ny:
+            raise SurrogateError(f"predict_delta: expected {ny} flags (one per output), received {len(pd)}")
+        return torch.tensor([float(v) for v in pd])
+    return torch.full((ny,), float(bool(pd)))
+
+
 def _mlp(n_in: int, hidden: int, layers: int, n_out: int) -> nn.Sequential:
     mods: list[nn.Module] = []
     width = n_in
@@ -208,7 +227,7 @@ class ARXNet(nn.Module):
         super().__init__()
         self.p, self.q, self.r = config.lags
         self.ny, self.nu, self.nd = ny, nu, nd
-        self.predict_delta = bool(config.predict_delta)
+        self.register_buffer("delta_mask", _delta_mask(config, ny))
         n_in = self.p * ny + self.q * nu + self.r * nd
         if config.kind == "linear":
             self.net: nn.Module = nn.Linear(n_in, ny)
@@ -218,7 +237,7 @@ class ARXNet(nn.Module):
     def step_flat(self, z: Tensor, y_now: Tensor) -> Tensor:
         """``z``: ``(..., n_in)`` flattened window ``[y-window, u-window, d-window]`` (each chronological)."""
         out = self.net(z)
-        return out + y_now if self.predict_delta else out
+        return out + self.delta_mask * y_now
 
     def step(self, yw: Tensor, uw: Tensor, dw: Tensor) -> Tensor:
         """One step from windows ``(B, p, ny)``, ``(B, q, nu)``, ``(B, r, nd)`` (chronological)."""
@@ -257,7 +276,7 @@ class LSTMNet(nn.Module):
         super().__init__()
         self.p, self.q, self.r = config.lags
         self.ny, self.nu, self.nd = ny, nu, nd
-        self.predict_delta = bool(config.predict_delta)
+        self.register_buffer("delta_mask", _delta_mask(config, ny))
         self.hs = config.lstm_hidden
         n_enc = self.p * ny + (self.q - 1) * nu + (self.r - 1) * nd
         self.encoder = _mlp(n_enc, config.hidden, config.enc_layers, 2 * self.hs)
@@ -279,7 +298,7 @@ class LSTMNet(nn.Module):
             c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
             h = torch.sigmoid(o) * torch.tanh(c)
             dy = self.decoder(h)
-            y = y + dy if self.predict_delta else dy
+            y = self.delta_mask * y + dy
             out.append(y)
         return torch.stack(out, dim=-2)
 

@@ -44,6 +44,8 @@ def save(model: Any, path: str | os.PathLike[str]) -> Path:
     module = model._check_fitted()  # noqa: SLF001
     cfg = asdict(model.config)
     cfg["lags"] = list(cfg["lags"])
+    if isinstance(cfg["predict_delta"], tuple):
+        cfg["predict_delta"] = list(cfg["predict_delta"])
     payload = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
@@ -97,6 +99,8 @@ def load(path: str | os.PathLike[str]) -> Any:
         raise SurrogateError(f"version: expected format version {FORMAT_VERSION}, received {payload.get('version')!r}")
     cfg = dict(payload["config"])
     cfg["lags"] = tuple(cfg["lags"])
+    if isinstance(cfg.get("predict_delta"), list):
+        cfg["predict_delta"] = tuple(cfg["predict_delta"])
     config = SurrogateConfig(**cfg)
     sig = payload["signals"]
     names = (tuple(sig["outputs"]), tuple(sig["inputs"]), tuple(sig["disturbances"]))

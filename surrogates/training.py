@@ -221,8 +221,7 @@ def fit_linear_least_squares(model: PhysicalModel, windows: Windows, ridge: floa
     dw = torch.cat([d_past, d[:, :1]], dim=1)
     Z = torch.cat([y_past.flatten(1), uw.flatten(1), dw.flatten(1)], dim=1).double()
     Y = target[:, 0].double()
-    if net.predict_delta:
-        Y = Y - y_past[:, -1].double()
+    Y = Y - net.delta_mask.double() * y_past[:, -1].double()
     Z1 = torch.cat([Z, torch.ones(Z.shape[0], 1, dtype=Z.dtype, device=Z.device)], dim=1)
     reg = ridge * Z1.shape[0] * torch.eye(Z1.shape[1], dtype=Z.dtype, device=Z.device)
     reg[-1, -1] = 0.0

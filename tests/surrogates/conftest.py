@@ -37,7 +37,8 @@ def tiny_ds() -> TrajectoryDataset:
 def fitted(tiny_ds: TrajectoryDataset) -> dict[str, Surrogate]:
     out = {}
     for kind in ("linear", "mlp", "lstm"):
-        cfg = SurrogateConfig(kind, lags=(2, 3, 2), seed=1, **TINY)
+        delta = True if kind == "linear" else (True, False)  # per-output increments: T as a state, P algebraic
+        cfg = SurrogateConfig(kind, lags=(2, 3, 2), seed=1, predict_delta=delta, **TINY)
         out[kind] = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=3, batch_size=64, progress=False, closed_form=kind == "linear"))
     return out
 

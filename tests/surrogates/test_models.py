@@ -116,6 +116,11 @@ def test_config_validation_messages():
         SurrogateConfig("mlp", lags=(0, 1, 1))
     with pytest.raises(SurrogateError, match="epochs: expected an integer >= 1, received 0"):
         TrainConfig(epochs=0)
+    with pytest.raises(SurrogateError, match="predict_delta: expected a bool or a non-empty tuple"):
+        SurrogateConfig("mlp", predict_delta=(1, 0))  # type: ignore[arg-type]
+    with pytest.raises(SurrogateError, match=r"predict_delta: expected 2 flags \(one per output\), received 3"):
+        Surrogate(SurrogateConfig("mlp", predict_delta=(True, False, True), **TINY)).fit(
+            synthetic_dataset(K=3, T=10), TrainConfig(epochs=1, progress=False))
     with pytest.raises(SurrogateError, match="device: expected"):
         TrainConfig(device="tpu")  # type: ignore[arg-type]
 
