@@ -59,16 +59,17 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
 * Modes: occupied 06:00-19:00 (20/24 degC, fan on, supply 12 degC, economiser, minimum OA);
   otherwise off (12/30 degC) unless: setback (min zone T < 12 degC, until > 13 degC and at
   least 30 min; supply 35 degC), set-up (max > 30 degC, until < 29 degC, 30 min), warm-up
-  (05:30-06:00, mean T < 20 degC, ends for the day once the mean reaches 20 degC: 20/30 degC,
-  35 degC), pre-cool (05:30-06:00, outdoor
+  (05:30-06:00, starts when the mean T < 20 degC, ends for the day once the coldest zone
+  reaches 20 degC: 20/30 degC, 35 degC), pre-cool (05:30-06:00, outdoor
   < 13 degC, mean > 24 degC: 12/24 degC, 12 degC, economiser); zero minimum OA when unoccupied.
 * C1 per zone: PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
   ``y_h``; dual maximum: airflow ratio ``r = max(r_min + (1 - r_min) y_c, r_hea)`` with
   ``r_hea = 0.3`` while ``y_h > 0`` (else ``r_min``), ``r_min = max(1.5 V_oa / V_des, 0.15)``;
-  reheat valve ``y_rh = y_h``.
-* C2: duct pressure reset ``dp_set = clip(dp_n (max_z y_dam / 0.9)^2, 50, 410)`` (static
-  form of the PI that keeps the most open damper at 0.9) with the baseline damper
-  ``y_dam = r / sqrt(dp_set / dp_n)``.
+  reheat valve ``y_rh = y_h``, held at 0 in the warm-up, setback and set-up modes (the
+  35 degC AHU supply heats alone, as in BOPTEST's ``results_initialize_initial``).
+* C2: duct pressure reset ``dp_set = clip(dp_n (max_z r / 0.9)^2, 50, 410)`` (static
+  form of the PI that keeps the most open damper at 0.9); the baseline damper signal is the
+  flow ratio, ``y_dam = r`` (BOPTEST: ``y_dam`` 0.3 passes 0.3125 ``V_des`` at 50 Pa).
 * C3: supply-temperature PI (``k = 0.01, Ti = 120 s``, reset while the fan is off) with
   output ``u`` in [-1, 1] sequencing the heating valve (``u > 0``), the economiser (outdoor-air
   fraction from the minimum up to 1 for ``-0.25 <= u < 0``, only when ``T_out < T_ret``) and the
@@ -521,7 +522,8 @@ class MultizoneModel:
         day = int(t // 86400.0)
         if occupied:
             new = _OCC
-        elif 19800.0 <= tod < 21600.0 and t_mean < 293.15 and st.warmup_done_day != day:
+        elif 19800.0 <= tod < 21600.0 and st.warmup_done_day != day and (
+                t_mean < 293.15 or (mode == _WARMUP and t_min < 293.15)):
             new = _WARMUP
         elif 19800.0 <= tod < 21600.0 and t_out < 286.15 and t_mean > 297.15:
             new = _PRECOOL
@@ -552,6 +554,7 @@ class MultizoneModel:
         fan_sched = mode != _OFF
         tsup_set_s = 308.15 if mode in (_WARMUP, _SETBACK, _SETUP) else 285.15
         econ_mode = mode in (_OCC, _PRECOOL, _SETUP)
+        reheat_mode = mode in (_OCC, _PRECOOL, _OFF)
         # ---- C1: zone loops
         ov_get = ov.get
         y_dam = [0.0] * 5
@@ -577,17 +580,18 @@ class MultizoneModel:
             if yh > 0.0 and r < _R_HEA_MAX:
                 r = _R_HEA_MAX
             r_set[z] = r
-            y_rh[z] = yh
+            # reheat only in the occupied / pre-cool modes (BOPTEST's warm-up and setback heat
+            # with the 35 degC AHU supply alone: yReaHea stays 0 in results_initialize_initial)
+            y_rh[z] = yh if reheat_mode else 0.0
         # ---- C2: duct pressure reset and damper positions
         dp_n = p.dp_nominal_pa
         r_max = max(r_set)
         dp_set_b = dp_n * (r_max / 0.9) ** 2
         dp_set_b = 50.0 if dp_set_b < 50.0 else (410.0 if dp_set_b > 410.0 else dp_set_b)
         dp_set = ov_get("hvac_oveAhu_dpSet_u", dp_set_b)
-        sq_set = math.sqrt(dp_set / dp_n)
         for z in range(5):
             c = _CAP[z]
-            yd = r_set[z] / sq_set
+            yd = r_set[z]
             yd = 1.0 if yd > 1.0 else yd
             y_dam[z] = ov_get(f"hvac_oveZonAct{c}_yDam_u", yd)
             y_rh[z] = ov_get(f"hvac_oveZonAct{c}_yReaHea_u", y_rh[z])

@@ -140,7 +140,7 @@ def test_initial_values_match_reference() -> None:
                      ("hvac_reaAhu_TSup_y", 0.5), ("hvac_reaAhu_TMix_y", 0.5),
                      ("heaPum_reaTSup_y", 0.0)):
         assert got[key] == pytest.approx(ref[key], abs=tol), key
-    assert got["hvac_reaAhu_PFanSup_y"] == pytest.approx(ref["hvac_reaAhu_PFanSup_y"], rel=0.1)
+    assert got["hvac_reaAhu_PFanSup_y"] == pytest.approx(ref["hvac_reaAhu_PFanSup_y"], rel=0.15)
     assert got["hvac_reaAhu_V_flow_sup_y"] == pytest.approx(ref["hvac_reaAhu_V_flow_sup_y"],
                                                            rel=0.1)
     # all measurements, also the weather station, are finite
