@@ -85,7 +85,13 @@ def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.
     ``predict_delta`` mask ``m``. Between layers: ``tanh``. Output: ``m y[t] + f(z)``.
     """
     net = model.net
-    assert isinstance(net, ARXNet)  # noqa: S101 - internal, checked by the callers
+    if not isinstance(net, ARXNet):
+        raise SurrogateError("model: expected a linear or mlp surrogate")
+    tensors = list(model.parameters()) + list(model.buffers())
+    key = tuple((t.data_ptr(), t._version, t.dtype) for t in tensors)
+    cached = getattr(model, "_fused_cache", None)
+    if cached is not None and cached[0] == key:
+        return cached[1], cached[2]
     p, q, r = net.p, net.q, net.r
     sc_z = torch.cat([model.y_scale.repeat(p), model.u_scale.repeat(q), model.d_scale.repeat(r)])
     off_z = torch.cat([model.y_offset.repeat(p), model.u_offset.repeat(q), model.d_offset.repeat(r)])
@@ -98,6 +104,7 @@ def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.
     mask = net.delta_mask.to(W.dtype)
     b = model.y_scale * b + (1.0 - mask) * model.y_offset
     layers[-1] = (model.y_scale[:, None] * W, b)
+    model._fused_cache = (key, layers, mask)  # valid while no weight or buffer changes (version counters)
     return layers, mask
 
 

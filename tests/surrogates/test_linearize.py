@@ -144,3 +144,19 @@ def test_ltv_linearization_drives_a_qpmpc_solve(fitted, tiny_ds):
     sol = MPCSolver(pb).solve(StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past))
     assert sol.status.value == "solved"
     np.testing.assert_allclose(sol.y, lin.model.simulate(y_past, u_past, d_past, sol.u, d), atol=1e-3)
+
+
+def test_fused_layer_cache_follows_weight_changes(fitted, tiny_ds):
+    import copy
+
+    from surrogates.linearize import ltv_arx
+
+    m64 = copy.deepcopy(fitted["mlp"]._module64())
+    h = history(tiny_ds, 0, 7, fitted["mlp"].config.lags, N)
+    before = ltv_arx(m64, *h).model.B
+    with torch.no_grad():
+        m64.net.net[0].weight.mul_(1.5)
+    after = ltv_arx(m64, *h).model.B
+    fresh = ltv_arx(copy.deepcopy(m64), *h).model.B
+    assert not np.allclose(before, after)
+    np.testing.assert_allclose(after, fresh, rtol=1e-12)
