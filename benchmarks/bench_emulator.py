@@ -171,8 +171,9 @@ def main(argv: list[str] | None = None) -> int:
         lines = [
             "# Embedded emulator speed",
             "",
-            "Command: `nice -n 19 taskset -c 1 .venv/bin/python benchmarks/bench_emulator.py "
-            f"--repeat {args.repeat} --write`",
+            "Command: `taskset -c 0 .venv/bin/python benchmarks/bench_emulator.py "
+            f"--repeat {args.repeat} --write` (pinned to the core kept free for timing runs; "
+            "on the shared, loaded core 1 single runs took up to 5x longer)",
             "",
             f"Machine: {cpu}, 2 cores (shared), Python {platform.python_version()}.",
             "",
