@@ -10,6 +10,8 @@ x 1e5 as in the paper. (The paper does not state its normalisation; this is ours
 
 Usage (datasets from :func:`surrogates.generate_dataset`)::
 
+    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate bestest_air 120 500 DATA_B
+    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate multizone_office_simple_air 600 1000 DATA_MZ
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table1 DATA/dataset.npz \
         --epochs 1000 --out benchmarks/RESULTS_paper_tables.md
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table2 DATA/dataset.npz --epochs 1000
@@ -28,7 +30,16 @@ from pathlib import Path
 
 import torch
 
-from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset, evaluate, format_table
+from surrogates import (
+    GenerationConfig,
+    Surrogate,
+    SurrogateConfig,
+    TrainConfig,
+    TrajectoryDataset,
+    evaluate,
+    format_table,
+    generate_dataset,
+)
 
 GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
 
@@ -57,7 +68,31 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
     return m, info
 
 
+def generate(argv: list[str]) -> None:
+    """``generate CASE K T OUT [--hold H] [--workers W] [--warmup-days D] [--seed S]`` (900-s steps)."""
+    ap = argparse.ArgumentParser(prog="paper_tables.py generate")
+    ap.add_argument("case")
+    ap.add_argument("K", type=int)
+    ap.add_argument("T", type=int)
+    ap.add_argument("out")
+    ap.add_argument("--hold", type=int, default=4, help="inputs held 1..hold steps")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--warmup-days", type=float, default=1.0)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    cfg = GenerationConfig(a.case, n_trajectories=a.K, n_steps=a.T, step_s=900.0, warmup_s=a.warmup_days * 86400.0,
+                           hold_steps=(1, a.hold), seed=a.seed)
+    t = time.perf_counter()
+    ds = generate_dataset(cfg, a.out, max_workers=a.workers)
+    print(f"{ds.y.shape} in {time.perf_counter() - t:.0f} s -> {a.out}/dataset.npz")
+
+
 def main() -> None:
+    import sys
+
+    if len(sys.argv) > 1 and sys.argv[1] == "generate":
+        generate(sys.argv[2:])
+        return
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("table", choices=("table1", "table2"))
     ap.add_argument("dataset")
