@@ -34,16 +34,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cases.boundary import BoundaryData  # noqa: E402
-from cases.emulators.base import EmbeddedEmulator  # noqa: E402
-from cases.emulators.multizone_office_simple_air import (  # noqa: E402
+from cases.boundary import BoundaryData
+from cases.emulators.base import EmbeddedEmulator
+from cases.emulators.multizone_office_simple_air import (
     PARAMS_PATH,
     PRIOR_PARAMS,
     ZONES,
     MultizoneParams,
     MultizonePhysics,
 )
-from cases.specs import DATA_DIR, get_spec  # noqa: E402
+from cases.specs import DATA_DIR
 
 CASE = "multizone_office_simple_air"
 REF = DATA_DIR / CASE / "reference"
@@ -482,8 +482,6 @@ def main(argv: list[str] | None = None) -> int:
     do_fit = args.fit or not (args.fit or args.report)
     do_report = args.report or not (args.fit or args.report)
     bd = BoundaryData(CASE)
-    spec = get_spec(CASE)
-    assert spec.name == CASE
     fit_info = None
     if do_fit:
         params, fit_info = fit(bd, args.max_evals)

@@ -100,14 +100,14 @@ from cases.specs import get_spec
 __all__ = [
     "INPUTS",
     "MEASUREMENTS",
-    "MultizoneModel",
-    "MultizoneParams",
-    "MultizonePhysics",
-    "MultizoneState",
     "PARAMS_PATH",
     "PRIOR_PARAMS",
     "WEATHER_MEASUREMENTS",
     "ZONES",
+    "MultizoneModel",
+    "MultizoneParams",
+    "MultizonePhysics",
+    "MultizoneState",
     "load_calibrated_params",
 ]
 
