@@ -40,6 +40,7 @@ __all__ = [
     "DATASET_VERSION",
     "EmbeddedFactory",
     "GenerationConfig",
+    "ServiceFactory",
     "TrajectoryDataset",
     "generate_dataset",
     "generate_trajectory",
@@ -327,6 +328,25 @@ class EmbeddedFactory:
         from cases.emulators import make_emulator
 
         return make_emulator(self.case)
+
+
+@dataclass(frozen=True)
+class ServiceFactory:
+    """Picklable factory of a fresh test on a BOPTEST web service (one test id per trajectory).
+
+    Each call selects ``case`` on the service at ``base_url`` through
+    :class:`cases.client.BoptestClient`; :func:`generate_trajectory` stops the test when done.
+    Use it with a ``ThreadPoolExecutor`` whose workers are the concurrent test ids.
+    """
+
+    base_url: str
+    case: str
+    timeout_s: float = 300.0
+
+    def __call__(self) -> Any:
+        from cases.client import BoptestClient
+
+        return BoptestClient(self.base_url, testcase=self.case, timeout_s=self.timeout_s)
 
 
 def generate_trajectory(

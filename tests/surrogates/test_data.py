@@ -139,3 +139,19 @@ def test_dask_executor(tmp_path):
     with ThreadPoolExecutor(1) as ex:
         ref = generate_dataset(cfg, tmp_path / "ref", executor=ex, progress=False)
     np.testing.assert_array_equal(ds.y, ref.y)
+
+
+def test_boptest_service_over_http_with_threads(tmp_path):
+    pytest.importorskip("flask", reason="flask not installed (extra: cases)")
+    pytest.importorskip("requests", reason="requests not installed (extra: cases)")
+    from cases.server import BoptestServer
+
+    from surrogates import ServiceFactory
+
+    cfg = GenerationConfig("bestest_air", n_trajectories=2, n_steps=3, step_s=900.0, warmup_s=0.0, fractions=(0.5, 0.5))
+    with BoptestServer(port=0, max_tests=4) as server, ThreadPoolExecutor(2) as ex:
+        ds = generate_dataset(cfg, tmp_path, executor=ex, factory=ServiceFactory(server.url, "bestest_air"), progress=False)
+    with ThreadPoolExecutor(1) as ex:
+        ref = generate_dataset(cfg, tmp_path / "ref", executor=ex, progress=False)
+    np.testing.assert_allclose(ds.y, ref.y, rtol=1e-12)
+    np.testing.assert_allclose(ds.d, ref.d, rtol=1e-12)
