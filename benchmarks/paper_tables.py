@@ -6,7 +6,9 @@
 Metric: :func:`surrogates.rollout_mse` -- 40-step rollouts from every window start, squared
 error averaged over windows, steps and outputs in the model's normalised units
 (``z = (y - mean) / std`` per output, mean and std over the training trajectories), reported
-x 1e5 as in the paper. (The paper does not state its normalisation; this is ours.)
+x 1e5 as in the paper, and again in min-max units (each output divided by its range over the
+training trajectories). The paper does not state its normalisation; the min-max figures of our
+Linear and MLP models land on the paper's, which suggests min-max is what it used.
 
 Usage (datasets from :func:`surrogates.generate_dataset`)::
 
@@ -58,9 +60,10 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
     m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed, predict_delta=delta)).fit(ds, tc)
     fit_s = time.perf_counter() - t
     res = evaluate(m, ds, horizon=40, stride=a.stride)
+    res_mm = evaluate(m, ds, horizon=40, stride=a.stride, units="minmax")
     info = {"kind": kind, "lags": list(lags), "fit_s": fit_s, "epochs_run": len(m.history_.train_loss),
             "best_epoch": m.history_.best_epoch, "s_per_epoch": m.history_.seconds_per_epoch,
-            "rollout_horizon": H, "predict_delta": a.delta, "mse": res}
+            "rollout_horizon": H, "predict_delta": a.delta, "mse": res, "mse_minmax": res_mm}
     if a.models:
         Path(a.models).mkdir(parents=True, exist_ok=True)
         m.save(Path(a.models) / f"{kind}_{'-'.join(map(str, lags))}.pt")
@@ -117,23 +120,26 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     ds = TrajectoryDataset.load(a.dataset)
-    rows, infos = [], []
+    rows, rows_mm, infos = [], [], []
     if a.table == "table1":
         lags = tuple(int(v) for v in a.lags.split(","))
         for kind in a.kinds:
             _, info = _train(ds, kind, lags, a)  # type: ignore[arg-type]
             rows.append((f"{kind} {lags}", info["mse"]))
+            rows_mm.append((f"{kind} {lags}", info["mse_minmax"]))
             infos.append(info)
-        title = f"Table 1: {ds.metadata.get('case')} 40-step rollout MSE (x1e-5, normalised)"
-        text = format_table(rows, title)
+        title = f"Table 1: {ds.metadata.get('case')} 40-step rollout MSE (x1e-5)"
+        text = format_table(rows, title + ", z-score units") + "\n\n" + format_table(rows_mm, title + ", min-max units")
     else:
         grid = [tuple(int(v) for v in g.split(",")) for g in a.grid] if a.grid else GRID
         for lags in grid:
             _, info = _train(ds, "mlp", lags, a)  # type: ignore[arg-type]
             rows.append((str(lags), info["mse"]))
+            rows_mm.append((str(lags), info["mse_minmax"]))
             infos.append(info)
-        title = f"Table 2: {ds.metadata.get('case')} MLP lag study, 40-step rollout MSE (x1e-5, normalised)"
-        text = format_table(rows, title, first="(M_x, M_u, M_d)")
+        title = f"Table 2: {ds.metadata.get('case')} MLP lag study, 40-step rollout MSE (x1e-5)"
+        text = (format_table(rows, title + ", z-score units", first="(M_x, M_u, M_d)") + "\n\n"
+                + format_table(rows_mm, title + ", min-max units", first="(M_x, M_u, M_d)"))
     settings = (f"dataset {a.dataset}: {ds.n_trajectories} trajectories x {ds.n_steps} steps "
                 f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
                 f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "

@@ -19,7 +19,7 @@ from surrogates.data import (
     generate_trajectory,
 )
 from surrogates.errors import NotFittedError, SurrogateError
-from surrogates.evaluate import evaluate, format_table, lag_study, plot_predictions, rollout_mse
+from surrogates.evaluate import evaluate, format_table, lag_study, output_ranges, plot_predictions, rollout_mse
 from surrogates.linearize import Linearization
 from surrogates.models import KINDS, Normalizer, SurrogateConfig
 from surrogates.persist import load, save
@@ -47,6 +47,7 @@ __all__ = [
     "generate_trajectory",
     "lag_study",
     "load",
+    "output_ranges",
     "plot_predictions",
     "rollout_mse",
     "save",

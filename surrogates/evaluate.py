@@ -4,7 +4,8 @@ Metric (the paper's "average prediction error for 40 steps"): for every window s
 every trajectory of a split (stride ``stride``), roll the model out ``H = 40`` steps from the true
 past with the recorded inputs and disturbances, and average the squared error over windows,
 steps and outputs **in the model's normalised units** (``z = (y - offset) / scale``, offset and
-scale from the training trajectories, :class:`~surrogates.Normalizer`):
+scale from the training trajectories, :class:`~surrogates.Normalizer`), or in min-max units
+(each output divided by its range over the training trajectories, ``units="minmax"``):
 
 .. math::
 
@@ -35,11 +36,23 @@ from surrogates.errors import SurrogateError
 from surrogates.models import SurrogateConfig
 from surrogates.training import TrainConfig, make_windows
 
-__all__ = ["evaluate", "format_table", "lag_study", "main", "plot_predictions", "rollout_mse"]
+__all__ = ["evaluate", "format_table", "lag_study", "main", "output_ranges", "plot_predictions", "rollout_mse"]
 
 
-def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1, batch: int = 2048) -> float:
+def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
+    """``(ny,)`` range ``max - min`` of every output over the ``train`` trajectories (1 where constant)."""
+    y = dataset.select("train").y
+    rng = y.max(axis=(0, 1)) - y.min(axis=(0, 1))
+    return np.where(rng > 0, rng, 1.0)
+
+
+def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1, batch: int = 2048,
+                scale: np.ndarray | None = None) -> float:
     """Normalised ``horizon``-step rollout MSE over every window of ``dataset`` (see the module docstring).
+
+    ``scale`` (``(ny,)``, physical units) replaces the model's normalisation scale in the error,
+    e.g. :func:`output_ranges` of the training trajectories for min-max units
+    (``(y - min) / (max - min)``, offsets cancel in an error).
 
     Examples
     --------
@@ -60,23 +73,40 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
         if got != exp:
             raise SurrogateError(f"dataset.{what}: expected {list(exp)} (the model's signals), received {list(got)}")
     w = make_windows(module, dataset.y, dataset.u, dataset.d, model.config.lags, int(horizon), stride=stride)
+    factor = None
+    if scale is not None:
+        sc = np.asarray(scale, dtype=np.float64).reshape(-1)
+        if sc.shape != (len(model.output_names_),) or not (np.isfinite(sc).all() and (sc > 0).all()):
+            raise SurrogateError(f"scale: expected {len(model.output_names_)} positive finite values, received {sc}")
+        factor = torch.as_tensor(model.normalizer_.y_scale / sc)
     total, n = 0.0, 0
     with torch.no_grad():
         for s in range(0, w.count, batch):
             idx = torch.arange(s, min(s + batch, w.count))
             y_past, u_past, d_past, u, d, target = w.gather(idx)
             pred = module.rollout_normalized(y_past, u_past, d_past, u, d)
-            total += float(((pred.double() - target.double()) ** 2).sum())
+            err = pred.double() - target.double()
+            if factor is not None:
+                err = err * factor
+            total += float((err ** 2).sum())
             n += target.numel()
     return total / n
 
 
-def evaluate(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1) -> dict[str, float]:
-    """``{split: MSE}`` for every split present in ``dataset`` (train, val, test order)."""
+def evaluate(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1,
+             units: str = "model") -> dict[str, float]:
+    """``{split: MSE}`` for every split present in ``dataset`` (train, val, test order).
+
+    ``units="model"``: the model's normalisation (z-score by default); ``"minmax"``: errors divided
+    by each output's range over the dataset's training trajectories (:func:`output_ranges`).
+    """
+    if units not in ("model", "minmax"):
+        raise SurrogateError(f"units: expected 'model' or 'minmax', received {units!r}")
+    scale = output_ranges(dataset) if units == "minmax" else None
     out: dict[str, float] = {}
     for split in ("train", "val", "test"):
         if split in dataset.split:
-            out[split] = rollout_mse(model, dataset.select(split), horizon, stride)
+            out[split] = rollout_mse(model, dataset.select(split), horizon, stride, scale=scale)
     return out
 
 
@@ -176,6 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.add_argument("models", nargs="+")
     t.add_argument("--horizon", type=int, default=40)
     t.add_argument("--stride", type=int, default=1)
+    t.add_argument("--units", choices=("model", "minmax"), default="model")
     s = sub.add_parser("lag-study", help="train one model per lag triple and tabulate")
     s.add_argument("dataset")
     s.add_argument("--kind", default="mlp", choices=("linear", "mlp", "lstm"))
@@ -194,8 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows = []
         for path in a.models:
             m = load(path)
-            rows.append((f"{m.config.kind} {m.config.lags}", evaluate(m, ds, a.horizon, a.stride)))
-        print(format_table(rows, f"{a.horizon}-step rollout MSE, {ds.metadata.get('case', '')}"))
+            rows.append((f"{m.config.kind} {m.config.lags}", evaluate(m, ds, a.horizon, a.stride, a.units)))
+        print(format_table(rows, f"{a.horizon}-step rollout MSE ({a.units} units), {ds.metadata.get('case', '')}"))
     else:
         cfg = SurrogateConfig(a.kind, seed=a.seed)
         tc = TrainConfig(epochs=a.epochs, batch_size=a.batch_size, rollout_horizon=a.rollout_horizon,

@@ -227,7 +227,7 @@ class ARXNet(nn.Module):
         super().__init__()
         self.p, self.q, self.r = config.lags
         self.ny, self.nu, self.nd = ny, nu, nd
-        self.register_buffer("delta_mask", _delta_mask(config, ny))
+        self.register_buffer("delta_mask", _delta_mask(config, ny), persistent=False)  # derived from the config
         n_in = self.p * ny + self.q * nu + self.r * nd
         if config.kind == "linear":
             self.net: nn.Module = nn.Linear(n_in, ny)
@@ -276,7 +276,7 @@ class LSTMNet(nn.Module):
         super().__init__()
         self.p, self.q, self.r = config.lags
         self.ny, self.nu, self.nd = ny, nu, nd
-        self.register_buffer("delta_mask", _delta_mask(config, ny))
+        self.register_buffer("delta_mask", _delta_mask(config, ny), persistent=False)  # derived from the config
         self.hs = config.lstm_hidden
         n_enc = self.p * ny + (self.q - 1) * nu + (self.r - 1) * nd
         self.encoder = _mlp(n_enc, config.hidden, config.enc_layers, 2 * self.hs)

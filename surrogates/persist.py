@@ -108,7 +108,8 @@ def load(path: str | os.PathLike[str]) -> Any:
     norm = Normalizer.from_dict(payload["normalizer"])
     module = PhysicalModel(build_network(config, ny, nu, nd), norm)
     try:
-        module.load_state_dict(payload["state_dict"], strict=True)
+        state = {k: v for k, v in payload["state_dict"].items() if not k.endswith("delta_mask")}  # derived from config
+        module.load_state_dict(state, strict=True)
     except RuntimeError as exc:
         raise SurrogateError(f"state_dict: weights do not match the stored config ({exc})") from exc
     module.set_normalizer(norm)

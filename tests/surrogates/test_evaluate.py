@@ -51,3 +51,20 @@ def test_prediction_plot(fitted, tiny_ds, tmp_path):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_minmax_units(fitted, tiny_ds):
+    from surrogates import output_ranges
+
+    m = fitted["mlp"]
+    z = evaluate(m, tiny_ds, horizon=4, stride=2)
+    mm = evaluate(m, tiny_ds, horizon=4, stride=2, units="minmax")
+    rng = output_ranges(tiny_ds)
+    test = tiny_ds.select("test")
+    manual = rollout_mse(m, test, 4, 2, scale=rng)
+    assert mm["test"] == pytest.approx(manual)
+    assert mm["test"] != pytest.approx(z["test"])
+    from surrogates import SurrogateError
+
+    with pytest.raises(SurrogateError, match="units: expected"):
+        evaluate(m, tiny_ds, units="kelvin")
