@@ -51,8 +51,7 @@ def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
     if name in _NATIVE:
         mod, file, cls = _NATIVE[name]
         if importlib.util.find_spec(mod) is None:
-            extra = "qpsolvers" if mod == "daqp" else mod
-            raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{extra}]\"")
+            raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{mod}]\"")
         module = importlib.import_module(f"qpmpc.backends.{file}")
         return getattr(module, cls)(options)
     if name.startswith("qpsolvers:"):

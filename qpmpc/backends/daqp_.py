@@ -44,7 +44,7 @@ class DAQPBackend(Backend):
     supports_warm_start = False  # the active set carries over by itself
 
     def _setup(self, qp: QP) -> None:
-        daqp = import_optional("daqp", "qpsolvers")
+        daqp = import_optional("daqp", "daqp")
         self._model = daqp.Model()
         eq = equality_rows(qp)
         self._sense = np.where(eq, 5, 0).astype(np.int32)
