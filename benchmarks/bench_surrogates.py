@@ -33,7 +33,7 @@ import torch
 from surrogates import GenerationConfig, Normalizer, SurrogateConfig, generate_dataset
 from surrogates.linearize import ltv_arx, prediction_matrix, prediction_matrix_from_ltv
 from surrogates.models import PhysicalModel, build_network
-from surrogates.training import TrainConfig, Windows, _loss
+from surrogates.training import Windows, _loss
 
 PAPER = {"bestest_air": (120, 500), "multizone_office_simple_air": (600, 1000)}
 
@@ -152,7 +152,7 @@ def bench_linearization(cases: list[str], reps: int, N: int = 10) -> list[str]:
             if kind != "lstm":
                 methods["LTV-ARX vmap(jacrev), float64"] = lambda: ltv_arx(m64, *args)  # noqa: B023
                 methods["LTV-ARX vmap(jacrev), float32"] = lambda: ltv_arx(m32, *args)  # noqa: B023
-                methods["G = LTV-ARX + chain (mode 'ltv'), float64"] = lambda: prediction_matrix_from_ltv(ltv_arx(m64, *args))  # noqa: B023,E501
+                methods["G = LTV-ARX + chain (mode 'ltv'), float64"] = lambda: prediction_matrix_from_ltv(ltv_arx(m64, *args))  # noqa: B023
             methods["G jacrev of rollout, float64"] = lambda: prediction_matrix(m64, *args, mode="rev")  # noqa: B023
             methods["G jacfwd of rollout, float64"] = lambda: prediction_matrix(m64, *args, mode="fwd")  # noqa: B023
             if kind == "lstm":

@@ -19,7 +19,14 @@ from surrogates.data import (
     generate_trajectory,
 )
 from surrogates.errors import NotFittedError, SurrogateError
-from surrogates.evaluate import evaluate, format_table, lag_study, output_ranges, plot_predictions, rollout_mse
+from surrogates.evaluate import (
+    evaluate,
+    format_table,
+    lag_study,
+    output_ranges,
+    plot_predictions,
+    rollout_mse,
+)
 from surrogates.linearize import Linearization
 from surrogates.models import KINDS, Normalizer, SurrogateConfig
 from surrogates.persist import load, save
@@ -28,10 +35,10 @@ from surrogates.training import History, TrainConfig
 
 __all__ = [
     "DATASET_VERSION",
+    "KINDS",
     "EmbeddedFactory",
     "GenerationConfig",
     "History",
-    "KINDS",
     "Linearization",
     "Normalizer",
     "NotFittedError",

@@ -124,7 +124,7 @@ class TrajectoryDataset:
         extra = np.zeros((K, T1 - 1, 0)) if self.extra is None else _float_array("extra", self.extra, 3, allow_nan=True)
         if extra.shape[:2] != (K, T1 - 1) or extra.shape[2] != len(self.extra_names):
             raise SurrogateError(f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}")
-        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        s = lambda k, v: object.__setattr__(self, k, v)
         s("y", y), s("u", u), s("d", d), s("time_s", t), s("split", split), s("extra", extra)
         s("output_names", tuple(self.output_names)), s("input_names", tuple(self.input_names))
         s("disturbance_names", tuple(self.disturbance_names)), s("extra_names", tuple(self.extra_names))
@@ -400,7 +400,7 @@ def generate_trajectory(
         if callable(stop):
             try:
                 stop()
-            except Exception:  # noqa: BLE001 - stopping is best effort
+            except Exception:  # noqa: BLE001, S110 - stopping is best effort; the data are already read
                 pass
     return {"y": y, "u": u, "d": d, "extra": e, "time_s": times,
             "index": np.array(index), "start_s": np.array(start_s)}
@@ -522,7 +522,7 @@ def generate_dataset(
     finally:
         if own and ex is not None:
             ex.shutdown(wait=True, cancel_futures=True)
-    stack = lambda key: np.stack([done[k][key] for k in range(K)])  # noqa: E731
+    stack = lambda key: np.stack([done[k][key] for k in range(K)])
     meta = {"case": config.case, "step_s": resolved["step_s"], "seed": int(config.seed),
             "generation": resolved, "start_s": [float(s) for s in starts], "dataset_version": DATASET_VERSION,
             "created_unix": time.time()}

@@ -64,7 +64,7 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
     >>> rollout_mse(m, ds, horizon=5) < 1e-8
     True
     """
-    module = model._check_fitted()  # noqa: SLF001
+    module = model._check_fitted()
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise SurrogateError(f"horizon: expected an integer >= 1, received {horizon!r}")
     names = (tuple(dataset.output_names), tuple(dataset.input_names), tuple(dataset.disturbance_names))

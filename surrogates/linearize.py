@@ -138,7 +138,7 @@ def ltv_arx(
     p, q, r, ny, nu, nd = net.p, net.q, net.r, net.ny, net.nu, net.nd
     N = u.shape[0]
     dtype = model.y_offset.dtype
-    cv = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=dtype)  # noqa: E731
+    cv = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=dtype)
     with torch.no_grad():
         layers, delta = _fused_layers(model)
         W1, b1 = layers[0]

@@ -41,7 +41,7 @@ def save(model: Any, path: str | os.PathLike[str]) -> Path:
 
     if not isinstance(model, Surrogate):
         raise SurrogateError(f"model: expected a Surrogate, received {type(model).__name__}")
-    module = model._check_fitted()  # noqa: SLF001
+    module = model._check_fitted()
     cfg = asdict(model.config)
     cfg["lags"] = list(cfg["lags"])
     if isinstance(cfg["predict_delta"], tuple):
@@ -91,7 +91,7 @@ def load(path: str | os.PathLike[str]) -> Any:
         raise SurrogateError(f"path: expected an existing surrogate file, received {str(path)!r}")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - unpickling refusal or corrupt file
+    except Exception as exc:
         raise SurrogateError(f"path: {str(path)!r} is not a loadable surrogate file ({type(exc).__name__}: {exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise SurrogateError(f"path: expected a {FORMAT!r} file, received {type(payload).__name__} without that format tag")
@@ -114,6 +114,6 @@ def load(path: str | os.PathLike[str]) -> Any:
         raise SurrogateError(f"state_dict: weights do not match the stored config ({exc})") from exc
     module.set_normalizer(norm)
     model = Surrogate(config)
-    model._set_module(module, names)  # noqa: SLF001
+    model._set_module(module, names)
     model.metadata_ = json.loads(payload["metadata_json"])
     return model

@@ -25,9 +25,22 @@ from numpy.typing import ArrayLike, NDArray
 
 from surrogates.data import TrajectoryDataset
 from surrogates.errors import NotFittedError, SurrogateError
-from surrogates.linearize import Linearization, ltv_arx, objective_and_grad, prediction_matrix, prediction_matrix_from_ltv
+from surrogates.linearize import (
+    Linearization,
+    ltv_arx,
+    objective_and_grad,
+    prediction_matrix,
+    prediction_matrix_from_ltv,
+)
 from surrogates.models import Normalizer, PhysicalModel, SurrogateConfig, build_network
-from surrogates.training import History, TrainConfig, fit_linear_least_squares, make_windows, resolve_device, train
+from surrogates.training import (
+    History,
+    TrainConfig,
+    fit_linear_least_squares,
+    make_windows,
+    resolve_device,
+    train,
+)
 
 __all__ = ["Surrogate"]
 

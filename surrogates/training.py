@@ -160,7 +160,7 @@ class Windows:
         t = self.t if idx is None else self.t[idx]
         dev = k.device
         kk = k[:, None]
-        ar = lambda a, b: torch.arange(a, b, device=dev)[None, :] + t[:, None]  # noqa: E731
+        ar = lambda a, b: torch.arange(a, b, device=dev)[None, :] + t[:, None]
         y_past = self.y[kk, ar(-p + 1, 1)]
         u_past = self.u[kk, ar(-q + 1, 0)]
         d_past = self.d[kk, ar(-r + 1, 0)]
@@ -216,7 +216,6 @@ def fit_linear_least_squares(model: PhysicalModel, windows: Windows, ridge: floa
     if not isinstance(lin, torch.nn.Linear):
         raise SurrogateError("model: expected a linear surrogate for the least-squares fit")
     y_past, u_past, d_past, u, d, target = windows.gather(horizon=1)
-    p, q, r = windows.lags
     uw = torch.cat([u_past, u[:, :1]], dim=1)
     dw = torch.cat([d_past, d[:, :1]], dim=1)
     Z = torch.cat([y_past.flatten(1), uw.flatten(1), dw.flatten(1)], dim=1).double()

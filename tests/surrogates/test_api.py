@@ -36,8 +36,8 @@ def test_qpmpc_and_cases_stay_torch_free() -> None:
 
 def test_linearization_hands_qpmpc_numpy(fitted, tiny_ds) -> None:
     import numpy as np
-    from qpmpc import ARXModel
 
+    from qpmpc import ARXModel
     from tests.surrogates.conftest import history
 
     m = fitted["mlp"]

@@ -8,7 +8,13 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from surrogates import EmbeddedFactory, GenerationConfig, SurrogateError, TrajectoryDataset, generate_dataset
+from surrogates import (
+    EmbeddedFactory,
+    GenerationConfig,
+    SurrogateError,
+    TrajectoryDataset,
+    generate_dataset,
+)
 
 SMALL = dict(n_trajectories=4, n_steps=6, step_s=900.0, warmup_s=3600.0, hold_steps=(1, 3), fractions=(0.5, 0.25), seed=3)
 
@@ -145,7 +151,6 @@ def test_boptest_service_over_http_with_threads(tmp_path):
     pytest.importorskip("flask", reason="flask not installed (extra: cases)")
     pytest.importorskip("requests", reason="requests not installed (extra: cases)")
     from cases.server import BoptestServer
-
     from surrogates import ServiceFactory
 
     cfg = GenerationConfig("bestest_air", n_trajectories=2, n_steps=3, step_s=900.0, warmup_s=0.0, fractions=(0.5, 0.5))

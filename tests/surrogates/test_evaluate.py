@@ -3,8 +3,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from surrogates import evaluate, format_table, lag_study, rollout_mse
-from surrogates import SurrogateConfig, TrainConfig
+from surrogates import (
+    SurrogateConfig,
+    TrainConfig,
+    evaluate,
+    format_table,
+    lag_study,
+    rollout_mse,
+)
 from surrogates.evaluate import main
 from tests.surrogates.conftest import TINY, synthetic_dataset
 

@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from surrogates import Normalizer, Surrogate, SurrogateConfig, SurrogateError, TrainConfig, TrajectoryDataset
+from surrogates import (
+    Normalizer,
+    Surrogate,
+    SurrogateConfig,
+    SurrogateError,
+    TrainConfig,
+    TrajectoryDataset,
+)
 from surrogates.models import PhysicalModel, build_network
 from tests.surrogates.conftest import TINY, history, synthetic_dataset
 
@@ -30,7 +37,7 @@ def test_normalizer_round_trip():
         assert n.d_scale[1] == 1.0  # constant signal: scale 1, no division by zero
         pm = PhysicalModel(build_network(SurrogateConfig("linear"), 2, 3, 2), n).double()
         pm.set_normalizer(n)
-        yn, un, dn = pm.norm(*(torch.as_tensor(a) for a in (y, u, d)))
+        yn, un, _ = pm.norm(*(torch.as_tensor(a) for a in (y, u, d)))
         np.testing.assert_allclose(yn.numpy() * n.y_scale + n.y_offset, y, rtol=1e-12)
         np.testing.assert_allclose(un.numpy() * n.u_scale + n.u_offset, u, rtol=1e-12)
         if kind == "minmax":
