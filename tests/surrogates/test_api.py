@@ -22,7 +22,7 @@ def test_docstring_examples(name: str) -> None:
 def test_public_names_exist_and_sorted() -> None:
     import surrogates
 
-    assert sorted(surrogates.__all__, key=str.lower) == sorted(surrogates.__all__, key=str.lower)
+    assert sorted(surrogates.__all__) == surrogates.__all__
     for name in surrogates.__all__:
         assert hasattr(surrogates, name), name
 
