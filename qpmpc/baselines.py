@@ -199,43 +199,35 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
     return SQPResult(status, u, y, float(J), int(res.nit), tuple(history), t_grad[0], 0.0, time.perf_counter() - t0, str(res.message))
 
 
-class _WarmStarted:
-    """Shared warm start of the baseline planners: the previous plan shifted by one step."""
+class _Baseline:
+    """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver);
+    the warm start is the previous plan shifted by one step."""
 
-    def __init__(self, problem: MPCProblem, model: Linearizable) -> None:
+    _solve = staticmethod(solve_gdm)
+
+    def __init__(self, problem: MPCProblem, model: Linearizable, options: GDMOptions | SLSQPOptions | None = None) -> None:
         if not isinstance(model, Linearizable):
             raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
         self.problem = problem
         self.model = model
+        self.options = options
         self._last: NDArray[np.float64] | None = None
 
-    def _warm(self, u_init: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
         if u_init is None and self._last is not None:
-            return np.vstack([self._last[1:], self._last[-1:]])
-        return u_init
-
-
-class GDMSolver(_WarmStarted):
-    """:func:`solve_gdm` as a planner with ``solve(data, u_init=None)`` (same interface as SQPSolver)."""
-
-    def __init__(self, problem: MPCProblem, model: Linearizable, options: GDMOptions | None = None) -> None:
-        super().__init__(problem, model)
-        self.options = options
-
-    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
-        res = solve_gdm(self.problem, self.model, data, self._warm(u_init), self.options)
+            u_init = np.vstack([self._last[1:], self._last[-1:]])
+        res = self._solve(self.problem, self.model, data, u_init, self.options)
         self._last = res.u
         return res
 
 
-class SLSQPSolver(_WarmStarted):
-    """:func:`solve_slsqp` as a planner with ``solve(data, u_init=None)``."""
+class GDMSolver(_Baseline):
+    """:func:`solve_gdm` as a planner (options: :class:`GDMOptions`)."""
 
-    def __init__(self, problem: MPCProblem, model: Linearizable, options: SLSQPOptions | None = None) -> None:
-        super().__init__(problem, model)
-        self.options = options
+    _solve = staticmethod(solve_gdm)
 
-    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
-        res = solve_slsqp(self.problem, self.model, data, self._warm(u_init), self.options)
-        self._last = res.u
-        return res
+
+class SLSQPSolver(_Baseline):
+    """:func:`solve_slsqp` as a planner (options: :class:`SLSQPOptions`)."""
+
+    _solve = staticmethod(solve_slsqp)
