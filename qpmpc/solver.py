@@ -6,7 +6,6 @@ import time
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from qpmpc.arx import ARXModel
 from qpmpc.backends import Backend, make_backend
@@ -84,20 +83,10 @@ class MPCSolver:
         self._last: QPResult | None = None
         self._setup_time = 0.0
         self._is_setup = False
-        lay = self.builder.layout
-        N = problem.horizon
-        self._stage_w = lay.n // N
-        counts = np.bincount(np.searchsorted(self._stage_starts(), np.arange(lay.m), side="right") - 1, minlength=N)
-        self._stage_rows = int(counts[0]) if np.all(counts == counts[0]) else None
-
-    def _stage_starts(self) -> NDArray[np.int64]:
-        """First row of each stage (rows are grouped stage by stage)."""
-        N = self.problem.horizon
-        per = np.zeros(N, np.int64)
-        for fam in self.builder.layout.rows:
-            mask = self.builder._mask[fam]  # noqa: SLF001 - same package
-            per += mask.sum(axis=1)
-        return np.concatenate(([0], np.cumsum(per)[:-1]))
+        self._stage_w = self.builder.layout.n // problem.horizon
+        # rows are grouped stage by stage; the dual shifts by one stage when every stage has as many
+        per_stage = sum(mask.sum(axis=1) for mask in self.builder._mask.values())  # noqa: SLF001 - same package
+        self._stage_rows = int(per_stage[0]) if np.all(per_stage == per_stage[0]) else None
 
     @property
     def backend_name(self) -> str:
