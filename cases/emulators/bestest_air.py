@@ -49,7 +49,6 @@ over the sample (implicit, unconditionally stable); controllers update at the 30
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
@@ -59,7 +58,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from cases.boundary import BoundaryData
-from cases.emulators.base import sample_times
+from cases.emulators._common import WeatherCache, calibrated_values
+from cases.emulators.base import SAMPLE_S, sample_times
 from cases.specs import get_spec
 
 __all__ = [
@@ -77,7 +77,6 @@ __all__ = [
 
 PARAMS_PATH = Path(__file__).resolve().parents[1] / "data" / "bestest_air" / "calibration" / "params.json"
 
-SAMPLE_S = 30.0
 _SIGMA = 5.670374419e-8
 
 #: The 23 weather-station measurements (name -> weather point of the boundary data).
@@ -201,18 +200,8 @@ PRIOR_PARAMS: dict[str, float] = {
 }
 
 
-def _calibrated_values(path: Path) -> dict[str, float]:
-    """Calibrated values from ``params.json`` over the priors (priors if the file is absent)."""
-    out = dict(PRIOR_PARAMS)
-    if path.exists():
-        with path.open() as fh:
-            stored = json.load(fh)["params"]
-        out.update({k: float(v) for k, v in stored.items() if k in out})
-    return out
-
-
 # Calibrated defaults: written by `nice .venv/bin/python scripts/calibrate_bestest_air.py`.
-_CAL = _calibrated_values(PARAMS_PATH)
+_CAL = calibrated_values(PARAMS_PATH, PRIOR_PARAMS)
 
 
 @dataclass(frozen=True)
@@ -280,7 +269,7 @@ def load_calibrated_params(path: Path = PARAMS_PATH) -> BestestAirParams:
 
     ``load_calibrated_params()`` equals ``BestestAirParams()`` unless the file changed after import.
     """
-    return BestestAirParams.from_dict(_calibrated_values(path))
+    return BestestAirParams.from_dict(calibrated_values(path, PRIOR_PARAMS))
 
 
 @dataclass
@@ -767,51 +756,6 @@ def _control(
     return fan, t_sup, i_hea, i_coo, cmode
 
 
-class _WeatherCache:
-    """Weather-station curves on the 30-s grid, evaluated one day at a time and cached."""
-
-    BLOCK_S = 86400.0
-    MAX_BLOCKS = 4
-
-    def __init__(self, boundary: BoundaryData, names: tuple[str, ...]) -> None:
-        self.boundary = boundary
-        self.names = names
-        self._blocks: dict[int, dict[str, np.ndarray]] = {}
-
-    def _block(self, b: int) -> dict[str, np.ndarray]:
-        hit = self._blocks.get(b)
-        if hit is None:
-            if len(self._blocks) >= self.MAX_BLOCKS:  # drop the oldest day (runs are chronological)
-                del self._blocks[next(iter(self._blocks))]
-            t = b * self.BLOCK_S + np.arange(int(self.BLOCK_S / SAMPLE_S) + 1) * SAMPLE_S
-            hit = {k: self.boundary.weather_measured(k, t) for k in self.names}
-            self._blocks[b] = hit
-        return hit
-
-    def at(self, times: np.ndarray) -> dict[str, np.ndarray]:
-        """Weather at ``times`` (s); grid-aligned times come from the cache."""
-        idx = times / SAMPLE_S
-        ridx = np.rint(idx)
-        per = int(self.BLOCK_S / SAMPLE_S)
-        if times.size and np.all(np.abs(idx - ridx) < 1e-9):
-            ri = ridx.astype(np.int64)
-            b0, b1 = int(ri[0] // per), int(ri[-1] // per)
-            if b0 == b1 or (b1 == b0 + 1 and ri[-1] % per == 0):
-                blk = self._block(b0)
-                j = ri - b0 * per
-                return {k: v[j] for k, v in blk.items()}
-            out = {k: np.empty(times.size) for k in self.names}
-            for b in range(b0, b1 + 1):
-                sel = (ri // per) == b
-                if np.any(sel):
-                    blk = self._block(b)
-                    j = ri[sel] - b * per
-                    for k in self.names:
-                        out[k][sel] = blk[k][j]
-            return out
-        return {k: self.boundary.weather_measured(k, times) for k in self.names}
-
-
 class BestestAirPhysics:
     """``CasePhysics`` plug-in of the embedded ``bestest_air`` emulator.
 
@@ -831,7 +775,7 @@ class BestestAirPhysics:
         self.spec = get_spec("bestest_air")
         self.model = BestestAirModel(params)
         self._state: BestestAirState | None = None
-        self._cache: _WeatherCache | None = None
+        self._cache: WeatherCache | None = None
         self._cache_owner: BoundaryData | None = None
         self._weather_names = tuple(sorted(set(WEATHER_MEASUREMENTS.values()) | set(PHYSICS_WEATHER)))
 
@@ -844,7 +788,7 @@ class BestestAirPhysics:
 
     def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
         if self._cache is None or self._cache_owner is not boundary:
-            self._cache = _WeatherCache(boundary, self._weather_names)
+            self._cache = WeatherCache(boundary, self._weather_names)
             self._cache_owner = boundary
         return self._cache.at(times)
 

@@ -83,7 +83,6 @@ the start of each sample; controllers update at the samples.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -93,8 +92,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from cases.boundary import BoundaryData
-from cases.emulators.base import sample_times
-from cases.emulators.bestest_air import _WeatherCache
+from cases.emulators._common import WeatherCache, calibrated_values
+from cases.emulators.base import SAMPLE_S, sample_times
 from cases.specs import get_spec
 
 __all__ = [
@@ -114,7 +113,6 @@ __all__ = [
 CASE = "multizone_office_simple_air"
 PARAMS_PATH = (Path(__file__).resolve().parents[1] / "data" / CASE / "calibration"
                / "params.json")
-SAMPLE_S = 30.0
 
 #: Zones in BOPTEST's KPI order and their capitalised point-name stems.
 ZONES: tuple[str, ...] = ("cor", "eas", "nor", "sou", "wes")
@@ -224,17 +222,7 @@ PRIOR_PARAMS: dict[str, float] = {
 }
 
 
-def _calibrated_values(path: Path) -> dict[str, float]:
-    """Calibrated values from ``params.json`` over the priors (priors if the file is absent)."""
-    out = dict(PRIOR_PARAMS)
-    if path.exists():
-        with path.open() as fh:
-            stored = json.load(fh)["params"]
-        out.update({k: float(v) for k, v in stored.items() if k in out})
-    return out
-
-
-_CAL = _calibrated_values(PARAMS_PATH)
+_CAL = calibrated_values(PARAMS_PATH, PRIOR_PARAMS)
 
 
 @dataclass(frozen=True)
@@ -320,7 +308,7 @@ class MultizoneParams:
 
 def load_calibrated_params(path: Path = PARAMS_PATH) -> MultizoneParams:
     """Calibrated parameters read from ``params.json`` (the priors where the file lacks one)."""
-    return MultizoneParams.from_dict(_calibrated_values(path))
+    return MultizoneParams.from_dict(calibrated_values(path, PRIOR_PARAMS))
 
 
 @dataclass
@@ -898,7 +886,7 @@ class MultizonePhysics:
         self.spec = get_spec(CASE)
         self.model = MultizoneModel(params)
         self._state: MultizoneState | None = None
-        self._cache: _WeatherCache | None = None
+        self._cache: WeatherCache | None = None
         self._cache_owner: BoundaryData | None = None
         self._weather_names = tuple(sorted(set(WEATHER_MEASUREMENTS.values())
                                            | set(_PHYSICS_WEATHER)))
@@ -912,7 +900,7 @@ class MultizonePhysics:
 
     def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
         if self._cache is None or self._cache_owner is not boundary:
-            self._cache = _WeatherCache(boundary, self._weather_names)
+            self._cache = WeatherCache(boundary, self._weather_names)
             self._cache_owner = boundary
         return self._cache.at(times)
 
