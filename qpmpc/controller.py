@@ -23,7 +23,10 @@ class StepReport:
     """What happened at one control step.
 
     ``source`` is ``"solution"`` (the plan just solved), ``"shifted"`` (the previous plan moved
-    on by one step) or ``"safe"`` (the safe default input).
+    on by one step) or ``"safe"`` (the safe default input). ``wall_time_s`` is the whole step;
+    ``linearize_time_s`` the surrogate linearisations (SQP; 0 for a linear QP, the gradient
+    evaluations for GDM/SLSQP) and ``solve_time_s`` the QP update and solve time (NaN when not
+    reported).
     """
 
     u: NDArray[np.float64]
@@ -33,6 +36,8 @@ class StepReport:
     iterations: int
     wall_time_s: float
     message: str = ""
+    linearize_time_s: float = float("nan")
+    solve_time_s: float = float("nan")
 
 
 class Planner(Protocol):
@@ -102,18 +107,35 @@ class MPCController:
             message = f"invalid step data: {exc}"
         if sol is not None and sol.status.value in self.accept and sol.status.has_solution:
             self._plan = sol.u
-            u, source = sol.u[0], "solution"
+            lin, solve = _split_times(sol)
+            self.sources["solution"] += 1
+            return StepReport(np.array(sol.u[0], dtype=np.float64), "solution", sol.status.value, sol.objective,
+                              sol.iterations, time.perf_counter() - t0, "", lin, solve)
+        if sol is not None:
+            message = f"solver status {sol.status.value}: {sol.message}"
+        rep = self.fallback(message, t0)
+        if sol is None:
+            return rep
+        lin, solve = _split_times(sol)
+        return StepReport(rep.u, rep.source, sol.status.value, sol.objective, sol.iterations, rep.wall_time_s,
+                          message, lin, solve)
+
+    def fallback(self, message: str = "", t0: float | None = None) -> StepReport:
+        """Apply the fallback without solving (the step's data could not be assembled)."""
+        t0 = time.perf_counter() if t0 is None else t0
+        self.fallbacks += 1
+        if self._plan is not None and len(self._plan) > 1:
+            self._plan = self._plan[1:]
+            u, source = self._plan[0], "shifted"
         else:
-            self.fallbacks += 1
-            if sol is not None:
-                message = f"solver status {sol.status.value}: {sol.message}"
-            if self._plan is not None and len(self._plan) > 1:
-                self._plan = self._plan[1:]
-                u, source = self._plan[0], "shifted"
-            else:
-                self._plan = None
-                u, source = np.asarray(self.safe_input), "safe"
+            self._plan = None
+            u, source = np.asarray(self.safe_input), "safe"
         self.sources[source] += 1
-        return StepReport(np.array(u, dtype=np.float64), source, sol.status.value if sol is not None else "error",
-                          sol.objective if sol is not None else float("nan"), sol.iterations if sol is not None else 0,
+        return StepReport(np.array(u, dtype=np.float64), source, "error", float("nan"), 0,
                           time.perf_counter() - t0, message)
+
+
+def _split_times(sol: Solution | SQPResult) -> tuple[float, float]:
+    if isinstance(sol, Solution):
+        return 0.0, sol.update_time_s + sol.solve_time_s
+    return float(getattr(sol, "linearize_time_s", float("nan"))), float(getattr(sol, "solve_time_s", float("nan")))

@@ -1,0 +1,148 @@
+"""Run artefacts in one standard layout, and the paper-style control figure.
+
+A run folder holds
+
+* ``run.json`` — case, planner, scenario, signal names, KPIs (BOPTEST ``/kpi``), the
+  :meth:`~qpmpc.loop.runner.RunResult.summary` (median/p90 step time, fallbacks, faults) and
+  the fault messages;
+* ``steps.csv`` — one row per control step: time (s), source, status, objective, iterations,
+  step / linearise / solve wall times (s), applied inputs, price;
+* ``trajectories.csv`` — one row per time: time (s), measured outputs, comfort band (K),
+  outdoor temperature (K) and global horizontal radiation (W/m²);
+* ``control.png`` — zone temperatures with the comfort band, inputs, weather (:func:`plot_run`).
+
+:func:`load_run` reads a folder back into a :class:`~qpmpc.loop.runner.RunResult`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpmpc.loop.runner import RunResult
+
+__all__ = ["load_run", "plot_run", "save_run"]
+
+_STEP_COLS = ("source", "status", "objective", "iterations", "step_time_s", "linearize_time_s", "solve_time_s")
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return None if not math.isfinite(float(v)) else float(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def save_run(result: RunResult, folder: str | os.PathLike[str]) -> Path:
+    """Write ``run.json``, ``steps.csv`` and ``trajectories.csv``; returns the folder."""
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"case": result.case, "planner": result.planner, "scenario": result.scenario,
+            "outputs": list(result.outputs), "inputs": list(result.inputs),
+            "comfort_outputs": list(result.comfort_outputs), "kpis": result.kpis,
+            "summary": result.summary(), "messages": result.messages, "completed": result.completed}
+    (out / "run.json").write_text(json.dumps(_jsonable(meta), indent=1) + "\n")
+    T = result.steps
+    with open(out / "steps.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", *_STEP_COLS, *result.inputs, *(f"price_{k}" for k in range(result.price.shape[1]))])
+        for t in range(T):
+            w.writerow([result.time_s[t], result.source[t], result.status[t], result.objective[t], result.iterations[t],
+                        result.step_time_s[t], result.linearize_time_s[t], result.solve_time_s[t],
+                        *result.u[t], *result.price[t]])
+    with open(out / "trajectories.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", *result.outputs, *(f"lower[{z}]" for z in result.comfort_outputs),
+                    *(f"upper[{z}]" for z in result.comfort_outputs), "TDryBul", "HGloHor"])
+        for t in range(T + 1):
+            wx = result.weather[t] if t < T else np.full(2, np.nan)
+            w.writerow([result.time_s[t], *result.y[t], *result.lower[t], *result.upper[t], *wx])
+    return out
+
+
+def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def load_run(folder: str | os.PathLike[str]) -> RunResult:
+    """Read a folder written by :func:`save_run`."""
+    d = Path(folder)
+    meta = json.loads((d / "run.json").read_text())
+    _, steps = _read_csv(d / "steps.csv")
+    _, traj = _read_csv(d / "trajectories.csv")
+    nu, ny, nz = len(meta["inputs"]), len(meta["outputs"]), len(meta["comfort_outputs"])
+    f = lambda s: float(s) if s != "" else math.nan  # noqa: E731
+    S = np.array([[f(x) for x in r[3:]] for r in steps]).reshape(len(steps), -1) if steps else np.zeros((0, 7 + nu))
+    Tr = np.array([[f(x) for x in r] for r in traj])
+    summ = meta.get("summary", {})
+    return RunResult(
+        case=meta["case"], planner=meta["planner"], scenario=meta["scenario"], outputs=tuple(meta["outputs"]),
+        inputs=tuple(meta["inputs"]), comfort_outputs=tuple(meta["comfort_outputs"]), time_s=Tr[:, 0],
+        y=Tr[:, 1:1 + ny], u=S[:, 5:5 + nu], source=[r[1] for r in steps], status=[r[2] for r in steps],
+        objective=S[:, 0], iterations=S[:, 1].astype(np.int64), step_time_s=S[:, 2], linearize_time_s=S[:, 3],
+        solve_time_s=S[:, 4], lower=Tr[:, 1 + ny:1 + ny + nz], upper=Tr[:, 1 + ny + nz:1 + ny + 2 * nz],
+        weather=Tr[:-1, 1 + ny + 2 * nz:3 + ny + 2 * nz], price=S[:, 5 + nu:],
+        kpis=meta["kpis"], faults=Counter(summ.get("faults", {})), messages=list(meta.get("messages", [])),
+        wall_time_s=float(summ.get("wall_time_s") or 0.0), completed=bool(meta.get("completed", True)))
+
+
+def plot_run(results: RunResult | list[RunResult], path: str | os.PathLike[str], *, zone: int = 0) -> Path:
+    """The control figure: zone temperature and comfort band, inputs, weather (PNG).
+
+    Several runs of the same case overlay (e.g. the baseline and each planner).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    runs = [results] if isinstance(results, RunResult) else list(results)
+    if not runs:
+        raise ValueError("results: expected at least one run, got none")
+    ref = runs[0]
+    nu = len(ref.inputs)
+    fig, axes = plt.subplots(2 + nu, 1, figsize=(11, 2.2 * (2 + nu)), sharex=True)
+    t0 = ref.time_s[0]
+    for res in runs:
+        days = (res.time_s - t0) / 86400.0
+        k = res.outputs.index(res.comfort_outputs[zone]) if res.comfort_outputs else 0
+        axes[0].plot(days, res.y[:, k] - 273.15, lw=1, label=res.planner)
+        for j in range(nu):
+            if np.isfinite(res.u[:, j]).any():
+                axes[1 + j].step(days[:-1], res.u[:, j], where="post", lw=1, label=res.planner)
+    days = (ref.time_s - t0) / 86400.0
+    if ref.comfort_outputs:
+        axes[0].fill_between(days, ref.lower[:, zone] - 273.15, ref.upper[:, zone] - 273.15, step="post",
+                             color="0.85", label="comfort band")
+        axes[0].set_ylabel(f"{ref.comfort_outputs[zone]}\n(°C)")
+    axes[0].legend(loc="upper right", fontsize=7, ncol=min(len(runs) + 1, 4))
+    for j, name in enumerate(ref.inputs):
+        axes[1 + j].set_ylabel(name, fontsize=8)
+    ax = axes[-1]
+    ax.plot(days[:-1], ref.weather[:, 0] - 273.15, color="tab:red", lw=1)
+    ax.set_ylabel("TDryBul (°C)", color="tab:red")
+    ax2 = ax.twinx()
+    ax2.plot(days[:-1], ref.weather[:, 1], color="tab:orange", lw=0.8)
+    ax2.set_ylabel("HGloHor (W/m²)", color="tab:orange")
+    ax.set_xlabel(f"days from {ref.scenario.get('time_period') or 'start'} test start")
+    fig.suptitle(f"{ref.case}: {', '.join(r.planner for r in runs)}")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,131 @@
+"""``qpmpc run``: one closed loop on a BOPTEST case (embedded by default), KPIs and a plot.
+
+Out of the box it collects a small random-excitation dataset of the embedded ``bestest_air``,
+fits a linear ARX surrogate in closed form (both cached under ``runs/models``), runs QP-MPC
+over the 14-day ``peak_heat_day`` scenario next to the case's own controller, prints both
+KPI sets and writes the artefacts and the control figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_run_arguments", "run_command"]
+
+_KPI_ROWS = (("ener_tot", "energy (kWh/m²)"), ("cost_tot", "cost (/m²)"), ("tdis_tot", "discomfort (Kh/zone)"),
+             ("idis_tot", "CO2 discomfort (ppmh/zone)"), ("emis_tot", "emissions (kgCO2/m²)"))
+
+
+def add_run_arguments(ap: argparse.ArgumentParser) -> None:
+    """Flags of ``qpmpc run``."""
+    ap.add_argument("--case", default="bestest_air", help="BOPTEST test case")
+    ap.add_argument("--model", default=None, metavar="PT",
+                    help="saved surrogate (qpmpc train); default: a linear ARX surrogate collected and fitted on the embedded case, cached in --models-dir")
+    ap.add_argument("--kind", default="linear", choices=("linear", "mlp", "lstm"),
+                    help="kind of the default surrogate when --model is not given")
+    ap.add_argument("--solver", default=None,
+                    help="qp-<backend> (linear model), sqp-<backend>, gdm or slsqp; default qp-clarabel for a linear model, sqp-clarabel otherwise")
+    ap.add_argument("--period", default="peak_heat_day", help="BOPTEST time period (7-day warmup + 14-day test)")
+    ap.add_argument("--price", default="dynamic", choices=("constant", "dynamic", "highly_dynamic"),
+                    help="BOPTEST electricity price scenario")
+    ap.add_argument("--days", type=float, default=None, help="days to run (default: the whole 14-day test)")
+    ap.add_argument("--horizon", type=int, default=10, help="MPC horizon (control steps)")
+    ap.add_argument("--step", type=float, default=900.0, help="control step (s)")
+    ap.add_argument("--url", default=None, help="BOPTEST service URL (default: the embedded emulator)")
+    ap.add_argument("--out", default=None, help="artefact folder (default runs/<case>-<period>-<solver>)")
+    ap.add_argument("--models-dir", default="runs/models", help="cache of the default dataset and surrogate")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
+    ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _emulator(args: argparse.Namespace) -> Any:
+    if args.url:
+        from cases.client import BoptestClient
+
+        return BoptestClient(args.url, testcase=args.case)
+    from cases.emulators import make_emulator
+
+    return make_emulator(args.case)
+
+
+def _fmt(v: Any) -> str:
+    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Handler of ``qpmpc run``; returns the exit code."""
+    from qpmpc.errors import ProblemError
+    from qpmpc.loop.artifacts import plot_run
+    from qpmpc.loop.pipeline import build_controller, default_surrogate, formulation_for
+    from qpmpc.loop.runner import run_baseline, run_closed_loop
+
+    if args.horizon < 1:
+        print(f"qpmpc run: error: --horizon: expected a positive integer, got {args.horizon}", file=sys.stderr)
+        return 2
+    if not args.step > 0 or (args.days is not None and not args.days > 0):
+        print("qpmpc run: error: --step and --days: expected positive numbers", file=sys.stderr)
+        return 2
+    progress = not args.quiet
+    if args.model:
+        from surrogates import Surrogate
+
+        path = Path(args.model)
+        if not path.exists():
+            print(f"qpmpc run: error: --model: expected a saved surrogate file, got {str(path)!r} (not found)", file=sys.stderr)
+            return 2
+        surrogate = Surrogate.load(path)
+    else:
+        if progress:
+            print(f"default {args.kind} surrogate of {args.case} (cached in {args.models_dir}) …", file=sys.stderr)
+        surrogate = default_surrogate(args.case, args.models_dir, kind=args.kind, progress=progress)
+    solver = args.solver or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
+    try:
+        f = formulation_for(surrogate, args.case, horizon=args.horizon, step_s=args.step, electricity_price=args.price)
+        ctl = build_controller(solver, f, surrogate)
+    except ProblemError as exc:
+        print(f"qpmpc run: error: {exc}", file=sys.stderr)
+        return 2
+    steps = None if args.days is None else max(1, int(round(args.days * 86400.0 / args.step)))
+    label = f"{surrogate.config.kind} {solver}"
+    out = Path(args.out or f"runs/{args.case}-{args.period}-{solver}")
+    res = run_closed_loop(_emulator(args), f, ctl, time_period=args.period, steps=steps, name=label, progress=progress)
+    res.save(out / "mpc")
+    runs = [res]
+    base = None
+    if not args.no_baseline:
+        base = run_baseline(_emulator(args), f, time_period=args.period, steps=steps, progress=progress)
+        base.save(out / "baseline")
+        runs.insert(0, base)
+    print(f"{args.case} · {args.period} · price {args.price} · {res.steps} steps of {args.step:g} s")
+    head = f"{'KPI':<28}{label:>20}" + (f"{'baseline':>14}" if base else "")
+    print(head)
+    for key, title in _KPI_ROWS:
+        row = f"{title:<28}{_fmt(res.kpis.get(key)):>20}"
+        if base:
+            row += f"{_fmt(base.kpis.get(key)):>14}"
+        print(row)
+    s = res.summary()
+    print(f"step time median {s['step_time_median_s'] * 1e3:.2f} ms, p90 {s['step_time_p90_s'] * 1e3:.2f} ms; "
+          f"fallbacks {s['fallbacks']} {json.dumps(s['sources'])}")
+    if not args.no_plot:
+        png = plot_run(runs, out / "control.png")
+        print(f"plot: {png}")
+    print(f"artefacts: {out}")
+    return 0 if res.completed else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="qpmpc run", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_run_arguments(ap)
+    return run_command(ap.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

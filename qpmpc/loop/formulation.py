@@ -1,0 +1,352 @@
+r"""MPC formulation of a BOPTEST case from its spec (DESIGN §3, §6, §7).
+
+A :class:`CaseFormulation` maps the case's signals onto the canonical problem:
+
+* inputs ``u``: the spec's MPC inputs (paper: ``bestest_air`` supply temperature and fan speed),
+  hard boxes from BOPTEST's input bounds;
+* outputs ``y``: what the surrogate predicts (zone temperatures, priced powers, ...);
+* disturbances ``d``: BOPTEST forecast points (weather, gains, occupancy);
+* cost per step ``t`` (currency):
+
+  .. math::
+
+      \sum_{k \in \text{powers}} \pi_k[t]\,\frac{\Delta t}{3.6\cdot 10^6}\, y_k[t+1]
+      + \Delta u^\top R\,\Delta u
+      + \sum_{z} \gamma\, s_z[t] + \tfrac12 \rho\, s_z[t]^2
+
+  with ``π_k`` the price forecast of the power's source (``PriceElectricPower<Scenario>`` or
+  ``PriceGasPower``, currency/kWh), ``y_k`` in W, ``R = w_move·diag(1/range²)`` (one full-range move
+  costs ``w_move``), comfort slacks ``s_z`` on the zone temperatures against the
+  ``LowerSetp/UpperSetp`` forecasts (K) shrunk by a margin, and further slacked floors ``y_k ≥ 0``
+  on every priced power (a learned power model may predict negative power, which would otherwise
+  be a free gain) and the spec's constant output bounds (multizone supply-air temperature).
+
+The comfort and floor bounds of output ``y[t+1]`` are those at time ``t+1`` (the end of step
+``t``); prices and disturbances at time ``t``. One forecast of ``N+1`` points at the control step
+therefore serves a step.
+
+Example
+-------
+>>> from qpmpc.loop.formulation import formulate
+>>> f = formulate("bestest_air", outputs=("zon_reaTRooAir_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_reaPHea_y"),
+...               disturbances=("TDryBul", "HGloHor"))
+>>> f.inputs, f.horizon, f.step_s
+(('fcu_oveTSup_u', 'fcu_oveFan_u'), 10, 900.0)
+>>> [s.output for s in f.soft]
+['zon_reaTRooAir_y', 'fcu_reaPCoo_y', 'fcu_reaPFan_y', 'fcu_reaPHea_y']
+>>> f.price_points
+('PriceElectricPowerConstant', 'PriceElectricPowerConstant', 'PriceGasPower')
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from qpmpc.arx import ARXModel
+from qpmpc.errors import ProblemError
+from qpmpc.problem import MPCProblem, StepData
+
+__all__ = ["CaseFormulation", "SoftBound", "Weights", "formulate"]
+
+_PRICE_SUFFIX = {"constant": "Constant", "dynamic": "Dynamic", "highly_dynamic": "HighlyDynamic"}
+_J_PER_KWH = 3.6e6
+
+
+def _positive(name: str, v: object, allow_zero: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        want = "a non-negative" if allow_zero else "a positive"
+        raise ProblemError(f"{name}: expected {want} finite number, got {v!r}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Objective weights (currency units of the price forecasts).
+
+    Parameters
+    ----------
+    comfort : float
+        ``γ``, L1 comfort penalty per K of violation per step (e.g. €/(K·step)).
+    comfort_quadratic : float
+        ``ρ``, L2 comfort penalty per K² per step.
+    comfort_margin_K : float
+        The comfort band is shrunk by this much on each side (model error allowance); a band
+        narrower than twice the margin is shrunk to its midpoint.
+    move : float
+        Cost of one full-range input change (``R = move·diag(1/range²)``).
+    power_floor : float
+        Penalty per W of predicted negative power, as a multiple of the largest price
+        coefficient of the horizon (so it always exceeds what negative power would earn).
+    output_bounds : float
+        L1 penalty per unit of violation of the spec's constant output bounds, per step.
+    """
+
+    comfort: float = 1.0
+    comfort_quadratic: float = 1.0
+    comfort_margin_K: float = 0.2
+    move: float = 1e-3
+    power_floor: float = 10.0
+    output_bounds: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("comfort", "comfort_quadratic", "comfort_margin_K", "move", "power_floor", "output_bounds"):
+            _positive(name, getattr(self, name))
+
+
+@dataclass(frozen=True)
+class SoftBound:
+    """A slack-relaxed bound on one output: constant values or forecast points (``None`` = absent)."""
+
+    output: str
+    index: int
+    kind: str  # "comfort", "power_floor" or "output_bound"
+    lower: float | str | None
+    upper: float | str | None
+
+
+@dataclass(frozen=True, eq=False)
+class CaseFormulation:
+    """The MPC problem of one BOPTEST case (frozen; build it with :func:`formulate`).
+
+    Attributes
+    ----------
+    case : str
+    outputs, inputs, disturbances : tuple of str
+        Signal order of ``y`` (measurements), ``u`` (``_u`` inputs) and ``d`` (forecast points).
+    horizon : int
+        ``N`` control steps.
+    step_s : float
+        Control step (s).
+    electricity_price : str
+        BOPTEST price scenario (``constant``, ``dynamic``, ``highly_dynamic``).
+    weights : Weights
+    u_min, u_max : ndarray
+        ``(nu,)`` BOPTEST input bounds.
+    soft : tuple of SoftBound
+        Soft-bounded outputs, in the order of the problem's ``soft_outputs``.
+    power_indices : tuple of int
+        Outputs that are priced powers (W); ``price_points`` gives each one's price forecast point.
+    """
+
+    case: str
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...]
+    disturbances: tuple[str, ...]
+    horizon: int
+    step_s: float
+    electricity_price: str
+    weights: Weights
+    u_min: NDArray[np.float64]
+    u_max: NDArray[np.float64]
+    soft: tuple[SoftBound, ...]
+    power_indices: tuple[int, ...]
+    price_points: tuple[str, ...]
+    _points: tuple[str, ...] = field(repr=False, default=())
+
+    @property
+    def ny(self) -> int:
+        return len(self.outputs)
+
+    @property
+    def nu(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def nd(self) -> int:
+        return len(self.disturbances)
+
+    @property
+    def comfort_indices(self) -> tuple[int, ...]:
+        """Outputs with a comfort band (zone temperatures)."""
+        return tuple(s.index for s in self.soft if s.kind == "comfort")
+
+    @property
+    def forecast_points(self) -> tuple[str, ...]:
+        """Every forecast point one step needs (disturbances, bounds, prices), without repeats."""
+        return self._points
+
+    @property
+    def forecast_horizon_s(self) -> float:
+        """``N·Δt``: a forecast of ``N+1`` points from now."""
+        return self.horizon * self.step_s
+
+    def price_to_cost(self) -> float:
+        """Factor from (price per kWh) × (power in W) to cost per step: ``Δt / 3.6e6``."""
+        return self.step_s / _J_PER_KWH
+
+    # ---------------------------------------------------------------------------- problem
+    def problem(self, model: ARXModel, *, dense_coefficients: bool | None = None) -> MPCProblem:
+        """The :class:`~qpmpc.MPCProblem` with ``model`` (sizes must match the formulation).
+
+        Default costs and bounds are placeholders of the right finiteness; each step's
+        :meth:`step_data` carries the forecast values.
+        """
+        if not isinstance(model, ARXModel):
+            raise ProblemError(f"model: expected a qpmpc.ARXModel, got {type(model).__name__}")
+        want = (self.ny, self.nu, self.nd)
+        if (model.ny, model.nu, model.nd) != want:
+            raise ProblemError(f"model: expected (ny, nu, nd) = {want} of the formulation, got {(model.ny, model.nu, model.nd)}")
+        N = self.horizon
+        rng = self.u_max - self.u_min
+        R = self.weights.move * np.diag(1.0 / rng**2)
+        lo, hi, gamma = self._default_bounds()
+        return MPCProblem(model, N, soft_outputs=tuple(s.index for s in self.soft), R=R,
+                          gamma=gamma, rho=self._rho(), u_min=self.u_min, u_max=self.u_max,
+                          y_lo=lo, y_hi=hi, dense_coefficients=dense_coefficients)
+
+    def _rho(self) -> NDArray[np.float64]:
+        return np.array([self.weights.comfort_quadratic if s.kind == "comfort" else 0.0 for s in self.soft])
+
+    def _default_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        N = self.horizon
+        lo = np.array([-np.inf if s.lower is None else (s.lower if isinstance(s.lower, float) else 0.0) for s in self.soft])
+        hi = np.array([np.inf if s.upper is None else (s.upper if isinstance(s.upper, float) else 1.0) for s in self.soft])
+        gamma = np.array([self.weights.comfort if s.kind == "comfort" else self.weights.output_bounds for s in self.soft])
+        return np.tile(lo, (N, 1)), np.tile(hi, (N, 1)), np.tile(gamma, (N, 1))
+
+    # ------------------------------------------------------------------------------- step
+    def step_data(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike,
+                  forecast: Mapping[str, Sequence[float]]) -> StepData:
+        """Step data from the histories and one forecast of :attr:`forecast_points`.
+
+        ``forecast[name]`` holds ``N+1`` values at ``now, now+Δt, …, now+NΔt`` (BOPTEST's
+        ``/forecast`` with ``horizon = N·Δt``, ``interval = Δt``); extra values are ignored.
+        """
+        N = self.horizon
+        rows: dict[str, NDArray[np.float64]] = {}
+        for name in self._points:
+            if name not in forecast:
+                raise ProblemError(f"forecast: expected point {name!r}, got keys {sorted(forecast)[:8]}…")
+            v = np.asarray(forecast[name], dtype=np.float64)
+            if v.ndim != 1 or v.size < N + 1:
+                raise ProblemError(f"forecast[{name!r}]: expected at least {N + 1} values (horizon N·Δt at interval Δt), got shape {v.shape}")
+            rows[name] = v[: N + 1]
+        d = np.column_stack([rows[n][:N] for n in self.disturbances]) if self.nd else np.zeros((N, 0))
+        c_y = np.zeros((N, self.ny))
+        k = self.price_to_cost()
+        for idx, point in zip(self.power_indices, self.price_points, strict=True):
+            c_y[:, idx] = rows[point][:N] * k
+        lo, hi, gamma = self._default_bounds()
+        floor_gamma = self.weights.power_floor * float(np.max(c_y, initial=0.0))
+        margin = self.weights.comfort_margin_K
+        for j, s in enumerate(self.soft):
+            if s.kind == "power_floor":
+                gamma[:, j] = floor_gamma
+            if isinstance(s.lower, str):
+                lo[:, j] = rows[s.lower][1:]
+            if isinstance(s.upper, str):
+                hi[:, j] = rows[s.upper][1:]
+            if s.kind == "comfort" and margin > 0:
+                mid = 0.5 * (lo[:, j] + hi[:, j])
+                lo[:, j] = np.minimum(lo[:, j] + margin, mid)
+                hi[:, j] = np.maximum(hi[:, j] - margin, mid)
+        return StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
+                        y_lo=lo, y_hi=hi, gamma=gamma)
+
+    def advance_payload(self, u: ArrayLike) -> dict[str, float]:
+        """``/advance`` body overriding every MPC input with ``u`` (``_activate = 1``)."""
+        uu = np.asarray(u, dtype=np.float64).reshape(-1)
+        if uu.shape != (self.nu,) or not np.isfinite(uu).all():
+            raise ProblemError(f"u: expected {self.nu} finite input values, got {uu.tolist()}")
+        out: dict[str, float] = {}
+        for name, v in zip(self.inputs, np.clip(uu, self.u_min, self.u_max), strict=True):
+            out[name] = float(v)
+            out[name[:-2] + "_activate"] = 1.0
+        return out
+
+    def release_payload(self) -> dict[str, float]:
+        """``/advance`` body that hands every MPC input back to the case's own controller."""
+        return {name[:-2] + "_activate": 0.0 for name in self.inputs}
+
+
+def formulate(
+    case: str,
+    outputs: Sequence[str] | None = None,
+    inputs: Sequence[str] | None = None,
+    disturbances: Sequence[str] | None = None,
+    *,
+    horizon: int = 10,
+    step_s: float = 900.0,
+    electricity_price: str = "constant",
+    weights: Weights | None = None,
+) -> CaseFormulation:
+    """Build the :class:`CaseFormulation` of a BOPTEST case from its spec.
+
+    Parameters
+    ----------
+    case : str
+        ``bestest_air`` or ``multizone_office_simple_air``.
+    outputs, inputs, disturbances : sequence of str, optional
+        Signal order of the prediction model (a surrogate's ``output_names_`` …); default the
+        spec's ``outputs``, ``control_inputs`` and ``disturbances``. Every comfort zone
+        temperature must be among the outputs.
+    horizon : int
+        ``N`` steps (paper: 10).
+    step_s : float
+        Control step (s), default 900.
+    electricity_price : str
+        BOPTEST price scenario.
+    weights : Weights, optional
+    """
+    from cases.specs import get_spec
+
+    try:
+        spec = get_spec(case)
+    except ValueError as exc:
+        raise ProblemError(f"case: {exc}") from None
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ProblemError(f"horizon: expected a positive integer number of steps, got {horizon!r}")
+    step = _positive("step_s", step_s, allow_zero=False)
+    if electricity_price not in _PRICE_SUFFIX:
+        raise ProblemError(f"electricity_price: expected one of {list(_PRICE_SUFFIX)}, got {electricity_price!r}")
+    w = Weights() if weights is None else weights
+    if not isinstance(w, Weights):
+        raise ProblemError(f"weights: expected a Weights, got {type(w).__name__}")
+    ys = tuple(spec.outputs if outputs is None else outputs)
+    us = tuple(spec.control_inputs if inputs is None else inputs)
+    ds = tuple(spec.disturbances if disturbances is None else disturbances)
+    for label, names, pool in (("outputs", ys, spec.measurements), ("inputs", us, spec.inputs),
+                               ("disturbances", ds, spec.forecast_points)):
+        bad = [n for n in names if n not in pool]
+        if bad:
+            raise ProblemError(f"{label}: expected names of {case}'s {label if label != 'outputs' else 'measurements'}, got unknown {bad}")
+        if len(set(names)) != len(names):
+            raise ProblemError(f"{label}: expected distinct names, got {list(names)}")
+    if not us:
+        raise ProblemError("inputs: expected at least one input, got none")
+    missing = [c.measurement for c in spec.comfort if c.measurement not in ys]
+    if missing:
+        raise ProblemError(f"outputs: expected every zone temperature of {case} among the outputs, missing {missing}")
+    suffix = _PRICE_SUFFIX[electricity_price]
+    price_of = {}
+    for source, sigs in spec.power_signals.items():
+        point = "PriceElectricPower" + suffix if source == "ElectricPower" else "Price" + source
+        for s in sigs:
+            price_of[s] = point
+    soft: list[SoftBound] = []
+    for c in spec.comfort:
+        soft.append(SoftBound(c.measurement, ys.index(c.measurement), "comfort", c.lower_bound, c.upper_bound))
+    power_idx = tuple(i for i, n in enumerate(ys) if n in price_of)
+    for i in power_idx:
+        soft.append(SoftBound(ys[i], i, "power_floor", 0.0, None))
+    for name, (lo, hi) in spec.output_bounds.items():
+        if name in ys:
+            soft.append(SoftBound(name, ys.index(name), "output_bound", float(lo), float(hi)))
+    prices = tuple(price_of[ys[i]] for i in power_idx)
+    points: list[str] = list(ds)
+    for s in soft:
+        for b in (s.lower, s.upper):
+            if isinstance(b, str):
+                points.append(b)
+    points += list(prices)
+    u_min = np.array([spec.inputs[n].minimum for n in us])
+    u_max = np.array([spec.inputs[n].maximum for n in us])
+    if not (u_max > u_min).all():
+        raise ProblemError(f"inputs: expected inputs with a range (max > min), got bounds {list(zip(u_min, u_max))}")
+    return CaseFormulation(case, ys, us, ds, int(horizon), step, electricity_price, w, u_min, u_max,
+                           tuple(soft), power_idx, prices, tuple(dict.fromkeys(points)))

@@ -1,0 +1,87 @@
+"""Planner factory: one name per solver of the benchmark (DESIGN §4–§6).
+
+``qp-<backend>``
+    :class:`~qpmpc.solver.MPCSolver` on the problem's own (linear ARX) model.
+``sqp-<backend>``
+    :class:`~qpmpc.sqp.SQPSolver` on a nonlinear :class:`~qpmpc.sqp.Linearizable` model
+    (its ``form`` attribute, if any, picks the QP form: ``condensed`` for prediction-matrix
+    linearisations such as an LSTM's).
+``gdm``, ``slsqp``
+    The paper's baselines (:mod:`qpmpc.baselines`) on the same model.
+
+``<backend>`` is any name :func:`qpmpc.backends.make_backend` takes (``osqp``, ``clarabel``,
+``piqp``, ``daqp``, ``qpsolvers:<name>``).
+
+Example
+-------
+>>> import numpy as np
+>>> from qpmpc import ARXModel, MPCProblem
+>>> from qpmpc.loop.planners import make_planner
+>>> m = ARXModel(A=[[[0.9]]], B=[[[0.5]]], C=[[[0.1]]])
+>>> pb = MPCProblem(m, horizon=5, soft_outputs=(0,), c_u=1.0, u_min=0, u_max=5, y_lo=21, y_hi=24)
+>>> type(make_planner("qp-osqp", pb)).__name__, type(make_planner("gdm", pb)).__name__
+('MPCSolver', 'GDMSolver')
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from qpmpc.errors import ProblemError
+from qpmpc.options import SolverOptions
+from qpmpc.problem import MPCProblem
+from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions
+
+__all__ = ["PAPER_SOLVERS", "QP_SOLVERS", "SQP_SOLVERS", "make_planner"]
+
+QP_SOLVERS = ("qp-osqp", "qp-clarabel")
+SQP_SOLVERS = ("sqp-osqp", "sqp-clarabel")
+PAPER_SOLVERS = ("gdm", "slsqp")
+
+#: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
+#: to 1e-6 relative on the objective.
+LOOP_OPTIONS = SolverOptions(eps_abs=1e-7, eps_rel=1e-7, max_iter=20000)
+
+
+def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = None, *,
+                 options: SolverOptions | None = None, sqp: SQPOptions | None = None,
+                 baseline_options: Any = None) -> Any:
+    """A planner (``problem`` + ``solve(data)``) by benchmark name.
+
+    Parameters
+    ----------
+    name : str
+        ``qp-<backend>``, ``sqp-<backend>``, ``gdm`` or ``slsqp``.
+    problem : MPCProblem
+        For ``qp-*`` its model is the prediction model; for the others it fixes sizes, lags,
+        weights and bounds (``dense_coefficients=True`` for SQP with an LTV linearisation).
+    model : Linearizable, optional
+        Nonlinear model for ``sqp-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
+    options : SolverOptions, optional
+        QP tolerances (default :data:`LOOP_OPTIONS`).
+    sqp : SQPOptions, optional
+    baseline_options : GDMOptions or SLSQPOptions, optional
+    """
+    if not isinstance(name, str):
+        raise ProblemError(f"name: expected a planner name such as 'qp-osqp', got {type(name).__name__}")
+    opts = LOOP_OPTIONS if options is None else options
+    lin = ARXLinearizable(problem.model) if model is None else model
+    if name.startswith("qp-"):
+        if model is not None:
+            raise ProblemError("model: a qp-* planner solves the problem's own linear model; pass model only for sqp-*, gdm, slsqp")
+        from qpmpc.solver import MPCSolver
+
+        return MPCSolver(problem, name[3:], options=opts)
+    if name.startswith("sqp-"):
+        from qpmpc.sqp import SQPSolver
+
+        form = getattr(lin, "form", "sparse")
+        pb = problem if problem.dense_coefficients else replace(problem, dense_coefficients=True)
+        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=sqp)
+    if name in PAPER_SOLVERS:
+        from qpmpc.baselines import GDMSolver, SLSQPSolver
+
+        cls = GDMSolver if name == "gdm" else SLSQPSolver
+        return cls(problem, lin, baseline_options)
+    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'gdm' or 'slsqp', got {name!r}")

@@ -1,0 +1,244 @@
+"""Closed loop on the embedded bestest_air: formulation, runner, artefacts and injected faults."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cases.client import BoptestClient, BoptestConnectionError
+from cases.emulators import make_emulator
+from cases.server import BoptestServer
+from qpmpc import ARXModel, MPCController, ProblemError, Status
+from qpmpc.loop import (
+    Weights,
+    formulate,
+    load_run,
+    make_planner,
+    plot_run,
+    run_baseline,
+    run_closed_loop,
+)
+from qpmpc.solution import Solution
+
+CASE = "bestest_air"
+Y = ("zon_reaTRooAir_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_reaPHea_y")
+D = ("TDryBul", "HGloHor")
+PERIOD = "peak_heat_day"
+
+
+def _model() -> ARXModel:
+    """A plausible (not fitted) ARX model: supply air warms the zone, heating power follows TSup·fan."""
+    A = np.zeros((1, 4, 4))
+    A[0, 0, 0] = 0.95
+    B = np.zeros((1, 4, 2))
+    B[0, 0] = [0.03, 1.0]  # TSup (K), fan (1)
+    B[0, 3] = [150.0, 800.0]  # heating power (W)
+    B[0, 2, 1] = 50.0  # fan power
+    C = np.zeros((1, 4, 2))
+    C[0, 0, 0] = 0.02
+    e = np.array([-0.03 * 290.0 - 0.02 * 270 + 0.05 * 293.0, 0.0, 0.0, -150.0 * 293.0])
+    return ARXModel(A, B, C, e)
+
+
+@pytest.fixture(scope="module")
+def form():
+    return formulate(CASE, Y, None, D, horizon=6, electricity_price="dynamic")
+
+
+def _controller(form, planner: str = "qp-clarabel") -> MPCController:
+    return MPCController(make_planner(planner, form.problem(_model())), safe_input=form.u_min)
+
+
+# ----------------------------------------------------------------------------- formulation
+def test_formulation_costs_and_bounds_follow_the_forecast(form) -> None:
+    N = form.horizon
+    fc = {p: np.arange(N + 1, dtype=float) + 1.0 for p in form.forecast_points}
+    fc["LowerSetp[1]"] = np.full(N + 1, 290.0)
+    fc["UpperSetp[1]"] = np.full(N + 1, 297.0)
+    data = form.step_data(np.full((1, 4), 293.0), np.zeros((1, 2)), np.zeros((0, 2)), fc)
+    k = 900.0 / 3.6e6
+    pc = form.outputs.index("fcu_reaPCoo_y")
+    assert form.price_points[form.power_indices.index(pc)] == "PriceElectricPowerDynamic"
+    np.testing.assert_allclose(data.c_y[:, pc], (np.arange(N) + 1.0) * k)
+    np.testing.assert_allclose(data.d_forecast[:, 0], np.arange(N) + 1.0)
+    m = form.weights.comfort_margin_K
+    np.testing.assert_allclose(data.y_lo[:, 0], 290.0 + m)
+    np.testing.assert_allclose(data.y_hi[:, 0], 297.0 - m)
+    floors = [j for j, s in enumerate(form.soft) if s.kind == "power_floor"]
+    assert np.all(data.y_lo[:, floors] == 0) and np.all(np.isinf(data.y_hi[:, floors]))
+    # the floor penalty beats what negative power would earn
+    assert np.all(data.gamma[:, floors] > data.c_y.max())
+
+
+def test_formulation_payloads(form) -> None:
+    p = form.advance_payload([400.0, 0.5])
+    assert p == {"fcu_oveTSup_u": 313.15, "fcu_oveTSup_activate": 1.0, "fcu_oveFan_u": 0.5, "fcu_oveFan_activate": 1.0}
+    assert form.release_payload() == {"fcu_oveTSup_activate": 0.0, "fcu_oveFan_activate": 0.0}
+    with pytest.raises(ProblemError, match="u: expected 2 finite"):
+        form.advance_payload([np.nan, 0.0])
+
+
+@pytest.mark.parametrize(("kw", "match"), [
+    ({"outputs": ("zon_reaTRooAir_y", "nope_y")}, r"outputs: .*unknown \['nope_y'\]"),
+    ({"outputs": ("fcu_reaPHea_y",)}, r"outputs: expected every zone temperature.*zon_reaTRooAir_y"),
+    ({"disturbances": ("TDryBul", "TDryBul")}, "disturbances: expected distinct"),
+    ({"horizon": 0}, "horizon: expected a positive integer"),
+    ({"electricity_price": "cheap"}, "electricity_price: expected one of"),
+    ({"weights": Weights(comfort=2.0), "step_s": -1.0}, "step_s: expected a positive"),
+])
+def test_formulation_validates(kw: dict[str, Any], match: str) -> None:
+    with pytest.raises(ProblemError, match=match):
+        formulate(CASE, **kw)
+
+
+def test_weights_validate() -> None:
+    with pytest.raises(ProblemError, match="comfort: expected a non-negative"):
+        Weights(comfort=-1.0)
+
+
+def test_forecast_missing_point_is_named(form) -> None:
+    with pytest.raises(ProblemError, match="forecast: expected point 'TDryBul'"):
+        form.step_data(np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((0, 2)), {})
+
+
+# --------------------------------------------------------------------------------- runner
+def test_baseline_run_reports_the_emulators_own_kpis(form) -> None:
+    res = run_baseline(make_emulator(CASE), form, time_period=PERIOD, steps=8)
+    emu = make_emulator(CASE)
+    emu.set_step(900.0)
+    emu.set_scenario({"time_period": PERIOD, "electricity_price": "dynamic"})
+    for _ in range(8):
+        emu.advance({})
+    want = emu.get_kpis()
+    assert {k: v for k, v in res.kpis.items() if k != "time_rat"} == {k: v for k, v in want.items() if k != "time_rat"}
+    assert res.source == ["baseline"] * 8 and res.fallbacks == 0
+    assert np.all(np.diff(res.time_s) == 900.0)
+
+
+def test_mpc_run_artefacts_round_trip(form, tmp_path) -> None:
+    res = run_closed_loop(make_emulator(CASE), form, _controller(form), time_period=PERIOD, steps=12, name="toy qp")
+    assert res.completed and res.source == ["solution"] * 12 and res.fallbacks == 0
+    assert res.y.shape == (13, 4) and res.u.shape == (12, 2) and res.lower.shape == (13, 1)
+    assert np.all((res.u >= form.u_min - 1e-9) & (res.u <= form.u_max + 1e-9))
+    assert np.all(res.solve_time_s > 0) and np.all(res.step_time_s >= res.solve_time_s)
+    res.save(tmp_path / "run")
+    back = load_run(tmp_path / "run")
+    np.testing.assert_allclose(back.y, res.y)
+    np.testing.assert_allclose(back.u, res.u)
+    np.testing.assert_allclose(back.objective, res.objective)
+    assert back.source == res.source and back.kpis == json.loads(json.dumps(res.kpis))
+    png = plot_run([res, back], tmp_path / "control.png")
+    assert png.stat().st_size > 10_000
+
+
+def test_planner_names_are_checked(form) -> None:
+    with pytest.raises(ProblemError, match="name: expected 'qp-<backend>'"):
+        make_planner("adam", form.problem(_model()))
+
+
+# ------------------------------------------------------------------------- injected faults
+class FailingPlanner:
+    """Wraps a planner; returns an error status at the given steps."""
+
+    def __init__(self, inner: Any, fail: set[int]) -> None:
+        self.inner, self.fail, self.problem, self.k = inner, fail, inner.problem, 0
+
+    def solve(self, data):  # type: ignore[no-untyped-def]
+        sol = self.inner.solve(data)
+        self.k += 1
+        if self.k - 1 in self.fail:
+            nan = np.full_like(sol.u, np.nan)
+            return Solution(Status.ERROR, math.nan, nan, np.full_like(sol.y, np.nan), sol.slack, 0, 0, 0, 0,
+                            math.nan, math.nan, "injected", sol.z, sol.dual, "injected failure")
+        return sol
+
+
+class Faulty:
+    """Emulator proxy injecting NaN measurements and lost connections at chosen calls."""
+
+    def __init__(self, inner: Any, nan_at: set[int] = frozenset(), lose_forecast: set[int] = frozenset(),
+                 lose_advance: dict[int, int] | None = None) -> None:
+        self.inner, self.nan_at, self.lose_forecast = inner, nan_at, lose_forecast
+        self.lose_advance = dict(lose_advance or {})
+        self.n_adv = self.n_fc = 0
+        self.payloads: list[dict[str, float]] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def get_forecast(self, *a: Any) -> Any:
+        self.n_fc += 1
+        if self.n_fc - 1 in self.lose_forecast:
+            raise BoptestConnectionError("GET /forecast: connection lost (injected)", url="http://test/forecast")
+        return self.inner.get_forecast(*a)
+
+    def advance(self, u: Any = None) -> Any:
+        k = self.n_adv
+        if self.lose_advance.get(k, 0) > 0:
+            self.lose_advance[k] -= 1
+            raise BoptestConnectionError("POST /advance: connection lost (injected)", url="http://test/advance")
+        self.n_adv += 1
+        self.payloads.append(dict(u or {}))
+        out = dict(self.inner.advance(u))
+        if k in self.nan_at:
+            out["zon_reaTRooAir_y"] = math.nan
+        return out
+
+
+def test_solver_failures_fall_back_to_the_shifted_plan_then_the_case_controller(form) -> None:
+    ctl = _controller(form)
+    ctl.solver = FailingPlanner(ctl.solver, fail={2, 3} | set(range(6, 6 + form.horizon + 2)))
+    emu = Faulty(make_emulator(CASE))
+    res = run_closed_loop(emu, form, ctl, time_period=PERIOD, steps=20, retry_wait_s=0.0)
+    assert res.completed and res.steps == 20
+    assert res.source[2:4] == ["shifted", "shifted"]
+    assert res.source[6:6 + form.horizon - 1] == ["shifted"] * (form.horizon - 1)
+    assert res.source[6 + form.horizon - 1:6 + form.horizon + 2] == ["safe"] * 3
+    assert res.source[-1] == "solution"
+    assert res.fallbacks == 2 + form.horizon + 2 == res.faults["solver_fallback"]
+    # the safe default hands the inputs back to the case's own controller
+    safe = [emu.payloads[t] for t, s in enumerate(res.source) if s == "safe"]
+    assert all(p == form.release_payload() for p in safe)
+    assert res.summary()["sources"] == {"solution": 20 - res.fallbacks, "shifted": form.horizon + 1, "safe": 3}
+
+
+def test_nan_measurement_falls_back_and_the_history_recovers(form) -> None:
+    emu = Faulty(make_emulator(CASE), nan_at={4})
+    res = run_closed_loop(emu, form, _controller(form), time_period=PERIOD, steps=10)
+    assert res.completed and res.faults["nan_measurement"] == 1
+    assert res.source[5] == "shifted" and res.faults["data_fallback"] == 1
+    assert res.source[6:] == ["solution"] * 4
+    assert math.isnan(res.y[5, 0])
+
+
+def test_lost_connections_are_retried_or_bridged(form) -> None:
+    emu = Faulty(make_emulator(CASE), lose_forecast={3, 4, 5, 6, 7}, lose_advance={5: 2})
+    res = run_closed_loop(emu, form, _controller(form), time_period=PERIOD, steps=10, retries=3, retry_wait_s=0.0)
+    assert res.completed and res.steps == 10
+    # forecast lost 5 times in a row at step 3: retried 3 times, then the previous forecast is shifted
+    assert res.faults["forecast_connection_error"] == 5 and res.faults["forecast_reused"] == 1
+    assert res.faults["advance_connection_error"] == 2
+    assert np.all(np.diff(res.time_s) == 900.0)
+    assert res.source == ["solution"] * 10
+
+
+def test_a_permanently_lost_connection_ends_the_run_with_its_record(form) -> None:
+    emu = Faulty(make_emulator(CASE), lose_advance={4: 100})
+    res = run_closed_loop(emu, form, _controller(form), time_period=PERIOD, steps=10, retries=2, retry_wait_s=0.0)
+    assert not res.completed and res.steps == 4
+    assert "advance failed after 2 retries" in res.messages[-1]
+
+
+def test_closed_loop_over_real_http_matches_embedded(form) -> None:
+    local = run_closed_loop(make_emulator(CASE), form, _controller(form), time_period=PERIOD, steps=6)
+    with BoptestServer(port=0, quiet=True) as srv, BoptestClient(srv.url, testcase=CASE) as client:
+        remote = run_closed_loop(client, form, _controller(form), time_period=PERIOD, steps=6)
+    np.testing.assert_allclose(remote.y, local.y, rtol=1e-12)
+    np.testing.assert_allclose(remote.u, local.u, rtol=1e-9)
+    for k, v in local.kpis.items():
+        if k != "time_rat" and v is not None:  # time_rat is wall time
+            assert remote.kpis[k] == pytest.approx(v, rel=1e-9)
