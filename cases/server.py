@@ -974,11 +974,17 @@ def _camel(key: str) -> str:
     return head + "".join(part.title() for part in rest)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry point: ``python -m cases.server [--host H] [--port P] ...``."""
+def main(argv: Sequence[str] | None = None, *, prog: str = "python -m cases.server",
+         epilog: str | None = None) -> int:
+    """Command-line entry point: ``python -m cases.server [--host H] [--port P] ...``.
+
+    ``prog`` and ``epilog`` only change the usage and help texts (``qpmpc serve`` reuses this).
+    """
     parser = argparse.ArgumentParser(
-        prog="python -m cases.server",
+        prog=prog,
         description="BOPTEST-compatible REST server hosting qpmpc's embedded emulators.",
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter if epilog else argparse.HelpFormatter,
     )
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="port (default 8000, as BOPTEST)")

@@ -1,4 +1,9 @@
-"""Command line: ``qpmpc demo | bench | backends``."""
+"""Command line: ``qpmpc demo | backends | collect | train | evaluate | serve | run | bench``.
+
+The subcommands live in :mod:`qpmpc.commands` (one module per group). Building the parser
+imports neither torch, cvxpy, clarabel, requests, flask nor the ``surrogates`` and ``cases``
+packages: each handler imports what it needs.
+"""
 
 from __future__ import annotations
 
@@ -6,39 +11,56 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
+
+_EPILOG = """\
+examples:
+  qpmpc demo                                              # closed-loop MPC on a built-in model
+  qpmpc collect --case bestest_air --out data/bestest_air # training data from the embedded emulator
+  qpmpc train --data data/bestest_air --kind linear --lags 1 5 5 --out models/linear.pt
+  qpmpc evaluate --data data/bestest_air models/linear.pt --plot linear.png
+  qpmpc serve --port 8000                                 # BOPTEST-compatible server
+  qpmpc run                                               # closed-loop MPC on a BOPTEST case
+  qpmpc bench --quick                                     # QP benchmark (closed-loop: bench closed-loop)
+
+`qpmpc <command> --help` describes each command."""
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("qpmpc-buildings")
+    except Exception:  # noqa: BLE001 - not installed as a distribution
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``qpmpc`` parser (forwarded commands appear in the listing; :func:`main` dispatches them)."""
+    from qpmpc.commands import Formatter, basic, data, models
+    from qpmpc.commands.forward import HELP
+
+    ap = argparse.ArgumentParser(prog="qpmpc", description="Fast convex-QP MPC for buildings, with learned "
+                                 "surrogates, benchmarked on BOPTEST.", epilog=_EPILOG, formatter_class=Formatter)
+    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="command")
+    basic.register(sub)
+    data.register(sub)
+    models.register(sub)
+    for name in ("serve", "run", "bench"):
+        sub.add_parser(name, help=HELP[name], add_help=False)
+    return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``qpmpc`` command."""
+    """Entry point of the ``qpmpc`` command; returns the exit code (usage errors exit 2)."""
+    from qpmpc.commands.forward import FORWARDED
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    ap = argparse.ArgumentParser(prog="qpmpc", description="Fast convex-QP MPC for buildings.")
-    sub = ap.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="closed-loop receding-horizon demo on a built-in building ARX model")
-    d.add_argument("--zones", type=int, default=1)
-    d.add_argument("--inputs", type=int, default=2)
-    d.add_argument("--horizon", type=int, default=24, help="MPC horizon in 15-min steps")
-    d.add_argument("--steps", type=int, default=96, help="closed-loop steps (96 = one day)")
-    d.add_argument("--backend", default="osqp", help="osqp, clarabel, piqp or qpsolvers:<name>")
-    sub.add_parser("bench", help="QP backend benchmark (see qpmpc bench --help)", add_help=False)
-    sub.add_parser("backends", help="list installed backends")
-    if argv and argv[0] == "bench":
-        from qpmpc.bench import main as bench_main
-
-        return bench_main(argv[1:])
-    args = ap.parse_args(argv)
-    if args.command == "backends":
-        from qpmpc.backends import available_backends
-
-        print("\n".join(available_backends()))
-        return 0
-    from qpmpc.demo import run_demo
-
-    for name in ("zones", "inputs", "horizon", "steps"):
-        if getattr(args, name) < 1:
-            ap.error(f"--{name}: expected a positive integer, got {getattr(args, name)}")
-    run_demo(zones=args.zones, inputs=args.inputs, horizon=args.horizon, steps=args.steps, backend=args.backend)
-    return 0
+    if argv and argv[0] in FORWARDED:
+        return FORWARDED[argv[0]](argv[1:])
+    args = build_parser().parse_args(argv)
+    return int(args.handler(args))
 
 
 if __name__ == "__main__":  # pragma: no cover

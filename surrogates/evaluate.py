@@ -36,7 +36,8 @@ from surrogates.errors import SurrogateError
 from surrogates.models import SurrogateConfig
 from surrogates.training import TrainConfig, make_windows
 
-__all__ = ["evaluate", "format_table", "lag_study", "main", "output_ranges", "plot_predictions", "rollout_mse"]
+__all__ = ["evaluate", "evaluation_table", "format_table", "lag_study", "main", "output_ranges", "plot_predictions",
+           "rollout_mse"]
 
 
 def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
@@ -188,6 +189,16 @@ def plot_predictions(
     return fig
 
 
+def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon: int = 40, stride: int = 1,
+                     units: str = "model") -> str:
+    """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``.
+
+    The ``table`` command of ``python -m surrogates.evaluate`` and ``qpmpc evaluate``.
+    """
+    rows = [(f"{m.config.kind} {m.config.lags}", evaluate(m, dataset, horizon, stride, units)) for m in models]
+    return format_table(rows, f"{horizon}-step rollout MSE ({units} units), {dataset.metadata.get('case', '')}")
+
+
 def _lags(s: str) -> tuple[int, int, int]:
     parts = tuple(int(v) for v in s.split(","))
     if len(parts) != 3:
@@ -222,11 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     ds = TrajectoryDataset.load(a.dataset)
     if a.cmd == "table":
-        rows = []
-        for path in a.models:
-            m = load(path)
-            rows.append((f"{m.config.kind} {m.config.lags}", evaluate(m, ds, a.horizon, a.stride, a.units)))
-        print(format_table(rows, f"{a.horizon}-step rollout MSE ({a.units} units), {ds.metadata.get('case', '')}"))
+        print(evaluation_table(ds, [load(path) for path in a.models], a.horizon, a.stride, a.units))
     else:
         cfg = SurrogateConfig(a.kind, seed=a.seed)
         tc = TrainConfig(epochs=a.epochs, batch_size=a.batch_size, rollout_horizon=a.rollout_horizon,

@@ -1,0 +1,286 @@
+"""The ``qpmpc`` command line: help texts, usage errors, collect -> train -> evaluate, serve, forwarding."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+import types
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from qpmpc.cli import main
+from qpmpc.commands import forward
+
+HEAVY = ("torch", "cvxpy", "clarabel", "requests", "flask", "surrogates", "cases")
+COMMANDS = ("demo", "backends", "collect", "train", "evaluate", "bench", "run", "serve")  # "cases" allowed last
+
+
+def _usage_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- help and imports
+def test_help_of_every_command_exits_0_and_imports_nothing_heavy() -> None:
+    """``qpmpc --help`` and ``qpmpc <command> --help`` in a fresh interpreter: exit 0, light imports."""
+    code = f"""
+import contextlib, io, json, sys
+from qpmpc.cli import main
+heavy = {HEAVY!r}
+# serve and run parse with other packages' code (cases.server, qpmpc.loop.cli), which may need
+# cases; everything else must not even import surrogates or cases
+allowed = {{"serve": ("cases",), "run": ("cases",)}}
+out = {{}}
+for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+    loaded = [m for m in heavy if m in sys.modules and m not in allowed.get(argv[0], ())]
+    out[" ".join(argv)] = [rc, loaded, len(buf.getvalue())]
+print(json.dumps(out))
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    results = json.loads(res.stdout.strip().splitlines()[-1])
+    for argv, (rc, loaded, chars) in results.items():
+        assert rc in (0, None), f"qpmpc {argv}: exit code {rc}"
+        assert loaded == [], f"qpmpc {argv} imported {loaded}"
+        assert chars > 100, f"qpmpc {argv}: no help text"
+
+
+def test_help_shows_defaults_and_an_example(capsys: pytest.CaptureFixture[str]) -> None:
+    for cmd in ("collect", "train", "evaluate", "serve", "demo"):
+        with pytest.raises(SystemExit) as exc:
+            main([cmd, "--help"])
+        assert exc.value.code == 0
+        text = capsys.readouterr().out
+        assert f"qpmpc {cmd}" in text and "example" in text
+        assert "default" in text
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    assert "closed-loop" in capsys.readouterr().out
+
+
+def test_cli_defaults_agree_with_the_config_dataclasses() -> None:
+    pytest.importorskip("torch")
+    from qpmpc.commands.data import _generation_defaults
+    from qpmpc.commands.models import _model_defaults
+    from surrogates import GenerationConfig, SurrogateConfig, TrainConfig
+
+    for cls, mine in ((GenerationConfig, _generation_defaults()), (SurrogateConfig, _model_defaults()),
+                      (TrainConfig, _model_defaults())):
+        for f in fields(cls):
+            if f.name in mine and not (cls is SurrogateConfig and f.name == "seed"):
+                assert mine[f.name] == f.default, (cls.__name__, f.name)
+
+
+# -------------------------------------------------------------------------------- usage errors
+@pytest.mark.parametrize(("argv", "flag", "expected"), [
+    (["collect", "--trajectories", "0"], "--trajectories", "expected an integer >= 1, received '0'"),
+    (["collect", "--steps", "x"], "--steps", "received 'x'"),
+    (["collect", "--hold", "5", "2"], "--hold", "MIN <= MAX, received 5 2"),
+    (["collect", "--warmup-days", "-1"], "--warmup-days", "non-negative"),
+    (["collect", "--fractions", "0.9", "0.5"], "--fractions", "received 0.9 0.5"),
+    (["collect", "--url", "ftp://host"], "--url", "http"),
+    (["collect", "--timeout-s", "5"], "--timeout-s", "only applies with --url"),
+    (["collect", "--case", "no_such_case"], "--case", "'no_such_case'"),
+    (["train", "--data", "x", "--kind", "gru"], "--kind", "invalid choice: 'gru'"),
+    (["train", "--data", "x", "--lags", "1", "0", "1"], "--lags", "received '0'"),
+    (["train", "--data", "x", "--lr", "-1"], "--lr", "expected a positive number, received '-1'"),
+    (["train", "--data", "no/such/dir"], "--data", "'no/such/dir' (not found)"),
+    (["train", "--data", "x", "--kind", "mlp", "--adam"], "--adam", "--kind linear"),
+    (["evaluate", "--data", "no/such.npz", "m.pt"], "MODEL.pt", "'m.pt' (not found)"),
+    (["evaluate", "m.pt", "--horizon", "0"], "--horizon", "received '0'"),
+    (["demo", "--zones", "0"], "--zones", "received '0'"),
+    (["demo", "--backend", "nope", "--steps", "1"], "--backend", "'nope'"),
+    (["serve", "--port", "eighty"], "--port", "'eighty'"),
+    (["serve", "--max-tests", "0", "--port", "0"], "max_tests", "0"),
+])
+def test_bad_values_are_usage_errors_naming_the_flag(capsys: pytest.CaptureFixture[str], argv: list[str],
+                                                     flag: str, expected: str) -> None:
+    err = _usage_error(capsys, argv)
+    assert flag in err and expected in err, err
+    assert f"qpmpc {argv[0]}" in err
+
+
+def test_missing_command_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert "command" in _usage_error(capsys, [])
+
+
+# ----------------------------------------------------------------------- collect, train, evaluate
+TINY = ["--case", "bestest_air", "--trajectories", "3", "--steps", "20", "--warmup-days", "0",
+        "--fractions", "0.34", "0.33", "--workers", "1", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    pytest.importorskip("torch")
+    out = tmp_path_factory.mktemp("cli") / "data"
+    assert main(["collect", *TINY, "--out", str(out)]) == 0
+    return out
+
+
+def test_collect_writes_a_resumable_dataset(dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from surrogates import TrajectoryDataset
+
+    assert (dataset_dir / "dataset.npz").is_file() and (dataset_dir / "generation.json").is_file()
+    assert len(list((dataset_dir / "trajectories").glob("traj_*.npz"))) == 3
+    ds = TrajectoryDataset.load(dataset_dir / "dataset.npz")
+    assert ds.y.shape[:2] == (3, 21) and sorted(ds.split) == ["test", "train", "val"]
+    assert main(["collect", *TINY, "--out", str(dataset_dir)]) == 0  # resumes: nothing left to do
+    out = capsys.readouterr().out
+    assert f"dataset: {dataset_dir / 'dataset.npz'}" in out
+    assert "3 trajectories x 20 steps of 3600 s (train 1, val 1, test 1)" in out
+    assert "inputs 2: fcu_oveTSup_u, fcu_oveFan_u" in out
+    err = _usage_error(capsys, ["collect", *TINY, "--steps", "30", "--out", str(dataset_dir)])  # last --steps wins
+    assert "--out" in err and "different config" in err
+
+
+def test_train_and_evaluate_a_linear_model(dataset_dir: Path, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    model = tmp_path / "models" / "linear.pt"
+    assert main(["train", "--data", str(dataset_dir), "--kind", "linear", "--lags", "1", "2", "2",
+                 "--eval-horizon", "5", "--out", str(model), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert model.is_file() and f"model: {model}" in out
+    assert "trained linear (1, 2, 2)" in out and "least squares" in out
+    line = next(s for s in out.splitlines() if "rollout MSE" in s)
+    assert line.startswith("5-step rollout MSE (model units): val ")
+    val, test = (float(part.split()[-1]) for part in line.split(":", 1)[1].split(","))
+    assert math.isfinite(val) and math.isfinite(test) and min(val, test) >= 0
+
+    plot = tmp_path / "plots" / "linear.png"
+    pytest.importorskip("matplotlib")
+    assert main(["evaluate", "--data", str(dataset_dir / "dataset.npz"), str(model), "--horizon", "5",
+                 "--plot", str(plot), "--plot-output", "zon_reaTRooAir_y", "--plot-every", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "5-step rollout MSE (model units), bestest_air" in out
+    assert "| linear (1, 2, 2) |" in out and "Test MSE" in out
+    assert plot.is_file() and plot.stat().st_size > 1000 and f"plot: {plot}" in out
+
+    err = _usage_error(capsys, ["evaluate", "--data", str(dataset_dir), str(model), "--horizon", "40"])
+    assert "--horizon: expected at most 19" in err and "received 40" in err
+    err = _usage_error(capsys, ["evaluate", "--data", str(dataset_dir), str(model), "--horizon", "5",
+                                "--plot", str(plot), "--plot-output", "nope"])
+    assert "--plot-output" in err and "'nope'" in err
+
+
+def test_train_refuses_a_horizon_longer_than_the_data(dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    err = _usage_error(capsys, ["train", "--data", str(dataset_dir), "--kind", "linear", "--quiet"])
+    assert "--eval-horizon: expected at most 20" in err and "received 40" in err
+
+
+def test_default_model_path_is_beside_the_dataset(dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "--data", str(dataset_dir), "--kind", "linear", "--eval-horizon", "3", "--quiet"]) == 0
+    assert (dataset_dir / "models" / "linear_1-1-1.pt").is_file()
+    assert str(dataset_dir / "models" / "linear_1-1-1.pt") in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------------------------- serve
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_serve_answers_a_boptest_client_and_stops_on_sigterm(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    requests = pytest.importorskip("requests")
+    pytest.importorskip("flask")
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "qpmpc", "serve", "--port", str(port), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                r = requests.get(f"{url}/version", timeout=2)
+                break
+            except requests.ConnectionError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise AssertionError(f"server did not start: {proc.communicate()}") from None
+                time.sleep(0.2)
+        assert r.status_code == 200 and r.json()["payload"]["version"]
+        if importlib.util.find_spec("torch") is not None:  # collect --url drives the server as a BOPTEST service
+            out = tmp_path / "remote"
+            assert main(["collect", "--url", url, "--trajectories", "2", "--steps", "3", "--warmup-days", "0",
+                         "--fractions", "0.5", "0.5", "--workers", "2", "--quiet", "--out", str(out)]) == 0
+            assert "BOPTEST service" in capsys.readouterr().out and (out / "dataset.npz").is_file()
+    finally:
+        proc.terminate()
+        try:
+            proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:  # pragma: no cover
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0
+
+
+# ------------------------------------------------------------------------------- run and bench
+def test_run_forwards_to_the_loop_cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    fake = types.ModuleType("qpmpc.loop.cli")
+    seen = {}
+
+    def add_run_arguments(parser):  # type: ignore[no-untyped-def]
+        parser.add_argument("--steps", type=int, default=4)
+
+    def run_command(args):  # type: ignore[no-untyped-def]
+        seen["steps"] = args.steps
+        return 3
+
+    fake.add_run_arguments, fake.run_command = add_run_arguments, run_command  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "qpmpc.loop.cli", fake)
+    assert main(["run", "--steps", "7"]) == 3 and seen == {"steps": 7}
+    err = _usage_error(capsys, ["run", "--steps", "x"])
+    assert "qpmpc run" in err and "--steps" in err
+
+
+def test_run_without_the_loop_cli_is_a_clear_error(monkeypatch: pytest.MonkeyPatch,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "qpmpc.loop.cli", None)  # import raises ModuleNotFoundError, as if absent
+    assert main(["run"]) == 2
+    assert "qpmpc run: error: the closed-loop runner is not available" in capsys.readouterr().err
+    assert main(["run", "--help"]) == 0
+    assert "Not available" in capsys.readouterr().out
+
+
+def test_bench_closed_loop_loads_the_script_by_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    assert forward.BENCHMARKS == Path(__file__).resolve().parents[2] / "benchmarks"
+    monkeypatch.setattr(forward, "BENCHMARKS", tmp_path)
+    assert main(["bench", "closed-loop"]) == 2
+    err = capsys.readouterr().err
+    assert "qpmpc bench closed-loop: error" in err and str(tmp_path / "bench_closed_loop.py") in err
+    (tmp_path / "helper_mod.py").write_text("VALUE = 5\n")
+    (tmp_path / "bench_closed_loop.py").write_text(
+        "import helper_mod\n"
+        "def main(argv):\n"
+        "    print('closed-loop', argv, helper_mod.VALUE)\n"
+        "    return 0\n"
+        "if __name__ == '__main__':\n"
+        "    raise SystemExit(99)\n")
+    path_before = list(sys.path)
+    assert main(["bench", "closed-loop", "--cases", "bestest_air"]) == 0
+    assert "closed-loop ['--cases', 'bestest_air'] 5" in capsys.readouterr().out
+    assert sys.path == path_before and "bench_closed_loop" not in sys.modules
+    sys.modules.pop("helper_mod", None)
+
+
+def test_bench_quick_still_prints_the_speedup(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("cvxpy")
+    assert main(["bench", "--quick", "--steps", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "| S1 | qpmpc osqp (tuned) |" in out
+    assert float(out.split("speedup_vs_cvxpy_small=")[1].split()[0]) > 0
