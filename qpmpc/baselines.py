@@ -89,7 +89,10 @@ def objective_gradient(problem: MPCProblem, model: Linearizable, st: ResolvedSte
     gu, gy = _dJ(problem, st, u, y)
     vjp = getattr(model, "rollout_vjp", None)
     if vjp is not None:
-        gu = gu + np.asarray(vjp(*args, u, st.d, gy), dtype=np.float64).reshape(u.shape)
+        gv = np.asarray(vjp(*args, u, st.d, gy), dtype=np.float64)
+        if gv.size != u.size:
+            raise ProblemError(f"model.rollout_vjp: expected an array of shape {u.shape} (N, nu), got shape {gv.shape}")
+        gu = gu + gv.reshape(u.shape)
     else:
         lin = model.linearize(*args, u, st.d)
         if isinstance(lin, Prediction):

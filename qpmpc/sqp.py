@@ -2,7 +2,9 @@ r"""Sequential quadratic programming for nonlinear surrogates (DESIGN §4).
 
 At the iterate :math:`\bar U` with rollout :math:`\bar Y = F(\bar U)` the surrogate is
 linearised along the trajectory into an LTV-ARX model (exact at :math:`(\bar U, \bar Y)`),
-which keeps the QP's sparsity: only the values of ``A`` change. The QP (persistent backend,
+which keeps the QP's sparsity: only the values of ``A`` change. A model whose state is not ARX
+lags (an LSTM) is linearised instead into a :class:`~qpmpc.prediction.Prediction`
+:math:`Y \approx \bar Y + G (U - \bar U)` for the condensed QP form. The QP (persistent backend,
 warm-started) gives a candidate plan; a backtracking line search on the true objective
 (nonlinear rollout, exact L1 comfort penalty ``γ·max(y_lo-y, y-y_hi, 0) + ½ρ·(·)²``) globalises
 it, optionally inside a trust region ``|U - Ū| ≤ Δ``. One iteration per control step is the
@@ -24,6 +26,7 @@ from numpy.typing import NDArray
 from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
 from qpmpc.options import SolverOptions
+from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
 from qpmpc.solver import MPCSolver
@@ -33,10 +36,19 @@ __all__ = ["ARXLinearizable", "Linearizable", "SQPOptions", "SQPResult", "SQPSol
 
 @runtime_checkable
 class Linearizable(Protocol):
-    """A prediction model that qpmpc can roll out and linearise (numpy in, numpy out).
+    r"""A prediction model that qpmpc can roll out and linearise (numpy in, numpy out).
 
     ``y_past (p, ny)``, ``u_past (max(q-1,1), nu)``, ``d_past (r-1, nd)`` are chronological
     histories as in :class:`~qpmpc.problem.StepData`; ``u (N, nu)``, ``d (N, nd)``.
+
+    Optional members a planner uses when present:
+
+    * ``rollout_vjp(y_past, u_past, d_past, u, d, gy) -> (N, nu)``, the vector-Jacobian product
+      :math:`(\partial\,\mathrm{vec}\,Y / \partial\,\mathrm{vec}\,U)^\top g_y` of the rollout
+      (the GDM/SLSQP gradient, :func:`qpmpc.baselines.objective_gradient`);
+    * ``form``, ``"sparse"`` or ``"condensed"``: the QP form its linearisation needs (a model whose
+      ``linearize`` returns a :class:`~qpmpc.prediction.Prediction` says ``"condensed"``);
+      :class:`SQPSolver` uses it when no ``form`` is given.
     """
 
     def rollout(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
@@ -45,8 +57,10 @@ class Linearizable(Protocol):
         ...
 
     def linearize(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
-                  u: NDArray[np.float64], d: NDArray[np.float64]) -> ARXModel:
-        """LTV-ARX model with horizon ``N``, exact (value and first derivatives) along the rollout of ``u``."""
+                  u: NDArray[np.float64], d: NDArray[np.float64]) -> ARXModel | Prediction:
+        """Exact (value and first derivatives) along the rollout of ``u``: an LTV-ARX model with
+        horizon ``N`` (sparse or condensed QP form), or a :class:`~qpmpc.prediction.Prediction`
+        ``Y ≈ Ȳ + G (U - Ū)`` (condensed form only)."""
         ...
 
 
@@ -120,6 +134,24 @@ class SQPResult:
         return self.u[0]
 
 
+def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
+    """The problem the QP backend is built on: with a trust region, every input box finite.
+
+    The trust region makes each iteration's box ``max(u_min, Ū-Δ) ≤ u ≤ min(u_max, Ū+Δ)`` finite, so
+    the QP needs those rows even where the problem has no bound; the placeholder values here are
+    never used (every iteration passes its own box).
+    """
+    if opt.trust_radius is None:
+        return problem
+    lo, hi = problem.u_min, problem.u_max
+    flo, fhi = np.isfinite(lo), np.isfinite(hi)
+    if flo.all() and fhi.all():
+        return problem
+    lo_ = np.where(flo, lo, np.where(fhi, hi, 0.0) - 1.0)
+    hi_ = np.where(fhi, hi, np.where(flo, lo, 0.0) + 1.0)
+    return replace(problem, u_min=lo_, u_max=hi_)
+
+
 def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> float:
     """The MPC objective of DESIGN §3 at ``(u, y)`` with optimal slacks ``s = max(y_lo-y, y-y_hi, 0)``.
 
@@ -155,10 +187,21 @@ class SQPSolver:
         ``dense_coefficients=True`` (or an LTV model) so that every linearisation fits the
         QP's sparsity pattern.
     model : Linearizable
-        The nonlinear surrogate.
-    backend, options, form
+        The nonlinear surrogate; its ``linearize`` returns an LTV-ARX model or, in the condensed
+        form only, a :class:`~qpmpc.prediction.Prediction`.
+    backend, options
         As for :class:`~qpmpc.solver.MPCSolver`.
+    form : {"sparse", "condensed"}, optional
+        QP form; default: the model's ``form`` attribute when it has one, else ``"sparse"``.
     sqp : SQPOptions
+
+    Notes
+    -----
+    Within one :meth:`solve` the QP of iteration ``k+1`` is warm-started from the solution of
+    iteration ``k``; the first iteration of a solve from the previous solve's last QP solution
+    shifted by one stage (receding horizon). With a trust region every input gets a finite box in
+    the QP (``max(u_min, Ū-Δ) ≤ u ≤ min(u_max, Ū+Δ)``), so inputs without bounds in the problem
+    are boxed too.
 
     Examples
     --------
@@ -173,15 +216,29 @@ class SQPSolver:
     """
 
     def __init__(self, problem: MPCProblem, model: Linearizable, backend: str = "osqp", *,
-                 options: SolverOptions | None = None, form: str = "sparse", sqp: SQPOptions | None = None) -> None:
+                 options: SolverOptions | None = None, form: str | None = None, sqp: SQPOptions | None = None) -> None:
+        if not isinstance(problem, MPCProblem):
+            raise ProblemError(f"problem: expected an MPCProblem, got {type(problem).__name__}")
         if not isinstance(model, Linearizable):
             raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
         if not problem.dense_coefficients:
             raise ProblemError("problem: expected dense_coefficients=True so that every linearisation fits the QP pattern")
+        if sqp is not None and not isinstance(sqp, SQPOptions):
+            raise ProblemError(f"sqp: expected an SQPOptions, got {type(sqp).__name__}")
+        model_form = getattr(model, "form", None)
+        if form is None:
+            form = model_form if model_form in ("sparse", "condensed") else "sparse"
+        if form not in ("sparse", "condensed"):
+            raise ProblemError(f"form: expected 'sparse' or 'condensed', got {form!r}")
+        if model_form == "condensed" and form != "condensed":
+            raise ProblemError(f"form: expected 'condensed' for a model whose linearisation is a Prediction "
+                               f"(model.form = 'condensed'), got {form!r}")
         self.problem = problem
         self.model = model
+        self.form = form
         self.sqp = SQPOptions() if sqp is None else sqp
-        self.qp = MPCSolver(problem, backend, options=options, form=form)  # type: ignore[arg-type]
+        self._qp_args = (backend, options)
+        self.qp = MPCSolver(_qp_problem(problem, self.sqp), backend, options=options, form=form)  # type: ignore[arg-type]
         self._last: NDArray[np.float64] | None = None
 
     def _initial(self, st: ResolvedStep, u_init: NDArray[np.float64] | None) -> NDArray[np.float64]:
@@ -203,6 +260,10 @@ class SQPSolver:
         t_start = time.perf_counter()
         pb, opt = self.problem, self.sqp
         st = ResolvedStep.from_data(pb, data)
+        if opt.trust_radius is not None and self.qp.problem is pb and _qp_problem(pb, opt) is not pb:
+            # a trust region set after construction: the QP needs a row for every input box
+            backend, options = self._qp_args
+            self.qp = MPCSolver(_qp_problem(pb, opt), backend, options=options, form=self.form)  # type: ignore[arg-type]
         u = self._initial(st, u_init)
         args = (st.y_past, st.u_past, st.d_past)
         y = self.model.rollout(*args, u, st.d)
@@ -214,10 +275,14 @@ class SQPSolver:
             t0 = time.perf_counter()
             lin = self.model.linearize(*args, u, st.d)
             t_lin += time.perf_counter() - t0
+            if not isinstance(lin, (ARXModel, Prediction)):
+                raise ProblemError(f"model.linearize: expected an ARXModel or a Prediction, got {type(lin).__name__}")
             step = replace(data, model=lin)
             if opt.trust_radius is not None:
                 step = replace(step, u_min=np.maximum(st.u_min, u - opt.trust_radius),
                                u_max=np.minimum(st.u_max, u + opt.trust_radius))
+            # iteration 1: the last QP solution shifted by a stage; later: the previous iterate's
+            self.qp.warm_start = "shift" if it == 1 else "previous"
             t0 = time.perf_counter()
             sol = self.qp.solve(step)
             t_qp += time.perf_counter() - t0

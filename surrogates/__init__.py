@@ -4,7 +4,8 @@ Data generation from an emulator (:func:`generate_dataset`), training (:meth:`Su
 multi-step prediction (:meth:`Surrogate.predict`), batched ``torch.func`` linearisation into
 ``qpmpc.ARXModel`` / prediction matrices (:meth:`Surrogate.linearize`,
 :meth:`Surrogate.prediction_matrix`), evaluation (:func:`evaluate`) and persistence
-(:func:`save`, :func:`load`). qpmpc receives plain numpy arrays and never imports torch.
+(:func:`save`, :func:`load`); :class:`SurrogatePredictor` plugs a fitted surrogate into qpmpc's
+SQP, GDM and SLSQP planners. qpmpc receives plain numpy arrays and never imports torch.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from surrogates.evaluate import (
 from surrogates.linearize import Linearization
 from surrogates.models import KINDS, Normalizer, SurrogateConfig
 from surrogates.persist import load, save
+from surrogates.planning import SurrogatePredictor
 from surrogates.surrogate import Surrogate
 from surrogates.training import History, TrainConfig
 
@@ -46,6 +48,7 @@ __all__ = [
     "Surrogate",
     "SurrogateConfig",
     "SurrogateError",
+    "SurrogatePredictor",
     "TrainConfig",
     "TrajectoryDataset",
     "evaluate",

@@ -50,3 +50,38 @@ def test_gdm_reports_the_paper_protocol_and_validates() -> None:
         GDMOptions(iterations=0)
     with pytest.raises(ProblemError, match="u_init"):
         solve_slsqp(_problem(m0), Toy(), DATA, u_init=np.zeros(3))
+
+
+class ToyWithVJP(Toy):
+    """The toy with a rollout_vjp (here from its own linearisation), counting its calls."""
+
+    def __init__(self) -> None:
+        self.calls = [0]
+
+    def rollout_vjp(self, y_past, u_past, d_past, u, d, gy):  # type: ignore[no-untyped-def]
+        from qpmpc.build import prediction_matrix
+
+        self.calls[0] += 1
+        G = prediction_matrix(Toy.linearize(self, y_past, u_past, d_past, u, d), len(u))
+        return (G.T @ np.asarray(gy).ravel()).reshape(np.shape(u))
+
+    def linearize(self, *a):  # type: ignore[no-untyped-def]
+        raise AssertionError("objective_gradient should use rollout_vjp")
+
+
+def test_objective_gradient_uses_rollout_vjp_when_present() -> None:
+    from qpmpc.baselines import GDMSolver, SLSQPSolver
+
+    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    pb = _problem(m0)
+    st = ResolvedStep.from_data(pb, DATA)
+    u = np.random.default_rng(5).uniform(-0.9, 0.9, (N, 2))
+    model = ToyWithVJP()
+    J, g, _ = objective_gradient(pb, model, st, u)
+    J0, g0, _ = objective_gradient(pb, Toy(), st, u)
+    assert J == J0 and model.calls[0] == 1
+    np.testing.assert_allclose(g, g0, rtol=1e-12, atol=1e-12)
+    assert GDMSolver(pb, model, GDMOptions(iterations=3)).solve(DATA).status is Status.SOLVED
+    assert model.calls[0] == 4
+    SLSQPSolver(pb, model).solve(DATA)
+    assert model.calls[0] > 4

@@ -157,3 +157,56 @@ def test_prediction_validation() -> None:
         Prediction(np.ones((2, 2)), np.zeros((2, 1)))
     with pytest.raises(ProblemError, match=r"G: expected shape \(2, \?\)"):
         Prediction(np.ones((3, 2)), np.zeros((2, 1)))
+
+
+def test_trust_region_with_unbounded_inputs() -> None:
+    toy = Toy()
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    pb = _problem(m0, u_min=[-1.0, -np.inf], u_max=[np.inf, 1.0])
+    u0 = np.zeros((N, 2))
+    res = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=3, trust_radius=0.1)).solve(DATA, u_init=u0)
+    assert res.status is Status.SOLVED and res.iterations == 3
+    assert np.max(np.abs(res.u - u0)) <= 0.3 + 1e-5  # three steps of at most 0.1
+    assert all(b <= a for a, b in zip(res.objectives, res.objectives[1:]))
+    # a trust region set after construction
+    late = SQPSolver(pb, toy, "clarabel")
+    late.sqp = SQPOptions(max_iter=1, trust_radius=0.1)
+    res = late.solve(DATA, u_init=u0)
+    assert res.status is Status.SOLVED and np.max(np.abs(res.u - u0)) <= 0.1 + 1e-5
+
+
+@dataclass(frozen=True)
+class ToyCondensed(ToyByPrediction):
+    """Says which QP form its linearisation needs (as surrogates.SurrogatePredictor does)."""
+
+    form: str = "condensed"
+
+
+def test_form_follows_the_model_and_prediction_with_trust_region() -> None:
+    toy = ToyCondensed()
+    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    opts = SolverOptions(eps_abs=1e-9, eps_rel=1e-9)
+    solver = SQPSolver(_problem(m0), toy, "clarabel", options=opts)
+    assert solver.form == "condensed"
+    ref = SQPSolver(_problem(m0), Toy(), "clarabel", options=opts).solve(DATA)
+    res = solver.solve(DATA)
+    assert res.objective == pytest.approx(ref.objective, rel=1e-8)
+    assert SQPSolver(_problem(m0), Toy()).form == "sparse"
+    with pytest.raises(ProblemError, match="form: expected 'condensed'"):
+        SQPSolver(_problem(m0), toy, form="sparse")
+    with pytest.raises(ProblemError, match="form: expected 'sparse' or 'condensed'"):
+        SQPSolver(_problem(m0), Toy(), form="dense")
+    u0 = np.zeros((N, 2))
+    tr = SQPSolver(_problem(m0, u_max=[np.inf, 1.0]), toy, "clarabel", sqp=SQPOptions(max_iter=2, trust_radius=0.05)).solve(DATA, u_init=u0)
+    assert tr.status is Status.SOLVED and np.max(np.abs(tr.u - u0)) <= 0.1 + 1e-5
+    assert tr.objective <= tr.objectives[0]
+
+
+def test_linearisation_of_the_wrong_type_is_reported() -> None:
+    class Bad(Toy):
+        def linearize(self, *a):  # type: ignore[no-untyped-def]
+            return np.zeros(3)
+
+    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    with pytest.raises(ProblemError, match="model.linearize: expected an ARXModel or a Prediction, got ndarray"):
+        SQPSolver(_problem(m0), Bad()).solve(DATA)

@@ -1,0 +1,367 @@
+r"""A trained surrogate as a qpmpc prediction model: rollout, linearisation and gradients in numpy.
+
+:class:`SurrogatePredictor` wraps a fitted :class:`~surrogates.Surrogate` so that qpmpc's planners
+(:class:`qpmpc.sqp.SQPSolver`, :class:`qpmpc.baselines.GDMSolver`, :class:`qpmpc.baselines.SLSQPSolver`)
+can use it through the numpy-only :class:`qpmpc.sqp.Linearizable` protocol; qpmpc itself never
+imports torch. With ``Y = F(U)`` the surrogate's rollout over the horizon from the history
+``(y_past, u_past, d_past)`` and the forecast ``d``:
+
+* :meth:`~SurrogatePredictor.rollout` is :math:`F(U)`, ``(N, ny)``;
+* :meth:`~SurrogatePredictor.linearize` is exact (value and first derivatives) at :math:`\bar U`:
+  an LTV-ARX model for linear and MLP surrogates (DESIGN section 4, sparse QP form),
+
+  .. math::
+
+      y[t+1] \approx \sum_{i<p} A_i[t] y[t-i] + \sum_{j<q} B_j[t] u[t-j] + \sum_{k<r} C_k[t] d[t-k] + e[t],
+
+  or, for an LSTM (whose hidden state is no ARX lag), the prediction
+  :math:`Y \approx \bar Y + G (U - \bar U)` as a :class:`qpmpc.Prediction` (condensed QP form);
+* :meth:`~SurrogatePredictor.rollout_vjp` is :math:`G^\top g_y` for a cotangent ``g_y`` on ``Y``
+  (one reverse pass through the rollout), the gradient the GDM and SLSQP baselines need.
+
+The rollout of linear and MLP surrogates runs in numpy on the network with its normalisation folded
+into the first and last layers; Jacobians and vector-Jacobian products come from torch autograd on a
+frozen float64 copy of the network. Inputs that are already float64 arrays of the right shape are
+used without copying.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+
+from surrogates.errors import SurrogateError
+from surrogates.linearize import _fused_layers, ltv_arx, prediction_matrix
+from surrogates.models import PhysicalModel
+from surrogates.surrogate import Surrogate, _arr
+
+__all__ = ["SurrogatePredictor"]
+
+_DTYPES = {"float64": (np.float64, torch.float64), "float32": (np.float32, torch.float32)}
+
+
+class SurrogatePredictor:
+    r"""A fitted surrogate as a :class:`qpmpc.sqp.Linearizable` model (numpy in, numpy out).
+
+    Histories follow :class:`qpmpc.StepData` (chronological, the last row is the latest):
+    ``y_past (>= p, ny)``, ``u_past (>= q-1, nu)`` (qpmpc passes ``max(q-1, 1)`` rows; only the
+    last ``q-1`` are used), ``d_past (>= r-1, nd)``; ``u (N, nu)``, ``d (N, nd)``. A history that
+    needs no rows may be ``None``.
+
+    Parameters
+    ----------
+    surrogate : Surrogate
+        A fitted surrogate (kind ``linear``, ``mlp`` or ``lstm``).
+    dtype : {"float64", "float32"}
+        Arithmetic of the rollout and the derivatives (results are float64 arrays either way).
+        ``float32`` is about twice as fast and accurate to about 1e-6 relative, which a line
+        search on small objective differences may notice.
+    lstm_mode : {"auto", "rev", "fwd"}
+        How ``G`` of an LSTM is computed (see :meth:`surrogates.Surrogate.prediction_matrix`).
+
+    Attributes
+    ----------
+    kind : str
+        ``"linear"``, ``"mlp"`` or ``"lstm"``.
+    form : str
+        The QP form the linearisation needs: ``"sparse"`` (an ARX model) for linear and MLP
+        surrogates, ``"condensed"`` (a :class:`qpmpc.Prediction`) for LSTMs.
+    sizes, lags : tuple of int
+        ``(ny, nu, nd)`` and ``(p, q, r)``.
+
+    Notes
+    -----
+    The predictor holds a frozen copy of the surrogate's weights; it takes a new copy by itself
+    when the surrogate is fitted or loaded again (a new network), not when the surrogate's
+    network is changed in place.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpmpc import StepData
+    >>> from qpmpc.sqp import SQPSolver
+    >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.uniform(size=(3, 30, 1)); y = np.zeros((3, 31, 1))
+    >>> for t in range(30): y[:, t + 1] = 0.9 * y[:, t] + 0.5 * np.tanh(u[:, t])
+    >>> ds = TrajectoryDataset(y, u, np.zeros((3, 30, 0)), np.zeros((3, 31)), ("train", "val", "test"),
+    ...                        ("T",), ("fan",), ())
+    >>> cfg = SurrogateConfig("mlp", lags=(1, 1, 1), hidden=8, layers=1)
+    >>> pred = SurrogatePredictor(Surrogate(cfg).fit(ds, TrainConfig(epochs=2, progress=False)))
+    >>> pred.form, pred.sizes, pred.output_names
+    ('sparse', (1, 1, 0), ('T',))
+    >>> pb = pred.make_problem(5, soft_outputs=(0,), c_u=1.0, u_min=0.0, u_max=1.0, y_lo=0.5, y_hi=2.0)
+    >>> data = StepData(y_past=[[0.0]], u_past=[[0.0]], d_forecast=np.zeros((5, 0)))
+    >>> res = SQPSolver(pb, pred).solve(data)
+    >>> res.status.value, res.objective <= res.objectives[0]
+    ('solved', True)
+    """
+
+    def __init__(self, surrogate: Surrogate, dtype: str = "float64", *, lstm_mode: str = "auto") -> None:
+        if not isinstance(surrogate, Surrogate):
+            raise SurrogateError(f"surrogate: expected a fitted surrogates.Surrogate, received {type(surrogate).__name__}")
+        if dtype not in _DTYPES:
+            raise SurrogateError(f"dtype: expected 'float64' or 'float32', received {dtype!r}")
+        if lstm_mode not in ("auto", "rev", "fwd"):
+            raise SurrogateError(f"lstm_mode: expected 'auto', 'rev' or 'fwd', received {lstm_mode!r}")
+        surrogate._check_fitted()
+        self.surrogate = surrogate
+        self.dtype = dtype
+        self.lstm_mode = lstm_mode
+        self._refresh()
+
+    # ------------------------------------------------------------------------------- state
+    def _refresh(self) -> None:
+        """Take the frozen copy of the network (and its folded numpy layers) from the surrogate."""
+        s = self.surrogate
+        self._source = s.module_
+        self.kind: str = s.config.kind
+        self.form: str = "condensed" if self.kind == "lstm" else "sparse"
+        self.lags: tuple[int, int, int] = tuple(s.config.lags)  # type: ignore[assignment]
+        self.sizes: tuple[int, int, int] = s.sizes
+        self.output_names: tuple[str, ...] = tuple(s.output_names_)
+        self.input_names: tuple[str, ...] = tuple(s.input_names_)
+        self.disturbance_names: tuple[str, ...] = tuple(s.disturbance_names_)
+        self._np_dtype, self._torch_dtype = _DTYPES[self.dtype]
+        self._module: PhysicalModel = s._module_as(self.dtype)
+        self._ltv_cache: dict[int, Any] = {}
+        self._window_index: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
+        self._skeleton: Any = None
+        if self.kind != "lstm":
+            with torch.no_grad():
+                layers, mask = _fused_layers(self._module)
+            p, ny = self.lags[0], self.sizes[0]
+            ky = p * ny
+            W1, b1 = (t.numpy() for t in layers[0])
+            self._W1y = np.ascontiguousarray(W1[:, :ky])          # (h1, p ny)
+            self._W1x_T = np.ascontiguousarray(W1[:, ky:].T)      # (q nu + r nd, h1)
+            self._b1 = b1.copy()
+            self._rest = [(np.ascontiguousarray(W.numpy()), b.numpy().copy()) for W, b in layers[1:]]
+            self._mask = mask.numpy().astype(self._np_dtype)
+            self._torch_layers = layers
+            self._torch_mask = mask
+
+    def _current(self) -> None:
+        if self.surrogate.__dict__.get("module_") is not self._source:
+            self._refresh()
+
+    @property
+    def ny(self) -> int:
+        return self.sizes[0]
+
+    @property
+    def nu(self) -> int:
+        return self.sizes[1]
+
+    @property
+    def nd(self) -> int:
+        return self.sizes[2]
+
+    def __repr__(self) -> str:
+        return f"SurrogatePredictor(kind={self.kind!r}, sizes={self.sizes}, lags={self.lags}, dtype={self.dtype!r}, form={self.form!r})"
+
+    # -------------------------------------------------------------------------- validation
+    def _hist(self, name: str, v: ArrayLike | None, width: int, rows: int) -> NDArray[Any]:
+        """The last ``rows`` rows of a history, validated (fast path for float64 arrays)."""
+        if v is None:
+            if rows == 0:
+                return np.zeros((0, width), self._np_dtype)
+            raise SurrogateError(f"{name}: expected an array of at least {rows} rows of history for lags, received None")
+        if not (type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 2 and v.shape[1] == width
+                and v.shape[0] >= rows and math.isfinite(v.sum())):
+            v = _arr(name, v, 2, width, min_rows=rows)
+        out = v[v.shape[0] - rows:]
+        return out if self._np_dtype is np.float64 else out.astype(self._np_dtype)
+
+    def _future(self, name: str, v: ArrayLike, width: int, rows: int | None) -> NDArray[Any]:
+        if not (type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 2 and v.shape[1] == width
+                and (rows is None or v.shape[0] == rows) and math.isfinite(v.sum())):
+            v = _arr(name, v, 2, width, rows=rows)
+        if v.shape[0] < 1:
+            raise SurrogateError(f"{name}: expected at least one step (N >= 1), received 0 rows")
+        return v if self._np_dtype is np.float64 else v.astype(self._np_dtype)
+
+    def _args(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
+              d: ArrayLike | None) -> tuple[NDArray[Any], ...]:
+        self._current()
+        ny, nu, nd = self.sizes
+        p, q, r = self.lags
+        uu = self._future("u", u, nu, None)
+        N = uu.shape[0]
+        dd = np.zeros((N, 0), self._np_dtype) if d is None and nd == 0 else self._future("d", d, nd, N)  # type: ignore[arg-type]
+        return (self._hist("y_past", y_past, ny, p), self._hist("u_past", u_past, nu, q - 1),
+                self._hist("d_past", d_past, nd, r - 1), uu, dd)
+
+    def _tensor(self, a: NDArray[Any]) -> torch.Tensor:
+        return torch.as_tensor(a, dtype=self._torch_dtype)
+
+    # ----------------------------------------------------------------------------- rollout
+    def rollout(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
+                d: ArrayLike | None) -> NDArray[np.float64]:
+        """Outputs ``y[1..N]`` ``(N, ny)`` of the surrogate driven by ``u`` and ``d`` (physical units)."""
+        args = self._args(y_past, u_past, d_past, u, d)
+        if self.kind == "lstm":
+            with torch.no_grad():
+                out = self._module.rollout(*(self._tensor(a) for a in args))
+            return out.numpy().astype(np.float64)
+        return self._rollout_arx(*args).astype(np.float64, copy=False)
+
+    def _windows(self, up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> NDArray[Any]:
+        """``(N, q nu + r nd)`` chronological input and disturbance windows of every step."""
+        q, r = self.lags[1], self.lags[2]
+        N = u.shape[0]
+        idx = self._window_index.get(N)
+        if idx is None:
+            idx = self._window_index[N] = (np.arange(N)[:, None] + np.arange(q), np.arange(N)[:, None] + np.arange(r))
+        us = np.concatenate((up, u)) if q > 1 else u
+        ds = np.concatenate((dp, d)) if r > 1 else d
+        return np.concatenate((us[idx[0]].reshape(N, -1), ds[idx[1]].reshape(N, -1)), axis=1)
+
+    def _rollout_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> NDArray[Any]:
+        p, ny = self.lags[0], self.sizes[0]
+        N = u.shape[0]
+        pre = self._windows(up, dp, u, d) @ self._W1x_T
+        pre += self._b1
+        W1y, rest, mask = self._W1y, self._rest, self._mask
+        Y = np.empty((p + N, ny), self._np_dtype)
+        Y[:p] = yp
+        tanh, dot = np.tanh, np.dot
+        for t in range(N):
+            a = dot(W1y, Y[t:t + p].reshape(-1))
+            a += pre[t]
+            for W, b in rest:
+                a = dot(W, tanh(a, out=a))
+                a += b
+            a += mask * Y[t + p - 1]
+            Y[t + p] = a
+        return Y[p:]
+
+    def _rollout_arx_torch(self, yp: torch.Tensor, up: torch.Tensor, dp: torch.Tensor, u: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        """The same rollout in torch (differentiable in ``u``; ``addmv`` keeps the graph small)."""
+        p, q, r = self.lags
+        layers, mask = self._torch_layers, self._torch_mask
+        W1, b1 = layers[0]
+        ky = p * self.sizes[0]
+        us = torch.cat([up, u], 0)
+        ds = torch.cat([dp, d], 0)
+        Uw = us.unfold(0, q, 1).transpose(1, 2).flatten(1)
+        Dw = ds.unfold(0, r, 1).transpose(1, 2).flatten(1)
+        pre = torch.addmm(b1, torch.cat([Uw, Dw], 1), W1[:, ky:].T).unbind(0)
+        Wy = W1[:, :ky]
+        rest = layers[1:]
+        ys = list(yp)
+        for t in range(u.shape[0]):
+            yw = ys[-1] if p == 1 else torch.cat(ys[len(ys) - p:])
+            a = torch.addmv(pre[t], Wy, yw)
+            for W, b in rest:
+                a = torch.addmv(b, W, torch.tanh(a))
+            ys.append(torch.addcmul(a, mask, ys[-1]))
+        return torch.stack(ys[p:])
+
+    # -------------------------------------------------------------------------------- VJP
+    def rollout_vjp(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
+                    d: ArrayLike | None, gy: ArrayLike) -> NDArray[np.float64]:
+        r"""Vector-Jacobian product of the rollout: :math:`(\partial\,\mathrm{vec} Y/\partial\,\mathrm{vec} U)^\top g_y`.
+
+        Parameters
+        ----------
+        gy : array_like
+            ``(N, ny)`` cotangent on ``y[1..N]`` (e.g. :math:`\partial J/\partial Y`).
+
+        Returns
+        -------
+        ndarray
+            ``(N, nu)``; one forward and one backward pass, no graph kept afterwards.
+        """
+        args = self._args(y_past, u_past, d_past, u, d)
+        N = args[3].shape[0]
+        g = self._future("gy", gy, self.ny, N)
+        yp, up, dp, dd = (self._tensor(a) for a in (args[0], args[1], args[2], args[4]))
+        ut = torch.tensor(args[3], dtype=self._torch_dtype, requires_grad=True)
+        with torch.enable_grad():
+            Y = (self._module.rollout(yp, up, dp, ut, dd) if self.kind == "lstm"
+                 else self._rollout_arx_torch(yp, up, dp, ut, dd))
+            (grad,) = torch.autograd.grad(Y, ut, grad_outputs=self._tensor(g))
+        return grad.numpy().astype(np.float64)
+
+    # -------------------------------------------------------------------------- linearize
+    def linearize(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
+                  d: ArrayLike | None) -> Any:
+        r"""Linearisation along the rollout of ``u``: ``qpmpc.ARXModel`` (LTV, horizon ``N``) or ``qpmpc.Prediction``.
+
+        Linear and MLP surrogates: the LTV-ARX model of :meth:`surrogates.Surrogate.linearize`
+        (one batched ``vmap(jacrev)`` call; a linear surrogate's is its own ARX model, computed once).
+        LSTM: :math:`G = \partial\,\mathrm{vec} Y / \partial\,\mathrm{vec} U` ``(N ny, N nu)`` of the
+        whole rollout and ``ψ = Ȳ - G Ū``, i.e. :math:`Y \approx \bar Y + G (U - \bar U)`.
+        """
+        from qpmpc import Prediction
+
+        args = self._args(y_past, u_past, d_past, u, d)
+        if self.kind == "linear":
+            N = args[3].shape[0]
+            m = self._ltv_cache.get(N)
+            if m is None:
+                m = self._ltv_cache[N] = _readonly(self.arx_skeleton().as_ltv(N))
+            return m
+        if self.kind == "mlp":
+            return ltv_arx(self._module, *args).model
+        lin = prediction_matrix(self._module, *args, mode=self.lstm_mode)
+        return Prediction.linearized(lin.G, lin.y_bar, lin.u_bar)  # type: ignore[arg-type]
+
+    # ---------------------------------------------------------------------- qpmpc problem
+    def arx_skeleton(self) -> Any:
+        """An LTI ``qpmpc.ARXModel`` with the surrogate's sizes and lags, to build the ``MPCProblem`` with.
+
+        Linear surrogates: their own ARX model (:meth:`surrogates.Surrogate.to_arx`). MLP: the
+        one-step linearisation at the training means (a local model; SQP replaces it every
+        iteration). LSTM: zero coefficients (sizes and lags only; an LSTM has no ARX form). The
+        problem must reserve every coefficient: ``dense_coefficients=True`` (see :meth:`make_problem`).
+        """
+        self._current()
+        if self._skeleton is None:
+            from qpmpc import ARXModel
+
+            ny, nu, nd = self.sizes
+            p, q, r = self.lags
+            if self.kind == "linear":
+                m = self.surrogate.to_arx()
+            elif self.kind == "mlp":
+                n = self.surrogate.normalizer_
+                at = lambda off, rows: np.repeat(np.asarray(off, np.float64)[None], rows, 0)
+                lin = ltv_arx(self.surrogate._module64(), at(n.y_offset, p), at(n.u_offset, q - 1),
+                              at(n.d_offset, r - 1), at(n.u_offset, 1), at(n.d_offset, 1)).model
+                m = ARXModel(lin.A[0], lin.B[0], lin.C[0], lin.e[0])  # type: ignore[union-attr]
+            else:
+                m = ARXModel(np.zeros((p, ny, ny)), np.zeros((q, ny, nu)), np.zeros((r, ny, nd)))
+            self._skeleton = _readonly(m)
+        return self._skeleton
+
+    def make_problem(self, horizon: int, **kwargs: Any) -> Any:
+        """A ``qpmpc.MPCProblem`` on :meth:`arx_skeleton` with ``dense_coefficients=True``.
+
+        ``kwargs`` are those of ``qpmpc.MPCProblem`` (weights, bounds, ``soft_outputs`` ...).
+        """
+        from qpmpc import MPCProblem
+
+        if "model" in kwargs:
+            raise SurrogateError("model: expected no model argument (the predictor supplies arx_skeleton()), received one")
+        dense = kwargs.pop("dense_coefficients", True)
+        if dense is not True:
+            raise SurrogateError(f"dense_coefficients: expected True (every linearisation must fit the QP pattern), received {dense!r}")
+        return MPCProblem(self.arx_skeleton(), horizon, dense_coefficients=True, **kwargs)
+
+    def step_shapes(self) -> dict[str, tuple[int, int]]:
+        """Shapes of the ``qpmpc.StepData`` histories for this surrogate: ``y_past``, ``u_past``, ``d_past``."""
+        ny, nu, nd = self.sizes
+        p, q, r = self.lags
+        return {"y_past": (p, ny), "u_past": (max(q - 1, 1), nu), "d_past": (r - 1, nd)}
+
+
+def _readonly(model: Any) -> Any:
+    for name in ("A", "B", "C", "e"):
+        getattr(model, name).flags.writeable = False
+    return model

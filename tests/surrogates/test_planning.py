@@ -1,0 +1,312 @@
+"""SurrogatePredictor: a trained surrogate inside qpmpc's SQP, GDM and SLSQP planners."""
+
+from __future__ import annotations
+
+import doctest
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="torch not installed (extra: torch)")
+
+from qpmpc import ARXModel, Prediction, ProblemError, Status, StepData
+from qpmpc.baselines import (
+    GDMOptions,
+    GDMSolver,
+    SLSQPOptions,
+    SLSQPSolver,
+    objective_gradient,
+)
+from qpmpc.build import prediction_matrix
+from qpmpc.problem import ResolvedStep
+from qpmpc.sqp import Linearizable, SQPOptions, SQPSolver, mpc_objective
+from surrogates import (
+    NotFittedError,
+    Surrogate,
+    SurrogateConfig,
+    SurrogateError,
+    SurrogatePredictor,
+    TrainConfig,
+)
+
+from .conftest import TINY, history
+
+KINDS = ["linear", "mlp", "lstm"]
+N = 6
+
+
+@pytest.fixture(scope="module")
+def fitted_q1(tiny_ds):  # type: ignore[no-untyped-def]
+    """Lags (1, 1, 1): qpmpc passes one row of u_past that the surrogate must ignore."""
+    out = {}
+    for kind in ("mlp", "lstm"):
+        cfg = SurrogateConfig(kind, lags=(1, 1, 1), seed=2, predict_delta=(True, False), **TINY)
+        out[kind] = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=2, batch_size=64, progress=False))
+    return out
+
+
+def _point(ds, lags):  # type: ignore[no-untyped-def]
+    return history(ds, 1, 6, lags, N)
+
+
+def test_docstring_examples() -> None:
+    import surrogates.planning
+
+    result = doctest.testmod(surrogates.planning, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_rollout_equals_surrogate_predict(fitted, tiny_ds, kind) -> None:  # type: ignore[no-untyped-def]
+    s = fitted[kind]
+    pred = SurrogatePredictor(s)
+    assert isinstance(pred, Linearizable)
+    assert pred.form == ("condensed" if kind == "lstm" else "sparse")
+    args = _point(tiny_ds, s.config.lags)
+    y = pred.rollout(*args)
+    assert y.shape == (N, 2) and y.dtype == np.float64
+    # Surrogate.predict runs the float32 network: equal to its precision
+    np.testing.assert_allclose(y, s.predict(*args), rtol=1e-5, atol=1e-4)
+    # the float64 rollout of the same network (Surrogate.prediction_matrix's y_bar): equal to rounding
+    np.testing.assert_allclose(y, s.prediction_matrix(*args, mode="rev").y_bar, rtol=1e-12, atol=1e-9)
+    # float32 arithmetic: close to the float64 rollout
+    np.testing.assert_allclose(SurrogatePredictor(s, "float32").rollout(*args), y, rtol=1e-5, atol=1e-3)
+    # longer histories: only the last p, q-1, r-1 rows count
+    yp, up, dp, u, d = args
+    longer = (np.vstack([yp[:1] + 5.0, yp]), np.vstack([up[:1] - 1.0, up]), np.vstack([dp[:1] + 3.0, dp]), u, d)
+    np.testing.assert_array_equal(pred.rollout(*longer), y)
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+def test_qpmpc_history_convention_with_q_equal_one(fitted_q1, tiny_ds, kind) -> None:  # type: ignore[no-untyped-def]
+    s = fitted_q1[kind]
+    pred = SurrogatePredictor(s)
+    assert pred.step_shapes() == {"y_past": (1, 2), "u_past": (1, 2), "d_past": (0, 1)}
+    yp, _, dp, u, d = history(tiny_ds, 0, 4, (1, 1, 1), N)
+    u_past = tiny_ds.u[0, 3:4]  # max(q-1, 1) = 1 row, as qpmpc.StepData passes it
+    y = pred.rollout(yp, u_past, dp, u, d)
+    np.testing.assert_allclose(y, s.predict(yp, u_past, dp, u, d), rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(y, s.predict(yp, u_past[:0], dp, u, d), rtol=1e-5, atol=1e-4)
+    np.testing.assert_array_equal(pred.rollout(yp, None, None, u, d), y)  # nothing needed: None is fine
+    lin = pred.linearize(yp, u_past, dp, u, d)
+    assert isinstance(lin, Prediction if kind == "lstm" else ARXModel)
+
+
+def _fd_jacobian(pred, args, h=1e-6):  # type: ignore[no-untyped-def]
+    yp, up, dp, u, d = args
+    G = np.empty((u.shape[0] * pred.ny, u.size))
+    for k in range(u.size):
+        e = np.zeros(u.size)
+        e[k] = h
+        e = e.reshape(u.shape)
+        G[:, k] = ((pred.rollout(yp, up, dp, u + e, d) - pred.rollout(yp, up, dp, u - e, d)) / (2 * h)).ravel()
+    return G
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_linearize_matches_finite_differences(fitted, tiny_ds, kind) -> None:  # type: ignore[no-untyped-def]
+    s = fitted[kind]
+    pred = SurrogatePredictor(s)
+    args = _point(tiny_ds, s.config.lags)
+    yp, up, dp, u, d = args
+    y = pred.rollout(*args)
+    lin = pred.linearize(*args)
+    if kind == "lstm":
+        assert isinstance(lin, Prediction)
+        G = lin.G
+        np.testing.assert_allclose((G @ u.ravel()).reshape(N, -1) + lin.psi, y, rtol=1e-12, atol=1e-9)  # exact at Ū
+    else:
+        assert isinstance(lin, ARXModel) and lin.time_varying and lin.horizon == N
+        assert (lin.p, lin.q, lin.r) == s.config.lags
+        np.testing.assert_allclose(lin.simulate(yp, up, dp, u, d), y, rtol=1e-12, atol=1e-9)  # exact at Ū
+        G = prediction_matrix(lin, N)
+    fd = _fd_jacobian(pred, args)
+    scale = np.abs(G).max()
+    np.testing.assert_allclose(G, fd, atol=1e-6 * scale)
+    assert np.abs(G).max() > 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_rollout_vjp_equals_G_transpose_gy(fitted, tiny_ds, kind) -> None:  # type: ignore[no-untyped-def]
+    s = fitted[kind]
+    pred = SurrogatePredictor(s)
+    args = _point(tiny_ds, s.config.lags)
+    lin = pred.linearize(*args)
+    G = lin.G if kind == "lstm" else prediction_matrix(lin, N)
+    gy = np.random.default_rng(4).standard_normal((N, 2))
+    with torch.no_grad():  # works inside no_grad too
+        g = pred.rollout_vjp(*args, gy)
+    assert type(g) is np.ndarray and g.shape == (N, 2) and g.dtype == np.float64
+    np.testing.assert_allclose(g.ravel(), G.T @ gy.ravel(), rtol=1e-10, atol=1e-10 * np.abs(G).max())
+    # no graph or gradient left on the network
+    for prm in pred._module.parameters():
+        assert not prm.requires_grad and prm.grad is None
+    assert torch.is_grad_enabled()
+
+
+def _problem(pred, **kw):  # type: ignore[no-untyped-def]
+    """Heat a zone into [293, 297] K at minimal fan power (output 1) with an input move weight."""
+    args = {"soft_outputs": (0,), "c_y": [0.0, 0.01], "R": np.diag([1e-3, 1.0]), "gamma": 10.0, "rho": 1.0,
+            "u_min": [285.0, 0.0], "u_max": [313.0, 1.0], "y_lo": 293.0, "y_hi": 297.0}
+    args.update(kw)
+    return pred.make_problem(N, **args)
+
+
+def _data(ds, lags):  # type: ignore[no-untyped-def]
+    p, q, r = lags
+    t = 8
+    return StepData(y_past=ds.y[2, t - p + 1:t + 1], u_past=ds.u[2, t - max(q - 1, 1):t], d_past=ds.d[2, t - r + 1:t],
+                    d_forecast=ds.d[2, t:t + N])
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+def test_sqp_reaches_at_most_the_gdm_objective(fitted, tiny_ds, kind) -> None:  # type: ignore[no-untyped-def]
+    s = fitted[kind]
+    pred = SurrogatePredictor(s)
+    pb = _problem(pred)
+    data = _data(tiny_ds, s.config.lags)
+    u0 = np.tile([295.0, 0.5], (N, 1))
+    form = "condensed" if kind == "lstm" else "sparse"
+    res = SQPSolver(pb, pred, "clarabel", form=form, sqp=SQPOptions(max_iter=20)).solve(data, u_init=u0)
+    gdm = GDMSolver(pb, pred).solve(data, u_init=u0)
+    assert res.status is Status.SOLVED and gdm.status is Status.SOLVED
+    assert all(b <= a for a, b in zip(res.objectives, res.objectives[1:]))  # monotone (line search)
+    assert res.objective <= gdm.objective + 1e-9 * max(1.0, abs(gdm.objective))
+    st = ResolvedStep.from_data(pb, data)
+    assert np.all(res.u >= st.u_min) and np.all(res.u <= st.u_max)
+    y = pred.rollout(st.y_past, st.u_past, st.d_past, res.u, st.d)
+    np.testing.assert_array_equal(res.y, y)
+    assert res.objective == pytest.approx(mpc_objective(pb, st, res.u, y), rel=1e-12)
+    # the form follows the predictor when not given
+    again = SQPSolver(pb, pred, "clarabel", sqp=SQPOptions(max_iter=20))
+    assert again.form == form
+    assert again.solve(data, u_init=u0).objective == pytest.approx(res.objective, rel=1e-9)
+
+
+def test_sqp_trust_region_with_a_prediction_and_an_unbounded_input(fitted, tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    s = fitted["lstm"]
+    pred = SurrogatePredictor(s)
+    pb = _problem(pred, u_min=[285.0, -np.inf], u_max=[np.inf, np.inf])
+    data = _data(tiny_ds, s.config.lags)
+    u0 = np.tile([295.0, 0.5], (N, 1))
+    solver = SQPSolver(pb, pred, "clarabel", form="condensed", sqp=SQPOptions(max_iter=1, trust_radius=0.2))
+    res = solver.solve(data, u_init=u0)
+    assert res.status is Status.SOLVED and res.iterations == 1
+    assert np.max(np.abs(res.u - u0)) <= 0.2 + 1e-6
+    assert res.objective <= res.objectives[0]
+    assert solver.solve(data).status is Status.SOLVED  # warm start: the shifted plan
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+def test_baselines_use_rollout_vjp(fitted, tiny_ds, kind) -> None:  # type: ignore[no-untyped-def]
+    s = fitted[kind]
+    pred = SurrogatePredictor(s)
+    calls = {"vjp": 0}
+    vjp = pred.rollout_vjp
+
+    def counting_vjp(*a):  # type: ignore[no-untyped-def]
+        calls["vjp"] += 1
+        return vjp(*a)
+
+    def no_linearize(*a):  # type: ignore[no-untyped-def]
+        raise AssertionError("the baselines should not linearise a model with rollout_vjp")
+
+    pred.rollout_vjp = counting_vjp  # type: ignore[method-assign]
+    pred.linearize = no_linearize  # type: ignore[method-assign]
+    pb = _problem(pred)
+    data = _data(tiny_ds, s.config.lags)
+    u0 = np.tile([295.0, 0.5], (N, 1))
+    gdm = GDMSolver(pb, pred, GDMOptions(iterations=5)).solve(data, u_init=u0)
+    assert calls["vjp"] == 5 and gdm.objective <= gdm.objectives[0]
+    sl = SLSQPSolver(pb, pred, SLSQPOptions(maxiter=5)).solve(data, u_init=u0)
+    assert calls["vjp"] > 5 and sl.status in (Status.SOLVED, Status.MAX_ITERATIONS)
+    assert sl.objective <= sl.objectives[0] + 1e-12
+    # the gradient equals the one from the linearisation (objective_gradient's other path)
+    st = ResolvedStep.from_data(pb, data)
+    _, g, _ = objective_gradient(pb, pred, st, u0)
+    del pred.linearize, pred.rollout_vjp  # back to the methods
+
+    class NoVJP:
+        rollout = staticmethod(pred.rollout)
+        linearize = staticmethod(pred.linearize)
+
+    _, g_lin, _ = objective_gradient(pb, NoVJP(), st, u0)
+    np.testing.assert_allclose(g, g_lin, rtol=1e-9, atol=1e-9 * np.abs(g_lin).max())
+
+
+def test_arx_skeleton_and_problem(fitted) -> None:  # type: ignore[no-untyped-def]
+    for kind, s in fitted.items():
+        pred = SurrogatePredictor(s)
+        m = pred.arx_skeleton()
+        assert isinstance(m, ARXModel) and not m.time_varying
+        assert (m.ny, m.nu, m.nd, m.p, m.q, m.r) == (*s.sizes, *s.config.lags)
+        assert (pred.output_names, pred.input_names, pred.disturbance_names) == (("T", "P"), ("TSup", "fan"), ("TOut",))
+        pb = pred.make_problem(4, soft_outputs=(0,))
+        assert pb.dense_coefficients and pb.model is m
+        if kind == "linear":
+            ref = s.to_arx()
+            for a in "ABCe":
+                np.testing.assert_allclose(getattr(m, a), getattr(ref, a), rtol=1e-12, atol=1e-12)
+    pred = SurrogatePredictor(fitted["mlp"])
+    with pytest.raises(SurrogateError, match="dense_coefficients: expected True"):
+        pred.make_problem(4, dense_coefficients=False)
+    with pytest.raises(SurrogateError, match="model: expected no model"):
+        pred.make_problem(4, model=pred.arx_skeleton())
+
+
+def test_linear_linearisation_is_the_arx_model(fitted, tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    s = fitted["linear"]
+    pred = SurrogatePredictor(s)
+    args = _point(tiny_ds, s.config.lags)
+    lin = pred.linearize(*args)
+    assert lin is pred.linearize(*args)  # computed once per horizon
+    ref = s.linearize(*args).model
+    for a in "ABCe":
+        np.testing.assert_allclose(getattr(lin, a), getattr(ref, a), rtol=1e-10, atol=1e-10)
+
+
+def test_refit_is_picked_up(tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    s = Surrogate(SurrogateConfig("linear", lags=(1, 1, 1))).fit(tiny_ds, TrainConfig(progress=False))
+    pred = SurrogatePredictor(s)
+    args = _point(tiny_ds, (1, 1, 1))
+    before = pred.rollout(*args)
+    s.fit(tiny_ds, TrainConfig(progress=False, ridge=10.0))
+    after = pred.rollout(*args)
+    assert not np.allclose(after, before)
+    np.testing.assert_allclose(after, s.predict(*args), rtol=1e-5, atol=1e-4)
+
+
+def test_bad_input_raises_naming_the_field(fitted, tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    s = fitted["mlp"]
+    pred = SurrogatePredictor(s)
+    yp, up, dp, u, d = _point(tiny_ds, s.config.lags)
+    with pytest.raises(SurrogateError, match=r"u: expected shape \(rows, 2\), received \(6, 3\)"):
+        pred.rollout(yp, up, dp, np.zeros((N, 3)), d)
+    with pytest.raises(SurrogateError, match="y_past: expected at least 2 rows"):
+        pred.rollout(yp[-1:], up, dp, u, d)
+    with pytest.raises(SurrogateError, match="u_past: expected at least 2 rows"):
+        pred.linearize(yp, up[-1:], dp, u, d)
+    with pytest.raises(SurrogateError, match=r"d: expected 6 rows \(the horizon\), received 5"):
+        pred.rollout(yp, up, dp, u, d[:-1])
+    bad = d.copy()
+    bad[2, 0] = np.nan
+    with pytest.raises(SurrogateError, match="d: expected finite values"):
+        pred.rollout(yp, up, dp, u, bad)
+    with pytest.raises(SurrogateError, match="u: expected a numeric array"):
+        pred.rollout(yp, up, dp, "abc", d)
+    with pytest.raises(SurrogateError, match=r"gy: expected 6 rows \(the horizon\), received 4"):
+        pred.rollout_vjp(yp, up, dp, u, d, np.zeros((4, 2)))
+    with pytest.raises(SurrogateError, match="d_past: expected an array of at least 1 rows"):
+        pred.rollout(yp, up, None, u, d)
+    with pytest.raises(SurrogateError, match="surrogate: expected a fitted surrogates.Surrogate"):
+        SurrogatePredictor(object())  # type: ignore[arg-type]
+    with pytest.raises(NotFittedError):
+        SurrogatePredictor(Surrogate(SurrogateConfig("mlp")))
+    with pytest.raises(SurrogateError, match="dtype: expected 'float64' or 'float32', received 'float16'"):
+        SurrogatePredictor(s, "float16")
+    with pytest.raises(SurrogateError, match="lstm_mode"):
+        SurrogatePredictor(s, lstm_mode="both")
+    lstm = SurrogatePredictor(fitted["lstm"])
+    with pytest.raises(ProblemError, match="form: expected 'condensed'"):
+        SQPSolver(_problem(lstm), lstm, form="sparse")
+
