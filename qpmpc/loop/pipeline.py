@@ -91,7 +91,7 @@ def build_controller(planner: str, formulation: CaseFormulation, surrogate: Any,
         solver = make_planner(planner, pb, options=options)
     else:
         pred = predictor if predictor is not None else predictor_for(surrogate)
-        skeleton = surrogate.to_arx() if kind == "linear" else pred.skeleton()
+        skeleton = surrogate.to_arx() if kind == "linear" else pred.arx_skeleton()
         dense = planner.startswith("sqp-")
         pb = formulation.problem(skeleton, dense_coefficients=True if dense else None)
         solver = make_planner(planner, pb, pred, options=options, sqp=sqp, baseline_options=baseline_options)
