@@ -339,6 +339,16 @@ class QPBuilder:
         """Validate step data against the problem (idempotent)."""
         return data if isinstance(data, ResolvedStep) else ResolvedStep.from_data(self.problem, data)
 
+    def _map_worthwhile(self, model: ARXModel) -> bool:
+        """Build the affine map only for a model used a second time in a row (receding horizon);
+        a new model at every call (SQP) takes the direct formulas instead of ``K`` probes."""
+        cached = self._maps.get(id(model))
+        if cached is not None and cached[0] is model:
+            return True
+        last = getattr(self, "_last_model", None)
+        self._last_model = model
+        return last is model
+
     def _history_map(self, model: ARXModel) -> tuple[object, NDArray[np.float64]]:
         """Linear map ``θ = [y_past, u_past, d_past, d] ↦ rhs`` (sparse form) or ``↦ ψ`` (condensed).
 
@@ -388,10 +398,13 @@ class QPBuilder:
             if self.form != "condensed":
                 raise ProblemError("model: a Prediction (Y = G U + ψ) needs the condensed form; build with form='condensed'")
             lin = st.model.psi.ravel()
-        else:
+        elif self._map_worthwhile(st.model):
             op, base = self._history_map(st.model)
             theta = np.concatenate((st.y_past.ravel(), st.u_past.ravel(), st.d_past.ravel(), st.d.ravel()))
             lin = op @ theta + base  # rhs (sparse form) or ψ (condensed), flattened (N·ny,)
+        else:  # a model seen once (an SQP linearisation): the direct formulas, no map to build
+            rhs = self._rhs(st, N)
+            lin = (rhs if self.form == "sparse" else self._free_response(st, rhs)).ravel()
         q = np.empty(lay.n)
         cu = st.c_u.ravel().copy()
         if self._has_R:

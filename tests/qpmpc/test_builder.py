@@ -172,3 +172,20 @@ def test_fast_path_rejects_what_the_slow_path_rejects() -> None:
     lo = np.where(np.isfinite(pb.u_min), pb.u_max + 1.0, -np.inf)
     with pytest.raises(ProblemError, match=r"u_min/u_max: expected u_min <= u_max"):
         b.step_vectors(StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, u_min=lo))
+
+
+@pytest.mark.parametrize("form", ["sparse", "condensed"])
+def test_new_model_direct_vectors_equal_the_cached_map(form) -> None:  # type: ignore[no-untyped-def]
+    """A model seen once takes the direct formulas; seen again, the affine map: same vectors."""
+    pb, data = random_problem(8, ltv=True)
+    pb2, _ = random_problem(9, ltv=True)
+    b = QPBuilder(pb, form)
+    step = StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, model=pb2.model)
+    first = b.vectors(step)  # direct
+    assert not b._maps or next(iter(b._maps.values()))[0] is not pb2.model  # noqa: SLF001
+    b.vectors(step)  # second use in a row: builds the map
+    assert next(iter(b._maps.values()))[0] is pb2.model  # noqa: SLF001
+    third = b.vectors(step)
+    for name in ("q", "lower", "upper"):
+        np.testing.assert_allclose(getattr(first, name), getattr(third, name), rtol=1e-12, atol=1e-12)
+    assert first.offset == pytest.approx(third.offset, rel=1e-12, abs=1e-12)
