@@ -206,7 +206,7 @@ def run_case(case: str, s: Settings, progress: bool = True) -> dict[str, Any]:
         planners = {}
         for planner in PLANNERS[kind]:
             planners[planner] = build_controller(planner, f, sur, predictor=pred).solver
-        sbs = SideBySide(planners, driver=ours[-1], model=pred)
+        sbs = SideBySide(planners, driver=ours[-1], model=f.scaled(pred))
         ctl = MPCController(sbs, safe_input=f.u_min)
         run_closed_loop(make_emulator(case), f, ctl, time_period=period, steps=steps,
                         name=f"{kind} side by side", progress=progress)

@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -131,6 +132,10 @@ class CaseFormulation:
         Soft-bounded outputs, in the order of the problem's ``soft_outputs``.
     power_indices : tuple of int
         Outputs that are priced powers (W); ``price_points`` gives each one's price forecast point.
+    output_scale : ndarray
+        ``(ny,)`` factors of the QP's output units (:mod:`qpmpc.loop.scaling`): powers enter the
+        problem in kW (``1e-3``), everything else as measured. :meth:`problem` and
+        :meth:`step_data` take physical values and scale them; plans are inputs, never scaled.
     """
 
     case: str
@@ -146,6 +151,7 @@ class CaseFormulation:
     soft: tuple[SoftBound, ...]
     power_indices: tuple[int, ...]
     price_points: tuple[str, ...]
+    output_scale: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.ones(0))
     _points: tuple[str, ...] = field(repr=False, default=())
 
     @property
@@ -180,10 +186,17 @@ class CaseFormulation:
         return self.step_s / _J_PER_KWH
 
     # ---------------------------------------------------------------------------- problem
-    def problem(self, model: ARXModel, *, dense_coefficients: bool | None = None) -> MPCProblem:
-        """The :class:`~qpmpc.MPCProblem` with ``model`` (sizes must match the formulation).
+    def scaled(self, model: Any) -> Any:
+        """A nonlinear (:class:`~qpmpc.sqp.Linearizable`) model in the problem's output units."""
+        from qpmpc.loop.scaling import ScaledModel
 
-        Default costs and bounds are placeholders of the right finiteness; each step's
+        return ScaledModel(model, self.output_scale)
+
+    def problem(self, model: ARXModel, *, dense_coefficients: bool | None = None) -> MPCProblem:
+        """The :class:`~qpmpc.MPCProblem` with the physical ``model`` (sizes must match).
+
+        The model is rescaled to the problem's output units (:attr:`output_scale`). Default
+        costs and bounds are placeholders of the right finiteness; each step's
         :meth:`step_data` carries the forecast values.
         """
         if not isinstance(model, ARXModel):
@@ -191,11 +204,13 @@ class CaseFormulation:
         want = (self.ny, self.nu, self.nd)
         if (model.ny, model.nu, model.nd) != want:
             raise ProblemError(f"model: expected (ny, nu, nd) = {want} of the formulation, got {(model.ny, model.nu, model.nd)}")
+        from qpmpc.loop.scaling import scale_arx
+
         N = self.horizon
         rng = self.u_max - self.u_min
         R = self.weights.move * np.diag(1.0 / rng**2)
         lo, hi, gamma = self._default_bounds()
-        return MPCProblem(model, N, soft_outputs=tuple(s.index for s in self.soft), R=R,
+        return MPCProblem(scale_arx(model, self.output_scale), N, soft_outputs=tuple(s.index for s in self.soft), R=R,
                           gamma=gamma, rho=self._rho(), u_min=self.u_min, u_max=self.u_max,
                           y_lo=lo, y_hi=hi, dense_coefficients=dense_coefficients)
 
@@ -204,8 +219,9 @@ class CaseFormulation:
 
     def _default_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         N = self.horizon
-        lo = np.array([-np.inf if s.lower is None else (s.lower if isinstance(s.lower, float) else 0.0) for s in self.soft])
-        hi = np.array([np.inf if s.upper is None else (s.upper if isinstance(s.upper, float) else 1.0) for s in self.soft])
+        sc = [self.output_scale[s.index] for s in self.soft]
+        lo = np.array([-np.inf if s.lower is None else (s.lower * c if isinstance(s.lower, float) else 0.0) for s, c in zip(self.soft, sc)])
+        hi = np.array([np.inf if s.upper is None else (s.upper * c if isinstance(s.upper, float) else 1.0) for s, c in zip(self.soft, sc)])
         gamma = np.array([self.weights.comfort if s.kind == "comfort" else self.weights.output_bounds for s in self.soft])
         return np.tile(lo, (N, 1)), np.tile(hi, (N, 1)), np.tile(gamma, (N, 1))
 
@@ -216,6 +232,7 @@ class CaseFormulation:
 
         ``forecast[name]`` holds ``N+1`` values at ``now, now+Δt, …, now+NΔt`` (BOPTEST's
         ``/forecast`` with ``horizon = N·Δt``, ``interval = Δt``); extra values are ignored.
+        ``y_past`` is in physical units (as measured); the step data are in the problem's.
         """
         N = self.horizon
         rows: dict[str, NDArray[np.float64]] = {}
@@ -230,7 +247,7 @@ class CaseFormulation:
         c_y = np.zeros((N, self.ny))
         k = self.price_to_cost()
         for idx, point in zip(self.power_indices, self.price_points, strict=True):
-            c_y[:, idx] = rows[point][:N] * k
+            c_y[:, idx] = rows[point][:N] * k / self.output_scale[idx]
         lo, hi, gamma = self._default_bounds()
         floor_gamma = self.weights.power_floor * float(np.max(c_y, initial=0.0))
         margin = self.weights.comfort_margin_K
@@ -238,14 +255,15 @@ class CaseFormulation:
             if s.kind == "power_floor":
                 gamma[:, j] = floor_gamma
             if isinstance(s.lower, str):
-                lo[:, j] = rows[s.lower][1:]
+                lo[:, j] = rows[s.lower][1:] * self.output_scale[s.index]
             if isinstance(s.upper, str):
-                hi[:, j] = rows[s.upper][1:]
+                hi[:, j] = rows[s.upper][1:] * self.output_scale[s.index]
             if s.kind == "comfort" and margin > 0:
                 mid = 0.5 * (lo[:, j] + hi[:, j])
                 lo[:, j] = np.minimum(lo[:, j] + margin, mid)
                 hi[:, j] = np.maximum(hi[:, j] - margin, mid)
-        return StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
+        y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
+        return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
                         y_lo=lo, y_hi=hi, gamma=gamma)
 
     def advance_payload(self, u: ArrayLike) -> dict[str, float]:
@@ -348,5 +366,7 @@ def formulate(
     u_max = np.array([spec.inputs[n].maximum for n in us])
     if not (u_max > u_min).all():
         raise ProblemError(f"inputs: expected inputs with a range (max > min), got bounds {list(zip(u_min, u_max))}")
+    scale = np.ones(len(ys))
+    scale[list(power_idx)] = 1e-3  # W -> kW
     return CaseFormulation(case, ys, us, ds, int(horizon), step, electricity_price, w, u_min, u_max,
-                           tuple(soft), power_idx, prices, tuple(dict.fromkeys(points)))
+                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)))

@@ -94,5 +94,5 @@ def build_controller(planner: str, formulation: CaseFormulation, surrogate: Any,
         skeleton = surrogate.to_arx() if kind == "linear" else pred.arx_skeleton()
         dense = planner.startswith("sqp-")
         pb = formulation.problem(skeleton, dense_coefficients=True if dense else None)
-        solver = make_planner(planner, pb, pred, options=options, sqp=sqp, baseline_options=baseline_options)
+        solver = make_planner(planner, pb, formulation.scaled(pred), options=options, sqp=sqp, baseline_options=baseline_options)
     return MPCController(solver, safe_input=formulation.u_min)

@@ -40,8 +40,10 @@ SQP_SOLVERS = ("sqp-osqp", "sqp-clarabel")
 PAPER_SOLVERS = ("gdm", "slsqp")
 
 #: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
-#: to 1e-6 relative on the objective.
+#: to 1e-6 relative on the objective. OSQP (first order) converges slowly on these LP-like QPs
+#: (linear energy costs, small quadratic terms): moderate tolerances, then solution polishing.
 LOOP_OPTIONS = SolverOptions(eps_abs=1e-7, eps_rel=1e-7, max_iter=20000)
+OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
 
 
 def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = None, *,
@@ -59,13 +61,14 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     model : Linearizable, optional
         Nonlinear model for ``sqp-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
     options : SolverOptions, optional
-        QP tolerances (default :data:`LOOP_OPTIONS`).
+        QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
     baseline_options : GDMOptions or SLSQPOptions, optional
     """
     if not isinstance(name, str):
         raise ProblemError(f"name: expected a planner name such as 'qp-osqp', got {type(name).__name__}")
-    opts = LOOP_OPTIONS if options is None else options
+    backend = name.split("-", 1)[1] if "-" in name else ""
+    opts = (OSQP_LOOP_OPTIONS if backend == "osqp" else LOOP_OPTIONS) if options is None else options
     lin = ARXLinearizable(problem.model) if model is None else model
     if name.startswith("qp-"):
         if model is not None:

@@ -59,11 +59,14 @@ def test_formulation_costs_and_bounds_follow_the_forecast(form) -> None:
     fc = {p: np.arange(N + 1, dtype=float) + 1.0 for p in form.forecast_points}
     fc["LowerSetp[1]"] = np.full(N + 1, 290.0)
     fc["UpperSetp[1]"] = np.full(N + 1, 297.0)
-    data = form.step_data(np.full((1, 4), 293.0), np.zeros((1, 2)), np.zeros((0, 2)), fc)
+    data = form.step_data(np.array([[293.0, 100.0, 50.0, 2000.0]]), np.zeros((1, 2)), np.zeros((0, 2)), fc)
+    np.testing.assert_allclose(data.y_past, [[293.0, 0.1, 0.05, 2.0]])
     k = 900.0 / 3.6e6
     pc = form.outputs.index("fcu_reaPCoo_y")
     assert form.price_points[form.power_indices.index(pc)] == "PriceElectricPowerDynamic"
-    np.testing.assert_allclose(data.c_y[:, pc], (np.arange(N) + 1.0) * k)
+    # powers enter the QP in kW: cost per kW is 1000x the cost per W
+    assert form.output_scale[pc] == 1e-3 and form.output_scale[0] == 1.0
+    np.testing.assert_allclose(data.c_y[:, pc], (np.arange(N) + 1.0) * k * 1e3)
     np.testing.assert_allclose(data.d_forecast[:, 0], np.arange(N) + 1.0)
     m = form.weights.comfort_margin_K
     np.testing.assert_allclose(data.y_lo[:, 0], 290.0 + m)
@@ -242,3 +245,28 @@ def test_closed_loop_over_real_http_matches_embedded(form) -> None:
     for k, v in local.kpis.items():
         if k != "time_rat" and v is not None:  # time_rat is wall time
             assert remote.kpis[k] == pytest.approx(v, rel=1e-9)
+
+
+def test_scaling_leaves_the_problem_unchanged(form) -> None:
+    """The scaled QP's plan and objective equal those of the problem in physical units."""
+    from qpmpc import MPCProblem, MPCSolver, SolverOptions, StepData
+
+    emu = make_emulator(CASE)
+    emu.set_step(900.0)
+    state = emu.set_scenario({"time_period": PERIOD, "electricity_price": "dynamic"})["time_period"]
+    fc = emu.get_forecast(list(form.forecast_points), form.forecast_horizon_s, 900.0)
+    y = np.array([[state[n] for n in Y]])
+    data = form.step_data(y, np.array([[293.0, 0.2]]), np.zeros((0, 2)), fc)
+    opts = SolverOptions(eps_abs=1e-9, eps_rel=1e-9)
+    scaled = MPCSolver(form.problem(_model()), "clarabel", options=opts).solve(data)
+    s = form.output_scale
+    pb = form.problem(_model())
+    phys_pb = MPCProblem(_model(), pb.horizon, pb.soft_outputs, R=pb.R, gamma=pb.gamma, rho=pb.rho,
+                         u_min=pb.u_min, u_max=pb.u_max, y_lo=pb.y_lo, y_hi=pb.y_hi)
+    soft_s = s[list(pb.soft_outputs)]
+    phys = MPCSolver(phys_pb, "clarabel", options=opts).solve(
+        StepData(y, data.u_past, data.d_forecast, data.d_past, c_y=data.c_y * s, y_lo=data.y_lo / soft_s,
+                 y_hi=data.y_hi / soft_s, gamma=data.gamma * soft_s))
+    np.testing.assert_allclose(scaled.u, phys.u, atol=1e-5)
+    np.testing.assert_allclose(scaled.y / s, phys.y, rtol=1e-6, atol=1e-3)
+    assert scaled.objective == pytest.approx(phys.objective, rel=1e-4, abs=1e-10)
