@@ -40,9 +40,9 @@ SQP_SOLVERS = ("sqp-osqp", "sqp-clarabel")
 PAPER_SOLVERS = ("gdm", "slsqp")
 
 #: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
-#: to 1e-6 relative on the objective. OSQP (first order) converges slowly on these LP-like QPs
+#: to 1e-6 relative on objectives of about 1e-3 (currency per step). OSQP (first order) converges slowly on these LP-like QPs
 #: (linear energy costs, small quadratic terms): moderate tolerances, then solution polishing.
-LOOP_OPTIONS = SolverOptions(eps_abs=1e-7, eps_rel=1e-7, max_iter=20000)
+LOOP_OPTIONS = SolverOptions(eps_abs=1e-10, eps_rel=1e-9, max_iter=200)
 OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
 
 

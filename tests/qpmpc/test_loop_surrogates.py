@@ -1,0 +1,124 @@
+"""Closed loop with trained surrogates: every planner of every model kind, the side-by-side
+comparison, the benchmark tables and ``qpmpc run`` (tiny data and networks)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from cases.emulators import make_emulator  # noqa: E402
+from qpmpc.controller import MPCController  # noqa: E402
+from qpmpc.loop import run_closed_loop  # noqa: E402
+from qpmpc.loop.benchmark import (  # noqa: E402
+    PLANNERS,
+    Settings,
+    SideBySide,
+    run_case,
+    speedup_min,
+    tables,
+)
+from qpmpc.loop.pipeline import build_controller, formulation_for, predictor_for  # noqa: E402
+from qpmpc.sqp import SQPOptions  # noqa: E402
+from surrogates import (  # noqa: E402
+    GenerationConfig,
+    Surrogate,
+    SurrogateConfig,
+    TrainConfig,
+    generate_dataset,
+)
+
+CASE = "bestest_air"
+PERIOD = "peak_heat_day"
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):  # type: ignore[no-untyped-def]
+    from concurrent.futures import ThreadPoolExecutor
+
+    cfg = GenerationConfig(CASE, n_trajectories=4, n_steps=80, step_s=900.0, warmup_s=0.0, hold_steps=(1, 3),
+                           fractions=(0.5, 0.25))
+    with ThreadPoolExecutor(1) as ex:
+        return generate_dataset(cfg, tmp_path_factory.mktemp("data"), executor=ex, progress=False)
+
+
+@pytest.fixture(scope="module")
+def surrogates(dataset):  # type: ignore[no-untyped-def]
+    out = {"linear": Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(dataset, TrainConfig(progress=False, device="cpu", closed_form=True))}
+    small = TrainConfig(epochs=2, progress=False, device="cpu", batch_size=64, patience=None)
+    out["mlp"] = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=16, layers=2)).fit(dataset, small)
+    out["lstm"] = Surrogate(SurrogateConfig("lstm", lags=(1, 2, 2), hidden=8, lstm_hidden=8, enc_layers=1, dec_layers=1)).fit(dataset, small)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["linear", "mlp", "lstm"])
+def test_every_planner_drives_the_loop(kind, surrogates) -> None:  # type: ignore[no-untyped-def]
+    sur = surrogates[kind]
+    f = formulation_for(sur, CASE, horizon=4, electricity_price="dynamic")
+    for planner in PLANNERS[kind]:
+        ctl = build_controller(planner, f, sur, sqp=SQPOptions(max_iter=3))
+        res = run_closed_loop(make_emulator(CASE), f, ctl, time_period=PERIOD, steps=3, name=planner)
+        assert res.completed and res.steps == 3, planner
+        assert all(s in ("solution", "shifted") for s in res.source), (planner, res.source, res.messages)
+        assert np.isfinite(res.objective[0]), planner
+        assert np.all((res.u >= f.u_min - 1e-9) & (res.u <= f.u_max + 1e-9)), planner
+
+
+def test_qp_planner_needs_a_linear_model(surrogates) -> None:  # type: ignore[no-untyped-def]
+    f = formulation_for(surrogates["mlp"], CASE)
+    with pytest.raises(ValueError, match="qp-clarabel.*'mlp' surrogate"):
+        build_controller("qp-clarabel", f, surrogates["mlp"])
+
+
+def test_side_by_side_linear_qp_is_never_beaten(surrogates) -> None:  # type: ignore[no-untyped-def]
+    """On the linear model the QP is the global optimum: no baseline finds a lower objective."""
+    sur = surrogates["linear"]
+    f = formulation_for(sur, CASE, horizon=6, electricity_price="dynamic")
+    pred = predictor_for(sur)
+    planners = {p: build_controller(p, f, sur, predictor=pred).solver for p in PLANNERS["linear"]}
+    sbs = SideBySide(planners, driver="qp-clarabel", model=f.scaled(pred))
+    run_closed_loop(make_emulator(CASE), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=8)
+    J = {k: np.array(v) for k, v in sbs.objectives.items()}
+    for base in ("gdm", "slsqp"):
+        assert np.all(J["qp-clarabel"] <= J[base] + 1e-6 * np.abs(J[base]) + 1e-12), base
+    shares = sbs.shares()
+    assert shares["qp-clarabel"]["le_best_paper"] == 1.0
+    assert shares["qp-clarabel"]["within_1e-6_of_best"] >= 0.85  # OSQP may be a hair lower within its tolerance
+    assert all(len(v) == 8 for v in sbs.times.values())
+
+
+def test_benchmark_case_tables(surrogates, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import qpmpc.loop.benchmark as bm
+
+    monkeypatch.setattr(bm, "_surrogate", lambda case, kind, s, progress: surrogates[kind])
+    s = Settings(cases=(CASE,), period={CASE: PERIOD}, days=3 / 96, price="dynamic", kinds=("linear", "mlp"),
+                 data={CASE: (4, 80)}, epochs={"linear": 1, "mlp": 2}, hidden=16, models_dir=tmp_path / "m",
+                 out_dir=tmp_path / "out", quick=True)
+    res = run_case(CASE, s, progress=False)
+    rows = {(r["model"], r["solver"]) for r in res["rows"]}
+    assert rows == {("linear", p) for p in PLANNERS["linear"]} | {("mlp", p) for p in PLANNERS["mlp"]} | {("—", "baseline")}
+    assert set(res["side_by_side"]) == {"linear", "mlp"}
+    x = speedup_min([res])
+    assert math.isfinite(x) and x > 0
+    text = tables([res], "test", s, 1.0)
+    assert "| linear | QP-Clarabel |" in text and text.rstrip().endswith(f"qp_speedup_vs_paper_solvers_min={x:.1f}")
+    assert Path(res["plot"]).exists()
+    assert (tmp_path / "out" / "runs" / CASE / "mlp-sqp-osqp" / "steps.csv").exists()
+
+
+def test_qpmpc_run_command(surrogates, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from qpmpc.cli import main
+
+    model = surrogates["linear"].save(tmp_path / "lin.pt")
+    out = tmp_path / "run"
+    code = main(["run", "--model", str(model), "--days", "0.05", "--out", str(out), "--quiet", "--horizon", "4"])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "discomfort (Kh/zone)" in text and "baseline" in text and f"plot: {out / 'control.png'}" in text
+    assert (out / "mpc" / "run.json").exists() and (out / "baseline" / "steps.csv").exists()
+    assert main(["run", "--model", str(tmp_path / "missing.pt")]) == 2
+    assert "--model: expected a saved surrogate file" in capsys.readouterr().err
