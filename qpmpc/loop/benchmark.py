@@ -148,11 +148,14 @@ class Settings:
     models_dir: Path
     out_dir: Path
     quick: bool
+    pretrained: dict[tuple[str, str], Path] = field(default_factory=dict)
 
 
 def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
     from surrogates import Surrogate, SurrogateConfig, TrainConfig
 
+    if (case, kind) in s.pretrained:
+        return Surrogate.load(s.pretrained[(case, kind)])
     K, T = s.data[case]
     path = s.models_dir / f"{case}-{kind}-h{s.hidden}-{K}x{T}-e{s.epochs[kind]}.pt"
     if path.exists():
@@ -245,7 +248,9 @@ def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, 
              f"Command: `{command}`  ", f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
              f"Python {platform.python_version()}; wall time {wall_s:.0f} s.  ",
              f"Settings: {settings.days:g} day(s) of each period at 900 s steps, horizon 10, price `{settings.price}`, "
-             f"data per case {dict(settings.data)} (trajectories × steps), epochs {dict(settings.epochs)}, width {settings.hidden}.", ""]
+             f"data per case {dict(settings.data)} (trajectories × steps), epochs {dict(settings.epochs)}, width {settings.hidden}"
+             + (f"; pre-trained surrogates: {', '.join(f'{c}:{k}={p}' for (c, k), p in settings.pretrained.items())}" if settings.pretrained else "")
+             + ".", ""]
     for r in results:
         lines += [f"## {r['case']} · `{r['period']}` · {r['steps']} steps", "",
                   "| Model | Solver | Power (kWh/m²) | Discomfort (Kh/zone) | Cost (/m²) | median step (s) | p90 step (s) | mean objective | fallbacks | paper: power / discomfort / time |",
@@ -289,8 +294,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--kinds", nargs="+", default=["linear", "mlp", "lstm"], choices=("linear", "mlp", "lstm"))
     ap.add_argument("--models-dir", default="runs/bench-models", help="cache of datasets and trained surrogates")
     ap.add_argument("--out", default=None, help="folder of the report, runs and figures (default runs/bench-closed-loop[-quick])")
+    ap.add_argument("--model", action="append", default=[], metavar="CASE:KIND=PT",
+                    help="use this saved surrogate (qpmpc train) instead of training one, e.g. bestest_air:mlp=models/mlp.pt")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
+    pretrained: dict[tuple[str, str], Path] = {}
+    for spec in args.model:
+        key, sep, path = spec.partition("=")
+        case_, sep2, kind_ = key.partition(":")
+        if not sep or not sep2 or kind_ not in PLANNERS or not Path(path).exists():
+            ap.error(f"--model: expected CASE:KIND=PATH with KIND in {list(PLANNERS)} and an existing file, got {spec!r}")
+        pretrained[(case_, kind_)] = Path(path)
     if args.days is not None and not args.days > 0:
         ap.error(f"--days: expected a positive number, got {args.days}")
     from cases.specs import list_cases
@@ -310,7 +324,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         hidden=32 if quick else 256,
         models_dir=Path(args.models_dir),
         out_dir=Path(args.out or ("runs/bench-closed-loop-quick" if quick else "runs/bench-closed-loop")),
-        quick=quick)
+        quick=quick, pretrained=pretrained)
     t0 = time.perf_counter()
     results = run_benchmark(settings, progress=not args.quiet)
     text = tables(results, "qpmpc bench closed-loop " + " ".join(argv if argv is not None else sys.argv[1:]), settings,
