@@ -20,9 +20,22 @@ imports torch. With ``Y = F(U)`` the surrogate's rollout over the horizon from t
   (one reverse pass through the rollout), the gradient the GDM and SLSQP baselines need.
 
 The rollout of linear and MLP surrogates runs in numpy on the network with its normalisation folded
-into the first and last layers; Jacobians and vector-Jacobian products come from torch autograd on a
-frozen float64 copy of the network. Inputs that are already float64 arrays of the right shape are
-used without copying.
+into the first and last layers (``W_1' z + b_1'``, tanh, ..., ``W_L' h + b_L'`` plus ``m * y[t]`` for
+the outputs predicted as increments, mask ``m``). Their derivatives are analytic and in numpy too
+(``derivatives="numpy"``, the default): the linearisation runs the rollout once keeping the tanh
+activations ``h_l[t]`` of the ``N`` windows, then one reverse pass batched over the windows,
+
+.. math::
+
+    J[t] = \partial y[t+1] / \partial \bar z[t]
+         = W_L' D_{L-1}[t] W_{L-1} \cdots D_1[t] W_1' + [\,0 \;\; \operatorname{diag}(m) \;\; 0\,],
+    \qquad D_l[t] = \operatorname{diag}(1 - h_l[t]^2),
+
+(the identity block on ``y[t]``, the newest lag of the window), and ``rollout_vjp`` is one reverse pass
+through the sequential rollout. ``derivatives="torch"`` keeps the earlier torch paths
+(:func:`surrogates.linearize.ltv_arx`'s ``vmap(jacrev)``, autograd through the rollout); LSTMs
+always use torch autograd on a frozen copy of the network. Inputs that are already float64 arrays of
+the right shape are used without copying.
 """
 
 from __future__ import annotations
@@ -62,6 +75,11 @@ class SurrogatePredictor:
         search on small objective differences may notice.
     lstm_mode : {"auto", "rev", "fwd"}
         How ``G`` of an LSTM is computed (see :meth:`surrogates.Surrogate.prediction_matrix`).
+    derivatives : {"numpy", "torch"}
+        Linear and MLP surrogates: ``"numpy"`` (default) computes :meth:`linearize` and
+        :meth:`rollout_vjp` analytically in numpy (several times faster); ``"torch"`` uses
+        :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``) and autograd through the rollout.
+        Both agree to rounding (about 1e-13 relative). Ignored for LSTMs (always torch).
 
     Attributes
     ----------
@@ -101,17 +119,21 @@ class SurrogatePredictor:
     ('solved', True)
     """
 
-    def __init__(self, surrogate: Surrogate, dtype: str = "float64", *, lstm_mode: str = "auto") -> None:
+    def __init__(self, surrogate: Surrogate, dtype: str = "float64", *, lstm_mode: str = "auto",
+                 derivatives: str = "numpy") -> None:
         if not isinstance(surrogate, Surrogate):
             raise SurrogateError(f"surrogate: expected a fitted surrogates.Surrogate, received {type(surrogate).__name__}")
         if dtype not in _DTYPES:
             raise SurrogateError(f"dtype: expected 'float64' or 'float32', received {dtype!r}")
         if lstm_mode not in ("auto", "rev", "fwd"):
             raise SurrogateError(f"lstm_mode: expected 'auto', 'rev' or 'fwd', received {lstm_mode!r}")
+        if derivatives not in ("numpy", "torch"):
+            raise SurrogateError(f"derivatives: expected 'numpy' or 'torch', received {derivatives!r}")
         surrogate._check_fitted()
         self.surrogate = surrogate
         self.dtype = dtype
         self.lstm_mode = lstm_mode
+        self.derivatives = derivatives
         self._refresh()
 
     # ------------------------------------------------------------------------------- state
@@ -130,17 +152,26 @@ class SurrogatePredictor:
         self._module: PhysicalModel = s._module_as(self.dtype)
         self._ltv_cache: dict[int, Any] = {}
         self._window_index: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
+        self._y_window_index: dict[int, NDArray[np.intp]] = {}
+        self._last_forward: tuple[tuple[int, bytes], tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]] | None = None
         self._skeleton: Any = None
         if self.kind != "lstm":
+            _check_tanh_chain(self._module)
             with torch.no_grad():
                 layers, mask = _fused_layers(self._module)
             p, ny = self.lags[0], self.sizes[0]
             ky = p * ny
+            ku = self.lags[1] * self.sizes[1]
             W1, b1 = (t.numpy() for t in layers[0])
+            self._W1 = np.ascontiguousarray(W1)                   # (h1, nz), for the Jacobian
             self._W1y = np.ascontiguousarray(W1[:, :ky])          # (h1, p ny)
+            self._W1y_T = np.ascontiguousarray(self._W1y.T)       # (p ny, h1), for the VJP
+            self._W1u = np.ascontiguousarray(W1[:, ky:ky + ku])   # (h1, q nu), for the VJP
             self._W1x_T = np.ascontiguousarray(W1[:, ky:].T)      # (q nu + r nd, h1)
             self._b1 = b1.copy()
             self._rest = [(np.ascontiguousarray(W.numpy()), b.numpy().copy()) for W, b in layers[1:]]
+            self._rest_T = [np.ascontiguousarray(W.T) for W, _ in self._rest]  # for the VJP
+            self._diag = (np.arange(ny), np.arange(ky - ny, ky))  # J entries of the identity term m * y[t]
             self._mask = mask.numpy().astype(self._np_dtype)
             self._torch_layers = layers
             self._torch_mask = mask
@@ -222,23 +253,44 @@ class SurrogatePredictor:
         return np.concatenate((us[idx[0]].reshape(N, -1), ds[idx[1]].reshape(N, -1)), axis=1)
 
     def _rollout_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> NDArray[Any]:
+        return self._forward_arx(yp, up, dp, u, d)[0][self.lags[0]:].copy()  # a copy: Y stays cached
+
+    def _forward_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
+                     d: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]:
+        """The rollout, keeping what the derivatives need.
+
+        Returns ``Y (p + N, ny)`` (``y[-p+1..N]``: the history then the rollout), the input and
+        disturbance windows ``X (N, q nu + r nd)`` and the tanh activations ``H[l] (N, width)``
+        of every step, ``H[l]`` being the input of layer ``l + 1`` (``self._rest[l]``).
+
+        The last pass is kept (read-only for its users) and returned again for the same inputs
+        (byte for byte): the SQP linearises at the point it has just rolled out (the initial plan,
+        then each accepted line-search point), so :meth:`linearize` there costs only the backward pass.
+        """
+        key = (u.shape[0], b"".join((yp.tobytes(), up.tobytes(), dp.tobytes(), u.tobytes(), d.tobytes())))
+        last = self._last_forward
+        if last is not None and last[0] == key:
+            return last[1]
         p, ny = self.lags[0], self.sizes[0]
         N = u.shape[0]
-        pre = self._windows(up, dp, u, d) @ self._W1x_T
+        X = self._windows(up, dp, u, d)
+        pre = X @ self._W1x_T
         pre += self._b1
         W1y, rest, mask = self._W1y, self._rest, self._mask
         Y = np.empty((p + N, ny), self._np_dtype)
         Y[:p] = yp
+        H = [np.empty((N, W.shape[1]), self._np_dtype) for W, _ in rest]
         tanh, dot = np.tanh, np.dot
         for t in range(N):
             a = dot(W1y, Y[t:t + p].reshape(-1))
             a += pre[t]
-            for W, b in rest:
-                a = dot(W, tanh(a, out=a))
+            for (W, b), Hl in zip(rest, H):
+                a = dot(W, tanh(a, out=Hl[t]))
                 a += b
             a += mask * Y[t + p - 1]
             Y[t + p] = a
-        return Y[p:]
+        self._last_forward = (key, (Y, X, H))
+        return Y, X, H
 
     def _rollout_arx_torch(self, yp: torch.Tensor, up: torch.Tensor, dp: torch.Tensor, u: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         """The same rollout in torch (differentiable in ``u``; ``addmv`` keeps the graph small)."""
@@ -275,11 +327,15 @@ class SurrogatePredictor:
         Returns
         -------
         ndarray
-            ``(N, nu)``; one forward and one backward pass, no graph kept afterwards.
+            ``(N, nu)``; one forward and one backward pass, no graph kept afterwards (linear and
+            MLP: in numpy, the forward pass reused when the last call had the same inputs; with
+            ``derivatives="torch"`` or an LSTM: torch autograd).
         """
         args = self._args(y_past, u_past, d_past, u, d)
         N = args[3].shape[0]
         g = self._future("gy", gy, self.ny, N)
+        if self.kind != "lstm" and self.derivatives == "numpy":
+            return self._vjp_arx(*args, g).astype(np.float64, copy=False)
         yp, up, dp, dd = (self._tensor(a) for a in (args[0], args[1], args[2], args[4]))
         ut = torch.tensor(args[3], dtype=self._torch_dtype, requires_grad=True)
         with torch.enable_grad():
@@ -293,8 +349,10 @@ class SurrogatePredictor:
                   d: ArrayLike | None) -> Any:
         r"""Linearisation along the rollout of ``u``: ``qpmpc.ARXModel`` (LTV, horizon ``N``) or ``qpmpc.Prediction``.
 
-        Linear and MLP surrogates: the LTV-ARX model of :meth:`surrogates.Surrogate.linearize`
-        (one batched ``vmap(jacrev)`` call; a linear surrogate's is its own ARX model, computed once).
+        Linear surrogates: their own ARX model (computed once per horizon). MLP: the LTV-ARX model
+        of :meth:`surrogates.Surrogate.linearize`, by default analytically in numpy (one rollout
+        keeping the activations, then one reverse pass batched over the ``N`` windows; see the module
+        notes), with ``derivatives="torch"`` from :func:`surrogates.linearize.ltv_arx`.
         LSTM: :math:`G = \partial\,\mathrm{vec} Y / \partial\,\mathrm{vec} U` ``(N ny, N nu)`` of the
         whole rollout and ``ψ = Ȳ - G Ū``, i.e. :math:`Y \approx \bar Y + G (U - \bar U)`.
         """
@@ -308,9 +366,84 @@ class SurrogatePredictor:
                 m = self._ltv_cache[N] = _readonly(self.arx_skeleton().as_ltv(N))
             return m
         if self.kind == "mlp":
+            if self.derivatives == "numpy":
+                return self._ltv_arx(*args)
             return ltv_arx(self._module, *args).model
         lin = prediction_matrix(self._module, *args, mode=self.lstm_mode)
         return Prediction.linearized(lin.G, lin.y_bar, lin.u_bar)  # type: ignore[arg-type]
+
+    def _ltv_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> Any:
+        """LTV-ARX model along the rollout, as :func:`surrogates.linearize.ltv_arx` but analytic in numpy."""
+        from qpmpc import ARXModel
+
+        ny, nu, nd = self.sizes
+        p, q, r = self.lags
+        Y, X, H = self._forward_arx(yp, up, dp, u, d)
+        N = u.shape[0]
+        rows = N * ny
+        rest = self._rest
+        if rest:
+            # output side first: M[t] = W_L' D_{L-1}[t] ... stays (N, ny, width)
+            M = rest[-1][0] * (1.0 - H[-1] * H[-1])[:, None, :]
+            for (W, _), Hl in zip(reversed(rest[:-1]), reversed(H[:-1])):
+                M = (M.reshape(rows, -1) @ W).reshape(N, ny, -1)
+                M *= (1.0 - Hl * Hl)[:, None, :]
+            J = (M.reshape(rows, -1) @ self._W1).reshape(N, ny, -1)  # (N, ny, nz)
+        else:
+            J = np.repeat(self._W1[None], N, 0)
+        J[:, self._diag[0], self._diag[1]] += self._mask            # y[t+1] = m * y[t] + f(z[t])
+        Yw = Y[self._y_index(N)].reshape(N, p * ny)
+        Z = np.concatenate((Yw, X), axis=1)                         # (N, nz), ltv_arx's window layout
+        e = Y[p:] - np.matmul(J, Z[:, :, None])[:, :, 0]
+        if J.dtype != np.float64:
+            J, e = J.astype(np.float64), e.astype(np.float64)
+        ky, ku = p * ny, q * nu
+        # window position p-1-i is lag i (A[i] multiplies y[t-i])
+        A = np.ascontiguousarray(J[:, :, :ky].reshape(N, ny, p, ny).transpose(0, 2, 1, 3)[:, ::-1])
+        B = np.ascontiguousarray(J[:, :, ky:ky + ku].reshape(N, ny, q, nu).transpose(0, 2, 1, 3)[:, ::-1])
+        C = np.ascontiguousarray(J[:, :, ky + ku:].reshape(N, ny, r, nd).transpose(0, 2, 1, 3)[:, ::-1])
+        return ARXModel(A, B, C, e)
+
+    def _y_index(self, N: int) -> NDArray[np.intp]:
+        """``(N, p)`` row indices into ``Y`` of every step's chronological output window."""
+        idx = self._y_window_index.get(N)
+        if idx is None:
+            idx = self._y_window_index[N] = np.arange(N)[:, None] + np.arange(self.lags[0])
+        return idx
+
+    def _vjp_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any],
+                 gy: NDArray[Any]) -> NDArray[Any]:
+        r"""``G^T g_y`` by one reverse pass through the sequential rollout (numpy; linear and MLP).
+
+        With :math:`\lambda` the cotangent of ``y[-p+1..N]`` (``g_y`` on the rollout), for
+        ``t = N-1 .. 0``: :math:`v = J[t]^\top \lambda[t+1]` through the layers, then
+        :math:`\lambda[t-i] \mathrel{+}= A_i[t]^\top \lambda[t+1]` (the ``y`` part of ``v``) and the
+        ``u`` part goes to :math:`u[t-j]`; the latter for all ``t`` in one product at the end.
+        """
+        ny, nu = self.sizes[0], self.sizes[1]
+        p, q = self.lags[0], self.lags[1]
+        N = u.shape[0]
+        _, _, H = self._forward_arx(yp, up, dp, u, d)
+        S = [1.0 - Hl * Hl for Hl in H]
+        rest_T, W1y_T, mask = self._rest_T, self._W1y_T, self._mask
+        lam = np.zeros((p + N, ny), self._np_dtype)
+        lam[p:] = gy
+        V = np.empty((N, self._W1.shape[0]), self._np_dtype)  # cotangents of the first pre-activations
+        dot = np.dot
+        for t in range(N - 1, -1, -1):
+            g = lam[t + p]                                  # complete: every later step is done
+            v = g
+            for k in range(len(rest_T) - 1, -1, -1):
+                v = dot(rest_T[k], v)
+                v *= S[k][t]
+            V[t] = v
+            lam[t + p - 1] += mask * g
+            lam[t:t + p] += dot(W1y_T, V[t]).reshape(p, ny)
+        Gw = (V @ self._W1u).reshape(N, q, nu)              # cotangents of the input windows
+        gu = np.zeros((N + q - 1, nu), self._np_dtype)      # u[-q+1 .. N-1]
+        for j in range(q):
+            gu[j:j + N] += Gw[:, j]
+        return gu[q - 1:]
 
     # ---------------------------------------------------------------------- qpmpc problem
     def arx_skeleton(self) -> Any:
@@ -359,6 +492,17 @@ class SurrogatePredictor:
         ny, nu, nd = self.sizes
         p, q, r = self.lags
         return {"y_past": (p, ny), "u_past": (max(q - 1, 1), nu), "d_past": (r - 1, nd)}
+
+
+def _check_tanh_chain(model: PhysicalModel) -> None:
+    """The numpy paths (and :func:`surrogates.linearize._fused_layers`) assume ``Linear (Tanh Linear)*``."""
+    net = getattr(model.net, "net", None)
+    mods = list(net) if isinstance(net, torch.nn.Sequential) else [net]
+    ok = bool(mods) and len(mods) % 2 == 1 and all(
+        isinstance(m, torch.nn.Linear if i % 2 == 0 else torch.nn.Tanh) for i, m in enumerate(mods))
+    if not ok:
+        names = [type(m).__name__ for m in mods]
+        raise SurrogateError(f"surrogate: expected a Linear/Tanh chain for a linear or mlp network, received {names}")
 
 
 def _readonly(model: Any) -> Any:

@@ -310,3 +310,136 @@ def test_bad_input_raises_naming_the_field(fitted, tiny_ds) -> None:  # type: ig
     with pytest.raises(ProblemError, match="form: expected 'condensed'"):
         SQPSolver(_problem(lstm), lstm, form="sparse")
 
+
+
+# --------------------------------------------------------------- numpy derivatives (MLP, linear)
+_DERIV_CASES = [  # (lags, predict_delta, normalization, randomised weights)
+    ((2, 3, 2), (True, False), "standard", False),
+    ((1, 1, 1), True, "minmax", False),
+    ((1, 1, 1), False, "standard", True),
+    ((3, 1, 2), (False, True), "minmax", True),
+    ((1, 4, 1), True, "standard", True),
+    ((2, 2, 3), False, "minmax", False),
+]
+
+
+def _deriv_surrogate(tiny_ds, lags, delta, norm, randomise, kind="mlp"):  # type: ignore[no-untyped-def]
+    cfg = SurrogateConfig(kind, lags=lags, seed=3, predict_delta=delta, normalization=norm, **TINY)
+    s = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=1, batch_size=64, progress=False))
+    if randomise:  # larger weights than the initialisation: saturating tanh, far from linear
+        g = torch.Generator().manual_seed(7)
+        with torch.no_grad():
+            for prm in s.module_.net.parameters():
+                prm.copy_(torch.randn(prm.shape, generator=g) * 0.8)
+    return s
+
+
+@pytest.mark.parametrize("lags, delta, norm, randomise", _DERIV_CASES)
+def test_numpy_linearisation_equals_torch_ltv_arx(tiny_ds, lags, delta, norm, randomise) -> None:  # type: ignore[no-untyped-def]
+    from surrogates.linearize import ltv_arx
+
+    s = _deriv_surrogate(tiny_ds, lags, delta, norm, randomise)
+    pred = SurrogatePredictor(s)
+    assert pred.derivatives == "numpy"
+    args = pred._args(*history(tiny_ds, 1, 7, lags, N))
+    ref = ltv_arx(pred._module, *args)
+    lin = pred.linearize(*args)
+    assert isinstance(lin, ARXModel) and lin.horizon == N and (lin.p, lin.q, lin.r) == lags
+    for a in "ABCe":
+        x, y = getattr(lin, a), getattr(ref.model, a)
+        assert x.shape == y.shape and x.dtype == np.float64
+        np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(y).max()))
+    y_bar = pred.rollout(*args)
+    np.testing.assert_allclose(y_bar, ref.y_bar, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(lin.simulate(*args), y_bar, rtol=1e-12, atol=1e-9)  # exact at Ū
+    # the torch path is still there and gives the same model
+    slow = SurrogatePredictor(s, derivatives="torch").linearize(*args)
+    for a in "ABCe":
+        np.testing.assert_allclose(getattr(lin, a), getattr(slow, a), rtol=1e-10, atol=1e-10)
+    # central differences of the (numpy) rollout
+    G = prediction_matrix(lin, N)
+    fd = _fd_jacobian(pred, args)
+    np.testing.assert_allclose(G, fd, atol=1e-6 * np.abs(G).max())
+    # and the disturbance and output-history blocks, by central differences too
+    yp, up, dp, u, d = args
+    h = 1e-6
+    dy = np.zeros_like(yp)
+    dy[-1, 0] = h
+    fd_y = (pred.rollout(yp + dy, up, dp, u, d) - pred.rollout(yp - dy, up, dp, u, d))[0] / (2 * h)
+    np.testing.assert_allclose(lin.A[0, 0, :, 0], fd_y, atol=1e-6 * max(1.0, np.abs(fd_y).max()))
+    dd = np.zeros_like(d)
+    dd[0, 0] = h
+    fd_d = (pred.rollout(yp, up, dp, u, d + dd) - pred.rollout(yp, up, dp, u, d - dd))[0] / (2 * h)
+    np.testing.assert_allclose(lin.C[0, 0, :, 0], fd_d, atol=1e-6 * max(1.0, np.abs(fd_d).max()))
+
+
+@pytest.mark.parametrize("lags, delta, norm, randomise", _DERIV_CASES)
+def test_numpy_rollout_vjp_equals_torch(tiny_ds, lags, delta, norm, randomise) -> None:  # type: ignore[no-untyped-def]
+    s = _deriv_surrogate(tiny_ds, lags, delta, norm, randomise)
+    args = history(tiny_ds, 1, 7, lags, N)
+    gy = np.random.default_rng(5).standard_normal((N, 2))
+    fast, slow = SurrogatePredictor(s), SurrogatePredictor(s, derivatives="torch")
+    g, ref = fast.rollout_vjp(*args, gy), slow.rollout_vjp(*args, gy)
+    assert type(g) is np.ndarray and g.shape == (N, 2) and g.dtype == np.float64
+    np.testing.assert_allclose(g, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+    G = prediction_matrix(fast.linearize(*args), N)
+    np.testing.assert_allclose(g.ravel(), G.T @ gy.ravel(), rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+
+
+def test_numpy_derivatives_of_a_linear_surrogate_and_in_float32(fitted, tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    from surrogates.linearize import ltv_arx
+
+    lin_s = fitted["linear"]
+    args = _point(tiny_ds, lin_s.config.lags)
+    gy = np.random.default_rng(6).standard_normal((N, 2))
+    fast, slow = SurrogatePredictor(lin_s), SurrogatePredictor(lin_s, derivatives="torch")
+    np.testing.assert_allclose(fast.rollout_vjp(*args, gy), slow.rollout_vjp(*args, gy), rtol=1e-10, atol=1e-10)
+    ref = ltv_arx(fast._module, *fast._args(*args)).model
+    for a in "ABCe":  # linear: the numpy Jacobian (no hidden layer) is the ARX model too
+        np.testing.assert_allclose(getattr(fast._ltv_arx(*fast._args(*args)), a), getattr(ref, a), rtol=1e-10, atol=1e-9)
+    # float32 arithmetic: close to float64 and to the float32 torch path
+    s = fitted["mlp"]
+    p32, t32, p64 = SurrogatePredictor(s, "float32"), SurrogatePredictor(s, "float32", derivatives="torch"), SurrogatePredictor(s)
+    l32, lt32, l64 = p32.linearize(*args), t32.linearize(*args), p64.linearize(*args)
+    for a in "ABCe":
+        x = getattr(l32, a)
+        assert x.dtype == np.float64
+        scale = np.abs(getattr(l64, a)).max()
+        np.testing.assert_allclose(x, getattr(lt32, a), atol=1e-4 * scale)
+        np.testing.assert_allclose(x, getattr(l64, a), atol=1e-3 * scale)
+    g32 = p32.rollout_vjp(*args, gy)
+    assert g32.dtype == np.float64
+    np.testing.assert_allclose(g32, p64.rollout_vjp(*args, gy), atol=1e-3 * np.abs(g32).max())
+
+
+def test_derivatives_option_and_network_check(tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    s = _deriv_surrogate(tiny_ds, (1, 1, 1), True, "standard", False)
+    with pytest.raises(SurrogateError, match="derivatives: expected 'numpy' or 'torch', received 'jax'"):
+        SurrogatePredictor(s, derivatives="jax")
+    s.module_.net.net[1] = torch.nn.ReLU()  # not what the folded-layer paths compute
+    with pytest.raises(SurrogateError, match=r"expected a Linear/Tanh chain .*'ReLU'"):
+        SurrogatePredictor(s)
+
+
+def test_forward_pass_reuse_is_exact_and_safe(fitted, tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    """linearize/rollout_vjp reuse the last rollout's activations only for byte-identical inputs."""
+    s = fitted["mlp"]
+    args = _point(tiny_ds, s.config.lags)
+    yp, up, dp, u, d = (a.copy() for a in args)
+    gy = np.random.default_rng(8).standard_normal((N, 2))
+    fresh = lambda: SurrogatePredictor(s)
+    ref_lin, ref_g, ref_y = fresh().linearize(*args), fresh().rollout_vjp(*args, gy), fresh().rollout(*args)
+    pred = fresh()
+    y = pred.rollout(yp, up, dp, u, d)
+    y += 100.0  # the caller owns the returned array: the kept pass is not touched
+    lin = pred.linearize(yp, up, dp, u, d)
+    for a in "ABCe":
+        np.testing.assert_array_equal(getattr(lin, a), getattr(ref_lin, a))
+    np.testing.assert_array_equal(pred.rollout_vjp(yp, up, dp, u, d, gy), ref_g)
+    np.testing.assert_array_equal(pred.rollout(yp, up, dp, u, d), ref_y)
+    u[2, 1] += 0.25  # changed in place: a new pass
+    np.testing.assert_array_equal(pred.linearize(yp, up, dp, u, d).B, fresh().linearize(yp, up, dp, u, d).B)
+    np.testing.assert_array_equal(pred.rollout(yp, up, dp, u, d), fresh().rollout(yp, up, dp, u, d))
+    yp[-1, 0] -= 1.0
+    np.testing.assert_array_equal(pred.rollout_vjp(yp, up, dp, u, d, gy), fresh().rollout_vjp(yp, up, dp, u, d, gy))
+    assert not np.array_equal(pred.rollout(*args), pred.rollout(yp, up, dp, u, d))
