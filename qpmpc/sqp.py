@@ -88,7 +88,8 @@ class SQPOptions:
     tol_step : float
         Stop when ``max |ΔU| ≤ tol_step`` (input units; keep it above the QP tolerance).
     tol_decrease : float
-        Stop when the objective decreases by less than ``tol_decrease · max(1, |J|)``.
+        Stop when the objective decreases by less than ``tol_decrease · |J|`` (relative: MPC objectives
+        in currency per step can be far below 1).
     line_search : bool
         Backtracking on the true objective (halving ``α`` down to ``min_alpha``).
     min_alpha : float
@@ -313,7 +314,7 @@ class SQPSolver:
             decrease = J - J_try
             u, y, J = u_try, y_try, J_try
             history.append(J)
-            if decrease <= opt.tol_decrease * max(1.0, abs(J)):
+            if decrease <= opt.tol_decrease * max(abs(J), 1e-300):
                 message = "converged: objective decrease below tol_decrease"
                 break
         self._last = u
