@@ -26,7 +26,8 @@ class StepReport:
     on by one step) or ``"safe"`` (the safe default input). ``wall_time_s`` is the whole step;
     ``linearize_time_s`` the surrogate linearisations (SQP; 0 for a linear QP, the gradient
     evaluations for GDM/SLSQP) and ``solve_time_s`` the QP update and solve time (NaN when not
-    reported).
+    reported). ``y_next`` is the plan's prediction of the next output ``y[1]`` (problem units;
+    ``None`` for a fallback), for offset estimation.
     """
 
     u: NDArray[np.float64]
@@ -38,6 +39,7 @@ class StepReport:
     message: str = ""
     linearize_time_s: float = float("nan")
     solve_time_s: float = float("nan")
+    y_next: NDArray[np.float64] | None = None
 
 
 class Planner(Protocol):
@@ -110,7 +112,7 @@ class MPCController:
             lin, solve = _split_times(sol)
             self.sources["solution"] += 1
             return StepReport(np.array(sol.u[0], dtype=np.float64), "solution", sol.status.value, sol.objective,
-                              sol.iterations, time.perf_counter() - t0, "", lin, solve)
+                              sol.iterations, time.perf_counter() - t0, "", lin, solve, np.array(sol.y[0], dtype=np.float64))
         if sol is not None:
             message = f"solver status {sol.status.value}: {sol.message}"
         rep = self.fallback(message, t0)

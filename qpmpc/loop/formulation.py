@@ -227,12 +227,16 @@ class CaseFormulation:
 
     # ------------------------------------------------------------------------------- step
     def step_data(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike,
-                  forecast: Mapping[str, Sequence[float]]) -> StepData:
+                  forecast: Mapping[str, Sequence[float]], comfort_offset: ArrayLike | None = None) -> StepData:
         """Step data from the histories and one forecast of :attr:`forecast_points`.
 
         ``forecast[name]`` holds ``N+1`` values at ``now, now+Δt, …, now+NΔt`` (BOPTEST's
         ``/forecast`` with ``horizon = N·Δt``, ``interval = Δt``); extra values are ignored.
         ``y_past`` is in physical units (as measured); the step data are in the problem's.
+        ``comfort_offset`` (K, one per comfort output) shifts the comfort band the *model* must
+        respect: with a model that over-predicts the zone temperature by ``b``, the band
+        ``[lo + b, hi + b]`` in model terms is ``[lo, hi]`` in reality (offset-free MPC with a
+        constant output disturbance, applied to the constraints).
         """
         N = self.horizon
         rows: dict[str, NDArray[np.float64]] = {}
@@ -251,6 +255,12 @@ class CaseFormulation:
         lo, hi, gamma = self._default_bounds()
         floor_gamma = self.weights.power_floor * float(np.max(c_y, initial=0.0))
         margin = self.weights.comfort_margin_K
+        offsets = None
+        if comfort_offset is not None:
+            offsets = np.asarray(comfort_offset, dtype=np.float64).reshape(-1)
+            if offsets.shape != (len(self.comfort_indices),) or not np.isfinite(offsets).all():
+                raise ProblemError(f"comfort_offset: expected {len(self.comfort_indices)} finite values (K), got {offsets.tolist()}")
+        kz = 0
         for j, s in enumerate(self.soft):
             if s.kind == "power_floor":
                 gamma[:, j] = floor_gamma
@@ -258,10 +268,15 @@ class CaseFormulation:
                 lo[:, j] = rows[s.lower][1:] * self.output_scale[s.index]
             if isinstance(s.upper, str):
                 hi[:, j] = rows[s.upper][1:] * self.output_scale[s.index]
-            if s.kind == "comfort" and margin > 0:
-                mid = 0.5 * (lo[:, j] + hi[:, j])
-                lo[:, j] = np.minimum(lo[:, j] + margin, mid)
-                hi[:, j] = np.maximum(hi[:, j] - margin, mid)
+            if s.kind == "comfort":
+                if margin > 0:
+                    mid = 0.5 * (lo[:, j] + hi[:, j])
+                    lo[:, j] = np.minimum(lo[:, j] + margin, mid)
+                    hi[:, j] = np.maximum(hi[:, j] - margin, mid)
+                if offsets is not None:
+                    lo[:, j] += offsets[kz]
+                    hi[:, j] += offsets[kz]
+                kz += 1
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
         return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
                         y_lo=lo, y_hi=hi, gamma=gamma)

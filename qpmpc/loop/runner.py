@@ -197,6 +197,7 @@ def run_closed_loop(
     progress: bool = False,
     retries: int = 3,
     retry_wait_s: float = 0.5,
+    offset_gain: float = 0.0,
 ) -> RunResult:
     """Run MPC in closed loop on ``emulator`` and return trajectories, statistics and KPIs.
 
@@ -222,6 +223,11 @@ def run_closed_loop(
         Show a progress bar (tqdm) on stderr.
     retries, retry_wait_s : int, float
         Retries (exponential backoff from ``retry_wait_s``) of a request lost to a connection error.
+    offset_gain : float
+        Offset-free comfort: each step, the zone temperatures the last plan predicted minus the
+        measured ones, filtered with this gain (``b ← b + g·(error − b)``, 0 = off, clipped to
+        ±3 K), shift the comfort band the model must respect
+        (:meth:`~qpmpc.loop.formulation.CaseFormulation.step_data`).
 
     Examples
     --------
@@ -270,6 +276,11 @@ def run_closed_loop(
     reports: list[StepReport] = []
     points = list(f.forecast_points) + [n for n in _PLOT_POINTS if n not in f.forecast_points]
     last_fc: dict[str, NDArray[np.float64]] | None = None
+    if not (isinstance(offset_gain, (int, float)) and 0.0 <= offset_gain <= 1.0):
+        raise ProblemError(f"offset_gain: expected a number in [0, 1], got {offset_gain!r}")
+    comfort_idx = list(f.comfort_indices)
+    bias = np.zeros(len(comfort_idx))
+    predicted: NDArray[np.float64] | None = None  # last plan's y[1], physical units
     bar = _progress(steps, name or "baseline", progress)
     completed = True
     try:
@@ -279,6 +290,10 @@ def run_closed_loop(
                 faults["nan_measurement"] += 1
             if t > 0:
                 hist.push_y(y_now)
+            if offset_gain > 0 and predicted is not None:
+                err = predicted[comfort_idx] - y_now[comfort_idx]
+                if np.isfinite(err).all():
+                    bias = np.clip(bias + offset_gain * (err - bias), -3.0, 3.0)
             try:
                 fc_raw = _retry(lambda: emulator.get_forecast(points, f.forecast_horizon_s, f.step_s), faults,
                                 "forecast_connection_error", retries, retry_wait_s)
@@ -302,7 +317,7 @@ def run_closed_loop(
             else:
                 y_arr, u_arr, d_arr = hist.arrays(y_now, d0, r)
                 try:
-                    data = f.step_data(y_arr, u_arr, d_arr, fc)
+                    data = f.step_data(y_arr, u_arr, d_arr, fc, bias if offset_gain > 0 else None)
                 except ProblemError as exc:  # a malformed forecast: the controller falls back
                     faults["invalid_forecast"] += 1
                     messages.append(f"step {t}: {exc}")
@@ -314,6 +329,7 @@ def run_closed_loop(
                         messages.append(f"step {t}: {rep.source}: {rep.message}")
                 payload = f.release_payload() if rep.source == "safe" else f.advance_payload(rep.u)
                 u_applied = rep.u
+                predicted = None if rep.y_next is None else rep.y_next / f.output_scale
             try:
                 state = _retry(lambda: emulator.advance(payload), faults, "advance_connection_error", retries, retry_wait_s)
             except OSError as exc:

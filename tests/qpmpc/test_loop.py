@@ -270,3 +270,25 @@ def test_scaling_leaves_the_problem_unchanged(form) -> None:
     np.testing.assert_allclose(scaled.u, phys.u, atol=1e-5)
     np.testing.assert_allclose(scaled.y / s, phys.y, rtol=1e-6, atol=1e-3)
     assert scaled.objective == pytest.approx(phys.objective, rel=1e-4, abs=1e-10)
+
+
+def test_comfort_offset_shifts_the_band_the_model_must_respect(form) -> None:
+    N = form.horizon
+    fc = {p: np.ones(N + 1) for p in form.forecast_points}
+    fc["LowerSetp[1]"] = np.full(N + 1, 290.0)
+    fc["UpperSetp[1]"] = np.full(N + 1, 297.0)
+    args = (np.array([[293.0, 0.0, 0.0, 0.0]]), np.zeros((1, 2)), np.zeros((0, 2)), fc)
+    plain = form.step_data(*args)
+    shifted = form.step_data(*args, comfort_offset=[0.7])
+    np.testing.assert_allclose(shifted.y_lo[:, 0], plain.y_lo[:, 0] + 0.7)
+    np.testing.assert_allclose(shifted.y_hi[:, 0], plain.y_hi[:, 0] + 0.7)
+    np.testing.assert_allclose(shifted.y_lo[:, 1:], plain.y_lo[:, 1:])
+    with pytest.raises(ProblemError, match="comfort_offset: expected 1 finite"):
+        form.step_data(*args, comfort_offset=[0.1, 0.2])
+
+
+def test_offset_free_run(form) -> None:
+    res = run_closed_loop(make_emulator(CASE), form, _controller(form), time_period=PERIOD, steps=6, offset_gain=0.5)
+    assert res.completed and res.source == ["solution"] * 6
+    with pytest.raises(ProblemError, match="offset_gain: expected a number in"):
+        run_closed_loop(make_emulator(CASE), form, _controller(form), time_period=PERIOD, steps=2, offset_gain=2.0)
