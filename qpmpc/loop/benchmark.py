@@ -149,6 +149,7 @@ class Settings:
     out_dir: Path
     quick: bool
     pretrained: dict[tuple[str, str], Path] = field(default_factory=dict)
+    offset_gain: float = 0.3
 
 
 def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
@@ -198,7 +199,7 @@ def run_case(case: str, s: Settings, progress: bool = True) -> dict[str, Any]:
         for planner in PLANNERS[kind]:
             ctl = build_controller(planner, f, sur, predictor=pred)
             res = run_closed_loop(make_emulator(case), f, ctl, time_period=period, steps=steps,
-                                  name=f"{kind} {LABEL[planner]}", progress=progress)
+                                  name=f"{kind} {LABEL[planner]}", progress=progress, offset_gain=s.offset_gain)
             res.save(s.out_dir / "runs" / case / f"{kind}-{planner}")
             row = {"model": kind, "solver": planner, **_row(res)}
             result["rows"].append(row)
@@ -212,7 +213,7 @@ def run_case(case: str, s: Settings, progress: bool = True) -> dict[str, Any]:
         sbs = SideBySide(planners, driver=ours[-1], model=f.scaled(pred))
         ctl = MPCController(sbs, safe_input=f.u_min)
         run_closed_loop(make_emulator(case), f, ctl, time_period=period, steps=steps,
-                        name=f"{kind} side by side", progress=progress)
+                        name=f"{kind} side by side", progress=progress, offset_gain=s.offset_gain)
         result["side_by_side"][kind] = sbs.shares()
     if f0 is None:
         raise ValueError("kinds: expected at least one surrogate kind, got none")
@@ -248,6 +249,7 @@ def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, 
              f"Command: `{command}`  ", f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
              f"Python {platform.python_version()}; wall time {wall_s:.0f} s.  ",
              f"Settings: {settings.days:g} day(s) of each period at 900 s steps, horizon 10, price `{settings.price}`, "
+             f"offset gain {settings.offset_gain:g}, "
              f"data per case {dict(settings.data)} (trajectories × steps), epochs {dict(settings.epochs)}, width {settings.hidden}"
              + (f"; pre-trained surrogates: {', '.join(f'{c}:{k}={p}' for (c, k), p in settings.pretrained.items())}" if settings.pretrained else "")
              + ".", ""]
@@ -296,8 +298,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="folder of the report, runs and figures (default runs/bench-closed-loop[-quick])")
     ap.add_argument("--model", action="append", default=[], metavar="CASE:KIND=PT",
                     help="use this saved surrogate (qpmpc train) instead of training one, e.g. bestest_air:mlp=models/mlp.pt")
+    ap.add_argument("--offset-gain", type=float, default=0.3, help="offset-free comfort filter gain (0: off)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
+    if not 0.0 <= args.offset_gain <= 1.0:
+        ap.error(f"--offset-gain: expected a number in [0, 1], got {args.offset_gain}")
     pretrained: dict[tuple[str, str], Path] = {}
     for spec in args.model:
         key, sep, path = spec.partition("=")
@@ -324,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         hidden=32 if quick else 256,
         models_dir=Path(args.models_dir),
         out_dir=Path(args.out or ("runs/bench-closed-loop-quick" if quick else "runs/bench-closed-loop")),
-        quick=quick, pretrained=pretrained)
+        quick=quick, pretrained=pretrained, offset_gain=args.offset_gain)
     t0 = time.perf_counter()
     results = run_benchmark(settings, progress=not args.quiet)
     text = tables(results, "qpmpc bench closed-loop " + " ".join(argv if argv is not None else sys.argv[1:]), settings,

@@ -39,6 +39,8 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--url", default=None, help="BOPTEST service URL (default: the embedded emulator)")
     ap.add_argument("--out", default=None, help="artefact folder (default runs/<case>-<period>-<solver>)")
     ap.add_argument("--models-dir", default="runs/models", help="cache of the default dataset and surrogate")
+    ap.add_argument("--offset-gain", type=float, default=0.3,
+                    help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the comfort band (0: off)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -68,6 +70,9 @@ def run_command(args: argparse.Namespace) -> int:
     if args.horizon < 1:
         print(f"qpmpc run: error: --horizon: expected a positive integer, got {args.horizon}", file=sys.stderr)
         return 2
+    if not 0.0 <= args.offset_gain <= 1.0:
+        print(f"qpmpc run: error: --offset-gain: expected a number in [0, 1], got {args.offset_gain}", file=sys.stderr)
+        return 2
     if not args.step > 0 or (args.days is not None and not args.days > 0):
         print("qpmpc run: error: --step and --days: expected positive numbers", file=sys.stderr)
         return 2
@@ -94,7 +99,8 @@ def run_command(args: argparse.Namespace) -> int:
     steps = None if args.days is None else max(1, int(round(args.days * 86400.0 / args.step)))
     label = f"{surrogate.config.kind} {solver}"
     out = Path(args.out or f"runs/{args.case}-{args.period}-{solver}")
-    res = run_closed_loop(_emulator(args), f, ctl, time_period=args.period, steps=steps, name=label, progress=progress)
+    res = run_closed_loop(_emulator(args), f, ctl, time_period=args.period, steps=steps, name=label, progress=progress,
+                          offset_gain=args.offset_gain)
     res.save(out / "mpc")
     runs = [res]
     base = None

@@ -89,7 +89,7 @@ class Weights:
 
     comfort: float = 1.0
     comfort_quadratic: float = 1.0
-    comfort_margin_K: float = 0.2
+    comfort_margin_K: float = 0.1
     move: float = 1e-3
     power_floor: float = 10.0
     output_bounds: float = 1.0

@@ -97,7 +97,7 @@ def test_benchmark_case_tables(surrogates, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(bm, "_surrogate", lambda case, kind, s, progress: surrogates[kind])
     s = Settings(cases=(CASE,), period={CASE: PERIOD}, days=3 / 96, price="dynamic", kinds=("linear", "mlp"),
                  data={CASE: (4, 80)}, epochs={"linear": 1, "mlp": 2}, hidden=16, models_dir=tmp_path / "m",
-                 out_dir=tmp_path / "out", quick=True)
+                 out_dir=tmp_path / "out", quick=True, offset_gain=0.3)
     res = run_case(CASE, s, progress=False)
     rows = {(r["model"], r["solver"]) for r in res["rows"]}
     assert rows == {("linear", p) for p in PLANNERS["linear"]} | {("mlp", p) for p in PLANNERS["mlp"]} | {("—", "baseline")}
