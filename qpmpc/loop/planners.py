@@ -44,6 +44,8 @@ PAPER_SOLVERS = ("gdm", "slsqp")
 #: (linear energy costs, small quadratic terms): moderate tolerances, then solution polishing.
 LOOP_OPTIONS = SolverOptions(eps_abs=1e-10, eps_rel=1e-9, max_iter=200)
 OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
+#: SQP in the closed loop: a few iterations from the shifted plan (the warm start is good).
+LOOP_SQP = SQPOptions(max_iter=6, tol_decrease=1e-6)
 
 
 def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = None, *,
@@ -63,6 +65,7 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     options : SolverOptions, optional
         QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
+        Default :data:`LOOP_SQP`.
     baseline_options : GDMOptions or SLSQPOptions, optional
     """
     if not isinstance(name, str):
@@ -81,7 +84,7 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
 
         form = getattr(lin, "form", "sparse")
         pb = problem if problem.dense_coefficients else replace(problem, dense_coefficients=True)
-        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=sqp)
+        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=LOOP_SQP if sqp is None else sqp)
     if name in PAPER_SOLVERS:
         from qpmpc.baselines import GDMSolver, SLSQPSolver
 
