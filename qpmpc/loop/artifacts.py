@@ -103,46 +103,48 @@ def load_run(folder: str | os.PathLike[str]) -> RunResult:
 def plot_run(results: RunResult | list[RunResult], path: str | os.PathLike[str], *, zone: int = 0) -> Path:
     """The control figure: zone temperature and comfort band, inputs, weather (PNG).
 
-    Several runs of the same case overlay (e.g. the baseline and each planner).
+    Several runs of the same case overlay (e.g. the baseline and each planner), one colour per
+    run in every panel. Drawn on a bare :class:`matplotlib.figure.Figure`, so no pyplot backend
+    is switched (a notebook keeps its inline backend).
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     runs = [results] if isinstance(results, RunResult) else list(results)
     if not runs:
         raise ValueError("results: expected at least one run, got none")
     ref = runs[0]
     nu = len(ref.inputs)
-    fig, axes = plt.subplots(2 + nu, 1, figsize=(11, 2.2 * (2 + nu)), sharex=True)
+    fig = Figure(figsize=(11, 2.2 * (2 + nu)))
+    axes = fig.subplots(2 + nu, 1, sharex=True)
+    colours = [f"C{k % 10}" for k in range(len(runs))]
     t0 = ref.time_s[0]
-    for res in runs:
-        days = (res.time_s - t0) / 86400.0
-        k = res.outputs.index(res.comfort_outputs[zone]) if res.comfort_outputs else 0
-        axes[0].plot(days, res.y[:, k] - 273.15, lw=1, label=res.planner)
-        for j in range(nu):
-            if np.isfinite(res.u[:, j]).any():
-                axes[1 + j].step(days[:-1], res.u[:, j], where="post", lw=1, label=res.planner)
     days = (ref.time_s - t0) / 86400.0
     if ref.comfort_outputs:
         axes[0].fill_between(days, ref.lower[:, zone] - 273.15, ref.upper[:, zone] - 273.15, step="post",
-                             color="0.85", label="comfort band")
+                             color="0.88", label="comfort band")
         axes[0].set_ylabel(f"{ref.comfort_outputs[zone]}\n(°C)")
+    for res, c in zip(runs, colours):
+        d = (res.time_s - t0) / 86400.0
+        k = res.outputs.index(res.comfort_outputs[zone]) if res.comfort_outputs else 0
+        axes[0].plot(d, res.y[:, k] - 273.15, lw=1, color=c, label=res.planner)
+        for j in range(nu):
+            if np.isfinite(res.u[:, j]).any():
+                axes[1 + j].step(d[:-1], res.u[:, j], where="post", lw=1, color=c, label=res.planner)
     axes[0].legend(loc="upper right", fontsize=7, ncol=min(len(runs) + 1, 4))
     for j, name in enumerate(ref.inputs):
         axes[1 + j].set_ylabel(name, fontsize=8)
+        if axes[1 + j].lines:
+            axes[1 + j].legend(loc="upper right", fontsize=7)
     ax = axes[-1]
     ax.plot(days[:-1], ref.weather[:, 0] - 273.15, color="tab:red", lw=1)
     ax.set_ylabel("TDryBul (°C)", color="tab:red")
     ax2 = ax.twinx()
     ax2.plot(days[:-1], ref.weather[:, 1], color="tab:orange", lw=0.8)
     ax2.set_ylabel("HGloHor (W/m²)", color="tab:orange")
-    ax.set_xlabel(f"days from {ref.scenario.get('time_period') or 'start'} test start")
+    ax.set_xlabel(f"days from the {ref.scenario.get('time_period') or 'run'} start")
     fig.suptitle(f"{ref.case}: {', '.join(r.planner for r in runs)}")
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
-    plt.close(fig)
     return out

@@ -44,12 +44,15 @@ from qpmpc.loop.runner import RunResult, run_baseline, run_closed_loop
 from qpmpc.problem import ResolvedStep, StepData
 from qpmpc.sqp import mpc_objective
 
-__all__ = ["SideBySide", "main", "run_benchmark"]
+__all__ = ["LABEL", "PAPER_TABLES", "PLANNERS", "Settings", "SideBySide", "main", "run_benchmark", "run_case", "speedup_min", "tables"]
 
 PLANNERS = {"linear": ("gdm", "slsqp", "qp-osqp", "qp-clarabel"),
             "mlp": ("gdm", "slsqp", "sqp-osqp", "sqp-clarabel"),
             "lstm": ("gdm", "slsqp", "sqp-osqp", "sqp-clarabel")}
 PAPER = ("gdm", "slsqp")
+CASES = ("bestest_air", "multizone_office_simple_air")
+#: Days of each period in ``--quick`` mode.
+QUICK_DAYS = 0.125
 LABEL = {"gdm": "GDM", "slsqp": "SLSQP", "qp-osqp": "QP-OSQP", "qp-clarabel": "QP-Clarabel",
          "sqp-osqp": "SQP-OSQP", "sqp-clarabel": "SQP-Clarabel"}
 #: Paper's Tables 3 and 4: (model, solver) -> (power kWh/m², discomfort Kh/zone, time s).
@@ -150,6 +153,23 @@ class Settings:
     quick: bool
     pretrained: dict[tuple[str, str], Path] = field(default_factory=dict)
     offset_gain: float = 0.3
+
+    @classmethod
+    def preset(cls, quick: bool, *, cases: Sequence[str] = CASES, period: str = "peak_heat_day", days: float | None = None,
+               price: str = "dynamic", kinds: Sequence[str] = ("linear", "mlp", "lstm"), models_dir: str | Path = "runs/bench-models",
+               out_dir: str | Path | None = None, offset_gain: float = 0.3,
+               pretrained: dict[tuple[str, str], Path] | None = None) -> Settings:
+        """The ``--quick`` (small data and networks, a few steps) or the full settings of :func:`main`."""
+        return cls(
+            cases=tuple(cases), period={c: period for c in cases},
+            days=days if days is not None else (QUICK_DAYS if quick else 14.0),
+            price=price, kinds=tuple(kinds),
+            data={"bestest_air": (12, 300), "multizone_office_simple_air": (6, 300)} if quick else
+                 {"bestest_air": (120, 500), "multizone_office_simple_air": (60, 600)},
+            epochs={"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 40, "lstm": 30},
+            hidden=32 if quick else 256, models_dir=Path(models_dir),
+            out_dir=Path(out_dir or ("runs/bench-closed-loop-quick" if quick else "runs/bench-closed-loop")),
+            quick=quick, pretrained=dict(pretrained or {}), offset_gain=offset_gain)
 
 
 def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
@@ -288,9 +308,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="qpmpc bench closed-loop", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                  epilog="example: qpmpc bench closed-loop --quick")
-    ap.add_argument("--quick", action="store_true", help="small data and networks, a quarter day per case (a few minutes)")
+    ap.add_argument("--quick", action="store_true", help=f"small data and networks, {QUICK_DAYS:g} day of each case")
     ap.add_argument("--cases", nargs="+", default=["bestest_air", "multizone_office_simple_air"])
-    ap.add_argument("--days", type=float, default=None, help="days of each period (default 14; quick 0.25)")
+    ap.add_argument("--days", type=float, default=None, help=f"days of each period (default 14; quick {QUICK_DAYS:g})")
     ap.add_argument("--period", default="peak_heat_day", help="BOPTEST time period of every case")
     ap.add_argument("--price", default="dynamic", choices=("constant", "dynamic", "highly_dynamic"))
     ap.add_argument("--kinds", nargs="+", default=["linear", "mlp", "lstm"], choices=("linear", "mlp", "lstm"))
@@ -317,19 +337,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     bad = [c for c in args.cases if c not in list_cases()]
     if bad:
         ap.error(f"--cases: expected names among {list(list_cases())}, got {bad}")
-    quick = args.quick
-    settings = Settings(
-        cases=tuple(args.cases),
-        period={c: args.period for c in args.cases},
-        days=args.days if args.days is not None else (0.25 if quick else 14.0),
-        price=args.price, kinds=tuple(args.kinds),
-        data={"bestest_air": (12, 300), "multizone_office_simple_air": (6, 300)} if quick else
-             {"bestest_air": (120, 500), "multizone_office_simple_air": (60, 600)},
-        epochs={"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 40, "lstm": 30},
-        hidden=32 if quick else 256,
-        models_dir=Path(args.models_dir),
-        out_dir=Path(args.out or ("runs/bench-closed-loop-quick" if quick else "runs/bench-closed-loop")),
-        quick=quick, pretrained=pretrained, offset_gain=args.offset_gain)
+    settings = Settings.preset(args.quick, cases=args.cases, period=args.period, days=args.days, price=args.price,
+                               kinds=args.kinds, models_dir=args.models_dir, out_dir=args.out,
+                               offset_gain=args.offset_gain, pretrained=pretrained)
     t0 = time.perf_counter()
     results = run_benchmark(settings, progress=not args.quiet)
     text = tables(results, "qpmpc bench closed-loop " + " ".join(argv if argv is not None else sys.argv[1:]), settings,
