@@ -122,3 +122,14 @@ def test_qpmpc_run_command(surrogates, tmp_path: Path, capsys) -> None:  # type:
     assert (out / "mpc" / "run.json").exists() and (out / "baseline" / "steps.csv").exists()
     assert main(["run", "--model", str(tmp_path / "missing.pt")]) == 2
     assert "--model: expected a saved surrogate file" in capsys.readouterr().err
+
+
+def test_default_surrogate_is_trained_once_and_cached(dataset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from qpmpc.loop.pipeline import default_surrogate
+
+    a = default_surrogate(CASE, tmp_path, kind="mlp", lags=(1, 2, 2), dataset=dataset, epochs=1, progress=False)
+    cached = tmp_path / f"{CASE}-mlp-1-2-2.pt"
+    assert cached.exists() and a.config.kind == "mlp"
+    b = default_surrogate(CASE, tmp_path, kind="mlp", lags=(1, 2, 2), progress=False)  # loads, no data needed
+    x = np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((1, 8)), np.full((3, 2), 0.5), np.zeros((3, 8))
+    np.testing.assert_allclose(a.predict(*x), b.predict(*x))
