@@ -94,7 +94,16 @@ class SQPOptions:
         Backtracking on the true objective (halving ``α`` down to ``min_alpha``).
     min_alpha : float
     trust_radius : float or None
-        Bound ``|U - Ū| ≤ trust_radius`` added to the QP's input box (``None``: no trust region).
+        Bound ``|U - Ū| ≤ Δ`` added to the QP's input box, ``Δ = trust_radius`` (``None``: no trust
+        region).
+    trust_relative : bool
+        ``Δ`` per input is ``trust_radius`` times the input's range ``u_max - u_min`` (inputs of
+        different units, e.g. a temperature in K and a fan speed in [0, 1]); an input without a
+        finite range keeps ``trust_radius`` in its own units.
+    trust_adapt : bool
+        Adapt ``Δ`` within one solve: double it (up to 8× the start) after a full step that
+        reached the boundary, halve it (down to 1/64) when the line search had to cut the step,
+        and retry a rejected step with a halved ``Δ`` instead of stopping.
     """
 
     max_iter: int = 10
@@ -103,6 +112,8 @@ class SQPOptions:
     line_search: bool = True
     min_alpha: float = 1.0 / 64
     trust_radius: float | None = None
+    trust_relative: bool = False
+    trust_adapt: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
@@ -272,6 +283,12 @@ class SQPSolver:
         history = [J]
         t_lin = t_qp = 0.0
         status, message, it = Status.SOLVED, "iteration cap reached", 0
+        radius = None
+        if opt.trust_radius is not None:
+            span = st.u_max - st.u_min
+            radius0 = np.where(np.isfinite(span), opt.trust_radius * span, opt.trust_radius) if opt.trust_relative \
+                else np.full_like(u, opt.trust_radius)
+            radius = radius0.copy()
         for it in range(1, opt.max_iter + 1):
             t0 = time.perf_counter()
             lin = self.model.linearize(*args, u, st.d)
@@ -279,9 +296,8 @@ class SQPSolver:
             if not isinstance(lin, (ARXModel, Prediction)):
                 raise ProblemError(f"model.linearize: expected an ARXModel or a Prediction, got {type(lin).__name__}")
             step = replace(data, model=lin)
-            if opt.trust_radius is not None:
-                step = replace(step, u_min=np.maximum(st.u_min, u - opt.trust_radius),
-                               u_max=np.minimum(st.u_max, u + opt.trust_radius))
+            if radius is not None:
+                step = replace(step, u_min=np.maximum(st.u_min, u - radius), u_max=np.minimum(st.u_max, u + radius))
             # iteration 1: the last QP solution shifted by a stage; later: the previous iterate's
             self.qp.warm_start = "shift" if it == 1 else "previous"
             t0 = time.perf_counter()
@@ -308,6 +324,16 @@ class SQPSolver:
                 alpha *= 0.5
                 if alpha < opt.min_alpha:
                     break
+            if opt.trust_adapt and radius is not None:
+                if not accepted or alpha < 1.0:
+                    if not accepted and np.all(radius <= radius0 / 64 * (1 + 1e-12)):
+                        message = "converged: no decrease within the smallest trust region"
+                        break
+                    radius = np.maximum(radius / 2, radius0 / 64)
+                    if not accepted:
+                        continue
+                elif np.max(np.abs(du) / radius) >= 0.99:
+                    radius = np.minimum(radius * 2, radius0 * 8)
             if not accepted:
                 message = "converged: no decrease along the QP step"
                 break

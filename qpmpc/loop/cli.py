@@ -41,6 +41,9 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--models-dir", default="runs/models", help="cache of the default dataset and surrogate")
     ap.add_argument("--offset-gain", type=float, default=0.3,
                     help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the comfort band (0: off)")
+    ap.add_argument("--sqp-iterations", type=int, default=6, help="SQP iteration cap per control step (1: real-time iteration)")
+    ap.add_argument("--trust-radius", type=float, default=0.05,
+                    help="SQP adaptive trust region as a fraction of each input's range (0: none)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -70,6 +73,10 @@ def run_command(args: argparse.Namespace) -> int:
     if args.horizon < 1:
         print(f"qpmpc run: error: --horizon: expected a positive integer, got {args.horizon}", file=sys.stderr)
         return 2
+    if args.sqp_iterations < 1 or args.trust_radius < 0:
+        print(f"qpmpc run: error: --sqp-iterations/--trust-radius: expected a positive integer and a non-negative fraction, "
+              f"got {args.sqp_iterations} and {args.trust_radius}", file=sys.stderr)
+        return 2
     if not 0.0 <= args.offset_gain <= 1.0:
         print(f"qpmpc run: error: --offset-gain: expected a number in [0, 1], got {args.offset_gain}", file=sys.stderr)
         return 2
@@ -92,7 +99,12 @@ def run_command(args: argparse.Namespace) -> int:
     solver = args.solver or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
     try:
         f = formulation_for(surrogate, args.case, horizon=args.horizon, step_s=args.step, electricity_price=args.price)
-        ctl = build_controller(solver, f, surrogate)
+        from qpmpc.sqp import SQPOptions
+
+        tr = args.trust_radius or None
+        sqp = SQPOptions(max_iter=args.sqp_iterations, tol_decrease=1e-6, trust_radius=tr, trust_relative=tr is not None,
+                         trust_adapt=tr is not None)
+        ctl = build_controller(solver, f, surrogate, sqp=sqp)
     except ProblemError as exc:
         print(f"qpmpc run: error: {exc}", file=sys.stderr)
         return 2

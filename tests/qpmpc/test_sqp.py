@@ -210,3 +210,25 @@ def test_linearisation_of_the_wrong_type_is_reported() -> None:
     m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
     with pytest.raises(ProblemError, match="model.linearize: expected an ARXModel or a Prediction, got ndarray"):
         SQPSolver(_problem(m0), Bad()).solve(DATA)
+
+
+def test_relative_and_adaptive_trust_region() -> None:
+    toy = Toy()
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    # input 1 has a range of 4, input 0 of 2: a relative radius of 0.05 is 0.1 and 0.2
+    pb = _problem(m0, u_min=[-1.0, -2.0], u_max=[1.0, 2.0])
+    u0 = np.zeros((N, 2))
+    rel = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=1, trust_radius=0.05, trust_relative=True)).solve(DATA, u_init=u0)
+    step = np.max(np.abs(rel.u - u0), axis=0)
+    assert step[0] <= 0.1 + 1e-5 and step[1] <= 0.2 + 1e-5 and step[1] > 0.1 + 1e-3
+    # adaptive: the radius grows after full steps on the boundary, so a few iterations go further
+    fixed = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=4, trust_radius=0.05, trust_relative=True)).solve(DATA, u_init=u0)
+    adapt = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=4, trust_radius=0.05, trust_relative=True,
+                                                            trust_adapt=True)).solve(DATA, u_init=u0)
+    assert adapt.objective <= fixed.objective + 1e-12
+    assert list(adapt.objectives) == sorted(adapt.objectives, reverse=True)  # monotone
+    # with enough iterations the trust region does not change where SQP converges
+    free = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=40)).solve(DATA, u_init=u0)
+    long = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=40, trust_radius=0.05, trust_relative=True,
+                                                           trust_adapt=True)).solve(DATA, u_init=u0)
+    assert long.objective == pytest.approx(free.objective, rel=1e-5)
