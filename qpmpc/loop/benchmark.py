@@ -153,11 +153,12 @@ class Settings:
     quick: bool
     pretrained: dict[tuple[str, str], Path] = field(default_factory=dict)
     offset_gain: float = 0.3
+    trust_radius: float = 0.0
 
     @classmethod
     def preset(cls, quick: bool, *, cases: Sequence[str] = CASES, period: str = "peak_heat_day", days: float | None = None,
                price: str = "dynamic", kinds: Sequence[str] = ("linear", "mlp", "lstm"), models_dir: str | Path = "runs/bench-models",
-               out_dir: str | Path | None = None, offset_gain: float = 0.3,
+               out_dir: str | Path | None = None, offset_gain: float = 0.3, trust_radius: float = 0.0,
                pretrained: dict[tuple[str, str], Path] | None = None) -> Settings:
         """The ``--quick`` (small data and networks, a few steps) or the full settings of :func:`main`."""
         return cls(
@@ -169,7 +170,7 @@ class Settings:
             epochs={"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 40, "lstm": 30},
             hidden=32 if quick else 256, models_dir=Path(models_dir),
             out_dir=Path(out_dir or ("runs/bench-closed-loop-quick" if quick else "runs/bench-closed-loop")),
-            quick=quick, pretrained=dict(pretrained or {}), offset_gain=offset_gain)
+            quick=quick, pretrained=dict(pretrained or {}), offset_gain=offset_gain, trust_radius=trust_radius)
 
 
 def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
@@ -194,6 +195,16 @@ def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
     return sur
 
 
+def _sqp_options(s: Settings) -> Any:
+    from dataclasses import replace
+
+    from qpmpc.loop.planners import LOOP_SQP
+
+    if not s.trust_radius:
+        return LOOP_SQP
+    return replace(LOOP_SQP, trust_radius=s.trust_radius, trust_relative=True, trust_adapt=True)
+
+
 def _row(res: RunResult) -> dict[str, Any]:
     s = res.summary()
     return {k: s.get(k) for k in ("ener_tot", "tdis_tot", "cost_tot", "idis_tot", "step_time_median_s", "step_time_p90_s",
@@ -216,8 +227,9 @@ def run_case(case: str, s: Settings, progress: bool = True) -> dict[str, Any]:
         f = formulation_for(sur, case, electricity_price=s.price)
         f0 = f0 or f
         pred = predictor_for(sur)
+        sqp = _sqp_options(s)
         for planner in PLANNERS[kind]:
-            ctl = build_controller(planner, f, sur, predictor=pred)
+            ctl = build_controller(planner, f, sur, predictor=pred, sqp=sqp)
             res = run_closed_loop(make_emulator(case), f, ctl, time_period=period, steps=steps,
                                   name=f"{kind} {LABEL[planner]}", progress=progress, offset_gain=s.offset_gain)
             res.save(s.out_dir / "runs" / case / f"{kind}-{planner}")
@@ -229,7 +241,7 @@ def run_case(case: str, s: Settings, progress: bool = True) -> dict[str, Any]:
         ours = [p for p in PLANNERS[kind] if p not in PAPER]
         planners = {}
         for planner in PLANNERS[kind]:
-            planners[planner] = build_controller(planner, f, sur, predictor=pred).solver
+            planners[planner] = build_controller(planner, f, sur, predictor=pred, sqp=sqp).solver
         sbs = SideBySide(planners, driver=ours[-1], model=f.scaled(pred))
         ctl = MPCController(sbs, safe_input=f.u_min)
         run_closed_loop(make_emulator(case), f, ctl, time_period=period, steps=steps,
@@ -269,7 +281,7 @@ def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, 
              f"Command: `{command}`  ", f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
              f"Python {platform.python_version()}; wall time {wall_s:.0f} s.  ",
              f"Settings: {settings.days:g} day(s) of each period at 900 s steps, horizon 10, price `{settings.price}`, "
-             f"offset gain {settings.offset_gain:g}, "
+             f"offset gain {settings.offset_gain:g}, SQP trust radius {settings.trust_radius:g} of each input range, "
              f"data per case {dict(settings.data)} (trajectories × steps), epochs {dict(settings.epochs)}, width {settings.hidden}"
              + (f"; pre-trained surrogates: {', '.join(f'{c}:{k}={p}' for (c, k), p in settings.pretrained.items())}" if settings.pretrained else "")
              + ".", ""]
@@ -319,6 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--model", action="append", default=[], metavar="CASE:KIND=PT",
                     help="use this saved surrogate (qpmpc train) instead of training one, e.g. bestest_air:mlp=models/mlp.pt")
     ap.add_argument("--offset-gain", type=float, default=0.3, help="offset-free comfort filter gain (0: off)")
+    ap.add_argument("--trust-radius", type=float, default=0.0,
+                    help="SQP adaptive trust region as a fraction of each input's range (0: none)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     if not 0.0 <= args.offset_gain <= 1.0:
@@ -339,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--cases: expected names among {list(list_cases())}, got {bad}")
     settings = Settings.preset(args.quick, cases=args.cases, period=args.period, days=args.days, price=args.price,
                                kinds=args.kinds, models_dir=args.models_dir, out_dir=args.out,
-                               offset_gain=args.offset_gain, pretrained=pretrained)
+                               offset_gain=args.offset_gain, trust_radius=args.trust_radius, pretrained=pretrained)
     t0 = time.perf_counter()
     results = run_benchmark(settings, progress=not args.quiet)
     text = tables(results, "qpmpc bench closed-loop " + " ".join(argv if argv is not None else sys.argv[1:]), settings,

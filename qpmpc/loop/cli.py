@@ -42,7 +42,7 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--offset-gain", type=float, default=0.3,
                     help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the comfort band (0: off)")
     ap.add_argument("--sqp-iterations", type=int, default=6, help="SQP iteration cap per control step (1: real-time iteration)")
-    ap.add_argument("--trust-radius", type=float, default=0.05,
+    ap.add_argument("--trust-radius", type=float, default=0.0,
                     help="SQP adaptive trust region as a fraction of each input's range (0: none)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")

@@ -44,10 +44,10 @@ PAPER_SOLVERS = ("gdm", "slsqp")
 #: (linear energy costs, small quadratic terms): moderate tolerances, then solution polishing.
 LOOP_OPTIONS = SolverOptions(eps_abs=1e-10, eps_rel=1e-9, max_iter=200)
 OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
-#: SQP in the closed loop: a few iterations from the shifted plan (the warm start is good), inside an
-#: adaptive trust region of 5 % of each input range (the QPs are LP-like: without it the full steps
-#: jump between vertices and the line search cuts them; see benchmarks/RESULTS_closed_loop.md).
-LOOP_SQP = SQPOptions(max_iter=6, tol_decrease=1e-6, trust_radius=0.05, trust_relative=True, trust_adapt=True)
+#: SQP in the closed loop: a few iterations from the shifted plan (the warm start is good). An
+#: adaptive trust region (``trust_radius=0.05, trust_relative=True, trust_adapt=True``) helps the
+#: multizone SQP per step but made 14-day bestest_air runs far worse (benchmarks/RESULTS_closed_loop.md).
+LOOP_SQP = SQPOptions(max_iter=6, tol_decrease=1e-6)
 
 
 def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = None, *,
