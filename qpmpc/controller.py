@@ -57,9 +57,9 @@ class Planner(Protocol):
 class MPCController:
     """Apply the first input of each plan; on failure fall back and count it.
 
-    A failed or inaccurate solve (by ``accept``), invalid step data, or a NaN in the data never
-    raise out of :meth:`step`: the previous plan shifted by one step is applied while it lasts,
-    then ``safe_input``.
+    A failed or inaccurate solve (by ``accept``), invalid step data, a NaN in the data, or an
+    exception raised by the planner never raise out of :meth:`step`: the previous plan shifted by
+    one step is applied while it lasts, then ``safe_input``.
 
     Parameters
     ----------
@@ -107,6 +107,8 @@ class MPCController:
             sol = self.solver.solve(data)
         except (ProblemError, ValueError, FloatingPointError) as exc:
             message = f"invalid step data: {exc}"
+        except Exception as exc:  # noqa: BLE001 - a planner's crash is one bad step, never the end of the loop
+            message = f"planner raised {type(exc).__name__}: {exc}"
         if sol is not None and sol.status.value in self.accept and sol.status.has_solution:
             self._plan = sol.u
             lin, solve = _split_times(sol)

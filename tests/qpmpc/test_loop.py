@@ -292,3 +292,21 @@ def test_offset_free_run(form) -> None:
     assert res.completed and res.source == ["solution"] * 6
     with pytest.raises(ProblemError, match="offset_gain: expected a number in"):
         run_closed_loop(make_emulator(CASE), form, _controller(form), time_period=PERIOD, steps=2, offset_gain=2.0)
+
+
+def test_a_planner_that_raises_is_one_bad_step(form) -> None:
+    class Crashing:
+        def __init__(self, inner: Any) -> None:
+            self.inner, self.problem, self.k = inner, inner.problem, 0
+
+        def solve(self, data):  # type: ignore[no-untyped-def]
+            self.k += 1
+            if self.k == 3:
+                raise RuntimeError("solver library crashed (injected)")
+            return self.inner.solve(data)
+
+    ctl = _controller(form)
+    ctl.solver = Crashing(ctl.solver)
+    res = run_closed_loop(make_emulator(CASE), form, ctl, time_period=PERIOD, steps=6)
+    assert res.completed and res.source[2] == "shifted" and res.source[3:] == ["solution"] * 3
+    assert any("planner raised RuntimeError: solver library crashed" in m for m in res.messages)
