@@ -153,7 +153,7 @@ def _retry(call: Callable[[], Any], faults: Counter[str], key: str, retries: int
 
 
 def _start(emulator: Any, formulation: CaseFormulation, time_period: str | None, start_time_s: float | None,
-           warmup_s: float, final_time_s: float | None, scenario_extra: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+           warmup_s: float, scenario_extra: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     emulator.set_step(formulation.step_s)
     scenario: dict[str, Any] = {"electricity_price": formulation.electricity_price, **dict(scenario_extra)}
     if time_period is not None:
@@ -166,7 +166,7 @@ def _start(emulator: Any, formulation: CaseFormulation, time_period: str | None,
         emulator.set_scenario(scenario)
         if start_time_s is None:
             raise ProblemError("start_time_s: expected a start time (s of the year) when no time_period is given, got None")
-        state = emulator.initialize(float(start_time_s), float(warmup_s), final_time_s)
+        state = emulator.initialize(float(start_time_s), float(warmup_s))
         scenario["start_time_s"], scenario["warmup_s"] = float(start_time_s), float(warmup_s)
     return dict(state), scenario
 
@@ -253,7 +253,7 @@ def run_closed_loop(
     t_wall = time.perf_counter()
     faults: Counter[str] = Counter()
     messages: list[str] = []
-    state, scen = _start(emulator, f, time_period, start_time_s, warmup_s, None, scenario or {})
+    state, scen = _start(emulator, f, time_period, start_time_s, warmup_s, scenario or {})
     end = getattr(emulator, "end_time", None)
     if steps is None:
         if time_period is None and (end is None or not math.isfinite(end)):

@@ -310,3 +310,13 @@ def test_a_planner_that_raises_is_one_bad_step(form) -> None:
     res = run_closed_loop(make_emulator(CASE), form, ctl, time_period=PERIOD, steps=6)
     assert res.completed and res.source[2] == "shifted" and res.source[3:] == ["solution"] * 3
     assert any("planner raised RuntimeError: solver library crashed" in m for m in res.messages)
+
+
+def test_run_from_a_start_time(form) -> None:
+    res = run_closed_loop(make_emulator(CASE), form, _controller(form), start_time_s=10 * 86400.0, warmup_s=3600.0, steps=3)
+    assert res.completed and res.time_s[0] == 10 * 86400.0 and res.steps == 3
+    assert res.scenario["start_time_s"] == 10 * 86400.0
+    with pytest.raises(ProblemError, match="steps: expected a number of steps"):
+        run_closed_loop(make_emulator(CASE), form, _controller(form), start_time_s=0.0, warmup_s=0.0)
+    with pytest.raises(ProblemError, match="start_time_s: expected a start time"):
+        run_closed_loop(make_emulator(CASE), form, _controller(form), steps=2)
