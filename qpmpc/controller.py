@@ -142,4 +142,4 @@ class MPCController:
 def _split_times(sol: Solution | SQPResult) -> tuple[float, float]:
     if isinstance(sol, Solution):
         return 0.0, sol.update_time_s + sol.solve_time_s
-    return float(getattr(sol, "linearize_time_s", float("nan"))), float(getattr(sol, "solve_time_s", float("nan")))
+    return sol.linearize_time_s, sol.solve_time_s

@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -218,6 +219,11 @@ class CaseFormulation:
         return np.array([self.weights.comfort_quadratic if s.kind == "comfort" else 0.0 for s in self.soft])
 
     def _default_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Fresh copies of the per-step default bounds and weights (callers write into them)."""
+        return tuple(a.copy() for a in self._defaults)  # type: ignore[return-value]
+
+    @cached_property
+    def _defaults(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         N = self.horizon
         sc = [self.output_scale[s.index] for s in self.soft]
         lo = np.array([-np.inf if s.lower is None else (s.lower * c if isinstance(s.lower, float) else 0.0) for s, c in zip(self.soft, sc)])

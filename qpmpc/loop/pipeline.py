@@ -22,18 +22,20 @@ from qpmpc.loop.planners import make_planner
 
 __all__ = ["build_controller", "default_dataset", "default_surrogate", "formulation_for", "predictor_for"]
 
-#: Default small dataset for the out-of-the-box run (bestest: about 15 s on one core).
-DEFAULT_DATA = {"n_trajectories": 30, "n_steps": 500, "hold_steps": (1, 4), "warmup_s": 86400.0, "seed": 0}
+#: Excitation of the default dataset: 1-day warmup, each random input held 1-4 steps.
+_WARMUP_S = 86400.0
+_HOLD_STEPS = (1, 4)
 
 
 def default_dataset(case: str, folder: str | os.PathLike[str], *, n_trajectories: int = 30, n_steps: int = 500,
                     seed: int = 0, progress: bool = True, max_workers: int | None = None) -> Any:
-    """Generate (or reuse, resuming) a random-excitation dataset of ``case`` in ``folder``."""
+    """Generate (or reuse, resuming) a random-excitation dataset of ``case`` in ``folder``
+    (the defaults: about 15 s for bestest_air on one core)."""
     from surrogates import GenerationConfig, TrajectoryDataset, generate_dataset
 
     folder = Path(folder)
     cfg = GenerationConfig(case, n_trajectories=n_trajectories, n_steps=n_steps, step_s=900.0,
-                           warmup_s=DEFAULT_DATA["warmup_s"], hold_steps=DEFAULT_DATA["hold_steps"], seed=seed)
+                           warmup_s=_WARMUP_S, hold_steps=_HOLD_STEPS, seed=seed)
     if (folder / "dataset.npz").exists():
         ds = TrajectoryDataset.load(folder / "dataset.npz")
         if ds.n_trajectories == n_trajectories and ds.n_steps == n_steps:
