@@ -17,6 +17,7 @@ condensed form with tracking).
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -72,6 +73,35 @@ class StepVectors:
     upper: NDArray[np.float64]
     offset: float
     psi: NDArray[np.float64] | None = field(default=None, repr=False)  # (N, ny) free response, condensed form
+
+
+_ONE = np.ones(1)
+
+
+@dataclass(frozen=True, eq=False)
+class _FastPlan:
+    """The per-step map for one combination of provided step-data fields.
+
+    ``θ`` stacks the provided arrays (``fields``: index in ``QPBuilder._theta_names`` and
+    shape) and a final 1 (the constant column). Entries at ``absent`` must equal
+    ``absent_values`` (±inf) and stay out of the product, which takes the entries at ``finite``
+    (all of ``θ`` when nothing is absent); they must be finite. ``matrix @ θ`` gives
+    ``[q; lower; upper]`` (and ``ψ`` in the condensed form) in its first ``n_out`` rows, then
+    ``R·u[-1]`` in ``n_ru`` rows, then ``n_check`` rows that must be ≥ 0 (``hi - lo`` of
+    provided bounds, provided ``γ``).
+    """
+
+    fields: tuple[tuple[int, tuple[int, int]], ...]
+    matrix: object
+    n_out: int
+    n_ru: int
+    n_check: int
+    finite: NDArray[np.int64] | None
+    absent: NDArray[np.int64] | None
+    absent_values: NDArray[np.float64] | None
+    u_prev: slice | None
+    c_y: slice | None
+    y_ref: slice | None
 
 
 class QPBuilder:
@@ -541,27 +571,20 @@ class QPBuilder:
             dyn = rows["dynamics"]
             self._dyn_l, self._dyn_u = n + dyn, n + mm + dyn
         self._hist_len = off["c_u"]  # θ[:hist_len] = [y_past, u_past, d_past, d]
-        self._fast = self.form == "sparse"
-        # validation index sets on θ
-        fin = np.ones(o, bool)
+        # entries of θ at bounds the problem declares absent (±inf): fixed, checked for equality
         absent = np.zeros(o, bool)
-        for k in ("u_min", "u_max", "y_lo", "y_hi"):
-            mask = pb._finite[k].ravel()  # noqa: SLF001
-            fin[off[k] + np.flatnonzero(~mask)] = False
-            absent[off[k] + np.flatnonzero(~mask)] = True
-        self._theta_fin = np.flatnonzero(fin)
-        self._theta_absent = np.flatnonzero(absent)
-        self._theta_all_finite = not absent.any()
-        pairs = []
-        for lo, hi in (("u_min", "u_max"), ("y_lo", "y_hi")):
-            both = np.flatnonzero(pb._finite[lo].ravel() & pb._finite[hi].ravel())  # noqa: SLF001
-            pairs.append((off[lo] + both, off[hi] + both))
-        self._theta_pairs = (np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
-        g = off["gamma"]
-        self._theta_gamma = slice(g, g + N * ns)
-        self._theta_gamma_check = N * ns > 0
+        theta0 = np.zeros(o)
         defaults = {k: getattr(pb, k) for k in ("c_u", "c_y", "y_lo", "y_hi", "u_min", "u_max", "gamma")}
-        self._theta_plan = [(("d_forecast" if k == "d_forecast" else k), shape, defaults.get(k)) for k, shape in shapes.items()]
+        for k, v in defaults.items():
+            theta0[off[k]:off[k] + v.size] = v.ravel()
+        for k in ("u_min", "u_max", "y_lo", "y_hi"):
+            absent[off[k] + np.flatnonzero(~pb._finite[k].ravel())] = True  # noqa: SLF001
+        self._theta0, self._theta_absent = theta0, absent
+        self._theta_names = tuple(shapes)
+        self._theta_get = operator.attrgetter(*self._theta_names)
+        self._plans: dict[tuple[bool, ...], _FastPlan | None] = {}
+        self._fmap: tuple[sp.csr_matrix, NDArray[np.float64]] | None = None
+        self._fast = self.form == "sparse"
         if self.form == "condensed" and o <= 3000:
             self._probe_condensed()
 
@@ -570,11 +593,7 @@ class QPBuilder:
         probe :meth:`vectors` once per θ entry to get the map (small problems only)."""
         pb, lay = self.problem, self.layout
         n, mm, o = lay.n, lay.m, self._theta_len
-        theta0 = np.zeros(o)
-        for key in ("u_min", "u_max", "y_lo", "y_hi"):
-            vals = getattr(pb, key).ravel()
-            absent = np.flatnonzero(~pb._finite[key].ravel())  # noqa: SLF001
-            theta0[self._theta_off[key] + absent] = vals[absent]
+        theta0 = np.where(self._theta_absent, self._theta0, 0.0)
 
         def f(theta: NDArray[np.float64]) -> NDArray[np.float64]:
             parts, k = {}, 0
@@ -599,84 +618,189 @@ class QPBuilder:
             col[inf] = 0.0
             M[:, k] = col
         M[:, self._theta_absent] = 0.0
-        self._Mc = sp.csr_matrix(M) if M.size > 200000 else M
-        self._Mc_base = base
+        self._Mc, self._Mc_base = M, base
         self._fast = True
 
-    def _theta(self, data: StepData) -> NDArray[np.float64] | None:
-        """Stack the step data into θ, or ``None`` when the fast path does not apply."""
-        if data.model is not None and data.model is not self.problem.model:
+    def _full_map(self) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
+        """The whole per-step map of the problem's own model as ``F θ + c``.
+
+        Output rows: ``[q; lower; upper]`` and, in the condensed form, ``ψ`` after them. Columns
+        of absent bounds are zero; the ±inf they stand for is in ``c``.
+        """
+        if self._fmap is not None:
+            return self._fmap
+        pb, lay = self.problem, self.layout
+        n, mm, o, h = lay.n, lay.m, self._theta_len, self._hist_len
+        op, kb = self._history_map(pb.model)
+        K = sp.coo_matrix(op)
+        absent = self._theta_absent
+        if self.form == "sparse":
+            keep = ~absent[self._M0_src]
+            c = self._base0.copy()
+            gone = ~keep
+            c[self._M0_dst[gone]] = self._M0_val[gone] * self._theta0[self._M0_src[gone]]
+            c[self._dyn_l] = kb
+            c[self._dyn_u] = kb
+            r = np.concatenate((self._M0_dst[keep], self._dyn_l[K.row], self._dyn_u[K.row]))
+            cc = np.concatenate((self._M0_src[keep], K.col, K.col))
+            v = np.concatenate((self._M0_val[keep], K.data, K.data))
+            F = sp.coo_matrix((v, (r, cc)), shape=(n + 2 * mm, o)).tocsr()
+        else:
+            F = sp.vstack((sp.csr_matrix(self._Mc), sp.hstack((K.tocsr(), sp.csr_matrix((K.shape[0], o - h)))))).tocsr()
+            c = np.concatenate((self._Mc_base, kb))
+        F.sum_duplicates()
+        F.eliminate_zeros()
+        self._fmap = (F, c)
+        return self._fmap
+
+    def _plan(self, given: tuple[bool, ...]) -> _FastPlan | None:
+        """Compile the fast path for one combination of provided step-data fields."""
+        plan = self._plans.get(given, False)
+        if plan is not False:
+            return plan  # type: ignore[return-value]
+        plan = None
+        pb = self.problem
+        shapes, off = self._theta_shapes, self._theta_off
+        sizes = {k: s[0] * s[1] for k, s in shapes.items()}
+        ok = all(g or k not in ("y_past", "u_past", "d_forecast", "y_ref") or sizes[k] == 0 for k, g in zip(self._theta_names, given))
+        if ok and self._fast:
+            F, c = self._full_map()
+            cols = np.concatenate([off[k] + np.arange(sizes[k]) for k, g in zip(self._theta_names, given) if g] or [np.zeros(0, np.int64)])
+            pos = np.full(self._theta_len, -1)
+            pos[cols] = np.arange(cols.size)  # position in the compact θ of each full-θ entry (-1: default)
+            dflt = np.ones(self._theta_len, bool)
+            dflt[cols] = False
+            theta0 = np.where(self._theta_absent, 0.0, self._theta0)  # absent bounds: already in c
+            c = c + F[:, np.flatnonzero(dflt)] @ theta0[dflt]
+            Fg = F[:, cols]
+            # checks as extra rows: hi - lo ≥ 0 on bounds both finite (when either is provided), γ ≥ 0
+            rows, ccols, vals, const = [], [], [], []
+            n_chk = 0
+
+            def check_rows(terms: list[tuple[float, NDArray[np.int64]]]) -> None:
+                # one row per entry: Σ sign·θ[idx]; a default (not provided) entry is a constant
+                nonlocal n_chk
+                k = terms[0][1].size
+                cst = np.zeros(k)
+                for sign, idx in terms:
+                    p = pos[idx]
+                    rows.append(n_chk + np.arange(k))
+                    ccols.append(p)
+                    vals.append(np.full(k, sign))
+                    cst += np.where(p < 0, sign * theta0[idx], 0.0)
+                const.append(cst)
+                n_chk += k
+
+            fin = pb._finite  # noqa: SLF001
+            named = dict(zip(self._theta_names, given))
+            for lo, hi in (("u_min", "u_max"), ("y_lo", "y_hi")):
+                both = np.flatnonzero(fin[lo].ravel() & fin[hi].ravel())
+                if (named[lo] or named[hi]) and both.size:
+                    check_rows([(1.0, off[hi] + both), (-1.0, off[lo] + both)])
+            if named["gamma"] and sizes["gamma"]:
+                check_rows([(1.0, off["gamma"] + np.arange(sizes["gamma"]))])
+            if n_chk:
+                r, cc, v = np.concatenate(rows), np.concatenate(ccols), np.concatenate(vals)
+                use = cc >= 0  # a default side is a constant
+                chk = sp.csr_matrix((v[use], (r[use], cc[use])), shape=(n_chk, cols.size))
+                c_chk = np.concatenate(const)
+            else:
+                chk, c_chk = sp.csr_matrix((0, cols.size)), np.zeros(0)
+            u_prev = self._compact_slice(pos, off["u_past"] + (shapes["u_past"][0] - 1) * pb.nu, pb.nu)
+            n_ru = pb.nu if self._has_R else 0  # rows R·u[-1], for the offset u[-1]ᵀ R u[-1]
+            Ru = sp.csr_matrix((cols.size, 0)).T if not n_ru else sp.hstack((
+                sp.csr_matrix((n_ru, u_prev.start)), sp.csr_matrix(pb.R), sp.csr_matrix((n_ru, cols.size - u_prev.stop))))
+            Fg = sp.vstack((Fg, Ru, chk)).tocsr()
+            # the constant as a last column, multiplied by a 1 appended to θ
+            Fg = sp.hstack((Fg, sp.csr_matrix(np.concatenate((c, np.zeros(n_ru), c_chk))[:, None]))).tocsr()
+            absent_g = pos[np.flatnonzero(self._theta_absent & ~dflt)]
+            finite_g = np.flatnonzero(~np.isin(np.arange(cols.size + 1), absent_g))
+            if absent_g.size:  # the product takes the finite entries only (0·inf is NaN)
+                Fg = Fg[:, finite_g]
+            dense = Fg.shape[0] * Fg.shape[1] <= 40000
+            plan = _FastPlan(
+                fields=tuple((i, shapes[k]) for i, (k, g) in enumerate(zip(self._theta_names, given)) if g),
+                matrix=Fg.toarray() if dense else Fg,
+                n_out=F.shape[0],
+                n_ru=n_ru,
+                n_check=n_chk,
+                finite=finite_g if absent_g.size else None,
+                absent=absent_g if absent_g.size else None,
+                absent_values=self._theta0[cols[absent_g]] if absent_g.size else None,
+                u_prev=u_prev,
+                c_y=self._compact_slice(pos, off["c_y"], pb.horizon * pb.ny),
+                y_ref=self._compact_slice(pos, off["y_ref"], pb.horizon * pb.ny) if pb.Q is not None else None,
+            )
+        self._plans[given] = plan
+        return plan
+
+    @staticmethod
+    def _compact_slice(pos: NDArray[np.int64], start: int, size: int) -> slice | None:
+        """Where a run of full-θ entries sits in the compact θ (``None`` when not provided)."""
+        p = pos[start:start + size]
+        if size == 0 or p[0] < 0:
             return None
-        parts = []
-        for name, shape, default in self._theta_plan:
-            v = getattr(data, name)
-            if v is None:
-                if default is None:
-                    if shape[0] == 0:
-                        continue
-                    return None
-                v = default
-            elif type(v) is not np.ndarray or v.dtype != np.float64 or v.shape != shape:
-                return None
-            parts.append(v.ravel())
-        theta = np.concatenate(parts)
-        if self._theta_all_finite:
-            if not math.isfinite(theta.sum()):
-                return None
-        elif not (math.isfinite(theta[self._theta_fin].sum()) and np.isinf(theta[self._theta_absent]).all()):
-            return None
-        lo, hi = self._theta_pairs
-        if lo.size and (theta[lo] > theta[hi]).any():
-            return None
-        if self._theta_gamma_check and theta[self._theta_gamma].min() < 0:
-            return None
-        return theta
+        return slice(int(p[0]), int(p[0]) + size)
 
     def step_vectors(self, data: StepData | ResolvedStep) -> tuple[StepVectors, ARXModel]:
         """Per-step vectors and the model in effect; the fast path for plain arrays.
 
         Equal to :meth:`vectors` (a test checks it); invalid data raise the same errors.
         """
-        if self._fast and self.form == "condensed" and isinstance(data, StepData):
-            theta = self._theta(data)
-            if theta is not None:
-                pb = self.problem
-                theta_c = theta.copy()
-                theta_c[self._theta_absent] = 0.0
-                out = self._Mc @ theta_c + self._Mc_base
-                op, base = self._history_map(pb.model)
-                psi = (op @ theta[: self._hist_len] + base)
-                n, mm = self.layout.n, self.layout.m
-                u_prev = theta[self._theta_off["u_past"] + (self._theta_shapes["u_past"][0] - 1) * pb.nu:
-                               self._theta_off["u_past"] + self._theta_shapes["u_past"][0] * pb.nu]
-                c_y = theta[self._theta_off["c_y"]:self._theta_off["c_y"] + pb.horizon * pb.ny]
-                offset = float(c_y @ psi)
-                if self._has_R:
-                    offset += float(u_prev @ pb.R @ u_prev)
-                if pb.Q is not None:
-                    dev = (psi - theta[self._theta_off["y_ref"]:]).reshape(pb.horizon, pb.ny)
-                    offset += float(np.einsum("ta,tab,tb->", dev, pb.Q, dev))
-                return StepVectors(out[:n], out[n:n + mm], out[n + mm:], offset, psi.reshape(pb.horizon, pb.ny)), pb.model
-        if self.form == "sparse" and isinstance(data, StepData):
-            theta = self._theta(data)
-            if theta is not None:
-                pb = self.problem
-                out = np.bincount(self._M0_dst, theta[self._M0_src] * self._M0_val, self._M0_len)
-                out += self._base0
-                op, base = self._history_map(pb.model)
-                rhs = op @ theta[: self._hist_len] + base
-                out[self._dyn_l] = rhs
-                out[self._dyn_u] = rhs
-                n, mm = self.layout.n, self.layout.m
-                u_prev = theta[self._theta_off["u_past"] + (self._theta_shapes["u_past"][0] - 1) * pb.nu:
-                               self._theta_off["u_past"] + self._theta_shapes["u_past"][0] * pb.nu]
-                offset = float(u_prev @ pb.R @ u_prev) if self._has_R else 0.0
-                if pb.Q is not None:
-                    ref = theta[self._theta_off["y_ref"]:].reshape(pb.horizon, pb.ny)
-                    offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
-                return StepVectors(out[:n], out[n:n + mm], out[n + mm:], offset, None), pb.model
+        if self._fast and type(data) is StepData and (data.model is None or data.model is self.problem.model):
+            out = self._fast_vectors(data)
+            if out is not None:
+                return out, self.problem.model
         st = self.resolve(data)
         return self.vectors(st), st.model
+
+    def _fast_vectors(self, data: StepData) -> StepVectors | None:
+        """``[q; lower; upper] = F θ + c`` in one product, with the checks of θ; ``None`` when
+        the data need the general path (conversions, or an error to explain)."""
+        vals = self._theta_get(data)
+        given = tuple([v is not None for v in vals])
+        plan = self._plans.get(given, False)
+        if plan is False:
+            plan = self._plan(given)
+        if plan is None:
+            return None
+        parts = []
+        for i, shape in plan.fields:
+            v = vals[i]
+            if type(v) is not np.ndarray or v.dtype.type is not np.float64 or v.shape != shape:
+                return None
+            parts.append(v.ravel())
+        parts.append(_ONE)
+        theta = np.concatenate(parts)
+        if plan.absent is None:
+            tf = theta
+        else:
+            if not (theta[plan.absent] == plan.absent_values).all():
+                return None
+            tf = theta[plan.finite]
+        if not math.isfinite(tf.sum()):  # a finite sum means finite entries (overflow: general path)
+            return None
+        out = plan.matrix @ tf
+        n, mm, no = self.layout.n, self.layout.m, plan.n_out
+        nc = no + plan.n_ru
+        if plan.n_check and out[nc:].min() < 0.0:
+            return None
+        offset = float(out[no:nc] @ theta[plan.u_prev]) if plan.n_ru else 0.0
+        psi = None
+        if plan.y_ref is not None or self.form == "condensed":
+            pb = self.problem
+            if self.form == "sparse":
+                ref = theta[plan.y_ref].reshape(pb.horizon, pb.ny)
+                offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
+            else:
+                lin = out[n + 2 * mm:no]
+                c_y = pb.c_y.ravel() if plan.c_y is None else theta[plan.c_y]
+                offset += float(c_y @ lin)
+                if plan.y_ref is not None:
+                    dev = (lin - theta[plan.y_ref]).reshape(pb.horizon, pb.ny)
+                    offset += float(np.einsum("ta,tab,tb->", dev, pb.Q, dev))
+                psi = lin.reshape(pb.horizon, pb.ny)
+        return StepVectors(out[:n], out[n:n + mm], out[n + mm:n + 2 * mm], offset, psi)
 
     def _prepare_vectors(self) -> None:
         """Constant parts of the vectors and flat index maps (called once)."""
