@@ -32,10 +32,18 @@ activations ``h_l[t]`` of the ``N`` windows, then one reverse pass batched over 
     \qquad D_l[t] = \operatorname{diag}(1 - h_l[t]^2),
 
 (the identity block on ``y[t]``, the newest lag of the window), and ``rollout_vjp`` is one reverse pass
-through the sequential rollout. ``derivatives="torch"`` keeps the earlier torch paths
-(:func:`surrogates.linearize.ltv_arx`'s ``vmap(jacrev)``, autograd through the rollout); LSTMs
-always use torch autograd on a frozen copy of the network. Inputs that are already float64 arrays of
-the right shape are used without copying.
+through the sequential rollout.
+
+The LSTM's rollout and ``G`` run in numpy too, on its weights with the normalisation folded in
+(encoder input layer, cell input weights, decoder output layer): the cell step by step, its input
+part and the decoder batched over the horizon; ``G`` (lower block triangular, the encoder does not
+see ``U``) from forward tangents of the first inputs and reverse cotangents of the last outputs that
+meet at one state, see :meth:`SurrogatePredictor._g_lstm`. Its ``rollout_vjp`` uses torch autograd.
+
+``derivatives="torch"`` keeps the earlier torch paths (:func:`surrogates.linearize.ltv_arx`'s
+``vmap(jacrev)``, :func:`surrogates.linearize.prediction_matrix`'s ``jacrev``/``jacfwd`` of the
+LSTM rollout, autograd through the rollout) on a frozen copy of the network. Inputs that are already
+float64 arrays of the right shape are used without copying.
 """
 
 from __future__ import annotations
@@ -49,7 +57,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from surrogates.errors import SurrogateError
 from surrogates.linearize import _fused_layers, ltv_arx, prediction_matrix
-from surrogates.models import PhysicalModel
+from surrogates.models import LSTMNet, PhysicalModel
 from surrogates.surrogate import Surrogate, _arr
 
 __all__ = ["SurrogatePredictor"]
@@ -71,15 +79,19 @@ class SurrogatePredictor:
         A fitted surrogate (kind ``linear``, ``mlp`` or ``lstm``).
     dtype : {"float64", "float32"}
         Arithmetic of the rollout and the derivatives (results are float64 arrays either way).
-        ``float32`` is about twice as fast and accurate to about 1e-6 relative, which a line
+        ``float32`` is about twice as fast; its deviation from float64, relative to each block's
+        largest entry, is about 1e-6 (see ``benchmarks/RESULTS_surrogates.md``), which a line
         search on small objective differences may notice.
     lstm_mode : {"auto", "rev", "fwd"}
-        How ``G`` of an LSTM is computed (see :meth:`surrogates.Surrogate.prediction_matrix`).
+        How ``G`` of an LSTM is computed with ``derivatives="torch"`` (see
+        :meth:`surrogates.Surrogate.prediction_matrix`).
     derivatives : {"numpy", "torch"}
-        Linear and MLP surrogates: ``"numpy"`` (default) computes :meth:`linearize` and
-        :meth:`rollout_vjp` analytically in numpy (several times faster); ``"torch"`` uses
-        :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``) and autograd through the rollout.
-        Both agree to rounding (about 1e-13 relative). Ignored for LSTMs (always torch).
+        ``"numpy"`` (default): :meth:`linearize` analytically in numpy (linear, MLP: the LTV-ARX
+        model; LSTM: ``G``), and :meth:`rollout_vjp` of linear and MLP surrogates; several times
+        faster. ``"torch"``: :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``),
+        :func:`surrogates.linearize.prediction_matrix` (``jacrev``/``jacfwd`` of the LSTM rollout)
+        and autograd through the rollout. Both agree to rounding (about 1e-13 relative). The
+        rollout itself always runs in numpy.
 
     Attributes
     ----------
@@ -155,7 +167,9 @@ class SurrogatePredictor:
         self._y_window_index: dict[int, NDArray[np.intp]] = {}
         self._last_forward: tuple[tuple[int, bytes], tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]] | None = None
         self._skeleton: Any = None
-        if self.kind != "lstm":
+        if self.kind == "lstm":
+            self._lstm = _LSTMLayers(s._module_as("float64"), self._np_dtype)
+        else:
             _check_tanh_chain(self._module)
             with torch.no_grad():
                 layers, mask = _fused_layers(self._module)
@@ -236,9 +250,7 @@ class SurrogatePredictor:
         """Outputs ``y[1..N]`` ``(N, ny)`` of the surrogate driven by ``u`` and ``d`` (physical units)."""
         args = self._args(y_past, u_past, d_past, u, d)
         if self.kind == "lstm":
-            with torch.no_grad():
-                out = self._module.rollout(*(self._tensor(a) for a in args))
-            return out.numpy().astype(np.float64)
+            return self._forward_lstm(*args)[0].astype(np.float64)  # a copy: Y stays cached
         return self._rollout_arx(*args).astype(np.float64, copy=False)
 
     def _windows(self, up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> NDArray[Any]:
@@ -354,7 +366,9 @@ class SurrogatePredictor:
         keeping the activations, then one reverse pass batched over the ``N`` windows; see the module
         notes), with ``derivatives="torch"`` from :func:`surrogates.linearize.ltv_arx`.
         LSTM: :math:`G = \partial\,\mathrm{vec} Y / \partial\,\mathrm{vec} U` ``(N ny, N nu)`` of the
-        whole rollout and ``ψ = Ȳ - G Ū``, i.e. :math:`Y \approx \bar Y + G (U - \bar U)`.
+        whole rollout and ``ψ = Ȳ - G Ū``, i.e. :math:`Y \approx \bar Y + G (U - \bar U)`, by
+        default in numpy (:meth:`_g_lstm`), with ``derivatives="torch"`` from
+        :func:`surrogates.linearize.prediction_matrix`.
         """
         from qpmpc import Prediction
 
@@ -369,6 +383,9 @@ class SurrogatePredictor:
             if self.derivatives == "numpy":
                 return self._ltv_arx(*args)
             return ltv_arx(self._module, *args).model
+        if self.derivatives == "numpy":
+            Y, G = self._g_lstm(*args)
+            return Prediction.linearized(G.astype(np.float64, copy=False), Y.astype(np.float64), args[3].astype(np.float64))
         lin = prediction_matrix(self._module, *args, mode=self.lstm_mode)
         return Prediction.linearized(lin.G, lin.y_bar, lin.u_bar)  # type: ignore[arg-type]
 
@@ -445,6 +462,155 @@ class SurrogatePredictor:
             gu[j:j + N] += Gw[:, j]
         return gu[q - 1:]
 
+    # ------------------------------------------------------------------------- LSTM (numpy)
+    def _forward_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
+                      d: NDArray[Any]) -> tuple[NDArray[Any], ...]:
+        r"""The LSTM rollout in numpy, keeping what ``G`` needs.
+
+        Returns ``Y (N, ny)``, the states ``Hs, Cs (N + 1, hs)`` (``h[0], c[0]`` from the encoder),
+        the gate activations ``S (N, 4 hs)`` (:math:`\sigma(i), \sigma(f), \tanh(g), \sigma(o)` of
+        every step, :math:`\sigma(x) = (1 + \tanh(x/2))/2`), ``Tc (N, hs)`` = :math:`\tanh c[k+1]`
+        and the decoder's tanh activations ``A[l] (N, width)``. The cell runs step by step, the
+        input part of the gates and the decoder batched over the horizon. Kept and reused for
+        byte-identical inputs, as :meth:`_forward_arx`.
+        """
+        key = (u.shape[0], b"".join((yp.tobytes(), up.tobytes(), dp.tobytes(), u.tobytes(), d.tobytes())))
+        last = self._last_forward
+        if last is not None and last[0] == key:
+            return last[1]  # type: ignore[return-value]
+        L = self._lstm
+        hs, dt = L.hs, self._np_dtype
+        a = np.concatenate((yp.ravel(), up.ravel(), dp.ravel()))
+        for i, (W, b) in enumerate(L.enc):
+            a = np.dot(W, np.tanh(a) if i else a)
+            a += b
+        hc = np.tanh(a)
+        N = u.shape[0]
+        Hs = np.empty((N + 1, hs), dt)
+        Cs = np.empty((N + 1, hs), dt)
+        Hs[0], Cs[0] = hc[:hs], hc[hs:]
+        X = np.concatenate((u, d), axis=1) @ L.WxT
+        X += L.bx
+        S = np.empty((N, 4 * hs), dt)
+        Tc = np.empty((N, hs), dt)
+        Wh, gsc, gof = L.Wh, L.gate_scale, L.gate_offset
+        dot, tanh, mul = np.dot, np.tanh, np.multiply
+        for k in range(N):
+            g = dot(Wh, Hs[k])
+            g += X[k]
+            g *= gsc
+            s = tanh(g, out=S[k])
+            s *= gsc
+            s += gof                                        # sigma(i), sigma(f), tanh(g), sigma(o)
+            c = mul(s[hs:2 * hs], Cs[k], out=Cs[k + 1])
+            c += s[:hs] * s[2 * hs:3 * hs]
+            mul(s[3 * hs:], tanh(c, out=Tc[k]), out=Hs[k + 1])
+        A = []
+        a = Hs[1:]
+        for i, (WT, (_, b)) in enumerate(zip(L.decT, L.dec)):
+            if i:
+                a = tanh(a)
+                A.append(a)
+            a = a @ WT
+            a += b
+        Y = a
+        if L.delta.any():  # y[k+1] = y[k] + dec(h[k+1]) for the increments
+            Y = np.where(L.delta, np.cumsum(np.concatenate((yp[-1:], a)), axis=0)[1:], a)
+        out = (Y, Hs, Cs, S, Tc, A)
+        self._last_forward = (key, out)  # type: ignore[assignment]
+        return out
+
+    def _g_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
+                d: NDArray[Any], split: int | None = None) -> tuple[NDArray[Any], NDArray[Any]]:
+        r"""``Ȳ`` and ``G = ∂ vec Y / ∂ vec U`` ``(N ny, N nu)`` of the LSTM, in numpy.
+
+        With ``dec_k = dec(h[k+1])`` (physical units, ``y[k+1] = m y[k] + dec_k``),
+        :math:`G[k, s] = \partial y[k+1]/\partial u[s] = \sum_{s \le j \le k} m^{[j<k]} \partial dec_j/\partial u[s]`
+        (lower block triangular; the encoder does not see ``U``). Per step
+        :math:`\dot c' = \sigma_f \dot c + a_i \dot g_i + a_f \dot g_f + a_g \dot g_g`,
+        :math:`\dot h' = b \dot c' + a_o \dot g_o`, :math:`\dot g = W_h \dot h + W_x' \dot u`
+        (:math:`a_i = \tanh g\,\sigma_i (1-\sigma_i)`, :math:`a_f = c\,\sigma_f(1-\sigma_f)`,
+        :math:`a_g = \sigma_i (1 - \tanh^2 g)`, :math:`a_o = \tanh c'\,\sigma_o(1-\sigma_o)`,
+        :math:`b = \sigma_o (1 - \tanh^2 c')`), and the decoder Jacobians
+        :math:`D_k = \partial dec_k / \partial h[k+1]` come from one reverse pass batched over ``k``.
+
+        Inputs before the junction state ``m`` (:func:`_lstm_split`) are carried forward as
+        tangents (``k nu`` of them through step ``k``), the outputs from ``m`` on are carried back
+        as cotangent rows (``D_k``, joining at state ``k+1``, growing the batch as the pass goes
+        back) to state ``m``, where the two meet in one product; no zero block is propagated.
+        ``split`` overrides ``m`` (``0 <= m <= N``; every choice gives the same ``G``).
+        """
+        Y, Hs, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
+        L = self._lstm
+        hs, dt = L.hs, self._np_dtype
+        N, nu = u.shape
+        ny = self.sizes[0]
+        dec = L.dec
+        if len(dec) > 1:  # D[k] = W_L' diag(1 - a_{L-1}^2) ... W_1
+            M = dec[-1][0][None] * (1.0 - A[-1] * A[-1])[:, None, :]
+            for (W, _), Al in zip(reversed(dec[1:-1]), reversed(A[:-1])):
+                M = (M.reshape(N * ny, -1) @ W).reshape(N, ny, -1)
+                M *= (1.0 - Al * Al)[:, None, :]
+            D = (M.reshape(N * ny, -1) @ dec[0][0]).reshape(N, ny, hs)
+        else:
+            D = np.broadcast_to(dec[0][0], (N, ny, hs))
+        S4 = S.reshape(N, 4, hs)
+        si, sf, tg, so = S4[:, 0], S4[:, 1], S4[:, 2], S4[:, 3]
+        coef = np.empty((N, 4, hs), dt)                              # a_i, a_f, a_g, a_o
+        np.multiply(tg * si, 1.0 - si, out=coef[:, 0])
+        np.multiply(Cs[:-1] * sf, 1.0 - sf, out=coef[:, 1])
+        np.multiply(si, 1.0 - tg * tg, out=coef[:, 2])
+        np.multiply(Tc * so, 1.0 - so, out=coef[:, 3])
+        bc = so * (1.0 - Tc * Tc)
+        Gout = np.zeros((N, ny, N * nu), dt)                         # d dec_k / d u[s]
+        m = _lstm_split(N, nu, ny, hs) if split is None else split
+        WhT, Wxu3 = L.WhT, L.Wxu.reshape(nu, 4, hs)
+        if m:  # forward: tangent rows s*nu + j of u_j[s], s < m
+            dH = np.zeros((m * nu, hs), dt)
+            dC = np.zeros((m * nu, hs), dt)
+            for k in range(m):
+                a = k * nu
+                if a:
+                    Gg = (dH[:a] @ WhT).reshape(a, 4, hs)
+                    Gg *= coef[k]
+                    c = dC[:a]
+                    c *= sf[k]
+                    c += Gg[:, 0]
+                    c += Gg[:, 1]
+                    c += Gg[:, 2]
+                    h = np.multiply(c, bc[k], out=dH[:a])
+                    h += Gg[:, 3]
+                n3 = Wxu3 * coef[k]
+                c = np.add(n3[:, 0], n3[:, 1], out=dC[a:a + nu])
+                c += n3[:, 2]
+                h = np.multiply(c, bc[k], out=dH[a:a + nu])
+                h += n3[:, 3]
+                Gout[k, :, :a + nu] = D[k] @ dH[:a + nu].T
+        if m < N:  # reverse: cotangent rows of dec_k, k = N-1, N-2, ... (block N-1-k)
+            R = (N - m) * ny
+            Lh = np.zeros((R, hs), dt)
+            Lc = np.zeros((R, hs), dt)
+            Lg = np.empty((R, 4, hs), dt)
+            WxuT, Wh = np.ascontiguousarray(L.Wxu.T), L.Wh
+            for j in range(N, m, -1):                                 # state j, step j-1
+                a = (N - j + 1) * ny
+                Lh[a - ny:a] = D[j - 1]
+                c = Lc[:a]
+                c += Lh[:a] * bc[j - 1]
+                np.multiply(c[:, None, :], coef[j - 1, :3], out=Lg[:a, :3])
+                np.multiply(Lh[:a], coef[j - 1, 3], out=Lg[:a, 3])
+                g = Lg[:a].reshape(a, 4 * hs)
+                Gout[N - 1:j - 2 if j > 1 else None:-1, :, (j - 1) * nu:j * nu] = (g @ WxuT).reshape(N - j + 1, ny, nu)
+                if j > 1:
+                    np.dot(g, Wh, out=Lh[:a])
+                    c *= sf[j - 1]
+            if m:  # junction: outputs k >= m, inputs s < m
+                Xm = Lh @ dH.T
+                Xm += Lc @ dC.T
+                Gout[m:, :, :m * nu] = Xm.reshape(N - m, ny, m * nu)[::-1]
+        G = np.where(L.delta[None, :, None], np.cumsum(Gout, axis=0), Gout) if L.delta.any() else Gout
+        return Y, G.reshape(N * ny, N * nu)
+
     # ---------------------------------------------------------------------- qpmpc problem
     def arx_skeleton(self) -> Any:
         """An LTI ``qpmpc.ARXModel`` with the surrogate's sizes and lags, to build the ``MPCProblem`` with.
@@ -509,3 +675,77 @@ def _readonly(model: Any) -> Any:
     for name in ("A", "B", "C", "e"):
         getattr(model, name).flags.writeable = False
     return model
+
+
+# ------------------------------------------------------------------------------ LSTM (numpy)
+class _LSTMLayers:
+    r"""The LSTM network's weights in numpy with the normalisation folded in (physical units).
+
+    Encoder ``enc`` (first layer scaled by ``1/s`` of the past window, bias shifted by the offsets),
+    cell ``W_x' = W_x \operatorname{diag}(1/s_{ud})``, ``b_x' = b_x - W_x' o_{ud}``, ``W_h``, decoder
+    ``dec`` with the last layer ``diag(s_y) W_L``, ``s_y b_L + (1 - m) o_y``: the physical output is
+    ``y[k+1] = m y[k] + dec(h[k+1])``. Folded in float64, then cast to ``dtype``.
+    """
+
+    def __init__(self, model: PhysicalModel, dtype: Any) -> None:
+        net = model.net
+        if not isinstance(net, LSTMNet):
+            raise SurrogateError("model: expected an lstm surrogate")
+        f64 = lambda t: t.detach().to(torch.float64).numpy().copy()
+        yo, ys, uo, us, do, ds = (f64(getattr(model, k)) for k in
+                                  ("y_offset", "y_scale", "u_offset", "u_scale", "d_offset", "d_scale"))
+        p, q, r = net.p, net.q, net.r
+        enc = _linear_tanh_chain(net.encoder, "encoder")
+        sc = np.concatenate((np.tile(ys, p), np.tile(us, q - 1), np.tile(ds, r - 1)))
+        off = np.concatenate((np.tile(yo, p), np.tile(uo, q - 1), np.tile(do, r - 1)))
+        W, b = enc[0]
+        W = W / sc
+        enc[0] = (W, b - W @ off)
+        Wx = f64(net.cell_x.weight) / np.concatenate((us, ds))
+        bx = f64(net.cell_x.bias) - Wx @ np.concatenate((uo, do))
+        dec = _linear_tanh_chain(net.decoder, "decoder")
+        mask = f64(net.delta_mask)
+        W, b = dec[-1]
+        dec[-1] = (ys[:, None] * W, ys * b + (1.0 - mask) * yo)
+        cast = lambda a: np.ascontiguousarray(a, dtype=dtype)
+        nu = net.nu
+        self.hs: int = net.hs
+        self.enc = [(cast(W), cast(b)) for W, b in enc]
+        self.WxT = cast(Wx.T)                       # (nu + nd, 4 hs)
+        self.Wxu = cast(Wx[:, :nu].T)               # (nu, 4 hs): d gates / d u[k]
+        self.bx = cast(bx)
+        self.Wh = cast(f64(net.cell_h.weight))      # (4 hs, hs)
+        self.WhT = cast(self.Wh.T)                  # (hs, 4 hs)
+        self.dec = [(cast(W), cast(b)) for W, b in dec]
+        self.decT = [cast(W.T) for W, _ in dec]
+        self.delta = mask > 0.5                     # outputs predicted as increments
+        half, one = np.full(hs := net.hs, 0.5), np.ones(net.hs)
+        self.gate_scale = cast(np.concatenate((half, half, one, half)))  # sigma(x) = (1 + tanh(x/2)) / 2
+        self.gate_offset = cast(np.concatenate((half, half, 0.0 * one, half)))
+
+
+def _linear_tanh_chain(seq: torch.nn.Module, name: str) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """``[(W, b), ...]`` (float64) of a ``Linear (Tanh Linear)*`` sequential network."""
+    mods = list(seq) if isinstance(seq, torch.nn.Sequential) else [seq]
+    ok = bool(mods) and len(mods) % 2 == 1 and all(
+        isinstance(m, torch.nn.Linear if i % 2 == 0 else torch.nn.Tanh) for i, m in enumerate(mods))
+    if not ok:
+        raise SurrogateError(f"surrogate: expected a Linear/Tanh chain for the lstm {name}, "
+                             f"received {[type(m).__name__ for m in mods]}")
+    return [(m.weight.detach().to(torch.float64).numpy().copy(), m.bias.detach().to(torch.float64).numpy().copy())
+            for m in mods[::2]]
+
+
+def _lstm_split(N: int, nu: int, ny: int, hs: int) -> int:
+    r"""Junction state ``m`` of the LSTM's ``G``: forward tangents before it, reverse cotangents after.
+
+    In units of one ``(4 hs) x hs`` product per row: the forward pass carries ``k nu`` tangents
+    through step ``k`` for ``k = 1..m-1``, the reverse pass ``(k + 1 - m) ny`` cotangent rows back
+    from output ``k >= m`` to state ``m`` (to state 1 when ``m = 0``), and the junction costs
+    ``(N - m) ny`` x ``m nu`` products of length ``2 hs``.
+    """
+    def cost(m: int) -> float:
+        fwd = m * (m - 1) // 2 * nu
+        rev = (N - m) * (N - m - 1) // 2 * ny if m == 0 else (N - m) * (N - m + 1) // 2 * ny
+        return fwd + rev + (N - m) * ny * m * nu / (2.0 * hs)
+    return min(range(N + 1), key=cost)

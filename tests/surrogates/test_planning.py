@@ -443,3 +443,94 @@ def test_forward_pass_reuse_is_exact_and_safe(fitted, tiny_ds) -> None:  # type:
     yp[-1, 0] -= 1.0
     np.testing.assert_array_equal(pred.rollout_vjp(yp, up, dp, u, d, gy), fresh().rollout_vjp(yp, up, dp, u, d, gy))
     assert not np.array_equal(pred.rollout(*args), pred.rollout(yp, up, dp, u, d))
+
+
+# ------------------------------------------------------------------------- numpy derivatives (LSTM)
+_LSTM_CASES = [  # (lags, predict_delta, normalization, randomised weights, dec_layers)
+    ((2, 3, 2), (True, False), "standard", False, 1),
+    ((1, 1, 1), True, "minmax", True, 2),
+    ((3, 2, 1), False, "standard", True, 1),
+    ((1, 4, 3), (False, True), "minmax", False, 3),
+]
+
+
+def _lstm_surrogate(tiny_ds, lags, delta, norm, randomise, dec_layers):  # type: ignore[no-untyped-def]
+    cfg = SurrogateConfig("lstm", lags=lags, seed=4, predict_delta=delta, normalization=norm,
+                          **{**TINY, "dec_layers": dec_layers, "enc_layers": 2})
+    s = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=1, batch_size=64, progress=False))
+    if randomise:  # saturating gates and tanh: far from linear
+        g = torch.Generator().manual_seed(9)
+        with torch.no_grad():
+            for prm in s.module_.net.parameters():
+                prm.copy_(torch.randn(prm.shape, generator=g) * 0.8)
+    return s
+
+
+@pytest.mark.parametrize("lags, delta, norm, randomise, dec_layers", _LSTM_CASES)
+def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, delta, norm, randomise, dec_layers) -> None:  # type: ignore[no-untyped-def]
+    from surrogates.linearize import prediction_matrix as torch_G
+
+    s = _lstm_surrogate(tiny_ds, lags, delta, norm, randomise, dec_layers)
+    pred = SurrogatePredictor(s)
+    assert pred.derivatives == "numpy"
+    args = pred._args(*history(tiny_ds, 1, 7, lags, N))
+    ref = torch_G(pred._module, *args, mode="rev")  # float64 torch.func jacrev of the rollout
+    scale = np.abs(ref.G).max()
+    assert scale > 0
+    lin = pred.linearize(*args)
+    assert isinstance(lin, Prediction) and lin.G.shape == (N * 2, N * 2) and lin.G.dtype == np.float64
+    np.testing.assert_allclose(lin.G, ref.G, rtol=0, atol=1e-12 * scale)
+    y = pred.rollout(*args)
+    np.testing.assert_allclose(y, ref.y_bar, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose((lin.G @ args[3].ravel()).reshape(N, -1) + lin.psi, y, rtol=1e-12, atol=1e-9)  # exact at Ū
+    # the upper block triangle (an output before an input) is exactly zero
+    G4 = lin.G.reshape(N, 2, N, 2)
+    assert all(np.all(G4[k, :, s_] == 0.0) for k in range(N) for s_ in range(k + 1, N))
+    # every junction state between the forward and the reverse part gives the same G
+    for m in range(N + 1):
+        np.testing.assert_allclose(pred._g_lstm(*args, split=m)[1], ref.G, rtol=0, atol=1e-12 * scale, err_msg=f"split {m}")
+    # the earlier torch path is still there
+    slow = SurrogatePredictor(s, derivatives="torch").linearize(*args)
+    np.testing.assert_allclose(slow.G, ref.G, rtol=0, atol=1e-12 * scale)
+    # central differences of the numpy rollout
+    np.testing.assert_allclose(lin.G, _fd_jacobian(pred, args), rtol=0, atol=1e-5 * scale)
+
+
+@pytest.mark.parametrize("horizon", [1, 2, 9])
+def test_numpy_lstm_G_other_horizons_and_float32(fitted, tiny_ds, horizon) -> None:  # type: ignore[no-untyped-def]
+    s = fitted["lstm"]
+    args = history(tiny_ds, 2, 5, s.config.lags, horizon)
+    p64, p32, pt = SurrogatePredictor(s), SurrogatePredictor(s, "float32"), SurrogatePredictor(s, derivatives="torch")
+    ref = pt.linearize(*args)
+    lin, l32 = p64.linearize(*args), p32.linearize(*args)
+    scale = np.abs(ref.G).max()
+    np.testing.assert_allclose(lin.G, ref.G, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(lin.psi, ref.psi, rtol=1e-12, atol=1e-9)
+    # float32 arithmetic: results in float64, within 1e-4 of the largest entry (float32 rounding
+    # through the recurrence; about 1e-6 measured on these networks)
+    assert l32.G.dtype == np.float64 and l32.psi.dtype == np.float64
+    np.testing.assert_allclose(l32.G, ref.G, rtol=0, atol=1e-4 * scale)
+    y32 = p32.rollout(*args)
+    assert y32.dtype == np.float64
+    np.testing.assert_allclose(y32, p64.rollout(*args), rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose((l32.G @ args[3].ravel()).reshape(horizon, -1) + l32.psi, y32, rtol=1e-6, atol=1e-3)
+
+
+def test_numpy_lstm_forward_pass_reuse_and_network_check(fitted, tiny_ds) -> None:  # type: ignore[no-untyped-def]
+    s = fitted["lstm"]
+    args = _point(tiny_ds, s.config.lags)
+    yp, up, dp, u, d = (a.copy() for a in args)
+    ref = SurrogatePredictor(s).linearize(*args)
+    pred = SurrogatePredictor(s)
+    y = pred.rollout(yp, up, dp, u, d)
+    y += 50.0  # the caller's copy: the kept pass is not touched
+    lin = pred.linearize(yp, up, dp, u, d)
+    np.testing.assert_array_equal(lin.G, ref.G)
+    np.testing.assert_array_equal(lin.psi, ref.psi)
+    u[1, 0] += 0.5  # changed in place: a new pass
+    np.testing.assert_array_equal(pred.linearize(yp, up, dp, u, d).G, SurrogatePredictor(s).linearize(yp, up, dp, u, d).G)
+    assert not np.array_equal(pred.rollout(*args), pred.rollout(yp, up, dp, u, d))
+    bad = Surrogate(s.config).fit(tiny_ds, TrainConfig(epochs=1, batch_size=64, progress=False))
+    bad.module_.net.decoder[1] = torch.nn.ReLU()
+    with pytest.raises(SurrogateError, match=r"expected a Linear/Tanh chain for the lstm decoder, received .*'ReLU'"):
+        SurrogatePredictor(bad)
