@@ -87,13 +87,15 @@ class _FastPlan:
     ``absent_values`` (±inf) and stay out of the product, which takes the entries at ``finite``
     (all of ``θ`` when nothing is absent); they must be finite. ``matrix @ θ`` gives
     ``[q; lower; upper]`` (and ``ψ`` in the condensed form) in its first ``n_out`` rows, then
-    ``R·u[-1]`` in ``n_ru`` rows, then ``n_check`` rows that must be ≥ 0 (``hi - lo`` of
-    provided bounds, provided ``γ``).
+    ``n_lin`` rows of the offset's part linear in θ (condensed form, ``c_y`` not provided:
+    ``c_yᵀψ``), ``R·u[-1]`` in ``n_ru`` rows, then ``n_check`` rows that must be ≥ 0
+    (``hi - lo`` of provided bounds, provided ``γ``).
     """
 
     fields: tuple[tuple[int, tuple[int, int]], ...]
     matrix: object
     n_out: int
+    n_lin: int
     n_ru: int
     n_check: int
     finite: NDArray[np.int64] | None
@@ -580,6 +582,7 @@ class QPBuilder:
         for k in ("u_min", "u_max", "y_lo", "y_hi"):
             absent[off[k] + np.flatnonzero(~pb._finite[k].ravel())] = True  # noqa: SLF001
         self._theta0, self._theta_absent = theta0, absent
+        self._psi_shape = (N, ny)
         self._theta_names = tuple(shapes)
         self._theta_get = operator.attrgetter(*self._theta_names)
         self._plans: dict[tuple[bool, ...], _FastPlan | None] = {}
@@ -659,7 +662,7 @@ class QPBuilder:
         if plan is not False:
             return plan  # type: ignore[return-value]
         plan = None
-        pb = self.problem
+        pb, lay = self.problem, self.layout
         shapes, off = self._theta_shapes, self._theta_off
         sizes = {k: s[0] * s[1] for k, s in shapes.items()}
         ok = all(g or k not in ("y_past", "u_past", "d_forecast", "y_ref") or sizes[k] == 0 for k, g in zip(self._theta_names, given))
@@ -710,9 +713,19 @@ class QPBuilder:
             n_ru = pb.nu if self._has_R else 0  # rows R·u[-1], for the offset u[-1]ᵀ R u[-1]
             Ru = sp.csr_matrix((cols.size, 0)).T if not n_ru else sp.hstack((
                 sp.csr_matrix((n_ru, u_prev.start)), sp.csr_matrix(pb.R), sp.csr_matrix((n_ru, cols.size - u_prev.stop))))
-            Fg = sp.vstack((Fg, Ru, chk)).tocsr()
+            n_lin = 0
+            if self.form == "condensed" and not named["c_y"]:
+                # the offset's c_yᵀψ with the problem's c_y is linear in θ: one more row
+                psi_rows = slice(lay.n + 2 * lay.m, F.shape[0])
+                cy = pb.c_y.ravel()
+                lin_row = sp.csr_matrix(cy @ Fg[psi_rows].toarray())
+                c_lin = np.array([cy @ c[psi_rows]])
+                n_lin = 1
+            else:
+                lin_row, c_lin = sp.csr_matrix((0, cols.size)), np.zeros(0)
+            Fg = sp.vstack((Fg, lin_row, Ru, chk)).tocsr()
             # the constant as a last column, multiplied by a 1 appended to θ
-            Fg = sp.hstack((Fg, sp.csr_matrix(np.concatenate((c, np.zeros(n_ru), c_chk))[:, None]))).tocsr()
+            Fg = sp.hstack((Fg, sp.csr_matrix(np.concatenate((c, c_lin, np.zeros(n_ru), c_chk))[:, None]))).tocsr()
             absent_g = pos[np.flatnonzero(self._theta_absent & ~dflt)]
             finite_g = np.flatnonzero(~np.isin(np.arange(cols.size + 1), absent_g))
             if absent_g.size:  # the product takes the finite entries only (0·inf is NaN)
@@ -722,6 +735,7 @@ class QPBuilder:
                 fields=tuple((i, shapes[k]) for i, (k, g) in enumerate(zip(self._theta_names, given)) if g),
                 matrix=Fg.toarray() if dense else Fg,
                 n_out=F.shape[0],
+                n_lin=n_lin,
                 n_ru=n_ru,
                 n_check=n_chk,
                 finite=finite_g if absent_g.size else None,
@@ -782,10 +796,13 @@ class QPBuilder:
             return None
         out = plan.matrix @ tf
         n, mm, no = self.layout.n, self.layout.m, plan.n_out
-        nc = no + plan.n_ru
+        nl = no + plan.n_lin
+        nc = nl + plan.n_ru
         if plan.n_check and out[nc:].min() < 0.0:
             return None
-        offset = float(out[no:nc] @ theta[plan.u_prev]) if plan.n_ru else 0.0
+        offset = float(out[no]) if plan.n_lin else 0.0
+        if plan.n_ru:
+            offset += float(out[nl:nc] @ theta[plan.u_prev])
         psi = None
         if plan.y_ref is not None or self.form == "condensed":
             pb = self.problem
@@ -794,12 +811,12 @@ class QPBuilder:
                 offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
             else:
                 lin = out[n + 2 * mm:no]
-                c_y = pb.c_y.ravel() if plan.c_y is None else theta[plan.c_y]
-                offset += float(c_y @ lin)
+                if plan.c_y is not None:
+                    offset += float(theta[plan.c_y] @ lin)
                 if plan.y_ref is not None:
                     dev = (lin - theta[plan.y_ref]).reshape(pb.horizon, pb.ny)
                     offset += float(np.einsum("ta,tab,tb->", dev, pb.Q, dev))
-                psi = lin.reshape(pb.horizon, pb.ny)
+                psi = lin.reshape(self._psi_shape)
         return StepVectors(out[:n], out[n:n + mm], out[n + mm:n + 2 * mm], offset, psi)
 
     def _prepare_vectors(self) -> None:

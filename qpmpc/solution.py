@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,12 @@ class QPResult:
     dual_residual: float = float("nan")
     message: str = ""
 
+    @classmethod
+    def of(cls, *values: object) -> QPResult:
+        """Every field in order, positionally; the same object as ``QPResult(*values)``, built
+        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path)."""
+        return _of(cls, values)
+
 
 @dataclass(frozen=True, eq=False)
 class Solution:
@@ -95,7 +101,27 @@ class Solution:
     dual: NDArray[np.float64] = field(repr=False)
     message: str = ""
 
+    @classmethod
+    def of(cls, *values: object) -> Solution:
+        """Every field in order, positionally; the same object as ``Solution(*values)``, built
+        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path)."""
+        return _of(cls, values)
+
     @property
     def first_input(self) -> NDArray[np.float64]:
         """``u[0]``, the input to apply now."""
         return self.u[0]
+
+
+def _of(cls: type, values: tuple[object, ...]) -> object:
+    names = _FIELDS.get(cls)
+    if names is None:
+        names = _FIELDS[cls] = tuple(f.name for f in fields(cls))
+    if len(values) != len(names):
+        raise TypeError(f"{cls.__name__}.of: expected {len(names)} values ({', '.join(names)}), got {len(values)}")
+    obj = object.__new__(cls)
+    obj.__dict__.update(zip(names, values))
+    return obj
+
+
+_FIELDS: dict[type, tuple[str, ...]] = {}

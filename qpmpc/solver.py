@@ -87,6 +87,12 @@ class MPCSolver:
         # rows are grouped stage by stage; the dual shifts by one stage when every stage has as many
         per_stage = sum(mask.sum(axis=1) for mask in self.builder._mask.values())  # noqa: SLF001 - same package
         self._stage_rows = int(per_stage[0]) if np.all(per_stage == per_stage[0]) else None
+        # the shifted warm start as one gather each: stages 1..N-1, then the last stage again
+        n, m, w = self.builder.layout.n, self.builder.layout.m, self._stage_w
+        self._shift_x = np.r_[w:n, n - w:n]
+        k = self._stage_rows
+        self._shift_y = None if k is None else np.r_[k:m, m - k:m] if k else np.arange(m)
+        self._do_warm = warm_start == "shift" and self.backend.supports_warm_start and self.backend.options.warm_start
 
     @property
     def backend_name(self) -> str:
@@ -124,23 +130,14 @@ class MPCSolver:
         else:
             N, pb = self.problem.horizon, self.problem
             u, y, s = np.full((N, pb.nu), np.nan), np.full((N, pb.ny), np.nan), np.full((N, pb.ns), np.nan)
-        sol = Solution(res.status, res.objective, u, y, s, res.iterations, self._setup_time, update_time, solve_time,
-                       res.primal_residual, res.dual_residual, self.backend_name, res.x, res.y, res.message)
+        sol = Solution.of(res.status, res.objective, u, y, s, res.iterations, self._setup_time, update_time, solve_time,
+                          res.primal_residual, res.dual_residual, self.backend_name, res.x, res.y, res.message)
         if self.raise_on_failure and not res.status.has_solution:
             raise SolveFailed(f"{self.backend_name}: solve ended with status {res.status.value} ({res.message})", sol)
         return sol
 
     def _warm(self) -> None:
-        if self.warm_start == "previous" or self._last is None or not self.backend.supports_warm_start or not self.backend.options.warm_start:
+        if not self._do_warm or self._last is None:
             return
-        if self.warm_start == "none":
-            return
-        w = self._stage_w
-        x = self._last.x
-        xs = np.concatenate((x[w:], x[-w:]))
-        ys = None
-        if self._stage_rows is not None:
-            k = self._stage_rows
-            y = self._last.y
-            ys = np.concatenate((y[k:], y[-k:])) if k else y
-        self.backend.warm_start(xs, ys)
+        ys = None if self._shift_y is None else self._last.y[self._shift_y]
+        self.backend.warm_start(self._last.x[self._shift_x], ys)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 import importlib
 import importlib.util
+import math
 from types import ModuleType
 from typing import ClassVar
 
@@ -16,7 +17,7 @@ from qpmpc.options import SolverOptions
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
 
-__all__ = ["Backend", "import_optional", "nan_result"]
+__all__ = ["Backend", "all_finite", "import_optional", "nan_result"]
 
 
 def import_optional(module: str, extra: str) -> ModuleType:
@@ -26,6 +27,12 @@ def import_optional(module: str, extra: str) -> ModuleType:
             f"backend module {module!r} is not installed; install it with: pip install \"qpmpc-buildings[{extra}]\""
         )
     return importlib.import_module(module)
+
+
+def all_finite(x: NDArray[np.float64]) -> bool:
+    """All entries finite: a finite sum says so in one reduction; otherwise the entries are
+    checked one by one (a sum of finite entries can overflow)."""
+    return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
 def nan_result(status: Status, n: int, m: int, *, iterations: int = 0, solve_time_s: float = 0.0, message: str = "") -> QPResult:
@@ -78,6 +85,13 @@ class Backend(abc.ABC):
         """Change values only: vectors, and the non-zeros of ``A``/``P`` on the fixed pattern."""
         qp = self.qp
         n, m = qp.q.shape[0], qp.lower.shape[0]
+        if (A_values is None and P_values is None and type(q) is np.ndarray and type(lower) is np.ndarray
+                and type(upper) is np.ndarray and q.shape == (n,) and lower.shape == (m,) and upper.shape == (m,)):
+            # a receding-horizon step: the three vectors, nothing else
+            new = QP.unchecked(qp.P, q, qp.A, lower, upper, qp.equality, qp.offset if offset is None else offset)
+            self._update(new, q=q, lower=lower, upper=upper, A_values=None, P_values=None)
+            self._qp = new
+            return
         if (q is not None and np.shape(q) != (n,)) or (lower is not None and np.shape(lower) != (m,)) or (
                 upper is not None and np.shape(upper) != (m,)) or A_values is not None or P_values is not None:
             for name, v, size in (("q", q, n), ("lower", lower, m), ("upper", upper, m),

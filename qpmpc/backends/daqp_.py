@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from qpmpc.backends._rows import equality_rows
-from qpmpc.backends.base import Backend, import_optional, nan_result
+from qpmpc.backends.base import Backend, all_finite, import_optional, nan_result
 from qpmpc.options import native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
@@ -57,15 +57,18 @@ class DAQPBackend(Backend):
         settings.update({k: v for k, v in st.items() if v is not None})
         self._model.settings = settings
         self._H, self._A = H, A
+        # DAQP's own copies of the vectors, rewritten in place at each update
+        self._fbuf, self._lbuf, self._ubuf = np.empty(qp.n), np.empty(qp.m), np.empty(qp.m)
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
         kw: dict[str, object] = {}
         if q is not None:
-            kw["f"] = np.asarray(q, dtype=np.float64)
+            np.copyto(self._fbuf, new.q)
+            kw["f"] = self._fbuf
         if upper is not None:
-            kw["bupper"] = np.minimum(new.upper, _BIG)
+            kw["bupper"] = np.minimum(new.upper, _BIG, out=self._ubuf)
         if lower is not None:
-            kw["blower"] = np.maximum(new.lower, -_BIG)
+            kw["blower"] = np.maximum(new.lower, -_BIG, out=self._lbuf)
         if A_values is not None:
             self._A = new.A.toarray()
             kw["A"] = self._A
@@ -84,9 +87,12 @@ class DAQPBackend(Backend):
             return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"daqp raised {exc!r}")
         dt = time.perf_counter() - t0
         status = Status.SOLVED if flag in (1, 2) else Status.INFEASIBLE if flag == -1 else Status.MAX_ITERATIONS if flag == -4 else Status.ERROR
-        x = np.asarray(x, dtype=np.float64)
-        if not status.has_solution or not np.all(np.isfinite(x)):
+        x = np.array(x, dtype=np.float64)
+        if not status.has_solution or not all_finite(x):
             status = status if not status.has_solution else Status.ERROR
             return nan_result(status, qp.n, qp.m, iterations=int(info.get("iterations", 0)), solve_time_s=dt, message=f"exitflag {flag}")
-        y = np.asarray(info.get("lam", np.zeros(qp.m)), dtype=np.float64)
-        return QPResult(status, x, y, qp.objective(x), int(info.get("iterations", 0)), dt, message=f"exitflag {flag}")
+        y = np.array(info["lam"], dtype=np.float64) if "lam" in info else np.zeros(qp.m)
+        # ½xᵀHx + qᵀx + offset with the dense H already at hand (DAQP's fval may include its
+        # proximal term)
+        obj = float(x @ (0.5 * (self._H @ x) + qp.q)) + qp.offset
+        return QPResult.of(status, x, y, obj, int(info.get("iterations", 0)), dt, float("nan"), float("nan"), f"exitflag {flag}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qpmpc.backends.base import Backend, import_optional, nan_result
+from qpmpc.backends.base import Backend, all_finite, import_optional, nan_result
 from qpmpc.options import native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
@@ -66,14 +66,15 @@ class OSQPBackend(Backend):
         needed = ("update_data_vec", "update_data_mat", "solve", "warm_start")
         self._ext = ext if ext is not None and all(hasattr(ext, a) for a in needed) else None
         self._inf = float(osqp.constant("OSQP_INFTY")) if self._ext is not None else np.inf
+        self._lbuf, self._ubuf = np.empty(qp.m), np.empty(qp.m)  # clipped bounds handed to OSQP
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
         ext = self._ext
         if ext is not None:
             inf = self._inf
             if q is not None or lower is not None or upper is not None:
-                ext.update_data_vec(q=q, l=None if lower is None else np.maximum(lower, -inf),
-                                    u=None if upper is None else np.minimum(upper, inf))
+                ext.update_data_vec(q=q, l=None if lower is None else np.maximum(lower, -inf, out=self._lbuf),
+                                    u=None if upper is None else np.minimum(upper, inf, out=self._ubuf))
             if A_values is not None or P_values is not None:
                 ext.update_data_mat(P_x=P_values, P_i=None, A_x=A_values, A_i=None)
             return
@@ -105,16 +106,19 @@ class OSQPBackend(Backend):
             if self._ext is not None:
                 self._ext.solve()
                 info, sol = self._ext.info, self._ext.solution
-                x, y = sol.x, sol.y
+                x, y = sol.x, sol.y  # fresh arrays on every access (the extension copies out)
             else:
                 r = self._solver.solve(raise_error=False)
                 info, x, y = r.info, r.x, r.y
+                x, y = (None if x is None else np.array(x)), (None if y is None else np.array(y))
         except Exception as exc:  # noqa: BLE001 - a solver failure is a status
             return nan_result(Status.ERROR, qp.n, qp.m, message=f"osqp raised {exc!r}")
-        status = _STATUS.get(str(info.status), Status.ERROR)
+        name = str(info.status)
+        status = _STATUS.get(name, Status.ERROR)
         t = float(info.solve_time + info.update_time + getattr(info, "polish_time", 0.0))
-        if not status.has_solution or x is None or not np.all(np.isfinite(x)):
+        if not status.has_solution or x is None or not all_finite(x):
             status = status if not status.has_solution else Status.ERROR
-            return nan_result(status, qp.n, qp.m, iterations=int(info.iter), solve_time_s=t, message=str(info.status))
-        return QPResult(status, np.array(x), np.array(y), float(info.obj_val) + qp.offset, int(info.iter), t,
-                        float(info.prim_res), float(info.dual_res), str(info.status))
+            return nan_result(status, qp.n, qp.m, iterations=int(info.iter), solve_time_s=t, message=name)
+        return QPResult.of(status, x, y, float(info.obj_val) + qp.offset, int(info.iter), t,
+                        float(info.prim_res), float(info.dual_res), name)
+
