@@ -167,23 +167,30 @@ class SurrogatePredictor:
         self._y_window_index: dict[int, NDArray[np.intp]] = {}
         self._last_forward: tuple[tuple[int, bytes], tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]] | None = None
         self._skeleton: Any = None
+        m64 = s._module_as("float64")
+        self._offsets = tuple(getattr(m64, k).numpy().copy() for k in ("y_offset", "u_offset", "d_offset"))
         if self.kind == "lstm":
-            self._lstm = _LSTMLayers(s._module_as("float64"), self._np_dtype)
+            self._lstm = _LSTMLayers(m64, self._np_dtype)
         else:
             _check_tanh_chain(self._module)
             with torch.no_grad():
-                layers, mask = _fused_layers(self._module)
+                layers, mask = _fused_layers(self._module)            # the torch paths, in dtype
+            folded = _centered_layers(m64)                           # the numpy paths: folded in float64
+            p, q, r = self.lags
+            yo, uo, do = self._offsets
+            self._off_z = np.concatenate((np.tile(yo, p), np.tile(uo, q), np.tile(do, r)))
+            cast = lambda a: np.ascontiguousarray(a, dtype=self._np_dtype)
             p, ny = self.lags[0], self.sizes[0]
             ky = p * ny
             ku = self.lags[1] * self.sizes[1]
-            W1, b1 = (t.numpy() for t in layers[0])
-            self._W1 = np.ascontiguousarray(W1)                   # (h1, nz), for the Jacobian
+            W1, b1 = (cast(t) for t in folded[0])
+            self._W1 = W1                                         # (h1, nz), for the Jacobian
             self._W1y = np.ascontiguousarray(W1[:, :ky])          # (h1, p ny)
             self._W1y_T = np.ascontiguousarray(self._W1y.T)       # (p ny, h1), for the VJP
             self._W1u = np.ascontiguousarray(W1[:, ky:ky + ku])   # (h1, q nu), for the VJP
             self._W1x_T = np.ascontiguousarray(W1[:, ky:].T)      # (q nu + r nd, h1)
-            self._b1 = b1.copy()
-            self._rest = [(np.ascontiguousarray(W.numpy()), b.numpy().copy()) for W, b in layers[1:]]
+            self._b1 = b1
+            self._rest = [(cast(W), cast(b)) for W, b in folded[1:]]
             self._rest_T = [np.ascontiguousarray(W.T) for W, _ in self._rest]  # for the VJP
             self._diag = (np.arange(ny), np.arange(ky - ny, ky))  # J entries of the identity term m * y[t]
             self._mask = mask.numpy().astype(self._np_dtype)
@@ -210,8 +217,8 @@ class SurrogatePredictor:
         return f"SurrogatePredictor(kind={self.kind!r}, sizes={self.sizes}, lags={self.lags}, dtype={self.dtype!r}, form={self.form!r})"
 
     # -------------------------------------------------------------------------- validation
-    def _hist(self, name: str, v: ArrayLike | None, width: int, rows: int) -> NDArray[Any]:
-        """The last ``rows`` rows of a history, validated (fast path for float64 arrays)."""
+    def _hist(self, name: str, v: ArrayLike | None, width: int, rows: int, off: NDArray[np.float64] | None = None) -> NDArray[Any]:
+        """The last ``rows`` rows of a history, validated (fast path for float64 arrays), minus ``off``."""
         if v is None:
             if rows == 0:
                 return np.zeros((0, width), self._np_dtype)
@@ -220,26 +227,37 @@ class SurrogatePredictor:
                 and v.shape[0] >= rows and math.isfinite(v.sum())):
             v = _arr(name, v, 2, width, min_rows=rows)
         out = v[v.shape[0] - rows:]
+        if off is not None:
+            out = out - off
         return out if self._np_dtype is np.float64 else out.astype(self._np_dtype)
 
-    def _future(self, name: str, v: ArrayLike, width: int, rows: int | None) -> NDArray[Any]:
+    def _future(self, name: str, v: ArrayLike, width: int, rows: int | None, off: NDArray[np.float64] | None = None) -> NDArray[Any]:
         if not (type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 2 and v.shape[1] == width
                 and (rows is None or v.shape[0] == rows) and math.isfinite(v.sum())):
             v = _arr(name, v, 2, width, rows=rows)
         if v.shape[0] < 1:
             raise SurrogateError(f"{name}: expected at least one step (N >= 1), received 0 rows")
+        if off is not None:
+            v = v - off
         return v if self._np_dtype is np.float64 else v.astype(self._np_dtype)
 
     def _args(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
-              d: ArrayLike | None) -> tuple[NDArray[Any], ...]:
+              d: ArrayLike | None, centered: bool = False) -> tuple[NDArray[Any], ...]:
+        """Validated ``(y_past, u_past, d_past, u, d)`` in the compute dtype.
+
+        ``centered``: minus the normalisation offsets (in float64, before a cast to float32), the
+        coordinates of the numpy paths, which keeps float32 rounding relative to the signals'
+        spread rather than to their absolute values (e.g. 293 K).
+        """
         self._current()
         ny, nu, nd = self.sizes
         p, q, r = self.lags
-        uu = self._future("u", u, nu, None)
+        yo, uo, do = self._offsets if centered else (None, None, None)
+        uu = self._future("u", u, nu, None, uo)
         N = uu.shape[0]
-        dd = np.zeros((N, 0), self._np_dtype) if d is None and nd == 0 else self._future("d", d, nd, N)  # type: ignore[arg-type]
-        return (self._hist("y_past", y_past, ny, p), self._hist("u_past", u_past, nu, q - 1),
-                self._hist("d_past", d_past, nd, r - 1), uu, dd)
+        dd = np.zeros((N, 0), self._np_dtype) if d is None and nd == 0 else self._future("d", d, nd, N, do)  # type: ignore[arg-type]
+        return (self._hist("y_past", y_past, ny, p, yo), self._hist("u_past", u_past, nu, q - 1, uo),
+                self._hist("d_past", d_past, nd, r - 1, do), uu, dd)
 
     def _tensor(self, a: NDArray[Any]) -> torch.Tensor:
         return torch.as_tensor(a, dtype=self._torch_dtype)
@@ -248,10 +266,10 @@ class SurrogatePredictor:
     def rollout(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
                 d: ArrayLike | None) -> NDArray[np.float64]:
         """Outputs ``y[1..N]`` ``(N, ny)`` of the surrogate driven by ``u`` and ``d`` (physical units)."""
-        args = self._args(y_past, u_past, d_past, u, d)
+        args = self._args(y_past, u_past, d_past, u, d, centered=True)
         if self.kind == "lstm":
-            return self._forward_lstm(*args)[0].astype(np.float64)  # a copy: Y stays cached
-        return self._rollout_arx(*args).astype(np.float64, copy=False)
+            return self._forward_lstm(*args)[0].astype(np.float64) + self._offsets[0]
+        return self._forward_arx(*args)[0][self.lags[0]:].astype(np.float64) + self._offsets[0]
 
     def _windows(self, up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> NDArray[Any]:
         """``(N, q nu + r nd)`` chronological input and disturbance windows of every step."""
@@ -264,16 +282,14 @@ class SurrogatePredictor:
         ds = np.concatenate((dp, d)) if r > 1 else d
         return np.concatenate((us[idx[0]].reshape(N, -1), ds[idx[1]].reshape(N, -1)), axis=1)
 
-    def _rollout_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any]) -> NDArray[Any]:
-        return self._forward_arx(yp, up, dp, u, d)[0][self.lags[0]:].copy()  # a copy: Y stays cached
-
     def _forward_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
                      d: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]:
-        """The rollout, keeping what the derivatives need.
+        """The rollout in centered coordinates (:meth:`_args`), keeping what the derivatives need.
 
         Returns ``Y (p + N, ny)`` (``y[-p+1..N]``: the history then the rollout), the input and
         disturbance windows ``X (N, q nu + r nd)`` and the tanh activations ``H[l] (N, width)``
-        of every step, ``H[l]`` being the input of layer ``l + 1`` (``self._rest[l]``).
+        of every step, ``H[l]`` being the input of layer ``l + 1`` (``self._rest[l]``). With
+        ``x~ = x - o_x``: ``y~[t+1] = m y~[t] + W_L' h + s_y b_L`` and ``W_1' z~ + b_1`` in the first layer.
 
         The last pass is kept (read-only for its users) and returned again for the same inputs
         (byte for byte): the SQP linearises at the point it has just rolled out (the initial plan,
@@ -343,10 +359,11 @@ class SurrogatePredictor:
             MLP: in numpy, the forward pass reused when the last call had the same inputs; with
             ``derivatives="torch"`` or an LSTM: torch autograd).
         """
-        args = self._args(y_past, u_past, d_past, u, d)
+        fast = self.kind != "lstm" and self.derivatives == "numpy"
+        args = self._args(y_past, u_past, d_past, u, d, centered=fast)
         N = args[3].shape[0]
         g = self._future("gy", gy, self.ny, N)
-        if self.kind != "lstm" and self.derivatives == "numpy":
+        if fast:
             return self._vjp_arx(*args, g).astype(np.float64, copy=False)
         yp, up, dp, dd = (self._tensor(a) for a in (args[0], args[1], args[2], args[4]))
         ut = torch.tensor(args[3], dtype=self._torch_dtype, requires_grad=True)
@@ -372,7 +389,7 @@ class SurrogatePredictor:
         """
         from qpmpc import Prediction
 
-        args = self._args(y_past, u_past, d_past, u, d)
+        args = self._args(y_past, u_past, d_past, u, d, centered=self.derivatives == "numpy")
         if self.kind == "linear":
             N = args[3].shape[0]
             m = self._ltv_cache.get(N)
@@ -385,7 +402,8 @@ class SurrogatePredictor:
             return ltv_arx(self._module, *args).model
         if self.derivatives == "numpy":
             Y, G = self._g_lstm(*args)
-            return Prediction.linearized(G.astype(np.float64, copy=False), Y.astype(np.float64), args[3].astype(np.float64))
+            return Prediction.linearized(G.astype(np.float64, copy=False), Y.astype(np.float64) + self._offsets[0],
+                                         args[3].astype(np.float64) + self._offsets[1])
         lin = prediction_matrix(self._module, *args, mode=self.lstm_mode)
         return Prediction.linearized(lin.G, lin.y_bar, lin.u_bar)  # type: ignore[arg-type]
 
@@ -411,9 +429,10 @@ class SurrogatePredictor:
         J[:, self._diag[0], self._diag[1]] += self._mask            # y[t+1] = m * y[t] + f(z[t])
         Yw = Y[self._y_index(N)].reshape(N, p * ny)
         Z = np.concatenate((Yw, X), axis=1)                         # (N, nz), ltv_arx's window layout
-        e = Y[p:] - np.matmul(J, Z[:, :, None])[:, :, 0]
         if J.dtype != np.float64:
-            J, e = J.astype(np.float64), e.astype(np.float64)
+            J, Z, Y = J.astype(np.float64), Z.astype(np.float64), Y.astype(np.float64)
+        Z += self._off_z                                            # physical windows (float64)
+        e = (Y[p:] + self._offsets[0]) - np.matmul(J, Z[:, :, None])[:, :, 0]
         ky, ku = p * ny, q * nu
         # window position p-1-i is lag i (A[i] multiplies y[t-i])
         A = np.ascontiguousarray(J[:, :, :ky].reshape(N, ny, p, ny).transpose(0, 2, 1, 3)[:, ::-1])
@@ -660,6 +679,26 @@ class SurrogatePredictor:
         return {"y_past": (p, ny), "u_past": (max(q - 1, 1), nu), "d_past": (r - 1, nd)}
 
 
+def _centered_layers(model: PhysicalModel) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    r"""Float64 layers ``[(W, b), ...]`` of an ARX network for centered coordinates ``x - o_x``.
+
+    First layer :math:`W_1 \operatorname{diag}(1/s_z)`, :math:`b_1`; last layer
+    :math:`\operatorname{diag}(s_y) W_L`, :math:`s_y b_L` (both for a single linear layer):
+    ``y~[t+1] = m y~[t] + f~(z~)`` with ``y~ = y - o_y``, ``z~ = z - o_z``.
+    """
+    net = model.net
+    p, q, r = net.p, net.q, net.r
+    f64 = lambda t: t.detach().to(torch.float64).numpy().copy()
+    sc_z = np.concatenate((np.tile(f64(model.y_scale), p), np.tile(f64(model.u_scale), q), np.tile(f64(model.d_scale), r)))
+    layers = [(f64(m.weight), f64(m.bias)) for m in net.net.modules() if isinstance(m, torch.nn.Linear)]
+    W, b = layers[0]
+    layers[0] = (W / sc_z, b)
+    W, b = layers[-1]
+    ys = f64(model.y_scale)
+    layers[-1] = (ys[:, None] * W, ys * b)
+    return layers
+
+
 def _check_tanh_chain(model: PhysicalModel) -> None:
     """The numpy paths (and :func:`surrogates.linearize._fused_layers`) assume ``Linear (Tanh Linear)*``."""
     net = getattr(model.net, "net", None)
@@ -679,12 +718,12 @@ def _readonly(model: Any) -> Any:
 
 # ------------------------------------------------------------------------------ LSTM (numpy)
 class _LSTMLayers:
-    r"""The LSTM network's weights in numpy with the normalisation folded in (physical units).
+    r"""The LSTM network's weights in numpy with the normalisation scales folded in.
 
-    Encoder ``enc`` (first layer scaled by ``1/s`` of the past window, bias shifted by the offsets),
-    cell ``W_x' = W_x \operatorname{diag}(1/s_{ud})``, ``b_x' = b_x - W_x' o_{ud}``, ``W_h``, decoder
-    ``dec`` with the last layer ``diag(s_y) W_L``, ``s_y b_L + (1 - m) o_y``: the physical output is
-    ``y[k+1] = m y[k] + dec(h[k+1])``. Folded in float64, then cast to ``dtype``.
+    For centered coordinates ``x~ = x - o_x`` (:meth:`SurrogatePredictor._args`): encoder ``enc``
+    (first layer scaled by ``1/s`` of the past window), cell ``W_x' = W_x \operatorname{diag}(1/s_{ud})``,
+    ``b_x``, ``W_h``, decoder ``dec`` with the last layer ``diag(s_y) W_L``, ``s_y b_L``: the output is
+    ``y~[k+1] = m y~[k] + dec(h[k+1])``. Folded in float64, then cast to ``dtype``.
     """
 
     def __init__(self, model: PhysicalModel, dtype: Any) -> None:
@@ -692,21 +731,17 @@ class _LSTMLayers:
         if not isinstance(net, LSTMNet):
             raise SurrogateError("model: expected an lstm surrogate")
         f64 = lambda t: t.detach().to(torch.float64).numpy().copy()
-        yo, ys, uo, us, do, ds = (f64(getattr(model, k)) for k in
-                                  ("y_offset", "y_scale", "u_offset", "u_scale", "d_offset", "d_scale"))
+        ys, us, ds = (f64(getattr(model, k)) for k in ("y_scale", "u_scale", "d_scale"))
         p, q, r = net.p, net.q, net.r
         enc = _linear_tanh_chain(net.encoder, "encoder")
-        sc = np.concatenate((np.tile(ys, p), np.tile(us, q - 1), np.tile(ds, r - 1)))
-        off = np.concatenate((np.tile(yo, p), np.tile(uo, q - 1), np.tile(do, r - 1)))
         W, b = enc[0]
-        W = W / sc
-        enc[0] = (W, b - W @ off)
+        enc[0] = (W / np.concatenate((np.tile(ys, p), np.tile(us, q - 1), np.tile(ds, r - 1))), b)
         Wx = f64(net.cell_x.weight) / np.concatenate((us, ds))
-        bx = f64(net.cell_x.bias) - Wx @ np.concatenate((uo, do))
+        bx = f64(net.cell_x.bias)
         dec = _linear_tanh_chain(net.decoder, "decoder")
         mask = f64(net.delta_mask)
         W, b = dec[-1]
-        dec[-1] = (ys[:, None] * W, ys * b + (1.0 - mask) * yo)
+        dec[-1] = (ys[:, None] * W, ys * b)
         cast = lambda a: np.ascontiguousarray(a, dtype=dtype)
         nu = net.nu
         self.hs: int = net.hs

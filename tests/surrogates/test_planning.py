@@ -396,7 +396,7 @@ def test_numpy_derivatives_of_a_linear_surrogate_and_in_float32(fitted, tiny_ds)
     np.testing.assert_allclose(fast.rollout_vjp(*args, gy), slow.rollout_vjp(*args, gy), rtol=1e-10, atol=1e-10)
     ref = ltv_arx(fast._module, *fast._args(*args)).model
     for a in "ABCe":  # linear: the numpy Jacobian (no hidden layer) is the ARX model too
-        np.testing.assert_allclose(getattr(fast._ltv_arx(*fast._args(*args)), a), getattr(ref, a), rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(getattr(fast._ltv_arx(*fast._args(*args, centered=True)), a), getattr(ref, a), rtol=1e-10, atol=1e-9)
     # float32 arithmetic: close to float64 and to the float32 torch path
     s = fitted["mlp"]
     p32, t32, p64 = SurrogatePredictor(s, "float32"), SurrogatePredictor(s, "float32", derivatives="torch"), SurrogatePredictor(s)
@@ -488,7 +488,7 @@ def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, 
     assert all(np.all(G4[k, :, s_] == 0.0) for k in range(N) for s_ in range(k + 1, N))
     # every junction state between the forward and the reverse part gives the same G
     for m in range(N + 1):
-        np.testing.assert_allclose(pred._g_lstm(*args, split=m)[1], ref.G, rtol=0, atol=1e-12 * scale, err_msg=f"split {m}")
+        np.testing.assert_allclose(pred._g_lstm(*pred._args(*args, centered=True), split=m)[1], ref.G, rtol=0, atol=1e-12 * scale, err_msg=f"split {m}")
     # the earlier torch path is still there
     slow = SurrogatePredictor(s, derivatives="torch").linearize(*args)
     np.testing.assert_allclose(slow.G, ref.G, rtol=0, atol=1e-12 * scale)
@@ -534,3 +534,27 @@ def test_numpy_lstm_forward_pass_reuse_and_network_check(fitted, tiny_ds) -> Non
     bad.module_.net.decoder[1] = torch.nn.ReLU()
     with pytest.raises(SurrogateError, match=r"expected a Linear/Tanh chain for the lstm decoder, received .*'ReLU'"):
         SurrogatePredictor(bad)
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+@pytest.mark.parametrize("lags, delta, norm, randomise", _DERIV_CASES)
+def test_float32_numpy_paths_within_stated_tolerance_of_float64(tiny_ds, kind, lags, delta, norm, randomise) -> None:  # type: ignore[no-untyped-def]
+    """float32 (centered coordinates, weights folded in float64): every block within 5e-5 of its largest entry.
+
+    Measured on these networks (physical units, some with saturating random weights): at most 4e-6
+    for A, B, C, e, G, psi and the rollout, 1.2e-5 for the MLP's VJP.
+    """
+    s = _deriv_surrogate(tiny_ds, lags, delta, norm, randomise, kind=kind)
+    args = history(tiny_ds, 1, 7, lags, N)
+    gy = np.random.default_rng(5).standard_normal((N, 2))
+    p64, p32 = SurrogatePredictor(s), SurrogatePredictor(s, "float32")
+    l64, l32 = p64.linearize(*args), p32.linearize(*args)
+    pairs = {"Y": (p32.rollout(*args), p64.rollout(*args))}
+    for a in ("ABCe" if kind == "mlp" else ("G", "psi")):
+        pairs[a] = (getattr(l32, a), getattr(l64, a))
+    if kind == "mlp":
+        pairs["vjp"] = (p32.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
+    for a, (x, ref) in pairs.items():
+        assert x.dtype == np.float64 and x.shape == ref.shape
+        dev = np.abs(x - ref).max() / np.abs(ref).max()
+        assert 0 < dev <= 5e-5, (a, dev)  # float32 arithmetic indeed (not the float64 path), within the bound
