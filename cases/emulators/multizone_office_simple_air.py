@@ -103,6 +103,8 @@ __all__ = [
     "PRIOR_PARAMS",
     "WEATHER_MEASUREMENTS",
     "ZONES",
+    "ROW",
+    "MultizoneBatch",
     "MultizoneModel",
     "MultizoneParams",
     "MultizonePhysics",
@@ -145,6 +147,8 @@ INPUTS: tuple[str, ...] = (tuple(f"hvac_oveAhu_{a}_u" for a in _AHU_U)
                            + tuple(f"hvac_oveZonSup{c}_{a}_u" for c in _CAP
                                    for a in ("TZonCooSet", "TZonHeaSet")))
 _ROW = _PHYS + INPUTS
+#: Columns of a model output row: the 43 non-weather measurements, then the 29 ``_u`` inputs.
+ROW: tuple[str, ...] = _ROW
 _PHYSICS_WEATHER = ("TDryBul", "TDewPoi", "TBlaSky", "winSpe", "HDirNor", "HDifHor", "HGloHor",
                     "solDec", "solHouAng")
 
@@ -313,25 +317,36 @@ def load_calibrated_params(path: Path = PARAMS_PATH) -> MultizoneParams:
 
 @dataclass
 class MultizoneState:
-    """Mutable simulation state: thermal vector, CO2, humidity and controller memory."""
+    """Mutable simulation state: thermal vector, CO2, humidity and controller memory.
+
+    One building holds floats (``x``: ``(14,)``); a batch of ``B`` buildings
+    (:class:`MultizoneBatch`) holds ``(B,)`` arrays in the same fields (``x``: ``(B, 14)``);
+    the per-zone fields are lists of 5 such values.
+    """
 
     time_s: float
     x: np.ndarray
-    co2: list[float]
+    co2: list
     w_sup: float = 0.006
-    i_coo: list[float] = field(default_factory=lambda: [0.0] * 5)
-    i_hea: list[float] = field(default_factory=lambda: [0.0] * 5)
+    i_coo: list = field(default_factory=lambda: [0.0] * 5)
+    i_hea: list = field(default_factory=lambda: [0.0] * 5)
     mode: int = _OFF
     mode_since_s: float = 0.0
     i_sup: float = 0.0
     t_sup: float = 293.15
-    warmup_done_day: int = -1
+    warmup_done_day: float = -1
 
     def copy(self) -> MultizoneState:
         """Deep copy."""
-        return MultizoneState(self.time_s, self.x.copy(), list(self.co2), self.w_sup,
-                              list(self.i_coo), list(self.i_hea), self.mode, self.mode_since_s,
-                              self.i_sup, self.t_sup, self.warmup_done_day)
+        c = _copy_value
+        return MultizoneState(c(self.time_s), self.x.copy(), [c(v) for v in self.co2],
+                              c(self.w_sup), [c(v) for v in self.i_coo],
+                              [c(v) for v in self.i_hea], c(self.mode), c(self.mode_since_s),
+                              c(self.i_sup), c(self.t_sup), c(self.warmup_done_day))
+
+
+def _copy_value(v):  # noqa: ANN001, ANN202 - float or array
+    return v.copy() if isinstance(v, np.ndarray) else v
 
 
 def _cos_incidence(dec: np.ndarray, hour_angle: np.ndarray, lat: float,
@@ -355,23 +370,145 @@ def _humidity_ratio(t_dew_k: np.ndarray | float) -> np.ndarray:
     return 0.622 * p_v / (101325.0 - p_v)
 
 
-def _w_sat(t_k: float) -> float:
-    tc = t_k - 273.15
-    p_v = 611.2 * math.exp(17.62 * tc / (243.12 + tc))
-    return 0.622 * p_v / (101325.0 - p_v)
+# ------------------------------------------------------------------ element-wise operations
+# The controller/HVAC equations are written once (MultizoneModel._evaluate) against one of two
+# operation sets: Python floats (one building) or numpy arrays with a leading batch dimension
+# (MultizoneBatch). Both give the same IEEE results element by element; a "where" evaluates both
+# branches, so a division whose result a guard discards must not raise on floats (``div``).
+class _FloatOps:
+    """Operations on Python floats and bools (one building)."""
+
+    batched = False
+
+    @staticmethod
+    def where(c, a, b):  # noqa: ANN001, ANN205
+        return a if c else b
+
+    @staticmethod
+    def clip(v, lo, hi):  # noqa: ANN001, ANN205
+        return lo if v < lo else (hi if v > hi else v)
+
+    @staticmethod
+    def minimum(v, hi):  # noqa: ANN001, ANN205
+        return hi if v > hi else v
+
+    @staticmethod
+    def maximum(v, lo):  # noqa: ANN001, ANN205
+        return lo if v < lo else v
+
+    @staticmethod
+    def max5(vals):  # noqa: ANN001, ANN205
+        return max(vals)
+
+    @staticmethod
+    def min5(vals):  # noqa: ANN001, ANN205
+        return min(vals)
+
+    @staticmethod
+    def div(a, b):  # noqa: ANN001, ANN205
+        return a / b if b != 0.0 else 0.0
+
+    sqrt = staticmethod(math.sqrt)
+    exp = staticmethod(math.exp)
+
+    @staticmethod
+    def sqrt_pos(v):  # noqa: ANN001, ANN205
+        return math.sqrt(v) if v > 0.0 else 0.0
+
+    @staticmethod
+    def pow2(v):  # noqa: ANN001, ANN205
+        return v ** 2
+
+    @staticmethod
+    def take(table, i):  # noqa: ANN001, ANN205
+        return table[i]
 
 
-def _pi(e: float, i: float, dt: float) -> tuple[float, float]:
-    """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator update over ``dt``."""
+class _ArrayOps:
+    """The same operations on ``(B,)`` numpy arrays (evaluated under ``np.errstate``)."""
+
+    batched = True
+    where = staticmethod(np.where)
+
+    @staticmethod
+    def clip(v, lo, hi):  # noqa: ANN001, ANN205
+        return np.minimum(np.maximum(v, lo), hi)
+
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+
+    @staticmethod
+    def max5(vals):  # noqa: ANN001, ANN205
+        out = vals[0]
+        for v in vals[1:]:
+            out = np.maximum(out, v)
+        return out
+
+    @staticmethod
+    def min5(vals):  # noqa: ANN001, ANN205
+        out = vals[0]
+        for v in vals[1:]:
+            out = np.minimum(out, v)
+        return out
+
+    @staticmethod
+    def div(a, b):  # noqa: ANN001, ANN205
+        return a / b
+
+    sqrt = staticmethod(np.sqrt)
+    exp = staticmethod(np.exp)
+
+    @staticmethod
+    def sqrt_pos(v):  # noqa: ANN001, ANN205
+        return np.where(v > 0.0, np.sqrt(v), 0.0)
+
+    @staticmethod
+    def pow2(v):  # noqa: ANN001, ANN205
+        return np.power(v, np.full_like(v, 2.0))  # pow(), as for floats (not v * v)
+
+    @staticmethod
+    def take(table, i):  # noqa: ANN001, ANN205
+        return np.asarray(table)[i]
+
+
+# point names, built once
+_KEY_HEA = tuple(f"hvac_oveZonSup{c}_TZonHeaSet_u" for c in _CAP)
+_KEY_COO = tuple(f"hvac_oveZonSup{c}_TZonCooSet_u" for c in _CAP)
+_KEY_DAM = tuple(f"hvac_oveZonAct{c}_yDam_u" for c in _CAP)
+_KEY_RH = tuple(f"hvac_oveZonAct{c}_yReaHea_u" for c in _CAP)
+_LAT_POINTS = tuple(f"InternalGainsLat[{zn}]" for zn in ZONES)
+# mode tables (index: _OCC, _OFF, _SETBACK, _SETUP, _WARMUP, _PRECOOL)
+_HEA_BY_MODE = (293.15, 285.15, 285.15, 285.15, 293.15, 285.15)
+_COO_BY_MODE = (297.15, 303.15, 303.15, 303.15, 303.15, 297.15)
+_TSUP_BY_MODE = (285.15, 285.15, 308.15, 308.15, 308.15, 285.15)
+_ECON_BY_MODE = (True, False, False, True, False, True)
+_REHEAT_BY_MODE = (True, True, False, False, False, True)
+_RHO_CP_VOL = tuple(_RHO * _CP * v for v in _VOL)
+
+
+def _pi(ops, e, i, dt, decay, commit):  # noqa: ANN001, ANN202
+    """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator after ``dt`` when
+    ``commit`` (anti-windup factor ``decay = exp(-dt / (Ni Ti))``)."""
     v = _PI_K * (e + i)
-    y = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
-    if dt > 0.0:
-        if y == v:
-            i += dt / _PI_TI * e
-        else:
-            i_star = e * (_PI_NI - 1.0) + y / _PI_K
-            i = i_star + (i - i_star) * math.exp(-dt / (_PI_NI * _PI_TI))
+    y = ops.clip(v, 0.0, 1.0)
+    if commit:
+        i_star = e * (_PI_NI - 1.0) + y / _PI_K
+        i = ops.where(y == v, i + dt / _PI_TI * e, i_star + (i - i_star) * decay)
     return y, i
+
+
+def _co2_next(co2, vz, c_sup, dt, vinf, v_iz, occ):  # noqa: ANN001, ANN202
+    """Zone CO2 (ppm) one explicit step ``dt`` later (``occ``: generation, ppm m3/s)."""
+    c0 = co2[0]
+    new = [0.0] * 5
+    ex0 = 0.0
+    for z in range(1, 5):
+        cz = co2[z]
+        ex0 += v_iz * (cz - c0)
+        new[z] = cz + dt / _VOL[z] * (vz[z] * (c_sup - cz) + vinf * _VOL[z] * (_CO2_OUT - cz)
+                                      + v_iz * (c0 - cz) + occ[z])
+    new[0] = c0 + dt / _VOL[0] * (vz[0] * (c_sup - c0) + ex0 + occ[0])
+    return new
 
 
 class MultizoneModel:
@@ -455,7 +592,7 @@ class MultizoneModel:
     # ------------------------------------------------------------------ disturbances
     def disturbances(self, times_s: np.ndarray, weather: Mapping[str, np.ndarray],
                      gains: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Disturbance matrix (len(times), 19) of the linear network."""
+        """Disturbances ``times_s.shape + (19,)`` of the linear network."""
         t_out = weather["TDryBul"]
         t_sky = weather["TBlaSky"]
         dni = weather["HDirNor"]
@@ -463,21 +600,21 @@ class MultizoneModel:
         ghi = weather["HGloHor"]
         dec, hou = weather["solDec"], weather["solHouAng"]
         p = self.params
-        out = np.empty((times_s.size, self.n_dist))
-        out[:, 0] = t_out
+        out = np.empty(np.shape(times_s) + (self.n_dist,))
+        out[..., 0] = t_out
         sky_term = 0.9 * 0.5 * _H_R_OUT * (t_out - t_sky)
         for f, (z, _length, az) in enumerate(_FACADES):
             cos_t = _cos_incidence(dec, hou, self.latitude_rad, az)
             beam = dni * cos_t
             diffuse = 0.5 * dif + 0.5 * 0.2 * ghi
             i_tot = beam + diffuse
-            out[:, 1 + f] = t_out + (_ALPHA_WALL * i_tot - sky_term) / _H_O
+            out[..., 1 + f] = t_out + (_ALPHA_WALL * i_tot - sky_term) / _H_O
             k_iam = np.where(cos_t > 0.05, 1.0 - 0.1 * (1.0 / np.maximum(cos_t, 0.05) - 1.0), 0.0)
-            out[:, 15 + f] = (p.shgc_factor * _SHGC * self._a_win[f]
+            out[..., 15 + f] = (p.shgc_factor * _SHGC * self._a_win[f]
                               * (beam * np.maximum(k_iam, 0.0) + 0.9 * diffuse))
         for z, zn in enumerate(ZONES):
-            out[:, 5 + z] = gains[f"InternalGainsCon[{zn}]"]
-            out[:, 10 + z] = gains[f"InternalGainsRad[{zn}]"]
+            out[..., 5 + z] = gains[f"InternalGainsCon[{zn}]"]
+            out[..., 10 + z] = gains[f"InternalGainsRad[{zn}]"]
         return out
 
     # ------------------------------------------------------------------ state
@@ -487,62 +624,55 @@ class MultizoneModel:
                               mode=_OFF, mode_since_s=float(time_s) - 3600.0)
 
     # ------------------------------------------------------------------ controller + HVAC
-    def _evaluate(self, st: MultizoneState, t: float, t_out: float, w_out: float,
-                  wind: float, lat_gain: float, ov: Mapping[str, float], dt: float,
-                  commit: bool) -> tuple[tuple[float, ...], list[float], list[float], float]:
+    def _evaluate(self, ops, st: MultizoneState, t, t_out, w_out, wind, lat_gain,  # noqa: ANN001
+                  ov: Mapping[str, float], dt, decays, commit: bool):  # noqa: ANN001, ANN202
         """Baseline control and HVAC at the state ``st`` at time ``t``.
 
-        Returns the output row (``_PHYS`` then ``INPUTS``), the zone heat inputs
-        ``Q_hvac + Q_inf`` (W), the zone supply flows (m3/s) and the supply CO2 (ppm); updates
-        the controller memory of ``st`` over ``dt`` when ``commit``.
+        ``ops`` is :class:`_FloatOps` (one building: floats) or :class:`_ArrayOps` (a batch:
+        ``(B,)`` arrays in every argument and state field). Returns the output row (a tuple of
+        the 72 values of :data:`ROW`), the zone heat inputs ``Q_hvac + Q_inf`` (W), the zone
+        supply flows (m3/s) and the supply CO2 (ppm); updates the controller memory of ``st``
+        over ``dt`` (> 0; ``decays``: the anti-windup factors of the zone and supply loops)
+        when ``commit``.
         """
+        W = ops.where
+        div = ops.div
         p = self.params
         x = st.x
-        ta = [float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4])]
+        if ops.batched:
+            ta = [x[:, 0], x[:, 1], x[:, 2], x[:, 3], x[:, 4]]
+        else:
+            ta = [float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4])]
         # ---- operating mode
         tod = t % 86400.0
-        occupied = 21600.0 <= tod < 68400.0
-        t_min = min(ta)
-        t_max = max(ta)
-        t_mean = sum(ta) / 5.0
+        occupied = (21600.0 <= tod) & (tod < 68400.0)
+        t_min = ops.min5(ta)
+        t_max = ops.max5(ta)
+        t_mean = (ta[0] + ta[1] + ta[2] + ta[3] + ta[4]) / 5.0
         mode = st.mode
         held = t - st.mode_since_s
-        day = int(t // 86400.0)
-        if occupied:
-            new = _OCC
-        elif 19800.0 <= tod < 21600.0 and st.warmup_done_day != day and (
-                t_mean < 293.15 or (mode == _WARMUP and t_min < 293.15)):
-            new = _WARMUP
-        elif 19800.0 <= tod < 21600.0 and t_out < 286.15 and t_mean > 297.15:
-            new = _PRECOOL
-        elif mode == _SETBACK and (t_min < 286.15 or held < 1800.0):
-            new = _SETBACK
-        elif mode == _SETUP and (t_max > 302.15 or held < 1800.0):
-            new = _SETUP
-        elif t_min < 285.15:
-            new = _SETBACK
-        elif t_max > 303.15:
-            new = _SETUP
-        else:
-            new = _OFF
-        if commit and mode == _WARMUP and new != _WARMUP:
-            st.warmup_done_day = day
-        if commit and new != mode:
+        day = t // 86400.0
+        window = (19800.0 <= tod) & (tod < 21600.0)
+        new = W(t_max > 303.15, _SETUP, _OFF)
+        new = W(t_min < 285.15, _SETBACK, new)
+        new = W((mode == _SETUP) & ((t_max > 302.15) | (held < 1800.0)), _SETUP, new)
+        new = W((mode == _SETBACK) & ((t_min < 286.15) | (held < 1800.0)), _SETBACK, new)
+        new = W(window & (t_out < 286.15) & (t_mean > 297.15), _PRECOOL, new)
+        new = W(window & (st.warmup_done_day != day)
+                & ((t_mean < 293.15) | ((mode == _WARMUP) & (t_min < 293.15))), _WARMUP, new)
+        new = W(occupied, _OCC, new)
+        if commit:
+            st.warmup_done_day = W((mode == _WARMUP) & (new != _WARMUP), day,
+                                   st.warmup_done_day)
+            st.mode_since_s = W(new != mode, t, st.mode_since_s)
             st.mode = new
-            st.mode_since_s = t
         mode = new
-        if mode == _OCC:
-            hea_s, coo_s = 293.15, 297.15
-        elif mode == _WARMUP:
-            hea_s, coo_s = 293.15, 303.15
-        elif mode == _PRECOOL:
-            hea_s, coo_s = 285.15, 297.15
-        else:
-            hea_s, coo_s = 285.15, 303.15
+        hea_s = ops.take(_HEA_BY_MODE, mode)
+        coo_s = ops.take(_COO_BY_MODE, mode)
         fan_sched = mode != _OFF
-        tsup_set_s = 308.15 if mode in (_WARMUP, _SETBACK, _SETUP) else 285.15
-        econ_mode = mode in (_OCC, _PRECOOL, _SETUP)
-        reheat_mode = mode in (_OCC, _PRECOOL, _OFF)
+        tsup_set_s = ops.take(_TSUP_BY_MODE, mode)
+        econ_mode = ops.take(_ECON_BY_MODE, mode)
+        reheat_mode = ops.take(_REHEAT_BY_MODE, mode)
         # ---- C1: zone loops
         ov_get = ov.get
         y_dam = [0.0] * 5
@@ -552,150 +682,122 @@ class MultizoneModel:
         t_coo = [0.0] * 5
         i_coo = st.i_coo
         i_hea = st.i_hea
+        dec = decays[0] if commit else None
         for z in range(5):
-            c = _CAP[z]
-            th = ov_get(f"hvac_oveZonSup{c}_TZonHeaSet_u", hea_s)
-            tc = ov_get(f"hvac_oveZonSup{c}_TZonCooSet_u", coo_s)
+            th = ov_get(_KEY_HEA[z], hea_s)
+            tc = ov_get(_KEY_COO[z], coo_s)
             t_hea[z] = th
             t_coo[z] = tc
-            yc, ic = _pi(ta[z] - tc, i_coo[z], dt)
-            yh, ih = _pi(th - ta[z], i_hea[z], dt)
+            yc, ic = _pi(ops, ta[z] - tc, i_coo[z], dt, dec, commit)
+            yh, ih = _pi(ops, th - ta[z], i_hea[z], dt, dec, commit)
             if commit:
                 i_coo[z] = ic
                 i_hea[z] = ih
             rm = _R_MIN[z]
             r = rm + (1.0 - rm) * yc
-            if yh > 0.0 and r < _R_HEA_MAX:
-                r = _R_HEA_MAX
-            r_set[z] = r
+            r_set[z] = W((yh > 0.0) & (r < _R_HEA_MAX), _R_HEA_MAX, r)
             # reheat only in the occupied / pre-cool modes (BOPTEST's warm-up and setback heat
             # with the 35 degC AHU supply alone: yReaHea stays 0 in results_initialize_initial)
-            y_rh[z] = yh if reheat_mode else 0.0
+            y_rh[z] = W(reheat_mode, yh, 0.0)
         # ---- C2: duct pressure reset and damper positions
         dp_n = p.dp_nominal_pa
-        r_max = max(r_set)
-        dp_set_b = dp_n * (r_max / 0.9) ** 2
-        dp_set_b = 50.0 if dp_set_b < 50.0 else (410.0 if dp_set_b > 410.0 else dp_set_b)
+        dp_set_b = ops.clip(dp_n * ops.pow2(ops.max5(r_set) / 0.9), 50.0, 410.0)
         dp_set = ov_get("hvac_oveAhu_dpSet_u", dp_set_b)
         for z in range(5):
-            c = _CAP[z]
-            yd = r_set[z]
-            yd = 1.0 if yd > 1.0 else yd
-            y_dam[z] = ov_get(f"hvac_oveZonAct{c}_yDam_u", yd)
-            y_rh[z] = ov_get(f"hvac_oveZonAct{c}_yReaHea_u", y_rh[z])
-        s_coef = sum(_V_DES[z] * y_dam[z] for z in range(5)) / math.sqrt(dp_n)
+            y_dam[z] = ov_get(_KEY_DAM[z], ops.minimum(r_set[z], 1.0))
+            y_rh[z] = ov_get(_KEY_RH[z], y_rh[z])
+        vd = [_V_DES[z] * y_dam[z] for z in range(5)]
+        s_coef = (vd[0] + vd[1] + vd[2] + vd[3] + vd[4]) / math.sqrt(dp_n)
         ks = p.fan_k_s_pa_s2_m6
         dp0 = p.fan_dp0_pa
         fan_ov = ov_get("hvac_oveAhu_yFan_u")
         if fan_ov is not None:
             y_fan = fan_ov
             dp = y_fan * y_fan * dp0 / (1.0 + ks * s_coef * s_coef)
-        elif fan_sched:
-            dp = dp_set
-            v_tot = s_coef * math.sqrt(dp)
-            y_fan = math.sqrt((dp + ks * v_tot * v_tot) / dp0)
-            if y_fan < 0.1 or y_fan > 1.0:
-                y_fan = 0.1 if y_fan < 0.1 else 1.0
-                dp = y_fan * y_fan * dp0 / (1.0 + ks * s_coef * s_coef)
+            fan_on = True
         else:
-            y_fan = 0.0
-            dp = 0.0
-        sq = math.sqrt(dp / dp_n) if dp > 0.0 else 0.0
-        vz = [_V_DES[z] * y_dam[z] * sq for z in range(5)]
+            v_b = s_coef * ops.sqrt(dp_set)
+            y_b = ops.sqrt((dp_set + ks * v_b * v_b) / dp0)
+            out = (y_b < 0.1) | (y_b > 1.0)
+            y_c = W(y_b < 0.1, 0.1, 1.0)
+            y_fan = W(fan_sched, W(out, y_c, y_b), 0.0)
+            dp = W(fan_sched, W(out, y_c * y_c * dp0 / (1.0 + ks * s_coef * s_coef), dp_set), 0.0)
+            fan_on = fan_sched
+        sq = ops.sqrt_pos(dp / dp_n)
+        vz = [vd[z] * sq for z in range(5)]
         v_tot = vz[0] + vz[1] + vz[2] + vz[3] + vz[4]
         m_tot = _RHO * v_tot
-        if v_tot > 1e-9:
-            t_ret = sum(vz[z] * ta[z] for z in range(5)) / v_tot
-            c_ret = sum(vz[z] * st.co2[z] for z in range(5)) / v_tot
-        else:
-            t_ret = t_mean
-            c_ret = sum(st.co2) / 5.0
+        flow = v_tot > 1e-9
+        co2 = st.co2
+        t_ret = W(flow, div(vz[0] * ta[0] + vz[1] * ta[1] + vz[2] * ta[2] + vz[3] * ta[3]
+                            + vz[4] * ta[4], v_tot), t_mean)
+        c_ret = W(flow, div(vz[0] * co2[0] + vz[1] * co2[1] + vz[2] * co2[2] + vz[3] * co2[3]
+                            + vz[4] * co2[4], v_tot),
+                  (co2[0] + co2[1] + co2[2] + co2[3] + co2[4]) / 5.0)
         # ---- C3: supply temperature, economiser, coils
         tsup_set = ov_get("hvac_oveAhu_TSupSet_u", tsup_set_s)
         g_oa = p.oa_damper_gain
-        if fan_sched or fan_ov is not None:
-            f_fan = y_fan
-            f_fan = 0.44 if f_fan < 0.44 else (1.0 if f_fan > 1.0 else f_fan)
-            y_oa_min = (0.47 + (0.32 - 0.47) * (f_fan - 0.44) / 0.56) if mode == _OCC else 0.0
-        else:
-            y_oa_min = 0.0
+        f_fan = ops.clip(y_fan, 0.44, 1.0)
+        y_oa_min = W(fan_on & (mode == _OCC), 0.47 + (0.32 - 0.47) * (f_fan - 0.44) / 0.56, 0.0)
         # PI on the supply temperature (k 0.01, Ti 120 s; error from the previous sample),
         # output u in [-1, 1]: u > 0 heating valve; -0.25 <= u < 0 economiser (outdoor-air
         # fraction from the minimum to 1, only when enabled); u < -0.25 cooling valve.
-        y_hea_b = 0.0
-        y_coo_b = 0.0
-        y_oa_b = y_oa_min
-        if m_tot > 1e-9:
-            e_sup = tsup_set - st.t_sup
-            v_sup = _C3_K * (e_sup + st.i_sup)
-            u = -1.0 if v_sup < -1.0 else (1.0 if v_sup > 1.0 else v_sup)
-            if commit and dt > 0.0:
-                if u == v_sup:
-                    st.i_sup += dt / _C3_TI * e_sup
-                else:
-                    i_star = e_sup * (_PI_NI - 1.0) + u / _C3_K
-                    st.i_sup = i_star + (st.i_sup - i_star) * math.exp(-dt / (_PI_NI * _C3_TI))
-            if u > 0.0:
-                y_hea_b = u
-            else:
-                if econ_mode and t_out < t_ret:
-                    f_min = g_oa * y_oa_min / (g_oa * y_oa_min + 1.0 - y_oa_min)
-                    a_e = -u / 0.25
-                    f = f_min + (1.0 - f_min) * (1.0 if a_e > 1.0 else a_e)
-                    y_oa_b = f / (g_oa - g_oa * f + f)
-                if u < -0.25:
-                    y_coo_b = (-u - 0.25) / 0.75
-        elif commit:
-            st.i_sup = 0.0
+        mflow = m_tot > 1e-9
+        e_sup = tsup_set - st.t_sup
+        v_sup = _C3_K * (e_sup + st.i_sup)
+        u = ops.clip(v_sup, -1.0, 1.0)
+        if commit:
+            i_star = e_sup * (_PI_NI - 1.0) + u / _C3_K
+            st.i_sup = W(mflow, W(u == v_sup, st.i_sup + dt / _C3_TI * e_sup,
+                                  i_star + (st.i_sup - i_star) * decays[1]), 0.0)
+        y_hea_b = W(mflow & (u > 0.0), u, 0.0)
+        f_min = g_oa * y_oa_min / (g_oa * y_oa_min + 1.0 - y_oa_min)
+        a_e = -u / 0.25
+        f = f_min + (1.0 - f_min) * ops.minimum(a_e, 1.0)
+        y_oa_b = W(mflow & (u <= 0.0) & econ_mode & (t_out < t_ret),
+                   f / (g_oa - g_oa * f + f), y_oa_min)
+        y_coo_b = W(mflow & (u < -0.25), (-u - 0.25) / 0.75, 0.0)
         y_oa = ov_get("hvac_oveAhu_yOA_u", y_oa_b)
         y_ret = ov_get("hvac_oveAhu_yRet_u", 1.0 - y_oa_b)
         den = g_oa * y_oa + y_ret
-        f_oa = g_oa * y_oa / den if den > 1e-9 else 1.0
-        t_mix = f_oa * t_out + (1.0 - f_oa) * t_ret if m_tot > 1e-9 else t_ret
+        f_oa = W(den > 1e-9, div(g_oa * y_oa, den), 1.0)
+        t_mix = W(mflow, f_oa * t_out + (1.0 - f_oa) * t_ret, t_ret)
         y_hea = ov_get("hvac_oveAhu_yHea_u", y_hea_b)
         y_coo = ov_get("hvac_oveAhu_yCoo_u", y_coo_b)
         mcp = m_tot * _CP
+        pos = mcp > 0.0
         q_hea = y_hea * _Q_HEA_AHU_MAX
-        if mcp > 0.0:
-            lim = mcp * (_T_HW - 3.0 - t_mix)
-            q_hea = 0.0 if lim <= 0.0 else (lim if q_hea > lim else q_hea)
-            t_after = t_mix + q_hea / mcp
-            q_coo = y_coo * _Q_COO_MAX
-            lim = mcp * (t_after - _T_CHW - 3.0)
-            q_coo = 0.0 if lim <= 0.0 else (lim if q_coo > lim else q_coo)
-            t_sup = t_after - q_coo / mcp
-        else:
-            q_hea = q_coo = 0.0
-            t_sup = t_mix
-        pum_hea_b = 1.0 if (y_hea > 0.0 or ((fan_sched or fan_ov is not None) and t_out < 283.15)) \
-            else 0.0
-        pum_coo_b = 1.0 if y_coo > 0.0 else 0.0
+        lim = mcp * (_T_HW - 3.0 - t_mix)
+        q_hea = W(lim <= 0.0, 0.0, W(q_hea > lim, lim, q_hea))
+        t_after = t_mix + div(q_hea, mcp)
+        q_coo = y_coo * _Q_COO_MAX
+        lim = mcp * (t_after - _T_CHW - 3.0)
+        q_coo = W(lim <= 0.0, 0.0, W(q_coo > lim, lim, q_coo))
+        t_sup = W(pos, t_after - div(q_coo, mcp), t_mix)
+        q_hea = W(pos, q_hea, 0.0)
+        q_coo = W(pos, q_coo, 0.0)
+        pum_hea_b = W((y_hea > 0.0) | (fan_on & (t_out < 283.15)), 1.0, 0.0)
+        pum_coo_b = W(y_coo > 0.0, 1.0, 0.0)
         y_pum_hea = ov_get("hvac_oveAhu_yPumHea_u", pum_hea_b)
         y_pum_coo = ov_get("hvac_oveAhu_yPumCoo_u", pum_coo_b)
-        if y_pum_hea <= 0.0 and q_hea > 0.0:
-            t_sup -= q_hea / mcp
-            q_hea = 0.0
-        if y_pum_coo <= 0.0 and q_coo > 0.0:
-            t_sup += q_coo / mcp
-            q_coo = 0.0
+        off = (y_pum_hea <= 0.0) & (q_hea > 0.0)
+        t_sup = W(off, t_sup - div(q_hea, mcp), t_sup)
+        q_hea = W(off, 0.0, q_hea)
+        off = (y_pum_coo <= 0.0) & (q_coo > 0.0)
+        t_sup = W(off, t_sup + div(q_coo, mcp), t_sup)
+        q_coo = W(off, 0.0, q_coo)
         if commit:
             st.t_sup = t_sup
         # latent load on the cooling coil
-        q_lat_coil = 0.0
-        w_sup = st.w_sup
-        if m_tot > 1e-9:
-            w_ret = w_sup + lat_gain / (m_tot * _H_FG)
-            w_mix = f_oa * w_out + (1.0 - f_oa) * w_ret
-            w_new = w_mix
-            if q_coo > 0.0:
-                ws = _w_sat(t_sup - 1.0)
-                if w_mix > ws:
-                    q_lat_coil = m_tot * _H_FG * (w_mix - ws)
-                    w_new = ws
-            if commit:
-                st.w_sup = w_new
-        elif commit:
-            st.w_sup = w_out
+        w_ret = st.w_sup + div(lat_gain, m_tot * _H_FG)
+        w_mix = f_oa * w_out + (1.0 - f_oa) * w_ret
+        tc = t_sup - 1.0 - 273.15
+        p_v = 611.2 * ops.exp(17.62 * tc / (243.12 + tc))
+        ws = 0.622 * p_v / (101325.0 - p_v)
+        dry = mflow & (q_coo > 0.0) & (w_mix > ws)
+        q_lat_coil = W(dry, m_tot * _H_FG * (w_mix - ws), 0.0)
+        if commit:
+            st.w_sup = W(mflow, W(dry, ws, w_mix), w_out)
         # ---- terminal units
         q_zone = [0.0] * 5
         t_dis = [0.0] * 5
@@ -704,52 +806,41 @@ class MultizoneModel:
         inf_fac = p.infiltration_ach_per_h / 3600.0 * wind / 4.0
         for z in range(5):
             v = vz[z]
+            vpos = v > 1e-9
+            mc = _RHO * v * _CP
             q_rh = y_rh[z] * kr * _Q_RH_DES[z]
-            if v > 1e-9:
-                mc = _RHO * v * _CP
-                lim = mc * (_T_HW - t_sup)
-                if q_rh > lim:
-                    q_rh = lim if lim > 0.0 else 0.0
-                td = t_sup + q_rh / mc
-                q = mc * (td - ta[z])
-            else:
-                q_rh = 0.0
-                td = ta[z]
-                q = 0.0
+            lim = mc * (_T_HW - t_sup)
+            q_rh = W(vpos, W(q_rh > lim, W(lim > 0.0, lim, 0.0), q_rh), 0.0)
+            td = W(vpos, t_sup + div(q_rh, mc), ta[z])
+            q = W(vpos, mc * (td - ta[z]), 0.0)
             q_rh_tot += q_rh
             t_dis[z] = td
             if z > 0:
-                q += _RHO * _CP * _VOL[z] * inf_fac * (t_out - ta[z])
+                q += _RHO_CP_VOL[z] * inf_fac * (t_out - ta[z])
             q_zone[z] = q
         # ---- plant
         q_hp = q_hea + q_rh_tot
         t_eva = t_out - p.hp_evaporator_approach_k
-        cop_hp = 0.3 * _T_HW / max(_T_HW - t_eva, 5.0)
+        cop_hp = 0.3 * _T_HW / ops.maximum(_T_HW - t_eva, 5.0)
         p_hp = q_hp / cop_hp
         v_hw = q_hp / (_RHO_W * _CP_W * _DT_HW)
         q_chi = q_coo + q_lat_coil
-        ratio = (308.15 - _T_CHW) / max(t_out - _T_CHW, 1.0)
-        r_max = p.chiller_cop_ratio_max
-        ratio = 0.5 if ratio < 0.5 else (r_max if ratio > r_max else ratio)
+        ratio = (308.15 - _T_CHW) / ops.maximum(t_out - _T_CHW, 1.0)
+        ratio = ops.clip(ratio, 0.5, p.chiller_cop_ratio_max)
         p_chi = q_chi / (3.1 * ratio)
         v_chw = q_chi / (_RHO_W * _CP_W * _DT_CHW)
         p_fan = v_tot * (dp + p.ahu_k_pa_s2_m6 * v_tot * v_tot) / _ETA_FAN
-        if q_hea > 0.0:
-            thc_sup = _T_HW
-            thc_ret = _T_HW - q_hea / (_RHO_W * _CP_W * _COIL_FLOW_HW)
-        else:
-            thc_sup = thc_ret = t_mix
-        if q_coo > 0.0:
-            tcc_sup = _T_CHW
-            tcc_ret = _T_CHW + (q_coo + q_lat_coil) / (_RHO_W * _CP_W * _COIL_FLOW_CHW)
-        else:
-            tcc_sup = tcc_ret = t_sup
-        co2 = st.co2
+        heat = q_hea > 0.0
+        thc_sup = W(heat, _T_HW, t_mix)
+        thc_ret = W(heat, _T_HW - q_hea / (_RHO_W * _CP_W * _COIL_FLOW_HW), t_mix)
+        cool = q_coo > 0.0
+        tcc_sup = W(cool, _T_CHW, t_sup)
+        tcc_ret = W(cool, _T_CHW + (q_coo + q_lat_coil) / (_RHO_W * _CP_W * _COIL_FLOW_CHW), t_sup)
         c_sup = f_oa * _CO2_OUT + (1.0 - f_oa) * c_ret
         row = (
-            v_chw, p_chi, v_chw * _DP_PUMP / _ETA_PUMP, _T_CHW + (_DT_CHW if q_chi > 0.0 else 0.0),
-            _T_CHW,
-            v_hw, p_hp, v_hw * _DP_PUMP / _ETA_PUMP, _T_HW - (_DT_HW if q_hp > 0.0 else 0.0), _T_HW,
+            v_chw, p_chi, v_chw * _DP_PUMP / _ETA_PUMP,
+            _T_CHW + W(q_chi > 0.0, _DT_CHW, 0.0), _T_CHW,
+            v_hw, p_hp, v_hw * _DP_PUMP / _ETA_PUMP, _T_HW - W(q_hp > 0.0, _DT_HW, 0.0), _T_HW,
             p_fan, p.pump_cooling_coil_w * y_pum_coo, p.pump_heating_coil_w * y_pum_hea,
             tcc_ret, tcc_sup, thc_ret, thc_sup, t_mix, t_ret, t_sup,
             0.895 * v_tot, v_tot, dp,
@@ -766,11 +857,16 @@ class MultizoneModel:
         )
         return row, q_zone, vz, c_sup
 
+    @staticmethod
+    def _decays(dt: float) -> tuple[float, float]:
+        """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone loops and the supply loop."""
+        return math.exp(-dt / (_PI_NI * _PI_TI)), math.exp(-dt / (_PI_NI * _C3_TI))
+
     # ------------------------------------------------------------------ simulation
     def run(self, state: MultizoneState, times_s: np.ndarray, weather: Mapping[str, np.ndarray],
             gains: Mapping[str, np.ndarray], overrides: Mapping[str, float]
             ) -> dict[str, np.ndarray]:
-        """Advance ``state`` (in place) through the sample times ``times_s``.
+        """Advance ``state`` (one building, in place) through the sample times ``times_s``.
 
         Parameters
         ----------
@@ -807,46 +903,35 @@ class MultizoneModel:
         t_out_l = weather["TDryBul"].tolist()
         w_out_l = _humidity_ratio(weather["TDewPoi"]).tolist()
         wind_l = weather["winSpe"].tolist()
-        lat = sum(gains[f"InternalGainsLat[{zn}]"] for zn in ZONES)
+        lat = sum(gains[g] for g in _LAT_POINTS)
         lat_l = lat.tolist()
-        occ = [(gains[f"InternalGainsLat[{zn}]"] / 80.0 * _CO2_GEN).tolist() for zn in ZONES]
+        occ = [(gains[g] / 80.0 * _CO2_GEN).tolist() for g in _LAT_POINTS]
         t_l = t_all.tolist()
         dts_l = dts.tolist()
         rows: list[tuple[float, ...]] = []
         x = state.x
-        co2 = state.co2
-        vol = _VOL
         v_iz = self.params.interzone_w_k / (_RHO * _CP)
         inf_base = self.params.infiltration_ach_per_h / 3600.0 / 4.0
         ev = self._evaluate
+        ops = _FloatOps
+        decays = self._decays
         for k in range(n):
             dt = dts_l[k]
-            row, q, vz, c_sup = ev(state, t_l[k], t_out_l[k], w_out_l[k], wind_l[k], lat_l[k],
-                                   overrides, dt, True)
+            sp = special.get(k)
+            row, q, vz, c_sup = ev(ops, state, t_l[k], t_out_l[k], w_out_l[k], wind_l[k],
+                                   lat_l[k], overrides, dt, decays(dt), True)
             if k > 0:
                 rows.append(row)
-            sp = special.get(k)
             if sp is None:
                 x = phi @ x + gam_q @ q + w[k]
             else:
                 x = sp[0] @ x + sp[1] @ q + w[k]
             state.x = x
-            # CO2 (explicit)
-            c0 = co2[0]
-            vinf = inf_base * wind_l[k]
-            new = [0.0] * 5
-            ex0 = 0.0
-            for z in range(1, 5):
-                cz = co2[z]
-                ex0 += v_iz * (cz - c0)
-                new[z] = cz + dt / vol[z] * (vz[z] * (c_sup - cz) + vinf * vol[z] * (_CO2_OUT - cz)
-                                             + v_iz * (c0 - cz) + occ[z][k])
-            new[0] = c0 + dt / vol[0] * (vz[0] * (c_sup - c0) + ex0 + occ[0][k])
-            co2 = new
-            state.co2 = co2
+            state.co2 = _co2_next(state.co2, vz, c_sup, dt, inf_base * wind_l[k], v_iz,
+                                  [o[k] for o in occ])
             state.time_s = t_l[k + 1]
-        row, _, _, _ = ev(state, t_l[n], t_out_l[n], w_out_l[n], wind_l[n], lat_l[n], overrides,
-                          0.0, False)
+        row, _, _, _ = ev(ops, state, t_l[n], t_out_l[n], w_out_l[n], wind_l[n], lat_l[n],
+                          overrides, 0.0, None, False)
         rows.append(row)
         arr = np.array(rows)
         return {name: arr[:, j] for j, name in enumerate(_ROW)}
@@ -854,14 +939,135 @@ class MultizoneModel:
     def outputs_at_state(self, state: MultizoneState, weather: Mapping[str, np.ndarray],
                          gains: Mapping[str, np.ndarray], overrides: Mapping[str, float]
                          ) -> dict[str, float]:
-        """Non-weather measurements and inputs in effect at ``state.time_s`` (weather and gains
-        given as one-element arrays at that time)."""
-        lat = float(sum(gains[f"InternalGainsLat[{zn}]"][0] for zn in ZONES))
+        """Non-weather measurements and inputs in effect at ``state.time_s`` (one building;
+        weather and gains given as one-element arrays at that time)."""
+        lat = float(sum(gains[g][0] for g in _LAT_POINTS))
         row, _, _, _ = self._evaluate(
-            state.copy(), state.time_s, float(weather["TDryBul"][0]),
+            _FloatOps, state.copy(), state.time_s, float(weather["TDryBul"][0]),
             float(_humidity_ratio(weather["TDewPoi"][0])), float(weather["winSpe"][0]), lat,
-            overrides, 0.0, False)
+            overrides, 0.0, None, False)
         return {name: float(v) for name, v in zip(_ROW, row)}
+
+    # ------------------------------------------------------------------ batch
+    def initial_batch_state(self, times_s: np.ndarray) -> MultizoneState:
+        """:meth:`initial_state` of ``B`` buildings at ``times_s`` ``(B,)`` (array fields)."""
+        t = np.asarray(times_s, dtype=float)
+        if t.ndim != 1 or t.size == 0:
+            raise ValueError(f"times_s: expected a non-empty 1-D array, received shape {t.shape}")
+        b = t.size
+        z = np.zeros(b)
+        return MultizoneState(t.copy(), np.full((b, self.N_STATE), 293.15),
+                              [np.full(b, _CO2_OUT) for _ in range(5)], np.full(b, 0.006),
+                              [z.copy() for _ in range(5)], [z.copy() for _ in range(5)],
+                              np.full(b, _OFF), t - 3600.0, z.copy(), np.full(b, 293.15),
+                              np.full(b, -1.0))
+
+    def run_batch(self, state: MultizoneState, times_s: np.ndarray,
+                  weather: Mapping[str, np.ndarray], gains: Mapping[str, np.ndarray],
+                  overrides: Mapping[str, np.ndarray | float]) -> np.ndarray:
+        """:meth:`run` for ``B`` buildings at once (state from :meth:`initial_batch_state`).
+
+        Every building gives the same values as :meth:`run` on it alone.
+
+        Parameters
+        ----------
+        state : MultizoneState
+            Batch state at ``state.time_s`` ``(B,)``; updated to ``times_s[:, -1]``.
+        times_s : numpy.ndarray
+            ``(B, n)`` increasing sample times (> ``state.time_s``).
+        weather, gains : Mapping[str, numpy.ndarray]
+            As for :meth:`run`, ``(B, n + 1)`` at ``[state.time_s, *times_s]`` per building.
+        overrides : Mapping[str, numpy.ndarray or float]
+            ``{"<stem>_u": value}``: the same inputs overridden in every building, a float for
+            all or a ``(B,)`` array (already clipped).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, B, 72)`` outputs at ``times_s`` (columns :data:`ROW`).
+        """
+        b = state.time_s.shape[0]
+        times = np.asarray(times_s, dtype=float)
+        if times.ndim != 2 or times.shape[0] != b or times.shape[1] < 1:
+            raise ValueError(f"times_s: expected shape ({b}, n >= 1), received {times.shape}")
+        unknown = sorted(set(overrides) - set(INPUTS))
+        if unknown:
+            raise ValueError(f"overrides: expected '_u' inputs of {CASE}, received {unknown}")
+        ov = {}
+        for key, v in overrides.items():
+            a = np.asarray(v, dtype=float)
+            if a.shape not in ((), (b,)):
+                raise ValueError(f"overrides[{key!r}]: expected a float or shape ({b},), "
+                                 f"received shape {a.shape}")
+            ov[key] = np.broadcast_to(a, (b,))
+        n = times.shape[1]
+        t_all = np.concatenate([state.time_s[:, None], times], axis=1)
+        dist = self.disturbances(t_all, weather, gains)
+        mid = 0.5 * (dist[:, 1:] + dist[:, :-1])
+        dts = np.diff(t_all, axis=1)
+        phi, gam_d, gam_q = self._discrete(SAMPLE_S)
+        w = mid @ gam_d.T
+        special: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        for bi, k in zip(*np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)):
+            phi_k, gd_k, gq_k = self._discrete(float(dts[bi, k]))
+            w[bi, k] = gd_k @ mid[bi, k]
+            special.setdefault(int(k), []).append((int(bi), phi_k, gq_k))
+        t_out = weather["TDryBul"]
+        w_out = _humidity_ratio(weather["TDewPoi"])
+        wind = weather["winSpe"]
+        lat = sum(gains[g] for g in _LAT_POINTS)
+        occ = [gains[g] / 80.0 * _CO2_GEN for g in _LAT_POINTS]
+        rows = np.empty((n, b, _N_ROW))
+        v_iz = self.params.interzone_w_k / (_RHO * _CP)
+        inf_base = self.params.infiltration_ach_per_h / 3600.0 / 4.0
+        ev = self._evaluate
+        ops = _ArrayOps
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for k in range(n):
+                dt = dts[:, k]
+                decays = (np.exp(-dt / (_PI_NI * _PI_TI)), np.exp(-dt / (_PI_NI * _C3_TI)))
+                row, q, vz, c_sup = ev(ops, state, t_all[:, k], t_out[:, k], w_out[:, k],
+                                       wind[:, k], lat[:, k], ov, dt, decays, True)
+                if k > 0:
+                    _fill_row(rows[k - 1], row)
+                x = state.x
+                qa = np.stack(q, axis=1)
+                xn = (np.matmul(phi, x[:, :, None])[..., 0]
+                      + np.matmul(gam_q, qa[:, :, None])[..., 0] + w[:, k])
+                for bi, phi_k, gq_k in special.get(k, ()):
+                    xn[bi] = phi_k @ x[bi] + gq_k @ qa[bi] + w[bi, k]
+                state.x = xn
+                state.co2 = _co2_next(state.co2, vz, c_sup, dt, inf_base * wind[:, k], v_iz,
+                                      [o[:, k] for o in occ])
+                state.time_s = t_all[:, k + 1].copy()
+            row, _, _, _ = ev(ops, state, t_all[:, n], t_out[:, n], w_out[:, n], wind[:, n],
+                              lat[:, n], ov, np.zeros(b), None, False)
+            _fill_row(rows[n - 1], row)
+        return rows
+
+    def outputs_at_batch_state(self, state: MultizoneState, weather: Mapping[str, np.ndarray],
+                               gains: Mapping[str, np.ndarray]) -> np.ndarray:
+        """:meth:`outputs_at_state` (no override) of a batch: ``(B, 72)`` (columns :data:`ROW`);
+        weather and gains as ``(B, 1)`` arrays."""
+        b = state.time_s.shape[0]
+        lat = sum(gains[g][:, 0] for g in _LAT_POINTS)
+        out = np.empty((b, _N_ROW))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            row, _, _, _ = self._evaluate(
+                _ArrayOps, state.copy(), state.time_s, weather["TDryBul"][:, 0],
+                _humidity_ratio(weather["TDewPoi"][:, 0]), weather["winSpe"][:, 0], lat, {},
+                np.zeros(b), None, False)
+        _fill_row(out, row)
+        return out
+
+
+_N_ROW = len(_ROW)
+
+
+def _fill_row(dest: np.ndarray, row: tuple) -> None:
+    """Write a batch output row (arrays and floats) into ``dest`` ``(B, 72)``."""
+    for j, v in enumerate(row):
+        dest[:, j] = v
 
 
 _GAIN_POINTS = tuple(f"InternalGains{k}[{z}]" for z in ZONES for k in ("Con", "Rad", "Lat"))
@@ -953,3 +1159,104 @@ class MultizonePhysics:
             out[meas] = wx[point][1:]
         out.update(res)
         return out
+
+
+class MultizoneBatch:
+    """``B`` independent ``multizone_office_simple_air`` buildings simulated in lockstep.
+
+    Building ``b`` gives the same values as a :class:`MultizonePhysics` reset at
+    ``start_times_s[b]`` and driven through the same ``simulate`` calls (baseline control on
+    every input that is not overridden, 30-s samples), from the same
+    :meth:`MultizoneModel._evaluate` equations evaluated on ``(B,)`` arrays.
+
+    Parameters
+    ----------
+    boundary : BoundaryData, optional
+        Boundary data (default the shared instance of the case).
+    params : MultizoneParams, optional
+        Physical parameters (calibrated defaults).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> batch = MultizoneBatch()
+    >>> batch.reset(np.array([0.0, 86400.0])).shape   # (B, len(ROW)) outputs at the start
+    (2, 72)
+    >>> times, rows = batch.simulate(900.0, {"hvac_oveAhu_yFan_u": np.array([0.2, 0.8])})
+    >>> times.shape, rows.shape                     # 30 samples of 900 s per building
+    ((2, 30), (30, 2, 72))
+    """
+
+    def __init__(self, boundary: BoundaryData | None = None,
+                 params: MultizoneParams | None = None) -> None:
+        self.boundary = boundary if boundary is not None else BoundaryData.for_case(CASE)
+        self.model = MultizoneModel(params)
+        self._state: MultizoneState | None = None
+        self._caches: list[WeatherCache] = []
+
+    @property
+    def state(self) -> MultizoneState:
+        """Current batch state (after ``reset``)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before simulate()")
+        return self._state
+
+    def _weather(self, times: np.ndarray) -> dict[str, np.ndarray]:
+        parts = [c.at(row) for c, row in zip(self._caches, times)]
+        return {k: np.stack([p[k] for p in parts]) for k in _PHYSICS_WEATHER}
+
+    def _gains(self, times: np.ndarray) -> dict[str, np.ndarray]:
+        # lookup_zoh wraps relative to the year of the first time of a request: one request
+        # per building (as MultizonePhysics makes), unless all lie in the same year
+        years = np.floor(times[:, 0] / 31_536_000.0)
+        if np.all(years == years[0]) and np.all(times < 31_536_000.0 * (years[0] + 1.0)):
+            flat = times.ravel()
+            return {g: self.boundary.lookup_zoh(g, flat).reshape(times.shape)
+                    for g in _GAIN_POINTS}
+        return {g: np.stack([self.boundary.lookup_zoh(g, r) for r in times])
+                for g in _GAIN_POINTS}
+
+    def reset(self, start_times_s: np.ndarray) -> np.ndarray:
+        """Initial states at ``start_times_s`` ``(B,)``; returns the ``(B, 72)`` outputs there
+        (columns :data:`ROW`)."""
+        t = np.asarray(start_times_s, dtype=float)
+        if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
+            raise ValueError(f"start_times_s: expected a non-empty 1-D array of finite times, "
+                             f"received {t!r}")
+        self._caches = [WeatherCache(self.boundary, _PHYSICS_WEATHER) for _ in t]
+        self._state = self.model.initial_batch_state(t)
+        tt = t[:, None]
+        return self.model.outputs_at_batch_state(self._state, self._weather(tt),
+                                                 self._gains(tt))
+
+    def simulate(self, span_s: float, overrides: Mapping[str, np.ndarray | float]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance every building by ``span_s`` (s, > 0) from its current time.
+
+        Parameters
+        ----------
+        span_s : float
+            Interval (s).
+        overrides : Mapping[str, numpy.ndarray or float]
+            ``{"<stem>_u": value}``: the inputs overridden in every building (already
+            clipped), a float for all or a ``(B,)`` array; the others follow the baseline.
+
+        Returns
+        -------
+        times : numpy.ndarray
+            ``(B, n)`` sample times (:func:`cases.emulators.base.sample_times` per building).
+        rows : numpy.ndarray
+            ``(n, B, 72)`` outputs at the samples (columns :data:`ROW`).
+        """
+        st = self.state
+        span = float(span_s)
+        if not (math.isfinite(span) and span > 0.0):
+            raise ValueError(f"span_s: expected a positive number of seconds, received {span_s!r}")
+        per = [sample_times(t0, t0 + span) for t0 in st.time_s.tolist()]
+        if len({p.size for p in per}) != 1:
+            raise ValueError(f"span_s: {span} s gives different numbers of samples per building")
+        times = np.stack(per)
+        t_all = np.concatenate([st.time_s[:, None], times], axis=1)
+        rows = self.model.run_batch(st, times, self._weather(t_all), self._gains(t_all),
+                                    overrides)
+        return times, rows
