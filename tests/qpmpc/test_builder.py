@@ -189,3 +189,55 @@ def test_new_model_direct_vectors_equal_the_cached_map(form) -> None:  # type: i
     for name in ("q", "lower", "upper"):
         np.testing.assert_allclose(getattr(first, name), getattr(third, name), rtol=1e-12, atol=1e-12)
     assert first.offset == pytest.approx(third.offset, rel=1e-12, abs=1e-12)
+
+
+def _all_fields_step(pb: MPCProblem, rng: np.random.Generator, **drop: bool) -> StepData:
+    """A step providing every optional field (``drop`` leaves some at the problem's default)."""
+    m, N = pb.model, pb.horizon
+    base = random_step(pb, rng)
+    fields = dict(
+        y_past=base.y_past, u_past=base.u_past, d_forecast=base.d_forecast, d_past=base.d_past, c_u=base.c_u,
+        c_y=rng.uniform(-1, 1, (N, m.ny)), y_lo=base.y_lo, y_hi=base.y_hi,
+        u_min=np.where(np.isfinite(pb.u_min), pb.u_min - 0.1, pb.u_min), u_max=pb.u_max + 0.2,
+        gamma=rng.uniform(0.5, 3.0, pb.gamma.shape), y_ref=base.y_ref,
+    )
+    for k, v in drop.items():
+        if v:
+            fields[k] = None
+    return StepData(**fields)
+
+
+@pytest.mark.parametrize("form", ["sparse", "condensed"])
+@pytest.mark.parametrize("drop", [{}, dict(c_y=True, gamma=True), dict(u_min=True, y_hi=True, d_past=True),
+                                  dict(c_u=True, y_lo=True, u_max=True)])
+@pytest.mark.parametrize("kw", [dict(seed=31), dict(seed=32, tracking=True, rate=True, hard_y=True, lags=(1, 2, 3))])
+def test_fast_path_for_every_combination_of_provided_fields(kw, drop, form) -> None:  # type: ignore[no-untyped-def]
+    """Each combination of provided fields compiles its own map; all equal the direct formulas,
+    and the fast path is really taken (plain float arrays)."""
+    pb, _ = random_problem(**kw)
+    b = QPBuilder(pb, form)
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        d = _all_fields_step(pb, rng, **drop)
+        fast = b._fast_vectors(d)  # noqa: SLF001
+        assert fast is not None
+        slow = b.vectors(ResolvedStep.from_data(pb, d))
+        for name in ("q", "lower", "upper"):
+            np.testing.assert_array_equal(np.isinf(getattr(fast, name)), np.isinf(getattr(slow, name)))
+            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=1e-10, atol=1e-10)
+        assert fast.offset == pytest.approx(slow.offset, rel=1e-10, abs=1e-10)
+
+
+def test_fast_path_leaves_unusual_data_to_the_general_path() -> None:
+    """Lists, integer arrays and an absent bound given with the other sign take the general path,
+    which converts or judges them itself."""
+    pb, data = random_problem(33)
+    b = QPBuilder(pb)
+    as_list = StepData(data.y_past.tolist(), data.u_past, data.d_forecast, data.d_past, c_u=data.c_u)
+    assert b._fast_vectors(as_list) is None  # noqa: SLF001
+    fast, _ = b.step_vectors(as_list)
+    np.testing.assert_allclose(fast.q, b.vectors(as_list).q)
+    flipped = np.array(pb.u_min)
+    flipped[:, 0] = np.inf  # absent lower side given as +inf: the general path rejects u_min > u_max
+    with pytest.raises(ProblemError, match=r"u_min/u_max: expected u_min <= u_max"):
+        b.step_vectors(StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, u_min=flipped))

@@ -98,3 +98,37 @@ def test_backend_errors() -> None:
         b.solve() if False else b.update(q=np.zeros(1))
     with pytest.raises(ProblemError, match="qp: expected a QP"):
         b.setup("qp")  # type: ignore[arg-type]
+
+
+GOOD_ARRAYS = dict(y_past=np.array([[20.0]]), u_past=np.array([[0.0, 0.0]]), d_forecast=np.zeros((4, 1)))
+
+
+@pytest.mark.parametrize(
+    ("change", "pattern"),
+    [
+        (dict(d_forecast=np.full((4, 1), np.inf)), r"d_forecast: expected finite values, got inf at index \(0, 0\)"),
+        (dict(y_past=np.array([[np.nan]])), r"y_past: expected finite values, got NaN at index \(0, 0\)"),
+        (dict(u_past=np.array([[0.0, np.nan]])), r"u_past: expected finite values, got NaN at index \(0, 1\)"),
+        (dict(c_u=np.full((4, 2), np.nan)), r"c_u: expected finite values, got NaN"),
+        (dict(y_lo=np.full((4, 1), 25.0)), r"y_lo/y_hi: expected y_lo <= y_hi, got y_lo\[0, 0\]=25.0 > y_hi\[0, 0\]=24.0"),
+        (dict(u_max=np.full((4, 2), -1.0)), r"u_min/u_max: expected u_min <= u_max"),
+        (dict(u_min=np.full((4, 2), -np.inf)), r"u_min\[0, 0\]: expected a finite value as in the MPCProblem"),
+        (dict(gamma=-np.ones((4, 1))), r"gamma: expected non-negative values"),
+        (dict(d_forecast=np.zeros((3, 1))), r"d_forecast: expected shape \(4, 1\), got \(3, 1\)"),
+    ],
+)
+def test_step_data_errors_after_the_fast_path_is_compiled(change, pattern) -> None:  # type: ignore[no-untyped-def]
+    """Once a step went through the fast path, bad data still raise the precise error, through the
+    builder and through a set-up solver."""
+    from qpmpc import MPCSolver
+
+    b = QPBuilder(pb())
+    good = StepData(**GOOD_ARRAYS, y_lo=np.full((4, 1), 21.0), y_hi=np.full((4, 1), 24.0))
+    assert b._fast_vectors(good) is not None  # noqa: SLF001
+    bad = StepData(**{**GOOD_ARRAYS, "y_lo": np.full((4, 1), 21.0), "y_hi": np.full((4, 1), 24.0), **change})
+    with pytest.raises(ProblemError, match=pattern):
+        b.step_vectors(bad)
+    solver = MPCSolver(pb())
+    solver.solve(good)
+    with pytest.raises(ProblemError, match=pattern):
+        solver.solve(bad)
