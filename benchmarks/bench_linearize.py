@@ -1,13 +1,20 @@
-"""Timing of ``SurrogatePredictor.linearize`` / ``rollout`` / ``rollout_vjp`` for MLP surrogates, horizon N = 10.
+"""Timing of ``SurrogatePredictor.linearize`` / ``rollout`` / ``rollout_vjp`` for MLP and LSTM surrogates, horizon N = 10.
 
 Bestest (ny=4, nu=2, nd=8) and multizone (ny=13, nu=12, nd=24) sizes, lags (1, 5, 5), MLP 4 x 256
-tanh trained for one epoch on random trajectories (the timings do not depend on the weights).
-``linearize`` is timed with the numpy analytic Jacobian (``derivatives="numpy"``, the default) and with
-torch ``vmap(jacrev)`` (``derivatives="torch"``, the earlier path), ``rollout_vjp`` likewise: "cold"
-(inputs that differ from the previous call's, so the kept forward pass cannot be reused), and as
-``SQPSolver`` calls it (a rollout, then the linearisation at the same plan).
-Prints a markdown table (wall-clock median and p90, and process-CPU-time median, of ``--reps`` calls
-after warm-up, the calls of one size timed round-robin). Run pinned to one core::
+tanh and LSTM (encoder 2 x 256, LSTM 256, decoder 2 x 256) trained for one epoch on random
+trajectories (the timings do not depend on the weights).
+
+MLP: ``linearize`` (the LTV-ARX model) with the numpy analytic Jacobian (``derivatives="numpy"``, the
+default; float64 and float32) and with torch ``vmap(jacrev)`` (``derivatives="torch"``, the earlier
+path), ``rollout_vjp`` likewise. LSTM: ``linearize`` (``G`` and ``Ȳ``) in numpy (the default; float64
+and float32) and with torch ``jacrev``/``jacfwd`` of the rollout (``derivatives="torch"``), the rollout
+in numpy and in torch. "Cold": inputs that differ from the previous call's, so the kept forward pass
+cannot be reused; "SQP": as ``SQPSolver`` calls it (a rollout, then the linearisation at the same plan).
+
+Prints markdown tables: the timings (wall-clock median and p90, and process-CPU-time median, of
+``--reps`` calls after warm-up, the calls of one size and kind timed round-robin) and the accuracy
+(max deviation relative to each block's largest entry: numpy float64 against torch float64, and
+float32 against float64). Run pinned to one core::
 
     OPENBLAS_NUM_THREADS=1 taskset -c 1 .venv/bin/python benchmarks/bench_linearize.py
 """
@@ -33,14 +40,15 @@ from surrogates import (
 SIZES = {"bestest": (4, 2, 8), "multizone": (13, 12, 24)}
 
 
-def _surrogate(ny: int, nu: int, nd: int, lags: tuple[int, int, int]) -> Surrogate:
+def _surrogate(ny: int, nu: int, nd: int, lags: tuple[int, int, int], kind: str = "mlp") -> Surrogate:
     rng = np.random.default_rng(0)
     K, T = 3, 30
     ds = TrajectoryDataset(rng.normal(size=(K, T + 1, ny)), rng.normal(size=(K, T, nu)), rng.normal(size=(K, T, nd)),
                            np.arange(T + 1)[None].repeat(K, 0) * 900.0, ("train", "val", "test"),
                            tuple(f"y{i}" for i in range(ny)), tuple(f"u{i}" for i in range(nu)),
                            tuple(f"d{i}" for i in range(nd)))
-    cfg = SurrogateConfig("mlp", lags=lags, hidden=256, layers=4, predict_delta=True)
+    cfg = SurrogateConfig(kind, lags=lags, hidden=256, layers=4, enc_layers=2, dec_layers=2, lstm_hidden=256,
+                          predict_delta=True)
     return Surrogate(cfg).fit(ds, TrainConfig(epochs=1, progress=False))
 
 
@@ -69,63 +77,128 @@ def _time_all(calls: dict, reps: int) -> dict[str, tuple[float, float, float]]: 
     return out
 
 
-def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[type-arg]
-    """The timed calls, each on its own predictor, each alternating between two plans.
-
-    A call never meets the inputs of its predictor's previous call, so no forward pass is reused
-    ("cold"); the SQP rows roll out a new plan, then linearise at it (as ``SQPSolver`` does).
-    """
+def _alternating(args: tuple):  # type: ignore[no-untyped-def, type-arg]
+    """Wrap ``f(plan)`` into a call that alternates between two plans (never the previous call's inputs)."""
     plans = [args, (*args[:3], args[3] + 0.1, args[4])]
 
-    def alternating(f):  # type: ignore[no-untyped-def]
+    def wrap(f):  # type: ignore[no-untyped-def]
         k = [0]
 
         def call():  # type: ignore[no-untyped-def]
             k[0] ^= 1
             return f(plans[k[0]])
         return call
+    return wrap
 
-    def sqp(pr: SurrogatePredictor):  # type: ignore[no-untyped-def]
-        def f(x):  # type: ignore[no-untyped-def]
-            pr.rollout(*x)
-            return pr.linearize(*x)
-        return f
 
-    new = lambda der: SurrogatePredictor(s, derivatives=der)
-    r, lt, ln, st, sn, vt, vn = (new(der) for der in ("numpy", "torch", "numpy", "torch", "numpy", "torch", "numpy"))
+def _sqp(pr: SurrogatePredictor):  # type: ignore[no-untyped-def]
+    """A rollout of a new plan, then the linearisation at it (as ``SQPSolver`` does)."""
+    def f(x):  # type: ignore[no-untyped-def]
+        pr.rollout(*x)
+        return pr.linearize(*x)
+    return f
+
+
+def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[type-arg]
+    """The timed MLP calls, each on its own predictor, each alternating between two plans."""
+    alternating = _alternating(args)
+    new = lambda der, dt="float64": SurrogatePredictor(s, dt, derivatives=der)
+    r, lt, ln, l32, st, sn, s32, vt, vn = (new("numpy"), new("torch"), new("numpy"), new("numpy", "float32"), new("torch"),
+                                           new("numpy"), new("numpy", "float32"), new("torch"), new("numpy"))
     return {
-        "rollout": alternating(lambda x: r.rollout(*x)),
+        "rollout, numpy": alternating(lambda x: r.rollout(*x)),
         "linearize, torch vmap(jacrev) (before)": alternating(lambda x: lt.linearize(*x)),
         "linearize, numpy analytic, cold (after)": alternating(lambda x: ln.linearize(*x)),
-        "rollout + linearize at the same plan (SQP), torch (before)": alternating(sqp(st)),
-        "rollout + linearize at the same plan (SQP), numpy (after)": alternating(sqp(sn)),
+        "linearize, numpy analytic, float32, cold (after)": alternating(lambda x: l32.linearize(*x)),
+        "rollout + linearize at the same plan (SQP), torch (before)": alternating(_sqp(st)),
+        "rollout + linearize at the same plan (SQP), numpy (after)": alternating(_sqp(sn)),
+        "rollout + linearize at the same plan (SQP), numpy float32 (after)": alternating(_sqp(s32)),
         "rollout_vjp, torch autograd (before)": alternating(lambda x: vt.rollout_vjp(*x, gy)),
         "rollout_vjp, numpy reverse pass, cold (after)": alternating(lambda x: vn.rollout_vjp(*x, gy)),
     }
+
+
+def _lstm_calls(s: Surrogate, args: tuple) -> dict:  # type: ignore[type-arg]
+    """The timed LSTM calls (``G`` and ``Ȳ``), each on its own predictor, each alternating between two plans."""
+    alternating = _alternating(args)
+    tr = SurrogatePredictor(s)
+    module = tr._module
+
+    def torch_rollout(x):  # type: ignore[no-untyped-def]
+        with torch.no_grad():
+            return module.rollout(*(torch.as_tensor(a) for a in tr._args(*x))).numpy()
+
+    new = lambda der, dt="float64", mode="auto": SurrogatePredictor(s, dt, derivatives=der, lstm_mode=mode)
+    calls = {"rollout, torch (before)": alternating(torch_rollout),
+             "rollout, numpy (after)": alternating(lambda x, p=new("numpy"): p.rollout(*x))}
+    for dt in ("float64", "float32"):
+        for mode in ("rev", "fwd"):
+            p = new("torch", dt, mode)
+            calls[f"G + Ȳ, torch {'jacrev' if mode == 'rev' else 'jacfwd'}, {dt}, cold (before)"] = \
+                alternating(lambda x, p=p: p.linearize(*x))
+        p = new("numpy", dt)
+        calls[f"G + Ȳ, numpy, {dt}, cold (after)"] = alternating(lambda x, p=p: p.linearize(*x))
+    calls["rollout + G at the same plan (SQP), torch float64 (before)"] = alternating(_sqp(new("torch")))
+    calls["rollout + G at the same plan (SQP), numpy float64 (after)"] = alternating(_sqp(new("numpy")))
+    calls["rollout + G at the same plan (SQP), numpy float32 (after)"] = alternating(_sqp(new("numpy", "float32")))
+    return calls
+
+
+def _accuracy(s: Surrogate, args: tuple, gy: np.ndarray) -> dict[str, dict[str, float]]:  # type: ignore[type-arg]
+    """Max deviation relative to each block's largest entry: numpy float64 vs torch float64, float32 vs float64."""
+    rel = lambda a, b: float(np.abs(a - b).max() / np.abs(b).max())
+    p64, p32, pt = SurrogatePredictor(s), SurrogatePredictor(s, "float32"), SurrogatePredictor(s, derivatives="torch")
+    blocks = "ABCe" if p64.kind != "lstm" else ("G", "psi")
+    l64, l32, lt = p64.linearize(*args), p32.linearize(*args), pt.linearize(*args)
+    y64 = p64.rollout(*args)
+    with torch.no_grad():
+        yt = pt._module.rollout(*(torch.as_tensor(a) for a in pt._args(*args))).numpy()
+    out = {"numpy float64 vs torch float64": {b: rel(getattr(l64, b), getattr(lt, b)) for b in blocks},
+           "numpy float32 vs numpy float64": {b: rel(getattr(l32, b), getattr(l64, b)) for b in blocks}}
+    out["numpy float64 vs torch float64"]["Y"] = rel(y64, yt)
+    out["numpy float32 vs numpy float64"]["Y"] = rel(p32.rollout(*args), y64)
+    if p64.kind != "lstm":
+        out["numpy float64 vs torch float64"]["VJP"] = rel(p64.rollout_vjp(*args, gy), pt.rollout_vjp(*args, gy))
+        out["numpy float32 vs numpy float64"]["VJP"] = rel(p32.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument("--N", type=int, default=10)
+    ap.add_argument("--kinds", default="mlp,lstm", help="comma-separated: mlp, lstm")
     a = ap.parse_args()
+    kinds = [k for k in a.kinds.split(",") if k]
+    bad = [k for k in kinds if k not in ("mlp", "lstm")]
+    if bad or not kinds:
+        raise SystemExit(f"--kinds: expected a comma-separated subset of mlp,lstm, received {a.kinds!r}")
     torch.set_num_threads(1)
     lags = (1, 5, 5)
     p, q, r = lags
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} (1 thread), "
           f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each")
     print()
-    print("| size | call | median (ms) | p90 (ms) | CPU median (ms) |")
-    print("|---|---|---|---|---|")
-    for name, (ny, nu, nd) in SIZES.items():
-        s = _surrogate(ny, nu, nd, lags)
-        rng = np.random.default_rng(1)
-        args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
-                rng.normal(size=(a.N, nu)), rng.normal(size=(a.N, nd)))
-        gy = rng.normal(size=(a.N, ny))
-        calls = _calls(s, args, gy)
-        for label, (med, p90, cpu) in _time_all(calls, a.reps).items():
-            print(f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |")
+    print("| size | model | call | median (ms) | p90 (ms) | CPU median (ms) |")
+    print("|---|---|---|---|---|---|")
+    acc = []
+    for kind in kinds:
+        for name, (ny, nu, nd) in SIZES.items():
+            s = _surrogate(ny, nu, nd, lags, kind)
+            rng = np.random.default_rng(1)
+            args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
+                    rng.normal(size=(a.N, nu)), rng.normal(size=(a.N, nd)))
+            gy = rng.normal(size=(a.N, ny))
+            calls = _calls(s, args, gy) if kind == "mlp" else _lstm_calls(s, args)
+            for label, (med, p90, cpu) in _time_all(calls, a.reps).items():
+                print(f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |", flush=True)
+            acc.append((name, kind, _accuracy(s, args, gy)))
+    print(f"\nLoad average {os.getloadavg()[0]:.2f} at the end.\n")
+    print("| size | model | comparison | max deviation / largest entry, per block |")
+    print("|---|---|---|---|")
+    for name, kind, res in acc:
+        for comp, blocks in res.items():
+            print(f"| {name} | {kind} | {comp} | " + ", ".join(f"{b} {v:.1e}" for b, v in blocks.items()) + " |")
 
 
 if __name__ == "__main__":

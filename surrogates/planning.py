@@ -540,7 +540,7 @@ class SurrogatePredictor:
         return out
 
     def _g_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
-                d: NDArray[Any], split: int | None = None) -> tuple[NDArray[Any], NDArray[Any]]:
+                d: NDArray[Any], split: int | None = None, phi_rows: int | None = None) -> tuple[NDArray[Any], NDArray[Any]]:
         r"""``Ȳ`` and ``G = ∂ vec Y / ∂ vec U`` ``(N ny, N nu)`` of the LSTM, in numpy.
 
         With ``dec_k = dec(h[k+1])`` (physical units, ``y[k+1] = m y[k] + dec_k``),
@@ -557,7 +557,13 @@ class SurrogatePredictor:
         tangents (``k nu`` of them through step ``k``), the outputs from ``m`` on are carried back
         as cotangent rows (``D_k``, joining at state ``k+1``, growing the batch as the pass goes
         back) to state ``m``, where the two meet in one product; no zero block is propagated.
-        ``split`` overrides ``m`` (``0 <= m <= N``; every choice gives the same ``G``).
+        A step that carries at least ``phi_rows`` (default ``_PHI_ROWS``) rows forms the step's
+        ``(hs, hs)`` blocks :math:`\Phi_c = \sum_{x=i,f,g} W_{h,x}^\top \operatorname{diag}(a_x)` and
+        :math:`\Phi_h = \Phi_c \operatorname{diag}(b) + W_{h,o}^\top \operatorname{diag}(a_o)` once, so that
+        a row costs one ``hs x 2 hs`` product instead of ``hs x 4 hs``:
+        :math:`\dot h' = \dot h \Phi_h + b \sigma_f \dot c`, :math:`\dot c' = \dot h \Phi_c + \sigma_f \dot c`
+        (rows as row vectors), and in reverse :math:`\bar h = \bar c_{tot} \Phi_c^\top + \bar h' (W_{h,o}^\top \operatorname{diag}(a_o))^\top`.
+        ``split`` overrides ``m`` (``0 <= m <= N``); ``split`` and ``phi_rows`` change the cost, not ``G``.
         """
         Y, Hs, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
         L = self._lstm
@@ -584,12 +590,31 @@ class SurrogatePredictor:
         Gout = np.zeros((N, ny, N * nu), dt)                         # d dec_k / d u[s]
         m = _lstm_split(N, nu, ny, hs) if split is None else split
         WhT, Wxu3 = L.WhT, L.Wxu.reshape(nu, 4, hs)
+        phi_rows = _PHI_ROWS if phi_rows is None else phi_rows
+        Phi = np.empty((hs, 2 * hs), dt)
+
+        def phi(k: int, reverse: int) -> NDArray[Any]:
+            """``[Φ_c | Φ_h]`` of step ``k`` (forward) or ``[Φ_c | W_h,o^T diag(a_o)]`` (reverse), ``(hs, 2 hs)``."""
+            np.einsum("gab,gb->ab", L.WhT3[:3], coef[k, :3], out=Phi[:, :hs])
+            if reverse:
+                np.multiply(L.WhT3[3], coef[k, 3], out=Phi[:, hs:])
+            else:
+                np.multiply(Phi[:, :hs], bc[k], out=Phi[:, hs:])
+                Phi[:, hs:] += L.WhT3[3] * coef[k, 3]
+            return Phi
         if m:  # forward: tangent rows s*nu + j of u_j[s], s < m
             dH = np.zeros((m * nu, hs), dt)
             dC = np.zeros((m * nu, hs), dt)
             for k in range(m):
                 a = k * nu
-                if a:
+                if a >= phi_rows:
+                    P = dH[:a] @ phi(k, 0)                             # (a, 2 hs): c, h parts
+                    t = dC[:a]
+                    t *= sf[k]
+                    np.multiply(t, bc[k], out=dH[:a])
+                    dH[:a] += P[:, hs:]
+                    t += P[:, :hs]
+                elif a:
                     Gg = (dH[:a] @ WhT).reshape(a, 4, hs)
                     Gg *= coef[k]
                     c = dC[:a]
@@ -607,8 +632,8 @@ class SurrogatePredictor:
                 Gout[k, :, :a + nu] = D[k] @ dH[:a + nu].T
         if m < N:  # reverse: cotangent rows of dec_k, k = N-1, N-2, ... (block N-1-k)
             R = (N - m) * ny
-            Lh = np.zeros((R, hs), dt)
-            Lc = np.zeros((R, hs), dt)
+            LcLh = np.zeros((R, 2 * hs), dt)
+            Lc, Lh = LcLh[:, :hs], LcLh[:, hs:]
             Lg = np.empty((R, 4, hs), dt)
             WxuT, Wh = np.ascontiguousarray(L.Wxu.T), L.Wh
             for j in range(N, m, -1):                                 # state j, step j-1
@@ -621,7 +646,10 @@ class SurrogatePredictor:
                 g = Lg[:a].reshape(a, 4 * hs)
                 Gout[N - 1:j - 2 if j > 1 else None:-1, :, (j - 1) * nu:j * nu] = (g @ WxuT).reshape(N - j + 1, ny, nu)
                 if j > 1:
-                    np.dot(g, Wh, out=Lh[:a])
+                    if a >= phi_rows:
+                        Lh[:a] = LcLh[:a] @ phi(j - 1, 1).T
+                    else:
+                        Lh[:a] = g @ Wh
                     c *= sf[j - 1]
             if m:  # junction: outputs k >= m, inputs s < m
                 Xm = Lh @ dH.T
@@ -751,6 +779,7 @@ class _LSTMLayers:
         self.bx = cast(bx)
         self.Wh = cast(f64(net.cell_h.weight))      # (4 hs, hs)
         self.WhT = cast(self.Wh.T)                  # (hs, 4 hs)
+        self.WhT3 = cast(self.WhT.reshape(self.hs, 4, self.hs).transpose(1, 0, 2))  # W_h,x^T per gate x
         self.dec = [(cast(W), cast(b)) for W, b in dec]
         self.decT = [cast(W.T) for W, _ in dec]
         self.delta = mask > 0.5                     # outputs predicted as increments
@@ -769,6 +798,12 @@ def _linear_tanh_chain(seq: torch.nn.Module, name: str) -> list[tuple[NDArray[np
                              f"received {[type(m).__name__ for m in mods]}")
     return [(m.weight.detach().to(torch.float64).numpy().copy(), m.bias.detach().to(torch.float64).numpy().copy())
             for m in mods[::2]]
+
+
+#: Rows from which a step of the LSTM's ``G`` forms its ``[Φ_c | Φ_h]`` blocks: at hs = 256 on the benchmark
+#: machine forming them takes 0.34 ms (float64) / 0.19 ms (float32) and saves 15 / 6 µs per row; 16-24
+#: rows were best in a sweep (multizone G 11.4 ms against 13.5 ms without, float64).
+_PHI_ROWS = 24
 
 
 def _lstm_split(N: int, nu: int, ny: int, hs: int) -> int:

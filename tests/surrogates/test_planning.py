@@ -486,9 +486,13 @@ def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, 
     # the upper block triangle (an output before an input) is exactly zero
     G4 = lin.G.reshape(N, 2, N, 2)
     assert all(np.all(G4[k, :, s_] == 0.0) for k in range(N) for s_ in range(k + 1, N))
-    # every junction state between the forward and the reverse part gives the same G
+    # every junction state between the forward and the reverse part, with and without the
+    # per-step [Φ_c | Φ_h] blocks (phi_rows 0: every step; 3: steps of 3 rows or more; never), gives the same G
+    ca = pred._args(*args, centered=True)
     for m in range(N + 1):
-        np.testing.assert_allclose(pred._g_lstm(*pred._args(*args, centered=True), split=m)[1], ref.G, rtol=0, atol=1e-12 * scale, err_msg=f"split {m}")
+        for phi_rows in (0, 3, 10**9):
+            np.testing.assert_allclose(pred._g_lstm(*ca, split=m, phi_rows=phi_rows)[1], ref.G, rtol=0, atol=1e-12 * scale,
+                                       err_msg=f"split {m}, phi_rows {phi_rows}")
     # the earlier torch path is still there
     slow = SurrogatePredictor(s, derivatives="torch").linearize(*args)
     np.testing.assert_allclose(slow.G, ref.G, rtol=0, atol=1e-12 * scale)
