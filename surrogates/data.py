@@ -42,6 +42,7 @@ __all__ = [
     "GenerationConfig",
     "ServiceFactory",
     "TrajectoryDataset",
+    "generate_batch",
     "generate_dataset",
     "generate_trajectory",
 ]
@@ -360,13 +361,10 @@ def generate_trajectory(
     ``config`` is :meth:`GenerationConfig.resolved`. Runs anywhere (process, thread, Dask
     worker): the emulator is created, used and stopped inside this call.
     """
-    rng = np.random.default_rng([int(config["seed"]), int(index)])
     T, step = int(config["n_steps"]), float(config["step_s"])
     ins, outs = list(config["inputs"]), list(config["outputs"])
     dists, extra = list(config["disturbances"]), list(config["extra_points"])
-    lo = np.array([config["bounds"][n][0] for n in ins])
-    hi = np.array([config["bounds"][n][1] for n in ins])
-    hmin, hmax = config["hold_steps"]
+    values = _random_inputs(config, index)
     emu = factory()
     try:
         emu.set_step(step)
@@ -377,24 +375,16 @@ def generate_trajectory(
         y[0] = [state[n] for n in outs]
         times[0] = state["time"]
         u = np.empty((T, len(ins)))
-        value = rng.uniform(lo, hi)
-        left = rng.integers(hmin, hmax + 1, size=len(ins))
         for t in range(T):
-            renew = left <= 0
-            if renew.any():
-                value = np.where(renew, rng.uniform(lo, hi), value)
-                left = np.where(renew, rng.integers(hmin, hmax + 1, size=len(ins)), left)
-            left = left - 1
             cmd: dict[str, float] = {}
             for j, n in enumerate(ins):
-                cmd[n] = float(value[j])
+                cmd[n] = float(values[t, j])
                 cmd[n[:-2] + "_activate"] = 1.0
             state = emu.advance(cmd)
             u[t] = [state.get(n, cmd[n]) for n in ins]
             y[t + 1] = [state[n] for n in outs]
             times[t + 1] = state["time"]
-        d = np.array([fc[n][:T] for n in dists], dtype=np.float64).T.reshape(T, len(dists))
-        e = np.array([fc[n][:T] for n in extra], dtype=np.float64).T.reshape(T, len(extra))
+        d, e = _forecast_arrays(fc, dists, extra, T)
     finally:
         stop = getattr(emu, "stop", None)
         if callable(stop):
@@ -404,6 +394,135 @@ def generate_trajectory(
                 pass
     return {"y": y, "u": u, "d": d, "extra": e, "time_s": times,
             "index": np.array(index), "start_s": np.array(start_s)}
+
+
+#: Smallest automatic batch: below it, per-sample array overheads make a lockstep batch slower
+#: than the trajectories one by one.
+_MIN_AUTO_BATCH = 32
+
+
+def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]:
+    """``(T, nu)`` input values of trajectory ``index`` (before the emulator's clipping): uniform
+    in each input's box, each held for a random number of steps in ``hold_steps``, drawn from
+    ``numpy.random.default_rng([seed, index])``."""
+    rng = np.random.default_rng([int(config["seed"]), int(index)])
+    ins = list(config["inputs"])
+    lo = np.array([config["bounds"][n][0] for n in ins])
+    hi = np.array([config["bounds"][n][1] for n in ins])
+    hmin, hmax = config["hold_steps"]
+    out = np.empty((int(config["n_steps"]), len(ins)))
+    value = rng.uniform(lo, hi)
+    left = rng.integers(hmin, hmax + 1, size=len(ins))
+    for t in range(out.shape[0]):
+        renew = left <= 0
+        if renew.any():
+            value = np.where(renew, rng.uniform(lo, hi), value)
+            left = np.where(renew, rng.integers(hmin, hmax + 1, size=len(ins)), left)
+        left = left - 1
+        out[t] = value
+    return out
+
+
+def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequence[str], T: int
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    d = np.array([fc[n][:T] for n in dists], dtype=np.float64).T.reshape(T, len(dists))
+    e = np.array([fc[n][:T] for n in extra], dtype=np.float64).T.reshape(T, len(extra))
+    return d, e
+
+
+def _batch_simulator(case: str, config: Mapping[str, Any]) -> Any | None:
+    """A lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``) when
+    its physics has one and every generated signal is one of its output columns, else None."""
+    from cases.emulators import available_emulators, make_emulator
+
+    if case not in available_emulators():
+        return None
+    emu = make_emulator(case)
+    make = getattr(emu.physics, "batch", None)
+    if not callable(make):
+        return None
+    sim = make(emu.boundary)
+    columns = set(getattr(sim, "columns", ()))
+    if not set(config["inputs"]) | set(config["outputs"]) <= columns:
+        return None
+    return sim
+
+
+def generate_batch(
+    config: Mapping[str, Any],
+    indices: Sequence[int],
+    starts_s: Sequence[float],
+) -> list[dict[str, NDArray[np.float64]]]:
+    """Run trajectories ``indices`` together on the lockstep batch simulator of an embedded
+    emulator; returns, per trajectory, exactly what :func:`generate_trajectory` returns with
+    :class:`EmbeddedFactory` (same warmup, clipping, inputs, forecasts and sample times).
+
+    ``config`` is :meth:`GenerationConfig.resolved`; raises ``SurrogateError`` when the case
+    has no batch simulator for these signals.
+    """
+    from cases.emulators.base import sample_times
+
+    case = str(config["case"])
+    sim = _batch_simulator(case, config)
+    if sim is None:
+        raise SurrogateError(f"case: {case!r} has no batch simulator for the signals of this config")
+    idx = [int(k) for k in indices]
+    starts = np.asarray(starts_s, dtype=float)
+    if starts.shape != (len(idx),):
+        raise SurrogateError(f"starts_s: expected {len(idx)} start times, received shape {starts.shape}")
+    warmup = float(config["warmup_s"])
+    t_w = np.maximum(starts - warmup, 0.0)
+    # one lockstep group per number of warmup samples (equal for every start past the warmup)
+    n_warm = [sample_times(float(a), float(b)).size for a, b in zip(t_w, starts)]
+    out: dict[int, dict[str, NDArray[np.float64]]] = {}
+    for n in sorted(set(n_warm)):
+        sel = [i for i, m in enumerate(n_warm) if m == n]
+        for i, arrays in zip(sel, _run_group(sim, config, [idx[i] for i in sel], starts[sel], t_w[sel])):
+            out[i] = arrays
+    return [out[i] for i in range(len(idx))]
+
+
+def _run_group(sim: Any, config: Mapping[str, Any], indices: list[int], starts: NDArray[np.float64],
+               t_w: NDArray[np.float64]) -> list[dict[str, NDArray[np.float64]]]:
+    T, step = int(config["n_steps"]), float(config["step_s"])
+    ins, outs = list(config["inputs"]), list(config["outputs"])
+    dists, extra = list(config["disturbances"]), list(config["extra_points"])
+    col = {n: j for j, n in enumerate(sim.columns)}
+    c_in = [col[n] for n in ins]
+    c_out = [col[n] for n in outs]
+    from cases.specs import get_spec
+
+    spec = get_spec(str(config["case"]))
+    lo = np.array([spec.inputs[n].minimum for n in ins])
+    hi = np.array([spec.inputs[n].maximum for n in ins])
+    B = len(indices)
+    values = np.stack([_random_inputs(config, k) for k in indices], axis=1)  # (T, B, nu)
+    # the emulator's clipping of an out-of-bounds value (base.EmbeddedEmulator._parse_advance)
+    values = np.where(values > hi, hi, np.where(values < lo, lo, values))
+    last = sim.reset(t_w)
+    time_now = t_w.copy()
+    if np.any(starts > t_w):
+        times, rows = sim.simulate(starts, {})
+        last, time_now = rows[-1], times[:, -1].copy()
+    y = np.empty((B, T + 1, len(outs)))
+    u = np.empty((B, T, len(ins)))
+    times_s = np.empty((B, T + 1))
+    y[:, 0] = last[:, c_out]
+    times_s[:, 0] = time_now
+    fcs = [sim.boundary.forecast(dists + extra, float(t), T * step, step) if dists + extra else {"time": []}
+           for t in time_now]
+    for t in range(T):
+        times, rows = sim.simulate(time_now + step, {n: values[t, :, j] for j, n in enumerate(ins)})
+        last, time_now = rows[-1], times[:, -1].copy()
+        u[:, t] = last[:, c_in]
+        y[:, t + 1] = last[:, c_out]
+        times_s[:, t + 1] = time_now
+    result = []
+    for b, k in enumerate(indices):
+        d, e = _forecast_arrays(fcs[b], dists, extra, T)
+        result.append({"y": y[b].copy(), "u": u[b].copy(), "d": d, "extra": e, "time_s": times_s[b].copy(),
+                       "index": np.array(k), "start_s": np.array(float(starts[b]))})
+    return result
 
 
 def _traj_path(folder: Path, k: int) -> Path:
@@ -426,6 +545,7 @@ def generate_dataset(
     max_workers: int | None = None,
     factory: Callable[[], Any] | None = None,
     progress: bool | Callable[[int, int], None] = True,
+    batch_size: int | None = None,
 ) -> TrajectoryDataset:
     """Generate (or resume) a dataset of random-input trajectories; see the module docstring.
 
@@ -445,6 +565,14 @@ def generate_dataset(
         default :class:`EmbeddedFactory` of ``config.case``.
     progress : bool or callable
         Print progress to stderr, or call ``progress(done, total)``.
+    batch_size : int, optional
+        With the default factory, for a case whose embedded physics steps many buildings in
+        lockstep (``multizone_office_simple_air``): trajectories per task of
+        :func:`generate_batch` (same results as one by one, many times faster for large
+        batches). Default: the remaining trajectories shared evenly over ``max_workers`` tasks,
+        at most ``1e6 / warmup samples`` per task (memory), one by one when that is under 32.
+        ``1``: one trajectory per task through the emulator interface
+        (:func:`generate_trajectory`).
 
     Returns
     -------
@@ -479,6 +607,11 @@ def generate_dataset(
         tmp = cfg_path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(resolved, indent=1, sort_keys=True))
         os.replace(tmp, cfg_path)
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer))
+                                   or batch_size < 1):
+        raise SurrogateError(f"batch_size: expected an integer >= 1, received {batch_size!r}")
+    batched = (factory is None or type(factory) is EmbeddedFactory and factory.case == config.case) \
+        and batch_size != 1 and _batch_simulator(config.case, resolved) is not None
     factory = factory if factory is not None else EmbeddedFactory(config.case)
     starts = config.start_times()
     K = config.n_trajectories
@@ -497,24 +630,38 @@ def generate_dataset(
     report = _progress_printer(progress, K)
     report(len(done), K)
     own = executor is None and todo
+    workers = max_workers or os.cpu_count() or 1
     ex: Executor | None = executor
     if own:
-        ex = ProcessPoolExecutor(max_workers=max_workers or os.cpu_count() or 1)
+        ex = ProcessPoolExecutor(max_workers=workers)
     try:
         if todo and ex is not None:
-            futures: dict[Future[dict[str, NDArray[np.float64]]], int] = {
-                ex.submit(generate_trajectory, factory, resolved, k, float(starts[k])): k for k in todo}
+            if batched:
+                from cases.emulators.base import SAMPLE_S
+
+                n_warm = int(config.warmup_s / SAMPLE_S) + 1
+                size = batch_size or max(1, min(-(-len(todo) // workers), int(1e6 // n_warm)))
+                batched = size >= (2 if batch_size else _MIN_AUTO_BATCH)
+            if batched:
+                chunks = [todo[i:i + size] for i in range(0, len(todo), size)]
+                futures: dict[Future[Any], list[int]] = {
+                    ex.submit(generate_batch, resolved, c, [float(starts[k]) for k in c]): c for c in chunks}
+            else:
+                futures = {ex.submit(generate_trajectory, factory, resolved, k, float(starts[k])): [k] for k in todo}
             try:
                 for fut in as_completed(futures):
-                    k = futures[fut]
+                    ks = futures[fut]
                     try:
-                        arrays = fut.result()
+                        res = fut.result()
                     except Exception as exc:
-                        raise RuntimeError(f"trajectory {k} (start {starts[k]:.0f} s) failed: {exc}; "
-                                           f"finished trajectories are kept in {folder}, rerun to resume") from exc
-                    _atomic_npz(_traj_path(folder, k), **arrays)
-                    done[k] = arrays
-                    report(len(done), K)
+                        which = (f"trajectory {ks[0]} (start {starts[ks[0]]:.0f} s)" if len(ks) == 1 else
+                                 f"trajectories {ks[0]}-{ks[-1]} (one batch)")
+                        raise RuntimeError(f"{which} failed: {exc}; finished trajectories are kept in "
+                                           f"{folder}, rerun to resume") from exc
+                    for k, arrays in zip(ks, res if batched else [res]):
+                        _atomic_npz(_traj_path(folder, k), **arrays)
+                        done[k] = arrays
+                        report(len(done), K)
             except BaseException:
                 for f in futures:
                     f.cancel()

@@ -1104,6 +1104,10 @@ class MultizonePhysics:
             raise RuntimeError("call reset() before simulate()")
         return self._state
 
+    def batch(self, boundary: BoundaryData | None = None) -> MultizoneBatch:
+        """Buildings of these parameters simulated in lockstep (:class:`MultizoneBatch`)."""
+        return MultizoneBatch(boundary, self.model.params)
+
     def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
         if self._cache is None or self._cache_owner is not boundary:
             self._cache = WeatherCache(boundary, self._weather_names)
@@ -1182,10 +1186,14 @@ class MultizoneBatch:
     >>> batch = MultizoneBatch()
     >>> batch.reset(np.array([0.0, 86400.0])).shape   # (B, len(ROW)) outputs at the start
     (2, 72)
-    >>> times, rows = batch.simulate(900.0, {"hvac_oveAhu_yFan_u": np.array([0.2, 0.8])})
+    >>> times, rows = batch.simulate(np.array([900.0, 87300.0]),
+    ...                              {"hvac_oveAhu_yFan_u": np.array([0.2, 0.8])})
     >>> times.shape, rows.shape                     # 30 samples of 900 s per building
     ((2, 30), (30, 2, 72))
     """
+
+    #: Columns of the output rows.
+    columns: tuple[str, ...] = ROW
 
     def __init__(self, boundary: BoundaryData | None = None,
                  params: MultizoneParams | None = None) -> None:
@@ -1229,14 +1237,15 @@ class MultizoneBatch:
         return self.model.outputs_at_batch_state(self._state, self._weather(tt),
                                                  self._gains(tt))
 
-    def simulate(self, span_s: float, overrides: Mapping[str, np.ndarray | float]
+    def simulate(self, t1_s: float | np.ndarray, overrides: Mapping[str, np.ndarray | float]
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """Advance every building by ``span_s`` (s, > 0) from its current time.
+        """Advance every building from its current time to ``t1_s``.
 
         Parameters
         ----------
-        span_s : float
-            Interval (s).
+        t1_s : float or numpy.ndarray
+            End time (s) of every building, or ``(B,)``; the spans must give every building the
+            same number of samples.
         overrides : Mapping[str, numpy.ndarray or float]
             ``{"<stem>_u": value}``: the inputs overridden in every building (already
             clipped), a float for all or a ``(B,)`` array; the others follow the baseline.
@@ -1249,12 +1258,14 @@ class MultizoneBatch:
             ``(n, B, 72)`` outputs at the samples (columns :data:`ROW`).
         """
         st = self.state
-        span = float(span_s)
-        if not (math.isfinite(span) and span > 0.0):
-            raise ValueError(f"span_s: expected a positive number of seconds, received {span_s!r}")
-        per = [sample_times(t0, t0 + span) for t0 in st.time_s.tolist()]
+        t1 = np.broadcast_to(np.asarray(t1_s, dtype=float), st.time_s.shape)
+        if not np.all(np.isfinite(t1) & (t1 > st.time_s)):
+            raise ValueError(f"t1_s: expected finite times after the current ones {st.time_s}, "
+                             f"received {t1}")
+        per = [sample_times(a, b) for a, b in zip(st.time_s.tolist(), t1.tolist())]
         if len({p.size for p in per}) != 1:
-            raise ValueError(f"span_s: {span} s gives different numbers of samples per building")
+            raise ValueError("t1_s: the spans give the buildings different numbers of samples "
+                             f"({sorted({p.size for p in per})})")
         times = np.stack(per)
         t_all = np.concatenate([st.time_s[:, None], times], axis=1)
         rows = self.model.run_batch(st, times, self._weather(t_all), self._gains(t_all),

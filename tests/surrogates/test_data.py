@@ -160,3 +160,25 @@ def test_boptest_service_over_http_with_threads(tmp_path):
         ref = generate_dataset(cfg, tmp_path / "ref", executor=ex, progress=False)
     np.testing.assert_allclose(ds.y, ref.y, rtol=1e-12)
     np.testing.assert_allclose(ds.d, ref.d, rtol=1e-12)
+
+
+def test_lockstep_batch_equals_one_by_one_on_multizone(tmp_path):
+    from cases.emulators import available_emulators
+
+    if "multizone_office_simple_air" not in available_emulators():
+        pytest.skip("no embedded multizone_office_simple_air physics")
+    cfg = GenerationConfig("multizone_office_simple_air", n_trajectories=3, n_steps=5, step_s=900.0, warmup_s=3600.0,
+                           hold_steps=(1, 2), fractions=(1 / 3, 1 / 3), seed=5)
+    with ThreadPoolExecutor(1) as ex:
+        one = generate_dataset(cfg, tmp_path / "one", executor=ex, progress=False, batch_size=1)
+    with ThreadPoolExecutor(1) as ex:
+        seen = []
+        batched = generate_dataset(cfg, tmp_path / "batched", executor=ex, batch_size=2,
+                                   progress=lambda done, tot: seen.append(done))
+    assert seen[-1] == 3
+    for key in ("y", "u", "d", "extra", "time_s"):
+        np.testing.assert_array_equal(getattr(batched, key), getattr(one, key), err_msg=key)
+    assert np.ptp(batched.u, axis=1).max() > 0.1  # the random inputs reached the model
+    assert np.abs(np.diff(batched.y, axis=1)).max() > 0.0
+    with pytest.raises(SurrogateError, match="batch_size: expected an integer >= 1"):
+        generate_dataset(cfg, tmp_path / "bad", batch_size=0, progress=False)
