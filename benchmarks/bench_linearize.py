@@ -6,9 +6,9 @@ trajectories (the timings do not depend on the weights).
 
 MLP: ``linearize`` (the LTV-ARX model) with the numpy analytic Jacobian (``derivatives="numpy"``, the
 default; float64 and float32) and with torch ``vmap(jacrev)`` (``derivatives="torch"``, the earlier
-path), ``rollout_vjp`` likewise. LSTM: ``linearize`` (``G`` and ``Ȳ``) in numpy (the default; float64
-and float32) and with torch ``jacrev``/``jacfwd`` of the rollout (``derivatives="torch"``), the rollout
-in numpy and in torch. "Cold": inputs that differ from the previous call's, so the kept forward pass
+path). LSTM: ``linearize`` (``G`` and ``Ȳ``) in numpy (the default; float64 and float32) and with
+torch ``jacrev``/``jacfwd`` of the rollout (``derivatives="torch"``), the rollout in numpy and in
+torch. Both: ``rollout_vjp`` in numpy and with torch autograd. "Cold": inputs that differ from the previous call's, so the kept forward pass
 cannot be reused; "SQP": as ``SQPSolver`` calls it (a rollout, then the linearisation at the same plan).
 
 Prints markdown tables: the timings (wall-clock median and p90, and process-CPU-time median, of
@@ -118,7 +118,7 @@ def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[t
     }
 
 
-def _lstm_calls(s: Surrogate, args: tuple) -> dict:  # type: ignore[type-arg]
+def _lstm_calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[type-arg]
     """The timed LSTM calls (``G`` and ``Ȳ``), each on its own predictor, each alternating between two plans."""
     alternating = _alternating(args)
     tr = SurrogatePredictor(s)
@@ -141,6 +141,8 @@ def _lstm_calls(s: Surrogate, args: tuple) -> dict:  # type: ignore[type-arg]
     calls["rollout + G at the same plan (SQP), torch float64 (before)"] = alternating(_sqp(new("torch")))
     calls["rollout + G at the same plan (SQP), numpy float64 (after)"] = alternating(_sqp(new("numpy")))
     calls["rollout + G at the same plan (SQP), numpy float32 (after)"] = alternating(_sqp(new("numpy", "float32")))
+    calls["rollout_vjp, torch autograd (before)"] = alternating(lambda x, p=new("torch"): p.rollout_vjp(*x, gy))
+    calls["rollout_vjp, numpy reverse pass, cold (after)"] = alternating(lambda x, p=new("numpy"): p.rollout_vjp(*x, gy))
     return calls
 
 
@@ -157,9 +159,8 @@ def _accuracy(s: Surrogate, args: tuple, gy: np.ndarray) -> dict[str, dict[str, 
            "numpy float32 vs numpy float64": {b: rel(getattr(l32, b), getattr(l64, b)) for b in blocks}}
     out["numpy float64 vs torch float64"]["Y"] = rel(y64, yt)
     out["numpy float32 vs numpy float64"]["Y"] = rel(p32.rollout(*args), y64)
-    if p64.kind != "lstm":
-        out["numpy float64 vs torch float64"]["VJP"] = rel(p64.rollout_vjp(*args, gy), pt.rollout_vjp(*args, gy))
-        out["numpy float32 vs numpy float64"]["VJP"] = rel(p32.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
+    out["numpy float64 vs torch float64"]["VJP"] = rel(p64.rollout_vjp(*args, gy), pt.rollout_vjp(*args, gy))
+    out["numpy float32 vs numpy float64"]["VJP"] = rel(p32.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
     return out
 
 
@@ -189,7 +190,7 @@ def main() -> None:
             args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
                     rng.normal(size=(a.N, nu)), rng.normal(size=(a.N, nd)))
             gy = rng.normal(size=(a.N, ny))
-            calls = _calls(s, args, gy) if kind == "mlp" else _lstm_calls(s, args)
+            calls = _calls(s, args, gy) if kind == "mlp" else _lstm_calls(s, args, gy)
             for label, (med, p90, cpu) in _time_all(calls, a.reps).items():
                 print(f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |", flush=True)
             acc.append((name, kind, _accuracy(s, args, gy)))

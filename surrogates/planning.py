@@ -38,7 +38,7 @@ The LSTM's rollout and ``G`` run in numpy too, on its weights with the normalisa
 (encoder input layer, cell input weights, decoder output layer): the cell step by step, its input
 part and the decoder batched over the horizon; ``G`` (lower block triangular, the encoder does not
 see ``U``) from forward tangents of the first inputs and reverse cotangents of the last outputs that
-meet at one state, see :meth:`SurrogatePredictor._g_lstm`. Its ``rollout_vjp`` uses torch autograd.
+meet at one state, see :meth:`SurrogatePredictor._g_lstm`; ``rollout_vjp`` is one reverse pass.
 
 ``derivatives="torch"`` keeps the earlier torch paths (:func:`surrogates.linearize.ltv_arx`'s
 ``vmap(jacrev)``, :func:`surrogates.linearize.prediction_matrix`'s ``jacrev``/``jacfwd`` of the
@@ -86,9 +86,8 @@ class SurrogatePredictor:
         How ``G`` of an LSTM is computed with ``derivatives="torch"`` (see
         :meth:`surrogates.Surrogate.prediction_matrix`).
     derivatives : {"numpy", "torch"}
-        ``"numpy"`` (default): :meth:`linearize` analytically in numpy (linear, MLP: the LTV-ARX
-        model; LSTM: ``G``), and :meth:`rollout_vjp` of linear and MLP surrogates; several times
-        faster. ``"torch"``: :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``),
+        ``"numpy"`` (default): :meth:`linearize` (linear, MLP: the LTV-ARX model; LSTM: ``G``) and
+        :meth:`rollout_vjp` analytically in numpy; several times faster. ``"torch"``: :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``),
         :func:`surrogates.linearize.prediction_matrix` (``jacrev``/``jacfwd`` of the LSTM rollout)
         and autograd through the rollout. Both agree to rounding (about 1e-13 relative). The
         rollout itself always runs in numpy.
@@ -355,16 +354,17 @@ class SurrogatePredictor:
         Returns
         -------
         ndarray
-            ``(N, nu)``; one forward and one backward pass, no graph kept afterwards (linear and
-            MLP: in numpy, the forward pass reused when the last call had the same inputs; with
-            ``derivatives="torch"`` or an LSTM: torch autograd).
+            ``(N, nu)``; one forward and one backward pass, no graph kept afterwards (in numpy, the
+            forward pass reused when the last call had the same inputs; with ``derivatives="torch"``:
+            torch autograd).
         """
-        fast = self.kind != "lstm" and self.derivatives == "numpy"
+        fast = self.derivatives == "numpy"
         args = self._args(y_past, u_past, d_past, u, d, centered=fast)
         N = args[3].shape[0]
         g = self._future("gy", gy, self.ny, N)
         if fast:
-            return self._vjp_arx(*args, g).astype(np.float64, copy=False)
+            vjp = self._vjp_lstm if self.kind == "lstm" else self._vjp_arx
+            return vjp(*args, g).astype(np.float64, copy=False)
         yp, up, dp, dd = (self._tensor(a) for a in (args[0], args[1], args[2], args[4]))
         ut = torch.tensor(args[3], dtype=self._torch_dtype, requires_grad=True)
         with torch.enable_grad():
@@ -579,14 +579,7 @@ class SurrogatePredictor:
             D = (M.reshape(N * ny, -1) @ dec[0][0]).reshape(N, ny, hs)
         else:
             D = np.broadcast_to(dec[0][0], (N, ny, hs))
-        S4 = S.reshape(N, 4, hs)
-        si, sf, tg, so = S4[:, 0], S4[:, 1], S4[:, 2], S4[:, 3]
-        coef = np.empty((N, 4, hs), dt)                              # a_i, a_f, a_g, a_o
-        np.multiply(tg * si, 1.0 - si, out=coef[:, 0])
-        np.multiply(Cs[:-1] * sf, 1.0 - sf, out=coef[:, 1])
-        np.multiply(si, 1.0 - tg * tg, out=coef[:, 2])
-        np.multiply(Tc * so, 1.0 - so, out=coef[:, 3])
-        bc = so * (1.0 - Tc * Tc)
+        coef, bc, sf = _lstm_coefficients(S, Cs, Tc)
         Gout = np.zeros((N, ny, N * nu), dt)                         # d dec_k / d u[s]
         m = _lstm_split(N, nu, ny, hs) if split is None else split
         WhT, Wxu3 = L.WhT, L.Wxu.reshape(nu, 4, hs)
@@ -657,6 +650,46 @@ class SurrogatePredictor:
                 Gout[m:, :, :m * nu] = Xm.reshape(N - m, ny, m * nu)[::-1]
         G = np.where(L.delta[None, :, None], np.cumsum(Gout, axis=0), Gout) if L.delta.any() else Gout
         return Y, G.reshape(N * ny, N * nu)
+
+    def _vjp_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any], d: NDArray[Any],
+                  gy: NDArray[Any]) -> NDArray[Any]:
+        r"""``G^T g_y`` of the LSTM by one reverse pass (numpy).
+
+        The cotangent of ``dec_k`` is :math:`\bar g_k = g_y[k] + m \bar g_{k+1}` (``y[k+1] = m y[k] + dec_k``),
+        through the decoder batched over ``k`` onto ``h[k+1]``; then back through the cell, one row:
+        :math:`\bar c_{tot} = \bar c + b \bar h`, :math:`\bar g = (a_i, a_f, a_g) \bar c_{tot}, a_o \bar h`,
+        ``u[k]`` gets :math:`W_{x,u}'^\top \bar g`, :math:`\bar h \leftarrow W_h^\top \bar g + \bar h_{dec}[k-1]`,
+        :math:`\bar c \leftarrow \sigma_f \bar c_{tot}`.
+        """
+        Y, Hs, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
+        L = self._lstm
+        N, nu = u.shape
+        g = gy.astype(self._np_dtype, copy=True)
+        if L.delta.any():
+            g[:, L.delta] = np.cumsum(g[::-1, L.delta], axis=0)[::-1]
+        lam = g
+        for (W, _), Al in zip(reversed(L.dec), [None, *reversed(A)]):
+            if Al is not None:
+                lam = lam * (1.0 - Al * Al)
+            lam = lam @ W                                           # (N, width) -> (N, hs) at the end
+        coef, bc, sf = _lstm_coefficients(S, Cs, Tc)
+        hs = L.hs
+        Wh, Wxu = L.Wh, L.Wxu
+        lg = np.empty((4, hs), self._np_dtype)
+        gu = np.empty((N, nu), self._np_dtype)
+        h = lam[N - 1].copy()
+        c = np.zeros(hs, self._np_dtype)
+        for k in range(N - 1, -1, -1):                              # step k: state k -> k+1
+            c += h * bc[k]
+            np.multiply(c, coef[k, :3], out=lg[:3])
+            np.multiply(h, coef[k, 3], out=lg[3])
+            v = lg.reshape(-1)
+            gu[k] = Wxu @ v
+            if k:
+                h = v @ Wh
+                h += lam[k - 1]
+                c *= sf[k]
+        return gu
 
     # ---------------------------------------------------------------------- qpmpc problem
     def arx_skeleton(self) -> Any:
@@ -798,6 +831,19 @@ def _linear_tanh_chain(seq: torch.nn.Module, name: str) -> list[tuple[NDArray[np
                              f"received {[type(m).__name__ for m in mods]}")
     return [(m.weight.detach().to(torch.float64).numpy().copy(), m.bias.detach().to(torch.float64).numpy().copy())
             for m in mods[::2]]
+
+
+def _lstm_coefficients(S: NDArray[Any], Cs: NDArray[Any], Tc: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
+    """``(a_i, a_f, a_g, a_o)`` ``(N, 4, hs)``, ``b`` and ``σ_f`` ``(N, hs)`` of every step (see ``_g_lstm``)."""
+    N, hs = Tc.shape
+    S4 = S.reshape(N, 4, hs)
+    si, sf, tg, so = S4[:, 0], S4[:, 1], S4[:, 2], S4[:, 3]
+    coef = np.empty((N, 4, hs), S.dtype)
+    np.multiply(tg * si, 1.0 - si, out=coef[:, 0])
+    np.multiply(Cs[:-1] * sf, 1.0 - sf, out=coef[:, 1])
+    np.multiply(si, 1.0 - tg * tg, out=coef[:, 2])
+    np.multiply(Tc * so, 1.0 - so, out=coef[:, 3])
+    return coef, so * (1.0 - Tc * Tc), sf
 
 
 #: Rows from which a step of the LSTM's ``G`` forms its ``[Φ_c | Φ_h]`` blocks: at hs = 256 on the benchmark

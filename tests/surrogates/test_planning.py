@@ -500,6 +500,20 @@ def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, 
     np.testing.assert_allclose(lin.G, _fd_jacobian(pred, args), rtol=0, atol=1e-5 * scale)
 
 
+@pytest.mark.parametrize("lags, delta, norm, randomise, dec_layers", _LSTM_CASES)
+def test_numpy_lstm_rollout_vjp_equals_torch_and_G_transpose(tiny_ds, lags, delta, norm, randomise, dec_layers) -> None:  # type: ignore[no-untyped-def]
+    s = _lstm_surrogate(tiny_ds, lags, delta, norm, randomise, dec_layers)
+    fast, slow = SurrogatePredictor(s), SurrogatePredictor(s, derivatives="torch")
+    for horizon in (1, N):
+        args = history(tiny_ds, 1, 7, lags, horizon)
+        gy = np.random.default_rng(horizon).standard_normal((horizon, 2))
+        g, ref = fast.rollout_vjp(*args, gy), slow.rollout_vjp(*args, gy)
+        assert type(g) is np.ndarray and g.shape == (horizon, 2) and g.dtype == np.float64
+        np.testing.assert_allclose(g, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+        G = fast.linearize(*args).G
+        np.testing.assert_allclose(g.ravel(), G.T @ gy.ravel(), rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
 @pytest.mark.parametrize("horizon", [1, 2, 9])
 def test_numpy_lstm_G_other_horizons_and_float32(fitted, tiny_ds, horizon) -> None:  # type: ignore[no-untyped-def]
     s = fitted["lstm"]
@@ -546,7 +560,7 @@ def test_float32_numpy_paths_within_stated_tolerance_of_float64(tiny_ds, kind, l
     """float32 (centered coordinates, weights folded in float64): every block within 5e-5 of its largest entry.
 
     Measured on these networks (physical units, some with saturating random weights): at most 4e-6
-    for A, B, C, e, G, psi and the rollout, 1.2e-5 for the MLP's VJP.
+    for A, B, C, e, G, psi and the rollout, 1.2e-5 for the VJP.
     """
     s = _deriv_surrogate(tiny_ds, lags, delta, norm, randomise, kind=kind)
     args = history(tiny_ds, 1, 7, lags, N)
@@ -556,8 +570,7 @@ def test_float32_numpy_paths_within_stated_tolerance_of_float64(tiny_ds, kind, l
     pairs = {"Y": (p32.rollout(*args), p64.rollout(*args))}
     for a in ("ABCe" if kind == "mlp" else ("G", "psi")):
         pairs[a] = (getattr(l32, a), getattr(l64, a))
-    if kind == "mlp":
-        pairs["vjp"] = (p32.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
+    pairs["vjp"] = (p32.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
     for a, (x, ref) in pairs.items():
         assert x.dtype == np.float64 and x.shape == ref.shape
         dev = np.abs(x - ref).max() / np.abs(ref).max()
