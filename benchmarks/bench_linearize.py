@@ -129,8 +129,9 @@ def _lstm_calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ign
             return module.rollout(*(torch.as_tensor(a) for a in tr._args(*x))).numpy()
 
     new = lambda der, dt="float64", mode="auto": SurrogatePredictor(s, dt, derivatives=der, lstm_mode=mode)
+    r, vt, vn = new("numpy"), new("torch"), new("numpy")
     calls = {"rollout, torch (before)": alternating(torch_rollout),
-             "rollout, numpy (after)": alternating(lambda x, p=new("numpy"): p.rollout(*x))}
+             "rollout, numpy (after)": alternating(lambda x: r.rollout(*x))}
     for dt in ("float64", "float32"):
         for mode in ("rev", "fwd"):
             p = new("torch", dt, mode)
@@ -141,8 +142,8 @@ def _lstm_calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ign
     calls["rollout + G at the same plan (SQP), torch float64 (before)"] = alternating(_sqp(new("torch")))
     calls["rollout + G at the same plan (SQP), numpy float64 (after)"] = alternating(_sqp(new("numpy")))
     calls["rollout + G at the same plan (SQP), numpy float32 (after)"] = alternating(_sqp(new("numpy", "float32")))
-    calls["rollout_vjp, torch autograd (before)"] = alternating(lambda x, p=new("torch"): p.rollout_vjp(*x, gy))
-    calls["rollout_vjp, numpy reverse pass, cold (after)"] = alternating(lambda x, p=new("numpy"): p.rollout_vjp(*x, gy))
+    calls["rollout_vjp, torch autograd (before)"] = alternating(lambda x: vt.rollout_vjp(*x, gy))
+    calls["rollout_vjp, numpy reverse pass, cold (after)"] = alternating(lambda x: vn.rollout_vjp(*x, gy))
     return calls
 
 

@@ -565,7 +565,7 @@ class SurrogatePredictor:
         (rows as row vectors), and in reverse :math:`\bar h = \bar c_{tot} \Phi_c^\top + \bar h' (W_{h,o}^\top \operatorname{diag}(a_o))^\top`.
         ``split`` overrides ``m`` (``0 <= m <= N``); ``split`` and ``phi_rows`` change the cost, not ``G``.
         """
-        Y, Hs, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
+        Y, _, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
         L = self._lstm
         hs, dt = L.hs, self._np_dtype
         N, nu = u.shape
@@ -661,7 +661,7 @@ class SurrogatePredictor:
         ``u[k]`` gets :math:`W_{x,u}'^\top \bar g`, :math:`\bar h \leftarrow W_h^\top \bar g + \bar h_{dec}[k-1]`,
         :math:`\bar c \leftarrow \sigma_f \bar c_{tot}`.
         """
-        Y, Hs, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
+        _, _, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
         L = self._lstm
         N, nu = u.shape
         g = gy.astype(self._np_dtype, copy=True)
@@ -816,7 +816,7 @@ class _LSTMLayers:
         self.dec = [(cast(W), cast(b)) for W, b in dec]
         self.decT = [cast(W.T) for W, _ in dec]
         self.delta = mask > 0.5                     # outputs predicted as increments
-        half, one = np.full(hs := net.hs, 0.5), np.ones(net.hs)
+        half, one = np.full(net.hs, 0.5), np.ones(net.hs)
         self.gate_scale = cast(np.concatenate((half, half, one, half)))  # sigma(x) = (1 + tanh(x/2)) / 2
         self.gate_offset = cast(np.concatenate((half, half, 0.0 * one, half)))
 
