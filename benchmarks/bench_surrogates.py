@@ -3,7 +3,9 @@
 Writes ``benchmarks/RESULTS_surrogates.md`` (or ``--out``). Sections:
 
 1. Data generation throughput per case: emulator steps per second (warmups included) with one
-   worker and with every core (process pool), and the extrapolated time of the paper-size dataset.
+   worker and with every core (process pool), trajectories one by one through the emulator and,
+   where the embedded physics has one, in lockstep batches; the extrapolated time of the
+   paper-size dataset.
 2. Training time per epoch of the paper-size models (Linear 1x, MLP 4x256, LSTM 256) on the
    paper-size number of windows (one-step and 40-step rollout losses), measured on a few batches.
 3. Linearisation for a 10-step horizon per model and case: LTV-ARX (``vmap(jacrev)``) and the
@@ -64,26 +66,37 @@ def machine_line() -> str:
             f"load average {load[0]:.2f} at start")
 
 
-def bench_generation(cases: list[str], steps: int, trajectories: int) -> list[str]:
+def bench_generation(cases: list[str], steps: int, trajectories: int, batch_trajectories: int) -> list[str]:
+    """Rows of the generation table: trajectories one by one through the emulator interface
+    (``batch_size=1``) and, for a case whose embedded physics has a lockstep batch, batches of
+    ``batch_trajectories / workers`` trajectories per task (``generate_dataset``'s default split)."""
     from cases.emulators import available_emulators
+    from surrogates.data import _batch_simulator
 
-    rows = ["| case | workers | trajectories x steps | wall (s) | emulator steps/s | paper-size dataset (extrapolated) |",
-            "|---|---|---|---|---|---|"]
+    rows = ["| case | path | workers | trajectories x steps | wall (s) | emulator steps/s | "
+            "paper-size dataset (extrapolated) |", "|---|---|---|---|---|---|---|"]
     for case in cases:
         if case not in available_emulators():
-            rows.append(f"| {case} | - | - | - | emulator not available | - |")
+            rows.append(f"| {case} | - | - | - | - | emulator not available | - |")
             continue
-        for workers in (1, os.cpu_count() or 1):
-            cfg = GenerationConfig(case, n_trajectories=trajectories, n_steps=steps, step_s=900.0, warmup_s=86400.0,
-                                   fractions=(0.5, 0.25), seed=0)
-            with tempfile.TemporaryDirectory() as tmp:
-                t = time.perf_counter()
-                generate_dataset(cfg, tmp, max_workers=workers, progress=False)
-                wall = time.perf_counter() - t
-            rate = trajectories * steps / wall
-            K, T = PAPER[case]
-            rows.append(f"| {case} | {workers} | {trajectories} x {steps} | {wall:.1f} | {rate:.0f} | "
-                        f"{K * T / rate / 60:.1f} min ({K} x {T}, 1-day warmups) |")
+        modes = [("one by one", trajectories, 1)]
+        probe = GenerationConfig(case, n_steps=steps, step_s=900.0, warmup_s=86400.0)
+        if _batch_simulator(case, probe.resolved()) is not None:
+            modes.append(("lockstep batches", batch_trajectories, None))
+        for label, n_traj, batch in modes:
+            for workers in (1, os.cpu_count() or 1):
+                cfg = GenerationConfig(case, n_trajectories=n_traj, n_steps=steps, step_s=900.0, warmup_s=86400.0,
+                                       fractions=(0.5, 0.25), seed=0)
+                size = batch if batch else -(-n_traj // workers)
+                with tempfile.TemporaryDirectory() as tmp:
+                    t = time.perf_counter()
+                    generate_dataset(cfg, tmp, max_workers=workers, progress=False, batch_size=size)
+                    wall = time.perf_counter() - t
+                rate = n_traj * steps / wall
+                K, T = PAPER[case]
+                what = label if batch else f"{label} of {size}"
+                rows.append(f"| {case} | {what} | {workers} | {n_traj} x {steps} | {wall:.1f} | {rate:.0f} | "
+                            f"{K * T / rate / 60:.1f} min ({K} x {T}, 1-day warmups) |")
     return rows
 
 
@@ -176,7 +189,8 @@ def main() -> None:
     ap.add_argument("--section", choices=("all", "generation", "training", "linearization"), default="all")
     ap.add_argument("--cases", nargs="+", default=list(PAPER))
     ap.add_argument("--gen-steps", type=int, default=200)
-    ap.add_argument("--gen-trajectories", type=int, default=4)
+    ap.add_argument("--gen-trajectories", type=int, default=4, help="trajectories of the one-by-one rows")
+    ap.add_argument("--gen-batch-trajectories", type=int, default=64, help="trajectories of the lockstep-batch rows")
     ap.add_argument("--batches", type=int, default=10)
     ap.add_argument("--reps", type=int, default=50)
     ap.add_argument("--threads", type=int, default=1, help="torch threads for training/linearisation timings")
@@ -186,7 +200,7 @@ def main() -> None:
     out = [f"Machine: {machine_line()}", ""]
     if a.section in ("all", "generation"):
         out += ["### Data generation (step 900 s, 1-day warmup per trajectory)", ""]
-        out += bench_generation(a.cases, a.gen_steps, a.gen_trajectories) + [""]
+        out += bench_generation(a.cases, a.gen_steps, a.gen_trajectories, a.gen_batch_trajectories) + [""]
     if a.section in ("all", "training"):
         out += ["### Training time per epoch (Adam, batch 256, float32, paper-size models and windows)", ""]
         out += bench_training(a.cases, a.batches) + [""]

@@ -22,6 +22,8 @@ from cases.emulators.multizone_office_simple_air import (
     MEASUREMENTS,
     PARAMS_PATH,
     ZONES,
+    ROW,
+    MultizoneBatch,
     MultizoneParams,
     MultizonePhysics,
     load_calibrated_params,
@@ -290,3 +292,60 @@ def test_embedded_scenario_runs_through_the_emulator() -> None:
     emu.advance({})
     k = emu.get_kpis()
     assert k["ener_tot"] > 0.0 and k["cost_tot"] > 0.0 and k["pele_tot"] > 0.0
+
+
+def test_batch_buildings_equal_single_buildings(bd: BoundaryData) -> None:
+    """Each building of a lockstep batch gives exactly (bit for bit) the values of one
+    MultizonePhysics driven through the same calls: winter night (warm-up, setback), summer
+    afternoon (cooling coil, economiser), a spring morning; no override, then per-building
+    overrides of a subset of the inputs including the fan speed, then other values."""
+    starts = np.array([10 * 86400.0 + 4 * 3600.0, 199 * 86400.0 + 13 * 3600.0, 100 * 86400.0 + 8 * 3600.0])
+    rng = np.random.default_rng(11)
+    spec = get_spec(CASE)
+    keys = [k for k in INPUTS if rng.uniform() < 0.5] + ["hvac_oveAhu_yFan_u"]
+    keys = sorted(set(keys))
+    lo = np.array([spec.inputs[k].minimum for k in keys])
+    hi = np.array([spec.inputs[k].maximum for k in keys])
+    plan = [{}] * 3 + [dict(zip(keys, rng.uniform(lo, hi, size=(len(starts), len(keys))).T)) for _ in range(3)]
+    batch = MultizoneBatch(bd)
+    rows = [batch.reset(starts)[None]]
+    rows.append(batch.simulate(starts + 2 * 3600.0, {})[1])
+    t = starts + 2 * 3600.0
+    for ov in plan:
+        times, r = batch.simulate(t + 900.0, ov)
+        np.testing.assert_array_equal(times[:, -1], t + 900.0)
+        rows.append(r)
+        t = times[:, -1]
+    got = np.concatenate(rows)  # (samples, B, 72)
+    assert got.shape == (1 + 240 + 6 * 30, 3, len(ROW))
+    for b, s0 in enumerate(starts):
+        ph = MultizonePhysics()
+        init = ph.reset(s0, bd)
+        want = [np.array([[init[n] for n in ROW]])]
+        res = ph.simulate(s0, s0 + 2 * 3600.0, {}, bd)
+        want.append(np.stack([res[n] for n in ROW], axis=1))
+        t0 = s0 + 2 * 3600.0
+        for ov in plan:
+            res = ph.simulate(t0, t0 + 900.0, {k: float(v[b]) for k, v in ov.items()}, bd)
+            want.append(np.stack([res[n] for n in ROW], axis=1))
+            t0 += 900.0
+        np.testing.assert_array_equal(got[:, b], np.concatenate(want), err_msg=f"building {b}")
+    # the overrides reached the model, and the buildings differ from one another
+    fan = got[-1, :, ROW.index("hvac_oveAhu_yFan_u")]
+    np.testing.assert_array_equal(fan, plan[-1]["hvac_oveAhu_yFan_u"])
+    assert np.ptp(got[-1, :, ROW.index("hvac_reaZonCor_TZon_y")]) > 1.0
+
+
+def test_batch_rejects_bad_calls(bd: BoundaryData) -> None:
+    batch = MultizoneBatch(bd)
+    with pytest.raises(RuntimeError, match="reset"):
+        batch.simulate(900.0, {})
+    batch.reset(np.array([0.0, 900.0]))
+    with pytest.raises(ValueError, match="different numbers of samples"):
+        batch.simulate(np.array([900.0, 3600.0]), {})
+    with pytest.raises(ValueError, match="after the current ones"):
+        batch.simulate(np.array([900.0, 900.0]), {})
+    with pytest.raises(ValueError, match=r"overrides\['hvac_oveAhu_yFan_u'\]: expected a float or shape \(2,\)"):
+        batch.simulate(np.array([1800.0, 2700.0]), {"hvac_oveAhu_yFan_u": np.zeros(3)})
+    with pytest.raises(ValueError, match="expected '_u' inputs"):
+        batch.simulate(np.array([1800.0, 2700.0]), {"nope_u": 1.0})
