@@ -131,6 +131,7 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
     ref = [refsolver.solve(d).objective for d in seq]
     ipm = SolverOptions(eps_abs=1e-8, eps_rel=1e-8)
     oo = osqp_options(eps)
+    op = SolverOptions(eps_abs=1e-3, eps_rel=1e-3, max_iter=4000, backend_options={**OSQP_TUNED, "polishing": True})
     backends = available_backends()
     plan: list[tuple[str, Callable[[], Row]]] = [
         ("qpmpc osqp (tuned)", lambda: _run_mpc(size, "qpmpc osqp (tuned)", lambda: MPCSolver(pb, "osqp", options=oo), seq, ref)),
@@ -140,6 +141,7 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
         plan += [
             ("qpmpc osqp (defaults)", lambda: _run_mpc(size, "qpmpc osqp (defaults)", lambda: MPCSolver(pb, "osqp", options=osqp_options(eps, False), warm_start="previous"), seq, ref)),
             ("qpmpc osqp condensed", lambda: _run_mpc(size, "qpmpc osqp condensed", lambda: MPCSolver(pb, "osqp", options=oo, form="condensed"), seq, ref)),
+            ("qpmpc osqp polished eps 1e-3", lambda: _run_mpc(size, "qpmpc osqp polished eps 1e-3", lambda: MPCSolver(pb, "osqp", options=op), seq, ref)),
             ("qpmpc clarabel", lambda: _run_mpc(size, "qpmpc clarabel", lambda: MPCSolver(pb, "clarabel", options=ipm), seq, ref)),
             ("qpmpc piqp", lambda: _run_mpc(size, "qpmpc piqp", lambda: MPCSolver(pb, "piqp", options=ipm), seq, ref)),
             ("qpmpc piqp multistage", lambda: _run_mpc(size, "qpmpc piqp multistage", lambda: MPCSolver(

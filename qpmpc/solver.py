@@ -112,13 +112,15 @@ class MPCSolver:
             self._model = model
             update_time = 0.0
         else:
-            kw: dict[str, object] = {"q": v.q, "lower": v.lower, "upper": v.upper, "offset": v.offset}
-            if model is not self._model:
-                kw["A_values"] = self.builder.A_values(model)
+            if model is self._model:
+                self.backend.update(q=v.q, lower=v.lower, upper=v.upper, offset=v.offset)
+            else:
+                kw: dict[str, object] = {"q": v.q, "lower": v.lower, "upper": v.upper, "offset": v.offset,
+                                         "A_values": self.builder.A_values(model)}
                 if self.builder.P_depends_on_model:
                     kw["P_values"] = self.builder.P_values(model)
                 self._model = model
-            self.backend.update(**kw)  # type: ignore[arg-type]
+                self.backend.update(**kw)  # type: ignore[arg-type]
             self._warm()
             update_time = time.perf_counter() - t0
         ts = time.perf_counter()
