@@ -52,6 +52,18 @@ def _surrogate(ny: int, nu: int, nd: int, lags: tuple[int, int, int], kind: str 
     return Surrogate(cfg).fit(ds, TrainConfig(epochs=1, progress=False))
 
 
+def _gemm_rate(dtype: type) -> float:
+    """GFLOP/s of the products the backward passes are made of (median of 50), for context."""
+    rng = np.random.default_rng(0)
+    A, W = rng.normal(size=(130, 256)).astype(dtype), rng.normal(size=(256, 256)).astype(dtype)
+    ts = []
+    for _ in range(60):
+        t = time.perf_counter()
+        A @ W
+        ts.append(time.perf_counter() - t)
+    return 2 * 130 * 256 * 256 / float(np.median(ts[10:])) / 1e9
+
+
 def _time_all(calls: dict, reps: int) -> dict[str, tuple[float, float, float]]:  # type: ignore[type-arg]
     """Wall-clock median and p90 and process-CPU-time median (ms) of each call.
 
@@ -179,7 +191,9 @@ def main() -> None:
     lags = (1, 5, 5)
     p, q, r = lags
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} (1 thread), "
-          f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each")
+          f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each; "
+          f"numpy GEMM (130 x 256) @ (256 x 256): {_gemm_rate(np.float64):.1f} GFLOP/s float64, "
+          f"{_gemm_rate(np.float32):.1f} GFLOP/s float32")
     print()
     print("| size | model | call | median (ms) | p90 (ms) | CPU median (ms) |")
     print("|---|---|---|---|---|---|")

@@ -558,11 +558,10 @@ class SurrogatePredictor:
         as cotangent rows (``D_k``, joining at state ``k+1``, growing the batch as the pass goes
         back) to state ``m``, where the two meet in one product; no zero block is propagated.
         A step that carries at least ``phi_rows`` (default ``_PHI_ROWS``) rows forms the step's
-        ``(hs, hs)`` blocks :math:`\Phi_c = \sum_{x=i,f,g} W_{h,x}^\top \operatorname{diag}(a_x)` and
-        :math:`\Phi_h = \Phi_c \operatorname{diag}(b) + W_{h,o}^\top \operatorname{diag}(a_o)` once, so that
+        ``(hs, hs)`` block :math:`\Phi_c = \sum_{x=i,f,g} W_{h,x}^\top \operatorname{diag}(a_x)` once, so that
         a row costs one ``hs x 2 hs`` product instead of ``hs x 4 hs``:
-        :math:`\dot h' = \dot h \Phi_h + b \sigma_f \dot c`, :math:`\dot c' = \dot h \Phi_c + \sigma_f \dot c`
-        (rows as row vectors), and in reverse :math:`\bar h = \bar c_{tot} \Phi_c^\top + \bar h' (W_{h,o}^\top \operatorname{diag}(a_o))^\top`.
+        :math:`\dot c' = \dot h \Phi_c + \sigma_f \dot c`, :math:`\dot h' = b \dot c' + a_o (\dot h W_{h,o}^\top)`
+        (rows as row vectors, one product with ``[Φ_c | W_h,o^T]``), and in reverse :math:`\bar h = \bar c_{tot} \Phi_c^\top + \bar h' (W_{h,o}^\top \operatorname{diag}(a_o))^\top`.
         ``split`` overrides ``m`` (``0 <= m <= N``); ``split`` and ``phi_rows`` change the cost, not ``G``.
         """
         Y, _, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
@@ -585,15 +584,13 @@ class SurrogatePredictor:
         WhT, Wxu3 = L.WhT, L.Wxu.reshape(nu, 4, hs)
         phi_rows = _PHI_ROWS if phi_rows is None else phi_rows
         Phi = np.empty((hs, 2 * hs), dt)
+        Phi[:, hs:] = L.WhT3[3]
 
         def phi(k: int, reverse: int) -> NDArray[Any]:
-            """``[Φ_c | Φ_h]`` of step ``k`` (forward) or ``[Φ_c | W_h,o^T diag(a_o)]`` (reverse), ``(hs, 2 hs)``."""
+            """``[Φ_c | W_h,o^T]`` of step ``k`` (forward) or ``[Φ_c | W_h,o^T diag(a_o)]`` (reverse), ``(hs, 2 hs)``."""
             np.einsum("gab,gb->ab", L.WhT3[:3], coef[k, :3], out=Phi[:, :hs])
             if reverse:
                 np.multiply(L.WhT3[3], coef[k, 3], out=Phi[:, hs:])
-            else:
-                np.multiply(Phi[:, :hs], bc[k], out=Phi[:, hs:])
-                Phi[:, hs:] += L.WhT3[3] * coef[k, 3]
             return Phi
         if m:  # forward: tangent rows s*nu + j of u_j[s], s < m
             dH = np.zeros((m * nu, hs), dt)
@@ -601,12 +598,13 @@ class SurrogatePredictor:
             for k in range(m):
                 a = k * nu
                 if a >= phi_rows:
-                    P = dH[:a] @ phi(k, 0)                             # (a, 2 hs): c, h parts
+                    P = dH[:a] @ phi(k, 0)                             # (a, 2 hs): c part, o gate
+                    P[:, hs:] *= coef[k, 3]
                     t = dC[:a]
                     t *= sf[k]
+                    t += P[:, :hs]
                     np.multiply(t, bc[k], out=dH[:a])
                     dH[:a] += P[:, hs:]
-                    t += P[:, :hs]
                 elif a:
                     Gg = (dH[:a] @ WhT).reshape(a, 4, hs)
                     Gg *= coef[k]
@@ -846,8 +844,8 @@ def _lstm_coefficients(S: NDArray[Any], Cs: NDArray[Any], Tc: NDArray[Any]) -> t
     return coef, so * (1.0 - Tc * Tc), sf
 
 
-#: Rows from which a step of the LSTM's ``G`` forms its ``[Φ_c | Φ_h]`` blocks: at hs = 256 on the benchmark
-#: machine forming them takes 0.34 ms (float64) / 0.19 ms (float32) and saves 15 / 6 µs per row; 16-24
+#: Rows from which a step of the LSTM's ``G`` forms its ``Φ_c`` block (see ``_g_lstm``): at hs = 256 on the benchmark
+#: machine forming [Φ_c | Φ_h] took 0.34 ms (float64) / 0.19 ms (float32) and saved 15 / 6 µs per row; 16-24
 #: rows were best in a sweep (multizone G 11.4 ms against 13.5 ms without, float64).
 _PHI_ROWS = 24
 

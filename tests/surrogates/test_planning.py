@@ -487,7 +487,7 @@ def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, 
     G4 = lin.G.reshape(N, 2, N, 2)
     assert all(np.all(G4[k, :, s_] == 0.0) for k in range(N) for s_ in range(k + 1, N))
     # every junction state between the forward and the reverse part, with and without the
-    # per-step [Φ_c | Φ_h] blocks (phi_rows 0: every step; 3: steps of 3 rows or more; never), gives the same G
+    # per-step Φ_c block (phi_rows 0: every step; 3: steps of 3 rows or more; never), gives the same G
     ca = pred._args(*args, centered=True)
     for m in range(N + 1):
         for phi_rows in (0, 3, 10**9):
