@@ -34,6 +34,15 @@ TEST_S = 14 * 86400.0
 STEP_S = 900.0
 
 
+def _now() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
+
+
+def _since(t: tuple[float, float]) -> tuple[float, float]:
+    """(wall s, CPU s of this process) since ``t`` (CPU < wall: the core was shared)."""
+    return time.perf_counter() - t[0], time.process_time() - t[1]
+
+
 def _cpu_model() -> str:
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
@@ -45,72 +54,72 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def _emulator_runner() -> tuple[str, Callable[[], float]] | None:
+def _emulator_runner() -> tuple[str, Callable[[], tuple[float, float]]] | None:
     """A runner through ``EmbeddedEmulator`` if the base module offers one."""
     try:
         from cases.emulators import make_emulator
     except ImportError:
         return None
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
         emu = make_emulator("bestest_air")
-        t = time.perf_counter()
+        t = _now()
         emu.set_step(STEP_S)
         emu.initialize(TEST_START_S, WARMUP_S)
         for _ in range(int(TEST_S / STEP_S)):
             emu.advance({})
-        return time.perf_counter() - t
+        return _since(t)
 
     return "make_emulator('bestest_air'): initialize(start, 7 d) + 1344 x advance({})", run
 
 
-def _override_runner() -> tuple[str, Callable[[], float]] | None:
+def _override_runner() -> tuple[str, Callable[[], tuple[float, float]]] | None:
     """Same, with MPC-like overrides of supply temperature and fan at every step."""
     try:
         from cases.emulators import make_emulator
     except ImportError:
         return None
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
         emu = make_emulator("bestest_air")
-        t = time.perf_counter()
+        t = _now()
         emu.set_step(STEP_S)
         emu.initialize(TEST_START_S, WARMUP_S)
         for k in range(int(TEST_S / STEP_S)):
             emu.advance({"fcu_oveTSup_activate": 1, "fcu_oveTSup_u": 295.15 + 10.0 * ((k * 7) % 10) / 10,
                          "fcu_oveFan_activate": 1, "fcu_oveFan_u": ((k * 3) % 10) / 10})
-        return time.perf_counter() - t
+        return _since(t)
 
     return "make_emulator('bestest_air'): initialize(start, 7 d) + 1344 x advance(TSup, fan overrides)", run
 
 
-def _physics_runner() -> tuple[str, Callable[[], float]]:
+def _physics_runner() -> tuple[str, Callable[[], tuple[float, float]]]:
     from cases.boundary import BoundaryData
     from cases.emulators.bestest_air import BestestAirPhysics
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
         bd = BoundaryData("bestest_air")  # fresh: weather splines and caches built inside the timing
         ph = BestestAirPhysics()
-        t = time.perf_counter()
+        t = _now()
         t0 = TEST_START_S - WARMUP_S
         ph.reset(t0, bd)
         n = int((WARMUP_S + TEST_S) / STEP_S)
         for k in range(n):
             ph.simulate(t0 + k * STEP_S, t0 + (k + 1) * STEP_S, {}, bd)
-        return time.perf_counter() - t
+        return _since(t)
 
     return "BestestAirPhysics: reset + 2016 x simulate(900 s)", run
 
 
-def _multizone_runners() -> list[tuple[str, Callable[[], float]]]:
+def _multizone_runners() -> list[tuple[str, Callable[[], tuple[float, float]]]]:
     """Multizone: baseline through the emulator, MPC-like overrides, and the physics alone."""
     from cases.boundary import BoundaryData
     from cases.emulators import make_emulator
     from cases.emulators.multizone_office_simple_air import MultizonePhysics
 
-    def run_emu(overrides: bool) -> float:
+    def run_emu(overrides: bool) -> tuple[float, float]:
         emu = make_emulator(MZ_CASE)
-        t = time.perf_counter()
+        t = _now()
         emu.set_step(STEP_S)
         emu.initialize(MZ_TEST_START_S, WARMUP_S)
         zones = ("Cor", "Eas", "Nor", "Sou", "Wes")
@@ -125,17 +134,17 @@ def _multizone_runners() -> list[tuple[str, Callable[[], float]]]:
                 u.update({"hvac_oveAhu_yHea_u": ((k * 7) % 10) / 10, "hvac_oveAhu_yHea_activate": 1,
                           "hvac_oveAhu_yCoo_u": 0.0, "hvac_oveAhu_yCoo_activate": 1})
             emu.advance(u)
-        return time.perf_counter() - t
+        return _since(t)
 
-    def run_physics() -> float:
+    def run_physics() -> tuple[float, float]:
         bd = BoundaryData(MZ_CASE)
         ph = MultizonePhysics()
-        t = time.perf_counter()
+        t = _now()
         t0 = MZ_TEST_START_S - WARMUP_S
         ph.reset(t0, bd)
         for k in range(int((WARMUP_S + TEST_S) / STEP_S)):
             ph.simulate(t0 + k * STEP_S, t0 + (k + 1) * STEP_S, {}, bd)
-        return time.perf_counter() - t
+        return _since(t)
 
     return [
         (f"make_emulator('{MZ_CASE}'): initialize(start, 7 d) + 1344 x advance({{}})",
@@ -152,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--write", action="store_true", help="write benchmarks/RESULTS_emulator.md")
     ap.add_argument("--case", choices=("all", "bestest_air", MZ_CASE), default="all")
     args = ap.parse_args(argv)
-    runners: list[tuple[str, str, float, Callable[[], float]]] = []
+    runners: list[tuple[str, str, float, Callable[[], tuple[float, float]]]] = []
     if args.case in ("all", "bestest_air"):
         runners += [("bestest_air", label, 3.0, fn) for label, fn in (
             r for r in (_emulator_runner(), _override_runner(), _physics_runner()) if r is not None)]
@@ -160,10 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         runners += [(MZ_CASE, label, MZ_TARGET_S, fn) for label, fn in _multizone_runners()]
     rows = []
     for case, label, target, fn in runners:
-        times = [fn() for _ in range(args.repeat)]
+        runs = [fn() for _ in range(args.repeat)]
+        times = [w for w, _ in runs]
         med = statistics.median(times)
-        rows.append((case, label, med, min(times), max(times), target))
-        print(f"{case} 21 d @ 900 s | {label} | median {med:.3f} s "
+        cpu = statistics.median(c for _, c in runs)
+        rows.append((case, label, med, min(times), max(times), cpu, target))
+        print(f"{case} 21 d @ 900 s | {label} | median {med:.3f} s, CPU {cpu:.3f} s "
               f"(min {min(times):.3f}, max {max(times):.3f}, n={args.repeat}) | target <= "
               f"{target:g} s: {'met' if med <= target else 'MISSED'}")
     if args.write:
@@ -172,8 +183,9 @@ def main(argv: list[str] | None = None) -> int:
             "# Embedded emulator speed",
             "",
             "Command: `taskset -c 0 .venv/bin/python benchmarks/bench_emulator.py "
-            f"--repeat {args.repeat} --write` (pinned to the core kept free for timing runs; "
-            "on the shared, loaded core 1 single runs took up to 5x longer)",
+            f"--repeat {args.repeat} --write` (pinned to one core; the machine is shared, so "
+            "the CPU time of the process is given beside the wall time: CPU well below wall "
+            "means another process had the core part of the time)",
             "",
             f"Machine: {cpu}, 2 cores (shared), Python {platform.python_version()}.",
             "",
@@ -189,11 +201,11 @@ def main(argv: list[str] | None = None) -> int:
             "multizone override path sends the paper's MPC inputs (5 dampers, 5 reheat valves, "
             "AHU heating and cooling valves, + activates).",
             "",
-            "| case | path | median (s) | min (s) | max (s) | target |",
-            "|---|---|---|---|---|---|",
+            "| case | path | median (s) | min (s) | max (s) | median CPU (s) | target |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for case, label, med, lo, hi, target in rows:
-            lines.append(f"| `{case}` | {label} | {med:.3f} | {lo:.3f} | {hi:.3f} | "
+        for case, label, med, lo, hi, cpu_s, target in rows:
+            lines.append(f"| `{case}` | {label} | {med:.3f} | {lo:.3f} | {hi:.3f} | {cpu_s:.3f} | "
                          f"<= {target:g} s: {'met' if med <= target else 'missed'} |")
         (ROOT / "benchmarks" / "RESULTS_emulator.md").write_text("\n".join(lines) + "\n")
     return 0
