@@ -15,6 +15,10 @@ Trajectories are split into train/val/test **by trajectory** (seeded permutation
 spans the seasons). Each trajectory is written atomically (temporary file + ``os.replace``) as
 soon as it is done: a killed run resumes with the finished ones kept, and a half-written file
 never enters the set.
+
+Trajectories run one per task through the emulator interface (:func:`generate_trajectory`), or,
+for an embedded case whose physics steps many buildings in lockstep
+(``multizone_office_simple_air``), many per task (:func:`generate_batch`) with the same results.
 """
 
 from __future__ import annotations
