@@ -19,9 +19,10 @@ imports torch. With ``Y = F(U)`` the surrogate's rollout over the horizon from t
 * :meth:`~SurrogatePredictor.rollout_vjp` is :math:`G^\top g_y` for a cotangent ``g_y`` on ``Y``
   (one reverse pass through the rollout), the gradient the GDM and SLSQP baselines need.
 
-The rollout of linear and MLP surrogates runs in numpy on the network with its normalisation folded
-into the first and last layers (``W_1' z + b_1'``, tanh, ..., ``W_L' h + b_L'`` plus ``m * y[t]`` for
-the outputs predicted as increments, mask ``m``). Their derivatives are analytic and in numpy too
+The numpy paths work in centered coordinates ``x~ = x - o_x`` (the normalisation offsets, subtracted
+in float64 before any cast to float32) on the weights with the normalisation scales folded in (in
+float64). The rollout of linear and MLP surrogates is ``W_1' z~ + b_1``, tanh, ..., ``W_L' h + s_y b_L``
+plus ``m * y~[t]`` for the outputs predicted as increments (mask ``m``). Their derivatives are analytic and in numpy too
 (``derivatives="numpy"``, the default): the linearisation runs the rollout once keeping the tanh
 activations ``h_l[t]`` of the ``N`` windows, then one reverse pass batched over the windows,
 
@@ -34,8 +35,8 @@ activations ``h_l[t]`` of the ``N`` windows, then one reverse pass batched over 
 (the identity block on ``y[t]``, the newest lag of the window), and ``rollout_vjp`` is one reverse pass
 through the sequential rollout.
 
-The LSTM's rollout and ``G`` run in numpy too, on its weights with the normalisation folded in
-(encoder input layer, cell input weights, decoder output layer): the cell step by step, its input
+The LSTM's rollout and ``G`` run in numpy too (scales folded into the encoder input layer, the cell
+input weights and the decoder output layer): the cell step by step, its input
 part and the decoder batched over the horizon; ``G`` (lower block triangular, the encoder does not
 see ``U``) from forward tangents of the first inputs and reverse cotangents of the last outputs that
 meet at one state, see :meth:`SurrogatePredictor._g_lstm`; ``rollout_vjp`` is one reverse pass.
@@ -43,7 +44,7 @@ meet at one state, see :meth:`SurrogatePredictor._g_lstm`; ``rollout_vjp`` is on
 ``derivatives="torch"`` keeps the earlier torch paths (:func:`surrogates.linearize.ltv_arx`'s
 ``vmap(jacrev)``, :func:`surrogates.linearize.prediction_matrix`'s ``jacrev``/``jacfwd`` of the
 LSTM rollout, autograd through the rollout) on a frozen copy of the network. Inputs that are already
-float64 arrays of the right shape are used without copying.
+finite float64 arrays of the right shape skip the conversion.
 """
 
 from __future__ import annotations
