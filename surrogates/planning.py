@@ -485,9 +485,9 @@ class SurrogatePredictor:
     # ------------------------------------------------------------------------- LSTM (numpy)
     def _forward_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
                       d: NDArray[Any]) -> tuple[NDArray[Any], ...]:
-        r"""The LSTM rollout in numpy, keeping what ``G`` needs.
+        r"""The LSTM rollout in numpy (centered coordinates, see :meth:`_args`), keeping what ``G`` needs.
 
-        Returns ``Y (N, ny)``, the states ``Hs, Cs (N + 1, hs)`` (``h[0], c[0]`` from the encoder),
+        Returns ``Y (N, ny)`` (centered, ``y - o_y``), the states ``Hs, Cs (N + 1, hs)`` (``h[0], c[0]`` from the encoder),
         the gate activations ``S (N, 4 hs)`` (:math:`\sigma(i), \sigma(f), \tanh(g), \sigma(o)` of
         every step, :math:`\sigma(x) = (1 + \tanh(x/2))/2`), ``Tc (N, hs)`` = :math:`\tanh c[k+1]`
         and the decoder's tanh activations ``A[l] (N, width)``. The cell runs step by step, the
@@ -542,9 +542,9 @@ class SurrogatePredictor:
 
     def _g_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
                 d: NDArray[Any], split: int | None = None, phi_rows: int | None = None) -> tuple[NDArray[Any], NDArray[Any]]:
-        r"""``Ȳ`` and ``G = ∂ vec Y / ∂ vec U`` ``(N ny, N nu)`` of the LSTM, in numpy.
+        r"""``Ȳ`` (centered) and ``G = ∂ vec Y / ∂ vec U`` ``(N ny, N nu)`` of the LSTM, in numpy.
 
-        With ``dec_k = dec(h[k+1])`` (physical units, ``y[k+1] = m y[k] + dec_k``),
+        With ``dec_k = dec(h[k+1])`` (centered units, ``y~[k+1] = m y~[k] + dec_k``),
         :math:`G[k, s] = \partial y[k+1]/\partial u[s] = \sum_{s \le j \le k} m^{[j<k]} \partial dec_j/\partial u[s]`
         (lower block triangular; the encoder does not see ``U``). Per step
         :math:`\dot c' = \sigma_f \dot c + a_i \dot g_i + a_f \dot g_f + a_g \dot g_g`,
@@ -654,9 +654,10 @@ class SurrogatePredictor:
                   gy: NDArray[Any]) -> NDArray[Any]:
         r"""``G^T g_y`` of the LSTM by one reverse pass (numpy).
 
-        The cotangent of ``dec_k`` is :math:`\bar g_k = g_y[k] + m \bar g_{k+1}` (``y[k+1] = m y[k] + dec_k``),
+        The cotangent of ``dec_k`` is :math:`\bar g_k = g_y[k] + m \bar g_{k+1}` (``y~[k+1] = m y~[k] + dec_k``),
         through the decoder batched over ``k`` onto ``h[k+1]``; then back through the cell, one row:
-        :math:`\bar c_{tot} = \bar c + b \bar h`, :math:`\bar g = (a_i, a_f, a_g) \bar c_{tot}, a_o \bar h`,
+        :math:`\bar c_{tot} = \bar c + b \bar h`, gate cotangents
+        :math:`(a_i \bar c_{tot}, a_f \bar c_{tot}, a_g \bar c_{tot}, a_o \bar h)`,
         ``u[k]`` gets :math:`W_{x,u}'^\top \bar g`, :math:`\bar h \leftarrow W_h^\top \bar g + \bar h_{dec}[k-1]`,
         :math:`\bar c \leftarrow \sigma_f \bar c_{tot}`.
         """
