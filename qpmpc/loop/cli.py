@@ -44,6 +44,8 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--sqp-iterations", type=int, default=6, help="SQP iteration cap per control step (1: real-time iteration)")
     ap.add_argument("--trust-radius", type=float, default=0.0,
                     help="SQP adaptive trust region as a fraction of each input's range (0: none)")
+    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
+                    help="arithmetic of an MLP/LSTM surrogate's rollouts and linearisations (float32: about 2x faster)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -104,7 +106,7 @@ def run_command(args: argparse.Namespace) -> int:
         tr = args.trust_radius or None
         sqp = SQPOptions(max_iter=args.sqp_iterations, tol_decrease=1e-6, trust_radius=tr, trust_relative=tr is not None,
                          trust_adapt=tr is not None)
-        ctl = build_controller(solver, f, surrogate, sqp=sqp)
+        ctl = build_controller(solver, f, surrogate, sqp=sqp, precision=args.precision)
     except ProblemError as exc:
         print(f"qpmpc run: error: {exc}", file=sys.stderr)
         return 2

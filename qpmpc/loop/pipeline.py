@@ -70,20 +70,34 @@ def formulation_for(surrogate: Any, case: str, *, horizon: int = 10, step_s: flo
                      horizon=horizon, step_s=step_s, electricity_price=electricity_price, weights=weights)
 
 
-def predictor_for(surrogate: Any) -> Any:
-    """The surrogate as a qpmpc :class:`~qpmpc.sqp.Linearizable` (``surrogates.SurrogatePredictor``)."""
+PRECISIONS = ("float64", "float32")
+
+
+def predictor_for(surrogate: Any, precision: str = "float64") -> Any:
+    """The surrogate as a qpmpc :class:`~qpmpc.sqp.Linearizable` (``surrogates.SurrogatePredictor``).
+
+    ``precision`` is the arithmetic of its rollouts and derivatives: ``"float64"`` (exact to
+    rounding) or ``"float32"`` (about twice as fast on CPUs; deviates from float64 by about
+    1e-6 of each block's largest entry, ``benchmarks/RESULTS_surrogates.md``). Results are
+    float64 arrays either way.
+    """
+    if precision not in PRECISIONS:
+        raise ProblemError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
     from surrogates import SurrogatePredictor  # type: ignore[attr-defined]
 
-    return SurrogatePredictor(surrogate)
+    return SurrogatePredictor(surrogate, dtype=precision)
 
 
 def build_controller(planner: str, formulation: CaseFormulation, surrogate: Any, *, options: Any = None,
-                     sqp: Any = None, baseline_options: Any = None, predictor: Any = None) -> MPCController:
+                     sqp: Any = None, baseline_options: Any = None, predictor: Any = None,
+                     precision: str = "float64") -> MPCController:
     """An :class:`MPCController` running ``planner`` on ``surrogate`` for ``formulation``.
 
     ``qp-*`` needs a linear surrogate (its ARX model gives the QP directly); ``sqp-*`` a
     nonlinear one; ``gdm``/``slsqp`` take either (through the surrogate's torch rollout and
-    autograd gradient, as in the paper).
+    autograd gradient, as in the paper). ``precision`` (``"float64"``/``"float32"``) is the
+    arithmetic of the surrogate's rollouts and derivatives (:func:`predictor_for`); it is
+    ignored when ``predictor`` is given.
     """
     kind = surrogate.config.kind
     if planner.startswith("qp-"):
@@ -92,7 +106,7 @@ def build_controller(planner: str, formulation: CaseFormulation, surrogate: Any,
         pb = formulation.problem(surrogate.to_arx())
         solver = make_planner(planner, pb, options=options)
     else:
-        pred = predictor if predictor is not None else predictor_for(surrogate)
+        pred = predictor if predictor is not None else predictor_for(surrogate, precision)
         skeleton = surrogate.to_arx() if kind == "linear" else pred.arx_skeleton()
         dense = planner.startswith("sqp-")
         pb = formulation.problem(skeleton, dense_coefficients=True if dense else None)

@@ -74,6 +74,23 @@ def test_qp_planner_needs_a_linear_model(surrogates) -> None:  # type: ignore[no
         build_controller("qp-clarabel", f, surrogates["mlp"])
 
 
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+def test_float32_planning_follows_float64(kind, surrogates) -> None:  # type: ignore[no-untyped-def]
+    """The float32 predictor drives the same SQP loop to the same inputs (up to float32 rounding)."""
+    sur = surrogates[kind]
+    f = formulation_for(sur, CASE, horizon=4, electricity_price="dynamic")
+    runs = {}
+    for precision in ("float64", "float32"):
+        ctl = build_controller("sqp-clarabel", f, sur, sqp=SQPOptions(max_iter=3), precision=precision)
+        assert ctl.solver.model.inner.dtype == precision
+        runs[precision] = run_closed_loop(make_emulator(CASE), f, ctl, time_period=PERIOD, steps=3, name=precision)
+        assert runs[precision].completed and all(s == "solution" for s in runs[precision].source), runs[precision].messages
+    span = f.u_max - f.u_min
+    assert np.max(np.abs(runs["float32"].u - runs["float64"].u) / span) < 1e-3
+    with pytest.raises(ValueError, match="precision: expected one of"):
+        build_controller("sqp-clarabel", f, sur, precision="float16")
+
+
 def test_side_by_side_linear_qp_is_never_beaten(surrogates) -> None:  # type: ignore[no-untyped-def]
     """On the linear model the QP is the global optimum: no baseline finds a lower objective."""
     sur = surrogates["linear"]
@@ -115,7 +132,8 @@ def test_qpmpc_run_command(surrogates, tmp_path: Path, capsys) -> None:  # type:
 
     model = surrogates["linear"].save(tmp_path / "lin.pt")
     out = tmp_path / "run"
-    code = main(["run", "--model", str(model), "--days", "0.05", "--out", str(out), "--quiet", "--horizon", "4"])
+    code = main(["run", "--model", str(model), "--days", "0.05", "--out", str(out), "--quiet", "--horizon", "4",
+                 "--precision", "float32"])
     text = capsys.readouterr().out
     assert code == 0
     assert "discomfort (Kh/zone)" in text and "baseline" in text and f"plot: {out / 'control.png'}" in text
