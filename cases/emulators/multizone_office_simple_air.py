@@ -2,7 +2,8 @@
 
 A lumped-parameter model written for this project, calibrated against BOPTEST's reference
 results (``docs/calibration/multizone_office_simple_air.md``). It is *not* the Modelica model:
-the envelope is an RC network, the HVAC components are static maps and the baseline loops
+the envelope is an RC network, the HVAC components are static maps (two first-order lags: the
+AHU coil section and the terminal reheat) and the baseline loops
 C1-C3 are simplified (ideal sequencing where BOPTEST has PI loops on fast variables).
 
 Model
@@ -36,10 +37,12 @@ Humidity (latent coil load only): ``w_ret = w_sup + sum Q_lat / (m h_fg)``,
 ``w_mix = f_oa w_out + (1 - f_oa) w_ret``, the cooling coil dries the air to saturation at
 ``T_sup - 1 K``.
 
-HVAC (static maps):
+HVAC (static maps, except the two lags):
 
 * VAV boxes (pressure-independent in baseline): ``V_z = V_des,z y_dam,z sqrt(dp / dp_n)``;
-  reheat ``Q_rh = y_rh k_rh Q_rh,des`` (discharge at most 45 degC);
+  reheat ``Q_rh = y_rh,act k_rh Q_rh,des`` (discharge at most 45 degC), where the effective
+  signal follows the valve signal, ``tau_rh dy_rh,act/dt = y_rh - y_rh,act`` (valve, coil and
+  discharge duct; ``reheat_time_constant_s``);
   ``T_dis = T_sup + Q_rh / (rho c_p V_z)``.
 * Fan/duct: ``dp_fan = dp + k_s V^2 = y_fan^2 dp_0``; so a commanded fan speed gives
   ``dp = y_fan^2 dp_0 / (1 + k_s S^2)`` with ``S = sum V_des y_dam / sqrt(dp_n)``, and a
@@ -47,7 +50,11 @@ HVAC (static maps):
   [0.1, 1]. Power ``P_fan = V (dp + k_ahu V^2) / (0.7 * 0.7)``.
 * AHU mixing: outdoor-air fraction ``f_oa = g y_oa / (g y_oa + y_ret)``; minimum damper
   0.47 at fan 0.44 to 0.32 at fan 1 (linear); coils ``Q_hea = y_hea Q_hea,max``,
-  ``Q_coo = y_coo Q_coo,max`` limited by the water temperatures (45 degC, 6 degC).
+  ``Q_coo = y_coo Q_coo,max`` limited by the water temperatures (45 degC, 6 degC);
+  the supply air sees the coil rise through a first-order lag of the coil section (coil metal,
+  water and duct storage; ``coil_time_constant_s``): ``T_sup = T_mix + dT_coil`` with
+  ``tau_coil ddT_coil/dt = dT_static - dT_coil`` (``dT_static`` the static coil rise); the
+  coil heat flows on the water side (plant loads) are the static ones.
 * Plant: heat pump ``P = Q_hp / (0.3 T_con / (T_con - T_eva))`` with ``T_con`` = 318.15 K,
   ``T_eva = T_out - dT_eva``; chiller ``P = Q_chi / COP``, ``COP = 3.1 (35 degC - 6 degC) /
   (T_out - 6 degC)`` clipped to [0.5, r_max] x 3.1 (a Carnot-ratio stand-in for the ElectricEIR
@@ -78,7 +85,8 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
 
 Numerics: the linear thermal network is discretised exactly for each 30-s sample (ZOH of the
 averaged disturbances); HVAC heat, infiltration and CO2 enter explicitly from the state at
-the start of each sample; controllers update at the samples.
+the start of each sample; controllers and the two lags (exact over the sample: ``1 - exp(-dt /
+tau)``) update at the samples.
 """
 
 from __future__ import annotations
@@ -223,6 +231,8 @@ PRIOR_PARAMS: dict[str, float] = {
     "pump_heating_coil_w": 29.4,
     "pump_cooling_coil_w": 43.6,
     "chiller_cop_ratio_max": 1.5,
+    "coil_time_constant_s": 540.0,
+    "reheat_time_constant_s": 420.0,
 }
 
 
@@ -274,6 +284,13 @@ class MultizoneParams:
     chiller_cop_ratio_max : float
         Upper limit of the chiller COP / nominal COP (the ElectricEIR curves of an air-cooled
         chiller rise less than the Carnot ratio at low outdoor temperature).
+    coil_time_constant_s : float
+        Time constant (s) of the AHU coil section: the supply air follows the static coil
+        outlet temperature through a first-order lag (coil metal, water and duct heat storage);
+        0 gives the static coil.
+    reheat_time_constant_s : float
+        Time constant (s) of the terminal reheat (valve, coil and discharge duct): the reheat
+        heat follows the valve signal through a first-order lag; 0 gives a static reheat coil.
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -295,6 +312,8 @@ class MultizoneParams:
     pump_heating_coil_w: float = _CAL["pump_heating_coil_w"]
     pump_cooling_coil_w: float = _CAL["pump_cooling_coil_w"]
     chiller_cop_ratio_max: float = _CAL["chiller_cop_ratio_max"]
+    coil_time_constant_s: float = _CAL["coil_time_constant_s"]
+    reheat_time_constant_s: float = _CAL["reheat_time_constant_s"]
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -335,6 +354,8 @@ class MultizoneState:
     i_sup: float = 0.0
     t_sup: float = 293.15
     warmup_done_day: float = -1
+    dt_coil: float = 0.0
+    y_rh_act: list = field(default_factory=lambda: [0.0] * 5)
 
     def copy(self) -> MultizoneState:
         """Deep copy."""
@@ -342,7 +363,8 @@ class MultizoneState:
         return MultizoneState(c(self.time_s), self.x.copy(), [c(v) for v in self.co2],
                               c(self.w_sup), [c(v) for v in self.i_coo],
                               [c(v) for v in self.i_hea], c(self.mode), c(self.mode_since_s),
-                              c(self.i_sup), c(self.t_sup), c(self.warmup_done_day))
+                              c(self.i_sup), c(self.t_sup), c(self.warmup_done_day),
+                              c(self.dt_coil), [c(v) for v in self.y_rh_act])
 
 
 def _copy_value(v):  # noqa: ANN001, ANN202 - float or array
@@ -786,7 +808,12 @@ class MultizoneModel:
         off = (y_pum_coo <= 0.0) & (q_coo > 0.0)
         t_sup = W(off, t_sup + div(q_coo, mcp), t_sup)
         q_coo = W(off, 0.0, q_coo)
+        # coil section lag: the supply air sees the coil temperature rise dT_coil (state,
+        # K) that follows the static rise with the factor decays[2] = 1 - exp(-dt / tau)
+        dt_static = W(pos, t_sup - t_mix, 0.0)
+        t_sup = t_mix + st.dt_coil
         if commit:
+            st.dt_coil = st.dt_coil + (dt_static - st.dt_coil) * decays[2]
             st.t_sup = t_sup
         # latent load on the cooling coil
         w_ret = st.w_sup + div(lat_gain, m_tot * _H_FG)
@@ -808,7 +835,11 @@ class MultizoneModel:
             v = vz[z]
             vpos = v > 1e-9
             mc = _RHO * v * _CP
-            q_rh = y_rh[z] * kr * _Q_RH_DES[z]
+            # effective reheat signal (state) lagging the valve signal: decays[3]
+            y_act = st.y_rh_act[z]
+            if commit:
+                st.y_rh_act[z] = y_act + (y_rh[z] - y_act) * decays[3]
+            q_rh = y_act * kr * _Q_RH_DES[z]
             lim = mc * (_T_HW - t_sup)
             q_rh = W(vpos, W(q_rh > lim, W(lim > 0.0, lim, 0.0), q_rh), 0.0)
             td = W(vpos, t_sup + div(q_rh, mc), ta[z])
@@ -857,10 +888,15 @@ class MultizoneModel:
         )
         return row, q_zone, vz, c_sup
 
-    @staticmethod
-    def _decays(dt: float) -> tuple[float, float]:
-        """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone loops and the supply loop."""
-        return math.exp(-dt / (_PI_NI * _PI_TI)), math.exp(-dt / (_PI_NI * _C3_TI))
+    def _decays(self, dt: float) -> tuple[float, float, float]:
+        """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone loops and the supply loop,
+        and the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static)."""
+        tau = self.params.coil_time_constant_s
+        lag = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
+        tau = self.params.reheat_time_constant_s
+        lag_rh = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
+        return (math.exp(-dt / (_PI_NI * _PI_TI)), math.exp(-dt / (_PI_NI * _C3_TI)), lag,
+                lag_rh)
 
     # ------------------------------------------------------------------ simulation
     def run(self, state: MultizoneState, times_s: np.ndarray, weather: Mapping[str, np.ndarray],
@@ -960,7 +996,7 @@ class MultizoneModel:
                               [np.full(b, _CO2_OUT) for _ in range(5)], np.full(b, 0.006),
                               [z.copy() for _ in range(5)], [z.copy() for _ in range(5)],
                               np.full(b, _OFF), t - 3600.0, z.copy(), np.full(b, 293.15),
-                              np.full(b, -1.0))
+                              np.full(b, -1.0), z.copy(), [z.copy() for _ in range(5)])
 
     def run_batch(self, state: MultizoneState, times_s: np.ndarray,
                   weather: Mapping[str, np.ndarray], gains: Mapping[str, np.ndarray],
@@ -1025,7 +1061,12 @@ class MultizoneModel:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for k in range(n):
                 dt = dts[:, k]
-                decays = (np.exp(-dt / (_PI_NI * _PI_TI)), np.exp(-dt / (_PI_NI * _C3_TI)))
+                tau = self.params.coil_time_constant_s
+                lag = 1.0 - np.exp(-dt / tau) if tau > 0.0 else np.ones(b)
+                tau = self.params.reheat_time_constant_s
+                lag_rh = 1.0 - np.exp(-dt / tau) if tau > 0.0 else np.ones(b)
+                decays = (np.exp(-dt / (_PI_NI * _PI_TI)), np.exp(-dt / (_PI_NI * _C3_TI)), lag,
+                          lag_rh)
                 row, q, vz, c_sup = ev(ops, state, t_all[:, k], t_out[:, k], w_out[:, k],
                                        wind[:, k], lat[:, k], ov, dt, decays, True)
                 if k > 0:

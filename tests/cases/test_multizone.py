@@ -270,6 +270,20 @@ def test_cooling_coil_and_economiser_in_summer() -> None:
     assert s["hvac_reaAhu_TSup_y"] < s["hvac_reaAhu_TMix_y"]
     s = emu.advance({"hvac_oveAhu_yCoo_u": 0.0, "hvac_oveAhu_yCoo_activate": 1})
     assert s["chi_reaPChi_y"] == 0.0
+    # the coil section lags (coil_time_constant_s): the supply air rises towards the mixed air
+    gap = s["hvac_reaAhu_TMix_y"] - s["hvac_reaAhu_TSup_y"]
+    assert gap > 0.0
+    for _ in range(3):
+        s = emu.advance({"hvac_oveAhu_yCoo_u": 0.0, "hvac_oveAhu_yCoo_activate": 1})
+    assert 0.0 <= s["hvac_reaAhu_TMix_y"] - s["hvac_reaAhu_TSup_y"] < 0.2 * gap
+
+
+def test_static_coil_without_lag() -> None:
+    params = MultizoneParams.from_dict({"coil_time_constant_s": 0.0})
+    emu = EmbeddedEmulator(MultizonePhysics(params))
+    emu.initialize(199 * 86400.0 + 54000.0, 2 * 86400.0)  # peak cool day, 15:00
+    s = emu.advance({"hvac_oveAhu_yCoo_u": 0.0, "hvac_oveAhu_yCoo_activate": 1})
+    assert s["chi_reaPChi_y"] == 0.0
     assert s["hvac_reaAhu_TSup_y"] == pytest.approx(s["hvac_reaAhu_TMix_y"])
 
 
