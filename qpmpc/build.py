@@ -621,7 +621,7 @@ class QPBuilder:
             col[inf] = 0.0
             M[:, k] = col
         M[:, self._theta_absent] = 0.0
-        self._Mc, self._Mc_base = M, base
+        self._Mc, self._Mc_base = (sp.csr_matrix(M) if M.size > 200000 else M), base
         self._fast = True
 
     def _full_map(self) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
