@@ -323,15 +323,19 @@ _DERIV_CASES = [  # (lags, predict_delta, normalization, randomised weights)
 ]
 
 
+def _randomised(s, seed):  # type: ignore[no-untyped-def]
+    """``s`` with N(0, 0.8²) weights, larger than the initialisation's."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for prm in s.module_.net.parameters():
+            prm.copy_(torch.randn(prm.shape, generator=g) * 0.8)
+    return s
+
+
 def _deriv_surrogate(tiny_ds, lags, delta, norm, randomise, kind="mlp"):  # type: ignore[no-untyped-def]
     cfg = SurrogateConfig(kind, lags=lags, seed=3, predict_delta=delta, normalization=norm, **TINY)
     s = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=1, batch_size=64, progress=False))
-    if randomise:  # larger weights than the initialisation: saturating tanh, far from linear
-        g = torch.Generator().manual_seed(7)
-        with torch.no_grad():
-            for prm in s.module_.net.parameters():
-                prm.copy_(torch.randn(prm.shape, generator=g) * 0.8)
-    return s
+    return _randomised(s, 7) if randomise else s  # larger weights: saturating tanh, far from linear
 
 
 @pytest.mark.parametrize("lags, delta, norm, randomise", _DERIV_CASES)
@@ -458,12 +462,7 @@ def _lstm_surrogate(tiny_ds, lags, delta, norm, randomise, dec_layers):  # type:
     cfg = SurrogateConfig("lstm", lags=lags, seed=4, predict_delta=delta, normalization=norm,
                           **{**TINY, "dec_layers": dec_layers, "enc_layers": 2})
     s = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=1, batch_size=64, progress=False))
-    if randomise:  # saturating gates and tanh: far from linear
-        g = torch.Generator().manual_seed(9)
-        with torch.no_grad():
-            for prm in s.module_.net.parameters():
-                prm.copy_(torch.randn(prm.shape, generator=g) * 0.8)
-    return s
+    return _randomised(s, 9) if randomise else s  # saturating gates and tanh: far from linear
 
 
 @pytest.mark.parametrize("lags, delta, norm, randomise, dec_layers", _LSTM_CASES)
