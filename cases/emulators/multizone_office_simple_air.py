@@ -233,6 +233,7 @@ PRIOR_PARAMS: dict[str, float] = {
     "chiller_cop_ratio_max": 1.5,
     "coil_time_constant_s": 540.0,
     "reheat_time_constant_s": 420.0,
+    "reheat_valve_start": 0.0,
 }
 
 
@@ -291,6 +292,10 @@ class MultizoneParams:
     reheat_time_constant_s : float
         Time constant (s) of the terminal reheat (valve, coil and discharge duct): the reheat
         heat follows the valve signal through a first-order lag; 0 gives a static reheat coil.
+    reheat_valve_start : float
+        Heating-loop output (0-1) at which the reheat valve starts to open (valve
+        ``(y_h - s) / (1 - s)``); below it the heating loop only raises the airflow to the
+        heating maximum.
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -314,6 +319,7 @@ class MultizoneParams:
     chiller_cop_ratio_max: float = _CAL["chiller_cop_ratio_max"]
     coil_time_constant_s: float = _CAL["coil_time_constant_s"]
     reheat_time_constant_s: float = _CAL["reheat_time_constant_s"]
+    reheat_valve_start: float = _CAL["reheat_valve_start"]
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -705,6 +711,7 @@ class MultizoneModel:
         i_coo = st.i_coo
         i_hea = st.i_hea
         dec = decays[0] if commit else None
+        y_v0 = p.reheat_valve_start
         for z in range(5):
             th = ov_get(_KEY_HEA[z], hea_s)
             tc = ov_get(_KEY_COO[z], coo_s)
@@ -720,7 +727,7 @@ class MultizoneModel:
             r_set[z] = W((yh > 0.0) & (r < _R_HEA_MAX), _R_HEA_MAX, r)
             # reheat only in the occupied / pre-cool modes (BOPTEST's warm-up and setback heat
             # with the 35 degC AHU supply alone: yReaHea stays 0 in results_initialize_initial)
-            y_rh[z] = W(reheat_mode, yh, 0.0)
+            y_rh[z] = W(reheat_mode, ops.maximum((yh - y_v0) / (1.0 - y_v0), 0.0), 0.0)
         # ---- C2: duct pressure reset and damper positions
         dp_n = p.dp_nominal_pa
         dp_set_b = ops.clip(dp_n * ops.pow2(ops.max5(r_set) / 0.9), 50.0, 410.0)

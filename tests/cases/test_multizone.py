@@ -363,3 +363,17 @@ def test_batch_rejects_bad_calls(bd: BoundaryData) -> None:
         batch.simulate(np.array([1800.0, 2700.0]), {"hvac_oveAhu_yFan_u": np.zeros(3)})
     with pytest.raises(ValueError, match="expected '_u' inputs"):
         batch.simulate(np.array([1800.0, 2700.0]), {"nope_u": 1.0})
+
+
+def test_reheat_valve_start_delays_the_valve_not_the_airflow() -> None:
+    def north(valve_start: float) -> dict[str, float]:
+        params = MultizoneParams.from_dict({"reheat_valve_start": valve_start})
+        emu = EmbeddedEmulator(MultizonePhysics(params))
+        emu.set_step(900.0)
+        emu.initialize(2 * 86400.0 + 7 * 3600.0, 86400.0)  # 2 January, 07:00, heating
+        return emu.advance({})
+
+    a, b = north(0.0), north(0.5)
+    assert a["hvac_oveZonActNor_yReaHea_u"] > 0.0
+    assert b["hvac_oveZonActNor_yReaHea_u"] < 0.75 * a["hvac_oveZonActNor_yReaHea_u"]
+    assert a["hvac_oveZonActNor_yDam_u"] == b["hvac_oveZonActNor_yDam_u"] == pytest.approx(0.3)
