@@ -58,7 +58,8 @@ HVAC (static maps, except the two lags):
 * Plant: heat pump ``P = Q_hp / (0.3 T_con / (T_con - T_eva))`` with ``T_con`` = 318.15 K,
   ``T_eva = T_out - dT_eva``; chiller ``P = Q_chi / COP``, ``COP = 3.1 (35 degC - 6 degC) /
   (T_out - 6 degC)`` clipped to [0.5, r_max] x 3.1 (a Carnot-ratio stand-in for the ElectricEIR
-  curves); distribution pumps ``P = V_w 45 kPa / 0.49`` with ``V_w = Q / (rho_w c_w dT_w)``;
+  curves), chiller load (coil sensible + latent) at most ``chiller_capacity_w`` (the sensible
+  coil load is cut, the supply air warms); distribution pumps ``P = V_w 45 kPa / 0.49`` with ``V_w = Q / (rho_w c_w dT_w)``;
   AHU coil pumps ``P = P_nom y_pum``.
 
 Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
@@ -72,8 +73,9 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
 * C1 per zone: PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
   ``y_h``; dual maximum: airflow ratio ``r = max(r_min + (1 - r_min) y_c, r_hea)`` with
   ``r_hea = 0.3`` while ``y_h > 0`` (else ``r_min``), ``r_min = max(1.5 V_oa / V_des, 0.15)``;
-  reheat valve ``y_rh = y_h``, held at 0 in the warm-up, setback and set-up modes (the
-  35 degC AHU supply heats alone, as in BOPTEST's ``results_initialize_initial``).
+  reheat valve ``y_rh = max((y_h - s) / (1 - s), 0)`` (``s = reheat_valve_start``, default 0:
+  ``y_rh = y_h``), held at 0 in the warm-up, setback and set-up modes (the 35 degC AHU supply
+  heats alone, as in BOPTEST's ``results_initialize_initial``).
 * C2: duct pressure reset ``dp_set = clip(dp_n (max_z r / 0.9)^2, 50, 410)`` (static
   form of the PI that keeps the most open damper at 0.9); the baseline damper signal is the
   flow ratio, ``y_dam = r`` (BOPTEST: ``y_dam`` 0.3 passes 0.3125 ``V_des`` at 50 Pa).
@@ -234,6 +236,7 @@ PRIOR_PARAMS: dict[str, float] = {
     "coil_time_constant_s": 540.0,
     "reheat_time_constant_s": 420.0,
     "reheat_valve_start": 0.0,
+    "chiller_capacity_w": 101e3,
 }
 
 
@@ -296,6 +299,9 @@ class MultizoneParams:
         Heating-loop output (0-1) at which the reheat valve starts to open (valve
         ``(y_h - s) / (1 - s)``); below it the heating loop only raises the airflow to the
         heating maximum.
+    chiller_capacity_w : float
+        Limit of the chiller load (cooling coil sensible + latent), W (BOPTEST: 101 kW
+        nominal); 0: no limit.
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -320,6 +326,7 @@ class MultizoneParams:
     coil_time_constant_s: float = _CAL["coil_time_constant_s"]
     reheat_time_constant_s: float = _CAL["reheat_time_constant_s"]
     reheat_valve_start: float = _CAL["reheat_valve_start"]
+    chiller_capacity_w: float = _CAL["chiller_capacity_w"]
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -815,23 +822,30 @@ class MultizoneModel:
         off = (y_pum_coo <= 0.0) & (q_coo > 0.0)
         t_sup = W(off, t_sup + div(q_coo, mcp), t_sup)
         q_coo = W(off, 0.0, q_coo)
-        # coil section lag: the supply air sees the coil temperature rise dT_coil (state,
-        # K) that follows the static rise with the factor decays[2] = 1 - exp(-dt / tau)
-        dt_static = W(pos, t_sup - t_mix, 0.0)
-        t_sup = t_mix + st.dt_coil
-        if commit:
-            st.dt_coil = st.dt_coil + (dt_static - st.dt_coil) * decays[2]
-            st.t_sup = t_sup
         # latent load on the cooling coil
         w_ret = st.w_sup + div(lat_gain, m_tot * _H_FG)
         w_mix = f_oa * w_out + (1.0 - f_oa) * w_ret
-        tc = t_sup - 1.0 - 273.15
+        t_del = t_mix + st.dt_coil
+        tc = t_del - 1.0 - 273.15
         p_v = 611.2 * ops.exp(17.62 * tc / (243.12 + tc))
         ws = 0.622 * p_v / (101325.0 - p_v)
         dry = mflow & (q_coo > 0.0) & (w_mix > ws)
         q_lat_coil = W(dry, m_tot * _H_FG * (w_mix - ws), 0.0)
         if commit:
             st.w_sup = W(mflow, W(dry, ws, w_mix), w_out)
+        # chiller capacity: sensible + latent coil load at most chiller_capacity_w
+        if p.chiller_capacity_w > 0.0:
+            q_max = ops.maximum(p.chiller_capacity_w - q_lat_coil, 0.0)
+            cut = q_coo > q_max
+            t_sup = W(cut, t_sup + div(q_coo - q_max, mcp), t_sup)
+            q_coo = W(cut, q_max, q_coo)
+        # coil section lag: the supply air sees the coil temperature rise dT_coil (state,
+        # K) that follows the static rise with the factor decays[2] = 1 - exp(-dt / tau)
+        dt_static = W(pos, t_sup - t_mix, 0.0)
+        t_sup = t_del
+        if commit:
+            st.dt_coil = st.dt_coil + (dt_static - st.dt_coil) * decays[2]
+            st.t_sup = t_sup
         # ---- terminal units
         q_zone = [0.0] * 5
         t_dis = [0.0] * 5

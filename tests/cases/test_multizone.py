@@ -377,3 +377,18 @@ def test_reheat_valve_start_delays_the_valve_not_the_airflow() -> None:
     assert a["hvac_oveZonActNor_yReaHea_u"] > 0.0
     assert b["hvac_oveZonActNor_yReaHea_u"] < 0.75 * a["hvac_oveZonActNor_yReaHea_u"]
     assert a["hvac_oveZonActNor_yDam_u"] == b["hvac_oveZonActNor_yDam_u"] == pytest.approx(0.3)
+
+
+def test_chiller_capacity_limits_the_coil_load() -> None:
+    ov = {"hvac_oveAhu_yCoo_u": 1.0, "hvac_oveAhu_yCoo_activate": 1,
+          "hvac_oveAhu_yFan_u": 1.0, "hvac_oveAhu_yFan_activate": 1}
+
+    def chiller_load_w(capacity_w: float) -> float:
+        params = MultizoneParams.from_dict({"chiller_capacity_w": capacity_w})
+        emu = EmbeddedEmulator(MultizonePhysics(params))
+        emu.initialize(199 * 86400.0 + 54000.0, 86400.0)  # peak cool day, 15:00
+        s = emu.advance(ov)
+        return s["chi_reaFloSup_y"] * 995.0 * 4184.0 * 5.0   # V_chw rho_w c_w dT_chw
+
+    assert chiller_load_w(0.0) > 101e3
+    assert chiller_load_w(101e3) == pytest.approx(101e3, rel=1e-9)
