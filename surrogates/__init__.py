@@ -16,6 +16,7 @@ from surrogates.data import (
     GenerationConfig,
     ServiceFactory,
     TrajectoryDataset,
+    generate_batch,
     generate_dataset,
     generate_trajectory,
 )
@@ -53,6 +54,7 @@ __all__ = [
     "TrajectoryDataset",
     "evaluate",
     "format_table",
+    "generate_batch",
     "generate_dataset",
     "generate_trajectory",
     "lag_study",
