@@ -154,12 +154,13 @@ class Settings:
     pretrained: dict[tuple[str, str], Path] = field(default_factory=dict)
     offset_gain: float = 0.3
     trust_radius: float = 0.0
+    precision: str = "float64"
 
     @classmethod
     def preset(cls, quick: bool, *, cases: Sequence[str] = CASES, period: str = "peak_heat_day", days: float | None = None,
                price: str = "dynamic", kinds: Sequence[str] = ("linear", "mlp", "lstm"), models_dir: str | Path = "runs/bench-models",
                out_dir: str | Path | None = None, offset_gain: float = 0.3, trust_radius: float = 0.0,
-               pretrained: dict[tuple[str, str], Path] | None = None) -> Settings:
+               pretrained: dict[tuple[str, str], Path] | None = None, precision: str = "float64") -> Settings:
         """The ``--quick`` (small data and networks, a few steps) or the full settings of :func:`main`."""
         return cls(
             cases=tuple(cases), period={c: period for c in cases},
@@ -170,7 +171,8 @@ class Settings:
             epochs={"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 40, "lstm": 30},
             hidden=32 if quick else 256, models_dir=Path(models_dir),
             out_dir=Path(out_dir or ("runs/bench-closed-loop-quick" if quick else "runs/bench-closed-loop")),
-            quick=quick, pretrained=dict(pretrained or {}), offset_gain=offset_gain, trust_radius=trust_radius)
+            quick=quick, pretrained=dict(pretrained or {}), offset_gain=offset_gain, trust_radius=trust_radius,
+            precision=precision)
 
 
 def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
@@ -226,7 +228,7 @@ def run_case(case: str, s: Settings, progress: bool = True) -> dict[str, Any]:
         sur = _surrogate(case, kind, s, progress)
         f = formulation_for(sur, case, electricity_price=s.price)
         f0 = f0 or f
-        pred = predictor_for(sur)
+        pred = predictor_for(sur, s.precision)
         sqp = _sqp_options(s)
         for planner in PLANNERS[kind]:
             ctl = build_controller(planner, f, sur, predictor=pred, sqp=sqp)
@@ -282,6 +284,7 @@ def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, 
              f"Python {platform.python_version()}; wall time {wall_s:.0f} s.  ",
              f"Settings: {settings.days:g} day(s) of each period at 900 s steps, horizon 10, price `{settings.price}`, "
              f"offset gain {settings.offset_gain:g}, SQP trust radius {settings.trust_radius:g} of each input range, "
+             f"surrogate arithmetic {settings.precision}, "
              f"data per case {dict(settings.data)} (trajectories × steps), epochs {dict(settings.epochs)}, width {settings.hidden}"
              + (f"; pre-trained surrogates: {', '.join(f'{c}:{k}={p}' for (c, k), p in settings.pretrained.items())}" if settings.pretrained else "")
              + ".", ""]
@@ -333,6 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--offset-gain", type=float, default=0.3, help="offset-free comfort filter gain (0: off)")
     ap.add_argument("--trust-radius", type=float, default=0.0,
                     help="SQP adaptive trust region as a fraction of each input's range (0: none)")
+    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
+                    help="arithmetic of the MLP/LSTM surrogates' rollouts and linearisations")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     if not 0.0 <= args.offset_gain <= 1.0:
@@ -353,7 +358,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--cases: expected names among {list(list_cases())}, got {bad}")
     settings = Settings.preset(args.quick, cases=args.cases, period=args.period, days=args.days, price=args.price,
                                kinds=args.kinds, models_dir=args.models_dir, out_dir=args.out,
-                               offset_gain=args.offset_gain, trust_radius=args.trust_radius, pretrained=pretrained)
+                               offset_gain=args.offset_gain, trust_radius=args.trust_radius, pretrained=pretrained,
+                               precision=args.precision)
     t0 = time.perf_counter()
     results = run_benchmark(settings, progress=not args.quiet)
     text = tables(results, "qpmpc bench closed-loop " + " ".join(argv if argv is not None else sys.argv[1:]), settings,

@@ -114,7 +114,7 @@ def test_benchmark_case_tables(surrogates, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(bm, "_surrogate", lambda case, kind, s, progress: surrogates[kind])
     s = Settings(cases=(CASE,), period={CASE: PERIOD}, days=3 / 96, price="dynamic", kinds=("linear", "mlp"),
                  data={CASE: (4, 80)}, epochs={"linear": 1, "mlp": 2}, hidden=16, models_dir=tmp_path / "m",
-                 out_dir=tmp_path / "out", quick=True, offset_gain=0.3)
+                 out_dir=tmp_path / "out", quick=True, offset_gain=0.3, precision="float32")
     res = run_case(CASE, s, progress=False)
     rows = {(r["model"], r["solver"]) for r in res["rows"]}
     assert rows == {("linear", p) for p in PLANNERS["linear"]} | {("mlp", p) for p in PLANNERS["mlp"]} | {("—", "baseline")}
@@ -122,6 +122,7 @@ def test_benchmark_case_tables(surrogates, tmp_path: Path, monkeypatch) -> None:
     x = speedup_min([res])
     assert math.isfinite(x) and x > 0
     text = tables([res], "test", s, 1.0)
+    assert "surrogate arithmetic float32" in text
     assert "| linear | QP-Clarabel |" in text and text.rstrip().endswith(f"qp_speedup_vs_paper_solvers_min={x:.1f}")
     assert Path(res["plot"]).exists()
     assert (tmp_path / "out" / "runs" / CASE / "mlp-sqp-osqp" / "steps.csv").exists()
