@@ -93,6 +93,7 @@ tau)``) update at the samples.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -474,17 +475,11 @@ class _ArrayOps:
 
     @staticmethod
     def max5(vals):  # noqa: ANN001, ANN205
-        out = vals[0]
-        for v in vals[1:]:
-            out = np.maximum(out, v)
-        return out
+        return functools.reduce(np.maximum, vals)
 
     @staticmethod
     def min5(vals):  # noqa: ANN001, ANN205
-        out = vals[0]
-        for v in vals[1:]:
-            out = np.minimum(out, v)
-        return out
+        return functools.reduce(np.minimum, vals)
 
     @staticmethod
     def div(a, b):  # noqa: ANN001, ANN205
