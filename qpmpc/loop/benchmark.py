@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from qpmpc.loop.cli import add_nonlinear_arguments
 from qpmpc.loop.formulation import CaseFormulation
 from qpmpc.loop.pipeline import (
     build_controller,
@@ -334,10 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--model", action="append", default=[], metavar="CASE:KIND=PT",
                     help="use this saved surrogate (qpmpc train) instead of training one, e.g. bestest_air:mlp=models/mlp.pt")
     ap.add_argument("--offset-gain", type=float, default=0.3, help="offset-free comfort filter gain (0: off)")
-    ap.add_argument("--trust-radius", type=float, default=0.0,
-                    help="SQP adaptive trust region as a fraction of each input's range (0: none)")
-    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
-                    help="arithmetic of the MLP/LSTM surrogates' rollouts and linearisations")
+    add_nonlinear_arguments(ap)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     if not 0.0 <= args.offset_gain <= 1.0:

@@ -15,10 +15,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_run_arguments", "run_command"]
+__all__ = ["add_nonlinear_arguments", "add_run_arguments", "run_command"]
 
 _KPI_ROWS = (("ener_tot", "energy (kWh/m²)"), ("cost_tot", "cost (/m²)"), ("tdis_tot", "discomfort (Kh/zone)"),
              ("idis_tot", "CO2 discomfort (ppmh/zone)"), ("emis_tot", "emissions (kgCO2/m²)"))
+
+
+def add_nonlinear_arguments(ap: argparse.ArgumentParser) -> None:
+    """Flags of the MLP/LSTM planners shared by ``qpmpc run`` and ``qpmpc bench closed-loop``."""
+    ap.add_argument("--trust-radius", type=float, default=0.0,
+                    help="SQP adaptive trust region as a fraction of each input's range (0: none)")
+    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
+                    help="arithmetic of an MLP/LSTM surrogate's rollouts and linearisations (float32: about 2x faster)")
 
 
 def add_run_arguments(ap: argparse.ArgumentParser) -> None:
@@ -42,10 +50,7 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--offset-gain", type=float, default=0.3,
                     help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the comfort band (0: off)")
     ap.add_argument("--sqp-iterations", type=int, default=6, help="SQP iteration cap per control step (1: real-time iteration)")
-    ap.add_argument("--trust-radius", type=float, default=0.0,
-                    help="SQP adaptive trust region as a fraction of each input's range (0: none)")
-    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
-                    help="arithmetic of an MLP/LSTM surrogate's rollouts and linearisations (float32: about 2x faster)")
+    add_nonlinear_arguments(ap)
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
