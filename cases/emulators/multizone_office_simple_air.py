@@ -329,6 +329,14 @@ class MultizoneParams:
     reheat_valve_start: float = _CAL["reheat_valve_start"]
     chiller_capacity_w: float = _CAL["chiller_capacity_w"]
 
+    def __post_init__(self) -> None:
+        for name in ("coil_time_constant_s", "reheat_time_constant_s", "chiller_capacity_w"):
+            v = getattr(self, name)
+            if not v >= 0.0:
+                raise ValueError(f"{name}: expected a number >= 0 (0: off), received {v!r}")
+        if not 0.0 <= self.reheat_valve_start < 1.0:
+            raise ValueError(f"reheat_valve_start: expected a heating-loop output in [0, 1), received {self.reheat_valve_start!r}")
+
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
         return {k: float(v) for k, v in asdict(self).items()}

@@ -392,3 +392,14 @@ def test_chiller_capacity_limits_the_coil_load() -> None:
 
     assert chiller_load_w(0.0) > 101e3
     assert chiller_load_w(101e3) == pytest.approx(101e3, rel=1e-9)
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("coil_time_constant_s", -1.0, "coil_time_constant_s: expected a number >= 0"),
+    ("reheat_time_constant_s", float("nan"), "reheat_time_constant_s: expected a number >= 0"),
+    ("chiller_capacity_w", -5.0, "chiller_capacity_w: expected a number >= 0"),
+    ("reheat_valve_start", 1.0, r"reheat_valve_start: expected a heating-loop output in \[0, 1\)"),
+])
+def test_params_reject_out_of_range_values(field: str, value: float, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        MultizoneParams.from_dict({field: value})
