@@ -92,7 +92,7 @@ class MPCSolver:
         self._shift_x = np.r_[w:n, n - w:n]
         k = self._stage_rows
         self._shift_y = None if k is None else np.r_[k:m, m - k:m] if k else np.arange(m)
-        self._do_warm = warm_start == "shift" and self.backend.supports_warm_start and self.backend.options.warm_start
+        self._can_warm = self.backend.supports_warm_start and self.backend.options.warm_start
 
     @property
     def backend_name(self) -> str:
@@ -139,7 +139,7 @@ class MPCSolver:
         return sol
 
     def _warm(self) -> None:
-        if not self._do_warm or self._last is None:
+        if self.warm_start != "shift" or not self._can_warm or self._last is None:
             return
         ys = None if self._shift_y is None else self._last.y[self._shift_y]
         self.backend.warm_start(self._last.x[self._shift_x], ys)

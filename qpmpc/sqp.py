@@ -332,7 +332,7 @@ class SQPSolver:
                     radius = np.maximum(radius / 2, radius0 / 64)
                     if not accepted:
                         continue
-                elif np.max(np.abs(du) / radius) >= 0.99:
+                elif np.any((radius > 0) & (np.abs(du) >= 0.99 * radius)):
                     radius = np.minimum(radius * 2, radius0 * 8)
             if not accepted:
                 message = "converged: no decrease along the QP step"

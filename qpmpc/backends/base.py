@@ -85,13 +85,6 @@ class Backend(abc.ABC):
         """Change values only: vectors, and the non-zeros of ``A``/``P`` on the fixed pattern."""
         qp = self.qp
         n, m = qp.q.shape[0], qp.lower.shape[0]
-        if (A_values is None and P_values is None and type(q) is np.ndarray and type(lower) is np.ndarray
-                and type(upper) is np.ndarray and q.shape == (n,) and lower.shape == (m,) and upper.shape == (m,)):
-            # a receding-horizon step: the three vectors, nothing else
-            new = QP.unchecked(qp.P, q, qp.A, lower, upper, qp.equality, qp.offset if offset is None else offset)
-            self._update(new, q=q, lower=lower, upper=upper, A_values=None, P_values=None)
-            self._qp = new
-            return
         if (q is not None and np.shape(q) != (n,)) or (lower is not None and np.shape(lower) != (m,)) or (
                 upper is not None and np.shape(upper) != (m,)) or A_values is not None or P_values is not None:
             for name, v, size in (("q", q, n), ("lower", lower, m), ("upper", upper, m),

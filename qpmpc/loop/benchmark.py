@@ -340,6 +340,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not 0.0 <= args.offset_gain <= 1.0:
         ap.error(f"--offset-gain: expected a number in [0, 1], got {args.offset_gain}")
+    if not args.trust_radius >= 0.0:
+        ap.error(f"--trust-radius: expected a non-negative fraction, got {args.trust_radius}")
     pretrained: dict[tuple[str, str], Path] = {}
     for spec in args.model:
         key, sep, path = spec.partition("=")

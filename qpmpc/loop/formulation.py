@@ -280,8 +280,8 @@ class CaseFormulation:
                     lo[:, j] = np.minimum(lo[:, j] + margin, mid)
                     hi[:, j] = np.maximum(hi[:, j] - margin, mid)
                 if offsets is not None:
-                    lo[:, j] += offsets[kz]
-                    hi[:, j] += offsets[kz]
+                    lo[:, j] += offsets[kz] * self.output_scale[s.index]
+                    hi[:, j] += offsets[kz] * self.output_scale[s.index]
                 kz += 1
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
         return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,

@@ -250,6 +250,8 @@ def run_closed_loop(
     p, q, r = lags if lags is not None else (1, 1, 1)
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1):
         raise ProblemError(f"steps: expected a positive integer, got {steps!r}")
+    if not (isinstance(offset_gain, (int, float)) and 0.0 <= offset_gain <= 1.0):
+        raise ProblemError(f"offset_gain: expected a number in [0, 1], got {offset_gain!r}")
     t_wall = time.perf_counter()
     faults: Counter[str] = Counter()
     messages: list[str] = []
@@ -276,8 +278,6 @@ def run_closed_loop(
     reports: list[StepReport] = []
     points = list(f.forecast_points) + [n for n in _PLOT_POINTS if n not in f.forecast_points]
     last_fc: dict[str, NDArray[np.float64]] | None = None
-    if not (isinstance(offset_gain, (int, float)) and 0.0 <= offset_gain <= 1.0):
-        raise ProblemError(f"offset_gain: expected a number in [0, 1], got {offset_gain!r}")
     comfort_idx = list(f.comfort_indices)
     bias = np.zeros(len(comfort_idx))
     predicted: NDArray[np.float64] | None = None  # last plan's y[1], physical units
