@@ -461,7 +461,7 @@ class _FloatOps:
 
     @staticmethod
     def pow2(v):  # noqa: ANN001, ANN205
-        return v ** 2
+        return v * v
 
     @staticmethod
     def take(table, i):  # noqa: ANN001, ANN205
@@ -494,7 +494,11 @@ class _ArrayOps:
         return a / b
 
     sqrt = staticmethod(np.sqrt)
-    exp = staticmethod(np.exp)
+
+    @staticmethod
+    def exp(v):  # noqa: ANN001, ANN205
+        # libm's exp per element, as for floats: numpy's SIMD exp may differ from it in the last bit
+        return np.fromiter(map(math.exp, v.ravel().tolist()), float, v.size).reshape(v.shape)
 
     @staticmethod
     def sqrt_pos(v):  # noqa: ANN001, ANN205
@@ -502,7 +506,7 @@ class _ArrayOps:
 
     @staticmethod
     def pow2(v):  # noqa: ANN001, ANN205
-        return np.power(v, np.full_like(v, 2.0))  # pow(), as for floats (not v * v)
+        return v * v
 
     @staticmethod
     def take(table, i):  # noqa: ANN001, ANN205
@@ -912,7 +916,7 @@ class MultizoneModel:
         )
         return row, q_zone, vz, c_sup
 
-    def _decays(self, dt: float) -> tuple[float, float, float]:
+    def _decays(self, dt: float) -> tuple[float, float, float, float]:
         """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone loops and the supply loop,
         and the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static)."""
         tau = self.params.coil_time_constant_s
@@ -1085,12 +1089,12 @@ class MultizoneModel:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for k in range(n):
                 dt = dts[:, k]
-                tau = self.params.coil_time_constant_s
-                lag = 1.0 - np.exp(-dt / tau) if tau > 0.0 else np.ones(b)
-                tau = self.params.reheat_time_constant_s
-                lag_rh = 1.0 - np.exp(-dt / tau) if tau > 0.0 else np.ones(b)
-                decays = (np.exp(-dt / (_PI_NI * _PI_TI)), np.exp(-dt / (_PI_NI * _C3_TI)), lag,
-                          lag_rh)
+                # the factors of the one-building path (libm exp), per building only where the
+                # sample lengths differ
+                if (dt == dt[0]).all():
+                    decays = self._decays(float(dt[0]))
+                else:
+                    decays = tuple(np.array(f) for f in zip(*(self._decays(float(d)) for d in dt)))
                 row, q, vz, c_sup = ev(ops, state, t_all[:, k], t_out[:, k], w_out[:, k],
                                        wind[:, k], lat[:, k], ov, dt, decays, True)
                 if k > 0:
