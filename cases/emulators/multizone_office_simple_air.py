@@ -70,12 +70,20 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
   (05:30-06:00, starts when the mean T < 20 degC, ends for the day once the coldest zone
   reaches 20 degC: 20/30 degC, 35 degC), pre-cool (05:30-06:00, outdoor
   < 13 degC, mean > 24 degC: 12/24 degC, 12 degC, economiser); zero minimum OA when unoccupied.
-* C1 per zone: PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
-  ``y_h``; dual maximum: airflow ratio ``r = max(r_min + (1 - r_min) y_c, r_hea)`` with
-  ``r_hea = 0.3`` while ``y_h > 0`` (else ``r_min``), ``r_min = max(1.5 V_oa / V_des, 0.15)``;
-  reheat valve ``y_rh = max((y_h - s) / (1 - s), 0)`` (``s = reheat_valve_start``, default 0:
-  ``y_rh = y_h``), held at 0 in the warm-up, setback and set-up modes (the 35 degC AHU supply
-  heats alone, as in BOPTEST's ``results_initialize_initial``).
+* C1 per zone (Buildings ``VAVReheat`` ``RoomVAV``, "dual maximum with constant volume
+  heating"): PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
+  ``y_h``; ``r_min = max(1.5 V_oa / V_des, 0.15)``, ``r_hea = 0.3``. Default
+  (``heating_flow_hysteresis_k`` = 0): airflow ratio ``r = max(r_min + (1 - r_min) y_c,
+  r_hea)`` while ``y_h > 0``, else ``r_min + (1 - r_min) y_c``. With
+  ``heating_flow_hysteresis_k`` = ``dT`` > 0 (BOPTEST's logic, ``dT`` = 0.5 K):
+  ``r = r_b + (1 - r_b) y_c`` with ``r_b = r_hea`` while a heating-airflow flag is on, else
+  ``r_min``; the flag is a hysteresis on ``T_set,hea - T_a``, on above 0, off below ``-dT``
+  (BOPTEST's ``results_set_scenario``: the south box drops 0.30 -> 0.174 when the zone passes
+  20.5 degC and returns to 0.30 below 20.0 degC; the other boxes stay at 0.30 all occupied
+  day at 20.0 degC with the valve near 0). Reheat valve ``y_rh = max((y_h - s) / (1 - s),
+  0)`` (``s = reheat_valve_start``, default 0: ``y_rh = y_h``), held at 0 in the warm-up,
+  setback and set-up modes (the 35 degC AHU supply heats alone, as in BOPTEST's
+  ``results_initialize_initial``).
 * C2: duct pressure reset ``dp_set = clip(dp_n (max_z r / 0.9)^2, 50, 410)`` (static
   form of the PI that keeps the most open damper at 0.9); the baseline damper signal is the
   flow ratio, ``y_dam = r`` (BOPTEST: ``y_dam`` 0.3 passes 0.3125 ``V_des`` at 50 Pa).
@@ -238,6 +246,7 @@ PRIOR_PARAMS: dict[str, float] = {
     "reheat_time_constant_s": 420.0,
     "reheat_valve_start": 0.0,
     "chiller_capacity_w": 101e3,
+    "heating_flow_hysteresis_k": 0.0,
 }
 
 
@@ -303,6 +312,13 @@ class MultizoneParams:
     chiller_capacity_w : float
         Limit of the chiller load (cooling coil sensible + latent), W (BOPTEST: 101 kW
         nominal); 0: no limit.
+    heating_flow_hysteresis_k : float
+        Width (K) of the hysteresis that holds a zone box at the heating airflow (0.3 of
+        design): on when the zone falls below its heating set point, off only once it is
+        this much above it (BOPTEST's Buildings ``RoomVAV``: ``dTHys`` = 0.5 K, seen in the
+        reference series); 0 (default): the box is at the heating airflow only while the heating
+        loop output is positive (the earlier simplification; with the present envelope and
+        reheat calibration 0.5 K overheats the shoulder season, see the calibration report).
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -328,6 +344,7 @@ class MultizoneParams:
     reheat_time_constant_s: float = _CAL["reheat_time_constant_s"]
     reheat_valve_start: float = _CAL["reheat_valve_start"]
     chiller_capacity_w: float = _CAL["chiller_capacity_w"]
+    heating_flow_hysteresis_k: float = _CAL["heating_flow_hysteresis_k"]
 
     def __post_init__(self) -> None:
         for name in ("coil_time_constant_s", "reheat_time_constant_s", "chiller_capacity_w"):
@@ -336,6 +353,9 @@ class MultizoneParams:
                 raise ValueError(f"{name}: expected a number >= 0 (0: off), received {v!r}")
         if not 0.0 <= self.reheat_valve_start < 1.0:
             raise ValueError(f"reheat_valve_start: expected a heating-loop output in [0, 1), received {self.reheat_valve_start!r}")
+        if not 0.0 <= self.heating_flow_hysteresis_k <= 5.0:
+            raise ValueError("heating_flow_hysteresis_k: expected a temperature difference in "
+                             f"[0, 5] K, received {self.heating_flow_hysteresis_k!r}")
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -378,6 +398,7 @@ class MultizoneState:
     warmup_done_day: float = -1
     dt_coil: float = 0.0
     y_rh_act: list = field(default_factory=lambda: [0.0] * 5)
+    hea_flow: list = field(default_factory=lambda: [0.0] * 5)
 
     def copy(self) -> MultizoneState:
         """Deep copy."""
@@ -386,7 +407,8 @@ class MultizoneState:
                               c(self.w_sup), [c(v) for v in self.i_coo],
                               [c(v) for v in self.i_hea], c(self.mode), c(self.mode_since_s),
                               c(self.i_sup), c(self.t_sup), c(self.warmup_done_day),
-                              c(self.dt_coil), [c(v) for v in self.y_rh_act])
+                              c(self.dt_coil), [c(v) for v in self.y_rh_act],
+                              [c(v) for v in self.hea_flow])
 
 
 def _copy_value(v):  # noqa: ANN001, ANN202 - float or array
@@ -726,6 +748,8 @@ class MultizoneModel:
         i_hea = st.i_hea
         dec = decays[0] if commit else None
         y_v0 = p.reheat_valve_start
+        hys = -p.heating_flow_hysteresis_k
+        hea_flow = st.hea_flow
         for z in range(5):
             th = ov_get(_KEY_HEA[z], hea_s)
             tc = ov_get(_KEY_COO[z], coo_s)
@@ -737,8 +761,19 @@ class MultizoneModel:
                 i_coo[z] = ic
                 i_hea[z] = ih
             rm = _R_MIN[z]
-            r = rm + (1.0 - rm) * yc
-            r_set[z] = W((yh > 0.0) & (r < _R_HEA_MAX), _R_HEA_MAX, r)
+            if hys < 0.0:
+                # heating airflow flag: hysteresis on T_set,hea - T (on above 0, off below
+                # -dT_hys); airflow from the minimum (or the heating airflow) up to 1 with y_c
+                e_h = th - ta[z]
+                hf = W(e_h > 0.0, 1.0, W(e_h < hys, 0.0, hea_flow[z]))
+                if commit:
+                    hea_flow[z] = hf
+                rb = W(hf > 0.5, _R_HEA_MAX, rm)
+                r_set[z] = rb + (1.0 - rb) * yc
+            else:
+                # heating airflow while the heating loop output is positive
+                r = rm + (1.0 - rm) * yc
+                r_set[z] = W((yh > 0.0) & (r < _R_HEA_MAX), _R_HEA_MAX, r)
             # reheat only in the occupied / pre-cool modes (BOPTEST's warm-up and setback heat
             # with the 35 degC AHU supply alone: yReaHea stays 0 in results_initialize_initial)
             y_rh[z] = W(reheat_mode, ops.maximum((yh - y_v0) / (1.0 - y_v0), 0.0), 0.0)
@@ -1024,7 +1059,8 @@ class MultizoneModel:
                               [np.full(b, _CO2_OUT) for _ in range(5)], np.full(b, 0.006),
                               [z.copy() for _ in range(5)], [z.copy() for _ in range(5)],
                               np.full(b, _OFF), t - 3600.0, z.copy(), np.full(b, 293.15),
-                              np.full(b, -1.0), z.copy(), [z.copy() for _ in range(5)])
+                              np.full(b, -1.0), z.copy(), [z.copy() for _ in range(5)],
+                              [z.copy() for _ in range(5)])
 
     def run_batch(self, state: MultizoneState, times_s: np.ndarray,
                   weather: Mapping[str, np.ndarray], gains: Mapping[str, np.ndarray],

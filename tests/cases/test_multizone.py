@@ -21,9 +21,11 @@ from cases.emulators.multizone_office_simple_air import (
     INPUTS,
     MEASUREMENTS,
     PARAMS_PATH,
+    PRIOR_PARAMS,
     ZONES,
     ROW,
     MultizoneBatch,
+    MultizoneModel,
     MultizoneParams,
     MultizonePhysics,
     load_calibrated_params,
@@ -114,7 +116,11 @@ def test_reset_and_simulate_return_every_point(bd: BoundaryData) -> None:
 
 def test_params_defaults_are_the_calibrated_file() -> None:
     stored = json.loads(PARAMS_PATH.read_text())["params"]
-    assert MultizoneParams().to_dict() == pytest.approx(stored)
+    defaults = MultizoneParams().to_dict()
+    assert {k: defaults[k] for k in stored} == pytest.approx(stored)
+    # fields the file does not hold yet take their priors
+    assert {k: v for k, v in defaults.items() if k not in stored} == pytest.approx(
+        {k: PRIOR_PARAMS[k] for k in defaults if k not in stored})
     assert load_calibrated_params() == MultizoneParams()
     with pytest.raises(ValueError, match="unknown"):
         MultizoneParams.from_dict({"no_such_parameter": 1.0})
@@ -308,11 +314,14 @@ def test_embedded_scenario_runs_through_the_emulator() -> None:
     assert k["ener_tot"] > 0.0 and k["cost_tot"] > 0.0 and k["pele_tot"] > 0.0
 
 
-def test_batch_buildings_equal_single_buildings(bd: BoundaryData) -> None:
+@pytest.mark.parametrize("hysteresis_k", [0.0, 0.5])
+def test_batch_buildings_equal_single_buildings(bd: BoundaryData, hysteresis_k: float) -> None:
     """Each building of a lockstep batch gives exactly (bit for bit) the values of one
     MultizonePhysics driven through the same calls: winter night (warm-up, setback), summer
     afternoon (cooling coil, economiser), a spring morning; no override, then per-building
-    overrides of a subset of the inputs including the fan speed, then other values."""
+    overrides of a subset of the inputs including the fan speed, then other values (default
+    C1 and the heating-airflow hysteresis)."""
+    params = MultizoneParams.from_dict({"heating_flow_hysteresis_k": hysteresis_k})
     starts = np.array([10 * 86400.0 + 4 * 3600.0, 199 * 86400.0 + 13 * 3600.0, 100 * 86400.0 + 8 * 3600.0])
     rng = np.random.default_rng(11)
     spec = get_spec(CASE)
@@ -321,7 +330,7 @@ def test_batch_buildings_equal_single_buildings(bd: BoundaryData) -> None:
     lo = np.array([spec.inputs[k].minimum for k in keys])
     hi = np.array([spec.inputs[k].maximum for k in keys])
     plan = [{}] * 3 + [dict(zip(keys, rng.uniform(lo, hi, size=(len(starts), len(keys))).T)) for _ in range(3)]
-    batch = MultizoneBatch(bd)
+    batch = MultizoneBatch(bd, params)
     rows = [batch.reset(starts)[None]]
     rows.append(batch.simulate(starts + 2 * 3600.0, {})[1])
     t = starts + 2 * 3600.0
@@ -333,7 +342,7 @@ def test_batch_buildings_equal_single_buildings(bd: BoundaryData) -> None:
     got = np.concatenate(rows)  # (samples, B, 72)
     assert got.shape == (1 + 240 + 6 * 30, 3, len(ROW))
     for b, s0 in enumerate(starts):
-        ph = MultizonePhysics()
+        ph = MultizonePhysics(params)
         init = ph.reset(s0, bd)
         want = [np.array([[init[n] for n in ROW]])]
         res = ph.simulate(s0, s0 + 2 * 3600.0, {}, bd)
@@ -394,11 +403,47 @@ def test_chiller_capacity_limits_the_coil_load() -> None:
     assert chiller_load_w(101e3) == pytest.approx(101e3, rel=1e-9)
 
 
+def test_heating_airflow_hysteresis_holds_the_box_until_half_a_kelvin_above_set_point(
+        ) -> None:
+    """C1 as Buildings ``RoomVAV``: the box goes to the heating airflow (0.3) below the heating
+    set point and back to its minimum only 0.5 K above it (BOPTEST's south zone in
+    ``results_set_scenario`` switches 0.30 -> 0.174 at 20.5 degC, 0.174 -> 0.30 at 20.0 degC)."""
+    model = MultizoneModel(MultizoneParams.from_dict({"heating_flow_hysteresis_k": 0.5}))
+    st = model.initial_state(2 * 86400.0 + 10 * 3600.0)   # 2 January, 10:00, occupied
+    st.mode = 0
+    weather = {k: np.array([v]) for k, v in (("TDryBul", 268.15), ("TDewPoi", 263.15),
+                                               ("winSpe", 0.0))}
+    gains = {g: np.zeros(1) for g in
+             (f"InternalGains{q}[{z}]" for q in ("Con", "Rad", "Lat") for z in ZONES)}
+    dam = "hvac_oveZonActSou_yDam_u"
+
+    def damper(t_zone: float, on: float) -> float:
+        s = st.copy()
+        s.x[3] = t_zone
+        s.hea_flow[3] = on
+        return model.outputs_at_state(s, weather, gains, {})[dam]
+
+    r_min = 1.5 * 0.11028 / 0.94795
+    assert damper(292.9, 0.0) == pytest.approx(0.3)       # below 20 degC: heating airflow
+    assert damper(293.5, 1.0) == pytest.approx(0.3)       # 20.35 degC, was heating: held
+    assert damper(293.5, 0.0) == pytest.approx(r_min)     # 20.35 degC, was not: minimum
+    assert damper(293.7, 1.0) == pytest.approx(r_min)     # 20.55 degC: released
+    # default (0): the heating airflow follows the heating loop output, the flag is unused
+    legacy = MultizoneModel(MultizoneParams.from_dict({"heating_flow_hysteresis_k": 0.0}))
+    s = st.copy()
+    s.x[3] = 293.5
+    s.hea_flow[3] = 1.0
+    assert legacy.outputs_at_state(s, weather, gains, {})[dam] == pytest.approx(r_min)
+    s.x[3] = 292.9
+    assert legacy.outputs_at_state(s, weather, gains, {})[dam] == pytest.approx(0.3)
+
+
 @pytest.mark.parametrize("field, value, match", [
     ("coil_time_constant_s", -1.0, "coil_time_constant_s: expected a number >= 0"),
     ("reheat_time_constant_s", float("nan"), "reheat_time_constant_s: expected a number >= 0"),
     ("chiller_capacity_w", -5.0, "chiller_capacity_w: expected a number >= 0"),
     ("reheat_valve_start", 1.0, r"reheat_valve_start: expected a heating-loop output in \[0, 1\)"),
+    ("heating_flow_hysteresis_k", -0.1, r"heating_flow_hysteresis_k: expected a temperature difference in \[0, 5\] K"),
 ])
 def test_params_reject_out_of_range_values(field: str, value: float, match: str) -> None:
     with pytest.raises(ValueError, match=match):
