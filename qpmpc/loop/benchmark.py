@@ -199,13 +199,9 @@ def _surrogate(case: str, kind: str, s: Settings, progress: bool) -> Any:
 
 
 def _sqp_options(s: Settings) -> Any:
-    from dataclasses import replace
+    from qpmpc.loop.planners import loop_sqp
 
-    from qpmpc.loop.planners import LOOP_SQP
-
-    if not s.trust_radius:
-        return LOOP_SQP
-    return replace(LOOP_SQP, trust_radius=s.trust_radius, trust_relative=True, trust_adapt=True)
+    return loop_sqp(s.trust_radius)
 
 
 def _row(res: RunResult) -> dict[str, Any]:

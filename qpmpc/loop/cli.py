@@ -106,11 +106,9 @@ def run_command(args: argparse.Namespace) -> int:
     solver = args.solver or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
     try:
         f = formulation_for(surrogate, args.case, horizon=args.horizon, step_s=args.step, electricity_price=args.price)
-        from qpmpc.sqp import SQPOptions
+        from qpmpc.loop.planners import loop_sqp
 
-        tr = args.trust_radius or None
-        sqp = SQPOptions(max_iter=args.sqp_iterations, tol_decrease=1e-6, trust_radius=tr, trust_relative=tr is not None,
-                         trust_adapt=tr is not None)
+        sqp = loop_sqp(args.trust_radius, max_iter=args.sqp_iterations)
         ctl = build_controller(solver, f, surrogate, sqp=sqp, precision=args.precision)
     except ProblemError as exc:
         print(f"qpmpc run: error: {exc}", file=sys.stderr)

@@ -50,6 +50,19 @@ OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, b
 LOOP_SQP = SQPOptions(max_iter=6, tol_decrease=1e-6)
 
 
+def loop_sqp(trust_radius: float = 0.0, max_iter: int = LOOP_SQP.max_iter) -> SQPOptions:
+    """:data:`LOOP_SQP` with an iteration cap and, when ``trust_radius > 0``, the adaptive trust
+    region of that fraction of each input range (the one place the loop's SQP settings are made).
+
+    >>> loop_sqp(0.05, max_iter=3).trust_relative, loop_sqp().trust_radius is None
+    (True, True)
+    """
+    base = replace(LOOP_SQP, max_iter=max_iter)
+    if not trust_radius:
+        return base
+    return replace(base, trust_radius=trust_radius, trust_relative=True, trust_adapt=True)
+
+
 def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = None, *,
                  options: SolverOptions | None = None, sqp: SQPOptions | None = None,
                  baseline_options: Any = None) -> Any:
