@@ -15,7 +15,7 @@ Tables report ``MSE x 1e5`` like the paper's Tables 1-2.
 
 Command line::
 
-    python -m surrogates.evaluate table DATASET.npz MODEL.pt [MODEL.pt ...]
+    python -m surrogates.evaluate table DATASET.npz MODEL.pt [MODEL.pt ...] [--units minmax] [--per-output]
     python -m surrogates.evaluate lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
 """
 
@@ -36,8 +36,8 @@ from surrogates.errors import SurrogateError
 from surrogates.models import SurrogateConfig
 from surrogates.training import TrainConfig, make_windows
 
-__all__ = ["evaluate", "evaluation_table", "format_table", "lag_study", "main", "output_ranges", "plot_predictions",
-           "rollout_mse"]
+__all__ = ["evaluate", "evaluation_table", "format_per_output", "format_table", "lag_study", "main", "output_ranges",
+           "per_output", "plot_predictions", "rollout_errors", "rollout_mse"]
 
 
 def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
@@ -47,13 +47,35 @@ def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
     return np.where(rng > 0, rng, 1.0)
 
 
-def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1, batch: int = 2048,
-                scale: np.ndarray | None = None) -> float:
-    """Normalised ``horizon``-step rollout MSE over every window of ``dataset`` (see the module docstring).
+def _output_index(model: Any, outputs: Sequence[str | int] | None) -> np.ndarray:
+    """Indices of ``outputs`` (names or indices of the model's outputs; ``None``: all)."""
+    names = tuple(model.output_names_)
+    if outputs is None:
+        return np.arange(len(names))
+    if isinstance(outputs, (str, int, np.integer)):
+        outputs = [outputs]
+    idx = []
+    for o in outputs:
+        if isinstance(o, str):
+            if o not in names:
+                raise SurrogateError(f"outputs: expected names among {list(names)}, received {o!r}")
+            idx.append(names.index(o))
+        elif isinstance(o, (int, np.integer)) and not isinstance(o, bool) and 0 <= o < len(names):
+            idx.append(int(o))
+        else:
+            raise SurrogateError(f"outputs: expected output names or indices in [0, {len(names)}), received {o!r}")
+    if not idx or len(set(idx)) != len(idx):
+        raise SurrogateError(f"outputs: expected a non-empty list without repeats, received {list(outputs)!r}")
+    return np.asarray(idx)
 
-    ``scale`` (``(ny,)``, physical units) replaces the model's normalisation scale in the error,
-    e.g. :func:`output_ranges` of the training trajectories for min-max units
-    (``(y - min) / (max - min)``, offsets cancel in an error).
+
+def rollout_errors(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1, batch: int = 2048,
+                   scale: np.ndarray | None = None) -> np.ndarray:
+    """``(horizon, ny)`` mean squared rollout error per prediction step and output.
+
+    Entry ``[h - 1, j]`` averages the squared error of output ``j`` at step ``h`` over all windows
+    (same windows, units and ``scale`` as :func:`rollout_mse`, whose value is the mean of this
+    array): the per-output breakdown and the growth of the error along the horizon.
 
     Examples
     --------
@@ -62,8 +84,8 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
     >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
     >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
     >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
-    >>> rollout_mse(m, ds, horizon=5) < 1e-8
-    True
+    >>> rollout_errors(m, ds, horizon=5).shape
+    (5, 1)
     """
     module = model._check_fitted()
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
@@ -80,7 +102,7 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
         if sc.shape != (len(model.output_names_),) or not (np.isfinite(sc).all() and (sc > 0).all()):
             raise SurrogateError(f"scale: expected {len(model.output_names_)} positive finite values, received {sc}")
         factor = torch.as_tensor(model.normalizer_.y_scale / sc)
-    total, n = 0.0, 0
+    total = torch.zeros(int(horizon), len(model.output_names_), dtype=torch.float64)
     with torch.no_grad():
         for s in range(0, w.count, batch):
             idx = torch.arange(s, min(s + batch, w.count))
@@ -89,26 +111,91 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
             err = pred.double() - target.double()
             if factor is not None:
                 err = err * factor
-            total += float((err ** 2).sum())
-            n += target.numel()
-    return total / n
+            total += (err ** 2).sum(dim=0)
+    return (total / w.count).numpy()
+
+
+def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1, batch: int = 2048,
+                scale: np.ndarray | None = None, outputs: Sequence[str | int] | None = None) -> float:
+    """Normalised ``horizon``-step rollout MSE over every window of ``dataset`` (see the module docstring).
+
+    ``scale`` (``(ny,)``, physical units) replaces the model's normalisation scale in the error,
+    e.g. :func:`output_ranges` of the training trajectories for min-max units
+    (``(y - min) / (max - min)``, offsets cancel in an error). ``outputs`` (names or indices)
+    restricts the average to those outputs (default all); :func:`rollout_errors` gives the
+    full per-step, per-output array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
+    >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
+    >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
+    >>> rollout_mse(m, ds, horizon=5) < 1e-8
+    True
+    """
+    model._check_fitted()
+    idx = _output_index(model, outputs)
+    return float(rollout_errors(model, dataset, horizon, stride, batch, scale)[:, idx].mean())
+
+
+def _units_scale(dataset: TrajectoryDataset, units: str) -> np.ndarray | None:
+    if units not in ("model", "minmax"):
+        raise SurrogateError(f"units: expected 'model' or 'minmax', received {units!r}")
+    return output_ranges(dataset) if units == "minmax" else None
 
 
 def evaluate(model: Any, dataset: TrajectoryDataset, horizon: int = 40, stride: int = 1,
-             units: str = "model") -> dict[str, float]:
+             units: str = "model", outputs: Sequence[str | int] | None = None) -> dict[str, float]:
     """``{split: MSE}`` for every split present in ``dataset`` (train, val, test order).
 
     ``units="model"``: the model's normalisation (z-score by default); ``"minmax"``: errors divided
     by each output's range over the dataset's training trajectories (:func:`output_ranges`).
+    ``outputs``: average over these outputs only (names or indices; default all).
     """
-    if units not in ("model", "minmax"):
-        raise SurrogateError(f"units: expected 'model' or 'minmax', received {units!r}")
-    scale = output_ranges(dataset) if units == "minmax" else None
+    scale = _units_scale(dataset, units)
     out: dict[str, float] = {}
     for split in ("train", "val", "test"):
         if split in dataset.split:
-            out[split] = rollout_mse(model, dataset.select(split), horizon, stride, scale=scale)
+            out[split] = rollout_mse(model, dataset.select(split), horizon, stride, scale=scale, outputs=outputs)
     return out
+
+
+def per_output(model: Any, dataset: TrajectoryDataset, split: str = "test", horizon: int = 40, stride: int = 1,
+               units: str = "model") -> dict[str, Any]:
+    """Per-output and per-step breakdown of the rollout MSE on one split.
+
+    Returns ``{"outputs": names, "errors": (horizon, ny) array`` (:func:`rollout_errors`)
+    ``, "mse": overall MSE, "per_output": (ny,) MSE over steps, "share": (ny,) fraction of the
+    summed error, "per_step": (horizon,) MSE over outputs}``.
+    """
+    scale = _units_scale(dataset, units)
+    if split not in dataset.split:
+        raise SurrogateError(f"split: expected one of {sorted(set(dataset.split))}, received {split!r}")
+    e = rollout_errors(model, dataset.select(split), horizon, stride, scale=scale)
+    po = e.mean(axis=0)
+    tot = po.sum()
+    return {"outputs": tuple(model.output_names_), "errors": e, "mse": float(e.mean()), "per_output": po,
+            "share": po / tot if tot > 0 else np.zeros_like(po), "per_step": e.mean(axis=1)}
+
+
+def format_per_output(result: dict[str, Any], title: str = "", steps: Sequence[int] = (1, 5, 10, 20, 40)) -> str:
+    """Markdown table of :func:`per_output`: one row per output (MSE x 1e5, share of the error, MSE
+    at the prediction ``steps``), then the all-outputs row."""
+    e = result["errors"]
+    H = e.shape[0]
+    st = [h for h in steps if 1 <= h <= H]
+    lines = [f"**{title}**", ""] if title else []
+    lines += ["| Output | MSE (x1e-5) | share | " + " | ".join(f"step {h}" for h in st) + " |",
+              "|---|---|---|" + "---|" * len(st)]
+    for j, name in enumerate(result["outputs"]):
+        cells = [f"{result['per_output'][j] * 1e5:.4g}", f"{100 * result['share'][j]:.1f} %"]
+        cells += [f"{e[h - 1, j] * 1e5:.4g}" for h in st]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    cells = [f"{result['mse'] * 1e5:.4g}", "100 %"] + [f"{result['per_step'][h - 1] * 1e5:.4g}" for h in st]
+    lines.append("| all outputs | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def format_table(rows: Sequence[tuple[str, dict[str, float]]], title: str = "", first: str = "Model") -> str:
@@ -190,13 +277,17 @@ def plot_predictions(
 
 
 def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon: int = 40, stride: int = 1,
-                     units: str = "model") -> str:
+                     units: str = "model", outputs: Sequence[str | int] | None = None) -> str:
     """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``.
 
-    The ``table`` command of ``python -m surrogates.evaluate`` and ``qpmpc evaluate``.
+    The ``table`` command of ``python -m surrogates.evaluate`` and ``qpmpc evaluate``; ``outputs``
+    restricts the MSE to those outputs (named in the title).
     """
-    rows = [(f"{m.config.kind} {m.config.lags}", evaluate(m, dataset, horizon, stride, units)) for m in models]
-    return format_table(rows, f"{horizon}-step rollout MSE ({units} units), {dataset.metadata.get('case', '')}")
+    rows = [(f"{m.config.kind} {m.config.lags}", evaluate(m, dataset, horizon, stride, units, outputs)) for m in models]
+    title = f"{horizon}-step rollout MSE ({units} units), {dataset.metadata.get('case', '')}"
+    if outputs is not None:
+        title += f", outputs {', '.join(map(str, outputs))}"
+    return format_table(rows, title)
 
 
 def _lags(s: str) -> tuple[int, int, int]:
@@ -218,6 +309,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.add_argument("--horizon", type=int, default=40)
     t.add_argument("--stride", type=int, default=1)
     t.add_argument("--units", choices=("model", "minmax"), default="model")
+    t.add_argument("--outputs", nargs="+", default=None, help="average over these outputs only (names)")
+    t.add_argument("--per-output", action="store_true",
+                   help="also print each model's per-output / per-step breakdown on --split")
+    t.add_argument("--split", default="test", help="split of the --per-output breakdown")
     s = sub.add_parser("lag-study", help="train one model per lag triple and tabulate")
     s.add_argument("dataset")
     s.add_argument("--kind", default="mlp", choices=("linear", "mlp", "lstm"))
@@ -233,7 +328,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = ap.parse_args(argv)
     ds = TrajectoryDataset.load(a.dataset)
     if a.cmd == "table":
-        print(evaluation_table(ds, [load(path) for path in a.models], a.horizon, a.stride, a.units))
+        models = [load(path) for path in a.models]
+        print(evaluation_table(ds, models, a.horizon, a.stride, a.units, a.outputs))
+        if a.per_output:
+            for path, m in zip(a.models, models):
+                res = per_output(m, ds, a.split, a.horizon, a.stride, a.units)
+                print()
+                print(format_per_output(res, f"{m.config.kind} {m.config.lags} ({Path(path).name}), {a.split}, "
+                                              f"{a.units} units: per-output {a.horizon}-step rollout MSE"))
     else:
         cfg = SurrogateConfig(a.kind, seed=a.seed)
         tc = TrainConfig(epochs=a.epochs, batch_size=a.batch_size, rollout_horizon=a.rollout_horizon,

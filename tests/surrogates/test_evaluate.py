@@ -74,3 +74,43 @@ def test_minmax_units(fitted, tiny_ds):
 
     with pytest.raises(SurrogateError, match="units: expected"):
         evaluate(m, tiny_ds, units="kelvin")
+
+
+def test_per_output_breakdown(fitted, tiny_ds, tmp_path, capsys):
+    from surrogates import SurrogateError, output_ranges
+    from surrogates.evaluate import format_per_output, per_output, rollout_errors
+
+    m = fitted["lstm"]
+    test = tiny_ds.select("test")
+    e = rollout_errors(m, test, horizon=6, stride=2)
+    assert e.shape == (6, 2) and (e >= 0).all()
+    assert rollout_mse(m, test, 6, 2) == pytest.approx(e.mean(), rel=1e-12)
+    # one output: the manual per-output average over windows and steps
+    p, q, r = m.config.lags
+    errs = []
+    for t in range(max(p, q, r) - 1, test.n_steps - 6 + 1, 2):
+        pred = m.predict(test.y[0, t - p + 1:t + 1], test.u[0, t - q + 1:t], test.d[0, t - r + 1:t],
+                         test.u[0, t:t + 6], test.d[0, t:t + 6])
+        errs.append(((pred - test.y[0, t + 1:t + 7]) / m.normalizer_.y_scale) ** 2)
+    np.testing.assert_allclose(e, np.mean(errs, axis=0), rtol=1e-4)
+    assert rollout_mse(m, test, 6, 2, outputs=["P"]) == pytest.approx(e[:, 1].mean())
+    assert rollout_mse(m, test, 6, 2, outputs=[0]) == pytest.approx(e[:, 0].mean())
+    sub = evaluate(m, tiny_ds, horizon=6, stride=2, units="minmax", outputs=["T"])
+    assert sub["test"] == pytest.approx(rollout_errors(m, test, 6, 2, scale=output_ranges(tiny_ds))[:, 0].mean())
+    for bad in (["X"], [5], [0, 0], [], [True]):
+        with pytest.raises(SurrogateError, match="outputs: expected"):
+            rollout_mse(m, test, 6, 2, outputs=bad)
+    res = per_output(m, tiny_ds, "test", horizon=6, stride=2, units="minmax")
+    assert res["outputs"] == ("T", "P")
+    assert res["share"].sum() == pytest.approx(1.0)
+    assert res["mse"] == pytest.approx(evaluate(m, tiny_ds, 6, 2, "minmax")["test"])
+    np.testing.assert_allclose(res["per_step"], res["errors"].mean(axis=1))
+    table = format_per_output(res, "B", steps=(1, 6, 40))
+    assert "| T |" in table and "| all outputs |" in table and "step 6" in table and "step 40" not in table
+    with pytest.raises(SurrogateError, match="split: expected"):
+        per_output(m, tiny_ds, "holdout", horizon=6)
+    path = tiny_ds.save(tmp_path / "ds.npz")
+    mp = m.save(tmp_path / "lstm.pt")
+    assert main(["table", str(path), str(mp), "--horizon", "6", "--units", "minmax", "--per-output", "--outputs", "T"]) == 0
+    out = capsys.readouterr().out
+    assert "outputs T" in out and "per-output 6-step rollout MSE" in out and "| P |" in out
