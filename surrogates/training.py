@@ -27,7 +27,8 @@ from torch import Tensor
 from surrogates.errors import SurrogateError
 from surrogates.models import PhysicalModel
 
-__all__ = ["History", "TrainConfig", "Windows", "fit_linear_least_squares", "make_windows", "resolve_device", "train"]
+__all__ = ["History", "TrainConfig", "Windows", "fit_linear_least_squares", "horizon_at", "make_windows", "resolve_device",
+           "train"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,26 @@ class TrainConfig:
         Fit linear models by least squares instead of Adam.
     ridge : float
         Tikhonov weight of the least-squares fit (normalised units).
+    lr_schedule : {None, "cosine", "step", "plateau"}
+        Learning-rate decay (default ``None``: constant ``lr``). ``cosine``: from ``lr`` to
+        ``lr_min`` over ``epochs`` (:class:`torch.optim.lr_scheduler.CosineAnnealingLR`);
+        ``step``: times ``lr_gamma`` every ``lr_step`` epochs; ``plateau``: times ``lr_gamma``
+        after ``lr_step`` epochs without a validation improvement (floor ``lr_min``).
+    lr_min : float
+        Final / smallest learning rate of the schedule.
+    lr_step : int
+        Period (``step``) or patience (``plateau``) of the schedule, in epochs.
+    lr_gamma : float
+        Decay factor of ``step`` and ``plateau``, in (0, 1).
+    grad_clip : float, optional
+        Clip the gradient's global 2-norm to this value (``None``: no clipping).
+    horizon_warmup : int
+        Curriculum: the loss horizon grows linearly from 1 to ``rollout_horizon`` over the first
+        ``horizon_warmup`` epochs (0: full horizon from the start).
+    output_weights : tuple of float, optional
+        Per-output weights of the training loss (one per output, non-negative, not all zero;
+        normalised to mean 1), e.g. ``(std / range) ** 2`` to train on the min-max metric of a
+        z-score model. The validation loss stays unweighted. ``None``: equal weights.
 
     Examples
     --------
@@ -82,6 +103,13 @@ class TrainConfig:
     progress: bool = True
     closed_form: bool = True
     ridge: float = 1e-8
+    lr_schedule: Literal["cosine", "step", "plateau"] | None = None
+    lr_min: float = 0.0
+    lr_step: int = 10
+    lr_gamma: float = 0.5
+    grad_clip: float | None = None
+    horizon_warmup: int = 0
+    output_weights: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "rollout_horizon"):
@@ -102,14 +130,41 @@ class TrainConfig:
             raise SurrogateError(f"ridge: expected a non-negative number, received {self.ridge!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise SurrogateError(f"device: expected 'auto', 'cpu' or 'cuda', received {self.device!r}")
+        if self.lr_schedule not in (None, "cosine", "step", "plateau"):
+            raise SurrogateError(f"lr_schedule: expected None, 'cosine', 'step' or 'plateau', received {self.lr_schedule!r}")
+        if isinstance(self.lr_min, bool) or not isinstance(self.lr_min, (int, float)) or not (
+                math.isfinite(self.lr_min) and 0 <= self.lr_min <= self.lr):
+            raise SurrogateError(f"lr_min: expected a number in [0, lr = {self.lr}], received {self.lr_min!r}")
+        if isinstance(self.lr_step, bool) or not isinstance(self.lr_step, (int, np.integer)) or self.lr_step < 1:
+            raise SurrogateError(f"lr_step: expected an integer >= 1, received {self.lr_step!r}")
+        if isinstance(self.lr_gamma, bool) or not isinstance(self.lr_gamma, (int, float)) or not 0 < self.lr_gamma < 1:
+            raise SurrogateError(f"lr_gamma: expected a number in (0, 1), received {self.lr_gamma!r}")
+        if self.grad_clip is not None and (isinstance(self.grad_clip, bool) or not isinstance(self.grad_clip, (int, float))
+                                           or not (math.isfinite(self.grad_clip) and self.grad_clip > 0)):
+            raise SurrogateError(f"grad_clip: expected None or a positive number, received {self.grad_clip!r}")
+        hw = self.horizon_warmup
+        if isinstance(hw, bool) or not isinstance(hw, (int, np.integer)) or hw < 0:
+            raise SurrogateError(f"horizon_warmup: expected an integer >= 0, received {hw!r}")
+        if self.output_weights is not None:
+            ow = self.output_weights
+            try:
+                vals = tuple(float(v) for v in ow)
+            except TypeError:
+                raise SurrogateError(f"output_weights: expected None or a tuple of numbers, received {ow!r}") from None
+            if (not vals or any(isinstance(v, bool) for v in ow) or not all(math.isfinite(v) and v >= 0 for v in vals)
+                    or sum(vals) == 0):
+                raise SurrogateError(f"output_weights: expected non-negative finite numbers, not all zero, received {ow!r}")
+            object.__setattr__(self, "output_weights", vals)
 
 
 @dataclass
 class History:
-    """What training did: losses per epoch (normalised MSE), best epoch, timing."""
+    """What training did: losses, learning rate and loss horizon per epoch (normalised MSE), best epoch, timing."""
 
     train_loss: list[float] = field(default_factory=list)
     val_loss: list[float] = field(default_factory=list)
+    lr: list[float] = field(default_factory=list)
+    horizon: list[int] = field(default_factory=list)
     best_epoch: int = -1
     best_val_loss: float = math.inf
     stopped_early: bool = False
@@ -231,10 +286,35 @@ def fit_linear_least_squares(model: PhysicalModel, windows: Windows, ridge: floa
     return float(((Z1 @ sol - Y) ** 2).mean())
 
 
-def _loss(model: PhysicalModel, batch: tuple[Tensor, ...]) -> Tensor:
+def _loss(model: PhysicalModel, batch: tuple[Tensor, ...], weights: Tensor | None = None) -> Tensor:
     y_past, u_past, d_past, u, d, target = batch
     pred = model.rollout_normalized(y_past, u_past, d_past, u, d)
-    return torch.mean((pred - target) ** 2)
+    if weights is None:
+        return torch.mean((pred - target) ** 2)
+    return torch.mean((pred - target) ** 2 * weights)
+
+
+def horizon_at(config: TrainConfig, epoch: int) -> int:
+    """Loss horizon of ``epoch`` (0-based) under the ``horizon_warmup`` curriculum.
+
+    >>> [horizon_at(TrainConfig(rollout_horizon=10, horizon_warmup=4), e) for e in range(6)]
+    [1, 4, 7, 10, 10, 10]
+    """
+    H, n = int(config.rollout_horizon), int(config.horizon_warmup)
+    if n <= 1 or epoch >= n - 1:
+        return H
+    return 1 + round((H - 1) * epoch / (n - 1))
+
+
+def _scheduler(opt: torch.optim.Optimizer, config: TrainConfig) -> object | None:
+    sched = torch.optim.lr_scheduler
+    if config.lr_schedule == "cosine":
+        return sched.CosineAnnealingLR(opt, T_max=max(int(config.epochs) - 1, 1), eta_min=config.lr_min)
+    if config.lr_schedule == "step":
+        return sched.StepLR(opt, step_size=int(config.lr_step), gamma=config.lr_gamma)
+    if config.lr_schedule == "plateau":
+        return sched.ReduceLROnPlateau(opt, factor=config.lr_gamma, patience=int(config.lr_step), min_lr=config.lr_min)
+    return None
 
 
 def _eval_loss(model: PhysicalModel, windows: Windows, horizon: int, batch: int = 4096) -> float:
@@ -265,6 +345,14 @@ def train(
     gen = torch.Generator(device="cpu").manual_seed(int(config.seed))
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    sched = _scheduler(opt, config)
+    weights = None
+    if config.output_weights is not None:
+        ny = int(train_windows.y.shape[-1])
+        if len(config.output_weights) != ny:
+            raise SurrogateError(f"output_weights: expected {ny} weights (one per output), received {len(config.output_weights)}")
+        wt = torch.as_tensor(config.output_weights, dtype=train_windows.y.dtype, device=dev)
+        weights = wt * (ny / wt.sum())
     best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
     since_best = 0
     W = train_windows.count
@@ -272,12 +360,15 @@ def train(
     for epoch in range(config.epochs):
         model.train()
         perm = torch.randperm(W, generator=gen)[:per_epoch].to(dev)
+        H = horizon_at(config, epoch)
         total = 0.0
         for s in range(0, per_epoch, config.batch_size):
             idx = perm[s:s + config.batch_size]
-            loss = _loss(model, train_windows.gather(idx))
+            loss = _loss(model, train_windows.gather(idx, H), weights)
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            if config.grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
             opt.step()
             total += float(loss.detach()) * idx.numel()
         tr = total / per_epoch
@@ -285,8 +376,16 @@ def train(
         va = _eval_loss(model, val_windows, int(config.val_horizon or 1)) if val_windows is not None else tr
         hist.train_loss.append(tr)
         hist.val_loss.append(va)
+        hist.lr.append(float(opt.param_groups[0]["lr"]))
+        hist.horizon.append(H)
         if not math.isfinite(tr):
             raise SurrogateError(f"training diverged at epoch {epoch}: train loss {tr}; lower lr (received {config.lr})")
+        lr_now = hist.lr[-1]
+        if sched is not None:
+            if config.lr_schedule == "plateau":
+                sched.step(va)
+            else:
+                sched.step()
         if va < hist.best_val_loss:
             hist.best_val_loss, hist.best_epoch, since_best = va, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -294,7 +393,7 @@ def train(
             since_best += 1
         if config.progress:
             print(f"[train] epoch {epoch + 1}/{config.epochs}  train {tr:.3e}  val {va:.3e}  best {hist.best_val_loss:.3e}"
-                  f" @ {hist.best_epoch + 1}  {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
+                  f" @ {hist.best_epoch + 1}  H {H}  lr {lr_now:.2e}  {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
         if config.patience is not None and since_best >= config.patience:
             hist.stopped_early = True
             break
