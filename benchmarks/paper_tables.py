@@ -26,30 +26,99 @@ Every trained model is saved next to ``--models`` for ``python -m surrogates.eva
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from surrogates import (
     GenerationConfig,
+    Normalizer,
     Surrogate,
     SurrogateConfig,
     TrainConfig,
     TrajectoryDataset,
-    evaluate,
     format_table,
     generate_dataset,
+    load,
 )
+from surrogates.evaluate import output_ranges, rollout_errors
+from surrogates.training import make_windows, train
 
 GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
 
 
+def with_time_of_day(ds: TrajectoryDataset) -> TrajectoryDataset:
+    """``ds`` with two more disturbances, ``sin`` and ``cos`` of the time of day at each step's start.
+
+    The emulators' baseline controllers switch modes on the clock (multizone: occupied
+    06:00-19:00, warm-up / pre-cool 05:30-06:00), which no output, input or weather/gain
+    disturbance shows; the time of day is known in advance, like a forecast.
+    """
+    phase = 2.0 * np.pi * (np.asarray(ds.time_s)[:, :-1] % 86400.0) / 86400.0
+    d = np.concatenate([ds.d, np.sin(phase)[..., None], np.cos(phase)[..., None]], axis=-1)
+    return dataclasses.replace(ds, d=d, disturbance_names=tuple(ds.disturbance_names) + ("tod_sin", "tod_cos"),
+                               units={**dict(ds.units), "tod_sin": "1", "tod_cos": "1"})
+
+
+def _temperatures(ds: TrajectoryDataset) -> list[str]:
+    """Outputs in K: the zone temperatures (and the AHU supply temperature), the paper's state vector."""
+    return [n for n in ds.output_names if ds.units.get(n) == "K"]
+
+
+def _train_config(ds: TrajectoryDataset, H: int, a: argparse.Namespace) -> TrainConfig:
+    weights = None
+    if a.weights == "minmax":  # (std / range)^2: the z-score training loss weighted like the min-max metric
+        tr = ds.select("train")
+        norm = Normalizer.fit(tr.y, tr.u, tr.d, "standard")
+        weights = tuple(float(v) for v in (norm.y_scale / output_ranges(ds)) ** 2)
+    return TrainConfig(epochs=a.epochs, lr=a.lr, batch_size=a.batch_size, rollout_horizon=H, patience=a.patience,
+                       val_horizon=a.val_horizon, windows_per_epoch=a.windows_per_epoch, seed=a.seed,
+                       progress=a.progress, lr_schedule=a.lr_schedule, lr_min=a.lr_min, lr_step=a.lr_step,
+                       lr_gamma=a.lr_gamma, grad_clip=a.grad_clip, horizon_warmup=a.horizon_warmup,
+                       output_weights=weights)
+
+
+def _finetune(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], tc: TrainConfig,
+              path: str) -> Surrogate:
+    """Continue training the saved model ``path`` (its config, normalisation and weights) with ``tc``."""
+    m = load(path)
+    if m.config.kind != kind or m.config.lags != tuple(lags):
+        raise SystemExit(f"--init: expected a {kind} {tuple(lags)} model, received {m.config.kind} {m.config.lags} ({path})")
+    module = m._check_fitted()
+    tr, va = ds.select("train"), ds.select("val")
+    w = make_windows(module, tr.y, tr.u, tr.d, lags, tc.rollout_horizon)
+    wv = make_windows(module, va.y, va.u, va.d, lags, int(tc.val_horizon or 1))
+    m.history_ = train(module, w, wv, tc)
+    m.metadata_ = {**getattr(m, "metadata_", {}), "finetune": {
+        "init": str(path), "train_config": {k: getattr(tc, k) for k in tc.__dataclass_fields__},
+        "history": m.history_.to_dict()}}
+    return m
+
+
+def _scores(m: Surrogate, ds: TrajectoryDataset, stride: int) -> tuple[dict, dict, dict, np.ndarray]:
+    """40-step rollout MSE per split in z units, min-max units and min-max over the temperatures,
+    and the test split's ``(40, ny)`` min-max errors, from one set of rollouts per split."""
+    rng = output_ranges(ds)
+    to_z = (rng / m.normalizer_.y_scale) ** 2  # min-max squared error -> the model's z units
+    idx = [ds.output_names.index(n) for n in _temperatures(ds)]
+    res, res_mm, res_t, test = {}, {}, {}, np.zeros((40, len(rng)))
+    for split in ("train", "val", "test"):
+        if split in ds.split:
+            e = rollout_errors(m, ds.select(split), 40, stride, scale=rng)
+            res[split], res_mm[split] = float((e * to_z).mean()), float(e.mean())
+            res_t[split] = float(e[:, idx].mean()) if idx else float("nan")
+            if split == "test":
+                test = e
+    return res, res_mm, res_t, test
+
+
 def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argparse.Namespace) -> tuple[Surrogate, dict]:
     H = {"linear": 1, "mlp": a.horizon_mlp, "lstm": a.horizon_lstm}[kind]
-    tc = TrainConfig(epochs=a.epochs, lr=a.lr, batch_size=a.batch_size, rollout_horizon=H, patience=a.patience,
-                     windows_per_epoch=a.windows_per_epoch, seed=a.seed, progress=a.progress)
+    tc = _train_config(ds, H, a)
     if a.delta == "all":
         delta: bool | tuple[bool, ...] = True
     elif a.delta == "none":
@@ -57,13 +126,19 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
     else:  # increments for temperatures (unit K), absolute values for powers and the rest
         delta = tuple(ds.units.get(n) == "K" for n in ds.output_names)
     t = time.perf_counter()
-    m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed, predict_delta=delta)).fit(ds, tc)
+    if a.init and kind != "linear":
+        m = _finetune(ds, kind, lags, tc, a.init)
+    else:
+        m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed, predict_delta=delta)).fit(ds, tc)
     fit_s = time.perf_counter() - t
-    res = evaluate(m, ds, horizon=40, stride=a.stride)
-    res_mm = evaluate(m, ds, horizon=40, stride=a.stride, units="minmax")
+    res, res_mm, res_t, br = _scores(m, ds, a.stride)
     info = {"kind": kind, "lags": list(lags), "fit_s": fit_s, "epochs_run": len(m.history_.train_loss),
             "best_epoch": m.history_.best_epoch, "s_per_epoch": m.history_.seconds_per_epoch,
-            "rollout_horizon": H, "predict_delta": a.delta, "mse": res, "mse_minmax": res_mm}
+            "rollout_horizon": H, "predict_delta": list(m.config.predict_delta) if isinstance(m.config.predict_delta, tuple)
+            else m.config.predict_delta, "init": a.init, "mse": res, "mse_minmax": res_mm,
+            "mse_minmax_temperatures": res_t, "temperatures": _temperatures(ds),
+            "test_minmax_per_output": dict(zip(ds.output_names, map(float, br.mean(axis=0)))),
+            "test_minmax_per_step": {h: float(br[h - 1].mean()) for h in (1, 5, 10, 20, 40)}}
     if a.models:
         Path(a.models).mkdir(parents=True, exist_ok=True)
         m.save(Path(a.models) / f"{kind}_{'-'.join(map(str, lags))}.pt")
@@ -112,6 +187,18 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=1, help="stride of the 40-step evaluation windows")
     ap.add_argument("--delta", choices=("temperatures", "all", "none"), default="temperatures",
                     help="outputs predicted as increments: temperatures (unit K), all, or none")
+    ap.add_argument("--val-horizon", type=int, default=None, help="loss horizon of early stopping (default: the training one)")
+    ap.add_argument("--lr-schedule", choices=("cosine", "step", "plateau"), default=None, help="learning-rate decay")
+    ap.add_argument("--lr-min", type=float, default=0.0)
+    ap.add_argument("--lr-step", type=int, default=10, help="period (step) / patience (plateau) of the decay, epochs")
+    ap.add_argument("--lr-gamma", type=float, default=0.5)
+    ap.add_argument("--grad-clip", type=float, default=None, help="clip the gradient 2-norm")
+    ap.add_argument("--horizon-warmup", type=int, default=0, help="epochs over which the loss horizon grows from 1")
+    ap.add_argument("--weights", choices=("equal", "minmax"), default="equal",
+                    help="per-output loss weights: equal (z units) or (std/range)^2 (the min-max metric)")
+    ap.add_argument("--time-of-day", action="store_true",
+                    help="add sin/cos of the time of day as two more disturbances (models and evaluation)")
+    ap.add_argument("--init", default=None, help="continue training this saved model (same kind and lags)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--models", default=None, help="folder for the trained models")
@@ -120,31 +207,40 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     ds = TrajectoryDataset.load(a.dataset)
-    rows, rows_mm, infos = [], [], []
+    if a.time_of_day:
+        ds = with_time_of_day(ds)
+    rows, rows_mm, rows_t, infos = [], [], [], []
     if a.table == "table1":
         lags = tuple(int(v) for v in a.lags.split(","))
         for kind in a.kinds:
             _, info = _train(ds, kind, lags, a)  # type: ignore[arg-type]
             rows.append((f"{kind} {lags}", info["mse"]))
             rows_mm.append((f"{kind} {lags}", info["mse_minmax"]))
+            rows_t.append((f"{kind} {lags}", info["mse_minmax_temperatures"]))
             infos.append(info)
         title = f"Table 1: {ds.metadata.get('case')} 40-step rollout MSE (x1e-5)"
         text = format_table(rows, title + ", z-score units") + "\n\n" + format_table(rows_mm, title + ", min-max units")
+        text += "\n\n" + format_table(rows_t, title + ", min-max units, temperature outputs only")
     else:
         grid = [tuple(int(v) for v in g.split(",")) for g in a.grid] if a.grid else GRID
         for lags in grid:
             _, info = _train(ds, "mlp", lags, a)  # type: ignore[arg-type]
             rows.append((str(lags), info["mse"]))
             rows_mm.append((str(lags), info["mse_minmax"]))
+            rows_t.append((str(lags), info["mse_minmax_temperatures"]))
             infos.append(info)
         title = f"Table 2: {ds.metadata.get('case')} MLP lag study, 40-step rollout MSE (x1e-5)"
         text = (format_table(rows, title + ", z-score units", first="(M_x, M_u, M_d)") + "\n\n"
-                + format_table(rows_mm, title + ", min-max units", first="(M_x, M_u, M_d)"))
+                + format_table(rows_mm, title + ", min-max units", first="(M_x, M_u, M_d)") + "\n\n"
+                + format_table(rows_t, title + ", min-max units, temperature outputs only", first="(M_x, M_u, M_d)"))
     settings = (f"dataset {a.dataset}: {ds.n_trajectories} trajectories x {ds.n_steps} steps "
                 f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
                 f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "
                 f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
-                f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}")
+                f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}, lr {a.lr} schedule {a.lr_schedule} "
+                f"(min {a.lr_min}, step {a.lr_step}, gamma {a.lr_gamma}), grad clip {a.grad_clip}, "
+                f"horizon warmup {a.horizon_warmup}, loss weights {a.weights}, init {a.init}, "
+                f"time-of-day disturbances {a.time_of_day}")
     details = "\n".join(f"- {i['kind']} {tuple(i['lags'])}: {i['epochs_run']} epochs run (best {i['best_epoch'] + 1}), "
                         f"{i['s_per_epoch']:.1f} s/epoch, fit {i['fit_s']:.0f} s" for i in infos)
     block = f"{text}\n\nSettings: {settings}.\n\n{details}\n"

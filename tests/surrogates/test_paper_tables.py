@@ -1,0 +1,62 @@
+"""Smoke test of benchmarks/paper_tables.py's training options on a tiny dataset (seconds)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.surrogates.conftest import synthetic_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(*args: str) -> list[dict]:
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), *args], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+
+
+def test_table1_options_and_finetune(tmp_path):
+    path = synthetic_dataset(K=5, T=60).save(tmp_path / "ds.npz")
+    models = tmp_path / "m"
+    (info,) = _run("table1", str(path), "--kinds", "mlp", "--epochs", "3", "--horizon-mlp", "4", "--horizon-warmup", "2",
+                   "--lr-schedule", "cosine", "--lr-min", "1e-5", "--grad-clip", "1", "--weights", "minmax",
+                   "--val-horizon", "6", "--delta", "all", "--models", str(models))
+    assert info["rollout_horizon"] == 4 and info["temperatures"] == ["T"]
+    assert set(info["test_minmax_per_output"]) == {"T", "P"}
+    assert info["mse_minmax_temperatures"]["test"] > 0
+    from surrogates import TrajectoryDataset, evaluate, load
+
+    ds, m = TrajectoryDataset.load(path), load(models / "mlp_1-5-5.pt")
+    for units, key in (("model", "mse"), ("minmax", "mse_minmax")):
+        got = evaluate(m, ds, horizon=40, stride=1, units=units)
+        assert got == pytest.approx(info[key], rel=1e-9)
+    assert info["mse_minmax_temperatures"] == pytest.approx(evaluate(m, ds, 40, 1, "minmax", outputs=["T"]), rel=1e-9)
+    assert sum(info["test_minmax_per_output"].values()) / 2 == pytest.approx(info["mse_minmax"]["test"], rel=1e-9)
+    (ft,) = _run("table1", str(path), "--kinds", "mlp", "--epochs", "2", "--init", str(models / "mlp_1-5-5.pt"),
+                 "--lr-schedule", "plateau", "--lr-step", "1")
+    assert ft["init"].endswith("mlp_1-5-5.pt") and ft["epochs_run"] == 2
+    assert ft["predict_delta"] is True  # the initial model's (all outputs), not --delta's default (temperatures)
+
+
+def test_time_of_day_disturbances(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from paper_tables import with_time_of_day
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    ds = synthetic_dataset(K=3, T=100)
+    tod = with_time_of_day(ds)
+    assert tod.disturbance_names == ("TOut", "tod_sin", "tod_cos")
+    assert tod.d.shape == (3, 100, 3)
+    import numpy as np
+
+    np.testing.assert_allclose(tod.d[..., :1], ds.d)
+    np.testing.assert_allclose(tod.d[0, 96, 1:], [0.0, 1.0], atol=1e-12)  # 96 x 900 s = one day
+    np.testing.assert_allclose(tod.d[0, 24, 1:], [1.0, 0.0], atol=1e-12)  # 06:00
+    (info,) = _run("table2", str(ds.save(tmp_path / "ds.npz")), "--grid", "1,1,2", "--epochs", "1", "--time-of-day")
+    assert info["epochs_run"] == 1
