@@ -39,13 +39,18 @@ Humidity (latent coil load only): ``w_ret = w_sup + sum Q_lat / (m h_fg)``,
 
 HVAC (static maps, except the two lags):
 
-* VAV boxes (pressure-independent in baseline): ``V_z = V_des,z y_dam,z sqrt(dp / dp_n)``;
+* VAV boxes: ``V_z = V_des,z y_dam,z sqrt(dp / dp_n)`` up to ``dp_c`` (``box_control_dp_pa``,
+  50 Pa), above it pressure-independent with an excess flow growing with the pressure,
+  ``V_z = V_des,z (y_dam,z sqrt(dp_c / dp_n) + c min(y_dam,z / r_min,z, 1) (dp - dp_c))``
+  (``c = box_overflow_per_pa``; BOPTEST's boxes pass 1.58 x their 0.3 set point at 360 Pa);
   reheat ``Q_rh = y_rh,act k_rh Q_rh,des`` (discharge at most 45 degC), where the effective
   signal follows the valve signal, ``tau_rh dy_rh,act/dt = y_rh - y_rh,act`` (valve, coil and
   discharge duct; ``reheat_time_constant_s``);
   ``T_dis = T_sup + Q_rh / (rho c_p V_z)``.
 * Fan/duct: ``dp_fan = dp + k_s V^2 = y_fan^2 dp_0``; so a commanded fan speed gives
-  ``dp = y_fan^2 dp_0 / (1 + k_s S^2)`` with ``S = sum V_des y_dam / sqrt(dp_n)``, and a
+  ``dp = y_fan^2 dp_0 / (1 + k_s S^2)`` with ``S = sum V_des y_dam / sqrt(dp_n)`` (above
+  ``dp_c`` the root of ``dp + k_s (a + l dp)^2 = y_fan^2 dp_0``, the total flow being
+  ``a + l dp`` there), and a
   baseline fan tracking ``dp_set`` runs at ``y_fan = sqrt((dp_set + k_s V^2) / dp_0)`` in
   [0.1, 1]. Power ``P_fan = V (dp + k_ahu V^2) / (0.7 * 0.7)``.
 * AHU mixing: outdoor-air fraction ``f_oa = g y_oa / (g y_oa + y_ret)``; minimum damper
@@ -84,9 +89,13 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
   0)`` (``s = reheat_valve_start``, default 0: ``y_rh = y_h``), held at 0 in the warm-up,
   setback and set-up modes (the 35 degC AHU supply heats alone, as in BOPTEST's
   ``results_initialize_initial``).
-* C2: duct pressure reset ``dp_set = clip(dp_n (max_z r / 0.9)^2, 50, 410)`` (static
-  form of the PI that keeps the most open damper at 0.9); the baseline damper signal is the
-  flow ratio, ``y_dam = r`` (BOPTEST: ``y_dam`` 0.3 passes 0.3125 ``V_des`` at 50 Pa).
+* C2: duct pressure reset ``dp_set = max(clip(dp_n (max_z r / 0.9)^2, 50, 410), p_r)``: the
+  static form of the PI that keeps the most open damper at 0.9, and the start-up ramp
+  ``p_r``: 410 Pa when the fan starts after at least 30 min off, then ``dp_r/dt = -g (0.9 -
+  max_z y_dam)`` within [50, 410] Pa (``g = duct_pressure_reset_gain_pa_s``; BOPTEST's
+  ``results_initialize_initial``: 410 -> 50 Pa in ~25 min with the dampers at 0.3; 0: no
+  ramp); the baseline damper signal is the flow ratio, ``y_dam = r`` (BOPTEST: ``y_dam`` 0.3
+  passes 0.3125 ``V_des`` at 50 Pa).
 * C3: supply-temperature PI (``k = 0.01, Ti = 120 s``, reset while the fan is off) with
   output ``u`` in [-1, 1] sequencing the heating valve (``u > 0``), the economiser (outdoor-air
   fraction from the minimum up to 1 for ``-0.25 <= u < 0``, only when ``T_out < T_ret``) and the
@@ -247,6 +256,9 @@ PRIOR_PARAMS: dict[str, float] = {
     "reheat_valve_start": 0.0,
     "chiller_capacity_w": 101e3,
     "heating_flow_hysteresis_k": 0.0,
+    "duct_pressure_reset_gain_pa_s": 0.39,
+    "box_control_dp_pa": 50.0,
+    "box_overflow_per_pa": 5.2e-4,
 }
 
 
@@ -319,6 +331,21 @@ class MultizoneParams:
         reference series); 0 (default): the box is at the heating airflow only while the heating
         loop output is positive (the earlier simplification; with the present envelope and
         reheat calibration 0.5 K overheats the shoulder season, see the calibration report).
+    duct_pressure_reset_gain_pa_s : float
+        Rate (Pa/s per unit of damper error) of the dynamic C2 duct-pressure reset: the set
+        point starts at 410 Pa whenever the fan starts and moves by ``-g (0.9 - y_max)`` per
+        second (``y_max`` the most open damper signal) within [50, 410] Pa, never below the
+        static reset (BOPTEST's ``results_initialize_initial``: 410 -> 50 Pa in ~25 min after
+        the 05:31 fan start with the dampers at 0.3); 0: the static reset alone.
+    box_control_dp_pa : float
+        Duct pressure (Pa) above which the VAV boxes hold their flow (pressure-independent
+        boxes): ``V_z = V_des (y sqrt(dp_c / dp_n) + c min(y / r_min, 1) (dp - dp_c))`` for
+        ``dp > dp_c``; 0: the
+        pressure-dependent law ``V_des y sqrt(dp / dp_n)`` at every pressure.
+    box_overflow_per_pa : float
+        ``c`` above: flow in excess of the set point per Pa above ``box_control_dp_pa``, as a
+        fraction of the design flow (BOPTEST's boxes at 360 Pa pass 1.58 x the 0.3 set point,
+        at 50 Pa 1.04 x: 5.2e-4 /Pa).
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -345,6 +372,9 @@ class MultizoneParams:
     reheat_valve_start: float = _CAL["reheat_valve_start"]
     chiller_capacity_w: float = _CAL["chiller_capacity_w"]
     heating_flow_hysteresis_k: float = _CAL["heating_flow_hysteresis_k"]
+    duct_pressure_reset_gain_pa_s: float = _CAL["duct_pressure_reset_gain_pa_s"]
+    box_control_dp_pa: float = _CAL["box_control_dp_pa"]
+    box_overflow_per_pa: float = _CAL["box_overflow_per_pa"]
 
     def __post_init__(self) -> None:
         for name in ("coil_time_constant_s", "reheat_time_constant_s", "chiller_capacity_w"):
@@ -356,6 +386,15 @@ class MultizoneParams:
         if not 0.0 <= self.heating_flow_hysteresis_k <= 5.0:
             raise ValueError("heating_flow_hysteresis_k: expected a temperature difference in "
                              f"[0, 5] K, received {self.heating_flow_hysteresis_k!r}")
+        if not 0.0 <= self.duct_pressure_reset_gain_pa_s <= 100.0:
+            raise ValueError("duct_pressure_reset_gain_pa_s: expected a rate in [0, 100] Pa/s "
+                             f"(0: static reset), received {self.duct_pressure_reset_gain_pa_s!r}")
+        if not 0.0 <= self.box_control_dp_pa <= 410.0:
+            raise ValueError("box_control_dp_pa: expected a duct pressure in [0, 410] Pa "
+                             f"(0: pressure-dependent boxes), received {self.box_control_dp_pa!r}")
+        if not 0.0 <= self.box_overflow_per_pa <= 0.01:
+            raise ValueError("box_overflow_per_pa: expected a flow fraction per Pa in [0, 0.01], "
+                             f"received {self.box_overflow_per_pa!r}")
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -399,6 +438,7 @@ class MultizoneState:
     dt_coil: float = 0.0
     y_rh_act: list = field(default_factory=lambda: [0.0] * 5)
     hea_flow: list = field(default_factory=lambda: [0.0] * 5)
+    dp_reset: float = 410.0
 
     def copy(self) -> MultizoneState:
         """Deep copy."""
@@ -408,7 +448,7 @@ class MultizoneState:
                               [c(v) for v in self.i_hea], c(self.mode), c(self.mode_since_s),
                               c(self.i_sup), c(self.t_sup), c(self.warmup_done_day),
                               c(self.dt_coil), [c(v) for v in self.y_rh_act],
-                              [c(v) for v in self.hea_flow])
+                              [c(v) for v in self.hea_flow], c(self.dp_reset))
 
 
 def _copy_value(v):  # noqa: ANN001, ANN202 - float or array
@@ -714,6 +754,7 @@ class MultizoneModel:
         t_max = ops.max5(ta)
         t_mean = (ta[0] + ta[1] + ta[2] + ta[3] + ta[4]) / 5.0
         mode = st.mode
+        mode0 = mode
         held = t - st.mode_since_s
         day = t // 86400.0
         window = (19800.0 <= tod) & (tod < 21600.0)
@@ -780,29 +821,67 @@ class MultizoneModel:
         # ---- C2: duct pressure reset and damper positions
         dp_n = p.dp_nominal_pa
         dp_set_b = ops.clip(dp_n * ops.pow2(ops.max5(r_set) / 0.9), 50.0, 410.0)
-        dp_set = ov_get("hvac_oveAhu_dpSet_u", dp_set_b)
         for z in range(5):
             y_dam[z] = ov_get(_KEY_DAM[z], ops.minimum(r_set[z], 1.0))
             y_rh[z] = ov_get(_KEY_RH[z], y_rh[z])
+        g_rst = p.duct_pressure_reset_gain_pa_s
+        if g_rst > 0.0:
+            # dynamic reset: from 410 Pa at each fan start, -g (0.9 - y_max) Pa/s, never below
+            # the static reset
+            # the reset restarts only when the fan starts after at least 30 min off; through a
+            # shorter stop (the model's fan stops between its completed warm-up and 06:00,
+            # BOPTEST's runs on into the occupied period) the reset goes on as if it ran
+            dp_rst = W((mode0 == _OFF) & (held >= 1800.0), 410.0, st.dp_reset)
+            dp_set_b = ops.maximum(dp_set_b, W(fan_sched, dp_rst, 410.0))
+            if commit:
+                st.dp_reset = ops.clip(dp_rst - g_rst * (0.9 - ops.max5(y_dam)) * dt, 50.0, 410.0)
+        dp_set = ov_get("hvac_oveAhu_dpSet_u", dp_set_b)
         vd = [_V_DES[z] * y_dam[z] for z in range(5)]
         s_coef = (vd[0] + vd[1] + vd[2] + vd[3] + vd[4]) / math.sqrt(dp_n)
         ks = p.fan_k_s_pa_s2_m6
         dp0 = p.fan_dp0_pa
+        dp_c = p.box_control_dp_pa
+        if dp_c > 0.0:
+            # pressure-independent boxes above dp_c: total flow a + l dp there
+            # (the excess of each box in proportion to its damper signal below its minimum
+            # flow ratio: a closed damper passes nothing)
+            w_ov = [_V_DES[z] * ops.minimum(y_dam[z] / _R_MIN[z], 1.0) for z in range(5)]
+            l_ov = p.box_overflow_per_pa * (w_ov[0] + w_ov[1] + w_ov[2] + w_ov[3] + w_ov[4])
+            a_ov = s_coef * math.sqrt(dp_c) - l_ov * dp_c
+
+        def dp_of_fan(y):  # noqa: ANN001, ANN202 - duct pressure at fan speed y
+            yy = y * y * dp0
+            dp_d = yy / (1.0 + ks * s_coef * s_coef)
+            if dp_c <= 0.0:
+                return dp_d
+            # dp + ks (a + l dp)^2 = y^2 dp0 (root > dp_c exactly when dp_d > dp_c)
+            c_q = yy - ks * a_ov * a_ov
+            b_q = 1.0 + 2.0 * ks * a_ov * l_ov
+            dp_i = 2.0 * c_q / (b_q + ops.sqrt_pos(b_q * b_q + 4.0 * ks * l_ov * l_ov * c_q))
+            return W(dp_d > dp_c, dp_i, dp_d)
+
         fan_ov = ov_get("hvac_oveAhu_yFan_u")
         if fan_ov is not None:
             y_fan = fan_ov
-            dp = y_fan * y_fan * dp0 / (1.0 + ks * s_coef * s_coef)
+            dp = dp_of_fan(y_fan)
             fan_on = True
         else:
             v_b = s_coef * ops.sqrt(dp_set)
+            if dp_c > 0.0:
+                v_b = W(dp_set > dp_c, a_ov + l_ov * dp_set, v_b)
             y_b = ops.sqrt((dp_set + ks * v_b * v_b) / dp0)
             out = (y_b < 0.1) | (y_b > 1.0)
             y_c = W(y_b < 0.1, 0.1, 1.0)
             y_fan = W(fan_sched, W(out, y_c, y_b), 0.0)
-            dp = W(fan_sched, W(out, y_c * y_c * dp0 / (1.0 + ks * s_coef * s_coef), dp_set), 0.0)
+            dp = W(fan_sched, W(out, dp_of_fan(y_c), dp_set), 0.0)
             fan_on = fan_sched
-        sq = ops.sqrt_pos(dp / dp_n)
-        vz = [vd[z] * sq for z in range(5)]
+        if dp_c > 0.0:
+            sq = ops.sqrt_pos(ops.minimum(dp, dp_c) / dp_n)
+            ex = p.box_overflow_per_pa * ops.maximum(dp - dp_c, 0.0)
+            vz = [vd[z] * sq + w_ov[z] * ex for z in range(5)]
+        else:
+            sq = ops.sqrt_pos(dp / dp_n)
+            vz = [vd[z] * sq for z in range(5)]
         v_tot = vz[0] + vz[1] + vz[2] + vz[3] + vz[4]
         m_tot = _RHO * v_tot
         flow = v_tot > 1e-9
@@ -1060,7 +1139,7 @@ class MultizoneModel:
                               [z.copy() for _ in range(5)], [z.copy() for _ in range(5)],
                               np.full(b, _OFF), t - 3600.0, z.copy(), np.full(b, 293.15),
                               np.full(b, -1.0), z.copy(), [z.copy() for _ in range(5)],
-                              [z.copy() for _ in range(5)])
+                              [z.copy() for _ in range(5)], np.full(b, 410.0))
 
     def run_batch(self, state: MultizoneState, times_s: np.ndarray,
                   weather: Mapping[str, np.ndarray], gains: Mapping[str, np.ndarray],

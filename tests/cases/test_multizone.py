@@ -314,14 +314,18 @@ def test_embedded_scenario_runs_through_the_emulator() -> None:
     assert k["ener_tot"] > 0.0 and k["cost_tot"] > 0.0 and k["pele_tot"] > 0.0
 
 
-@pytest.mark.parametrize("hysteresis_k", [0.0, 0.5])
-def test_batch_buildings_equal_single_buildings(bd: BoundaryData, hysteresis_k: float) -> None:
+@pytest.mark.parametrize("variant", [
+    {"heating_flow_hysteresis_k": 0.0},
+    {"heating_flow_hysteresis_k": 0.5},
+    {"duct_pressure_reset_gain_pa_s": 0.0, "box_control_dp_pa": 0.0},
+], ids=["default", "hysteresis", "static-c2-sqrt-boxes"])
+def test_batch_buildings_equal_single_buildings(bd: BoundaryData, variant: dict) -> None:
     """Each building of a lockstep batch gives exactly (bit for bit) the values of one
     MultizonePhysics driven through the same calls: winter night (warm-up, setback), summer
     afternoon (cooling coil, economiser), a spring morning; no override, then per-building
     overrides of a subset of the inputs including the fan speed, then other values (default
-    C1 and the heating-airflow hysteresis)."""
-    params = MultizoneParams.from_dict({"heating_flow_hysteresis_k": hysteresis_k})
+    C1, the heating-airflow hysteresis, the static C2 reset with pressure-dependent boxes)."""
+    params = MultizoneParams.from_dict(variant)
     starts = np.array([10 * 86400.0 + 4 * 3600.0, 199 * 86400.0 + 13 * 3600.0, 100 * 86400.0 + 8 * 3600.0])
     rng = np.random.default_rng(11)
     spec = get_spec(CASE)
@@ -444,7 +448,59 @@ def test_heating_airflow_hysteresis_holds_the_box_until_half_a_kelvin_above_set_
     ("chiller_capacity_w", -5.0, "chiller_capacity_w: expected a number >= 0"),
     ("reheat_valve_start", 1.0, r"reheat_valve_start: expected a heating-loop output in \[0, 1\)"),
     ("heating_flow_hysteresis_k", -0.1, r"heating_flow_hysteresis_k: expected a temperature difference in \[0, 5\] K"),
+    ("duct_pressure_reset_gain_pa_s", -0.5, r"duct_pressure_reset_gain_pa_s: expected a rate in \[0, 100\] Pa/s"),
+    ("box_control_dp_pa", 500.0, r"box_control_dp_pa: expected a duct pressure in \[0, 410\] Pa"),
+    ("box_overflow_per_pa", float("nan"), r"box_overflow_per_pa: expected a flow fraction per Pa"),
 ])
 def test_params_reject_out_of_range_values(field: str, value: float, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         MultizoneParams.from_dict({field: value})
+
+
+def test_duct_pressure_starts_at_410_pa_and_is_reset_down(bd: BoundaryData) -> None:
+    """C2 as in BOPTEST's ``results_initialize_initial``: the duct-pressure set point is 410 Pa
+    when the fan starts and falls to 50 Pa within ~25 min; BOPTEST's May mornings
+    (``results_typical_cool_day``) start the fan at 1-2 kW for the same reason."""
+    t0, t1 = 133 * 86400.0, 133 * 86400.0 + 7 * 3600.0   # 13 May, night to 07:00
+    a = _run(bd, t0, t1, step=3600.0)
+    dp = a["hvac_reaAhu_dp_sup_y"]
+    first = int(np.argmax(dp > 0.0))        # the fan starts (warm-up or 06:00)
+    assert first > 0 and np.all(dp[:first] == 0.0)
+    assert 390.0 < dp[first] <= 410.0 and a["hvac_reaAhu_PFanSup_y"][first] > 2000.0
+    t = a["time"] - a["time"][first]
+    run = (t >= 0.0) & (dp > 0.0)
+    assert np.all(np.diff(dp[run][: int(np.argmin(dp[run] > 50.0 + 1e-9)) + 1]) < 0.0)
+    assert dp[np.argmin(np.abs(t - 600.0))] > 150.0
+    assert np.all(dp[(t >= 1800.0) & (dp > 0.0)] == pytest.approx(50.0))
+    # gain 0: the static reset alone, 50 Pa from the start
+    ph = MultizonePhysics(MultizoneParams.from_dict({"duct_pressure_reset_gain_pa_s": 0.0}))
+    ph.reset(t0, bd)
+    b = ph.simulate(t0, t1, {}, bd)["hvac_reaAhu_dp_sup_y"]
+    assert np.all(b[b > 0.0] == pytest.approx(50.0)) and np.any(b > 0.0)
+
+
+def test_pressure_independent_boxes_above_50_pa() -> None:
+    """Above ``box_control_dp_pa`` the boxes hold their flow set point plus an excess that
+    grows with the duct pressure (BOPTEST: 1.58 x the 0.3 set point at 360 Pa, not the
+    2.8 x of a pressure-dependent damper); the fan curve is met at the solved pressure."""
+    def run(params: MultizoneParams, fan: float) -> dict[str, float]:
+        emu = EmbeddedEmulator(MultizonePhysics(params))
+        emu.initialize(10 * 86400.0 + 36000.0, 86400.0)   # January, 10:00
+        dam = {f"hvac_oveZonAct{c}_yDam_{k}": v for c in CAP.values()
+               for k, v in (("u", 0.3), ("activate", 1))}
+        return emu.advance({**dam, "hvac_oveAhu_yFan_u": fan, "hvac_oveAhu_yFan_activate": 1})
+
+    p = MultizoneParams()
+    s = run(p, 0.817)
+    dp, v = s["hvac_reaAhu_dp_sup_y"], s["hvac_reaAhu_V_flow_sup_y"]
+    assert 250.0 < dp < 410.0
+    assert dp + p.fan_k_s_pa_s2_m6 * v * v == pytest.approx(0.817 ** 2 * p.fan_dp0_pa)
+    ratio = s["hvac_reaZonSou_V_flow_y"] / (0.3 * 0.94795)
+    want = np.sqrt(p.box_control_dp_pa / p.dp_nominal_pa) + p.box_overflow_per_pa * (
+        dp - p.box_control_dp_pa) / 0.3 * min(0.3 / (1.5 * 0.11028 / 0.94795), 1.0)
+    assert ratio == pytest.approx(want) and 1.3 < ratio < 1.7
+    # box_control_dp_pa = 0: pressure-dependent dampers at every pressure (sqrt law)
+    q = MultizoneParams.from_dict({"box_control_dp_pa": 0.0})
+    s = run(q, 0.817)
+    ratio = s["hvac_reaZonSou_V_flow_y"] / (0.3 * 0.94795)
+    assert ratio == pytest.approx(np.sqrt(s["hvac_reaAhu_dp_sup_y"] / q.dp_nominal_pa)) and ratio > 1.8
