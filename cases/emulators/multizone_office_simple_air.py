@@ -44,8 +44,10 @@ HVAC (static maps, except the two lags):
   ``V_z = V_des,z (y_dam,z sqrt(dp_c / dp_n) + c min(y_dam,z / r_min,z, 1) (dp - dp_c))``
   (``c = box_overflow_per_pa``; BOPTEST's boxes pass 1.58 x their 0.3 set point at 360 Pa);
   reheat ``Q_rh = y_rh,act k_rh Q_rh,des`` (discharge at most 45 degC), where the effective
-  signal follows the valve signal, ``tau_rh dy_rh,act/dt = y_rh - y_rh,act`` (valve, coil and
-  discharge duct; ``reheat_time_constant_s``);
+  signal follows the valve/coil characteristic of the valve signal,
+  ``tau_rh dy_rh,act/dt = f(y_rh) - y_rh,act`` (valve, coil and discharge duct;
+  ``reheat_time_constant_s``), ``f(y) = (1 - b) y + b (1 - exp(-y / y_q))``
+  (``reheat_valve_quick_fraction``, ``reheat_valve_quick_signal``; ``b = 0``: linear);
   ``T_dis = T_sup + Q_rh / (rho c_p V_z)``.
 * Fan/duct: ``dp_fan = dp + k_s V^2 = y_fan^2 dp_0``; so a commanded fan speed gives
   ``dp = y_fan^2 dp_0 / (1 + k_s S^2)`` with ``S = sum V_des y_dam / sqrt(dp_n)`` (above
@@ -259,6 +261,8 @@ PRIOR_PARAMS: dict[str, float] = {
     "duct_pressure_reset_gain_pa_s": 0.39,
     "box_control_dp_pa": 50.0,
     "box_overflow_per_pa": 5.2e-4,
+    "reheat_valve_quick_fraction": 0.0,
+    "reheat_valve_quick_signal": 0.0033,
 }
 
 
@@ -346,6 +350,14 @@ class MultizoneParams:
         ``c`` above: flow in excess of the set point per Pa above ``box_control_dp_pa``, as a
         fraction of the design flow (BOPTEST's boxes at 360 Pa pass 1.58 x the 0.3 set point,
         at 50 Pa 1.04 x: 5.2e-4 /Pa).
+    reheat_valve_quick_fraction : float
+        ``b`` of the reheat valve/coil characteristic ``f(y) = (1 - b) y + b (1 - exp(-y /
+        y_q))`` (reheat heat ``k_rh Q_rh,des f(y)``): the share of the reheat capacity that the
+        first few percent of valve travel give (BOPTEST's ``results_set_scenario`` and
+        ``results_initialize_*``: 0.16 ``Q_rh,des`` at a valve signal of 0.005-0.01, 0.23 at
+        0.02-0.05, then linear); 0: a linear valve.
+    reheat_valve_quick_signal : float
+        ``y_q`` above: the valve signal (> 0) over which the quick part opens.
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -375,6 +387,8 @@ class MultizoneParams:
     duct_pressure_reset_gain_pa_s: float = _CAL["duct_pressure_reset_gain_pa_s"]
     box_control_dp_pa: float = _CAL["box_control_dp_pa"]
     box_overflow_per_pa: float = _CAL["box_overflow_per_pa"]
+    reheat_valve_quick_fraction: float = _CAL["reheat_valve_quick_fraction"]
+    reheat_valve_quick_signal: float = _CAL["reheat_valve_quick_signal"]
 
     def __post_init__(self) -> None:
         for name in ("coil_time_constant_s", "reheat_time_constant_s", "chiller_capacity_w"):
@@ -395,6 +409,12 @@ class MultizoneParams:
         if not 0.0 <= self.box_overflow_per_pa <= 0.01:
             raise ValueError("box_overflow_per_pa: expected a flow fraction per Pa in [0, 0.01], "
                              f"received {self.box_overflow_per_pa!r}")
+        if not 0.0 <= self.reheat_valve_quick_fraction <= 1.0:
+            raise ValueError("reheat_valve_quick_fraction: expected a share of the reheat capacity "
+                             f"in [0, 1] (0: linear valve), received {self.reheat_valve_quick_fraction!r}")
+        if not 0.0 < self.reheat_valve_quick_signal <= 1.0:
+            raise ValueError("reheat_valve_quick_signal: expected a valve signal in (0, 1], "
+                             f"received {self.reheat_valve_quick_signal!r}")
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
@@ -972,6 +992,8 @@ class MultizoneModel:
         t_dis = [0.0] * 5
         q_rh_tot = 0.0
         kr = p.reheat_gain
+        b_q = p.reheat_valve_quick_fraction
+        inv_yq = 1.0 / p.reheat_valve_quick_signal
         inf_fac = p.infiltration_ach_per_h / 3600.0 * wind / 4.0
         for z in range(5):
             v = vz[z]
@@ -980,7 +1002,11 @@ class MultizoneModel:
             # effective reheat signal (state) lagging the valve signal: decays[3]
             y_act = st.y_rh_act[z]
             if commit:
-                st.y_rh_act[z] = y_act + (y_rh[z] - y_act) * decays[3]
+                # valve/coil characteristic f(y_rh) (linear when b_q = 0), then the lag
+                y_f = y_rh[z]
+                if b_q > 0.0:
+                    y_f = (1.0 - b_q) * y_f + b_q * (1.0 - ops.exp(-ops.maximum(y_f, 0.0) * inv_yq))
+                st.y_rh_act[z] = y_act + (y_f - y_act) * decays[3]
             q_rh = y_act * kr * _Q_RH_DES[z]
             lim = mc * (_T_HW - t_sup)
             q_rh = W(vpos, W(q_rh > lim, W(lim > 0.0, lim, 0.0), q_rh), 0.0)

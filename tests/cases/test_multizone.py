@@ -451,6 +451,8 @@ def test_heating_airflow_hysteresis_holds_the_box_until_half_a_kelvin_above_set_
     ("duct_pressure_reset_gain_pa_s", -0.5, r"duct_pressure_reset_gain_pa_s: expected a rate in \[0, 100\] Pa/s"),
     ("box_control_dp_pa", 500.0, r"box_control_dp_pa: expected a duct pressure in \[0, 410\] Pa"),
     ("box_overflow_per_pa", float("nan"), r"box_overflow_per_pa: expected a flow fraction per Pa"),
+    ("reheat_valve_quick_fraction", 1.5, r"reheat_valve_quick_fraction: expected a share of the reheat capacity in \[0, 1\]"),
+    ("reheat_valve_quick_signal", 0.0, r"reheat_valve_quick_signal: expected a valve signal in \(0, 1\]"),
 ])
 def test_params_reject_out_of_range_values(field: str, value: float, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -504,3 +506,29 @@ def test_pressure_independent_boxes_above_50_pa() -> None:
     s = run(q, 0.817)
     ratio = s["hvac_reaZonSou_V_flow_y"] / (0.3 * 0.94795)
     assert ratio == pytest.approx(np.sqrt(s["hvac_reaAhu_dp_sup_y"] / q.dp_nominal_pa)) and ratio > 1.8
+
+
+@pytest.mark.parametrize("quick", [0.0, 0.104])
+def test_reheat_valve_characteristic(quick: float) -> None:
+    """Reheat heat ``k_rh Q_rh,des f(y)`` with ``f(y) = (1 - b) y + b (1 - exp(-y / y_q))``
+    (BOPTEST: 0.16 ``Q_rh,des`` already at a valve signal of 0.005-0.01); ``b = 0`` linear."""
+    params = MultizoneParams.from_dict({"reheat_valve_quick_fraction": quick})
+
+    def heat(valve: float) -> float:
+        emu = EmbeddedEmulator(MultizonePhysics(params))
+        emu.initialize(10 * 86400.0 + 36000.0, 86400.0)   # January, 10:00
+        emu.set_step(7200.0)                               # >> reheat_time_constant_s
+        s = emu.advance({"hvac_oveZonActSou_yReaHea_u": valve,
+                         "hvac_oveZonActSou_yReaHea_activate": 1})
+        return 1.2 * 1006.0 * s["hvac_reaZonSou_V_flow_y"] * (
+            s["hvac_reaZonSou_TSup_y"] - s["hvac_reaAhu_TSup_y"])
+
+    def f(y: float) -> float:
+        return (1.0 - quick) * y + quick * (1.0 - np.exp(-y / params.reheat_valve_quick_signal))
+
+    q_des = params.reheat_gain * 6.87e3
+    assert heat(0.0) == pytest.approx(0.0, abs=1.0)
+    for y in (0.01, 0.2):
+        assert heat(y) == pytest.approx(q_des * f(y), rel=2e-3)
+    if quick > 0.0:
+        assert heat(0.01) > 8.0 * 0.01 * q_des
