@@ -389,7 +389,7 @@ def _write_markdown(params: MultizoneParams, series: dict[str, dict[str, float]]
         "`metrics.json` beside it).",
         "",
         "The model is a reduced-order RC + static-HVAC model (two first-order lags: AHU coil "
-        "section, terminal reheat) written for this project, not "
+        "section, terminal reheat; a duct-pressure start-up ramp) written for this project, not "
         "BOPTEST's Modelica model; the numbers below say how close it is under BOPTEST's "
         "baseline control. Targets (issue 4): zone RMSE <= 0.8 K per zone on each reference "
         "series; annual heating/cooling within +-15 % of `sim_heat_cool.csv`; baseline "
