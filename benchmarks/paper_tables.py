@@ -46,7 +46,7 @@ from surrogates import (
     load,
 )
 from surrogates.evaluate import output_ranges, rollout_errors
-from surrogates.training import make_windows, train
+from surrogates.training import make_windows, resolve_device, train
 
 GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
 
@@ -83,15 +83,24 @@ def _train_config(ds: TrajectoryDataset, H: int, a: argparse.Namespace) -> Train
 
 
 def _finetune(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], tc: TrainConfig,
-              path: str) -> Surrogate:
+              path: str, minmax_weights: bool = False) -> Surrogate:
     """Continue training the saved model ``path`` (its config, normalisation and weights) with ``tc``."""
     m = load(path)
     if m.config.kind != kind or m.config.lags != tuple(lags):
         raise SystemExit(f"--init: expected a {kind} {tuple(lags)} model, received {m.config.kind} {m.config.lags} ({path})")
-    module = m._check_fitted()
+    for field, have, want in (("output_names", m.output_names_, ds.output_names),
+                              ("input_names", m.input_names_, ds.input_names),
+                              ("disturbance_names", m.disturbance_names_, ds.disturbance_names)):
+        if tuple(have) != tuple(want):
+            raise SystemExit(f"--init: the model's {field} must equal the dataset's (same --time-of-day setting?): "
+                             f"expected {tuple(want)}, received {tuple(have)} ({path})")
+    if minmax_weights:  # weights from the loaded model's own output scale
+        tc = dataclasses.replace(tc, output_weights=tuple(float(v) for v in (m.normalizer_.y_scale / output_ranges(ds)) ** 2))
+    dev = resolve_device(tc.device)
+    module = m._check_fitted().to(dev)
     tr, va = ds.select("train"), ds.select("val")
-    w = make_windows(module, tr.y, tr.u, tr.d, lags, tc.rollout_horizon)
-    wv = make_windows(module, va.y, va.u, va.d, lags, int(tc.val_horizon or 1))
+    w = make_windows(module, tr.y, tr.u, tr.d, lags, tc.rollout_horizon, device=dev)
+    wv = make_windows(module, va.y, va.u, va.d, lags, int(tc.val_horizon or 1), device=dev)
     m.history_ = train(module, w, wv, tc)
     m.metadata_ = {**getattr(m, "metadata_", {}), "finetune": {
         "init": str(path), "train_config": {k: getattr(tc, k) for k in tc.__dataclass_fields__},
@@ -105,7 +114,7 @@ def _scores(m: Surrogate, ds: TrajectoryDataset, stride: int) -> tuple[dict, dic
     rng = output_ranges(ds)
     to_z = (rng / m.normalizer_.y_scale) ** 2  # min-max squared error -> the model's z units
     idx = [ds.output_names.index(n) for n in _temperatures(ds)]
-    res, res_mm, res_t, test = {}, {}, {}, np.zeros((40, len(rng)))
+    res, res_mm, res_t, test = {}, {}, {}, np.full((40, len(rng)), np.nan)  # NaN: no test split
     for split in ("train", "val", "test"):
         if split in ds.split:
             e = rollout_errors(m, ds.select(split), 40, stride, scale=rng)
@@ -127,7 +136,7 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
         delta = tuple(ds.units.get(n) == "K" for n in ds.output_names)
     t = time.perf_counter()
     if a.init and kind != "linear":
-        m = _finetune(ds, kind, lags, tc, a.init)
+        m = _finetune(ds, kind, lags, tc, a.init, minmax_weights=a.weights == "minmax")
     else:
         m = Surrogate(SurrogateConfig(kind, lags=lags, seed=a.seed, predict_delta=delta)).fit(ds, tc)
     fit_s = time.perf_counter() - t
@@ -135,7 +144,7 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
     info = {"kind": kind, "lags": list(lags), "fit_s": fit_s, "epochs_run": len(m.history_.train_loss),
             "best_epoch": m.history_.best_epoch, "s_per_epoch": m.history_.seconds_per_epoch,
             "rollout_horizon": H, "predict_delta": list(m.config.predict_delta) if isinstance(m.config.predict_delta, tuple)
-            else m.config.predict_delta, "init": a.init, "mse": res, "mse_minmax": res_mm,
+            else m.config.predict_delta, "init": a.init if kind != "linear" else None, "mse": res, "mse_minmax": res_mm,
             "mse_minmax_temperatures": res_t, "temperatures": _temperatures(ds),
             "test_minmax_per_output": dict(zip(ds.output_names, map(float, br.mean(axis=0)))),
             "test_minmax_per_step": {h: float(br[h - 1].mean()) for h in (1, 5, 10, 20, 40)}}

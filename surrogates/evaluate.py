@@ -285,8 +285,9 @@ def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon:
     """
     rows = [(f"{m.config.kind} {m.config.lags}", evaluate(m, dataset, horizon, stride, units, outputs)) for m in models]
     title = f"{horizon}-step rollout MSE ({units} units), {dataset.metadata.get('case', '')}"
-    if outputs is not None:
-        title += f", outputs {', '.join(map(str, outputs))}"
+    if outputs is not None and models:
+        names = tuple(models[0].output_names_)
+        title += f", outputs {', '.join(names[i] for i in _output_index(models[0], outputs))}"
     return format_table(rows, title)
 
 

@@ -168,6 +168,8 @@ class Surrogate:
         tr = dataset.select("train")
         va = dataset.select("val") if "val" in dataset.split else None
         ny, nu, nd = tr.sizes
+        if cfg.output_weights is not None and len(cfg.output_weights) != ny:
+            raise SurrogateError(f"output_weights: expected {ny} weights (one per output), received {len(cfg.output_weights)}")
         norm = Normalizer.fit(tr.y, tr.u, tr.d, self.config.normalization)
         module = PhysicalModel(build_network(self.config, ny, nu, nd), norm)
         dev = resolve_device(cfg.device)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -148,8 +149,10 @@ class TrainConfig:
         if self.output_weights is not None:
             ow = self.output_weights
             try:
+                if isinstance(ow, (str, bytes)) or isinstance(ow, Mapping):
+                    raise TypeError
                 vals = tuple(float(v) for v in ow)
-            except TypeError:
+            except (TypeError, ValueError):
                 raise SurrogateError(f"output_weights: expected None or a tuple of numbers, received {ow!r}") from None
             if (not vals or any(isinstance(v, bool) for v in ow) or not all(math.isfinite(v) and v >= 0 for v in vals)
                     or sum(vals) == 0):
@@ -313,7 +316,8 @@ def _scheduler(opt: torch.optim.Optimizer, config: TrainConfig) -> object | None
     if config.lr_schedule == "step":
         return sched.StepLR(opt, step_size=int(config.lr_step), gamma=config.lr_gamma)
     if config.lr_schedule == "plateau":
-        return sched.ReduceLROnPlateau(opt, factor=config.lr_gamma, patience=int(config.lr_step), min_lr=config.lr_min)
+        # torch lowers the rate after ``patience + 1`` epochs without improvement
+        return sched.ReduceLROnPlateau(opt, factor=config.lr_gamma, patience=int(config.lr_step) - 1, min_lr=config.lr_min)
     return None
 
 
@@ -381,12 +385,18 @@ def train(
         if not math.isfinite(tr):
             raise SurrogateError(f"training diverged at epoch {epoch}: train loss {tr}; lower lr (received {config.lr})")
         lr_now = hist.lr[-1]
+        # without a validation split the yardstick is the training loss, whose horizon grows during
+        # the warm-up: losses of different horizons are not compared (latest weights kept until then)
+        comparable = val_windows is not None or H == config.rollout_horizon
         if sched is not None:
-            if config.lr_schedule == "plateau":
-                sched.step(va)
-            else:
+            if config.lr_schedule != "plateau":
                 sched.step()
-        if va < hist.best_val_loss:
+            elif comparable:
+                sched.step(va)
+        if not comparable:
+            hist.best_val_loss, hist.best_epoch, since_best = math.inf, epoch, 0
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        elif va < hist.best_val_loss:
             hist.best_val_loss, hist.best_epoch, since_best = va, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:

@@ -68,11 +68,34 @@ def test_cosine_and_step_schedules(tiny_ds):
     np.testing.assert_allclose(h.lr, [1e-3, 1e-3, 1e-4, 1e-4, 1e-5])
 
 
-def test_plateau_schedule_decays_without_improvement(tiny_ds):
-    h = _fit(tiny_ds, epochs=6, lr=1.0, lr_schedule="plateau", lr_step=1, lr_gamma=0.5, lr_min=0.1, patience=None,
+def test_plateau_schedule_decays_without_improvement(tiny_ds, monkeypatch):
+    import surrogates.training as training
+
+    monkeypatch.setattr(training, "_eval_loss", lambda *a, **k: 1.0)  # the validation loss never improves
+    h = _fit(tiny_ds, epochs=7, lr=1.0, lr_schedule="plateau", lr_step=2, lr_gamma=0.5, lr_min=0.3, patience=None,
              grad_clip=1e-3).history_
-    assert h.lr[0] == 1.0 and min(h.lr) >= 0.1
-    assert len(h.lr) == 6
+    # epoch 0 sets the best; lowered after every lr_step = 2 epochs without improvement; floor lr_min
+    np.testing.assert_allclose(h.lr, [1.0, 1.0, 1.0, 0.5, 0.5, 0.3, 0.3])
+
+
+def test_warmup_without_validation_split_compares_full_horizon_losses_only(tiny_ds):
+    import torch
+
+    from surrogates.models import Normalizer, PhysicalModel, build_network
+    from surrogates.training import make_windows, train
+
+    cfg = SurrogateConfig("mlp", lags=(2, 2, 1), seed=3, predict_delta=(True, False), **TINY)
+    tr = tiny_ds.select("train")
+    ny, nu, nd = tr.sizes
+    mod = PhysicalModel(build_network(cfg, ny, nu, nd), Normalizer.fit(tr.y, tr.u, tr.d, cfg.normalization))
+    w = make_windows(mod, tr.y, tr.u, tr.d, cfg.lags, 6, device=torch.device("cpu"))
+    h = train(mod, w, None, TrainConfig(epochs=6, rollout_horizon=6, horizon_warmup=4, patience=1, lr=1e-300,
+                                        batch_size=32, windows_per_epoch=64, progress=False))
+    # weights frozen (lr 1e-300): the loss grows with the horizon, so the one-step loss of epoch 0 is
+    # smaller than any 6-step loss: it must neither be kept as the
+    # best nor stop the run before the full horizon is reached
+    assert h.horizon[:4] == [1, 3, 4, 6]
+    assert h.best_epoch >= 3 and len(h.train_loss) >= 4
 
 
 def test_grad_clip_limits_the_update(tiny_ds):
