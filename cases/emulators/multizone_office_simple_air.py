@@ -2,8 +2,9 @@
 
 A lumped-parameter model written for this project, calibrated against BOPTEST's reference
 results (``docs/calibration/multizone_office_simple_air.md``). It is *not* the Modelica model:
-the envelope is an RC network, the HVAC components are static maps (two first-order lags: the
-AHU coil section and the terminal reheat) and the baseline loops
+the envelope is an RC network, the HVAC components are static maps with a few states (first-order
+lags of the AHU coil section and the terminal reheat, the dynamic duct-pressure reset, an optional
+heating-airflow hysteresis flag per zone) and the baseline loops
 C1-C3 are simplified (ideal sequencing where BOPTEST has PI loops on fast variables).
 
 Model
@@ -37,7 +38,7 @@ Humidity (latent coil load only): ``w_ret = w_sup + sum Q_lat / (m h_fg)``,
 ``w_mix = f_oa w_out + (1 - f_oa) w_ret``, the cooling coil dries the air to saturation at
 ``T_sup - 1 K``.
 
-HVAC (static maps, except the two lags):
+HVAC (static maps, except the two lags, the duct-pressure reset and the hysteresis flags):
 
 * VAV boxes: ``V_z = V_des,z y_dam,z sqrt(dp / dp_n)`` up to ``dp_c`` (``box_control_dp_pa``,
   50 Pa), above it pressure-independent with an excess flow growing with the pressure,
@@ -337,7 +338,7 @@ class MultizoneParams:
         reheat calibration 0.5 K overheats the shoulder season, see the calibration report).
     duct_pressure_reset_gain_pa_s : float
         Rate (Pa/s per unit of damper error) of the dynamic C2 duct-pressure reset: the set
-        point starts at 410 Pa whenever the fan starts and moves by ``-g (0.9 - y_max)`` per
+        point starts at 410 Pa when the fan starts after at least 30 min off and moves by ``-g (0.9 - y_max)`` per
         second (``y_max`` the most open damper signal) within [50, 410] Pa, never below the
         static reset (BOPTEST's ``results_initialize_initial``: 410 -> 50 Pa in ~25 min after
         the 05:31 fan start with the dampers at 0.3); 0: the static reset alone.

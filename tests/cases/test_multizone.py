@@ -318,7 +318,8 @@ def test_embedded_scenario_runs_through_the_emulator() -> None:
     {"heating_flow_hysteresis_k": 0.0},
     {"heating_flow_hysteresis_k": 0.5},
     {"duct_pressure_reset_gain_pa_s": 0.0, "box_control_dp_pa": 0.0},
-], ids=["default", "hysteresis", "static-c2-sqrt-boxes"])
+    {"reheat_valve_quick_fraction": 0.104, "heating_flow_hysteresis_k": 0.5},
+], ids=["default", "hysteresis", "static-c2-sqrt-boxes", "quick-valve-hysteresis"])
 def test_batch_buildings_equal_single_buildings(bd: BoundaryData, variant: dict) -> None:
     """Each building of a lockstep batch gives exactly (bit for bit) the values of one
     MultizonePhysics driven through the same calls: winter night (warm-up, setback), summer
