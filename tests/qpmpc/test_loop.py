@@ -320,3 +320,14 @@ def test_run_from_a_start_time(form) -> None:
         run_closed_loop(make_emulator(CASE), form, _controller(form), start_time_s=0.0, warmup_s=0.0)
     with pytest.raises(ProblemError, match="start_time_s: expected a start time"):
         run_closed_loop(make_emulator(CASE), form, _controller(form), steps=2)
+
+
+def test_loop_sqp_settings_are_made_in_one_place() -> None:
+    from qpmpc.loop.planners import LOOP_SQP, loop_sqp
+
+    assert loop_sqp() == LOOP_SQP
+    tr = loop_sqp(0.05, max_iter=2)
+    assert (tr.max_iter, tr.trust_radius, tr.trust_relative, tr.trust_adapt) == (2, 0.05, True, True)
+    assert tr.tol_decrease == LOOP_SQP.tol_decrease
+    with pytest.raises(ProblemError):
+        loop_sqp(-0.1)
