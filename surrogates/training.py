@@ -149,7 +149,7 @@ class TrainConfig:
         if self.output_weights is not None:
             ow = self.output_weights
             try:
-                if isinstance(ow, (str, bytes)) or isinstance(ow, Mapping):
+                if isinstance(ow, (str, bytes, Mapping)):  # iterable, but not a sequence of weights
                     raise TypeError
                 vals = tuple(float(v) for v in ow)
             except (TypeError, ValueError):
