@@ -398,24 +398,18 @@ class MultizoneParams:
                 raise ValueError(f"{name}: expected a number >= 0 (0: off), received {v!r}")
         if not 0.0 <= self.reheat_valve_start < 1.0:
             raise ValueError(f"reheat_valve_start: expected a heating-loop output in [0, 1), received {self.reheat_valve_start!r}")
-        if not 0.0 <= self.heating_flow_hysteresis_k <= 5.0:
-            raise ValueError("heating_flow_hysteresis_k: expected a temperature difference in "
-                             f"[0, 5] K, received {self.heating_flow_hysteresis_k!r}")
-        if not 0.0 <= self.duct_pressure_reset_gain_pa_s <= 100.0:
-            raise ValueError("duct_pressure_reset_gain_pa_s: expected a rate in [0, 100] Pa/s "
-                             f"(0: static reset), received {self.duct_pressure_reset_gain_pa_s!r}")
-        if not 0.0 <= self.box_control_dp_pa <= 410.0:
-            raise ValueError("box_control_dp_pa: expected a duct pressure in [0, 410] Pa "
-                             f"(0: pressure-dependent boxes), received {self.box_control_dp_pa!r}")
-        if not 0.0 <= self.box_overflow_per_pa <= 0.01:
-            raise ValueError("box_overflow_per_pa: expected a flow fraction per Pa in [0, 0.01], "
-                             f"received {self.box_overflow_per_pa!r}")
-        if not 0.0 <= self.reheat_valve_quick_fraction <= 1.0:
-            raise ValueError("reheat_valve_quick_fraction: expected a share of the reheat capacity "
-                             f"in [0, 1] (0: linear valve), received {self.reheat_valve_quick_fraction!r}")
-        if not 0.0 < self.reheat_valve_quick_signal <= 1.0:
-            raise ValueError("reheat_valve_quick_signal: expected a valve signal in (0, 1], "
-                             f"received {self.reheat_valve_quick_signal!r}")
+        # field, admitted range [low, high] ((low, high] for the valve signal), what the message says
+        for name, low, high, what in (
+                ("heating_flow_hysteresis_k", 0.0, 5.0, "a temperature difference in [0, 5] K"),
+                ("duct_pressure_reset_gain_pa_s", 0.0, 100.0, "a rate in [0, 100] Pa/s (0: static reset)"),
+                ("box_control_dp_pa", 0.0, 410.0, "a duct pressure in [0, 410] Pa (0: pressure-dependent boxes)"),
+                ("box_overflow_per_pa", 0.0, 0.01, "a flow fraction per Pa in [0, 0.01]"),
+                ("reheat_valve_quick_fraction", 0.0, 1.0, "a share of the reheat capacity in [0, 1] (0: linear valve)"),
+                ("reheat_valve_quick_signal", 0.0, 1.0, "a valve signal in (0, 1]")):
+            v = getattr(self, name)
+            open_low = name == "reheat_valve_quick_signal"
+            if not ((v > low if open_low else v >= low) and v <= high):
+                raise ValueError(f"{name}: expected {what}, received {v!r}")
 
     def to_dict(self) -> dict[str, float]:
         """Parameters as a plain ``dict``."""
