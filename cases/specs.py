@@ -158,7 +158,9 @@ class CaseSpec:
         supply-air temperature the paper bounds.
     disturbances : tuple[str, ...]
         Default disturbance forecast points ``d``: TDryBul, the three short-wave radiation
-        components, and per zone the internal gains and occupancy.
+        components, and per zone the internal gains and occupancy.  A model may also take the
+        derived clock signals ``tod_sin``, ``tod_cos`` (:mod:`cases.clock`), which are computed
+        from the simulation time rather than read as forecast points.
     output_bounds : Mapping[str, tuple[float, float]]
         Constant bounds of non-comfort outputs (K), e.g. multizone ``hvac_reaAhu_TSup_y`` in
         [5, 20] degC as in the paper; comfort bounds come from the forecast points instead.
