@@ -44,24 +44,12 @@ from surrogates import (
     format_table,
     generate_dataset,
     load,
+    with_time_of_day,
 )
 from surrogates.evaluate import output_ranges, rollout_errors
 from surrogates.training import make_windows, resolve_device, train
 
 GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
-
-
-def with_time_of_day(ds: TrajectoryDataset) -> TrajectoryDataset:
-    """``ds`` with two more disturbances, ``sin`` and ``cos`` of the time of day at each step's start.
-
-    The emulators' baseline controllers switch modes on the clock (multizone: occupied
-    06:00-19:00, warm-up / pre-cool 05:30-06:00), which no output, input or weather/gain
-    disturbance shows; the time of day is known in advance, like a forecast.
-    """
-    phase = 2.0 * np.pi * (np.asarray(ds.time_s)[:, :-1] % 86400.0) / 86400.0
-    d = np.concatenate([ds.d, np.sin(phase)[..., None], np.cos(phase)[..., None]], axis=-1)
-    return dataclasses.replace(ds, d=d, disturbance_names=tuple(ds.disturbance_names) + ("tod_sin", "tod_cos"),
-                               units={**dict(ds.units), "tod_sin": "1", "tod_cos": "1"})
 
 
 def _temperatures(ds: TrajectoryDataset) -> list[str]:
@@ -206,7 +194,8 @@ def main() -> None:
     ap.add_argument("--weights", choices=("equal", "minmax"), default="equal",
                     help="per-output loss weights: equal (z units) or (std/range)^2 (the min-max metric)")
     ap.add_argument("--time-of-day", action="store_true",
-                    help="add sin/cos of the time of day as two more disturbances (models and evaluation)")
+                    help="add sin/cos of the time of day (tod_sin, tod_cos: surrogates.with_time_of_day) as two more "
+                         "disturbances (models and evaluation); a dataset that has them already is used as it is")
     ap.add_argument("--init", default=None, help="continue training this saved model (same kind and lags)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)

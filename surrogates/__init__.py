@@ -19,6 +19,7 @@ from surrogates.data import (
     generate_batch,
     generate_dataset,
     generate_trajectory,
+    with_time_of_day,
 )
 from surrogates.errors import NotFittedError, SurrogateError
 from surrogates.evaluate import (
@@ -63,4 +64,5 @@ __all__ = [
     "plot_predictions",
     "rollout_mse",
     "save",
+    "with_time_of_day",
 ]

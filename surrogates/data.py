@@ -11,6 +11,11 @@ Protocol (the paper's, DESIGN section 7): for trajectory ``k = 0..K-1``
    ``d[0..T-1]`` (the forecast points the MPC later uses, read once per trajectory from the
    emulator's deterministic forecast) and extra forecast points (comfort bounds).
 
+Disturbances may also name the derived clock signals of :mod:`cases.clock` (``tod_sin``,
+``tod_cos``: sin/cos of :math:`2\pi (t \bmod 86400)/86400` of each step's start time ``t``, the
+recorded ``time_s[:, :-1]``); they are computed, never requested from the emulator.
+:func:`with_time_of_day` adds them to a dataset generated without them, with the same values.
+
 Trajectories are split into train/val/test **by trajectory** (seeded permutation, so every split
 spans the seasons). Each trajectory is written atomically (temporary file + ``os.replace``) as
 soon as it is done: a killed run resumes with the finished ones kept, and a half-written file
@@ -31,7 +36,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +54,7 @@ __all__ = [
     "generate_batch",
     "generate_dataset",
     "generate_trajectory",
+    "with_time_of_day",
 ]
 
 #: Version of the on-disk dataset format.
@@ -184,6 +190,61 @@ class TrajectoryDataset:
                        tuple(meta["extra_names"]), meta["metadata"])
 
 
+def with_time_of_day(dataset: TrajectoryDataset, names: Sequence[str] | None = None) -> TrajectoryDataset:
+    r"""``dataset`` with the derived clock disturbances appended (for data generated without them).
+
+    ``tod_sin``, ``tod_cos`` (:mod:`cases.clock`) are sin/cos of
+    :math:`2\pi (t \bmod 86400) / 86400` with ``t = time_s[:, :-1]`` the start time of each
+    step (s since 1 January 00:00), unit ``"1"``: exactly what :func:`generate_dataset` records
+    when they are among ``GenerationConfig.disturbances``. Names the dataset already has are
+    left as they are (calling this twice adds nothing).
+
+    Parameters
+    ----------
+    dataset : TrajectoryDataset
+    names : sequence of str, optional
+        Clock signals to add, in this order; default ``("tod_sin", "tod_cos")``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ds = TrajectoryDataset(np.zeros((1, 3, 1)), np.zeros((1, 2, 1)), np.zeros((1, 2, 0)),
+    ...                        [[0.0, 21600.0, 43200.0]], ("train",), ("y",), ("u",), ())
+    >>> tod = with_time_of_day(ds)
+    >>> tod.disturbance_names, (tod.d[0].round(12) + 0.0).tolist(), tod.units["tod_sin"]
+    (('tod_sin', 'tod_cos'), [[0.0, 1.0], [1.0, 0.0]], '1')
+    """
+    from cases.clock import CLOCK_SIGNALS, TIME_OF_DAY, clock_values
+
+    if not isinstance(dataset, TrajectoryDataset):
+        raise SurrogateError(f"dataset: expected a TrajectoryDataset, received {type(dataset).__name__}")
+    if names is None:
+        wanted = list(TIME_OF_DAY)
+    elif isinstance(names, str) or not all(isinstance(n, str) for n in names):
+        raise SurrogateError(f"names: expected a sequence of clock signal names, received {names!r}")
+    else:
+        wanted = list(names)
+    bad = [n for n in wanted if n not in CLOCK_SIGNALS]
+    if bad:
+        raise SurrogateError(f"names: expected clock signals {list(CLOCK_SIGNALS)}, received unknown {bad}")
+    new = [n for n in dict.fromkeys(wanted) if n not in dataset.disturbance_names]
+    if not new:
+        return dataset
+    d = np.concatenate([dataset.d, clock_values(new, dataset.time_s[:, :-1])], axis=-1)
+    names_all = tuple(dataset.disturbance_names) + tuple(new)
+    meta = dict(dataset.metadata)
+    meta["derived_disturbances"] = {**dict(meta.get("derived_disturbances", {})), **_clock_metadata(new)}
+    return replace(dataset, d=d, disturbance_names=names_all,
+                   units={**dict(dataset.units), **{n: CLOCK_SIGNALS[n].unit for n in new}}, metadata=meta)
+
+
+def _clock_metadata(names: Sequence[str]) -> dict[str, str]:
+    """``{name: description}`` of the clock signals among ``names`` (how they were derived)."""
+    from cases.clock import CLOCK_SIGNALS
+
+    return {n: CLOCK_SIGNALS[n].description for n in names if n in CLOCK_SIGNALS}
+
+
 def _float_array(name: str, v: Any, ndim: int, allow_nan: bool = False) -> NDArray[np.float64]:
     try:
         a = np.asarray(v, dtype=np.float64)
@@ -235,7 +296,9 @@ class GenerationConfig:
         ``(train, val)`` fractions; the rest is test. Default ``(5/6, 1/12)``: 100/10/10 of 120.
     inputs, outputs, disturbances, extra_points : tuple of str, optional
         Signals; default the spec's ``control_inputs``, ``outputs``, ``disturbances`` and the comfort
-        bound forecast points.
+        bound forecast points. ``disturbances`` are forecast points or derived clock signals
+        (:data:`cases.clock.CLOCK_SIGNALS`: ``tod_sin``, ``tod_cos``, computed from each step's
+        start time), e.g. ``spec.disturbances + ("tod_sin", "tod_cos")``.
     seed : int
         Master seed; trajectory ``k`` draws from ``numpy.random.default_rng([seed, k])``, so results
         do not depend on the executor or the order of completion.
@@ -272,6 +335,7 @@ class GenerationConfig:
 
     def resolved(self) -> dict[str, Any]:
         """Plain dict with every default filled in from the case spec (validates signal names)."""
+        from cases.clock import CLOCK_SIGNALS, disturbance_points
         from cases.specs import get_spec
 
         try:
@@ -285,8 +349,9 @@ class GenerationConfig:
         out["disturbances"] = list(self.disturbances if self.disturbances is not None else spec.disturbances)
         out["extra_points"] = list(self.extra_points if self.extra_points is not None else
                                    [c.lower_bound for c in spec.comfort] + [c.upper_bound for c in spec.comfort])
+        dist_pool = disturbance_points(spec)
         for key, pool, what in (("inputs", spec.inputs, "inputs (…_u)"), ("outputs", spec.measurements, "measurements"),
-                                ("disturbances", spec.forecast_points, "forecast points"),
+                                ("disturbances", dist_pool, f"forecast points or clock signals {list(CLOCK_SIGNALS)}"),
                                 ("extra_points", spec.forecast_points, "forecast points")):
             bad = [s for s in out[key] if s not in pool]
             if bad:
@@ -294,7 +359,8 @@ class GenerationConfig:
         out["bounds"] = {n: [spec.inputs[n].minimum, spec.inputs[n].maximum] for n in out["inputs"]}
         units = {n: spec.inputs[n].unit for n in out["inputs"]}
         units.update({n: spec.measurements[n].unit for n in out["outputs"]})
-        units.update({n: spec.forecast_points[n].unit for n in out["disturbances"] + out["extra_points"]})
+        units.update({n: dist_pool[n].unit for n in out["disturbances"]})
+        units.update({n: spec.forecast_points[n].unit for n in out["extra_points"]})
         out["units"] = units
         out["hold_steps"] = list(self.hold_steps)
         out["fractions"] = list(self.fractions)
@@ -368,12 +434,13 @@ def generate_trajectory(
     T, step = int(config["n_steps"]), float(config["step_s"])
     ins, outs = list(config["inputs"]), list(config["outputs"])
     dists, extra = list(config["disturbances"]), list(config["extra_points"])
+    points = _forecast_names(dists + extra)
     values = _random_inputs(config, index)
     emu = factory()
     try:
         emu.set_step(step)
         state = emu.initialize(float(start_s), float(config["warmup_s"]))
-        fc = emu.get_forecast(dists + extra, T * step, step) if dists + extra else {"time": []}
+        fc = emu.get_forecast(points, T * step, step) if points else {"time": []}
         y = np.empty((T + 1, len(outs)))
         times = np.empty(T + 1)
         y[0] = [state[n] for n in outs]
@@ -388,7 +455,7 @@ def generate_trajectory(
             u[t] = [state.get(n, cmd[n]) for n in ins]
             y[t + 1] = [state[n] for n in outs]
             times[t + 1] = state["time"]
-        d, e = _forecast_arrays(fc, dists, extra, T)
+        d, e = _forecast_arrays(fc, dists, extra, times[:-1])
     finally:
         stop = getattr(emu, "stop", None)
         if callable(stop):
@@ -427,9 +494,23 @@ def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]
     return out
 
 
-def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequence[str], T: int
+def _forecast_names(names: Sequence[str]) -> list[str]:
+    """The forecast points among ``names`` (what an emulator is asked for): all but the clock signals."""
+    from cases.clock import split_names
+
+    return split_names(names)[0]
+
+
+def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequence[str], start_s: NDArray[np.float64]
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    d = np.array([fc[n][:T] for n in dists], dtype=np.float64).T.reshape(T, len(dists))
+    """``(T, nd)`` disturbances and ``(T, ne)`` extra points of one trajectory from its forecast
+    ``fc``; clock signals among ``dists`` from the step start times ``start_s (T,)``."""
+    from cases.clock import clock_values, is_clock_signal
+
+    T = len(start_s)
+    d = np.empty((T, len(dists)))
+    for j, n in enumerate(dists):
+        d[:, j] = clock_values([n], start_s)[:, 0] if is_clock_signal(n) else np.asarray(fc[n][:T], dtype=np.float64)
     e = np.array([fc[n][:T] for n in extra], dtype=np.float64).T.reshape(T, len(extra))
     return d, e
 
@@ -513,7 +594,8 @@ def _run_group(sim: Any, config: Mapping[str, Any], indices: list[int], starts: 
     times_s = np.empty((B, T + 1))
     y[:, 0] = last[:, c_out]
     times_s[:, 0] = time_now
-    fcs = [sim.boundary.forecast(dists + extra, float(t), T * step, step) if dists + extra else {"time": []}
+    points = _forecast_names(dists + extra)
+    fcs = [sim.boundary.forecast(points, float(t), T * step, step) if points else {"time": []}
            for t in time_now]
     for t in range(T):
         times, rows = sim.simulate(time_now + step, {n: values[t, :, j] for j, n in enumerate(ins)})
@@ -523,7 +605,7 @@ def _run_group(sim: Any, config: Mapping[str, Any], indices: list[int], starts: 
         times_s[:, t + 1] = time_now
     result = []
     for b, k in enumerate(indices):
-        d, e = _forecast_arrays(fcs[b], dists, extra, T)
+        d, e = _forecast_arrays(fcs[b], dists, extra, times_s[b, :-1])
         result.append({"y": y[b].copy(), "u": u[b].copy(), "d": d, "extra": e, "time_s": times_s[b].copy(),
                        "index": np.array(k), "start_s": np.array(float(starts[b]))})
     return result
@@ -677,6 +759,9 @@ def generate_dataset(
     meta = {"case": config.case, "step_s": resolved["step_s"], "seed": int(config.seed),
             "generation": resolved, "start_s": [float(s) for s in starts], "dataset_version": DATASET_VERSION,
             "created_unix": time.time()}
+    clock = _clock_metadata(resolved["disturbances"])
+    if clock:
+        meta["derived_disturbances"] = clock
     try:
         from importlib.metadata import version as _v
 

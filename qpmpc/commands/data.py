@@ -21,6 +21,7 @@ to resume an interrupted run; other flags with the same --out are refused.
 
 examples:
   qpmpc collect --case bestest_air --trajectories 120 --steps 500 --hold 1 8 --out data/bestest_air
+  qpmpc collect --case multizone_office_simple_air --time-of-day --out data/mz-tod   # + tod_sin, tod_cos
   qpmpc collect --url http://127.0.0.1:8000 --workers 8 --out data/remote   # a BOPTEST service
 """
 
@@ -56,6 +57,9 @@ def register(sub: Any) -> None:
     p.add_argument("--fractions", type=float, nargs=2, default=list(g["fractions"]), metavar=("TRAIN", "VAL"),
                    help="train and val fractions of the trajectories, the rest is test (default: 5/6 1/12)")
     p.add_argument("--seed", type=int, default=g["seed"], help="master seed (trajectory k draws from [seed, k])")
+    p.add_argument("--time-of-day", action="store_true",
+                   help="also record the clock as two disturbances, tod_sin and tod_cos = sin/cos(2 pi (t mod 86400)/86400) "
+                        "of each step's start time t (s), after the case's forecast-point disturbances")
     p.add_argument("--url", default=None,
                    help="base URL of a BOPTEST service (e.g. http://127.0.0.1:8000 from qpmpc serve, or "
                         "https://api.boptest.net), one test id per trajectory (default: the embedded emulator)")
@@ -97,10 +101,16 @@ def _collect(args: argparse.Namespace) -> int:
     )
     from surrogates.errors import SurrogateError
 
+    disturbances = None
+    if args.time_of_day:
+        from cases.clock import TIME_OF_DAY
+        from cases.specs import get_spec
+
+        disturbances = tuple(get_spec(args.case).disturbances) + TIME_OF_DAY
     try:
         cfg = GenerationConfig(args.case, n_trajectories=args.trajectories, n_steps=args.steps, step_s=args.step_s,
                                warmup_s=args.warmup_days * 86400.0, hold_steps=(lo, hi), fractions=(ftr, fva),
-                               seed=args.seed)
+                               seed=args.seed, disturbances=disturbances)
         cfg.resolved()  # signal names and the case are checked here
     except SurrogateError as exc:
         ap.error(str(exc))

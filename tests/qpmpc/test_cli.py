@@ -147,6 +147,25 @@ def test_collect_writes_a_resumable_dataset(dataset_dir: Path, capsys: pytest.Ca
     assert "--out" in err and "different config" in err
 
 
+def test_collect_time_of_day_records_the_clock(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("torch")
+    import numpy as np
+
+    from cases.specs import get_spec
+    from surrogates import TrajectoryDataset
+
+    out = tmp_path / "tod"
+    assert main(["collect", *TINY, "--steps", "4", "--time-of-day", "--out", str(out)]) == 0
+    ds = TrajectoryDataset.load(out / "dataset.npz")
+    assert ds.disturbance_names == tuple(get_spec("bestest_air").disturbances) + ("tod_sin", "tod_cos")
+    phase = 2 * np.pi * (ds.time_s[:, :-1] % 86400.0) / 86400.0
+    np.testing.assert_allclose(ds.d[..., -2:], np.stack([np.sin(phase), np.cos(phase)], axis=-1), atol=1e-15)
+    assert "tod_sin, tod_cos" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["collect", "--help"])
+    assert "--time-of-day" in capsys.readouterr().out
+
+
 def test_train_and_evaluate_a_linear_model(dataset_dir: Path, tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     model = tmp_path / "models" / "linear.pt"

@@ -182,3 +182,95 @@ def test_lockstep_batch_equals_one_by_one_on_multizone(tmp_path):
     assert np.abs(np.diff(batched.y, axis=1)).max() > 0.0
     with pytest.raises(SurrogateError, match="batch_size: expected an integer >= 1"):
         generate_dataset(cfg, tmp_path / "bad", batch_size=0, progress=False)
+
+
+# ------------------------------------------------------------------------ clock disturbances
+TOD = ("tod_sin", "tod_cos")
+
+
+def _assert_same_dataset(a: TrajectoryDataset, b: TrajectoryDataset) -> None:
+    for key in ("y", "u", "d", "extra", "time_s"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert a.disturbance_names == b.disturbance_names and a.units == b.units and a.split == b.split
+    assert a.metadata["derived_disturbances"] == b.metadata["derived_disturbances"]
+
+
+def test_generation_with_the_clock_equals_adding_it_afterwards(tmp_path):
+    from cases.specs import get_spec
+    from surrogates import with_time_of_day
+
+    base = GenerationConfig("bestest_air", **SMALL)
+    with_clock = GenerationConfig("bestest_air", **SMALL, disturbances=get_spec("bestest_air").disturbances + TOD)
+    with ThreadPoolExecutor(2) as ex:
+        plain = generate_dataset(base, tmp_path / "plain", executor=ex, progress=False)
+        clock = generate_dataset(with_clock, tmp_path / "clock", executor=ex, progress=False)
+    assert "derived_disturbances" not in plain.metadata and "tod_sin" not in plain.units  # default unchanged
+    assert clock.disturbance_names[-2:] == TOD and clock.d.shape == (4, 6, 10)
+    assert clock.units["tod_sin"] == clock.units["tod_cos"] == "1"
+    assert "sin(2*pi*(t mod 86400)/86400)" in clock.metadata["derived_disturbances"]["tod_sin"]
+    phase = 2 * np.pi * (clock.time_s[:, :-1] % 86400.0) / 86400.0  # each step's start time
+    np.testing.assert_allclose(clock.d[..., -2], np.sin(phase), atol=1e-15)
+    np.testing.assert_allclose(clock.d[..., -1], np.cos(phase), atol=1e-15)
+    np.testing.assert_array_equal(clock.d[..., :-2], plain.d)
+    _assert_same_dataset(clock, with_time_of_day(plain))
+    _assert_same_dataset(TrajectoryDataset.load(tmp_path / "clock" / "dataset.npz"), clock)  # saved with its units
+    assert with_time_of_day(clock) is clock  # already there: nothing added
+    # a clock signal anywhere in the list, alone with the bounds
+    only = GenerationConfig("bestest_air", **SMALL, disturbances=("tod_cos", "TDryBul"))
+    with ThreadPoolExecutor(1) as ex:
+        mixed = generate_dataset(only, tmp_path / "mixed", executor=ex, progress=False)
+    np.testing.assert_array_equal(mixed.d[..., 0], clock.d[..., -1])
+    np.testing.assert_array_equal(mixed.d[..., 1], plain.d[..., plain.disturbance_names.index("TDryBul")])
+
+
+def test_lockstep_batch_with_the_clock_equals_adding_it_afterwards(tmp_path):
+    from cases.emulators import available_emulators
+    from cases.specs import get_spec
+    from surrogates import with_time_of_day
+
+    case = "multizone_office_simple_air"
+    if case not in available_emulators():
+        pytest.skip("no embedded multizone_office_simple_air physics")
+    small = {"n_trajectories": 2, "n_steps": 4, "step_s": 900.0, "warmup_s": 0.0, "fractions": (0.5, 0.5), "seed": 1}
+    with ThreadPoolExecutor(1) as ex:
+        plain = generate_dataset(GenerationConfig(case, **small), tmp_path / "plain", executor=ex, progress=False,
+                                 batch_size=2)
+        clock = generate_dataset(GenerationConfig(case, **small, disturbances=get_spec(case).disturbances + TOD),
+                                 tmp_path / "clock", executor=ex, progress=False, batch_size=2)
+    _assert_same_dataset(clock, with_time_of_day(plain))
+
+
+def test_clock_names_are_validated():
+    with pytest.raises(SurrogateError, match=r"disturbances: expected forecast points or clock signals "
+                                             r"\['tod_sin', 'tod_cos'\] of bestest_air, received unknown \['tod_tan'\]"):
+        GenerationConfig("bestest_air", disturbances=("TDryBul", "tod_tan")).resolved()
+    with pytest.raises(SurrogateError, match=r"extra_points: expected forecast points .*unknown \['tod_sin'\]"):
+        GenerationConfig("bestest_air", extra_points=("tod_sin",)).resolved()
+    from surrogates import with_time_of_day
+
+    ds = TrajectoryDataset(np.zeros((1, 3, 1)), np.zeros((1, 2, 1)), np.zeros((1, 2, 0)), np.zeros((1, 3)),
+                           ("train",), ("y",), ("u",), ())
+    with pytest.raises(SurrogateError, match=r"names: expected clock signals \['tod_sin', 'tod_cos'\], received unknown \['TDryBul'\]"):
+        with_time_of_day(ds, ["TDryBul"])
+    with pytest.raises(SurrogateError, match="names: expected a sequence of clock signal names"):
+        with_time_of_day(ds, "tod_sin")
+    with pytest.raises(SurrogateError, match="dataset: expected a TrajectoryDataset"):
+        with_time_of_day({"d": 1})
+    assert with_time_of_day(ds, ["tod_cos"]).disturbance_names == ("tod_cos",)
+
+
+def test_a_clock_model_on_a_dataset_without_the_clock_says_how_to_add_it(tiny_ds):
+    from surrogates import (
+        Surrogate,
+        SurrogateConfig,
+        TrainConfig,
+        evaluate,
+        with_time_of_day,
+    )
+
+    tod = with_time_of_day(tiny_ds)
+    m = Surrogate(SurrogateConfig("linear", lags=(1, 1, 1))).fit(tod, TrainConfig(progress=False, closed_form=True))
+    with pytest.raises(SurrogateError, match=r"disturbance_names: expected \['TOut', 'tod_sin', 'tod_cos'\].*"
+                                             r"received \['TOut'\]; add the clock signals .*with_time_of_day"):
+        evaluate(m, tiny_ds, horizon=3)
+    assert evaluate(m, tod, horizon=3)["test"] >= 0
