@@ -5,7 +5,10 @@ A :class:`CaseFormulation` maps the case's signals onto the canonical problem:
 * inputs ``u``: the spec's MPC inputs (paper: ``bestest_air`` supply temperature and fan speed),
   hard boxes from BOPTEST's input bounds;
 * outputs ``y``: what the surrogate predicts (zone temperatures, priced powers, ...);
-* disturbances ``d``: BOPTEST forecast points (weather, gains, occupancy);
+* disturbances ``d``: BOPTEST forecast points (weather, gains, occupancy) and, when the model
+  takes them, the derived clock signals ``tod_sin``, ``tod_cos`` of :mod:`cases.clock`
+  (sin/cos of :math:`2\pi (t \bmod 86400)/86400`, ``t`` the start time of each step of the
+  horizon, from the forecast's ``time``), which are computed, never requested;
 * cost per step ``t`` (currency):
 
   .. math::
@@ -119,7 +122,8 @@ class CaseFormulation:
     ----------
     case : str
     outputs, inputs, disturbances : tuple of str
-        Signal order of ``y`` (measurements), ``u`` (``_u`` inputs) and ``d`` (forecast points).
+        Signal order of ``y`` (measurements), ``u`` (``_u`` inputs) and ``d`` (forecast points and
+        derived clock signals, :attr:`clock_disturbances`).
     horizon : int
         ``N`` control steps.
     step_s : float
@@ -174,8 +178,21 @@ class CaseFormulation:
 
     @property
     def forecast_points(self) -> tuple[str, ...]:
-        """Every forecast point one step needs (disturbances, bounds, prices), without repeats."""
+        """Every forecast point one step needs (disturbances, bounds, prices), without repeats;
+        the clock signals are not among them (they are derived from the forecast's ``time``)."""
         return self._points
+
+    @property
+    def clock_disturbances(self) -> tuple[str, ...]:
+        """The disturbances derived from the simulation time (``tod_sin``, ``tod_cos``), in order."""
+        return self._clock[1]
+
+    @cached_property
+    def _clock(self) -> tuple[list[int], tuple[str, ...]]:
+        from cases.clock import is_clock_signal
+
+        idx = [i for i, n in enumerate(self.disturbances) if is_clock_signal(n)]
+        return idx, tuple(self.disturbances[i] for i in idx)
 
     @property
     def forecast_horizon_s(self) -> float:
@@ -232,12 +249,55 @@ class CaseFormulation:
         return np.tile(lo, (N, 1)), np.tile(hi, (N, 1)), np.tile(gamma, (N, 1))
 
     # ------------------------------------------------------------------------------- step
+    def disturbance_forecast(self, forecast: Mapping[str, Sequence[float]], steps: int | None = None) -> NDArray[np.float64]:
+        r"""``(steps, nd)`` disturbances ``d[0..steps-1]`` (default ``N``) from one forecast.
+
+        Forecast points are taken as given (``forecast[name][:steps]``); the clock signals
+        (:attr:`clock_disturbances`) are computed from ``forecast["time"]``, the absolute
+        simulation times (s since 1 January 00:00) of the forecast's points, which BOPTEST's
+        ``/forecast`` returns: ``d[t]`` gets :math:`\sin, \cos(2\pi (\tau_t \bmod 86400)/86400)`
+        of the start time ``τ_t = time[t]`` of step ``t``.
+        """
+        n = self.horizon if steps is None else steps
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ProblemError(f"steps: expected a positive integer, got {steps!r}")
+        clock = self._clock[1]
+        rows: dict[str, NDArray[np.float64]] = {}
+        for name in dict.fromkeys([d for d in self.disturbances if d not in clock] + (["time"] if clock else [])):
+            if name not in forecast:
+                why = f" (the start times the clock disturbances {list(clock)} are derived from)" if name == "time" else ""
+                raise ProblemError(f"forecast: expected point {name!r}{why}, got keys {sorted(forecast)[:8]}…")
+            v = np.asarray(forecast[name], dtype=np.float64)
+            if v.ndim != 1 or v.size < n:
+                raise ProblemError(f"forecast[{name!r}]: expected at least {n} values (horizon N·Δt at interval Δt), got shape {v.shape}")
+            rows[name] = v[:n]
+        return self._disturbance_rows(rows, int(n))
+
+    def _disturbance_rows(self, rows: Mapping[str, NDArray[np.float64]], n: int) -> NDArray[np.float64]:
+        """``(n, nd)`` from validated forecast rows (each with at least ``n`` values)."""
+        idx, clock = self._clock
+        if not clock:
+            return np.column_stack([rows[d][:n] for d in self.disturbances]) if self.nd else np.zeros((n, 0))
+        from cases.clock import clock_values
+
+        t = rows["time"][:n]
+        if not np.isfinite(t).all():
+            raise ProblemError(f"forecast['time']: expected finite times (s), got {t.tolist()}")
+        out = np.empty((n, self.nd))
+        out[:, idx] = clock_values(clock, t)
+        for j, d in enumerate(self.disturbances):
+            if d not in clock:
+                out[:, j] = rows[d][:n]
+        return out
+
     def step_data(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike,
                   forecast: Mapping[str, Sequence[float]], comfort_offset: ArrayLike | None = None) -> StepData:
         """Step data from the histories and one forecast of :attr:`forecast_points`.
 
         ``forecast[name]`` holds ``N+1`` values at ``now, now+Δt, …, now+NΔt`` (BOPTEST's
         ``/forecast`` with ``horizon = N·Δt``, ``interval = Δt``); extra values are ignored.
+        With clock disturbances, ``forecast["time"]`` (part of BOPTEST's payload) gives the
+        times they are derived from (:meth:`disturbance_forecast`).
         ``y_past`` is in physical units (as measured); the step data are in the problem's.
         ``comfort_offset`` (K, one per comfort output) shifts the comfort band the *model* must
         respect: with a model that over-predicts the zone temperature by ``b``, the band
@@ -246,14 +306,15 @@ class CaseFormulation:
         """
         N = self.horizon
         rows: dict[str, NDArray[np.float64]] = {}
-        for name in self._points:
+        for name in self._points + (("time",) if self._clock[1] else ()):
             if name not in forecast:
-                raise ProblemError(f"forecast: expected point {name!r}, got keys {sorted(forecast)[:8]}…")
+                why = f" (the start times the clock disturbances {list(self._clock[1])} are derived from)" if name == "time" else ""
+                raise ProblemError(f"forecast: expected point {name!r}{why}, got keys {sorted(forecast)[:8]}…")
             v = np.asarray(forecast[name], dtype=np.float64)
             if v.ndim != 1 or v.size < N + 1:
                 raise ProblemError(f"forecast[{name!r}]: expected at least {N + 1} values (horizon N·Δt at interval Δt), got shape {v.shape}")
             rows[name] = v[: N + 1]
-        d = np.column_stack([rows[n][:N] for n in self.disturbances]) if self.nd else np.zeros((N, 0))
+        d = self._disturbance_rows(rows, N)
         c_y = np.zeros((N, self.ny))
         k = self.price_to_cost()
         for idx, point in zip(self.power_indices, self.price_points, strict=True):
@@ -323,7 +384,8 @@ def formulate(
     outputs, inputs, disturbances : sequence of str, optional
         Signal order of the prediction model (a surrogate's ``output_names_`` …); default the
         spec's ``outputs``, ``control_inputs`` and ``disturbances``. Every comfort zone
-        temperature must be among the outputs.
+        temperature must be among the outputs. Disturbances are forecast points of the case or
+        derived clock signals (``tod_sin``, ``tod_cos``, :mod:`cases.clock`).
     horizon : int
         ``N`` steps (paper: 10).
     step_s : float
@@ -332,6 +394,7 @@ def formulate(
         BOPTEST price scenario.
     weights : Weights, optional
     """
+    from cases.clock import CLOCK_SIGNALS, disturbance_points, is_clock_signal
     from cases.specs import get_spec
 
     try:
@@ -349,11 +412,12 @@ def formulate(
     ys = tuple(spec.outputs if outputs is None else outputs)
     us = tuple(spec.control_inputs if inputs is None else inputs)
     ds = tuple(spec.disturbances if disturbances is None else disturbances)
-    for label, names, pool in (("outputs", ys, spec.measurements), ("inputs", us, spec.inputs),
-                               ("disturbances", ds, spec.forecast_points)):
+    for label, names, pool, what in (("outputs", ys, spec.measurements, "measurements"), ("inputs", us, spec.inputs, "inputs"),
+                                     ("disturbances", ds, disturbance_points(spec),
+                                      f"forecast points or clock signals {list(CLOCK_SIGNALS)}")):
         bad = [n for n in names if n not in pool]
         if bad:
-            raise ProblemError(f"{label}: expected names of {case}'s {label if label != 'outputs' else 'measurements'}, got unknown {bad}")
+            raise ProblemError(f"{label}: expected names of {case}'s {what}, got unknown {bad}")
         if len(set(names)) != len(names):
             raise ProblemError(f"{label}: expected distinct names, got {list(names)}")
     if not us:
@@ -377,7 +441,7 @@ def formulate(
         if name in ys:
             soft.append(SoftBound(name, ys.index(name), "output_bound", float(lo), float(hi)))
     prices = tuple(price_of[ys[i]] for i in power_idx)
-    points: list[str] = list(ds)
+    points: list[str] = [n for n in ds if not is_clock_signal(n)]
     for s in soft:
         for b in (s.lower, s.upper):
             if isinstance(b, str):

@@ -5,7 +5,8 @@ Each control step at time ``τ``:
 1. the last ``/advance`` (or ``/initialize``) payload gives ``y[0]``; it enters the lag history
    (a NaN entry keeps the previous value in the history, and this step falls back);
 2. ``/forecast`` of the formulation's points for ``N·Δt`` at ``Δt`` (a failed request reuses the
-   previous forecast shifted by one step);
+   previous forecast shifted by one step); derived clock disturbances (``tod_sin``, ``tod_cos``)
+   come from the forecast's ``time`` (BOPTEST's step start times; ``τ + kΔt`` if absent);
 3. the controller plans (a failure falls back: shifted plan, then the case's own controller);
 4. ``/advance`` with the first input and ``_activate = 1`` (or every ``_activate = 0`` on the
    safe fallback); a lost connection is retried with backoff;
@@ -277,6 +278,7 @@ def run_closed_loop(
     rec_p: list[NDArray[np.float64]] = []
     reports: list[StepReport] = []
     points = list(f.forecast_points) + [n for n in _PLOT_POINTS if n not in f.forecast_points]
+    clock = bool(f.clock_disturbances)
     last_fc: dict[str, NDArray[np.float64]] | None = None
     comfort_idx = list(f.comfort_indices)
     bias = np.zeros(len(comfort_idx))
@@ -298,14 +300,17 @@ def run_closed_loop(
                 fc_raw = _retry(lambda: emulator.get_forecast(points, f.forecast_horizon_s, f.step_s), faults,
                                 "forecast_connection_error", retries, retry_wait_s)
                 fc = {k: np.asarray(v, dtype=np.float64) for k, v in fc_raw.items()}
+                if clock and "time" not in fc:
+                    fc["time"] = rec_t[-1] + f.step_s * np.arange(f.horizon + 1)
             except OSError as exc:
                 if last_fc is None:
                     raise
                 faults["forecast_reused"] += 1
                 messages.append(f"step {t}: forecast lost ({exc}); previous forecast shifted")
-                fc = {k: np.concatenate([v[1:], v[-1:]]) for k, v in last_fc.items()}
+                # values repeat the last one; the time axis moves on (the clock signals stay exact)
+                fc = {k: np.concatenate([v[1:], v[-1:] + f.step_s if k == "time" else v[-1:]]) for k, v in last_fc.items()}
             last_fc = fc
-            d0 = np.array([fc[n][0] for n in f.disturbances]) if f.nd else np.zeros(0)
+            d0 = f.disturbance_forecast(fc, steps=1)[0] if f.nd else np.zeros(0)
             rec_lo.append(np.array([fc[s.lower][0] if isinstance(s.lower, str) else np.nan for s in comfort]) if nz else np.zeros(0))
             rec_hi.append(np.array([fc[s.upper][0] if isinstance(s.upper, str) else np.nan for s in comfort]) if nz else np.zeros(0))
             rec_w.append(np.array([fc[n][0] if n in fc else np.nan for n in _PLOT_POINTS]))

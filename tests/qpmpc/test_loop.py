@@ -331,3 +331,110 @@ def test_loop_sqp_settings_are_made_in_one_place() -> None:
     assert tr.tol_decrease == LOOP_SQP.tol_decrease
     with pytest.raises(ProblemError):
         loop_sqp(-0.1)
+
+
+# ---------------------------------------------------------------------- clock disturbances
+DC = ("TDryBul", "tod_sin", "HGloHor", "tod_cos")  # clock columns between forecast points
+CLOCK_COLS = [1, 3]
+
+
+def _clock(t: Any) -> np.ndarray:
+    """The documented formula: sin/cos(2π (t mod 86400) / 86400)."""
+    phase = 2.0 * np.pi * (np.asarray(t, dtype=float) % 86400.0) / 86400.0
+    return np.column_stack([np.sin(phase), np.cos(phase)])
+
+
+def _clock_model() -> ARXModel:
+    """:func:`_model` with lag-2 disturbances and the zone warmed a little by day (``tod_sin``)."""
+    m = _model()
+    C = np.zeros((2, 4, 4))
+    C[0, 0, 0] = 0.02
+    C[0, 0, 1] = 0.01
+    return ARXModel(m.A, m.B, C, m.e)
+
+
+@pytest.fixture(scope="module")
+def clock_form():
+    return formulate(CASE, Y, None, DC, horizon=6, electricity_price="dynamic")
+
+
+class Recording:
+    """Wraps a planner and keeps every step's data."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner, self.problem, self.data = inner, inner.problem, []
+
+    def solve(self, data):  # type: ignore[no-untyped-def]
+        self.data.append(data)
+        return self.inner.solve(data)
+
+
+def test_clock_disturbances_are_derived_from_the_forecast_times(clock_form) -> None:
+    f = clock_form
+    N = f.horizon
+    assert f.clock_disturbances == ("tod_sin", "tod_cos") and f.disturbances == DC
+    assert "tod_sin" not in f.forecast_points and "tod_cos" not in f.forecast_points and "TDryBul" in f.forecast_points
+    fc = {p: np.arange(N + 1, dtype=float) + 1.0 for p in f.forecast_points}
+    fc["LowerSetp[1]"], fc["UpperSetp[1]"] = np.full(N + 1, 290.0), np.full(N + 1, 297.0)
+    fc["time"] = 341 * 86400.0 + 5.5 * 3600.0 + 900.0 * np.arange(N + 1)  # 05:30, 05:45, 06:00, ...
+    data = f.step_data(np.array([[293.0, 100.0, 50.0, 2000.0]]), np.zeros((1, 2)), np.zeros((1, 4)), fc)
+    np.testing.assert_allclose(data.d_forecast[:, CLOCK_COLS], _clock(fc["time"][:N]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(data.d_forecast[2, CLOCK_COLS], [1.0, 0.0], atol=1e-12)  # 06:00
+    np.testing.assert_array_equal(data.d_forecast[:, [0, 2]], np.column_stack([fc["TDryBul"][:N], fc["HGloHor"][:N]]))
+    np.testing.assert_array_equal(f.disturbance_forecast(fc), data.d_forecast)
+    np.testing.assert_array_equal(f.disturbance_forecast(fc, steps=1), data.d_forecast[:1])
+    no_time = {k: v for k, v in fc.items() if k != "time"}
+    with pytest.raises(ProblemError, match=r"forecast: expected point 'time' \(the start times the clock disturbances "
+                                           r"\['tod_sin', 'tod_cos'\] are derived from\)"):
+        f.step_data(np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((1, 4)), no_time)
+    with pytest.raises(ProblemError, match=r"forecast\['time'\]: expected at least 7 values"):
+        f.step_data(np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((1, 4)), {**fc, "time": fc["time"][:3]})
+
+
+def test_unknown_disturbance_names_are_named() -> None:
+    with pytest.raises(ProblemError, match=r"disturbances: expected names of bestest_air's forecast points or clock signals "
+                                           r"\['tod_sin', 'tod_cos'\], got unknown \['tod_tan'\]"):
+        formulate(CASE, Y, None, ("TDryBul", "tod_tan"))
+    with pytest.raises(ProblemError, match="disturbances: expected distinct"):
+        formulate(CASE, Y, None, ("tod_sin", "tod_sin"))
+
+
+class _NoTime:
+    """Emulator proxy whose forecasts lack BOPTEST's ``time`` entry."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def get_forecast(self, *a: Any) -> Any:
+        return {k: v for k, v in self.inner.get_forecast(*a).items() if k != "time"}
+
+
+@pytest.mark.parametrize("proxy", ["faulty", "no_time"])
+def test_closed_loop_feeds_the_clock_of_each_horizon(clock_form, proxy: str) -> None:
+    f = clock_form
+    rec = Recording(make_planner("qp-clarabel", f.problem(_clock_model())))
+    ctl = MPCController(rec, safe_input=f.u_min)
+    if proxy == "faulty":  # the forecasts of steps 3 and 4 are lost and bridged by the previous one, shifted
+        emu: Any = Faulty(make_emulator(CASE), lose_forecast=set(range(3, 11)))
+    else:
+        emu = _NoTime(make_emulator(CASE))
+    res = run_closed_loop(emu, f, ctl, time_period=PERIOD, steps=8, retries=3, retry_wait_s=0.0)
+    assert res.completed and res.source == ["solution"] * 8
+    assert res.faults["forecast_reused"] == (2 if proxy == "faulty" else 0)
+    assert len(rec.data) == 8
+    N = f.horizon
+    for k, data in enumerate(rec.data):
+        starts = res.time_s[k] + f.step_s * np.arange(N)  # start times of the horizon's steps
+        np.testing.assert_allclose(np.asarray(data.d_forecast)[:, CLOCK_COLS], _clock(starts), rtol=0, atol=1e-12)
+        if k > 0:  # the lag history holds the previous step's disturbances, clock included
+            np.testing.assert_allclose(np.asarray(data.d_past)[-1, CLOCK_COLS], _clock([res.time_s[k - 1]])[0], atol=1e-12)
+    # the weather columns are the emulator's forecast
+    ref = make_emulator(CASE)
+    ref.set_step(900.0)
+    ref.set_scenario({"time_period": PERIOD, "electricity_price": "dynamic"})
+    fc = ref.get_forecast(["TDryBul", "HGloHor"], f.forecast_horizon_s, 900.0)
+    np.testing.assert_allclose(np.asarray(rec.data[0].d_forecast)[:, [0, 2]],
+                               np.column_stack([fc["TDryBul"][:N], fc["HGloHor"][:N]]))

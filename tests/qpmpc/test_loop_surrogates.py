@@ -152,3 +152,38 @@ def test_default_surrogate_is_trained_once_and_cached(dataset, tmp_path: Path) -
     b = default_surrogate(CASE, tmp_path, kind="mlp", lags=(1, 2, 2), progress=False)  # loads, no data needed
     x = np.zeros((1, 4)), np.zeros((1, 2)), np.zeros((1, 8)), np.full((3, 2), 0.5), np.zeros((3, 8))
     np.testing.assert_allclose(a.predict(*x), b.predict(*x))
+
+
+def test_surrogates_trained_with_the_clock_run_in_the_loop(dataset, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A model whose disturbances include tod_sin/tod_cos needs nothing special: the loop derives them."""
+    from qpmpc.cli import main
+    from surrogates import with_time_of_day
+
+    tod = with_time_of_day(dataset)
+    lin = Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(tod, TrainConfig(progress=False, device="cpu", closed_form=True))
+    mlp = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=16, layers=2)).fit(
+        tod, TrainConfig(epochs=1, progress=False, device="cpu", batch_size=64, patience=None))
+    f = formulation_for(mlp, CASE, horizon=4, electricity_price="dynamic")
+    assert f.clock_disturbances == ("tod_sin", "tod_cos") and f.disturbances[-2:] == ("tod_sin", "tod_cos")
+    ctl = build_controller("sqp-clarabel", f, mlp)
+    seen = []
+    inner = ctl.solver
+
+    class Recording:
+        problem = inner.problem
+
+        def solve(self, data):  # type: ignore[no-untyped-def]
+            seen.append(np.asarray(data.d_forecast))
+            return inner.solve(data)
+
+    ctl.solver = Recording()
+    res = run_closed_loop(make_emulator(CASE), f, ctl, time_period=PERIOD, steps=3)
+    assert res.completed and res.fallbacks == 0 and len(seen) == 3
+    for k, d in enumerate(seen):
+        phase = 2 * np.pi * ((res.time_s[k] + f.step_s * np.arange(f.horizon)) % 86400.0) / 86400.0
+        np.testing.assert_allclose(d[:, -2:], np.column_stack([np.sin(phase), np.cos(phase)]), rtol=0, atol=1e-12)
+    model = lin.save(tmp_path / "lin-tod.pt")
+    code = main(["run", "--model", str(model), "--days", "0.03", "--out", str(tmp_path / "run"), "--quiet", "--horizon", "4",
+                 "--no-baseline", "--no-plot"])
+    text = capsys.readouterr().out
+    assert code == 0 and 'fallbacks 0 {"solution": 3}' in text, text
