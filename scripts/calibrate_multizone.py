@@ -42,6 +42,7 @@ from cases.emulators.multizone_office_simple_air import (
     ZONES,
     MultizoneParams,
     MultizonePhysics,
+    chiller_cop,
 )
 from cases.specs import DATA_DIR
 
@@ -236,9 +237,7 @@ def annual_loads(params: MultizoneParams, bd: BoundaryData) -> dict[str, object]
         t_out = r["weaSta_reaWeaTDryBul_y"]
         cop = 0.3 * 318.15 / np.maximum(318.15 - (t_out - params.hp_evaporator_approach_k), 5.0)
         q_h.append(r["heaPum_reaPHeaPum_y"] * cop)
-        ratio = np.clip((308.15 - 279.15) / np.maximum(t_out - 279.15, 1.0), 0.5,
-                        params.chiller_cop_ratio_max)
-        q_c.append(r["chi_reaPChi_y"] * 3.1 * ratio)
+        q_c.append(r["chi_reaPChi_y"] * chiller_cop(t_out))
         cop_h.append(cop)
         t = t1
     tm = np.concatenate(times)

@@ -294,6 +294,11 @@ Contents (per test case `bestest_air/`, `multizone_office_simple_air/`):
 `tc2_results.npz`, its boundary data `tc2_boundary_zoh.npz` on a 3600 s grid, `config.json`,
 `kpis.json`, expected `*_SingleZone.csv`). `weather_check/deterministic_forecasts.npz`: BOPTEST's
 hourly deterministic DRYCOLD `TDryBul`/`HGloHor` forecasts (1000 issue times x 49 lead hours).
+
+Not made by this script (kept when it reruns): `multizone_office_simple_air/chiller_york_ycal0033ee.json`,
+the full-load table of BOPTEST's chiller data record (York YCAL0033EE) from the Modelica Buildings
+Library (source and commit inside, licence `LICENSE-modelica-buildings.md`), which the multizone
+emulator fits its chiller efficiency curve to.
 """
 
 

@@ -64,9 +64,11 @@ HVAC (static maps, except the two lags, the duct-pressure reset and the hysteres
   ``tau_coil ddT_coil/dt = dT_static - dT_coil`` (``dT_static`` the static coil rise); the
   coil heat flows on the water side (plant loads) are the static ones.
 * Plant: heat pump ``P = Q_hp / (0.3 T_con / (T_con - T_eva))`` with ``T_con`` = 318.15 K,
-  ``T_eva = T_out - dT_eva``; chiller ``P = Q_chi / COP``, ``COP = 3.1 (35 degC - 6 degC) /
-  (T_out - 6 degC)`` clipped to [0.5, r_max] x 3.1 (a Carnot-ratio stand-in for the ElectricEIR
-  curves), chiller load (coil sensible + latent) at most ``chiller_capacity_w`` (the sensible
+  ``T_eva = T_out - dT_eva``; chiller ``P = Q_chi / COP``, ``COP = 3.1 / EIR(T_chw, T_out)``
+  (:func:`chiller_cop`: the ElectricEIR temperature curve of BOPTEST's York YCAL0033EE, a
+  biquadratic fitted to that chiller's full-load table, 6 degC leaving water, condenser air at
+  the outdoor temperature; the table's power is proportional to the load, so the part-load
+  ratio does not enter), chiller load (coil sensible + latent) at most ``chiller_capacity_w`` (the sensible
   coil load is cut, the supply air warms); distribution pumps ``P = V_w 45 kPa / 0.49`` with ``V_w = Q / (rho_w c_w dT_w)``;
   AHU coil pumps ``P = P_nom y_pum``.
 
@@ -140,6 +142,8 @@ __all__ = [
     "MultizoneParams",
     "MultizonePhysics",
     "MultizoneState",
+    "chiller_cop",
+    "chiller_eir",
     "load_calibrated_params",
 ]
 
@@ -218,6 +222,59 @@ _DT_HW = 20.0
 _DT_CHW = 5.0
 _COIL_FLOW_HW = 2.9 / _RHO_W
 _COIL_FLOW_CHW = 4.3 / _RHO_W
+CHILLER_TABLE_PATH = PARAMS_PATH.parents[1] / "chiller_york_ycal0033ee.json"
+
+
+def _chiller_eir_coefficients() -> tuple[float, ...]:
+    """Biquadratic ``EIR(x1, x2)`` (degC) through the chiller's full-load table, ``EIR = COP_nom p / -q``.
+
+    Least squares over the 4 x 4 table; the table itself is such a biquadratic (largest residual
+    3e-5 against EIR values of 0.7-1.7, the rounding of its powers to 1 W).
+    """
+    import json
+
+    tab = json.loads(CHILLER_TABLE_PATH.read_text())
+    x1, x2 = np.meshgrid(np.asarray(tab["t_chw_leaving_k"]) - 273.15,
+                         np.asarray(tab["t_condenser_entering_k"]) - 273.15, indexing="ij")
+    eir = tab["cop_nominal"] * np.asarray(tab["p_w"], float) / -np.asarray(tab["q_w"], float)
+    basis = np.stack([np.ones_like(x1), x1, x1 * x1, x2, x2 * x2, x1 * x2], axis=-1).reshape(-1, 6)
+    coef = np.linalg.lstsq(basis, eir.ravel(), rcond=None)[0]
+    return tuple(float(c) / tab["cop_nominal"] for c in coef)
+
+
+#: ``1 / COP`` of the chiller as the biquadratic ``c0 + c1 x1 + c2 x1^2 + c3 x2 + c4 x2^2 + c5 x1 x2``
+#: in the leaving chilled-water and condenser entering air temperatures (degC).
+_CHI_EIR = _chiller_eir_coefficients()
+_CHI_X1 = _T_CHW - 273.15
+#: the same with ``x1`` = 6 degC folded in: ``1 / COP = a0 + a1 x2 + a2 x2^2``
+_CHI_A = (_CHI_EIR[0] + _CHI_EIR[1] * _CHI_X1 + _CHI_EIR[2] * _CHI_X1 * _CHI_X1,
+          _CHI_EIR[3] + _CHI_EIR[5] * _CHI_X1, _CHI_EIR[4])
+
+
+def chiller_eir(t_out_k):
+    """Electric input per unit of cooling (``1 / COP``) of the chiller at outdoor temperature ``t_out_k`` (K).
+
+    BOPTEST's chiller is Buildings' ``ElectricEIR`` with the York YCAL0033EE record (air-cooled,
+    101 kW, COP 3.1): ``P = Q EIR_T(T_chw, T_con) / COP_nom`` when the part-load curve is
+    proportional, as the record's table shows. Here ``T_chw`` = 6 degC (the leaving set point)
+    and ``T_con`` = ``t_out_k``; the curve is a biquadratic fitted to the vendored table
+    (``cases/data/multizone_office_simple_air/chiller_york_ycal0033ee.json``), not clipped,
+    like ElectricEIR. Works on floats and numpy arrays.
+
+    >>> round(1.0 / chiller_eir(306.3), 2)   # 33.15 degC outdoor (the table: 3.06 / 3.17 at 4.4 / 6.3 degC)
+    3.15
+    """
+    x2 = t_out_k - 273.15
+    return _CHI_A[0] + x2 * (_CHI_A[1] + x2 * _CHI_A[2])
+
+
+def chiller_cop(t_out_k):
+    """Chiller COP at outdoor temperature ``t_out_k`` (K): ``1 / chiller_eir(t_out_k)``.
+
+    >>> [round(float(chiller_cop(273.15 + t)), 2) for t in (15.0, 24.0, 35.0)]
+    [5.61, 4.16, 2.99]
+    """
+    return 1.0 / chiller_eir(t_out_k)
 
 # baseline controller
 _PI_K = 0.1
@@ -253,7 +310,6 @@ PRIOR_PARAMS: dict[str, float] = {
     "hp_evaporator_approach_k": 1.5,
     "pump_heating_coil_w": 29.4,
     "pump_cooling_coil_w": 43.6,
-    "chiller_cop_ratio_max": 1.5,
     "coil_time_constant_s": 540.0,
     "reheat_time_constant_s": 420.0,
     "reheat_valve_start": 0.0,
@@ -312,9 +368,6 @@ class MultizoneParams:
         Heat-pump evaporator temperature below outdoor air, K.
     pump_heating_coil_w, pump_cooling_coil_w : float
         AHU coil pump powers at full signal, W.
-    chiller_cop_ratio_max : float
-        Upper limit of the chiller COP / nominal COP (the ElectricEIR curves of an air-cooled
-        chiller rise less than the Carnot ratio at low outdoor temperature).
     coil_time_constant_s : float
         Time constant (s) of the AHU coil section: the supply air follows the static coil
         outlet temperature through a first-order lag (coil metal, water and duct heat storage);
@@ -379,7 +432,6 @@ class MultizoneParams:
     hp_evaporator_approach_k: float = _CAL["hp_evaporator_approach_k"]
     pump_heating_coil_w: float = _CAL["pump_heating_coil_w"]
     pump_cooling_coil_w: float = _CAL["pump_cooling_coil_w"]
-    chiller_cop_ratio_max: float = _CAL["chiller_cop_ratio_max"]
     coil_time_constant_s: float = _CAL["coil_time_constant_s"]
     reheat_time_constant_s: float = _CAL["reheat_time_constant_s"]
     reheat_valve_start: float = _CAL["reheat_valve_start"]
@@ -1019,9 +1071,7 @@ class MultizoneModel:
         p_hp = q_hp / cop_hp
         v_hw = q_hp / (_RHO_W * _CP_W * _DT_HW)
         q_chi = q_coo + q_lat_coil
-        ratio = (308.15 - _T_CHW) / ops.maximum(t_out - _T_CHW, 1.0)
-        ratio = ops.clip(ratio, 0.5, p.chiller_cop_ratio_max)
-        p_chi = q_chi / (3.1 * ratio)
+        p_chi = q_chi * chiller_eir(t_out)
         v_chw = q_chi / (_RHO_W * _CP_W * _DT_CHW)
         p_fan = v_tot * (dp + p.ahu_k_pa_s2_m6 * v_tot * v_tot) / _ETA_FAN
         heat = q_hea > 0.0

@@ -18,6 +18,7 @@ from cases.boundary import BoundaryData
 from cases.emulators import make_emulator
 from cases.emulators.base import EmbeddedEmulator
 from cases.emulators.multizone_office_simple_air import (
+    CHILLER_TABLE_PATH,
     INPUTS,
     MEASUREMENTS,
     PARAMS_PATH,
@@ -28,6 +29,7 @@ from cases.emulators.multizone_office_simple_air import (
     MultizoneModel,
     MultizoneParams,
     MultizonePhysics,
+    chiller_cop,
     load_calibrated_params,
 )
 from cases.interface import BoptestWarning
@@ -406,6 +408,27 @@ def test_chiller_capacity_limits_the_coil_load() -> None:
 
     assert chiller_load_w(0.0) > 101e3
     assert chiller_load_w(101e3) == pytest.approx(101e3, rel=1e-9)
+
+
+def test_chiller_cop_follows_the_york_table() -> None:
+    """The COP curve reproduces every cell of BOPTEST's chiller table at 6 degC leaving water
+    (interpolated between the table's 4.4 and 6.3 degC rows), and the emulator's chiller power is
+    the chiller load times ``1 / COP`` at the outdoor temperature of the sample."""
+    tab = json.loads(CHILLER_TABLE_PATH.read_text())
+    t_lvg = np.asarray(tab["t_chw_leaving_k"])
+    cop_tab = -np.asarray(tab["q_w"], float) / np.asarray(tab["p_w"], float)
+    for j, t_con in enumerate(tab["t_condenser_entering_k"]):
+        expected = np.interp(279.15, t_lvg, cop_tab[:, j])
+        assert chiller_cop(t_con) == pytest.approx(expected, rel=5e-3)
+    assert chiller_cop(306.3) < chiller_cop(297.04) < chiller_cop(288.15)   # falls with T_out
+    ov = {"hvac_oveAhu_yCoo_u": 0.6, "hvac_oveAhu_yCoo_activate": 1,
+          "hvac_oveAhu_yFan_u": 1.0, "hvac_oveAhu_yFan_activate": 1}
+    emu = make_emulator(CASE)
+    emu.initialize(199 * 86400.0 + 54000.0, 86400.0)  # peak cool day, 15:00
+    s = emu.advance(ov)
+    q_chi = s["chi_reaFloSup_y"] * 995.0 * 4184.0 * 5.0
+    assert q_chi > 10e3
+    assert s["chi_reaPChi_y"] == pytest.approx(q_chi / chiller_cop(s["weaSta_reaWeaTDryBul_y"]), rel=1e-9)
 
 
 def test_heating_airflow_hysteresis_holds_the_box_until_half_a_kelvin_above_set_point(
