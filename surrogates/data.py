@@ -233,7 +233,11 @@ def with_time_of_day(dataset: TrajectoryDataset, names: Sequence[str] | None = N
     d = np.concatenate([dataset.d, clock_values(new, dataset.time_s[:, :-1])], axis=-1)
     names_all = tuple(dataset.disturbance_names) + tuple(new)
     meta = dict(dataset.metadata)
-    meta["derived_disturbances"] = {**dict(meta.get("derived_disturbances", {})), **_clock_metadata(new)}
+    derived = meta.get("derived_disturbances", {})
+    if not isinstance(derived, Mapping):
+        raise SurrogateError("dataset.metadata['derived_disturbances']: expected a mapping name -> description, "
+                             f"received {type(derived).__name__}")
+    meta["derived_disturbances"] = {**dict(derived), **_clock_metadata(new)}
     return replace(dataset, d=d, disturbance_names=names_all,
                    units={**dict(dataset.units), **{n: CLOCK_SIGNALS[n].unit for n in new}}, metadata=meta)
 
@@ -508,6 +512,9 @@ def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequenc
     from cases.clock import clock_values, is_clock_signal
 
     T = len(start_s)
+    short = {n: len(fc[n]) for n in [*dists, *extra] if not is_clock_signal(n) and len(fc[n]) < T}
+    if short:
+        raise SurrogateError(f"forecast: expected {T} values of each point (one per step), received {short}")
     d = np.empty((T, len(dists)))
     for j, n in enumerate(dists):
         d[:, j] = clock_values([n], start_s)[:, 0] if is_clock_signal(n) else np.asarray(fc[n][:T], dtype=np.float64)

@@ -109,32 +109,49 @@ class RunResult:
 class _History:
     """Lag buffers of measured outputs, applied inputs and past disturbances."""
 
-    def __init__(self, p: int, q: int, r: int, y0: NDArray[np.float64], u0: NDArray[np.float64], nd: int) -> None:
+    def __init__(self, p: int, q: int, r: int, y0: NDArray[np.float64], u0: NDArray[np.float64], nd: int,
+                 clock: tuple[list[int], tuple[str, ...]] = ([], ()), step_s: float = 0.0) -> None:
         self.y = deque([y0.copy()] * p, maxlen=p)
         self.u = deque([u0.copy()] * max(q - 1, 1), maxlen=max(q - 1, 1))
         self.d: deque[NDArray[np.float64]] | None = deque(maxlen=r - 1) if r > 1 else None
         self.nd = nd
+        self.clock_idx, self.clock_names = clock
+        self.step_s = step_s
+
+    def _repeat(self, d0: NDArray[np.float64], n: int, t_last_s: float) -> NDArray[np.float64]:
+        """``n`` rows of ``d0`` standing for the steps that start at ``t_last_s - (n-1..0) step_s``
+        (oldest first): the first-step stand-in for unknown past disturbances, except the clock
+        columns, whose past values are known exactly."""
+        rows = np.tile(d0, (n, 1))
+        if self.clock_idx:
+            from cases.clock import clock_values
+
+            rows[:, self.clock_idx] = clock_values(self.clock_names, t_last_s - self.step_s * np.arange(n - 1, -1, -1))
+        return rows
 
     def push_y(self, y: NDArray[np.float64]) -> None:
         last = self.y[-1]
         self.y.append(np.where(np.isfinite(y), y, last))
 
-    def push_ud(self, u: NDArray[np.float64], d0: NDArray[np.float64]) -> None:
+    def push_ud(self, u: NDArray[np.float64], d0: NDArray[np.float64], t0_s: float) -> None:
+        """Append the applied input and the disturbance ``d0`` of the step that started at ``t0_s``."""
         self.u.append(u.copy())
         if self.d is not None:
             if not self.d:  # first step: fill with the first forecast
-                self.d.extend([d0.copy()] * self.d.maxlen)  # type: ignore[list-item]
+                self.d.extend(list(self._repeat(d0, self.d.maxlen, t0_s)))  # type: ignore[arg-type]
             else:
                 self.d.append(d0.copy())
 
-    def arrays(self, y_now: NDArray[np.float64], d0: NDArray[np.float64], r: int) -> tuple[NDArray[np.float64], ...]:
+    def arrays(self, y_now: NDArray[np.float64], d0: NDArray[np.float64], r: int, t0_s: float
+               ) -> tuple[NDArray[np.float64], ...]:
+        """Lag arrays for the step starting at ``t0_s`` (``d0``: its disturbance)."""
         y = np.array(self.y)
         y[-1] = y_now  # the raw measurement (NaN makes this step fall back)
         u = np.array(self.u)
         if r == 1:
             d = np.zeros((0, self.nd))
         elif not self.d:
-            d = np.tile(d0, (r - 1, 1))
+            d = self._repeat(d0, r - 1, t0_s - self.step_s)
         else:
             d = np.array(self.d)
         return y, u, d
@@ -266,7 +283,7 @@ def run_closed_loop(
         steps = int(round((float(end) - float(state["time"])) / f.step_s))
     y0 = _measure(state, f.outputs)
     u0 = np.clip(np.nan_to_num(_measure(state, f.inputs), nan=0.0), f.u_min, f.u_max)
-    hist = _History(p, q, r, np.nan_to_num(y0, nan=0.0), u0, f.nd)
+    hist = _History(p, q, r, np.nan_to_num(y0, nan=0.0), u0, f.nd, f._clock, f.step_s)
     comfort = tuple(s for s in f.soft if s.kind == "comfort")
     nz = len(comfort)
     rec_t = [float(state["time"])]
@@ -310,7 +327,14 @@ def run_closed_loop(
                 # values repeat the last one; the time axis moves on (the clock signals stay exact)
                 fc = {k: np.concatenate([v[1:], v[-1:] + f.step_s if k == "time" else v[-1:]]) for k, v in last_fc.items()}
             last_fc = fc
-            d0 = f.disturbance_forecast(fc, steps=1)[0] if f.nd else np.zeros(0)
+            try:
+                d0 = f.disturbance_forecast(fc, steps=1)[0] if f.nd else np.zeros(0)
+                bad_fc = None
+            except ProblemError as exc:  # e.g. a non-finite time: this step falls back
+                faults["invalid_forecast"] += 1
+                messages.append(f"step {t}: {exc}")
+                bad_fc = exc
+                d0 = hist.d[-1].copy() if hist.d else np.full(f.nd, np.nan)
             rec_lo.append(np.array([fc[s.lower][0] if isinstance(s.lower, str) else np.nan for s in comfort]) if nz else np.zeros(0))
             rec_hi.append(np.array([fc[s.upper][0] if isinstance(s.upper, str) else np.nan for s in comfort]) if nz else np.zeros(0))
             rec_w.append(np.array([fc[n][0] if n in fc else np.nan for n in _PLOT_POINTS]))
@@ -320,13 +344,14 @@ def run_closed_loop(
                 u_applied = np.full(f.nu, np.nan)
                 rep = StepReport(u_applied, "baseline", "baseline", math.nan, 0, math.nan, "")
             else:
-                y_arr, u_arr, d_arr = hist.arrays(y_now, d0, r)
-                try:
-                    data = f.step_data(y_arr, u_arr, d_arr, fc, bias if offset_gain > 0 else None)
-                except ProblemError as exc:  # a malformed forecast: the controller falls back
-                    faults["invalid_forecast"] += 1
-                    messages.append(f"step {t}: {exc}")
-                    data = None
+                y_arr, u_arr, d_arr = hist.arrays(y_now, d0, r, rec_t[-1])
+                data = None
+                if bad_fc is None:
+                    try:
+                        data = f.step_data(y_arr, u_arr, d_arr, fc, bias if offset_gain > 0 else None)
+                    except ProblemError as exc:  # a malformed forecast: the controller falls back
+                        faults["invalid_forecast"] += 1
+                        messages.append(f"step {t}: {exc}")
                 rep = controller.step(data) if data is not None else controller.fallback("invalid forecast")
                 if rep.source != "solution":
                     faults["solver_fallback" if data is not None and np.isfinite(y_now).all() else "data_fallback"] += 1
@@ -353,7 +378,7 @@ def run_closed_loop(
                 u_rec = np.full(f.nu, np.nan)
             else:
                 u_hist = u_rec = np.asarray(u_applied, dtype=np.float64)
-            hist.push_ud(np.clip(u_hist, f.u_min, f.u_max), d0)
+            hist.push_ud(np.clip(u_hist, f.u_min, f.u_max), d0, rec_t[-1])
             rec_u.append(u_rec)
             rec_t.append(float(state.get("time", expected)))
             rec_y.append(_measure(state, f.outputs))

@@ -345,9 +345,9 @@ def _clock(t: Any) -> np.ndarray:
 
 
 def _clock_model() -> ARXModel:
-    """:func:`_model` with lag-2 disturbances and the zone warmed a little by day (``tod_sin``)."""
+    """:func:`_model` with lag-3 disturbances and the zone warmed a little by day (``tod_sin``)."""
     m = _model()
-    C = np.zeros((2, 4, 4))
+    C = np.zeros((3, 4, 4))
     C[0, 0, 0] = 0.02
     C[0, 0, 1] = 0.01
     return ARXModel(m.A, m.B, C, m.e)
@@ -412,6 +412,28 @@ class _NoTime:
         return {k: v for k, v in self.inner.get_forecast(*a).items() if k != "time"}
 
 
+class _BadTime(_NoTime):
+    """Emulator proxy whose third forecast has a non-finite ``time`` entry."""
+
+    calls = 0
+
+    def get_forecast(self, *a: Any) -> Any:
+        fc = dict(self.inner.get_forecast(*a))
+        self.calls += 1
+        if self.calls == 3:
+            fc["time"] = [math.nan] * len(fc["time"])
+        return fc
+
+
+def test_a_forecast_without_valid_times_makes_a_clock_model_fall_back_not_crash(clock_form) -> None:
+    f = clock_form
+    ctl = MPCController(make_planner("qp-clarabel", f.problem(_clock_model())), safe_input=f.u_min)
+    res = run_closed_loop(_BadTime(make_emulator(CASE)), f, ctl, time_period=PERIOD, steps=5)
+    assert res.completed
+    assert res.faults["invalid_forecast"] == 1
+    assert res.source[2] != "solution" and res.source.count("solution") == 4
+
+
 @pytest.mark.parametrize("proxy", ["faulty", "no_time"])
 def test_closed_loop_feeds_the_clock_of_each_horizon(clock_form, proxy: str) -> None:
     f = clock_form
@@ -429,8 +451,11 @@ def test_closed_loop_feeds_the_clock_of_each_horizon(clock_form, proxy: str) -> 
     for k, data in enumerate(rec.data):
         starts = res.time_s[k] + f.step_s * np.arange(N)  # start times of the horizon's steps
         np.testing.assert_allclose(np.asarray(data.d_forecast)[:, CLOCK_COLS], _clock(starts), rtol=0, atol=1e-12)
-        if k > 0:  # the lag history holds the previous step's disturbances, clock included
-            np.testing.assert_allclose(np.asarray(data.d_past)[-1, CLOCK_COLS], _clock([res.time_s[k - 1]])[0], atol=1e-12)
+        # the lag history: the previous steps' clock, exact from the first step on (rows oldest first)
+        d_past = np.asarray(data.d_past)
+        assert d_past.shape[0] == 2
+        past = res.time_s[k] - f.step_s * np.arange(d_past.shape[0], 0, -1)
+        np.testing.assert_allclose(d_past[:, CLOCK_COLS], _clock(past), atol=1e-12)
     # the weather columns are the emulator's forecast
     ref = make_emulator(CASE)
     ref.set_step(900.0)

@@ -274,3 +274,26 @@ def test_a_clock_model_on_a_dataset_without_the_clock_says_how_to_add_it(tiny_ds
                                              r"received \['TOut'\]; add the clock signals .*with_time_of_day"):
         evaluate(m, tiny_ds, horizon=3)
     assert evaluate(m, tod, horizon=3)["test"] >= 0
+
+
+def test_a_short_forecast_is_an_error_naming_the_point_not_a_broadcast() -> None:
+    from surrogates.data import _forecast_arrays
+
+    start = 900.0 * np.arange(4)
+    fc = {"TDryBul": [280.0] * 4, "HGloHor": [0.0]}
+    with pytest.raises(SurrogateError, match=r"forecast: expected 4 values of each point \(one per step\), received \{'HGloHor': 1\}"):
+        _forecast_arrays(fc, ("TDryBul", "HGloHor", "tod_sin"), (), start)
+    d, e = _forecast_arrays({"TDryBul": [280.0] * 5}, ("TDryBul", "tod_cos"), (), start)
+    assert d.shape == (4, 2) and e.shape == (4, 0)
+    np.testing.assert_allclose(d[:, 1], np.cos(2 * np.pi * start / 86400.0))
+
+
+def test_with_time_of_day_rejects_derived_metadata_that_is_not_a_mapping() -> None:
+    from surrogates import with_time_of_day
+
+    ds = TrajectoryDataset(np.zeros((1, 3, 1)), np.zeros((1, 2, 1)), np.zeros((1, 2, 0)), 900.0 * np.arange(3)[None],
+                           ("train",), ("y",), ("u",), (), metadata={"derived_disturbances": ["tod_sin"]})
+    with pytest.raises(SurrogateError, match=r"dataset.metadata\['derived_disturbances'\]: expected a mapping"):
+        with_time_of_day(ds)
+    ok = with_time_of_day(TrajectoryDataset(ds.y, ds.u, ds.d, ds.time_s, ds.split, ("y",), ("u",), ()))
+    assert ok.disturbance_names == ("tod_sin", "tod_cos") and set(ok.metadata["derived_disturbances"]) == {"tod_sin", "tod_cos"}
