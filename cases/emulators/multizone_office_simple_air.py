@@ -116,6 +116,7 @@ tau)``) update at the samples.
 from __future__ import annotations
 
 import functools
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -225,15 +226,18 @@ _COIL_FLOW_CHW = 4.3 / _RHO_W
 CHILLER_TABLE_PATH = PARAMS_PATH.parents[1] / "chiller_york_ycal0033ee.json"
 
 
-def _chiller_eir_coefficients() -> tuple[float, ...]:
-    """Biquadratic ``EIR(x1, x2)`` (degC) through the chiller's full-load table, ``EIR = COP_nom p / -q``.
+def _chiller_input_coefficients() -> tuple[float, ...]:
+    """Coefficients of ``1 / COP = EIR_T(x1, x2) / COP_nom``, a biquadratic in degC, through the
+    chiller's full-load table (``EIR_T = COP_nom p / -q``, normalised to 1 at the record's nominal
+    point).
 
     Least squares over the 4 x 4 table; the table itself is such a biquadratic (largest residual
-    3e-5 against EIR values of 0.7-1.7, the rounding of its powers to 1 W).
+    3e-5 against ``EIR_T`` values of 0.7-1.7, the rounding of its powers to 1 W).
     """
-    import json
-
-    tab = json.loads(CHILLER_TABLE_PATH.read_text())
+    try:
+        tab = json.loads(CHILLER_TABLE_PATH.read_text())
+    except (OSError, ValueError) as exc:  # a broken installation, not user input
+        raise RuntimeError(f"chiller table {CHILLER_TABLE_PATH} (vendored with the package) could not be read: {exc}") from exc
     x1, x2 = np.meshgrid(np.asarray(tab["t_chw_leaving_k"]) - 273.15,
                          np.asarray(tab["t_condenser_entering_k"]) - 273.15, indexing="ij")
     eir = tab["cop_nominal"] * np.asarray(tab["p_w"], float) / -np.asarray(tab["q_w"], float)
@@ -242,39 +246,39 @@ def _chiller_eir_coefficients() -> tuple[float, ...]:
     return tuple(float(c) / tab["cop_nominal"] for c in coef)
 
 
-#: ``1 / COP`` of the chiller as the biquadratic ``c0 + c1 x1 + c2 x1^2 + c3 x2 + c4 x2^2 + c5 x1 x2``
-#: in the leaving chilled-water and condenser entering air temperatures (degC).
-_CHI_EIR = _chiller_eir_coefficients()
-_CHI_X1 = _T_CHW - 273.15
-#: the same with ``x1`` = 6 degC folded in: ``1 / COP = a0 + a1 x2 + a2 x2^2``
-_CHI_A = (_CHI_EIR[0] + _CHI_EIR[1] * _CHI_X1 + _CHI_EIR[2] * _CHI_X1 * _CHI_X1,
-          _CHI_EIR[3] + _CHI_EIR[5] * _CHI_X1, _CHI_EIR[4])
+#: ``1 / COP`` of the chiller as ``c0 + c1 x1 + c2 x1^2 + c3 x2 + c4 x2^2 + c5 x1 x2`` in the
+#: leaving chilled-water (``x1``) and condenser entering air (``x2``) temperatures, degC.
+_CHI_C = _chiller_input_coefficients()
 
 
-def chiller_eir(t_out_k):
-    """Electric input per unit of cooling (``1 / COP``) of the chiller at outdoor temperature ``t_out_k`` (K).
+def chiller_eir(t_out_k, t_chw_k=_T_CHW):
+    """Electric input per unit of cooling, ``1 / COP``, of the chiller at outdoor temperature ``t_out_k`` (K).
 
     BOPTEST's chiller is Buildings' ``ElectricEIR`` with the York YCAL0033EE record (air-cooled,
-    101 kW, COP 3.1): ``P = Q EIR_T(T_chw, T_con) / COP_nom`` when the part-load curve is
-    proportional, as the record's table shows. Here ``T_chw`` = 6 degC (the leaving set point)
-    and ``T_con`` = ``t_out_k``; the curve is a biquadratic fitted to the vendored table
-    (``cases/data/multizone_office_simple_air/chiller_york_ycal0033ee.json``), not clipped,
-    like ElectricEIR. Works on floats and numpy arrays.
+    101 kW, ``COP_nom`` 3.1): ``P = Q EIR_T(T_chw, T_con) / COP_nom`` when the part-load curve is
+    proportional, as the record's table shows, so ``1 / COP = EIR_T / COP_nom``. ``T_chw`` is the
+    leaving chilled-water temperature ``t_chw_k`` (the emulator's: its 6 degC set point) and
+    ``T_con`` the condenser entering air, ``t_out_k``; ``EIR_T`` is the biquadratic fitted to the
+    vendored table (``cases/data/multizone_office_simple_air/chiller_york_ycal0033ee.json``), not
+    clipped, like ElectricEIR. Works on floats and numpy arrays.
 
     >>> round(1.0 / chiller_eir(306.3), 2)   # 33.15 degC outdoor (the table: 3.06 / 3.17 at 4.4 / 6.3 degC)
     3.15
     """
+    c = _CHI_C
+    x1 = t_chw_k - 273.15
     x2 = t_out_k - 273.15
-    return _CHI_A[0] + x2 * (_CHI_A[1] + x2 * _CHI_A[2])
+    return c[0] + x1 * (c[1] + x1 * c[2]) + x2 * (c[3] + x2 * c[4] + x1 * c[5])
 
 
-def chiller_cop(t_out_k):
-    """Chiller COP at outdoor temperature ``t_out_k`` (K): ``1 / chiller_eir(t_out_k)``.
+def chiller_cop(t_out_k, t_chw_k=_T_CHW):
+    """Chiller COP at outdoor temperature ``t_out_k`` (K): ``1 / chiller_eir(t_out_k, t_chw_k)``.
 
     >>> [round(float(chiller_cop(273.15 + t)), 2) for t in (15.0, 24.0, 35.0)]
     [5.61, 4.16, 2.99]
     """
-    return 1.0 / chiller_eir(t_out_k)
+    return 1.0 / chiller_eir(t_out_k, t_chw_k)
+
 
 # baseline controller
 _PI_K = 0.1
@@ -473,7 +477,10 @@ class MultizoneParams:
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - names)
         if unknown:
-            raise ValueError(f"unknown MultizoneParams fields: {unknown}")
+            removed = {"chiller_cop_ratio_max": "the chiller COP is the York YCAL0033EE curve (chiller_cop), "
+                                                "which has no parameter"}
+            why = "".join(f"; {k}: {removed[k]}" for k in unknown if k in removed)
+            raise ValueError(f"unknown MultizoneParams fields: {unknown}; expected some of {sorted(names)}{why}")
         return replace(cls(), **{k: float(v) for k, v in values.items()})
 
 

@@ -411,15 +411,15 @@ def test_chiller_capacity_limits_the_coil_load() -> None:
 
 
 def test_chiller_cop_follows_the_york_table() -> None:
-    """The COP curve reproduces every cell of BOPTEST's chiller table at 6 degC leaving water
-    (interpolated between the table's 4.4 and 6.3 degC rows), and the emulator's chiller power is
-    the chiller load times ``1 / COP`` at the outdoor temperature of the sample."""
+    """The COP curve reproduces every cell of BOPTEST's chiller table (16 leaving-water x
+    condenser-air temperatures) to the rounding of its powers, the emulator evaluates it at 6 degC
+    leaving water, and its chiller power is the chiller load times ``1 / COP`` at the outdoor
+    temperature of the sample."""
     tab = json.loads(CHILLER_TABLE_PATH.read_text())
-    t_lvg = np.asarray(tab["t_chw_leaving_k"])
     cop_tab = -np.asarray(tab["q_w"], float) / np.asarray(tab["p_w"], float)
-    for j, t_con in enumerate(tab["t_condenser_entering_k"]):
-        expected = np.interp(279.15, t_lvg, cop_tab[:, j])
-        assert chiller_cop(t_con) == pytest.approx(expected, rel=5e-3)
+    t_chw, t_con = np.meshgrid(tab["t_chw_leaving_k"], tab["t_condenser_entering_k"], indexing="ij")
+    np.testing.assert_allclose(chiller_cop(t_con, t_chw), cop_tab, rtol=1e-4)
+    assert chiller_cop(306.3) == chiller_cop(306.3, 279.15)   # the default: the 6 degC set point
     assert chiller_cop(306.3) < chiller_cop(297.04) < chiller_cop(288.15)   # falls with T_out
     ov = {"hvac_oveAhu_yCoo_u": 0.6, "hvac_oveAhu_yCoo_activate": 1,
           "hvac_oveAhu_yFan_u": 1.0, "hvac_oveAhu_yFan_activate": 1}
