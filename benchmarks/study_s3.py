@@ -127,9 +127,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     refsolver = CvxpyReference(pb, "CLARABEL", SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
     ref = [refsolver.solve(d).objective for d in seq]
     ms_reuse = dataclasses.replace(IPM, backend_options={"kkt_solver": "sparse_multistage", "preconditioner_reuse_on_update": True})
+    ms_threads = dataclasses.replace(IPM, backend_options={"kkt_solver": "sparse_multistage", "num_threads": 2})
     plan: list[Callable[[], Row]] = [
         lambda: _run_mpc("S3", "PIQP multistage (benchmark configuration)", lambda: MPCSolver(pb, "piqp", options=MULTISTAGE), seq, ref),
         lambda: _run_mpc("S3", "PIQP multistage, scaling reused on update", lambda: MPCSolver(pb, "piqp", options=ms_reuse), seq, ref),
+        lambda: _run_mpc("S3", "PIQP multistage, num_threads 2", lambda: MPCSolver(pb, "piqp", options=ms_threads), seq, ref),
         lambda: split_soft_bounds(pb, seq, ref),
         *[lambda e=e: run_polished(pb, seq, ref, e, cascade=False) for e in (1e-3, 3e-4, 1e-4)],
         *[lambda e=e: run_polished(pb, seq, ref, e, cascade=True) for e in (1e-3, 3e-4, 1e-4)],
