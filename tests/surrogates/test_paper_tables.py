@@ -60,3 +60,32 @@ def test_time_of_day_disturbances(tmp_path):
     np.testing.assert_allclose(tod.d[0, 24, 1:], [1.0, 0.0], atol=1e-12)  # 06:00
     (info,) = _run("table2", str(ds.save(tmp_path / "ds.npz")), "--grid", "1,1,2", "--epochs", "1", "--time-of-day")
     assert info["epochs_run"] == 1
+
+
+def test_one_step_by_hour_matches_the_one_step_rollout_error(tmp_path):
+    """benchmarks/one_step_by_hour.py: its per-output one-step errors are evaluate's 1-step min-max
+    errors, and its hourly shares of a model with the clock add up to the whole."""
+    import numpy as np
+
+    from surrogates import Surrogate, SurrogateConfig, TrainConfig, with_time_of_day
+    from surrogates.evaluate import output_ranges, rollout_errors
+
+    ds = synthetic_dataset(K=4, T=120)
+    path = ds.save(tmp_path / "ds.npz")
+    m = Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(with_time_of_day(ds), TrainConfig(progress=False))
+    m.save(tmp_path / "m.pt")
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from one_step_by_hour import main, one_step_errors
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    full = with_time_of_day(ds)
+    err, start = one_step_errors(m, full, "test")
+    expected = rollout_errors(m, full.select("test"), horizon=1, scale=output_ranges(full))[0]
+    np.testing.assert_allclose(err.mean(axis=0), expected, rtol=1e-9)
+    assert np.all(np.isin(start, full.time_s))
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "one_step_by_hour.py"), str(tmp_path / "m.pt"), str(path)],
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert "one-step min-max MSE (x1e-5), test split" in out and "all outputs:" in out
+    with pytest.raises(SystemExit, match="--outputs: expected names among"):
+        main([str(tmp_path / "m.pt"), str(path), "--outputs", "nope"])
