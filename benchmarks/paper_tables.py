@@ -144,7 +144,8 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
 
 
 def generate(argv: list[str]) -> None:
-    """``generate CASE K T OUT [--hold H] [--workers W] [--warmup-days D] [--seed S]`` (900-s steps)."""
+    """``generate CASE K T OUT [--hold H] [--workers W] [--warmup-days D] [--seed S] [--extra-outputs NAME ...]``
+    (900-s steps; ``--extra-outputs``: measurements recorded as outputs after the case's default ones)."""
     ap = argparse.ArgumentParser(prog="paper_tables.py generate")
     ap.add_argument("case")
     ap.add_argument("K", type=int)
@@ -154,9 +155,13 @@ def generate(argv: list[str]) -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--warmup-days", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--extra-outputs", nargs="*", default=[], help="measurements recorded as more outputs")
     a = ap.parse_args(argv)
+    from cases.specs import get_spec
+
+    outputs = get_spec(a.case).outputs + tuple(a.extra_outputs) if a.extra_outputs else None
     cfg = GenerationConfig(a.case, n_trajectories=a.K, n_steps=a.T, step_s=900.0, warmup_s=a.warmup_days * 86400.0,
-                           hold_steps=(1, a.hold), seed=a.seed)
+                           hold_steps=(1, a.hold), seed=a.seed, outputs=outputs)
     t = time.perf_counter()
     ds = generate_dataset(cfg, a.out, max_workers=a.workers)
     print(f"{ds.y.shape} in {time.perf_counter() - t:.0f} s -> {a.out}/dataset.npz")

@@ -44,7 +44,7 @@ Example
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -262,16 +262,23 @@ class CaseFormulation:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ProblemError(f"steps: expected a positive integer, got {steps!r}")
         clock = self._clock[1]
+        names = dict.fromkeys([d for d in self.disturbances if d not in clock] + (["time"] if clock else []))
+        return self._disturbance_rows(self._forecast_rows(forecast, names, int(n)), int(n))
+
+    def _forecast_rows(self, forecast: Mapping[str, Sequence[float]], names: Iterable[str], n: int
+                       ) -> dict[str, NDArray[np.float64]]:
+        """The first ``n`` values of each forecast point ``names``, checked (present, 1-D, long enough)."""
         rows: dict[str, NDArray[np.float64]] = {}
-        for name in dict.fromkeys([d for d in self.disturbances if d not in clock] + (["time"] if clock else [])):
+        for name in names:
             if name not in forecast:
-                why = f" (the start times the clock disturbances {list(clock)} are derived from)" if name == "time" else ""
+                why = (f" (the start times the clock disturbances {list(self._clock[1])} are derived from)"
+                       if name == "time" else "")
                 raise ProblemError(f"forecast: expected point {name!r}{why}, got keys {sorted(forecast)[:8]}…")
             v = np.asarray(forecast[name], dtype=np.float64)
             if v.ndim != 1 or v.size < n:
                 raise ProblemError(f"forecast[{name!r}]: expected at least {n} values (horizon N·Δt at interval Δt), got shape {v.shape}")
             rows[name] = v[:n]
-        return self._disturbance_rows(rows, int(n))
+        return rows
 
     def _disturbance_rows(self, rows: Mapping[str, NDArray[np.float64]], n: int) -> NDArray[np.float64]:
         """``(n, nd)`` from validated forecast rows (each with at least ``n`` values)."""
@@ -305,15 +312,7 @@ class CaseFormulation:
         constant output disturbance, applied to the constraints).
         """
         N = self.horizon
-        rows: dict[str, NDArray[np.float64]] = {}
-        for name in self._points + (("time",) if self._clock[1] else ()):
-            if name not in forecast:
-                why = f" (the start times the clock disturbances {list(self._clock[1])} are derived from)" if name == "time" else ""
-                raise ProblemError(f"forecast: expected point {name!r}{why}, got keys {sorted(forecast)[:8]}…")
-            v = np.asarray(forecast[name], dtype=np.float64)
-            if v.ndim != 1 or v.size < N + 1:
-                raise ProblemError(f"forecast[{name!r}]: expected at least {N + 1} values (horizon N·Δt at interval Δt), got shape {v.shape}")
-            rows[name] = v[: N + 1]
+        rows = self._forecast_rows(forecast, self._points + (("time",) if self._clock[1] else ()), N + 1)
         d = self._disturbance_rows(rows, N)
         c_y = np.zeros((N, self.ny))
         k = self.price_to_cost()
