@@ -89,3 +89,15 @@ def test_one_step_by_hour_matches_the_one_step_rollout_error(tmp_path):
     assert "one-step min-max MSE (x1e-5), test split" in out and "all outputs:" in out
     with pytest.raises(SystemExit, match="--outputs: expected names among"):
         main([str(tmp_path / "m.pt"), str(path), "--outputs", "nope"])
+
+
+def test_generate_records_extra_outputs_after_the_default_ones(tmp_path):
+    from cases.specs import get_spec
+    from surrogates import TrajectoryDataset
+
+    out = tmp_path / "g"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "generate", "bestest_air", "2", "3", str(out),
+                    "--warmup-days", "0.05", "--extra-outputs", "fcu_reaFloSup_y"], cwd=ROOT, capture_output=True, text=True, check=True)
+    ds = TrajectoryDataset.load(out / "dataset.npz")
+    assert ds.output_names == get_spec("bestest_air").outputs + ("fcu_reaFloSup_y",)
+    assert ds.y.shape == (2, 4, 5) and ds.units["fcu_reaFloSup_y"] == get_spec("bestest_air").measurements["fcu_reaFloSup_y"].unit
