@@ -91,6 +91,8 @@ def register(sub: Any) -> None:
                    help="steps of the printed val/test rollout MSE")
     t.add_argument("--out", default=None, metavar="FILE.pt",
                    help="where to save the model (default: models/<kind>_<P>-<Q>-<R>.pt beside the dataset)")
+    t.add_argument("--time-of-day", action="store_true",
+                   help="add the clock disturbances tod_sin, tod_cos (cases.clock) to a dataset recorded without them")
     t.add_argument("--quiet", action="store_true", help="no per-epoch progress on stderr")
 
     e = add_command(
@@ -163,6 +165,10 @@ def _train(args: argparse.Namespace) -> int:
     if out is not None and out.is_dir():
         ap.error(f"--out: expected a file path such as model.pt, received the folder {args.out!r}")
     ds = _dataset(ap, args.data)
+    if args.time_of_day:
+        from surrogates.data import with_time_of_day
+
+        ds = with_time_of_day(ds)
     if "train" not in ds.split:
         ap.error(f"--data: expected trajectories labelled train, received labels {sorted(set(ds.split))}")
     for flag, h in (("--rollout-horizon", args.rollout_horizon), ("--val-horizon", args.val_horizon),
@@ -228,6 +234,13 @@ def _evaluate(args: argparse.Namespace) -> int:
             models.append(load(text))
         except Exception as exc:  # noqa: BLE001 - any unreadable file is a bad argument
             ap.error(f"MODEL.pt: expected a model file saved by qpmpc train, cannot read {text!r}: {exc}")
+    from cases.clock import CLOCK_SIGNALS
+
+    clock = [n for m in models for n in m.disturbance_names_ if n in CLOCK_SIGNALS and n not in ds.disturbance_names]
+    if clock:  # derived from the recorded times: added as the models were trained (qpmpc train --time-of-day)
+        from surrogates.data import with_time_of_day
+
+        ds = with_time_of_day(ds, list(dict.fromkeys(clock)))
     for m in models:
         _check_horizon(ap, "--horizon", args.horizon, m.config.lags, ds.n_steps)
     try:

@@ -195,6 +195,24 @@ def test_train_and_evaluate_a_linear_model(dataset_dir: Path, tmp_path: Path,
     assert "--plot-output" in err and "'nope'" in err
 
 
+def test_train_with_the_clock_and_evaluate_on_a_dataset_without_it(dataset_dir: Path, tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from surrogates import TrajectoryDataset, evaluate, load, with_time_of_day
+
+    model = tmp_path / "linear_tod.pt"
+    assert main(["train", "--data", str(dataset_dir), "--kind", "linear", "--lags", "1", "2", "2", "--time-of-day",
+                 "--eval-horizon", "5", "--out", str(model), "--quiet"]) == 0
+    m = load(model)
+    assert m.disturbance_names_[-2:] == ("tod_sin", "tod_cos")
+    capsys.readouterr()
+    assert main(["evaluate", "--data", str(dataset_dir / "dataset.npz"), str(model), "--horizon", "5"]) == 0
+    out = capsys.readouterr().out
+    ds = with_time_of_day(TrajectoryDataset.load(dataset_dir / "dataset.npz"))
+    row = next(line for line in out.splitlines() if line.startswith("| linear (1, 2, 2) |"))
+    test = float(row.strip("|").split("|")[-1]) * 1e-5  # the table is in units of 1e-5
+    assert test == pytest.approx(evaluate(m, ds, horizon=5)["test"], rel=1e-3)
+
+
 def test_train_refuses_a_horizon_longer_than_the_data(dataset_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     err = _usage_error(capsys, ["train", "--data", str(dataset_dir), "--kind", "linear", "--quiet"])
     assert "--eval-horizon: expected at most 20" in err and "received 40" in err
