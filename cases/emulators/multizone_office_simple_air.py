@@ -77,8 +77,10 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
 * Modes: occupied 06:00-19:00 (20/24 degC, fan on, supply 12 degC, economiser, minimum OA);
   otherwise off (12/30 degC) unless: setback (min zone T < 12 degC, until > 13 degC and at
   least 30 min; supply 35 degC), set-up (max > 30 degC, until < 29 degC, 30 min), warm-up
-  (05:30-06:00, starts when the mean T < 20 degC, ends for the day once the coldest zone
-  reaches 20 degC: 20/30 degC, 35 degC), pre-cool (05:30-06:00, outdoor
+  (05:30-06:00, starts when the mean T < 20 degC: 20/30 degC, 35 degC; once the coldest zone
+  is above 19.5 degC, ``delTRooOnOff`` / 2 = 0.5 K below the occupied heating set point, it
+  goes straight to the occupied mode, which then holds until 19:00, as BOPTEST's mode
+  selector, transition ``t3``), pre-cool (05:30-06:00, outdoor
   < 13 degC, mean > 24 degC: 12/24 degC, 12 degC, economiser); zero minimum OA when unoccupied.
 * C1 per zone (Buildings ``VAVReheat`` ``RoomVAV``, "dual maximum with constant volume
   heating"): PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
@@ -91,7 +93,7 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
   (BOPTEST's ``results_set_scenario``: the south box drops 0.30 -> 0.174 when the zone passes
   20.5 degC and returns to 0.30 below 20.0 degC; the other boxes stay at 0.30 all occupied
   day at 20.0 degC with the valve near 0). Reheat valve ``y_rh = max((y_h - s) / (1 - s),
-  0)`` (``s = reheat_valve_start``, default 0: ``y_rh = y_h``), held at 0 in the warm-up,
+  0)`` (``s = reheat_valve_start``, calibrated 0.15; 0: ``y_rh = y_h``), held at 0 in the warm-up,
   setback and set-up modes (the 35 degC AHU supply heats alone, as in BOPTEST's
   ``results_initialize_initial``).
 * C2: duct pressure reset ``dp_set = max(clip(dp_n (max_z r / 0.9)^2, 50, 410), p_r)``: the
@@ -101,11 +103,13 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
   ``results_initialize_initial``: 410 -> 50 Pa in ~25 min with the dampers at 0.3; 0: no
   ramp); the baseline damper signal is the flow ratio, ``y_dam = r`` (BOPTEST: ``y_dam`` 0.3
   passes 0.3125 ``V_des`` at 50 Pa).
-* C3: supply-temperature PI (``k = 0.01, Ti = 120 s``, reset while the fan is off) with
-  output ``u`` in [-1, 1] sequencing the heating valve (``u > 0``), the economiser (outdoor-air
-  fraction from the minimum up to 1 for ``-0.25 <= u < 0``, only when ``T_out < T_ret``) and the
-  cooling valve (``u < -0.25``); coil pumps on with their coil (heating pump also whenever the
-  fan runs below 10 degC outdoor).
+* C3: supply-temperature PI (``k = 0.01, Ti = 120 s``) with output ``u`` in [-1, 1]
+  sequenced as BOPTEST's ``SupplyAirTemperature`` block (in this model's sign, ``u > 0``
+  heating): heating valve 0 -> 1 over ``0.5 <= u <= 1``, a dead band over ``0 < u < 0.5``,
+  the economiser (outdoor-air fraction from the minimum up to 1 over ``-0.5 <= u <= 0``, only
+  when ``T_out < T_ret``), the cooling valve 0 -> 1 over ``-1 <= u < -0.5``; the loop restarts
+  at ``u = 0.5`` (the heating end of the dead band) while the fan is off; coil pumps on with
+  their coil (heating pump also whenever the fan runs below 10 degC outdoor).
 
 Numerics: the linear thermal network is discretised exactly for each 30-s sample (ZOH of the
 averaged disturbances); HVAC heat, infiltration and CO2 enter explicitly from the state at
@@ -286,6 +290,17 @@ _PI_TI = 120.0
 _PI_NI = 0.9
 _C3_K = 0.01
 _C3_TI = 120.0
+# C3 signal split of BOPTEST's ``SupplyAirTemperature`` block (ASHRAE 2006 VAV 2A2-21232), in
+# this model's sign (u > 0: heating): heating valve 0 -> 1 over u in [0.5, 1], a dead band over
+# [0, 0.5], economiser (outdoor-air fraction from the minimum to 1) over [-0.5, 0], cooling valve
+# 0 -> 1 over [-1, -0.5]; the PI restarts at u = 0.5 (the heating end of the dead band) when
+# the fan starts
+_C3_HEA0 = 0.5
+_C3_ECO = 0.5
+_C3_COO0 = -0.5
+_C3_I_RESET = _C3_HEA0 / _C3_K
+#: dead band of the mode selector's room-temperature transitions (``delTRooOnOff``, K)
+_DT_ROO_ON_OFF = 1.0
 _OCC = 0
 _OFF = 1
 _SETBACK = 2
@@ -506,7 +521,7 @@ class MultizoneState:
     i_hea: list = field(default_factory=lambda: [0.0] * 5)
     mode: int = _OFF
     mode_since_s: float = 0.0
-    i_sup: float = 0.0
+    i_sup: float = _C3_I_RESET
     t_sup: float = 293.15
     warmup_done_day: float = -1
     dt_coil: float = 0.0
@@ -837,8 +852,15 @@ class MultizoneModel:
         new = W((mode == _SETUP) & ((t_max > 302.15) | (held < 1800.0)), _SETUP, new)
         new = W((mode == _SETBACK) & ((t_min < 286.15) | (held < 1800.0)), _SETBACK, new)
         new = W(window & (t_out < 286.15) & (t_mean > 297.15), _PRECOOL, new)
-        new = W(window & (st.warmup_done_day != day)
-                & ((t_mean < 293.15) | ((mode == _WARMUP) & (t_min < 293.15))), _WARMUP, new)
+        new = W(window & (st.warmup_done_day != day) & (t_mean < 293.15), _WARMUP, new)
+        # BOPTEST's mode selector (Buildings ``VAVReheat.Controls.ModeSelector``): a warm-up
+        # runs until the coldest zone is within delTRooOnOff / 2 = 0.5 K of the 20 degC
+        # occupied heating set point (transition ``t3``) and then goes straight to the
+        # occupied mode, which it leaves only after the occupied period (``t4``): the fan and
+        # the C3 loop run on from the warm-up into 06:00
+        new = W(window & (mode == _WARMUP), W(t_min + _DT_ROO_ON_OFF / 2.0 > 293.15, _OCC,
+                                              _WARMUP), new)
+        new = W(window & (mode == _OCC), _OCC, new)
         new = W(occupied, _OCC, new)
         if commit:
             st.warmup_done_day = W((mode == _WARMUP) & (new != _WARMUP), day,
@@ -903,8 +925,7 @@ class MultizoneModel:
             # dynamic reset: from 410 Pa at each fan start, -g (0.9 - y_max) Pa/s, never below
             # the static reset
             # the reset restarts only when the fan starts after at least 30 min off; through a
-            # shorter stop (the model's fan stops between its completed warm-up and 06:00,
-            # BOPTEST's runs on into the occupied period) the reset goes on as if it ran
+            # shorter stop the reset goes on as if it ran
             dp_rst = W((mode0 == _OFF) & (held >= 1800.0), 410.0, st.dp_reset)
             dp_set_b = ops.maximum(dp_set_b, W(fan_sched, dp_rst, 410.0))
             if commit:
@@ -971,8 +992,7 @@ class MultizoneModel:
         f_fan = ops.clip(y_fan, 0.44, 1.0)
         y_oa_min = W(fan_on & (mode == _OCC), 0.47 + (0.32 - 0.47) * (f_fan - 0.44) / 0.56, 0.0)
         # PI on the supply temperature (k 0.01, Ti 120 s; error from the previous sample),
-        # output u in [-1, 1]: u > 0 heating valve; -0.25 <= u < 0 economiser (outdoor-air
-        # fraction from the minimum to 1, only when enabled); u < -0.25 cooling valve.
+        # output u in [-1, 1] split as _C3_HEA0 / _C3_ECO / _C3_COO0 (dead band 0 < u < 0.5).
         mflow = m_tot > 1e-9
         e_sup = tsup_set - st.t_sup
         v_sup = _C3_K * (e_sup + st.i_sup)
@@ -980,14 +1000,14 @@ class MultizoneModel:
         if commit:
             i_star = e_sup * (_PI_NI - 1.0) + u / _C3_K
             st.i_sup = W(mflow, W(u == v_sup, st.i_sup + dt / _C3_TI * e_sup,
-                                  i_star + (st.i_sup - i_star) * decays[1]), 0.0)
-        y_hea_b = W(mflow & (u > 0.0), u, 0.0)
+                                  i_star + (st.i_sup - i_star) * decays[1]), _C3_I_RESET)
+        y_hea_b = W(mflow & (u > _C3_HEA0), (u - _C3_HEA0) / (1.0 - _C3_HEA0), 0.0)
         f_min = g_oa * y_oa_min / (g_oa * y_oa_min + 1.0 - y_oa_min)
-        a_e = -u / 0.25
+        a_e = -u / _C3_ECO
         f = f_min + (1.0 - f_min) * ops.minimum(a_e, 1.0)
         y_oa_b = W(mflow & (u <= 0.0) & econ_mode & (t_out < t_ret),
                    f / (g_oa - g_oa * f + f), y_oa_min)
-        y_coo_b = W(mflow & (u < -0.25), (-u - 0.25) / 0.75, 0.0)
+        y_coo_b = W(mflow & (u < _C3_COO0), (_C3_COO0 - u) / (1.0 + _C3_COO0), 0.0)
         y_oa = ov_get("hvac_oveAhu_yOA_u", y_oa_b)
         y_ret = ov_get("hvac_oveAhu_yRet_u", 1.0 - y_oa_b)
         den = g_oa * y_oa + y_ret
@@ -1215,7 +1235,8 @@ class MultizoneModel:
         return MultizoneState(t.copy(), np.full((b, self.N_STATE), 293.15),
                               [np.full(b, _CO2_OUT) for _ in range(5)], np.full(b, 0.006),
                               [z.copy() for _ in range(5)], [z.copy() for _ in range(5)],
-                              np.full(b, _OFF), t - 3600.0, z.copy(), np.full(b, 293.15),
+                              np.full(b, _OFF), t - 3600.0, np.full(b, _C3_I_RESET),
+                              np.full(b, 293.15),
                               np.full(b, -1.0), z.copy(), [z.copy() for _ in range(5)],
                               [z.copy() for _ in range(5)], np.full(b, 410.0))
 

@@ -382,16 +382,24 @@ def test_batch_rejects_bad_calls(bd: BoundaryData) -> None:
 
 
 def test_reheat_valve_start_delays_the_valve_not_the_airflow() -> None:
+    """At the same state (north zone 3 K below its set point, heating loop output 0.7) a valve
+    start ``s`` gives the valve ``(y_h - s) / (1 - s)`` and leaves the heating airflow."""
+    weather = {k: np.array([v]) for k, v in (("TDryBul", 268.15), ("TDewPoi", 263.15),
+                                               ("winSpe", 0.0))}
+    gains = {g: np.zeros(1) for g in
+             (f"InternalGains{q}[{z}]" for q in ("Con", "Rad", "Lat") for z in ZONES)}
+
     def north(valve_start: float) -> dict[str, float]:
-        params = MultizoneParams.from_dict({"reheat_valve_start": valve_start})
-        emu = EmbeddedEmulator(MultizonePhysics(params))
-        emu.set_step(900.0)
-        emu.initialize(2 * 86400.0 + 7 * 3600.0, 86400.0)  # 2 January, 07:00, heating
-        return emu.advance({})
+        model = MultizoneModel(MultizoneParams.from_dict({"reheat_valve_start": valve_start}))
+        st = model.initial_state(2 * 86400.0 + 10 * 3600.0)   # 2 January, 10:00, occupied
+        st.mode = 0
+        st.x[2] = 290.15
+        st.i_hea[2] = 4.0
+        return model.outputs_at_state(st, weather, gains, {})
 
     a, b = north(0.0), north(0.5)
-    assert a["hvac_oveZonActNor_yReaHea_u"] > 0.0
-    assert b["hvac_oveZonActNor_yReaHea_u"] < 0.75 * a["hvac_oveZonActNor_yReaHea_u"]
+    assert a["hvac_oveZonActNor_yReaHea_u"] == pytest.approx(0.7)
+    assert b["hvac_oveZonActNor_yReaHea_u"] == pytest.approx((0.7 - 0.5) / 0.5)
     assert a["hvac_oveZonActNor_yDam_u"] == b["hvac_oveZonActNor_yDam_u"] == pytest.approx(0.3)
 
 
