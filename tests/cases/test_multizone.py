@@ -381,6 +381,37 @@ def test_batch_rejects_bad_calls(bd: BoundaryData) -> None:
         batch.simulate(np.array([1800.0, 2700.0]), {"nope_u": 1.0})
 
 
+@pytest.mark.parametrize(("u", "heating", "cooling", "economiser"), [
+    (0.75, 0.5, 0.0, False),   # heating valve over [0.5, 1]
+    (0.5, 0.0, 0.0, False),    # the fan-start reset point: the heating end of the dead band
+    (0.25, 0.0, 0.0, False),   # dead band
+    (-0.25, 0.0, 0.0, True),   # economiser over [-0.5, 0]
+    (-0.75, 0.0, 0.5, True),   # cooling valve over [-1, -0.5], outdoor air fully open
+])
+def test_c3_signal_split_follows_boptest(u: float, heating: float, cooling: float, economiser: bool) -> None:
+    """C3's PI output ``u`` (supply air at its set point, so ``u = k * I``) maps onto the AHU
+    heating valve, dead band, economiser and cooling valve as BOPTEST's SupplyAirTemperature."""
+    model = MultizoneModel(load_calibrated_params())
+    weather = {"TDryBul": np.array([288.15]), "TDewPoi": np.array([280.15]), "winSpe": np.array([0.0])}
+    gains = {f"InternalGains{q}[{z}]": np.zeros(1) for q in ("Con", "Rad", "Lat") for z in ZONES}
+
+    def ahu(i_sup: float) -> dict[str, float]:
+        st = model.initial_state(2 * 86400.0 + 10 * 3600.0)  # 2 January, 10:00, occupied
+        st.mode = 0
+        st.t_sup = 285.15  # at the 12 degC set point
+        st.i_sup = i_sup
+        return model.outputs_at_state(st, weather, gains, {})
+
+    out = ahu(u / 0.01)
+    assert out["hvac_oveAhu_TSupSet_u"] == pytest.approx(285.15)
+    assert out["hvac_oveAhu_yHea_u"] == pytest.approx(heating)
+    assert out["hvac_oveAhu_yCoo_u"] == pytest.approx(cooling)
+    minimum = ahu(0.25 / 0.01)["hvac_oveAhu_yOA_u"]
+    assert (out["hvac_oveAhu_yOA_u"] > minimum + 0.1) is economiser
+    # a fresh state (the fan off before) starts the loop at the reset point
+    assert model.initial_state(0.0).i_sup == pytest.approx(0.5 / 0.01)
+
+
 def test_reheat_valve_start_delays_the_valve_not_the_airflow() -> None:
     """At the same state (north zone 3 K below its set point, heating loop output 0.7) a valve
     start ``s`` gives the valve ``(y_h - s) / (1 - s)`` and leaves the heating airflow."""
