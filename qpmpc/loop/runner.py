@@ -137,8 +137,9 @@ class _History:
         """Append the applied input and the disturbance ``d0`` of the step that started at ``t0_s``."""
         self.u.append(u.copy())
         if self.d is not None:
-            if not self.d:  # first step: fill with the first forecast
-                self.d.extend(list(self._repeat(d0, self.d.maxlen, t0_s)))  # type: ignore[arg-type]
+            if not self.d:  # first step: fill with the first forecast (none yet after a bad one)
+                if np.isfinite(d0).all():
+                    self.d.extend(list(self._repeat(d0, self.d.maxlen, t0_s)))  # type: ignore[arg-type]
             else:
                 self.d.append(d0.copy())
 
@@ -283,7 +284,8 @@ def run_closed_loop(
         steps = int(round((float(end) - float(state["time"])) / f.step_s))
     y0 = _measure(state, f.outputs)
     u0 = np.clip(np.nan_to_num(_measure(state, f.inputs), nan=0.0), f.u_min, f.u_max)
-    hist = _History(p, q, r, np.nan_to_num(y0, nan=0.0), u0, f.nd, f._clock, f.step_s)
+    clock = ([f.disturbances.index(n) for n in f.clock_disturbances], f.clock_disturbances)
+    hist = _History(p, q, r, np.nan_to_num(y0, nan=0.0), u0, f.nd, clock, f.step_s)
     comfort = tuple(s for s in f.soft if s.kind == "comfort")
     nz = len(comfort)
     rec_t = [float(state["time"])]

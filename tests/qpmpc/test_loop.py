@@ -463,3 +463,17 @@ def test_closed_loop_feeds_the_clock_of_each_horizon(clock_form, proxy: str) -> 
     fc = ref.get_forecast(["TDryBul", "HGloHor"], f.forecast_horizon_s, 900.0)
     np.testing.assert_allclose(np.asarray(rec.data[0].d_forecast)[:, [0, 2]],
                                np.column_stack([fc["TDryBul"][:N], fc["HGloHor"][:N]]))
+
+
+def test_history_keeps_no_unknown_disturbances_after_a_bad_first_forecast() -> None:
+    """A first step without a valid forecast (NaN disturbance) leaves the disturbance lags empty,
+    so the next step stands in its own forecast for them instead of NaN."""
+    from qpmpc.loop.runner import _History
+
+    h = _History(1, 1, 3, np.zeros(1), np.zeros(1), 2)
+    h.push_ud(np.zeros(1), np.full(2, np.nan), 0.0)
+    d_next = np.array([1.0, 2.0])
+    _, _, d = h.arrays(np.zeros(1), d_next, 3, 900.0)
+    assert np.array_equal(d, np.tile(d_next, (2, 1)))
+    h.push_ud(np.zeros(1), d_next, 900.0)
+    assert np.array_equal(np.array(h.d), np.tile(d_next, (2, 1)))
