@@ -22,6 +22,7 @@ to resume an interrupted run; other flags with the same --out are refused.
 examples:
   qpmpc collect --case bestest_air --trajectories 120 --steps 500 --hold 1 8 --out data/bestest_air
   qpmpc collect --case multizone_office_simple_air --time-of-day --out data/mz-tod   # + tod_sin, tod_cos
+  qpmpc collect --case bestest_air --time-of-day --extra-disturbances TBlaSky solZen solDec --out data/b-sun
   qpmpc collect --url http://127.0.0.1:8000 --workers 8 --out data/remote   # a BOPTEST service
 """
 
@@ -60,6 +61,10 @@ def register(sub: Any) -> None:
     p.add_argument("--time-of-day", action="store_true",
                    help="also record the clock as two disturbances, tod_sin and tod_cos = sin/cos(2 pi (t mod 86400)/86400) "
                         "of each step's start time t (s), after the case's forecast-point disturbances")
+    p.add_argument("--extra-disturbances", nargs="+", default=[], metavar="POINT",
+                   help="more forecast points recorded as disturbances after the case's (and before the clock), "
+                        "e.g. TBlaSky solZen solDec TDewPoi winSpe: weather the emulators' physics uses that the "
+                        "case's default disturbances leave out")
     p.add_argument("--url", default=None,
                    help="base URL of a BOPTEST service (e.g. http://127.0.0.1:8000 from qpmpc serve, or "
                         "https://api.boptest.net), one test id per trajectory (default: the embedded emulator)")
@@ -102,11 +107,16 @@ def _collect(args: argparse.Namespace) -> int:
     from surrogates.errors import SurrogateError
 
     disturbances = None
-    if args.time_of_day:
+    if args.time_of_day or args.extra_disturbances:
         from cases.clock import TIME_OF_DAY
         from cases.specs import get_spec
 
-        disturbances = tuple(get_spec(args.case).disturbances) + TIME_OF_DAY
+        default = tuple(get_spec(args.case).disturbances)
+        disturbances = default + tuple(args.extra_disturbances) + (TIME_OF_DAY if args.time_of_day else ())
+        twice = sorted({n for n in args.extra_disturbances if disturbances.count(n) > 1})
+        if twice:
+            ap.error(f"--extra-disturbances: expected names not already recorded, received {twice} (recorded anyway: "
+                     f"the case's disturbances {list(default)}{' and --time-of-day' if args.time_of_day else ''})")
     try:
         cfg = GenerationConfig(args.case, n_trajectories=args.trajectories, n_steps=args.steps, step_s=args.step_s,
                                warmup_s=args.warmup_days * 86400.0, hold_steps=(lo, hi), fractions=(ftr, fva),

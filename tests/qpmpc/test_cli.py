@@ -166,6 +166,32 @@ def test_collect_time_of_day_records_the_clock(tmp_path: Path, capsys: pytest.Ca
     assert "--time-of-day" in capsys.readouterr().out
 
 
+def test_collect_extra_disturbances_records_forecast_points(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("torch")
+    import numpy as np
+
+    from cases.boundary import BoundaryData
+    from cases.specs import get_spec
+    from surrogates import TrajectoryDataset
+
+    out = tmp_path / "sun"
+    assert main(["collect", *TINY, "--steps", "4", "--extra-disturbances", "TBlaSky", "solZen", "--time-of-day",
+                 "--out", str(out)]) == 0
+    ds = TrajectoryDataset.load(out / "dataset.npz")
+    assert ds.disturbance_names == tuple(get_spec("bestest_air").disturbances) + ("TBlaSky", "solZen", "tod_sin", "tod_cos")
+    assert ds.units["TBlaSky"] == "K" and ds.units["solZen"] == "rad"
+    bd = BoundaryData.for_case("bestest_air")
+    for j, name in ((-4, "TBlaSky"), (-3, "solZen")):  # the case's forecast of the point at each step start
+        np.testing.assert_allclose(ds.d[..., j], bd.lookup(name, ds.time_s[:, :-1].ravel()).reshape(ds.d.shape[:2]),
+                                   rtol=1e-12, atol=1e-12)
+    capsys.readouterr()
+    for argv, fragment in ((["--extra-disturbances", "TDryBul"], "received ['TDryBul']"),
+                           (["--extra-disturbances", "tod_sin", "--time-of-day"], "received ['tod_sin']"),
+                           (["--extra-disturbances", "NoSuchPoint"], "received unknown ['NoSuchPoint']")):
+        err = _usage_error(capsys, ["collect", *TINY, *argv, "--out", str(tmp_path / "bad")])
+        assert fragment in err
+
+
 def test_train_and_evaluate_a_linear_model(dataset_dir: Path, tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     model = tmp_path / "models" / "linear.pt"
