@@ -101,3 +101,21 @@ def test_generate_records_extra_outputs_after_the_default_ones(tmp_path):
     ds = TrajectoryDataset.load(out / "dataset.npz")
     assert ds.output_names == get_spec("bestest_air").outputs + ("fcu_reaFloSup_y",)
     assert ds.y.shape == (2, 4, 5) and ds.units["fcu_reaFloSup_y"] == get_spec("bestest_air").measurements["fcu_reaFloSup_y"].unit
+
+
+def test_generate_records_extra_disturbances(tmp_path):
+    """``paper_tables.py generate --extra-disturbances``: the names follow the case's, with the same
+    trajectories as without them (the extra columns do not change the random inputs)."""
+    import numpy as np
+
+    from cases.specs import get_spec
+    from surrogates import TrajectoryDataset
+
+    base = [sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "generate", "bestest_air", "2", "6"]
+    for out, extra in ((tmp_path / "a", []), (tmp_path / "b", ["--extra-disturbances", "TBlaSky", "tod_sin"])):
+        subprocess.run([*base, str(out), "--warmup-days", "0", *extra], cwd=ROOT, capture_output=True, check=True)
+    a, b = (TrajectoryDataset.load(tmp_path / n / "dataset.npz") for n in "ab")
+    assert b.disturbance_names == tuple(get_spec("bestest_air").disturbances) + ("TBlaSky", "tod_sin")
+    np.testing.assert_array_equal(a.y, b.y)
+    np.testing.assert_array_equal(a.d, b.d[..., :-2])
+    np.testing.assert_allclose(b.d[..., -1], np.sin(2 * np.pi * (b.time_s[:, :-1] % 86400.0) / 86400.0), atol=1e-15)
