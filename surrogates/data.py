@@ -360,6 +360,9 @@ class GenerationConfig:
             bad = [s for s in out[key] if s not in pool]
             if bad:
                 raise SurrogateError(f"{key}: expected {what} of {self.case}, received unknown {bad}")
+            repeated = sorted({s for s in out[key] if out[key].count(s) > 1})
+            if repeated:
+                raise SurrogateError(f"{key}: expected distinct names, received {repeated} more than once")
         out["bounds"] = {n: [spec.inputs[n].minimum, spec.inputs[n].maximum] for n in out["inputs"]}
         units = {n: spec.inputs[n].unit for n in out["inputs"]}
         units.update({n: spec.measurements[n].unit for n in out["outputs"]})

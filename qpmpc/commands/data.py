@@ -111,12 +111,8 @@ def _collect(args: argparse.Namespace) -> int:
         from cases.clock import TIME_OF_DAY
         from cases.specs import get_spec
 
-        default = tuple(get_spec(args.case).disturbances)
-        disturbances = default + tuple(args.extra_disturbances) + (TIME_OF_DAY if args.time_of_day else ())
-        twice = sorted({n for n in args.extra_disturbances if disturbances.count(n) > 1})
-        if twice:
-            ap.error(f"--extra-disturbances: expected names not already recorded, received {twice} (recorded anyway: "
-                     f"the case's disturbances {list(default)}{' and --time-of-day' if args.time_of_day else ''})")
+        disturbances = (tuple(get_spec(args.case).disturbances) + tuple(args.extra_disturbances)
+                        + (TIME_OF_DAY if args.time_of_day else ()))
     try:
         cfg = GenerationConfig(args.case, n_trajectories=args.trajectories, n_steps=args.steps, step_s=args.step_s,
                                warmup_s=args.warmup_days * 86400.0, hold_steps=(lo, hi), fractions=(ftr, fva),

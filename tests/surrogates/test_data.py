@@ -110,6 +110,8 @@ def test_bad_generation_inputs():
         GenerationConfig("bestest_air", outputs=("nope_y",)).resolved()
     with pytest.raises(SurrogateError, match=r"inputs: expected inputs"):
         GenerationConfig("bestest_air", inputs=("fcu_oveTSup",)).resolved()
+    with pytest.raises(SurrogateError, match=r"disturbances: expected distinct names, received \['TDryBul'\] more than once"):
+        GenerationConfig("bestest_air", disturbances=("TDryBul", "HGloHor", "TDryBul")).resolved()
     with pytest.raises(SurrogateError, match="case:"):
         GenerationConfig("no_such_case").resolved()
     with pytest.raises(SurrogateError, match="hold_steps"):
