@@ -1,6 +1,7 @@
 """Timing of ``SurrogatePredictor.linearize`` / ``rollout`` / ``rollout_vjp`` for MLP and LSTM surrogates, horizon N = 10.
 
-Bestest (ny=4, nu=2, nd=8) and multizone (ny=13, nu=12, nd=24) sizes, lags (1, 5, 5), MLP 4 x 256
+Bestest (ny=4, nu=2, nd=8) and multizone (ny=13, nu=12, nd=24) sizes (others with ``--size``), lags
+(1, 5, 5) (others with ``--lags``), MLP 4 x 256
 tanh and LSTM (encoder 2 x 256, LSTM 256, decoder 2 x 256) trained for one epoch on random
 trajectories (the timings do not depend on the weights).
 
@@ -182,16 +183,36 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=200)
     ap.add_argument("--N", type=int, default=10)
     ap.add_argument("--kinds", default="mlp,lstm", help="comma-separated: mlp, lstm")
+    ap.add_argument("--lags", default="1,5,5", help="M_x,M_u,M_d of every model (default 1,5,5)")
+    ap.add_argument("--size", action="append", default=None, metavar="NAME=NY,NU,ND",
+                    help="a problem size to time instead of the defaults (repeatable), e.g. bestest=4,2,13")
     a = ap.parse_args()
+    try:
+        lags = tuple(int(v) for v in a.lags.split(","))
+        if len(lags) != 3 or min(lags) < 1:
+            raise ValueError
+    except ValueError:
+        raise SystemExit(f"--lags: expected three positive integers M_x,M_u,M_d, received {a.lags!r}") from None
+    sizes = dict(SIZES)
+    if a.size:
+        sizes = {}
+        for item in a.size:
+            name, _, dims = item.partition("=")
+            try:
+                ny, nu, nd = (int(v) for v in dims.split(","))
+                if not name or min(ny, nu, nd) < 1:
+                    raise ValueError
+            except ValueError:
+                raise SystemExit(f"--size: expected NAME=NY,NU,ND with positive integers, received {item!r}") from None
+            sizes[name] = (ny, nu, nd)
     kinds = [k for k in a.kinds.split(",") if k]
     bad = [k for k in kinds if k not in ("mlp", "lstm")]
     if bad or not kinds:
         raise SystemExit(f"--kinds: expected a comma-separated subset of mlp,lstm, received {a.kinds!r}")
     torch.set_num_threads(1)
-    lags = (1, 5, 5)
     p, q, r = lags
     print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} (1 thread), "
-          f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each; "
+          f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each; lags {lags}; "
           f"numpy GEMM (130 x 256) @ (256 x 256): {_gemm_rate(np.float64):.1f} GFLOP/s float64, "
           f"{_gemm_rate(np.float32):.1f} GFLOP/s float32")
     print()
@@ -199,7 +220,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     acc = []
     for kind in kinds:
-        for name, (ny, nu, nd) in SIZES.items():
+        for name, (ny, nu, nd) in sizes.items():
             s = _surrogate(ny, nu, nd, lags, kind)
             rng = np.random.default_rng(1)
             args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
