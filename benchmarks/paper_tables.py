@@ -145,8 +145,9 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
 
 def generate(argv: list[str]) -> None:
     """``generate CASE K T OUT [--hold H] [--workers W] [--warmup-days D] [--seed S] [--extra-outputs NAME ...]
-    [--extra-disturbances NAME ...]`` (900-s steps; the extra names are recorded after the case's default
-    outputs / disturbances)."""
+    [--extra-disturbances NAME ...] [--fixed-input NAME=VALUE ...]`` (900-s steps; the extra names are
+    recorded after the case's default outputs / disturbances; a fixed input is held at VALUE on every step,
+    e.g. ``hvac_oveAhu_yFan_u=0.7``, the paper's constant multizone fan speed)."""
     ap = argparse.ArgumentParser(prog="paper_tables.py generate")
     ap.add_argument("case")
     ap.add_argument("K", type=int)
@@ -159,14 +160,24 @@ def generate(argv: list[str]) -> None:
     ap.add_argument("--extra-outputs", nargs="*", default=[], help="measurements recorded as more outputs")
     ap.add_argument("--extra-disturbances", nargs="*", default=[],
                     help="forecast points or clock signals recorded as more disturbances (e.g. TBlaSky solZen tod_sin tod_cos)")
+    ap.add_argument("--fixed-input", nargs="*", default=[], metavar="NAME=VALUE",
+                    help="case inputs held constant on every step (e.g. hvac_oveAhu_yFan_u=0.7)")
     a = ap.parse_args(argv)
     from cases.specs import get_spec
 
+    fixed = {}
+    for item in a.fixed_input:
+        name, _, value = item.partition("=")
+        try:
+            fixed[name] = float(value)
+        except ValueError:
+            ap.error(f"--fixed-input: expected NAME=VALUE with a number, received {item!r}")
     spec = get_spec(a.case)
     outputs = spec.outputs + tuple(a.extra_outputs) if a.extra_outputs else None
     disturbances = spec.disturbances + tuple(a.extra_disturbances) if a.extra_disturbances else None
     cfg = GenerationConfig(a.case, n_trajectories=a.K, n_steps=a.T, step_s=900.0, warmup_s=a.warmup_days * 86400.0,
-                           hold_steps=(1, a.hold), seed=a.seed, outputs=outputs, disturbances=disturbances)
+                           hold_steps=(1, a.hold), seed=a.seed, outputs=outputs, disturbances=disturbances,
+                           fixed_inputs=fixed)
     t = time.perf_counter()
     ds = generate_dataset(cfg, a.out, max_workers=a.workers)
     print(f"{ds.y.shape} in {time.perf_counter() - t:.0f} s -> {a.out}/dataset.npz")

@@ -303,6 +303,11 @@ class GenerationConfig:
         bound forecast points. ``disturbances`` are forecast points or derived clock signals
         (:data:`cases.clock.CLOCK_SIGNALS`: ``tod_sin``, ``tod_cos``, computed from each step's
         start time), e.g. ``spec.disturbances + ("tod_sin", "tod_cos")``.
+    fixed_inputs : mapping of str to float, optional
+        Case inputs (``…_u``, not among ``inputs``) overridden with a constant value at every
+        step of every trajectory (after the warmup), e.g. ``{"hvac_oveAhu_yFan_u": 0.7}`` for a
+        constant AHU fan speed. Stored as sorted ``(name, value)`` pairs and recorded in the
+        dataset metadata; a controller using a model of these data must apply the same values.
     seed : int
         Master seed; trajectory ``k`` draws from ``numpy.random.default_rng([seed, k])``, so results
         do not depend on the executor or the order of completion.
@@ -319,9 +324,17 @@ class GenerationConfig:
     outputs: tuple[str, ...] | None = None
     disturbances: tuple[str, ...] | None = None
     extra_points: tuple[str, ...] | None = None
+    fixed_inputs: Mapping[str, float] | tuple[tuple[str, float], ...] = ()
     seed: int = 0
 
     def __post_init__(self) -> None:
+        fixed = self.fixed_inputs
+        try:
+            pairs = fixed.items() if isinstance(fixed, Mapping) else fixed
+            items = sorted((str(n), float(v)) for n, v in pairs)
+        except (TypeError, ValueError):
+            raise SurrogateError(f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}") from None
+        object.__setattr__(self, "fixed_inputs", tuple(items))
         for name in ("n_trajectories", "n_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -364,6 +377,15 @@ class GenerationConfig:
             if repeated:
                 raise SurrogateError(f"{key}: expected distinct names, received {repeated} more than once")
         out["bounds"] = {n: [spec.inputs[n].minimum, spec.inputs[n].maximum] for n in out["inputs"]}
+        out["fixed_inputs"] = dict(self.fixed_inputs)
+        for n, v in self.fixed_inputs:
+            if n not in spec.inputs:
+                raise SurrogateError(f"fixed_inputs: expected inputs (…_u) of {self.case}, received unknown {n!r}")
+            if n in out["inputs"]:
+                raise SurrogateError(f"fixed_inputs: {n!r} is also a random input; expected an input not in inputs")
+            lo, hi = spec.inputs[n].minimum, spec.inputs[n].maximum
+            if not (math.isfinite(v) and lo <= v <= hi):
+                raise SurrogateError(f"fixed_inputs: expected {n} in [{lo}, {hi}] ({spec.inputs[n].unit}), received {v!r}")
         units = {n: spec.inputs[n].unit for n in out["inputs"]}
         units.update({n: spec.measurements[n].unit for n in out["outputs"]})
         units.update({n: dist_pool[n].unit for n in out["disturbances"]})
@@ -443,6 +465,7 @@ def generate_trajectory(
     dists, extra = list(config["disturbances"]), list(config["extra_points"])
     points = _forecast_names(dists + extra)
     values = _random_inputs(config, index)
+    fixed = _fixed_command(config)
     emu = factory()
     try:
         emu.set_step(step)
@@ -454,7 +477,7 @@ def generate_trajectory(
         times[0] = state["time"]
         u = np.empty((T, len(ins)))
         for t in range(T):
-            cmd: dict[str, float] = {}
+            cmd: dict[str, float] = dict(fixed)
             for j, n in enumerate(ins):
                 cmd[n] = float(values[t, j])
                 cmd[n[:-2] + "_activate"] = 1.0
@@ -477,6 +500,15 @@ def generate_trajectory(
 #: Smallest automatic batch: below it, per-sample array overheads make a lockstep batch slower
 #: than the trajectories one by one.
 _MIN_AUTO_BATCH = 32
+
+
+def _fixed_command(config: Mapping[str, Any]) -> dict[str, float]:
+    """``/advance`` keys of the constant overrides ``config["fixed_inputs"]`` (value and activate)."""
+    out: dict[str, float] = {}
+    for n, v in dict(config.get("fixed_inputs", {})).items():
+        out[n] = float(v)
+        out[n[:-2] + "_activate"] = 1.0
+    return out
 
 
 def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]:
@@ -538,7 +570,7 @@ def _batch_simulator(case: str, config: Mapping[str, Any]) -> Any | None:
         return None
     sim = make(emu.boundary)
     columns = set(getattr(sim, "columns", ()))
-    if not set(config["inputs"]) | set(config["outputs"]) <= columns:
+    if not set(config["inputs"]) | set(config["outputs"]) | set(config.get("fixed_inputs", {})) <= columns:
         return None
     return sim
 
@@ -607,8 +639,9 @@ def _run_group(sim: Any, config: Mapping[str, Any], indices: list[int], starts: 
     points = _forecast_names(dists + extra)
     fcs = [sim.boundary.forecast(points, float(t), T * step, step) if points else {"time": []}
            for t in time_now]
+    fixed = {n: np.full(B, float(v)) for n, v in dict(config.get("fixed_inputs", {})).items()}
     for t in range(T):
-        times, rows = sim.simulate(time_now + step, {n: values[t, :, j] for j, n in enumerate(ins)})
+        times, rows = sim.simulate(time_now + step, {**fixed, **{n: values[t, :, j] for j, n in enumerate(ins)}})
         last, time_now = rows[-1], times[:, -1].copy()
         u[:, t] = last[:, c_in]
         y[:, t + 1] = last[:, c_out]

@@ -23,8 +23,20 @@ examples:
   qpmpc collect --case bestest_air --trajectories 120 --steps 500 --hold 1 8 --out data/bestest_air
   qpmpc collect --case multizone_office_simple_air --time-of-day --out data/mz-tod   # + tod_sin, tod_cos
   qpmpc collect --case bestest_air --time-of-day --extra-disturbances TBlaSky solZen solDec --out data/b-sun
+  qpmpc collect --case multizone_office_simple_air --fixed-input hvac_oveAhu_yFan_u=0.7 --out data/mz-fan  # constant fan
   qpmpc collect --url http://127.0.0.1:8000 --workers 8 --out data/remote   # a BOPTEST service
 """
+
+
+def _name_value(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` of ``--fixed-input`` (argparse reports the ValueError with the flag's name)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, e.g. hvac_oveAhu_yFan_u=0.7, received {text!r}")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number after '=', received {text!r}") from None
 
 
 def _generation_defaults() -> dict[str, Any]:
@@ -65,6 +77,9 @@ def register(sub: Any) -> None:
                    help="more forecast points recorded as disturbances after the case's (and before the clock), "
                         "e.g. TBlaSky solZen solDec TDewPoi winSpe: weather the emulators' physics uses that the "
                         "case's default disturbances leave out")
+    p.add_argument("--fixed-input", type=_name_value, nargs="+", default=[], metavar="NAME=VALUE",
+                   help="a case input (not one of the random ones) held at VALUE on every step after the warmup, "
+                        "e.g. hvac_oveAhu_yFan_u=0.7 for a constant AHU fan speed; recorded in the metadata")
     p.add_argument("--url", default=None,
                    help="base URL of a BOPTEST service (e.g. http://127.0.0.1:8000 from qpmpc serve, or "
                         "https://api.boptest.net), one test id per trajectory (default: the embedded emulator)")
@@ -76,6 +91,14 @@ def register(sub: Any) -> None:
                         f"{_DEFAULT_URL_WORKERS})")
     p.add_argument("--out", default=None, metavar="DIR", help="dataset folder (default: data/<case>)")
     p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
+
+
+def _fixed(ap: argparse.ArgumentParser, pairs: list[tuple[str, float]]) -> dict[str, float]:
+    names = [n for n, _ in pairs]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        ap.error(f"--fixed-input: expected each input once, received {repeated} more than once")
+    return dict(pairs)
 
 
 def _collect(args: argparse.Namespace) -> int:
@@ -116,7 +139,7 @@ def _collect(args: argparse.Namespace) -> int:
     try:
         cfg = GenerationConfig(args.case, n_trajectories=args.trajectories, n_steps=args.steps, step_s=args.step_s,
                                warmup_s=args.warmup_days * 86400.0, hold_steps=(lo, hi), fractions=(ftr, fva),
-                               seed=args.seed, disturbances=disturbances)
+                               seed=args.seed, disturbances=disturbances, fixed_inputs=_fixed(ap, args.fixed_input))
         cfg.resolved()  # signal names and the case are checked here
     except SurrogateError as exc:
         ap.error(str(exc))
@@ -158,5 +181,8 @@ def _collect(args: argparse.Namespace) -> int:
     print(f"outputs {ny}: {', '.join(ds.output_names)}")
     print(f"inputs {nu}: {', '.join(ds.input_names)}")
     print(f"disturbances {nd}: {', '.join(ds.disturbance_names)}")
+    fixed = ds.metadata.get("generation", {}).get("fixed_inputs", {})
+    if fixed:
+        print(f"held constant {len(fixed)}: {', '.join(f'{n}={v:g}' for n, v in fixed.items())}")
     return 0
 

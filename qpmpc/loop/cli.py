@@ -126,6 +126,8 @@ def run_command(args: argparse.Namespace) -> int:
         base.save(out / "baseline")
         runs.insert(0, base)
     print(f"{args.case} · {args.period} · price {args.price} · {res.steps} steps of {args.step:g} s")
+    if f.fixed_inputs:
+        print("held constant as in the surrogate's data: " + ", ".join(f"{n}={v:g}" for n, v in f.fixed_inputs))
     head = f"{'KPI':<28}{label:>20}" + (f"{'baseline':>14}" if base else "")
     print(head)
     for key, title in _KPI_ROWS:

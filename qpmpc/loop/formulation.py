@@ -141,6 +141,9 @@ class CaseFormulation:
         ``(ny,)`` factors of the QP's output units (:mod:`qpmpc.loop.scaling`): powers enter the
         problem in kW (``1e-3``), everything else as measured. :meth:`problem` and
         :meth:`step_data` take physical values and scale them; plans are inputs, never scaled.
+    fixed_inputs : tuple of (str, float)
+        Case inputs outside the plan held at a constant value on every step (e.g. the constant AHU
+        fan speed a surrogate's data were generated with); :meth:`advance_payload` sends them.
     """
 
     case: str
@@ -158,6 +161,7 @@ class CaseFormulation:
     price_points: tuple[str, ...]
     output_scale: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.ones(0))
     _points: tuple[str, ...] = field(repr=False, default=())
+    fixed_inputs: tuple[tuple[str, float], ...] = ()
 
     @property
     def ny(self) -> int:
@@ -348,19 +352,23 @@ class CaseFormulation:
                         y_lo=lo, y_hi=hi, gamma=gamma)
 
     def advance_payload(self, u: ArrayLike) -> dict[str, float]:
-        """``/advance`` body overriding every MPC input with ``u`` (``_activate = 1``)."""
+        """``/advance`` body overriding every MPC input with ``u`` and every fixed input with its
+        value (``_activate = 1``)."""
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         if uu.shape != (self.nu,) or not np.isfinite(uu).all():
             raise ProblemError(f"u: expected {self.nu} finite input values, got {uu.tolist()}")
         out: dict[str, float] = {}
+        for name, value in self.fixed_inputs:
+            out[name] = value
+            out[name[:-2] + "_activate"] = 1.0
         for name, v in zip(self.inputs, np.clip(uu, self.u_min, self.u_max), strict=True):
             out[name] = float(v)
             out[name[:-2] + "_activate"] = 1.0
         return out
 
     def release_payload(self) -> dict[str, float]:
-        """``/advance`` body that hands every MPC input back to the case's own controller."""
-        return {name[:-2] + "_activate": 0.0 for name in self.inputs}
+        """``/advance`` body that hands every MPC input and every fixed input back to the case's own controller."""
+        return {name[:-2] + "_activate": 0.0 for name in (*self.inputs, *(n for n, _ in self.fixed_inputs))}
 
 
 def formulate(
@@ -373,6 +381,7 @@ def formulate(
     step_s: float = 900.0,
     electricity_price: str = "constant",
     weights: Weights | None = None,
+    fixed_inputs: Mapping[str, float] | None = None,
 ) -> CaseFormulation:
     """Build the :class:`CaseFormulation` of a BOPTEST case from its spec.
 
@@ -392,6 +401,9 @@ def formulate(
     electricity_price : str
         BOPTEST price scenario.
     weights : Weights, optional
+    fixed_inputs : mapping of str to float, optional
+        Case inputs, not among ``inputs``, held at a constant value on every step (the
+        ``fixed_inputs`` a surrogate's data were generated with, e.g. ``{"hvac_oveAhu_yFan_u": 0.6}``).
     """
     from cases.clock import CLOCK_SIGNALS, disturbance_points, is_clock_signal
     from cases.specs import get_spec
@@ -450,7 +462,18 @@ def formulate(
     u_max = np.array([spec.inputs[n].maximum for n in us])
     if not (u_max > u_min).all():
         raise ProblemError(f"inputs: expected inputs with a range (max > min), got bounds {list(zip(u_min, u_max))}")
+    fixed: list[tuple[str, float]] = []
+    for name, value in sorted(dict(fixed_inputs or {}).items()):
+        if name not in spec.inputs:
+            raise ProblemError(f"fixed_inputs: expected names of {case}'s inputs, got unknown {name!r}")
+        if name in us:
+            raise ProblemError(f"fixed_inputs: {name!r} is also a planned input; expected an input not in inputs")
+        lo, hi = spec.inputs[name].minimum, spec.inputs[name].maximum
+        v = float(value)
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ProblemError(f"fixed_inputs: expected {name} in [{lo}, {hi}] ({spec.inputs[name].unit}), got {value!r}")
+        fixed.append((name, v))
     scale = np.ones(len(ys))
     scale[list(power_idx)] = 1e-3  # W -> kW
     return CaseFormulation(case, ys, us, ds, int(horizon), step, electricity_price, w, u_min, u_max,
-                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)))
+                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)), tuple(fixed))

@@ -20,7 +20,7 @@ from qpmpc.errors import ProblemError
 from qpmpc.loop.formulation import CaseFormulation, Weights, formulate
 from qpmpc.loop.planners import make_planner
 
-__all__ = ["build_controller", "default_dataset", "default_surrogate", "formulation_for", "predictor_for"]
+__all__ = ["build_controller", "default_dataset", "default_surrogate", "fixed_inputs_of", "formulation_for", "predictor_for"]
 
 #: Excitation of the default dataset: 1-day warmup, each random input held 1-4 steps.
 _WARMUP_S = 86400.0
@@ -65,9 +65,19 @@ def default_surrogate(case: str, cache_dir: str | os.PathLike[str], *, kind: str
 
 def formulation_for(surrogate: Any, case: str, *, horizon: int = 10, step_s: float = 900.0,
                     electricity_price: str = "constant", weights: Weights | None = None) -> CaseFormulation:
-    """The case's formulation in the surrogate's signal order."""
+    """The case's formulation in the surrogate's signal order, holding the inputs its data held
+    constant (:func:`fixed_inputs_of`) at the same values."""
     return formulate(case, surrogate.output_names_, surrogate.input_names_, surrogate.disturbance_names_,
-                     horizon=horizon, step_s=step_s, electricity_price=electricity_price, weights=weights)
+                     horizon=horizon, step_s=step_s, electricity_price=electricity_price, weights=weights,
+                     fixed_inputs=fixed_inputs_of(surrogate))
+
+
+def fixed_inputs_of(surrogate: Any) -> dict[str, float]:
+    """The inputs a surrogate's training data held constant (``GenerationConfig.fixed_inputs``,
+    from its dataset metadata); empty for data without them."""
+    meta = getattr(surrogate, "metadata_", None) or {}
+    generation = (meta.get("dataset") or {}).get("generation") or {}
+    return {str(k): float(v) for k, v in dict(generation.get("fixed_inputs") or {}).items()}
 
 
 PRECISIONS = ("float64", "float32")

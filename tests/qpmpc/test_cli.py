@@ -192,6 +192,29 @@ def test_collect_extra_disturbances_records_forecast_points(tmp_path: Path, caps
         assert fragment in err
 
 
+def test_collect_fixed_input_holds_a_constant_override(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("torch")
+    import numpy as np
+
+    from surrogates import TrajectoryDataset
+
+    out = tmp_path / "fan"
+    assert main(["collect", *TINY, "--steps", "4", "--fixed-input", "con_oveTSetHea_u=290.15", "con_oveTSetCoo_u=300.15",
+                 "--out", str(out)]) == 0
+    ds = TrajectoryDataset.load(out / "dataset.npz")
+    assert ds.metadata["generation"]["fixed_inputs"] == {"con_oveTSetCoo_u": 300.15, "con_oveTSetHea_u": 290.15}
+    assert ds.input_names == ("fcu_oveTSup_u", "fcu_oveFan_u") and np.isfinite(ds.y).all()
+    assert "held constant 2: con_oveTSetCoo_u=300.15, con_oveTSetHea_u=290.15" in capsys.readouterr().out
+    for argv, fragment in ((["--fixed-input", "fcu_oveFan_u=0.3"], "'fcu_oveFan_u' is also a random input"),
+                           (["--fixed-input", "con_oveTSetHea_u"], "expected NAME=VALUE"),
+                           (["--fixed-input", "con_oveTSetHea_u=warm"], "expected a number after '='"),
+                           (["--fixed-input", "con_oveTSetHea_u=290", "con_oveTSetHea_u=291"], "more than once"),
+                           (["--fixed-input", "con_oveTSetHea_u=500"], "expected con_oveTSetHea_u in")):
+        err = _usage_error(capsys, ["collect", *TINY, *argv, "--out", str(tmp_path / "bad")])
+        assert "--fixed-input" in err or "fixed_inputs" in err
+        assert fragment in err
+
+
 def test_train_and_evaluate_a_linear_model(dataset_dir: Path, tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     model = tmp_path / "models" / "linear.pt"

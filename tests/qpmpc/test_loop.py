@@ -92,6 +92,9 @@ def test_formulation_payloads(form) -> None:
     ({"horizon": 0}, "horizon: expected a positive integer"),
     ({"electricity_price": "cheap"}, "electricity_price: expected one of"),
     ({"weights": Weights(comfort=2.0), "step_s": -1.0}, "step_s: expected a positive"),
+    ({"fixed_inputs": {"fcu_oveFann_u": 0.4}}, r"fixed_inputs: expected names of bestest_air's inputs, got unknown 'fcu_oveFann_u'"),
+    ({"fixed_inputs": {"fcu_oveFan_u": 0.4}}, r"fixed_inputs: 'fcu_oveFan_u' is also a planned input"),
+    ({"inputs": ("fcu_oveTSup_u",), "fixed_inputs": {"fcu_oveFan_u": 2.0}}, r"fixed_inputs: expected fcu_oveFan_u in \[0.0, 1.0\] \(1\), got 2.0"),
 ])
 def test_formulation_validates(kw: dict[str, Any], match: str) -> None:
     with pytest.raises(ProblemError, match=match):
@@ -109,6 +112,33 @@ def test_forecast_missing_point_is_named(form) -> None:
 
 
 # --------------------------------------------------------------------------------- runner
+def test_fixed_inputs_are_sent_on_every_step_and_released_by_the_fallback() -> None:
+    f = formulate(CASE, Y, ("fcu_oveTSup_u",), D, horizon=4, fixed_inputs={"fcu_oveFan_u": 0.4})
+    assert f.fixed_inputs == (("fcu_oveFan_u", 0.4),)
+    assert f.advance_payload([300.0]) == {"fcu_oveFan_u": 0.4, "fcu_oveFan_activate": 1.0,
+                                          "fcu_oveTSup_u": 300.0, "fcu_oveTSup_activate": 1.0}
+    assert f.release_payload() == {"fcu_oveTSup_activate": 0.0, "fcu_oveFan_activate": 0.0}
+    m = _model()
+    model = ARXModel(m.A, m.B[:, :, :1], m.C, m.e)  # TSup only; the fan is held
+    emu = Faulty(make_emulator(CASE))
+    ctl = MPCController(make_planner("qp-clarabel", f.problem(model)), safe_input=f.u_min)
+    res = run_closed_loop(emu, f, ctl, time_period=PERIOD, steps=4)
+    assert res.completed and res.fallbacks == 0
+    assert all(p["fcu_oveFan_u"] == 0.4 and p["fcu_oveFan_activate"] == 1.0 for p in emu.payloads)
+
+
+def test_formulation_for_holds_what_the_surrogates_data_held() -> None:
+    from types import SimpleNamespace
+
+    from qpmpc.loop.pipeline import fixed_inputs_of, formulation_for
+
+    meta = {"dataset": {"generation": {"fixed_inputs": {"fcu_oveFan_u": 0.7}}}}
+    sur = SimpleNamespace(output_names_=Y, input_names_=("fcu_oveTSup_u",), disturbance_names_=D, metadata_=meta)
+    assert formulation_for(sur, CASE).fixed_inputs == (("fcu_oveFan_u", 0.7),)
+    assert fixed_inputs_of(SimpleNamespace(metadata_={"dataset": {"generation": {}}})) == {}
+    assert fixed_inputs_of(SimpleNamespace()) == {}
+
+
 def test_baseline_run_reports_the_emulators_own_kpis(form) -> None:
     res = run_baseline(make_emulator(CASE), form, time_period=PERIOD, steps=8)
     emu = make_emulator(CASE)

@@ -299,3 +299,52 @@ def test_with_time_of_day_rejects_derived_metadata_that_is_not_a_mapping() -> No
         with_time_of_day(ds)
     ok = with_time_of_day(TrajectoryDataset(ds.y, ds.u, ds.d, ds.time_s, ds.split, ("y",), ("u",), ()))
     assert ok.disturbance_names == ("tod_sin", "tod_cos") and set(ok.metadata["derived_disturbances"]) == {"tod_sin", "tod_cos"}
+
+
+# ------------------------------------------------------------------------ constant overrides
+def test_fixed_inputs_hold_a_constant_override_on_every_step(tmp_path):
+    outs = ("zon_reaTRooAir_y", "fcu_reaFloSup_y")
+    cfg = GenerationConfig("bestest_air", **{**SMALL, "n_trajectories": 2, "fractions": (0.5, 0.0)},
+                           inputs=("fcu_oveTSup_u",), outputs=outs, fixed_inputs={"fcu_oveFan_u": 0.4})
+    free = GenerationConfig("bestest_air", **{**SMALL, "n_trajectories": 2, "fractions": (0.5, 0.0)},
+                            inputs=("fcu_oveTSup_u",), outputs=outs)
+    with ThreadPoolExecutor(1) as ex:
+        ds = generate_dataset(cfg, tmp_path / "fixed", executor=ex, progress=False)
+        ref = generate_dataset(free, tmp_path / "free", executor=ex, progress=False)
+    flow = ds.y[:, 1:, 1]
+    np.testing.assert_allclose(flow, flow[0, 0], rtol=1e-9)  # one fan speed, so one supply flow
+    assert np.ptp(ref.y[:, 1:, 1]) > 1e-3 * flow[0, 0]  # the baseline fan moves it
+    np.testing.assert_array_equal(ds.u, ref.u)  # the same random draws for the random input
+    assert ds.metadata["generation"]["fixed_inputs"] == {"fcu_oveFan_u": 0.4}
+    assert TrajectoryDataset.load(tmp_path / "fixed" / "dataset.npz").metadata["generation"]["fixed_inputs"] == \
+        {"fcu_oveFan_u": 0.4}
+
+
+def test_lockstep_batch_with_fixed_inputs_equals_one_by_one_on_multizone(tmp_path):
+    from cases.emulators import available_emulators
+
+    if "multizone_office_simple_air" not in available_emulators():
+        pytest.skip("no embedded multizone_office_simple_air physics")
+    kw = {"n_trajectories": 2, "n_steps": 4, "step_s": 900.0, "warmup_s": 3600.0, "hold_steps": (1, 2),
+          "fractions": (0.5, 0.0), "seed": 5}
+    cfg = GenerationConfig("multizone_office_simple_air", **kw, fixed_inputs={"hvac_oveAhu_yFan_u": 0.6})
+    with ThreadPoolExecutor(1) as ex:
+        one = generate_dataset(cfg, tmp_path / "one", executor=ex, progress=False, batch_size=1)
+        batched = generate_dataset(cfg, tmp_path / "batched", executor=ex, progress=False, batch_size=2)
+        free = generate_dataset(GenerationConfig("multizone_office_simple_air", **kw), tmp_path / "free",
+                                executor=ex, progress=False, batch_size=2)
+    for key in ("y", "u", "d", "extra", "time_s"):
+        np.testing.assert_array_equal(getattr(batched, key), getattr(one, key), err_msg=key)
+    fan = list(batched.output_names).index("hvac_reaAhu_PFanSup_y")
+    assert np.abs(batched.y[:, 1:, fan] - free.y[:, 1:, fan]).max() > 1.0  # W: the override reached the fan
+
+
+@pytest.mark.parametrize(("fixed", "match"), [
+    ({"fcu_oveFann_u": 0.4}, r"fixed_inputs: expected inputs \(…_u\) of bestest_air, received unknown 'fcu_oveFann_u'"),
+    ({"fcu_oveFan_u": 0.4}, r"fixed_inputs: 'fcu_oveFan_u' is also a random input"),
+    ({"con_oveTSetHea_u": 400.0}, r"fixed_inputs: expected con_oveTSetHea_u in \[.*\] \(K\), received 400.0"),
+    ({"con_oveTSetHea_u": "warm"}, r"fixed_inputs: expected a mapping of input names to numbers"),
+])
+def test_fixed_inputs_are_validated(fixed, match):
+    with pytest.raises(SurrogateError, match=match):
+        GenerationConfig("bestest_air", fixed_inputs=fixed).resolved()

@@ -119,3 +119,25 @@ def test_generate_records_extra_disturbances(tmp_path):
     np.testing.assert_array_equal(a.y, b.y)
     np.testing.assert_array_equal(a.d, b.d[..., :-2])
     np.testing.assert_allclose(b.d[..., -1], np.sin(2 * np.pi * (b.time_s[:, :-1] % 86400.0) / 86400.0), atol=1e-15)
+
+
+def test_generate_fixed_input_is_recorded_and_applied(tmp_path):
+    """``paper_tables.py generate --fixed-input``: the value lands in the metadata and in the emulator
+    (multizone's AHU fan held at one speed changes the fan power the baseline fan control gives)."""
+    import numpy as np
+
+    from surrogates import TrajectoryDataset
+
+    base = [sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "generate", "multizone_office_simple_air", "2", "3"]
+    for out, extra in ((tmp_path / "a", []), (tmp_path / "b", ["--fixed-input", "hvac_oveAhu_yFan_u=0.6"])):
+        subprocess.run([*base, str(out), "--warmup-days", "0.05", *extra], cwd=ROOT, capture_output=True, check=True)
+    a, b = (TrajectoryDataset.load(tmp_path / n / "dataset.npz") for n in "ab")
+    assert b.metadata["generation"]["fixed_inputs"] == {"hvac_oveAhu_yFan_u": 0.6}
+    assert a.metadata["generation"]["fixed_inputs"] == {}
+    np.testing.assert_array_equal(a.u, b.u)
+    fan = list(b.output_names).index("hvac_reaAhu_PFanSup_y")
+    assert np.abs(a.y[:, 1:, fan] - b.y[:, 1:, fan]).max() > 1.0  # W
+    bad = subprocess.run([*base, str(tmp_path / "c"), "--fixed-input", "hvac_oveAhu_yFan_u=fast"], cwd=ROOT,
+                         capture_output=True, text=True, check=False)
+    assert bad.returncode == 2
+    assert "--fixed-input: expected NAME=VALUE with a number, received 'hvac_oveAhu_yFan_u=fast'" in bad.stderr
