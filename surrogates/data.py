@@ -728,6 +728,7 @@ def generate_dataset(
     cfg_path = out / "generation.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())
+        old.setdefault("fixed_inputs", {})  # folders written before fixed inputs existed held none
         diff = sorted(k for k in set(old) | set(resolved) if old.get(k) != json.loads(json.dumps(resolved)).get(k))
         if diff:
             raise SurrogateError(f"out_dir: {out} holds a run with a different config (fields {diff}); "

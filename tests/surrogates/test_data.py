@@ -97,6 +97,13 @@ def test_resume_with_other_config_is_refused(tmp_path):
     (tmp_path / "generation.json").write_text(json.dumps({**cfg.resolved(), "seed": 99}))
     with pytest.raises(SurrogateError, match=r"different config \(fields \['seed'\]\)"):
         generate_dataset(cfg, tmp_path, progress=False)
+    # a folder from before fixed inputs existed (no such field) resumes as one without them
+    old = {k: v for k, v in cfg.resolved().items() if k != "fixed_inputs"}
+    (tmp_path / "generation.json").write_text(json.dumps(old))
+    assert generate_dataset(cfg, tmp_path, progress=False, max_workers=1).n_trajectories == 4
+    fixed = GenerationConfig("bestest_air", **SMALL, fixed_inputs={"con_oveTSetHea_u": 290.0})
+    with pytest.raises(SurrogateError, match=r"different config \(fields \['fixed_inputs'\]\)"):
+        generate_dataset(fixed, tmp_path, progress=False)
 
 
 def test_process_pool_default(tmp_path):
