@@ -303,14 +303,14 @@ class GenerationConfig:
         bound forecast points. ``disturbances`` are forecast points or derived clock signals
         (:data:`cases.clock.CLOCK_SIGNALS`: ``tod_sin``, ``tod_cos``, computed from each step's
         start time), e.g. ``spec.disturbances + ("tod_sin", "tod_cos")``.
+    seed : int
+        Master seed; trajectory ``k`` draws from ``numpy.random.default_rng([seed, k])``, so results
+        do not depend on the executor or the order of completion.
     fixed_inputs : mapping of str to float, optional
         Case inputs (``…_u``, not among ``inputs``) overridden with a constant value at every
         step of every trajectory (after the warmup), e.g. ``{"hvac_oveAhu_yFan_u": 0.7}`` for a
         constant AHU fan speed. Stored as sorted ``(name, value)`` pairs and recorded in the
         dataset metadata; a controller using a model of these data must apply the same values.
-    seed : int
-        Master seed; trajectory ``k`` draws from ``numpy.random.default_rng([seed, k])``, so results
-        do not depend on the executor or the order of completion.
     """
 
     case: str
@@ -324,8 +324,8 @@ class GenerationConfig:
     outputs: tuple[str, ...] | None = None
     disturbances: tuple[str, ...] | None = None
     extra_points: tuple[str, ...] | None = None
-    fixed_inputs: Mapping[str, float] | tuple[tuple[str, float], ...] = ()
     seed: int = 0
+    fixed_inputs: Mapping[str, float] | tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         fixed = self.fixed_inputs
@@ -334,6 +334,9 @@ class GenerationConfig:
             items = sorted((str(n), float(v)) for n, v in pairs)
         except (TypeError, ValueError):
             raise SurrogateError(f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}") from None
+        names = [n for n, _ in items]
+        if len(set(names)) != len(names):
+            raise SurrogateError(f"fixed_inputs: expected distinct names, received {names}")
         object.__setattr__(self, "fixed_inputs", tuple(items))
         for name in ("n_trajectories", "n_steps"):
             v = getattr(self, name)

@@ -351,6 +351,7 @@ def test_lockstep_batch_with_fixed_inputs_equals_one_by_one_on_multizone(tmp_pat
     ({"fcu_oveFan_u": 0.4}, r"fixed_inputs: 'fcu_oveFan_u' is also a random input"),
     ({"con_oveTSetHea_u": 400.0}, r"fixed_inputs: expected con_oveTSetHea_u in \[.*\] \(K\), received 400.0"),
     ({"con_oveTSetHea_u": "warm"}, r"fixed_inputs: expected a mapping of input names to numbers"),
+    ((("con_oveTSetHea_u", 290.0), ("con_oveTSetHea_u", 291.0)), r"fixed_inputs: expected distinct names"),
 ])
 def test_fixed_inputs_are_validated(fixed, match):
     with pytest.raises(SurrogateError, match=match):
