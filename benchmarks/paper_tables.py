@@ -147,7 +147,7 @@ def generate(argv: list[str]) -> None:
     """``generate CASE K T OUT [--hold H] [--workers W] [--warmup-days D] [--seed S] [--extra-outputs NAME ...]
     [--extra-disturbances NAME ...] [--fixed-input NAME=VALUE ...]`` (900-s steps; the extra names are
     recorded after the case's default outputs / disturbances; a fixed input is held at VALUE on every step,
-    e.g. ``hvac_oveAhu_yFan_u=0.7``, the paper's constant multizone fan speed)."""
+    e.g. ``hvac_oveAhu_yFan_u=0.6``: a constant multizone fan speed, as in the paper's setup)."""
     ap = argparse.ArgumentParser(prog="paper_tables.py generate")
     ap.add_argument("case")
     ap.add_argument("K", type=int)
@@ -161,7 +161,7 @@ def generate(argv: list[str]) -> None:
     ap.add_argument("--extra-disturbances", nargs="*", default=[],
                     help="forecast points or clock signals recorded as more disturbances (e.g. TBlaSky solZen tod_sin tod_cos)")
     ap.add_argument("--fixed-input", nargs="*", default=[], metavar="NAME=VALUE",
-                    help="case inputs held constant on every step (e.g. hvac_oveAhu_yFan_u=0.7)")
+                    help="case inputs held constant on every step (e.g. hvac_oveAhu_yFan_u=0.6)")
     a = ap.parse_args(argv)
     from cases.specs import get_spec
 

@@ -308,7 +308,7 @@ class GenerationConfig:
         do not depend on the executor or the order of completion.
     fixed_inputs : mapping of str to float, optional
         Case inputs (``…_u``, not among ``inputs``) overridden with a constant value at every
-        step of every trajectory (after the warmup), e.g. ``{"hvac_oveAhu_yFan_u": 0.7}`` for a
+        step of every trajectory (after the warmup), e.g. ``{"hvac_oveAhu_yFan_u": 0.6}`` for a
         constant AHU fan speed. Stored as sorted ``(name, value)`` pairs and recorded in the
         dataset metadata; a controller using a model of these data must apply the same values.
     """

@@ -23,7 +23,7 @@ examples:
   qpmpc collect --case bestest_air --trajectories 120 --steps 500 --hold 1 8 --out data/bestest_air
   qpmpc collect --case multizone_office_simple_air --time-of-day --out data/mz-tod   # + tod_sin, tod_cos
   qpmpc collect --case bestest_air --time-of-day --extra-disturbances TBlaSky solZen solDec --out data/b-sun
-  qpmpc collect --case multizone_office_simple_air --fixed-input hvac_oveAhu_yFan_u=0.7 --out data/mz-fan  # constant fan
+  qpmpc collect --case multizone_office_simple_air --fixed-input hvac_oveAhu_yFan_u=0.6 --out data/mz-fan  # constant fan
   qpmpc collect --url http://127.0.0.1:8000 --workers 8 --out data/remote   # a BOPTEST service
 """
 
@@ -32,7 +32,7 @@ def _name_value(text: str) -> tuple[str, float]:
     """``NAME=VALUE`` of ``--fixed-input`` (argparse reports the ValueError with the flag's name)."""
     name, sep, value = text.partition("=")
     if not sep or not name:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, e.g. hvac_oveAhu_yFan_u=0.7, received {text!r}")
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, e.g. hvac_oveAhu_yFan_u=0.6, received {text!r}")
     try:
         return name, float(value)
     except ValueError:
@@ -79,7 +79,7 @@ def register(sub: Any) -> None:
                         "case's default disturbances leave out")
     p.add_argument("--fixed-input", type=_name_value, nargs="+", default=[], metavar="NAME=VALUE",
                    help="a case input (not one of the random ones) held at VALUE on every step after the warmup, "
-                        "e.g. hvac_oveAhu_yFan_u=0.7 for a constant AHU fan speed; recorded in the metadata")
+                        "e.g. hvac_oveAhu_yFan_u=0.6 for a constant AHU fan speed; recorded in the metadata")
     p.add_argument("--url", default=None,
                    help="base URL of a BOPTEST service (e.g. http://127.0.0.1:8000 from qpmpc serve, or "
                         "https://api.boptest.net), one test id per trajectory (default: the embedded emulator)")
