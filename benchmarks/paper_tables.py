@@ -165,11 +165,11 @@ def generate(argv: list[str]) -> None:
     a = ap.parse_args(argv)
     from cases.specs import get_spec
 
-    fixed = {}
+    fixed = []  # (name, value) pairs: GenerationConfig refuses a name given twice
     for item in a.fixed_input:
         name, _, value = item.partition("=")
         try:
-            fixed[name] = float(value)
+            fixed.append((name, float(value)))
         except ValueError:
             ap.error(f"--fixed-input: expected NAME=VALUE with a number, received {item!r}")
     spec = get_spec(a.case)
@@ -177,7 +177,7 @@ def generate(argv: list[str]) -> None:
     disturbances = spec.disturbances + tuple(a.extra_disturbances) if a.extra_disturbances else None
     cfg = GenerationConfig(a.case, n_trajectories=a.K, n_steps=a.T, step_s=900.0, warmup_s=a.warmup_days * 86400.0,
                            hold_steps=(1, a.hold), seed=a.seed, outputs=outputs, disturbances=disturbances,
-                           fixed_inputs=fixed)
+                           fixed_inputs=tuple(fixed))
     t = time.perf_counter()
     ds = generate_dataset(cfg, a.out, max_workers=a.workers)
     print(f"{ds.y.shape} in {time.perf_counter() - t:.0f} s -> {a.out}/dataset.npz")

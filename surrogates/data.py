@@ -335,8 +335,9 @@ class GenerationConfig:
         except (TypeError, ValueError):
             raise SurrogateError(f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}") from None
         names = [n for n, _ in items]
-        if len(set(names)) != len(names):
-            raise SurrogateError(f"fixed_inputs: expected distinct names, received {names}")
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise SurrogateError(f"fixed_inputs: expected distinct names, received {repeated} more than once")
         object.__setattr__(self, "fixed_inputs", tuple(items))
         for name in ("n_trajectories", "n_steps"):
             v = getattr(self, name)

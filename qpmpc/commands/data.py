@@ -93,14 +93,6 @@ def register(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
 
 
-def _fixed(ap: argparse.ArgumentParser, pairs: list[tuple[str, float]]) -> dict[str, float]:
-    names = [n for n, _ in pairs]
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        ap.error(f"--fixed-input: expected each input once, received {repeated} more than once")
-    return dict(pairs)
-
-
 def _collect(args: argparse.Namespace) -> int:
     ap: argparse.ArgumentParser = args.parser
     lo, hi = args.hold
@@ -139,7 +131,7 @@ def _collect(args: argparse.Namespace) -> int:
     try:
         cfg = GenerationConfig(args.case, n_trajectories=args.trajectories, n_steps=args.steps, step_s=args.step_s,
                                warmup_s=args.warmup_days * 86400.0, hold_steps=(lo, hi), fractions=(ftr, fva),
-                               seed=args.seed, disturbances=disturbances, fixed_inputs=_fixed(ap, args.fixed_input))
+                               seed=args.seed, disturbances=disturbances, fixed_inputs=tuple(args.fixed_input))
         cfg.resolved()  # signal names and the case are checked here
     except SurrogateError as exc:
         ap.error(str(exc))
