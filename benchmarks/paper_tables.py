@@ -20,7 +20,7 @@ Usage (datasets from :func:`surrogates.generate_dataset`)::
 
 Paper settings are the defaults (1000 epochs, Adam 1e-3, MLP 4x256 tanh, LSTM 256 with 2x256
 encoder/decoder); ``--epochs``, ``--windows-per-epoch`` and ``--horizon-*`` reduce the cost.
-Every trained model is saved next to ``--models`` for ``python -m surrogates.evaluate table``.
+Every trained model is saved next to ``--models`` for ``python -m surrogates table``.
 """
 
 from __future__ import annotations

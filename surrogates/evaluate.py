@@ -15,8 +15,8 @@ Tables report ``MSE x 1e5`` like the paper's Tables 1-2.
 
 Command line::
 
-    python -m surrogates.evaluate table DATASET.npz MODEL.pt [MODEL.pt ...] [--units minmax] [--per-output]
-    python -m surrogates.evaluate lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
+    python -m surrogates table DATASET.npz MODEL.pt [MODEL.pt ...] [--units minmax] [--per-output]
+    python -m surrogates lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
 """
 
 from __future__ import annotations
@@ -284,7 +284,7 @@ def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon:
                      units: str = "model", outputs: Sequence[str | int] | None = None) -> str:
     """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``.
 
-    The ``table`` command of ``python -m surrogates.evaluate`` and ``qpmpc evaluate``; ``outputs``
+    The ``table`` command of ``python -m surrogates`` and ``qpmpc evaluate``; ``outputs``
     restricts the MSE to those outputs (named in the title).
     """
     rows = [(f"{m.config.kind} {m.config.lags}", evaluate(m, dataset, horizon, stride, units, outputs)) for m in models]
@@ -306,7 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``table`` (evaluate saved models) and ``lag-study`` (train a grid)."""
     from surrogates.persist import load
 
-    ap = argparse.ArgumentParser(prog="python -m surrogates.evaluate", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m surrogates", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     t = sub.add_parser("table", help="evaluate saved models on a dataset")
     t.add_argument("dataset")

@@ -32,7 +32,7 @@ examples:
 
 _EVALUATE_EPILOG = """\
 Prints a Markdown table (MSE x 1e5, as the paper's Tables 1-2), one row per model; the same as
-`python -m surrogates.evaluate table`.
+`python -m surrogates table`.
 
 examples:
   qpmpc evaluate --data data/bestest_air models/linear.pt models/mlp.pt

@@ -114,3 +114,14 @@ def test_per_output_breakdown(fitted, tiny_ds, tmp_path, capsys):
     assert main(["table", str(path), str(mp), "--horizon", "6", "--units", "minmax", "--per-output", "--outputs", "T"]) == 0
     out = capsys.readouterr().out
     assert "outputs T" in out and "per-output 6-step rollout MSE" in out and "| P |" in out
+
+
+def test_package_command_line_runs_without_runpy_warning():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", "surrogates", "table", "--help"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "usage: python -m surrogates table" in out.stdout
+    assert "RuntimeWarning" not in out.stderr
