@@ -25,13 +25,14 @@ def test_table1_options_and_finetune(tmp_path):
     models = tmp_path / "m"
     (info,) = _run("table1", str(path), "--kinds", "mlp", "--epochs", "3", "--horizon-mlp", "4", "--horizon-warmup", "2",
                    "--lr-schedule", "cosine", "--lr-min", "1e-5", "--grad-clip", "1", "--weights", "minmax",
-                   "--val-horizon", "6", "--delta", "all", "--models", str(models))
-    assert info["rollout_horizon"] == 4 and info["temperatures"] == ["T"]
+                   "--val-horizon", "6", "--delta", "all", "--weight-decay", "1e-4", "--models", str(models))
+    assert info["rollout_horizon"] == 4 and info["temperatures"] == ["T"] and info["weight_decay"] == 1e-4
     assert set(info["test_minmax_per_output"]) == {"T", "P"}
     assert info["mse_minmax_temperatures"]["test"] > 0
     from surrogates import TrajectoryDataset, evaluate, load
 
     ds, m = TrajectoryDataset.load(path), load(models / "mlp_1-5-5.pt")
+    assert m.metadata_["train_config"]["weight_decay"] == 1e-4
     for units, key in (("model", "mse"), ("minmax", "mse_minmax")):
         got = evaluate(m, ds, horizon=40, stride=1, units=units)
         assert got == pytest.approx(info[key], rel=1e-9)
