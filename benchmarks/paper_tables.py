@@ -131,7 +131,8 @@ def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argp
     res, res_mm, res_t, br = _scores(m, ds, a.stride)
     info = {"kind": kind, "lags": list(lags), "fit_s": fit_s, "epochs_run": len(m.history_.train_loss),
             "best_epoch": m.history_.best_epoch, "s_per_epoch": m.history_.seconds_per_epoch,
-            "rollout_horizon": H, "weight_decay": tc.weight_decay, "predict_delta": list(m.config.predict_delta) if isinstance(m.config.predict_delta, tuple)
+            "rollout_horizon": H, "weight_decay": tc.weight_decay,
+            "predict_delta": list(m.config.predict_delta) if isinstance(m.config.predict_delta, tuple)
             else m.config.predict_delta, "init": a.init if kind != "linear" else None, "mse": res, "mse_minmax": res_mm,
             "mse_minmax_temperatures": res_t, "temperatures": _temperatures(ds),
             "test_minmax_per_output": dict(zip(ds.output_names, map(float, br.mean(axis=0)))),
@@ -260,7 +261,8 @@ def main() -> None:
                 f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
                 f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}, lr {a.lr} schedule {a.lr_schedule} "
                 f"(min {a.lr_min}, step {a.lr_step}, gamma {a.lr_gamma}), grad clip {a.grad_clip}, "
-                f"weight decay {a.weight_decay}, horizon warmup {a.horizon_warmup}, loss weights {a.weights}, init {a.init}, "
+                f"weight decay {a.weight_decay}, horizon warmup {a.horizon_warmup}, loss weights {a.weights}, "
+                f"init {a.init}, "
                 f"time-of-day disturbances {a.time_of_day}")
     details = "\n".join(f"- {i['kind']} {tuple(i['lags'])}: {i['epochs_run']} epochs run (best {i['best_epoch'] + 1}), "
                         f"{i['s_per_epoch']:.1f} s/epoch, fit {i['fit_s']:.0f} s" for i in infos)
