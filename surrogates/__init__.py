@@ -4,7 +4,8 @@ Data generation from an emulator (:func:`generate_dataset`), training (:meth:`Su
 multi-step prediction (:meth:`Surrogate.predict`), batched ``torch.func`` linearisation into
 ``qpmpc.ARXModel`` / prediction matrices (:meth:`Surrogate.linearize`,
 :meth:`Surrogate.prediction_matrix`), evaluation (:func:`evaluate`) and persistence
-(:func:`save`, :func:`load`); :class:`SurrogatePredictor` plugs a fitted surrogate into qpmpc's
+(:func:`save`, :func:`load`); :func:`ensemble` merges members into one surrogate;
+:class:`SurrogatePredictor` plugs a fitted surrogate into qpmpc's
 SQP, GDM and SLSQP planners. qpmpc receives plain numpy arrays and never imports torch.
 """
 
@@ -21,6 +22,7 @@ from surrogates.data import (
     generate_trajectory,
     with_time_of_day,
 )
+from surrogates.ensemble import ensemble
 from surrogates.errors import NotFittedError, SurrogateError
 from surrogates.evaluate import (
     evaluate,
@@ -53,6 +55,7 @@ __all__ = [
     "SurrogatePredictor",
     "TrainConfig",
     "TrajectoryDataset",
+    "ensemble",
     "evaluate",
     "format_table",
     "generate_batch",

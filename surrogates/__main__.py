@@ -4,6 +4,7 @@ Commands::
 
     python -m surrogates table DATASET.npz MODEL.pt [MODEL.pt ...] [--units minmax] [--per-output]
     python -m surrogates lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
+    python -m surrogates ensemble OUT.pt MEMBER.pt MEMBER.pt [MEMBER.pt ...]
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ Command line::
 
     python -m surrogates table DATASET.npz MODEL.pt [MODEL.pt ...] [--units minmax] [--per-output]
     python -m surrogates lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
+    python -m surrogates ensemble OUT.pt MEMBER.pt MEMBER.pt [MEMBER.pt ...]
 """
 
 from __future__ import annotations
@@ -303,7 +304,7 @@ def _lags(s: str) -> tuple[int, int, int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``table`` (evaluate saved models) and ``lag-study`` (train a grid)."""
+    """Command line: ``table`` (evaluate saved models), ``lag-study`` (train a grid), ``ensemble`` (merge models)."""
     from surrogates.persist import load
 
     ap = argparse.ArgumentParser(prog="python -m surrogates", description=__doc__.split("\n")[0])
@@ -330,7 +331,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     s.add_argument("--horizon", type=int, default=40)
     s.add_argument("--stride", type=int, default=1)
     s.add_argument("--seed", type=int, default=0)
+    e = sub.add_parser("ensemble", help="merge saved linear/MLP models into one (surrogates.ensemble) and save it")
+    e.add_argument("out", help="path of the merged model")
+    e.add_argument("members", nargs="+", help="two or more saved models of the same kind, lags and dataset")
     a = ap.parse_args(argv)
+    if a.cmd == "ensemble":
+        from surrogates.ensemble import ensemble
+
+        merged = ensemble([load(path) for path in a.members])
+        path = merged.save(a.out)
+        print(f"{path}: ensemble of {len(a.members)} {merged.config.kind} {merged.config.lags} surrogates "
+              f"(hidden {merged.config.hidden})")
+        return 0
     ds = TrajectoryDataset.load(a.dataset)
     if a.cmd == "table":
         models = [load(path) for path in a.models]

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 MODULES = ["surrogates.models", "surrogates.data", "surrogates.training", "surrogates.surrogate",
-           "surrogates.persist", "surrogates.evaluate", "surrogates.linearize"]
+           "surrogates.persist", "surrogates.evaluate", "surrogates.linearize", "surrogates.ensemble"]
 
 
 @pytest.mark.parametrize("name", MODULES)
