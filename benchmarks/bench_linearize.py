@@ -36,12 +36,13 @@ from surrogates import (
     SurrogatePredictor,
     TrainConfig,
     TrajectoryDataset,
+    ensemble,
 )
 
 SIZES = {"bestest": (4, 2, 8), "multizone": (13, 12, 24)}
 
 
-def _surrogate(ny: int, nu: int, nd: int, lags: tuple[int, int, int], kind: str = "mlp") -> Surrogate:
+def _surrogate(ny: int, nu: int, nd: int, lags: tuple[int, int, int], kind: str = "mlp", seed: int = 0) -> Surrogate:
     rng = np.random.default_rng(0)
     K, T = 3, 30
     ds = TrajectoryDataset(rng.normal(size=(K, T + 1, ny)), rng.normal(size=(K, T, nu)), rng.normal(size=(K, T, nd)),
@@ -49,7 +50,7 @@ def _surrogate(ny: int, nu: int, nd: int, lags: tuple[int, int, int], kind: str 
                            tuple(f"y{i}" for i in range(ny)), tuple(f"u{i}" for i in range(nu)),
                            tuple(f"d{i}" for i in range(nd)))
     cfg = SurrogateConfig(kind, lags=lags, hidden=256, layers=4, enc_layers=2, dec_layers=2, lstm_hidden=256,
-                          predict_delta=True)
+                          predict_delta=True, seed=seed)
     return Surrogate(cfg).fit(ds, TrainConfig(epochs=1, progress=False))
 
 
@@ -186,7 +187,11 @@ def main() -> None:
     ap.add_argument("--lags", default="1,5,5", help="M_x,M_u,M_d of every model (default 1,5,5)")
     ap.add_argument("--size", action="append", default=None, metavar="NAME=NY,NU,ND",
                     help="a problem size to time instead of the defaults (repeatable), e.g. bestest=4,2,13")
+    ap.add_argument("--ensemble", type=int, default=1, metavar="K",
+                    help="time MLP ensembles of K members (surrogates.ensemble: one 4 x 256K block-diagonal MLP)")
     a = ap.parse_args()
+    if a.ensemble < 1:
+        raise SystemExit(f"--ensemble: expected an integer >= 1, received {a.ensemble}")
     try:
         lags = tuple(int(v) for v in a.lags.split(","))
         if len(lags) != 3 or min(lags) < 1:
@@ -221,15 +226,19 @@ def main() -> None:
     acc = []
     for kind in kinds:
         for name, (ny, nu, nd) in sizes.items():
-            s = _surrogate(ny, nu, nd, lags, kind)
+            if kind == "mlp" and a.ensemble > 1:
+                s = ensemble([_surrogate(ny, nu, nd, lags, kind, seed=k) for k in range(a.ensemble)])
+            else:
+                s = _surrogate(ny, nu, nd, lags, kind)
+            label_kind = f"mlp, ensemble of {a.ensemble}" if kind == "mlp" and a.ensemble > 1 else kind
             rng = np.random.default_rng(1)
             args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
                     rng.normal(size=(a.N, nu)), rng.normal(size=(a.N, nd)))
             gy = rng.normal(size=(a.N, ny))
             calls = _calls(s, args, gy) if kind == "mlp" else _lstm_calls(s, args, gy)
             for label, (med, p90, cpu) in _time_all(calls, a.reps).items():
-                print(f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |", flush=True)
-            acc.append((name, kind, _accuracy(s, args, gy)))
+                print(f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {label_kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |", flush=True)
+            acc.append((name, label_kind, _accuracy(s, args, gy)))
     print(f"\nLoad average {os.getloadavg()[0]:.2f} at the end.\n")
     print("| size | model | comparison | max deviation / largest entry, per block |")
     print("|---|---|---|---|")
