@@ -17,6 +17,7 @@ Usage (datasets from :func:`surrogates.generate_dataset`)::
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table1 DATA/dataset.npz \
         --epochs 1000 --out benchmarks/RESULTS_paper_tables.md
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table2 DATA/dataset.npz --epochs 1000
+    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py ensembles DATA/dataset.npz A=a.pt B=b.pt C=c.pt
 
 Paper settings are the defaults (1000 epochs, Adam 1e-3, MLP 4x256 tanh, LSTM 256 with 2x256
 encoder/decoder); ``--epochs``, ``--windows-per-epoch`` and ``--horizon-*`` reduce the cost.
@@ -96,14 +97,15 @@ def _finetune(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], tc: 
     return m
 
 
-def _scores(m: Surrogate, ds: TrajectoryDataset, stride: int) -> tuple[dict, dict, dict, np.ndarray]:
+def _scores(m: Surrogate, ds: TrajectoryDataset, stride: int,
+            splits: tuple[str, ...] = ("train", "val", "test")) -> tuple[dict, dict, dict, np.ndarray]:
     """40-step rollout MSE per split in z units, min-max units and min-max over the temperatures,
     and the test split's ``(40, ny)`` min-max errors, from one set of rollouts per split."""
     rng = output_ranges(ds)
     to_z = (rng / m.normalizer_.y_scale) ** 2  # min-max squared error -> the model's z units
     idx = [ds.output_names.index(n) for n in _temperatures(ds)]
     res, res_mm, res_t, test = {}, {}, {}, np.full((40, len(rng)), np.nan)  # NaN: no test split
-    for split in ("train", "val", "test"):
+    for split in splits:
         if split in ds.split:
             e = rollout_errors(m, ds.select(split), 40, stride, scale=rng)
             res[split], res_mm[split] = float((e * to_z).mean()), float(e.mean())
@@ -184,11 +186,82 @@ def generate(argv: list[str]) -> None:
     print(f"{ds.y.shape} in {time.perf_counter() - t:.0f} s -> {a.out}/dataset.npz")
 
 
+def ensembles(argv: list[str]) -> None:
+    """``ensembles DATASET NAME=MODEL.pt ...``: every model alone and every ensemble of 2..K of them.
+
+    Each ensemble is :func:`surrogates.ensemble` of its members (the mean of their one-step maps);
+    rows as in Table 2 plus the test split's per-step errors, the best on validation in bold.
+    """
+    import itertools
+
+    from surrogates import ensemble
+
+    ap = argparse.ArgumentParser(prog="paper_tables.py ensembles", description=ensembles.__doc__.split("\n")[0])
+    ap.add_argument("dataset")
+    ap.add_argument("models", nargs="+", metavar="NAME=MODEL.pt", help="saved linear/MLP models of one dataset")
+    ap.add_argument("--max-members", type=int, default=None, help="largest ensemble (default: all models)")
+    ap.add_argument("--stride", type=int, default=20, help="stride of the 40-step evaluation windows")
+    ap.add_argument("--no-train", action="store_true", help="skip the train split (the costliest rollouts)")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", default=None, help="append the markdown table to this file")
+    a = ap.parse_args(argv)
+    named = {}
+    for item in a.models:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise SystemExit(f"models: expected NAME=MODEL.pt, received {item!r}")
+        if name in named:
+            raise SystemExit(f"models: expected distinct names, received {name!r} twice")
+        named[name] = path
+    kmax = len(named) if a.max_members is None else a.max_members
+    if not 1 <= kmax <= len(named):
+        raise SystemExit(f"--max-members: expected 1..{len(named)}, received {a.max_members}")
+    torch.set_num_threads(a.threads)
+    ds = TrajectoryDataset.load(a.dataset)
+    models = {n: load(p) for n, p in named.items()}
+    splits = ("val", "test") if a.no_train else ("train", "val", "test")
+    rows = []
+    for k in range(1, kmax + 1):
+        for combo in itertools.combinations(models, k):
+            t = time.perf_counter()
+            m = models[combo[0]] if k == 1 else ensemble([models[n] for n in combo])
+            res, res_mm, res_t, br = _scores(m, ds, a.stride, splits)
+            info = {"members": list(combo), "hidden": m.config.hidden, "mse": res, "mse_minmax": res_mm,
+                    "mse_minmax_temperatures": res_t,
+                    "test_minmax_per_output": dict(zip(ds.output_names, map(float, br.mean(axis=0)))),
+                    "test_minmax_per_step": {h: float(br[h - 1].mean()) for h in (1, 5, 10, 20, 40)},
+                    "eval_s": time.perf_counter() - t}
+            print(json.dumps(info), flush=True)
+            rows.append(info)
+    best = min(range(len(rows)), key=lambda i: rows[i]["mse_minmax"].get("val", np.inf))
+    f = lambda v: f"{v * 1e5:.4g}" if v is not None else ""  # noqa: E731
+    lines = [f"**Ensembles on {ds.metadata.get('case')}: 40-step rollout MSE (x1e-5), min-max units "
+             f"(z: the members' z units), eval stride {a.stride}; bold: best on validation**", "",
+             "| members | hidden | z: Test | Train | Val | Test | Test, temperatures | Test by step 1 / 5 / 10 / 20 / 40 |",
+             "|---|---|---|---|---|---|---|---|"]
+    for i, r in enumerate(rows):
+        mm = r["mse_minmax"]
+        cells = [f(r["mse"].get("test")), f(mm.get("train")), f(mm.get("val")), f(mm.get("test")),
+                 f(r["mse_minmax_temperatures"].get("test"))]
+        if i == best:
+            cells = [f"**{c}**" if c else c for c in cells]
+        steps = " / ".join(f"{v * 1e5:.3g}" for v in r["test_minmax_per_step"].values())
+        lines.append(f"| {' + '.join(r['members'])} | {r['hidden']} | " + " | ".join(cells) + f" | {steps} |")
+    block = "\n".join(lines) + "\n\nModels: " + ", ".join(f"{n} = {p}" for n, p in named.items()) + ".\n"
+    print(block)
+    if a.out:
+        with open(a.out, "a") as fh:
+            fh.write(block + "\n")
+
+
 def main() -> None:
     import sys
 
     if len(sys.argv) > 1 and sys.argv[1] == "generate":
         generate(sys.argv[2:])
+        return
+    if len(sys.argv) > 1 and sys.argv[1] == "ensembles":
+        ensembles(sys.argv[2:])
         return
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("table", choices=("table1", "table2"))

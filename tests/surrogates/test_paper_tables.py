@@ -142,3 +142,29 @@ def test_generate_fixed_input_is_recorded_and_applied(tmp_path):
                          capture_output=True, text=True, check=False)
     assert bad.returncode == 2
     assert "--fixed-input: expected NAME=VALUE with a number, received 'hvac_oveAhu_yFan_u=fast'" in bad.stderr
+
+
+def test_ensembles_table_scores_every_combination(tmp_path):
+    from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset, ensemble, evaluate, load
+
+    ds = synthetic_dataset(K=5, T=60)
+    path = ds.save(tmp_path / "ds.npz")
+    paths = []
+    for s in range(3):
+        m = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=8, layers=2, seed=s)).fit(ds, TrainConfig(epochs=2, progress=False))
+        paths.append(str(m.save(tmp_path / f"m{s}.pt")))
+    out = tmp_path / "table.md"
+    infos = _run("ensembles", str(path), *(f"{n}={p}" for n, p in zip("abc", paths)), "--max-members", "2",
+                 "--stride", "1", "--out", str(out))
+    assert [i["members"] for i in infos] == [["a"], ["b"], ["c"], ["a", "b"], ["a", "c"], ["b", "c"]]
+    assert [i["hidden"] for i in infos] == [8, 8, 8, 16, 16, 16]
+    ds2 = TrajectoryDataset.load(path)
+    want = evaluate(ensemble([load(paths[0]), load(paths[2])]), ds2, 40, 1, "minmax")
+    assert infos[4]["mse_minmax"] == pytest.approx(want, rel=1e-9)
+    text = out.read_text()
+    best = min(infos, key=lambda i: i["mse_minmax"]["val"])
+    assert text.count("**") == 2 + 2 * 5  # the title and the five score cells of the best row
+    assert f"| {' + '.join(best['members'])} | {best['hidden']} | **" in text
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "ensembles", str(path), paths[0]],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode != 0 and "expected NAME=MODEL.pt" in bad.stderr
