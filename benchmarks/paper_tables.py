@@ -234,7 +234,10 @@ def ensembles(argv: list[str]) -> None:
             print(json.dumps(info), flush=True)
             rows.append(info)
     best = min(range(len(rows)), key=lambda i: rows[i]["mse_minmax"].get("val", np.inf))
-    f = lambda v: f"{v * 1e5:.4g}" if v is not None else ""  # noqa: E731
+
+    def f(v: float | None) -> str:
+        return f"{v * 1e5:.4g}" if v is not None else ""
+
     lines = [f"**Ensembles on {ds.metadata.get('case')}: 40-step rollout MSE (x1e-5), min-max units "
              f"(z: the members' z units), eval stride {a.stride}; bold: best on validation**", "",
              "| members | hidden | z: Test | Train | Val | Test | Test, temperatures | Test by step 1 / 5 / 10 / 20 / 40 |",

@@ -106,8 +106,7 @@ def ensemble(members: Sequence[Any]) -> Any:
                 raise SurrogateError(f"members[{i}].normalizer_.{k}: differs from members[0]'s; ensemble members must be "
                                      "fitted on the same training trajectories")
     K = len(members)
-    mods = [m.module_ for m in members]
-    layers = [_linears(mod) for mod in mods]
+    layers = [_linears(m.module_) for m in members]
     ny, nu, nd = first.sizes
     if c0.kind == "linear":
         config = c0
@@ -116,28 +115,15 @@ def ensemble(members: Sequence[Any]) -> Any:
     out = PhysicalModel(build_network(config, ny, nu, nd), n0)
     target = _linears(out)
     with torch.no_grad():
-        if c0.kind == "linear":
-            target[0].weight.copy_(sum(ls[0].weight for ls in layers) / K)
-            target[0].bias.copy_(sum(ls[0].bias for ls in layers) / K)
-        else:
-            for j, lin in enumerate(target):
-                lin.weight.zero_()
-                last = j == len(target) - 1
-                row = col = 0
-                for ls in layers:
-                    w = ls[j].weight
-                    if j == 0:
-                        lin.weight[row:row + w.shape[0]] = w
-                        lin.bias[row:row + w.shape[0]] = ls[j].bias
-                    elif last:
-                        lin.weight[:, col:col + w.shape[1]] = w / K
-                    else:
-                        lin.weight[row:row + w.shape[0], col:col + w.shape[1]] = w
-                        lin.bias[row:row + w.shape[0]] = ls[j].bias
-                    row += w.shape[0]
-                    col += w.shape[1]
-                if last:
-                    lin.bias.copy_(sum(ls[j].bias for ls in layers) / K)
+        n = len(target)
+        for j, lin in enumerate(target):
+            ws, bs = [ls[j].weight for ls in layers], [ls[j].bias for ls in layers]
+            if j == n - 1:  # the output layer (the only one of a linear model): the mean
+                lin.weight.copy_(torch.cat(ws, dim=1) / K if n > 1 else sum(ws) / K)
+                lin.bias.copy_(sum(bs) / K)
+            else:  # the members side by side: the first layer stacked, hidden layers block-diagonal
+                lin.weight.copy_(torch.cat(ws, dim=0) if j == 0 else torch.block_diag(*ws))
+                lin.bias.copy_(torch.cat(bs))
     result = Surrogate(config)
     result._set_module(out, names0)
     meta = copy.deepcopy(dict(getattr(first, "metadata_", {})))
