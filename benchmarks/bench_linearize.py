@@ -228,9 +228,9 @@ def main() -> None:
         for name, (ny, nu, nd) in sizes.items():
             if kind == "mlp" and a.ensemble > 1:
                 s = ensemble([_surrogate(ny, nu, nd, lags, kind, seed=k) for k in range(a.ensemble)])
+                label_kind = f"mlp, ensemble of {a.ensemble}"
             else:
-                s = _surrogate(ny, nu, nd, lags, kind)
-            label_kind = f"mlp, ensemble of {a.ensemble}" if kind == "mlp" and a.ensemble > 1 else kind
+                s, label_kind = _surrogate(ny, nu, nd, lags, kind), kind
             rng = np.random.default_rng(1)
             args = (rng.normal(size=(p, ny)), rng.normal(size=(q - 1, nu)), rng.normal(size=(r - 1, nd)),
                     rng.normal(size=(a.N, nu)), rng.normal(size=(a.N, nd)))
