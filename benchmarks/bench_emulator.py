@@ -6,9 +6,11 @@ it (else through the physics plug-in directly), and reports the median of severa
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_emulator.py [--repeat 5] [--write] [--case NAME]
+    taskset -c 0 .venv/bin/python benchmarks/bench_emulator.py --repeat 3 --output benchmarks/results/emulator.csv
+    .venv/bin/python benchmarks/bench_emulator.py [--repeat 5] [--case NAME] [--output FILE]
 
-``--write`` stores the result table in ``benchmarks/RESULTS_emulator.md``.
+``--output FILE`` writes the table: CSV if FILE ends in ``.csv`` (``benchmarks/render.py`` turns
+it into the table of ``benchmarks/RESULTS_emulator.md``), else Markdown.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from render import write_table  # noqa: E402  (benchmarks/render.py, beside this script)
 
 TEST_START_S = 28_857_600.0  # peak_heat_day
 MZ_CASE = "multizone_office_simple_air"
@@ -158,7 +162,8 @@ def _multizone_runners() -> list[tuple[str, Callable[[], tuple[float, float]]]]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--write", action="store_true", help="write benchmarks/RESULTS_emulator.md")
+    ap.add_argument("--output", default=None, metavar="FILE",
+                    help="write the table: CSV if FILE ends in .csv, else Markdown")
     ap.add_argument("--case", choices=("all", "bestest_air", MZ_CASE), default="all")
     args = ap.parse_args(argv)
     runners: list[tuple[str, str, float, Callable[[], tuple[float, float]]]] = []
@@ -177,37 +182,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{case} 21 d @ 900 s | {label} | median {med:.3f} s, CPU {cpu:.3f} s "
               f"(min {min(times):.3f}, max {max(times):.3f}, n={args.repeat}) | target <= "
               f"{target:g} s: {'met' if med <= target else 'MISSED'}")
-    if args.write:
-        cpu = _cpu_model()
-        lines = [
-            "# Embedded emulator speed",
-            "",
-            "Command: `taskset -c 0 .venv/bin/python benchmarks/bench_emulator.py "
-            f"--repeat {args.repeat} --write` (pinned to one core; the machine is shared, so "
-            "the CPU time of the process is given beside the wall time: CPU well below wall "
-            "means another process had the core part of the time)",
-            "",
-            f"Machine: {cpu}, 2 cores (shared), Python {platform.python_version()}.",
-            "",
-            "Scenario `peak_heat_day` of each case: 7-day warmup + 14-day test = 21 simulated "
-            "days at 900-s control steps, baseline control, 30-s result samples. Targets: <= 3 s "
-            "wall (`bestest_air`), <= 15 s wall (`multizone_office_simple_air`, 66 measurements, "
-            "29 inputs).",
-            "",
-            "Each run builds a fresh emulator (fresh physics and weather cache); the emulator paths "
-            "share `BoundaryData.for_case` (weather splines built once per process), the physics "
-            "path builds its own `BoundaryData` inside the timing. The override path sends "
-            "`fcu_oveTSup_u`/`fcu_oveFan_u` (+ activates) at every step, as an MPC does; the "
-            "multizone override path sends the paper's MPC inputs (5 dampers, 5 reheat valves, "
-            "AHU heating and cooling valves, + activates).",
-            "",
-            "| case | path | median (s) | min (s) | max (s) | median CPU (s) | target |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for case, label, med, lo, hi, cpu_s, target in rows:
-            lines.append(f"| `{case}` | {label} | {med:.3f} | {lo:.3f} | {hi:.3f} | {cpu_s:.3f} | "
-                         f"<= {target:g} s: {'met' if med <= target else 'missed'} |")
-        (ROOT / "benchmarks" / "RESULTS_emulator.md").write_text("\n".join(lines) + "\n")
+    print(f"Machine: {_cpu_model()}, Python {platform.python_version()}")
+    if args.output:
+        header = ["case", "path", "median (s)", "min (s)", "max (s)", "median CPU (s)", "target"]
+        write_table(args.output, header, [
+            [case, label, f"{med:.3f}", f"{lo:.3f}", f"{hi:.3f}", f"{cpu_s:.3f}",
+             f"<= {target:g} s: {'met' if med <= target else 'missed'}"]
+            for case, label, med, lo, hi, cpu_s, target in rows])
     return 0
 
 

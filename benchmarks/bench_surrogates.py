@@ -1,6 +1,7 @@
 """Benchmark of the surrogates package: data generation, training, linearisation.
 
-Writes ``benchmarks/RESULTS_surrogates.md`` (or ``--out``). Sections:
+Prints its tables; ``--output FILE`` writes them (``FILE.csv``: the table of one ``--section``,
+which ``benchmarks/render.py`` renders into ``benchmarks/RESULTS_surrogates.md``). Sections:
 
 1. Data generation throughput per case: emulator steps per second (warmups included) with one
    worker and with every core (process pool), trajectories one by one through the emulator and,
@@ -15,6 +16,8 @@ Run (the project's convention on the shared 2-core machine)::
 
     taskset -c 0 .venv/bin/python benchmarks/bench_surrogates.py            # timings on core 0
     .venv/bin/python benchmarks/bench_surrogates.py --section generation    # uses every core
+    taskset -c 0 .venv/bin/python benchmarks/bench_surrogates.py --section training --batches 3 \
+        --output benchmarks/results/training_epoch.csv
 
 Sizes are fixed; seeds are fixed; untrained (seeded) weights are used for timings, which do not
 depend on the weight values.
@@ -32,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from render import parse_markdown, write_table  # benchmarks/render.py, beside this script
 from surrogates import GenerationConfig, Normalizer, SurrogateConfig, generate_dataset
 from surrogates.linearize import ltv_arx, prediction_matrix, prediction_matrix_from_ltv
 from surrogates.models import PhysicalModel, build_network
@@ -194,25 +198,32 @@ def main() -> None:
     ap.add_argument("--batches", type=int, default=10)
     ap.add_argument("--reps", type=int, default=50)
     ap.add_argument("--threads", type=int, default=1, help="torch threads for training/linearisation timings")
-    ap.add_argument("--out", default=None, help="markdown file to append to (default: print only)")
+    ap.add_argument("--output", default=None, metavar="FILE",
+                    help="write the result: FILE.csv the table of one --section, another suffix all tables as Markdown")
     a = ap.parse_args()
+    if a.output and a.output.endswith(".csv") and a.section == "all":
+        ap.error(f"--output: a .csv file holds one table, so expected --section generation, training or "
+                 f"linearization, got --section all with --output {a.output}")
     torch.set_num_threads(a.threads)
+    tables: list[list[str]] = []
     out = [f"Machine: {machine_line()}", ""]
     if a.section in ("all", "generation"):
-        out += ["### Data generation (step 900 s, 1-day warmup per trajectory)", ""]
-        out += bench_generation(a.cases, a.gen_steps, a.gen_trajectories, a.gen_batch_trajectories) + [""]
+        tables.append(bench_generation(a.cases, a.gen_steps, a.gen_trajectories, a.gen_batch_trajectories))
+        out += ["### Data generation (step 900 s, 1-day warmup per trajectory)", "", *tables[-1], ""]
     if a.section in ("all", "training"):
-        out += ["### Training time per epoch (Adam, batch 256, float32, paper-size models and windows)", ""]
-        out += bench_training(a.cases, a.batches) + [""]
+        tables.append(bench_training(a.cases, a.batches))
+        out += ["### Training time per epoch (Adam, batch 256, float32, paper-size models and windows)", "",
+                *tables[-1], ""]
     if a.section in ("all", "linearization"):
-        out += ["### Linearisation, horizon N = 10 (includes the rollout; results returned as float64 numpy)", ""]
-        out += bench_linearization(a.cases, a.reps) + [""]
+        tables.append(bench_linearization(a.cases, a.reps))
+        out += ["### Linearisation, horizon N = 10 (includes the rollout; results returned as float64 numpy)", "",
+                *tables[-1], ""]
     text = "\n".join(out)
     print(text)
-    if a.out:
-        with Path(a.out).open("a") as fh:
-            fh.write(text + "\n")
-
+    if a.output and a.output.endswith(".csv"):
+        write_table(a.output, *parse_markdown("\n".join(tables[0])))
+    elif a.output:
+        Path(a.output).write_text(text + "\n", encoding="utf-8")
 
 if __name__ == "__main__":
     main()

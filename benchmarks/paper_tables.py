@@ -15,7 +15,7 @@ Usage (datasets from :func:`surrogates.generate_dataset`)::
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate bestest_air 120 500 DATA_B
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate multizone_office_simple_air 600 1000 DATA_MZ
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table1 DATA/dataset.npz \
-        --epochs 1000 --out benchmarks/RESULTS_paper_tables.md
+        --epochs 1000 --output table1.csv
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table2 DATA/dataset.npz --epochs 1000
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py ensembles DATA/dataset.npz A=a.pt B=b.pt C=c.pt
 
@@ -50,7 +50,32 @@ from surrogates import (
 from surrogates.evaluate import output_ranges, rollout_errors
 from surrogates.training import make_windows, resolve_device, train
 
+from render import read_csv, to_csv  # noqa: E402  (benchmarks/render.py, beside this script)
+
 GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
+
+
+def _f(v: float | None) -> str:
+    """An MSE in x1e-5 with 4 significant digits, '' when absent."""
+    return f"{v * 1e5:.4g}" if v is not None else ""
+
+
+def _append_output(path: str, header: list[str], rows: list[list[str]], block: str) -> None:
+    """``--output``: append ``rows`` to a CSV file (header written when the file is new), or ``block`` to any other."""
+    out = Path(path)
+    if out.suffix != ".csv":
+        with out.open("a", encoding="utf-8") as fh:
+            fh.write(block + "\n")
+        return
+    if out.exists() and out.stat().st_size:
+        have = read_csv(out)[0]
+        if have != header:
+            raise SystemExit(f"--output {path}: expected the columns {header} in the existing file, found {have}")
+        text = to_csv(header, rows).split("\n", 1)[1]
+    else:
+        text = to_csv(header, rows)
+    with out.open("a", encoding="utf-8") as fh:
+        fh.write(text)
 
 
 def _temperatures(ds: TrajectoryDataset) -> list[str]:
@@ -203,7 +228,8 @@ def ensembles(argv: list[str]) -> None:
     ap.add_argument("--stride", type=int, default=20, help="stride of the 40-step evaluation windows")
     ap.add_argument("--no-train", action="store_true", help="skip the train split (the costliest rollouts)")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--out", default=None, help="append the markdown table to this file")
+    ap.add_argument("--output", default=None, metavar="FILE",
+                    help="append the rows to FILE.csv, or the Markdown tables to a FILE of another suffix")
     a = ap.parse_args(argv)
     named = {}
     for item in a.models:
@@ -235,9 +261,7 @@ def ensembles(argv: list[str]) -> None:
             rows.append(info)
     best = min(range(len(rows)), key=lambda i: rows[i]["mse_minmax"].get("val", np.inf))
 
-    def f(v: float | None) -> str:
-        return f"{v * 1e5:.4g}" if v is not None else ""
-
+    f = _f
     lines = [f"**Ensembles on {ds.metadata.get('case')}: 40-step rollout MSE (x1e-5), min-max units "
              f"(z: the members' z units), eval stride {a.stride}; bold: best on validation**", "",
              "| members | hidden | z: Test | Train | Val | Test | Test, temperatures | Test by step 1 / 5 / 10 / 20 / 40 |",
@@ -252,9 +276,13 @@ def ensembles(argv: list[str]) -> None:
         lines.append(f"| {' + '.join(r['members'])} | {r['hidden']} | " + " | ".join(cells) + f" | {steps} |")
     block = "\n".join(lines) + "\n\nModels: " + ", ".join(f"{n} = {p}" for n, p in named.items()) + ".\n"
     print(block)
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(block + "\n")
+    if a.output:
+        header = ["members", "hidden", "z: Test", "min-max: Train", "min-max: Val", "min-max: Test",
+                  "min-max test, temperatures", "test by step 1 / 5 / 10 / 20 / 40"]
+        _append_output(a.output, header, [
+            [" + ".join(r["members"]), str(r["hidden"]), f(r["mse"].get("test")), f(r["mse_minmax"].get("train")),
+             f(r["mse_minmax"].get("val")), f(r["mse_minmax"].get("test")), f(r["mse_minmax_temperatures"].get("test")),
+             " / ".join(f"{v * 1e5:.3g}" for v in r["test_minmax_per_step"].values())] for r in rows], block)
 
 
 def main() -> None:
@@ -301,7 +329,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--models", default=None, help="folder for the trained models")
     ap.add_argument("--progress", action="store_true")
-    ap.add_argument("--out", default=None, help="append the markdown table to this file")
+    ap.add_argument("--output", default=None, metavar="FILE",
+                    help="append the rows to FILE.csv, or the Markdown tables to a FILE of another suffix")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     ds = TrajectoryDataset.load(a.dataset)
@@ -344,9 +373,13 @@ def main() -> None:
                         f"{i['s_per_epoch']:.1f} s/epoch, fit {i['fit_s']:.0f} s" for i in infos)
     block = f"{text}\n\nSettings: {settings}.\n\n{details}\n"
     print(block)
-    if a.out:
-        with open(a.out, "a") as fh:
-            fh.write(block + "\n")
+    if a.output:
+        header = ["model", "z: Train", "z: Val", "z: Test", "min-max: Train", "min-max: Val", "min-max: Test",
+                  "min-max test, temperatures", "epochs run (best)", "s/epoch"]
+        _append_output(a.output, header, [
+            [f"{i['kind']} {tuple(i['lags'])}", *(_f(i["mse"].get(k)) for k in ("train", "val", "test")),
+             *(_f(i["mse_minmax"].get(k)) for k in ("train", "val", "test")), _f(i["mse_minmax_temperatures"].get("test")),
+             f"{i['epochs_run']} ({i['best_epoch'] + 1})", f"{i['s_per_epoch']:.1f}"] for i in infos], block)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -25,7 +26,8 @@ def test_table1_options_and_finetune(tmp_path):
     models = tmp_path / "m"
     (info,) = _run("table1", str(path), "--kinds", "mlp", "--epochs", "3", "--horizon-mlp", "4", "--horizon-warmup", "2",
                    "--lr-schedule", "cosine", "--lr-min", "1e-5", "--grad-clip", "1", "--weights", "minmax",
-                   "--val-horizon", "6", "--delta", "all", "--weight-decay", "1e-4", "--models", str(models))
+                   "--val-horizon", "6", "--delta", "all", "--weight-decay", "1e-4", "--models", str(models),
+                   "--output", str(tmp_path / "t1.csv"))
     assert info["rollout_horizon"] == 4 and info["temperatures"] == ["T"] and info["weight_decay"] == 1e-4
     assert set(info["test_minmax_per_output"]) == {"T", "P"}
     assert info["mse_minmax_temperatures"]["test"] > 0
@@ -38,6 +40,10 @@ def test_table1_options_and_finetune(tmp_path):
         assert got == pytest.approx(info[key], rel=1e-9)
     assert info["mse_minmax_temperatures"] == pytest.approx(evaluate(m, ds, 40, 1, "minmax", outputs=["T"]), rel=1e-9)
     assert sum(info["test_minmax_per_output"].values()) / 2 == pytest.approx(info["mse_minmax"]["test"], rel=1e-9)
+    with (tmp_path / "t1.csv").open(newline="") as fh:  # --output FILE.csv: one row per model, as printed
+        (row,) = list(csv.DictReader(fh))
+    assert row["model"] == "mlp (1, 5, 5)"
+    assert float(row["min-max: Test"]) == pytest.approx(info["mse_minmax"]["test"] * 1e5, rel=1e-3)
     (ft,) = _run("table1", str(path), "--kinds", "mlp", "--epochs", "2", "--init", str(models / "mlp_1-5-5.pt"),
                  "--lr-schedule", "plateau", "--lr-step", "1")
     assert ft["init"].endswith("mlp_1-5-5.pt") and ft["epochs_run"] == 2
@@ -64,7 +70,7 @@ def test_time_of_day_disturbances(tmp_path):
 
 
 def test_one_step_by_hour_matches_the_one_step_rollout_error(tmp_path):
-    """benchmarks/one_step_by_hour.py: its per-output one-step errors are evaluate's 1-step min-max
+    """benchmarks/studies/one_step_by_hour.py: its per-output one-step errors are evaluate's 1-step min-max
     errors, and its hourly shares of a model with the clock add up to the whole."""
     import numpy as np
 
@@ -75,17 +81,17 @@ def test_one_step_by_hour_matches_the_one_step_rollout_error(tmp_path):
     path = ds.save(tmp_path / "ds.npz")
     m = Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(with_time_of_day(ds), TrainConfig(progress=False))
     m.save(tmp_path / "m.pt")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "benchmarks" / "studies"))
     try:
         from one_step_by_hour import main, one_step_errors
     finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+        sys.path.remove(str(ROOT / "benchmarks" / "studies"))
     full = with_time_of_day(ds)
     err, start = one_step_errors(m, full, "test")
     expected = rollout_errors(m, full.select("test"), horizon=1, scale=output_ranges(full))[0]
     np.testing.assert_allclose(err.mean(axis=0), expected, rtol=1e-9)
     assert np.all(np.isin(start, full.time_s))
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "one_step_by_hour.py"), str(tmp_path / "m.pt"), str(path)],
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "studies" / "one_step_by_hour.py"), str(tmp_path / "m.pt"), str(path)],
                          cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert "one-step min-max MSE (x1e-5), test split" in out and "all outputs:" in out
     with pytest.raises(SystemExit, match="--outputs: expected names among"):
@@ -155,7 +161,7 @@ def test_ensembles_table_scores_every_combination(tmp_path):
         paths.append(str(m.save(tmp_path / f"m{s}.pt")))
     out = tmp_path / "table.md"
     infos = _run("ensembles", str(path), *(f"{n}={p}" for n, p in zip("abc", paths)), "--max-members", "2",
-                 "--stride", "1", "--out", str(out))
+                 "--stride", "1", "--output", str(out))
     assert [i["members"] for i in infos] == [["a"], ["b"], ["c"], ["a", "b"], ["a", "c"], ["b", "c"]]
     assert [i["hidden"] for i in infos] == [8, 8, 8, 16, 16, 16]
     ds2 = TrajectoryDataset.load(path)
@@ -165,6 +171,12 @@ def test_ensembles_table_scores_every_combination(tmp_path):
     best = min(infos, key=lambda i: i["mse_minmax"]["val"])
     assert text.count("**") == 2 + 2 * 5  # the title and the five score cells of the best row
     assert f"| {' + '.join(best['members'])} | {best['hidden']} | **" in text
+    _run("ensembles", str(path), *(f"{n}={p}" for n, p in zip("abc", paths)), "--max-members", "1",
+         "--stride", "1", "--output", str(tmp_path / "e.csv"))
+    with (tmp_path / "e.csv").open(newline="") as fh:  # --output FILE.csv: one row per ensemble
+        rows = list(csv.DictReader(fh))
+    assert [r["members"] for r in rows] == ["a", "b", "c"]
+    assert float(rows[2]["min-max: Val"]) == pytest.approx(infos[2]["mse_minmax"]["val"] * 1e5, rel=1e-3)
     bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "ensembles", str(path), paths[0]],
                          cwd=ROOT, capture_output=True, text=True)
     assert bad.returncode != 0 and "expected NAME=MODEL.pt" in bad.stderr

@@ -1,7 +1,7 @@
 """Where a surrogate's one-step error sits in the day: squared one-step errors (min-max units)
 of a split, by output and by the hour of the predicted step's start.
 
-    .venv/bin/python benchmarks/one_step_by_hour.py MODEL.pt DATASET.npz [--split test] [--outputs NAME ...]
+    .venv/bin/python benchmarks/studies/one_step_by_hour.py MODEL.pt DATASET.npz [--split test] [--outputs NAME ...]
 
 A dataset without the model's clock disturbances gets them added (``surrogates.with_time_of_day``).
 Prints the one-step min-max MSE (x1e-5) per output, then for the chosen outputs (default: the
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository root
 
 from cases.clock import CLOCK_SIGNALS  # noqa: E402
 from surrogates import TrajectoryDataset, load, with_time_of_day  # noqa: E402

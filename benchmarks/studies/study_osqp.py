@@ -3,13 +3,17 @@
 Each row runs the same 200-step closed-loop sequence (see ``qpmpc.bench``) with one change
 from the defaults; gaps are relative objective errors against cvxpy + Clarabel at 1e-9.
 
-    .venv/bin/python benchmarks/study_osqp.py --output benchmarks/study_osqp.md
+    taskset -c 0 .venv/bin/python benchmarks/studies/study_osqp.py --sizes S1,S2 --output benchmarks/results/study_osqp.csv
+
+``--output FILE``: CSV if FILE ends in ``.csv``, else the Markdown table (``benchmarks/render.py``).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -20,6 +24,9 @@ from qpmpc.bench import Row, _record, _run_mpc, sequence, table
 from qpmpc.examples import building_problem
 from qpmpc.qp import QP
 from qpmpc.reference import CvxpyReference
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for render.py
+from render import parse_markdown, write_table  # noqa: E402
 
 VARIANTS: list[tuple[str, float, dict[str, object], str, str]] = [
     # label, eps, backend_options, warm start, form
@@ -112,8 +119,7 @@ def main() -> int:
     text = table(rows)
     print(text)
     if args.output:
-        with open(args.output, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
+        write_table(args.output, *parse_markdown(text))
     return 0
 
 

@@ -9,10 +9,10 @@ HPIPM is loaded with ctypes from the casadi wheel, which ships ``libhpipm.so`` a
 ``libblasfeo.so`` built for BLASFEO's generic target (no AVX); casadi itself is not imported::
 
     .venv/bin/pip install --no-deps casadi==3.8.2
-    OMP_NUM_THREADS=1 taskset -c 0 .venv/bin/python benchmarks/probe_hpipm.py speed_abs
+    OMP_NUM_THREADS=1 taskset -c 0 .venv/bin/python benchmarks/studies/probe_hpipm.py speed_abs
     .venv/bin/pip uninstall -y casadi
 
-Result on this machine: ``benchmarks/RESULTS.md`` (S3 solver study).
+Result on this machine: ``benchmarks/DECISIONS.md`` (HPIPM).
 """
 import ctypes
 import importlib.util

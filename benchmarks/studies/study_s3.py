@@ -12,14 +12,18 @@ relative objective errors against cvxpy + Clarabel at 1e-9. Rows:
   multistage whenever the polish fails (exact on every step);
 * cvxpy + OSQP polished at eps 1e-3, the cheapest cvxpy path at that accuracy.
 
-    taskset -c 0 .venv/bin/python benchmarks/study_s3.py --output benchmarks/study_s3.md
+    taskset -c 0 .venv/bin/python benchmarks/studies/study_s3.py --output benchmarks/results/study_s3.csv
+
+``--output FILE``: CSV if FILE ends in ``.csv``, else the Markdown table (``benchmarks/render.py``).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import dataclasses
 import time
+from pathlib import Path
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -28,6 +32,9 @@ import scipy.sparse as sp
 from qpmpc import MPCSolver, SolverOptions
 from qpmpc.bench import OSQP_TUNED, Row, _record, _run_cvxpy, _run_mpc, machine, sequence, table
 from qpmpc.reference import CvxpyReference
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/, for render.py
+from render import parse_markdown, write_table  # noqa: E402
 
 IPM = SolverOptions(eps_abs=1e-8, eps_rel=1e-8)
 MULTISTAGE = dataclasses.replace(IPM, backend_options={"kkt_solver": "sparse_multistage"})
@@ -144,11 +151,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows.append(fn())
         st = rows[-1].stats()
         print(f"  {rows[-1].name:70s} median {st['median']:7.2f} ms  p90 {st['p90']:7.2f}  gap max {st['gap_max']:.1e}", flush=True)
-    text = f"Machine: {machine()}\n\n" + table(rows)
-    print(text)
+    text = table(rows)
+    print(f"Machine: {machine()}\n\n{text}")
     if a.output:
-        with open(a.output, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
+        write_table(a.output, *parse_markdown(text))
     return 0
 
 
