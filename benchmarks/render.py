@@ -17,7 +17,7 @@ Usage (from the repository root)::
 
     python benchmarks/render.py                        # rewrite every generated table from its CSV
     python benchmarks/render.py --check                # exit 1 if a committed table differs from its CSV
-    python benchmarks/render.py import TABLE.md OUT.csv  # a printed Markdown table (qpmpc bench --output) to CSV
+    python benchmarks/render.py import TABLE.md OUT.csv [--table N]  # a printed Markdown table to CSV
 
 Scripts write their results with :func:`write_table`: ``--output FILE.csv`` gives CSV, any other
 suffix the Markdown table.
@@ -65,12 +65,29 @@ def markdown(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def parse_markdown(text: str) -> Table:
-    """Header and rows of the first Markdown table in ``text`` (the inverse of :func:`markdown`)."""
+def parse_markdown(text: str, index: int = 0) -> Table:
+    """Header and rows of a Markdown table in ``text`` (the inverse of :func:`markdown`).
+
+    Parameters
+    ----------
+    text : str
+        Text holding one or more Markdown tables.
+    index : int, default 0
+        Which table: 0 the first, 1 the second, and so on.
+
+    Returns
+    -------
+    tuple of (list of str, list of list of str)
+        The header and the rows.
+    """
     lines = [ln.strip() for ln in text.splitlines()]
-    start = next((i for i, ln in enumerate(lines) if ln.startswith("|")), None)
-    if start is None or start + 1 >= len(lines) or not set(lines[start + 1]) <= set("|-: "):
-        raise ValueError("expected a Markdown table (a '| ... |' header line and a '|---|' line), found none")
+    starts = [i for i, ln in enumerate(lines)
+              if ln.startswith("|") and (i == 0 or not lines[i - 1].startswith("|"))]
+    if index >= len(starts):
+        raise ValueError(f"expected at least {index + 1} Markdown table(s), found {len(starts)}")
+    start = starts[index]
+    if start + 1 >= len(lines) or not set(lines[start + 1]) <= set("|-: "):
+        raise ValueError(f"table {index}: expected a '|---|' line under the header {lines[start]!r}")
     table = []
     for ln in lines[start:]:
         if not ln.startswith("|"):
@@ -167,8 +184,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap = argparse.ArgumentParser(prog="render.py import", description="a Markdown table to CSV")
         ap.add_argument("table", type=Path, help="Markdown file whose first table is read")
         ap.add_argument("output", type=Path, help="CSV file to write")
+        ap.add_argument("--table", dest="table_index", type=int, default=0, metavar="N",
+                        help="the N-th table of the file, from 0 (default 0)")
         a = ap.parse_args(argv[1:])
-        write_table(a.output, *parse_markdown(a.table.read_text(encoding="utf-8")))
+        write_table(a.output, *parse_markdown(a.table.read_text(encoding="utf-8"), a.table_index))
         return 0
     ap = argparse.ArgumentParser(prog="render.py", description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="only compare; exit 1 on a difference")

@@ -3,9 +3,10 @@
 Each row runs the same 200-step closed-loop sequence (see ``qpmpc.bench``) with one change
 from the defaults; gaps are relative objective errors against cvxpy + Clarabel at 1e-9.
 
-    taskset -c 0 .venv/bin/python benchmarks/studies/study_osqp.py --sizes S1,S2 --output benchmarks/results/study_osqp.csv
+    taskset -c 0 .venv/bin/python benchmarks/studies/study_osqp.py --sizes S1,S2 --output FILE
 
-``--output FILE``: CSV if FILE ends in ``.csv``, else the Markdown table (``benchmarks/render.py``).
+``--output FILE``: CSV if FILE ends in ``.csv``, else the Markdown table (``benchmarks/render.py``);
+the committed table is ``benchmarks/results/study_osqp.csv``.
 """
 
 from __future__ import annotations
