@@ -10,8 +10,9 @@ Every table of the results Markdown under ``benchmarks/`` is generated from a CS
     <!-- end table -->
 
 The path is relative to ``benchmarks/``. ``<!-- table: results/x.csv case=bestest_air -->`` keeps
-the rows whose column ``case`` equals ``bestest_air`` and leaves that column out. Cells are
-copied as they are (the CSV holds the numbers as the benchmark printed them).
+the rows whose column ``case`` equals ``bestest_air`` and leaves that column out;
+``call~numpy`` keeps the rows whose column ``call`` contains ``numpy`` (the column stays). Cells
+are copied as they are (the CSV holds the numbers as the benchmark printed them).
 
 Usage (from the repository root)::
 
@@ -36,7 +37,7 @@ from pathlib import Path
 #: ``benchmarks/``: the base of the paths in the markers.
 BENCHMARKS = Path(__file__).resolve().parent
 
-_BEGIN = re.compile(r"^<!-- table: (?P<path>\S+)(?P<filters>(?: \w+=\S+)*) -->$")
+_BEGIN = re.compile(r"^<!-- table: (?P<path>\S+)(?P<filters>(?: \w+[=~]\S+)*) -->$")
 _END = "<!-- end table -->"
 
 Table = tuple[list[str], list[list[str]]]
@@ -123,8 +124,8 @@ def write_table(path: str | Path, header: Sequence[str], rows: Sequence[Sequence
     path.write_text(text, encoding="utf-8")
 
 
-def render(path: str | Path, filters: dict[str, str] | None = None) -> str:
-    """The Markdown table of a CSV file, restricted to the rows that match ``filters``.
+def render(path: str | Path, filters: dict[str, str] | None = None, contains: dict[str, str] | None = None) -> str:
+    """The Markdown table of a CSV file, restricted to the rows that match ``filters`` and ``contains``.
 
     Parameters
     ----------
@@ -132,6 +133,8 @@ def render(path: str | Path, filters: dict[str, str] | None = None) -> str:
         The CSV file.
     filters : dict, optional
         Column name -> value: keep the rows with that value; the filtered columns are left out.
+    contains : dict, optional
+        Column name -> text: keep the rows whose cell contains the text; the columns stay.
 
     Returns
     -------
@@ -139,15 +142,15 @@ def render(path: str | Path, filters: dict[str, str] | None = None) -> str:
         The Markdown table.
     """
     header, rows = read_csv(path)
-    filters = filters or {}
-    for col in filters:
+    filters, contains = filters or {}, contains or {}
+    for col in [*filters, *contains]:
         if col not in header:
             raise ValueError(f"{path}: filter column {col!r} is not in the header {header}")
-    idx = [header.index(c) for c in filters]
     keep = [i for i, c in enumerate(header) if c not in filters]
-    rows = [r for r in rows if all(r[i] == v for i, v in zip(idx, filters.values()))]
+    rows = [r for r in rows if all(r[header.index(c)] == v for c, v in filters.items())
+            and all(v in r[header.index(c)] for c, v in contains.items())]
     if not rows:
-        raise ValueError(f"{path}: no row matches {filters}")
+        raise ValueError(f"{path}: no row matches {filters} {contains}")
     return markdown([header[i] for i in keep], [[r[i] for i in keep] for r in rows])
 
 
@@ -165,8 +168,10 @@ def render_document(text: str, base: Path = BENCHMARKS) -> str:
         end = next((j for j in range(i, len(lines)) if lines[j] == _END), None)
         if end is None:
             raise ValueError(f"line {i}: {lines[i - 1]!r} has no {_END!r} after it")
-        filters = dict(f.split("=", 1) for f in m["filters"].split())
-        out += render(base / m["path"], filters).split("\n")
+        terms = [re.match(r"(\w+)([=~])(\S+)$", t).groups() for t in m["filters"].split()]
+        filters = {c: v for c, op, v in terms if op == "="}
+        contains = {c: v for c, op, v in terms if op == "~"}
+        out += render(base / m["path"], filters, contains).split("\n")
         out.append(_END)
         i = end + 1
     return "\n".join(out)

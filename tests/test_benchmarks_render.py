@@ -65,6 +65,10 @@ def test_filters_select_rows_and_drop_the_filtered_column(tmp_path):
     doc = "intro\n<!-- table: t.csv case=b -->\nstale\n<!-- end table -->\nend"
     assert render.render_document(doc, tmp_path) == (
         "intro\n<!-- table: t.csv case=b -->\n| x | y |\n|---|---|\n| 2 | 3 |\n<!-- end table -->\nend")
+    assert render.render(path, contains={"y": "5"}) == "| case | x | y |\n|---|---|---|\n| a | 4 | 5 |"
+    doc = "<!-- table: t.csv case=a x~4 -->\n<!-- end table -->"
+    assert render.render_document(doc, tmp_path) == (
+        "<!-- table: t.csv case=a x~4 -->\n| x | y |\n|---|---|\n| 4 | 5 |\n<!-- end table -->")
     with pytest.raises(ValueError, match="filter column 'zone' is not in the header"):
         render.render(path, {"zone": "a"})
     with pytest.raises(ValueError, match="no row matches"):
