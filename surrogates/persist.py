@@ -26,10 +26,6 @@ FORMAT = "qpmpc-surrogate"
 FORMAT_VERSION = 1
 
 
-def _jsonable(obj: Any) -> Any:
-    return json.loads(json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
-
-
 def save(model: Any, path: str | os.PathLike[str]) -> Path:
     """Write a fitted :class:`~surrogates.Surrogate` to ``path`` (atomically).
 
@@ -37,6 +33,7 @@ def save(model: Any, path: str | os.PathLike[str]) -> Path:
     --------
     See :func:`load`.
     """
+    from qpmpc._json import jsonable
     from surrogates.surrogate import Surrogate
 
     if not isinstance(model, Surrogate):
@@ -54,7 +51,7 @@ def save(model: Any, path: str | os.PathLike[str]) -> Path:
                     "disturbances": list(model.disturbance_names_)},
         "state_dict": {k: v.detach().cpu().clone() for k, v in module.state_dict().items()},
         "normalizer": module.normalizer().to_dict(),
-        "metadata_json": json.dumps(_jsonable(getattr(model, "metadata_", {}))),
+        "metadata_json": json.dumps(jsonable(getattr(model, "metadata_", {}), finite=False)),
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -22,27 +22,15 @@ import math
 import os
 from collections import Counter
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from qpmpc._json import jsonable
 from qpmpc.loop.runner import RunResult
 
 __all__ = ["load_run", "plot_run", "save_run"]
 
 _STEP_COLS = ("source", "status", "objective", "iterations", "step_time_s", "linearize_time_s", "solve_time_s")
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not math.isfinite(float(v)) else float(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
 
 
 def save_run(result: RunResult, folder: str | os.PathLike[str]) -> Path:
@@ -53,7 +41,7 @@ def save_run(result: RunResult, folder: str | os.PathLike[str]) -> Path:
             "outputs": list(result.outputs), "inputs": list(result.inputs),
             "comfort_outputs": list(result.comfort_outputs), "kpis": result.kpis,
             "summary": result.summary(), "messages": result.messages, "completed": result.completed}
-    (out / "run.json").write_text(json.dumps(_jsonable(meta), indent=1) + "\n")
+    (out / "run.json").write_text(json.dumps(jsonable(meta), indent=1) + "\n")
     T = result.steps
     with open(out / "steps.csv", "w", newline="") as fh:
         w = csv.writer(fh)
