@@ -4,12 +4,12 @@ Each size is a closed loop of ``steps`` MPC steps on a building-shaped ARX model
 (:func:`qpmpc.examples.building_problem`); the sequence of step data is generated once and
 fed identically to every configuration. Per step we time the whole ``solve`` call (value
 update + warm start + solve, "update+solve") and the solver call alone ("solve"), and compare
-the objective to an independent reference (cvxpy + Clarabel at 1e-9).
+the objective to an independent reference (cvxpy + Clarabel at 1e-9). The command is
+``qpmpc bench`` (:mod:`qpmpc.cli.bench`).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import platform
 import subprocess
@@ -26,7 +26,7 @@ from qpmpc.options import SolverOptions
 from qpmpc.problem import MPCProblem, StepData
 from qpmpc.solver import MPCSolver
 
-__all__ = ["SIZES", "main", "run_size"]
+__all__ = ["SIZES", "machine", "run_size", "table"]
 
 SIZES = {"S1": (1, 2, 10), "S2": (5, 13, 10), "S3": (5, 13, 96)}
 
@@ -200,35 +200,3 @@ def table(rows: Sequence[Row]) -> str:
         lines.append(f"| {r.size} | {r.name} | {s['median']:.3f} | {s['p90']:.3f} | {s['solve_median']:.3f} | {s['solve_p90']:.3f} | "
                      f"{s['iters']:.0f} | {s['gap_median']:.1e} | {s['gap_max']:.1e} | {s['failures']} |")
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``qpmpc bench``: run the benchmark, print the table, optionally write it to a file."""
-    ap = argparse.ArgumentParser(prog="qpmpc bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="smallest size, OSQP native vs cvxpy only")
-    ap.add_argument("--steps", type=int, default=200, help="receding-horizon steps per size (default 200)")
-    ap.add_argument("--sizes", default=None, help="comma-separated subset of S1,S2,S3")
-    ap.add_argument("--eps", type=float, default=1e-4, help="OSQP tolerance (eps_abs = eps_rel) for native and cvxpy")
-    ap.add_argument("--output", default=None, help="write the Markdown table to this file")
-    args = ap.parse_args(argv)
-    sizes = ["S1"] if args.quick else (args.sizes.split(",") if args.sizes else list(SIZES))
-    for s in sizes:
-        if s not in SIZES:
-            ap.error(f"--sizes: expected names among {sorted(SIZES)}, got {s!r}")
-    rows: list[Row] = []
-    for s in sizes:
-        rows += run_size(s, args.steps, quick=args.quick, eps=args.eps)
-    text = table(rows)
-    print(text)
-    if args.output:
-        with open(args.output, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
-    if "S1" in sizes:
-        native = next(r for r in rows if r.size == "S1" and r.name == "qpmpc osqp (tuned)").stats()["median"]
-        cvx = next(r for r in rows if r.size == "S1" and r.name == "cvxpy + OSQP").stats()["median"]
-        print(f"speedup_vs_cvxpy_small={cvx / native:.1f}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

@@ -13,7 +13,7 @@ scale from the training trajectories, :class:`~surrogates.Normalizer`), or in mi
 
 Tables report ``MSE x 1e5`` like the paper's Tables 1-2.
 
-Command line::
+Command line (:mod:`qpmpc.cli.surrogates`; ``qpmpc surrogates`` is the same)::
 
     python -m surrogates table DATASET.npz MODEL.pt [MODEL.pt ...] [--units minmax] [--per-output]
     python -m surrogates lag-study DATASET.npz --kind mlp --lags 1,1,1 1,5,5 --epochs 50
@@ -22,8 +22,6 @@ Command line::
 
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -37,7 +35,7 @@ from surrogates.errors import SurrogateError
 from surrogates.models import SurrogateConfig
 from surrogates.training import TrainConfig, make_windows
 
-__all__ = ["evaluate", "evaluation_table", "format_per_output", "format_table", "lag_study", "main", "output_ranges",
+__all__ = ["evaluate", "evaluation_table", "format_per_output", "format_table", "lag_study", "output_ranges",
            "per_output", "plot_predictions", "rollout_errors", "rollout_mse"]
 
 
@@ -294,73 +292,3 @@ def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon:
         names = tuple(models[0].output_names_)
         title += f", outputs {', '.join(names[i] for i in _output_index(models[0], outputs))}"
     return format_table(rows, title)
-
-
-def _lags(s: str) -> tuple[int, int, int]:
-    parts = tuple(int(v) for v in s.split(","))
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected p,q,r, received {s!r}")
-    return parts  # type: ignore[return-value]
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``table`` (evaluate saved models), ``lag-study`` (train a grid), ``ensemble`` (merge models)."""
-    from surrogates.persist import load
-
-    ap = argparse.ArgumentParser(prog="python -m surrogates", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    t = sub.add_parser("table", help="evaluate saved models on a dataset")
-    t.add_argument("dataset")
-    t.add_argument("models", nargs="+")
-    t.add_argument("--horizon", type=int, default=40)
-    t.add_argument("--stride", type=int, default=1)
-    t.add_argument("--units", choices=("model", "minmax"), default="model")
-    t.add_argument("--outputs", nargs="+", default=None, help="average over these outputs only (names)")
-    t.add_argument("--per-output", action="store_true",
-                   help="also print each model's per-output / per-step breakdown on --split")
-    t.add_argument("--split", default="test", help="split of the --per-output breakdown")
-    s = sub.add_parser("lag-study", help="train one model per lag triple and tabulate")
-    s.add_argument("dataset")
-    s.add_argument("--kind", default="mlp", choices=("linear", "mlp", "lstm"))
-    s.add_argument("--lags", type=_lags, nargs="+", default=[(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5),
-                                                              (5, 1, 5), (5, 5, 1), (5, 5, 5)])
-    s.add_argument("--epochs", type=int, default=1000)
-    s.add_argument("--batch-size", type=int, default=256)
-    s.add_argument("--rollout-horizon", type=int, default=1)
-    s.add_argument("--patience", type=int, default=50)
-    s.add_argument("--horizon", type=int, default=40)
-    s.add_argument("--stride", type=int, default=1)
-    s.add_argument("--seed", type=int, default=0)
-    e = sub.add_parser("ensemble", help="merge saved linear/MLP models into one (surrogates.ensemble) and save it")
-    e.add_argument("out", help="path of the merged model")
-    e.add_argument("members", nargs="+", help="two or more saved models of the same kind, lags and dataset")
-    a = ap.parse_args(argv)
-    if a.cmd == "ensemble":
-        from surrogates.ensemble import ensemble
-
-        merged = ensemble([load(path) for path in a.members])
-        path = merged.save(a.out)
-        print(f"{path}: ensemble of {len(a.members)} {merged.config.kind} {merged.config.lags} surrogates "
-              f"(hidden {merged.config.hidden})")
-        return 0
-    ds = TrajectoryDataset.load(a.dataset)
-    if a.cmd == "table":
-        models = [load(path) for path in a.models]
-        print(evaluation_table(ds, models, a.horizon, a.stride, a.units, a.outputs))
-        if a.per_output:
-            for path, m in zip(a.models, models):
-                res = per_output(m, ds, a.split, a.horizon, a.stride, a.units)
-                print()
-                print(format_per_output(res, f"{m.config.kind} {m.config.lags} ({Path(path).name}), {a.split}, "
-                                              f"{a.units} units: per-output {a.horizon}-step rollout MSE"))
-    else:
-        cfg = SurrogateConfig(a.kind, seed=a.seed)
-        tc = TrainConfig(epochs=a.epochs, batch_size=a.batch_size, rollout_horizon=a.rollout_horizon,
-                         patience=a.patience, seed=a.seed)
-        rows = lag_study(ds, cfg, a.lags, tc, a.horizon, a.stride)
-        print(format_table(rows, f"{a.kind} lag study, {a.horizon}-step rollout MSE", first="(M_x, M_u, M_d)"))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,4 +1,4 @@
-"""The ``qpmpc`` command line: help texts, usage errors, collect -> train -> evaluate, serve, forwarding."""
+"""The ``qpmpc`` command line: help texts, usage errors, collect -> train -> evaluate, serve, run and bench."""
 
 from __future__ import annotations
 
@@ -9,17 +9,15 @@ import socket
 import subprocess
 import sys
 import time
-import types
 from dataclasses import fields
 from pathlib import Path
 
 import pytest
 
-from qpmpc.cli import main
-from qpmpc.commands import forward
+from qpmpc.cli import build_parser, main
 
 HEAVY = ("torch", "cvxpy", "clarabel", "requests", "flask", "surrogates", "cases")
-COMMANDS = ("demo", "backends", "collect", "train", "evaluate", "bench", "run", "serve")  # "cases" allowed last
+COMMANDS = ("demo", "backends", "collect", "train", "evaluate", "surrogates", "bench", "run", "serve")
 
 
 def _usage_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
@@ -36,11 +34,11 @@ def test_help_of_every_command_exits_0_and_imports_nothing_heavy() -> None:
 import contextlib, io, json, sys
 from qpmpc.cli import main
 heavy = {HEAVY!r}
-# serve and run parse with other packages' code (cases.server, qpmpc.loop.cli), which may need
-# cases; everything else must not even import surrogates or cases
-allowed = {{"serve": ("cases",), "run": ("cases",)}}
+# no command's help imports surrogates or cases: handlers import what they need
+allowed = {{}}
 out = {{}}
-for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}]:
+for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}] + [["bench", "closed-loop", "--help"],
+                                                                  ["surrogates", "table", "--help"]]:
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         try:
@@ -74,8 +72,8 @@ def test_help_shows_defaults_and_an_example(capsys: pytest.CaptureFixture[str]) 
 
 def test_cli_defaults_agree_with_the_config_dataclasses() -> None:
     pytest.importorskip("torch")
-    from qpmpc.commands.data import _generation_defaults
-    from qpmpc.commands.models import _model_defaults
+    from qpmpc.cli.data import _generation_defaults
+    from qpmpc.cli.models import _model_defaults
     from surrogates import GenerationConfig, SurrogateConfig, TrainConfig
 
     for cls, mine in ((GenerationConfig, _generation_defaults()), (SurrogateConfig, _model_defaults()),
@@ -315,53 +313,52 @@ def test_serve_answers_a_boptest_client_and_stops_on_sigterm(tmp_path: Path,
 
 
 # ------------------------------------------------------------------------------- run and bench
-def test_run_forwards_to_the_loop_cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    fake = types.ModuleType("qpmpc.loop.cli")
-    seen = {}
+def test_serve_defaults_agree_with_the_server() -> None:
+    pytest.importorskip("flask")
+    import inspect
 
-    def add_run_arguments(parser):  # type: ignore[no-untyped-def]
-        parser.add_argument("--steps", type=int, default=4)
+    from cases.server import BoptestServer
+    from qpmpc.cli.serve import SERVER_DEFAULTS
 
-    def run_command(args):  # type: ignore[no-untyped-def]
-        seen["steps"] = args.steps
-        return 3
-
-    fake.add_run_arguments, fake.run_command = add_run_arguments, run_command  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "qpmpc.loop.cli", fake)
-    assert main(["run", "--steps", "7"]) == 3 and seen == {"steps": 7}
-    err = _usage_error(capsys, ["run", "--steps", "x"])
-    assert "qpmpc run" in err and "--steps" in err
+    params = inspect.signature(BoptestServer).parameters
+    assert {k: params[k].default for k in SERVER_DEFAULTS} == SERVER_DEFAULTS
 
 
-def test_run_without_the_loop_cli_is_a_clear_error(monkeypatch: pytest.MonkeyPatch,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.setitem(sys.modules, "qpmpc.loop.cli", None)  # import raises ModuleNotFoundError, as if absent
-    assert main(["run"]) == 2
-    assert "qpmpc run: error: the closed-loop runner is not available" in capsys.readouterr().err
-    assert main(["run", "--help"]) == 0
-    assert "Not available" in capsys.readouterr().out
+def test_run_flags_are_checked_by_the_shared_validators(capsys: pytest.CaptureFixture[str]) -> None:
+    for argv, flag, expected in ((["--horizon", "0"], "--horizon", "expected an integer >= 1, received '0'"),
+                                 (["--offset-gain", "2"], "--offset-gain", "expected a number in [0, 1], received '2'"),
+                                 (["--trust-radius", "-1"], "--trust-radius", "received '-1'"),
+                                 (["--days", "0"], "--days", "expected a positive number, received '0'")):
+        err = _usage_error(capsys, ["run", *argv])
+        assert "qpmpc run" in err and flag in err and expected in err, err
 
 
-def test_bench_closed_loop_loads_the_script_by_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
-    assert forward.BENCHMARKS == Path(__file__).resolve().parents[2] / "benchmarks"
-    monkeypatch.setattr(forward, "BENCHMARKS", tmp_path)
-    assert main(["bench", "closed-loop"]) == 2
-    err = capsys.readouterr().err
-    assert "qpmpc bench closed-loop: error" in err and str(tmp_path / "bench_closed_loop.py") in err
-    (tmp_path / "helper_mod.py").write_text("VALUE = 5\n")
-    (tmp_path / "bench_closed_loop.py").write_text(
-        "import helper_mod\n"
-        "def main(argv):\n"
-        "    print('closed-loop', argv, helper_mod.VALUE)\n"
-        "    return 0\n"
-        "if __name__ == '__main__':\n"
-        "    raise SystemExit(99)\n")
+def test_planner_is_the_flag_and_solver_its_alias() -> None:
+    ap = build_parser()
+    assert ap.parse_args(["run", "--planner", "sqp-osqp"]).planner == "sqp-osqp"
+    assert ap.parse_args(["run", "--solver", "gdm"]).planner == "gdm"
+    assert ap.parse_args(["run"]).planner is None
+
+
+def test_bench_closed_loop_is_a_command_of_the_package(capsys: pytest.CaptureFixture[str]) -> None:
+    """Nothing is run by path: the command parses and checks its flags without the repository's benchmarks/."""
     path_before = list(sys.path)
-    assert main(["bench", "closed-loop", "--cases", "bestest_air"]) == 0
-    assert "closed-loop ['--cases', 'bestest_air'] 5" in capsys.readouterr().out
+    err = _usage_error(capsys, ["bench", "closed-loop", "--cases", "no_such_case"])
+    assert "qpmpc bench closed-loop: error: --cases" in err and "['no_such_case']" in err
+    err = _usage_error(capsys, ["bench", "closed-loop", "--model", "bestest_air:gru=x.pt"])
+    assert "--model: expected CASE:KIND=PATH" in err
     assert sys.path == path_before and "bench_closed_loop" not in sys.modules
-    sys.modules.pop("helper_mod", None)
+    args = build_parser().parse_args(["bench", "closed-loop", "--quick", "--kinds", "linear"])
+    from qpmpc.cli.closed_loop import _closed_loop
+
+    assert args.handler is _closed_loop and args.quick and args.kinds == ["linear"]
+    assert build_parser().parse_args(["bench", "--quick"]).handler.__module__ == "qpmpc.cli.bench"
+
+
+def test_entry_points_of_the_packages_are_the_same_commands() -> None:
+    for module, usage in (("surrogates", "usage: python -m surrogates"), ("cases", "usage: python -m cases")):
+        res = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0 and usage in res.stdout, res.stderr
 
 
 def test_bench_quick_still_prints_the_speedup(capsys: pytest.CaptureFixture[str]) -> None:
@@ -370,3 +367,14 @@ def test_bench_quick_still_prints_the_speedup(capsys: pytest.CaptureFixture[str]
     out = capsys.readouterr().out
     assert "| S1 | qpmpc osqp (tuned) |" in out
     assert float(out.split("speedup_vs_cvxpy_small=")[1].split()[0]) > 0
+
+
+def test_shared_helpers_do_what_their_examples_say() -> None:
+    import doctest
+
+    import qpmpc._json
+    import qpmpc.cli._common
+
+    for mod in (qpmpc.cli._common, qpmpc._json):
+        result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
+        assert result.attempted > 0 and result.failed == 0, mod.__name__

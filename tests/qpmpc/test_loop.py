@@ -127,18 +127,6 @@ def test_fixed_inputs_are_sent_on_every_step_and_released_by_the_fallback() -> N
     assert all(p["fcu_oveFan_u"] == 0.4 and p["fcu_oveFan_activate"] == 1.0 for p in emu.payloads)
 
 
-def test_formulation_for_holds_what_the_surrogates_data_held() -> None:
-    from types import SimpleNamespace
-
-    from qpmpc.loop.pipeline import fixed_inputs_of, formulation_for
-
-    meta = {"dataset": {"generation": {"fixed_inputs": {"fcu_oveFan_u": 0.7}}}}
-    sur = SimpleNamespace(output_names_=Y, input_names_=("fcu_oveTSup_u",), disturbance_names_=D, metadata_=meta)
-    assert formulation_for(sur, CASE).fixed_inputs == (("fcu_oveFan_u", 0.7),)
-    assert fixed_inputs_of(SimpleNamespace(metadata_={"dataset": {"generation": {}}})) == {}
-    assert fixed_inputs_of(SimpleNamespace()) == {}
-
-
 def test_baseline_run_reports_the_emulators_own_kpis(form) -> None:
     res = run_baseline(make_emulator(CASE), form, time_period=PERIOD, steps=8)
     emu = make_emulator(CASE)

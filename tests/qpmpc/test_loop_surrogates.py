@@ -1,5 +1,8 @@
 """Closed loop with trained surrogates: every planner of every model kind, the side-by-side
-comparison, the benchmark tables and ``qpmpc run`` (tiny data and networks)."""
+comparison, the benchmark tables and ``qpmpc run`` (tiny data and networks).
+
+The surrogates reach the closed loop as planning models (``surrogates.pipeline.planning_model``),
+the composition the command line does."""
 
 from __future__ import annotations
 
@@ -14,15 +17,10 @@ pytest.importorskip("torch")
 from cases.emulators import make_emulator  # noqa: E402
 from qpmpc.controller import MPCController  # noqa: E402
 from qpmpc.loop import run_closed_loop  # noqa: E402
-from qpmpc.loop.benchmark import (  # noqa: E402
-    PLANNERS,
-    Settings,
-    SideBySide,
-    run_case,
-    speedup_min,
-    tables,
-)
-from qpmpc.loop.pipeline import build_controller, formulation_for, predictor_for  # noqa: E402
+from qpmpc.cli.closed_loop import Settings, tables  # noqa: E402
+from qpmpc.loop.benchmark import PLANNERS, SideBySide, run_case, speedup_min  # noqa: E402
+from qpmpc.loop.pipeline import PlanningModel, build_controller, formulation_for  # noqa: E402
+from qpmpc.loop.planners import loop_sqp  # noqa: E402
 from qpmpc.sqp import SQPOptions  # noqa: E402
 from surrogates import (  # noqa: E402
     GenerationConfig,
@@ -31,6 +29,7 @@ from surrogates import (  # noqa: E402
     TrainConfig,
     generate_dataset,
 )
+from surrogates.pipeline import fixed_inputs_of, planning_model, predictor_for  # noqa: E402
 
 CASE = "bestest_air"
 PERIOD = "peak_heat_day"
@@ -57,7 +56,8 @@ def surrogates(dataset):  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("kind", ["linear", "mlp", "lstm"])
 def test_every_planner_drives_the_loop(kind, surrogates) -> None:  # type: ignore[no-untyped-def]
-    sur = surrogates[kind]
+    sur = planning_model(surrogates[kind])
+    assert isinstance(sur, PlanningModel)
     f = formulation_for(sur, CASE, horizon=4, electricity_price="dynamic")
     for planner in PLANNERS[kind]:
         ctl = build_controller(planner, f, sur, sqp=SQPOptions(max_iter=3))
@@ -69,34 +69,35 @@ def test_every_planner_drives_the_loop(kind, surrogates) -> None:  # type: ignor
 
 
 def test_qp_planner_needs_a_linear_model(surrogates) -> None:  # type: ignore[no-untyped-def]
-    f = formulation_for(surrogates["mlp"], CASE)
+    mlp = planning_model(surrogates["mlp"])
+    f = formulation_for(mlp, CASE)
     with pytest.raises(ValueError, match="qp-clarabel.*'mlp' surrogate"):
-        build_controller("qp-clarabel", f, surrogates["mlp"])
+        build_controller("qp-clarabel", f, mlp)
 
 
 @pytest.mark.parametrize("kind", ["mlp", "lstm"])
 def test_float32_planning_follows_float64(kind, surrogates) -> None:  # type: ignore[no-untyped-def]
     """The float32 predictor drives the same SQP loop to the same inputs (up to float32 rounding)."""
     sur = surrogates[kind]
-    f = formulation_for(sur, CASE, horizon=4, electricity_price="dynamic")
+    f = formulation_for(planning_model(sur), CASE, horizon=4, electricity_price="dynamic")
     runs = {}
     for precision in ("float64", "float32"):
-        ctl = build_controller("sqp-clarabel", f, sur, sqp=SQPOptions(max_iter=3), precision=precision)
+        ctl = build_controller("sqp-clarabel", f, planning_model(sur, precision), sqp=SQPOptions(max_iter=3))
         assert ctl.solver.model.inner.dtype == precision
         runs[precision] = run_closed_loop(make_emulator(CASE), f, ctl, time_period=PERIOD, steps=3, name=precision)
         assert runs[precision].completed and all(s == "solution" for s in runs[precision].source), runs[precision].messages
     span = f.u_max - f.u_min
     assert np.max(np.abs(runs["float32"].u - runs["float64"].u) / span) < 1e-3
     with pytest.raises(ValueError, match="precision: expected one of"):
-        build_controller("sqp-clarabel", f, sur, precision="float16")
+        planning_model(sur, "float16")
 
 
 def test_side_by_side_linear_qp_is_never_beaten(surrogates) -> None:  # type: ignore[no-untyped-def]
     """On the linear model the QP is the global optimum: no baseline finds a lower objective."""
-    sur = surrogates["linear"]
+    pred = predictor_for(surrogates["linear"])
+    sur = planning_model(surrogates["linear"], predictor=pred)
     f = formulation_for(sur, CASE, horizon=6, electricity_price="dynamic")
-    pred = predictor_for(sur)
-    planners = {p: build_controller(p, f, sur, predictor=pred).solver for p in PLANNERS["linear"]}
+    planners = {p: build_controller(p, f, sur).solver for p in PLANNERS["linear"]}
     sbs = SideBySide(planners, driver="qp-clarabel", model=f.scaled(pred))
     run_closed_loop(make_emulator(CASE), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=8)
     J = {k: np.array(v) for k, v in sbs.objectives.items()}
@@ -108,21 +109,22 @@ def test_side_by_side_linear_qp_is_never_beaten(surrogates) -> None:  # type: ig
     assert all(len(v) == 8 for v in sbs.times.values())
 
 
-def test_benchmark_case_tables(surrogates, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import qpmpc.loop.benchmark as bm
-
-    monkeypatch.setattr(bm, "_surrogate", lambda case, kind, s, progress: surrogates[kind])
+def test_benchmark_case_tables(surrogates, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     s = Settings(cases=(CASE,), period={CASE: PERIOD}, days=3 / 96, price="dynamic", kinds=("linear", "mlp"),
                  data={CASE: (4, 80)}, epochs={"linear": 1, "mlp": 2}, hidden=16, models_dir=tmp_path / "m",
                  out_dir=tmp_path / "out", quick=True, offset_gain=0.3, precision="float32")
-    res = run_case(CASE, s, progress=False)
+    models = {k: planning_model(surrogates[k], s.precision) for k in s.kinds}
+    res = run_case(CASE, models, period=PERIOD, steps=s.steps, price=s.price, out_dir=s.out_dir,
+                   offset_gain=s.offset_gain, sqp=loop_sqp(s.trust_radius), progress=False)
     rows = {(r["model"], r["solver"]) for r in res["rows"]}
     assert rows == {("linear", p) for p in PLANNERS["linear"]} | {("mlp", p) for p in PLANNERS["mlp"]} | {("—", "baseline")}
     assert set(res["side_by_side"]) == {"linear", "mlp"}
     x = speedup_min([res])
     assert math.isfinite(x) and x > 0
     text = tables([res], "test", s, 1.0)
-    assert "surrogate arithmetic float32" in text
+    assert "surrogate arithmetic float32" in text and "paper:" not in text
+    ref = {CASE: {("linear", "gdm"): (1.0, 2.0, 3.0)}}
+    assert "| linear | GDM |" in tables([res], "test", s, 1.0, ref) and "| 1 / 2 / 3 |" in tables([res], "test", s, 1.0, ref)
     assert "| linear | QP-Clarabel |" in text and text.rstrip().endswith(f"qp_speedup_vs_paper_solvers_min={x:.1f}")
     assert Path(res["plot"]).exists()
     assert (tmp_path / "out" / "runs" / CASE / "mlp-sqp-osqp" / "steps.csv").exists()
@@ -144,7 +146,7 @@ def test_qpmpc_run_command(surrogates, tmp_path: Path, capsys) -> None:  # type:
 
 
 def test_default_surrogate_is_trained_once_and_cached(dataset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    from qpmpc.loop.pipeline import default_surrogate
+    from surrogates.pipeline import default_surrogate
 
     a = default_surrogate(CASE, tmp_path, kind="mlp", lags=(1, 2, 2), dataset=dataset, epochs=1, progress=False)
     cached = tmp_path / f"{CASE}-mlp-1-2-2.pt"
@@ -163,9 +165,9 @@ def test_surrogates_trained_with_the_clock_run_in_the_loop(dataset, tmp_path: Pa
     lin = Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(tod, TrainConfig(progress=False, device="cpu", closed_form=True))
     mlp = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=16, layers=2)).fit(
         tod, TrainConfig(epochs=1, progress=False, device="cpu", batch_size=64, patience=None))
-    f = formulation_for(mlp, CASE, horizon=4, electricity_price="dynamic")
+    f = formulation_for(planning_model(mlp), CASE, horizon=4, electricity_price="dynamic")
     assert f.clock_disturbances == ("tod_sin", "tod_cos") and f.disturbances[-2:] == ("tod_sin", "tod_cos")
-    ctl = build_controller("sqp-clarabel", f, mlp)
+    ctl = build_controller("sqp-clarabel", f, planning_model(mlp))
     seen = []
     inner = ctl.solver
 
@@ -187,3 +189,15 @@ def test_surrogates_trained_with_the_clock_run_in_the_loop(dataset, tmp_path: Pa
                  "--no-baseline", "--no-plot"])
     text = capsys.readouterr().out
     assert code == 0 and 'fallbacks 0 {"solution": 3}' in text, text
+
+
+def test_formulation_for_holds_what_the_surrogates_data_held() -> None:
+    from types import SimpleNamespace
+
+    Y = ("zon_reaTRooAir_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_reaPHea_y")
+    D = ("TDryBul", "HGloHor")
+    meta = {"dataset": {"generation": {"fixed_inputs": {"fcu_oveFan_u": 0.7}}}}
+    sur = SimpleNamespace(output_names_=Y, input_names_=("fcu_oveTSup_u",), disturbance_names_=D, metadata_=meta)
+    assert formulation_for(planning_model(sur), CASE).fixed_inputs == (("fcu_oveFan_u", 0.7),)
+    assert fixed_inputs_of(SimpleNamespace(metadata_={"dataset": {"generation": {}}})) == {}
+    assert fixed_inputs_of(SimpleNamespace()) == {}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from surrogates import Surrogate, SurrogateConfig, SurrogateError, TrainConfig, ensemble, load
-from surrogates.evaluate import main as cli
+from qpmpc.cli.surrogates import main as cli
 from tests.surrogates.conftest import TINY, history, synthetic_dataset
 
 TC = TrainConfig(epochs=2, batch_size=64, progress=False)

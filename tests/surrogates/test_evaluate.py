@@ -11,7 +11,7 @@ from surrogates import (
     lag_study,
     rollout_mse,
 )
-from surrogates.evaluate import main
+from qpmpc.cli.surrogates import main
 from tests.surrogates.conftest import TINY, synthetic_dataset
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from qpmpc.commands import add_command, positive_int
+from qpmpc.cli._common import add_command, positive_int
 
 __all__ = ["register"]
 

@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from qpmpc.commands import (
+from qpmpc.cli._common import (
     add_command,
+    fmt,
     nonnegative_float,
     nonnegative_int,
     positive_float,
@@ -32,7 +33,7 @@ examples:
 
 _EVALUATE_EPILOG = """\
 Prints a Markdown table (MSE x 1e5, as the paper's Tables 1-2), one row per model; the same as
-`python -m surrogates table`.
+`qpmpc surrogates table` (python -m surrogates table).
 
 examples:
   qpmpc evaluate --data data/bestest_air models/linear.pt models/mlp.pt
@@ -150,10 +151,6 @@ def _check_horizon(ap: argparse.ArgumentParser, flag: str, horizon: int, lags: t
                  f"{max(lags) - 1}), received {horizon}")
 
 
-def _fmt(v: float | None) -> str:
-    return "-" if v is None else f"{v:.4g}"
-
-
 # -------------------------------------------------------------------------------------- train
 def _train(args: argparse.Namespace) -> int:
     ap: argparse.ArgumentParser = args.parser
@@ -211,7 +208,8 @@ def _train(args: argparse.Namespace) -> int:
     print(f"trained {args.kind} {lags} on {ds.split.count('train')} train trajectories in {h.seconds:.1f} s "
           f"({detail}, {h.device})")
     mse = {s: (rollout_mse(model, ds.select(s), args.eval_horizon) if s in ds.split else None) for s in ("val", "test")}
-    print(f"{args.eval_horizon}-step rollout MSE (model units): val {_fmt(mse['val'])}, test {_fmt(mse['test'])}")
+    print(f"{args.eval_horizon}-step rollout MSE (model units): val {fmt(mse['val'], '-')}, "
+          f"test {fmt(mse['test'], '-')}")
     print(f"model: {path}")
     return 0
 

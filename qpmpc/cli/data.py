@@ -7,7 +7,7 @@ import os
 import sys
 from typing import Any
 
-from qpmpc.commands import add_command, nonnegative_float, positive_float, positive_int
+from qpmpc.cli._common import add_command, nonnegative_float, positive_float, positive_int
 
 __all__ = ["register"]
 

@@ -10,53 +10,73 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["add_nonlinear_arguments", "add_run_arguments", "run_command"]
+from qpmpc.cli._common import add_command, fmt, nonnegative_float, positive_float, positive_int, unit_float
+
+if TYPE_CHECKING:
+    from cases.interface import Emulator
+
+__all__ = ["add_nonlinear_arguments", "add_planner_argument", "register"]
 
 _KPI_ROWS = (("ener_tot", "energy (kWh/m²)"), ("cost_tot", "cost (/m²)"), ("tdis_tot", "discomfort (Kh/zone)"),
              ("idis_tot", "CO2 discomfort (ppmh/zone)"), ("emis_tot", "emissions (kgCO2/m²)"))
 
+_EPILOG = """\
+examples:
+  qpmpc run --days 2                          # default linear surrogate, QP-MPC vs the baseline
+  qpmpc run --model models/mlp.pt --planner sqp-osqp --horizon 24"""
+
 
 def add_nonlinear_arguments(ap: argparse.ArgumentParser) -> None:
     """Flags of the MLP/LSTM planners shared by ``qpmpc run`` and ``qpmpc bench closed-loop``."""
-    ap.add_argument("--trust-radius", type=float, default=0.0,
+    ap.add_argument("--trust-radius", type=nonnegative_float, default=0.0,
                     help="SQP adaptive trust region as a fraction of each input's range (0: none)")
     ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
-                    help="arithmetic of an MLP/LSTM surrogate's rollouts and linearisations (float32: about 2x faster)")
+                    help="arithmetic of an MLP/LSTM surrogate's rollouts and linearisations (float32: about 2x "
+                         "faster)")
 
 
-def add_run_arguments(ap: argparse.ArgumentParser) -> None:
-    """Flags of ``qpmpc run``."""
+def add_planner_argument(ap: argparse.ArgumentParser, help: str) -> None:
+    """``--planner`` (alias ``--solver``): a planner by benchmark name."""
+    ap.add_argument("--planner", "--solver", dest="planner", default=None, metavar="PLANNER", help=help)
+
+
+def register(sub: Any) -> None:
+    """Add ``run``."""
+    ap = add_command(sub, "run", handler=_run, help="closed-loop MPC on a BOPTEST case (qpmpc.loop)",
+                     description=(__doc__ or "").strip(), epilog=_EPILOG)
     ap.add_argument("--case", default="bestest_air", help="BOPTEST test case")
     ap.add_argument("--model", default=None, metavar="PT",
-                    help="saved surrogate (qpmpc train); default: a linear ARX surrogate collected and fitted on the embedded case, cached in --models-dir")
+                    help="saved surrogate (qpmpc train); default: a linear ARX surrogate collected and fitted on the "
+                         "embedded case, cached in --models-dir")
     ap.add_argument("--kind", default="linear", choices=("linear", "mlp", "lstm"),
                     help="kind of the default surrogate when --model is not given")
-    ap.add_argument("--solver", default=None,
-                    help="qp-<backend> (linear model), sqp-<backend>, gdm or slsqp; default qp-clarabel for a linear model, sqp-clarabel otherwise")
+    add_planner_argument(ap, "qp-<backend> (linear model), sqp-<backend>, gdm or slsqp; default qp-clarabel for a "
+                             "linear model, sqp-clarabel otherwise")
     ap.add_argument("--period", default="peak_heat_day", help="BOPTEST time period (7-day warmup + 14-day test)")
     ap.add_argument("--price", default="dynamic", choices=("constant", "dynamic", "highly_dynamic"),
                     help="BOPTEST electricity price scenario")
-    ap.add_argument("--days", type=float, default=None, help="days to run (default: the whole 14-day test)")
-    ap.add_argument("--horizon", type=int, default=10, help="MPC horizon (control steps)")
-    ap.add_argument("--step", type=float, default=900.0, help="control step (s)")
+    ap.add_argument("--days", type=positive_float, default=None, help="days to run (default: the whole 14-day test)")
+    ap.add_argument("--horizon", type=positive_int, default=10, help="MPC horizon (control steps)")
+    ap.add_argument("--step", type=positive_float, default=900.0, help="control step (s)")
     ap.add_argument("--url", default=None, help="BOPTEST service URL (default: the embedded emulator)")
-    ap.add_argument("--out", default=None, help="artefact folder (default runs/<case>-<period>-<solver>)")
+    ap.add_argument("--out", default=None, help="artefact folder (default runs/<case>-<period>-<planner>)")
     ap.add_argument("--models-dir", default="runs/models", help="cache of the default dataset and surrogate")
-    ap.add_argument("--offset-gain", type=float, default=0.3,
-                    help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the comfort band (0: off)")
-    ap.add_argument("--sqp-iterations", type=int, default=6, help="SQP iteration cap per control step (1: real-time iteration)")
+    ap.add_argument("--offset-gain", type=unit_float, default=0.3,
+                    help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the "
+                         "comfort band (0: off)")
+    ap.add_argument("--sqp-iterations", type=positive_int, default=6,
+                    help="SQP iteration cap per control step (1: real-time iteration)")
     add_nonlinear_arguments(ap)
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _emulator(args: argparse.Namespace) -> Any:
+def _emulator(args: argparse.Namespace) -> Emulator:
     if args.url:
         from cases.client import BoptestClient
 
@@ -66,56 +86,40 @@ def _emulator(args: argparse.Namespace) -> Any:
     return make_emulator(args.case)
 
 
-def _fmt(v: Any) -> str:
-    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
-
-
-def run_command(args: argparse.Namespace) -> int:
-    """Handler of ``qpmpc run``; returns the exit code."""
+def _run(args: argparse.Namespace) -> int:
     from qpmpc.errors import ProblemError
     from qpmpc.loop.artifacts import plot_run
-    from qpmpc.loop.pipeline import build_controller, default_surrogate, formulation_for
+    from qpmpc.loop.pipeline import build_controller, formulation_for
+    from qpmpc.loop.planners import loop_sqp
     from qpmpc.loop.runner import run_baseline, run_closed_loop
+    from surrogates.pipeline import default_surrogate, planning_model
 
-    if args.horizon < 1:
-        print(f"qpmpc run: error: --horizon: expected a positive integer, got {args.horizon}", file=sys.stderr)
-        return 2
-    if args.sqp_iterations < 1 or args.trust_radius < 0:
-        print(f"qpmpc run: error: --sqp-iterations/--trust-radius: expected a positive integer and a non-negative fraction, "
-              f"got {args.sqp_iterations} and {args.trust_radius}", file=sys.stderr)
-        return 2
-    if not 0.0 <= args.offset_gain <= 1.0:
-        print(f"qpmpc run: error: --offset-gain: expected a number in [0, 1], got {args.offset_gain}", file=sys.stderr)
-        return 2
-    if not args.step > 0 or (args.days is not None and not args.days > 0):
-        print("qpmpc run: error: --step and --days: expected positive numbers", file=sys.stderr)
-        return 2
     progress = not args.quiet
     if args.model:
         from surrogates import Surrogate
 
         path = Path(args.model)
         if not path.exists():
-            print(f"qpmpc run: error: --model: expected a saved surrogate file, got {str(path)!r} (not found)", file=sys.stderr)
+            print(f"qpmpc run: error: --model: expected a saved surrogate file, got {str(path)!r} (not found)",
+                  file=sys.stderr)
             return 2
         surrogate = Surrogate.load(path)
     else:
         if progress:
             print(f"default {args.kind} surrogate of {args.case} (cached in {args.models_dir}) …", file=sys.stderr)
         surrogate = default_surrogate(args.case, args.models_dir, kind=args.kind, progress=progress)
-    solver = args.solver or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
+    planner = args.planner or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
     try:
-        f = formulation_for(surrogate, args.case, horizon=args.horizon, step_s=args.step, electricity_price=args.price)
-        from qpmpc.loop.planners import loop_sqp
-
+        model = planning_model(surrogate, args.precision)
+        f = formulation_for(model, args.case, horizon=args.horizon, step_s=args.step, electricity_price=args.price)
         sqp = loop_sqp(args.trust_radius, max_iter=args.sqp_iterations)
-        ctl = build_controller(solver, f, surrogate, sqp=sqp, precision=args.precision)
+        ctl = build_controller(planner, f, model, sqp=sqp)
     except ProblemError as exc:
         print(f"qpmpc run: error: {exc}", file=sys.stderr)
         return 2
     steps = None if args.days is None else max(1, int(round(args.days * 86400.0 / args.step)))
-    label = f"{surrogate.config.kind} {solver}"
-    out = Path(args.out or f"runs/{args.case}-{args.period}-{solver}")
+    label = f"{surrogate.config.kind} {planner}"
+    out = Path(args.out or f"runs/{args.case}-{args.period}-{planner}")
     res = run_closed_loop(_emulator(args), f, ctl, time_period=args.period, steps=steps, name=label, progress=progress,
                           offset_gain=args.offset_gain)
     res.save(out / "mpc")
@@ -128,12 +132,11 @@ def run_command(args: argparse.Namespace) -> int:
     print(f"{args.case} · {args.period} · price {args.price} · {res.steps} steps of {args.step:g} s")
     if f.fixed_inputs:
         print("held constant as in the surrogate's data: " + ", ".join(f"{n}={v:g}" for n, v in f.fixed_inputs))
-    head = f"{'KPI':<28}{label:>20}" + (f"{'baseline':>14}" if base else "")
-    print(head)
+    print(f"{'KPI':<28}{label:>20}" + (f"{'baseline':>14}" if base else ""))
     for key, title in _KPI_ROWS:
-        row = f"{title:<28}{_fmt(res.kpis.get(key)):>20}"
+        row = f"{title:<28}{fmt(res.kpis.get(key)):>20}"
         if base:
-            row += f"{_fmt(base.kpis.get(key)):>14}"
+            row += f"{fmt(base.kpis.get(key)):>14}"
         print(row)
     s = res.summary()
     print(f"step time median {s['step_time_median_s'] * 1e3:.2f} ms, p90 {s['step_time_p90_s'] * 1e3:.2f} ms; "
@@ -143,14 +146,3 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"plot: {png}")
     print(f"artefacts: {out}")
     return 0 if res.completed else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="qpmpc run", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    add_run_arguments(ap)
-    return run_command(ap.parse_args(argv))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
