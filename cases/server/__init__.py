@@ -23,7 +23,8 @@ Deviations from the real service (all deliberate):
 * ``POST /submit`` only supports the dry run (``"unit_test": "True"``); a real submission needs
   the BOPTEST dashboard and answers ``501`` with a clear envelope message.
 * JSON bodies may carry ``Infinity``/``-Infinity``/``NaN`` tokens anywhere (BOPTEST accepts only
-  `` Infinity`` preceded by a space); they reach the emulator as floats, not strings.
+  `` Infinity`` preceded by a space); they reach the emulator as floats, not strings, except that
+  a ``NaN`` value in ``POST /advance`` answers 400 naming the input.
 * There are no user accounts, private test cases or namespaces other than ``ibpsa``
   (``/users/...`` routes answer 404), no ``/ws`` websocket and no ``/openapi.yaml``.
 * Non-finite floats in payloads are sent as ``null``, as Node's ``JSON.stringify`` does.
@@ -38,6 +39,12 @@ Modules: :mod:`~cases.server.app` (the Flask application and its routes),
 :mod:`~cases.server.wire` (request parsing, JSON payloads, response bodies),
 :mod:`~cases.server.running` (:class:`BoptestServer`, :func:`serve`) and
 :mod:`~cases.server.cli` (``python -m cases.server``).
+
+As in BOPTEST, ``GET /version`` and the submit payload carry the content of BOPTEST's version
+file (``cases/data/version.txt``, trailing newline included); ``POST /submit`` counts every body
+key containing "tag" and refuses more than ten (400); and a request that takes longer than
+``request_timeout_s`` (default 20 minutes, BOPTEST's message timeout) answers ``500`` in plain
+text while its simulation runs to its end in the background.
 
 As in BOPTEST, ``GET /kpi_disaggregated/<testid>`` is an unknown route (404), and an exception
 other than :class:`~cases.interface.BoptestError` raised by a hosted emulator answers ``400``

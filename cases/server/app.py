@@ -36,6 +36,7 @@ __all__ = [
     "DEFAULT_MAX_REQUEST_BYTES",
     "DEFAULT_MAX_TESTS",
     "DEFAULT_QUEUE_WAIT_S",
+    "DEFAULT_REQUEST_TIMEOUT_S",
     "create_app",
 ]
 
@@ -43,6 +44,7 @@ DEFAULT_MAX_TESTS = 32
 DEFAULT_MAX_REQUEST_BYTES = 1 << 20
 DEFAULT_IDLE_TIMEOUT_S = 900.0  # BOPTEST_TIMEOUT
 DEFAULT_QUEUE_WAIT_S = 1200.0  # BOPTEST_MESSAGE_TIMEOUT (20 min)
+DEFAULT_REQUEST_TIMEOUT_S = 1200.0  # BOPTEST_MESSAGE_TIMEOUT (20 min): then 500
 _IBPSA_NAMESPACE = "ibpsa"
 
 Caller = Callable[[LiveTest, str, Any], "Response"]
@@ -69,6 +71,7 @@ def create_app(
     max_request_bytes: int = DEFAULT_MAX_REQUEST_BYTES,
     idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
     queue_wait_s: float = DEFAULT_QUEUE_WAIT_S,
+    request_timeout_s: float = DEFAULT_REQUEST_TIMEOUT_S,
     single_test_case: str | None = None,
     version: str = BOPTEST_VERSION,
 ) -> Flask:
@@ -91,6 +94,10 @@ def create_app(
         A test with no request for this long is stopped and its test id becomes invalid.
     queue_wait_s
         How long a request to a test still starting (``select-async``) waits for it.
+    request_timeout_s
+        How long one request to a test may take (a long ``advance``, or the wait behind one):
+        after this the request answers ``500`` in plain text, as BOPTEST's web server does after
+        its message timeout (20 minutes, the default); the simulation itself runs to its end.
     single_test_case
         Serve the older single-test-case API (BOPTEST <= v0.6) for this test case instead: no
         test ids in paths and no ``/testcases``, ``/select``, ``/status`` or ``/stop``.
@@ -117,7 +124,7 @@ def create_app(
     """
     from flask import Flask
 
-    seconds = {"idle_timeout_s": idle_timeout_s, "queue_wait_s": queue_wait_s}
+    seconds = {"idle_timeout_s": idle_timeout_s, "queue_wait_s": queue_wait_s, "request_timeout_s": request_timeout_s}
     _check_options(max_tests, max_request_bytes, seconds, single_test_case)
     if testcases is None and factory is None:
         testcases = default_testcases()
@@ -132,7 +139,7 @@ def create_app(
     registry = Registry(max_tests=max_tests, idle_timeout_s=float(idle_timeout_s))
     app.extensions["boptest"] = registry
     _error_pages(app, max_request_bytes)
-    call = make_caller(float(queue_wait_s), version)
+    call = make_caller(float(queue_wait_s), float(request_timeout_s), version)
 
     @app.get("/version")
     def _version() -> Response:

@@ -7,7 +7,12 @@ import logging
 import signal
 from collections.abc import Sequence
 
-from cases.server.app import DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_REQUEST_BYTES, DEFAULT_MAX_TESTS
+from cases.server.app import (
+    DEFAULT_IDLE_TIMEOUT_S,
+    DEFAULT_MAX_REQUEST_BYTES,
+    DEFAULT_MAX_TESTS,
+    DEFAULT_REQUEST_TIMEOUT_S,
+)
 from cases.server.running import BoptestServer
 
 __all__ = ["main"]
@@ -31,6 +36,9 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m cases.serv
                         help=f"maximum number of live tests (default {DEFAULT_MAX_TESTS})")
     parser.add_argument("--idle-timeout-s", type=float, default=DEFAULT_IDLE_TIMEOUT_S,
                         help="stop tests idle for this many seconds (default 900, BOPTEST_TIMEOUT)")
+    parser.add_argument("--request-timeout-s", type=float, default=DEFAULT_REQUEST_TIMEOUT_S,
+                        help="answer 500 when one request runs longer than this many seconds "
+                             "(default 1200, BOPTEST's 20 min)")
     parser.add_argument("--max-request-bytes", type=int, default=DEFAULT_MAX_REQUEST_BYTES,
                         help="largest accepted request body in bytes (default 1 MiB)")
     parser.add_argument("--single-test-case", default=None, metavar="NAME",
@@ -47,6 +55,7 @@ def main(argv: Sequence[str] | None = None, *, prog: str = "python -m cases.serv
             max_tests=args.max_tests,
             max_request_bytes=args.max_request_bytes,
             idle_timeout_s=args.idle_timeout_s,
+            request_timeout_s=args.request_timeout_s,
             single_test_case=args.single_test_case,
             quiet=args.quiet,
         )

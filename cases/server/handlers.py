@@ -1,12 +1,16 @@
 """The BOPTEST worker's side: one handler per endpoint, run on a test under its lock.
 
-:func:`make_caller` returns the function every route calls: it waits for a queued test and runs
-the handler under the test's lock.
+:func:`make_caller` returns the function every route calls: it waits for a queued test, runs
+the handler on a worker thread under the test's lock, and gives up after ``request_timeout_s``
+with BOPTEST's 500 (the web server's message timeout, 20 minutes by default) while the
+simulation finishes in the background, as BOPTEST's worker does.
 """
 
 from __future__ import annotations
 
 import logging
+import math
+import threading
 import time
 import uuid
 from collections.abc import Callable, Mapping
@@ -32,6 +36,11 @@ def _h_initialize(emu: Emulator, p: Mapping[str, Any]) -> Any:
 
 
 def _h_advance(emu: Emulator, p: Mapping[str, Any]) -> Any:
+    for key, value in p.items():
+        if isinstance(value, float) and math.isnan(value):
+            # a bare NaN token (BOPTEST's JSON parser refuses it; this server parses it)
+            raise BoptestError(400, f"Invalid value NaN for input {key}. NaN is not a number: the value must be "
+                                    "a finite float, an integer, or a string able to be converted to one.")
     return emu.advance(dict(p))
 
 
@@ -85,11 +94,12 @@ def _camel(key: str) -> str:
 
 
 def _tags(params: Mapping[str, Any]) -> Any:
-    """The submitted tags: a list under ``tags``, or ``tag1`` ... ``tag10``."""
-    tags = params.get("tags")
-    if tags is None:
-        tags = [params[f"tag{i}"] for i in range(1, MAX_TAGS + 1) if params.get(f"tag{i}") is not None]
-    return tags
+    """The submitted tags: the value of every key containing "tag" (as BOPTEST counts them), but
+    ``None`` values; a list under ``tags`` as the only such key is taken as the list of tags."""
+    keys = [k for k in params if "tag" in k]
+    if keys == ["tags"] and isinstance(params["tags"], list):
+        return params["tags"]
+    return [params[k] for k in keys if params[k] is not None]
 
 
 def _check_submission(api_key: Any, tags: Any) -> None:
@@ -173,13 +183,16 @@ def _run(test: LiveTest, handler: str, params: Mapping[str, Any], version: str) 
         return envelope(200, message, payload)
 
 
-def make_caller(queue_wait_s: float, version: str) -> Callable[[LiveTest, str, Any], Response]:
+def make_caller(queue_wait_s: float, request_timeout_s: float, version: str
+                ) -> Callable[[LiveTest, str, Any], Response]:
     """The function the routes call: ``call(test, handler, params) -> Response``.
 
     Parameters
     ----------
     queue_wait_s
         How long a request to a test still starting waits for it.
+    request_timeout_s
+        How long one request may run (waiting for the test's lock included); then 500.
     version
         BOPTEST version for the submit payload.
     """
@@ -189,6 +202,20 @@ def make_caller(queue_wait_s: float, version: str) -> Callable[[LiveTest, str, A
             return text(f"Timeout waiting for test: {test.testid} to reach status: Running", 500)
         if not isinstance(params, Mapping):
             return envelope(400, "Bad Request", f"request body must be a JSON object, received {type(params).__name__}")
-        return _run(test, handler, params, version)
+        done = threading.Event()
+        answer: list[Response] = []
+
+        def work() -> None:
+            try:
+                answer.append(_run(test, handler, params, version))
+            finally:
+                done.set()
+
+        threading.Thread(target=work, name=f"boptest-{handler}-{test.testid}", daemon=True).start()
+        if not done.wait(timeout=request_timeout_s):
+            _log.warning("%s on test %s ran past request_timeout_s = %g s", handler, test.testid, request_timeout_s)
+            return text(f"Timeout while sending command '{handler}' to '{test.testid}' (no answer within "
+                        f"{request_timeout_s:g} s)", 500)
+        return answer[0]
 
     return call

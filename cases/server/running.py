@@ -12,6 +12,7 @@ from cases.server.app import (
     DEFAULT_MAX_REQUEST_BYTES,
     DEFAULT_MAX_TESTS,
     DEFAULT_QUEUE_WAIT_S,
+    DEFAULT_REQUEST_TIMEOUT_S,
     create_app,
 )
 from cases.server.registry import EmulatorFactory, LiveTest, Registry, stop_emulator
@@ -32,7 +33,7 @@ class BoptestServer:
     host, port
         Where to listen; default ``127.0.0.1:8000`` (BOPTEST's local service).  ``port=0``
         picks a free ephemeral port (see :attr:`port`).
-    factory, testcases, max_tests, max_request_bytes, idle_timeout_s, queue_wait_s, single_test_case
+    factory, testcases, max_tests, max_request_bytes, idle_timeout_s, queue_wait_s, request_timeout_s, single_test_case
         As for :func:`create_app`.
     quiet
         Do not log one line per request.
@@ -57,6 +58,7 @@ class BoptestServer:
         max_request_bytes: int = DEFAULT_MAX_REQUEST_BYTES,
         idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
         queue_wait_s: float = DEFAULT_QUEUE_WAIT_S,
+        request_timeout_s: float = DEFAULT_REQUEST_TIMEOUT_S,
         single_test_case: str | None = None,
         quiet: bool = True,
     ) -> None:
@@ -69,6 +71,7 @@ class BoptestServer:
             max_request_bytes=max_request_bytes,
             idle_timeout_s=idle_timeout_s,
             queue_wait_s=queue_wait_s,
+            request_timeout_s=request_timeout_s,
             single_test_case=single_test_case,
         )
         self.host = host
@@ -188,6 +191,7 @@ def serve(
     max_tests: int = DEFAULT_MAX_TESTS,
     max_request_bytes: int = DEFAULT_MAX_REQUEST_BYTES,
     idle_timeout_s: float = DEFAULT_IDLE_TIMEOUT_S,
+    request_timeout_s: float = DEFAULT_REQUEST_TIMEOUT_S,
     single_test_case: str | None = None,
     quiet: bool = False,
 ) -> None:
@@ -209,6 +213,7 @@ def serve(
         max_tests=max_tests,
         max_request_bytes=max_request_bytes,
         idle_timeout_s=idle_timeout_s,
+        request_timeout_s=request_timeout_s,
         single_test_case=single_test_case,
         quiet=quiet,
     )

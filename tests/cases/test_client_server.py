@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import pathlib
 import socket
 import subprocess
 import sys
@@ -125,7 +126,7 @@ def test_client_round_trip(server: BoptestServer, factory: Factory) -> None:
         emu = factory.last()
         assert test.get_name() == {"name": "fake_zone"}
         assert test.last_message == "Queried the name of the test case successfully."
-        assert test.get_version() == {"version": "1.0.0-dev"}
+        assert test.get_version() == {"version": "1.0.0-dev\n"}  # BOPTEST's version file, untrimmed
         assert set(test.get_inputs()) == {"oveHea_u", "oveHea_activate"}
         assert test.get_inputs()["oveHea_u"]["Maximum"] == 1
         assert set(test.get_measurements()) == {"zon_T_y", "hea_P_y"}
@@ -344,7 +345,7 @@ def test_version_and_testcases(server: BoptestServer, http: requests.Session) ->
     assert resp.json() == {
         "status": 200,
         "message": "Queried the version number successfully.",
-        "payload": {"version": "1.0.0-dev"},
+        "payload": {"version": "1.0.0-dev\n"},
     }
     assert http.get(f"{server.url}/testcases", timeout=5).json()[0] == {"testcaseid": "fake_zone"}
     assert http.get(f"{server.url}/testcases/ibpsa", timeout=5).status_code == 200
@@ -683,3 +684,92 @@ def test_server_warning_gate_is_reference_counted() -> None:
             warnings.warn("other", UserWarning)
         warnings.warn("after", BoptestWarning)
     assert [str(w.message) for w in seen] == ["other", "after"]
+
+
+# ----------------------------------------------------------------------------- BOPTEST API points
+
+
+def _reference_version() -> str:
+    """BOPTEST's version file content, as its worker wrote it into the reference submit payload."""
+    import cases
+
+    ref = pathlib.Path(cases.__file__).parent / "data" / "bestest_air" / "reference" / "submit.json"
+    return str(json.loads(ref.read_text(encoding="utf-8"))["payload"]["results"][0]["boptestVersion"])
+
+
+def _finished(url: str, http: requests.Session) -> str:
+    """A fake test run to its scenario end (two steps); its test id."""
+    tid = http.post(f"{url}/testcases/fake_zone/select", timeout=10).json()["testid"]
+    body = {"start_time": 0, "warmup_period": 0, "final_time": 7200}
+    assert http.put(f"{url}/initialize/{tid}", json=body, timeout=10).status_code == 200
+    for _ in range(3):
+        if http.post(f"{url}/advance/{tid}", json={}, timeout=10).json()["payload"] == {}:
+            return tid
+    raise AssertionError("the scenario did not end")
+
+
+def test_version_is_boptest_version_file_exactly(server: BoptestServer, http: requests.Session) -> None:
+    want = _reference_version()
+    assert want == "1.0.0-dev\n"  # the trailing newline is part of BOPTEST's answer
+    resp = http.get(f"{server.url}/version", timeout=5)
+    assert resp.json()["payload"] == {"version": want}
+    tid = _finished(server.url, http)
+    try:
+        body = {"api_key": "valid_api_key", "unit_test": "True", "tag1": "baseline"}
+        result = http.post(f"{server.url}/submit/{tid}", json=body, timeout=5).json()["payload"]["payload"]
+        assert result["results"][0]["boptestVersion"] == want
+    finally:
+        http.put(f"{server.url}/stop/{tid}", timeout=10).close()
+
+
+def test_submit_refuses_more_than_ten_keys_containing_tag(server: BoptestServer, http: requests.Session) -> None:
+    tid = _finished(server.url, http)
+    try:
+        ten = {"api_key": "valid_api_key", "unit_test": "True", **{f"tag{i}": f"t{i}" for i in range(1, 11)}}
+        resp = http.post(f"{server.url}/submit/{tid}", json=ten, timeout=5)
+        assert resp.status_code == 200
+        assert resp.json()["payload"]["payload"]["results"][0]["tags"] == [f"t{i}" for i in range(1, 11)]
+        for extra in ({"tag11": "t11"}, {"my_tag": "x"}):  # every key containing "tag" counts
+            resp = http.post(f"{server.url}/submit/{tid}", json={**ten, **extra}, timeout=5)
+            assert resp.status_code == 400
+            assert resp.json() == {"status": 400, "payload": None,
+                                   "message": "Invalid number of tags. The limit is 10, but there are 11."}
+    finally:
+        http.put(f"{server.url}/stop/{tid}", timeout=10).close()
+
+
+def test_bare_nan_in_advance_names_the_value(server: BoptestServer, http: requests.Session, testid: str) -> None:
+    before = http.get(f"{server.url}/step/{testid}", timeout=5).json()
+    for body in ('{"oveHea_u": NaN, "oveHea_activate": 1}', '{"oveHea_activate": NaN}'):
+        resp = http.post(f"{server.url}/advance/{testid}", data=body, timeout=5,
+                         headers={"Content-Type": "application/json"})
+        assert resp.status_code == 400
+        message = resp.json()["message"]
+        key = "oveHea_u" if "oveHea_u" in body else "oveHea_activate"
+        assert message.startswith(f"Invalid value NaN for input {key}. NaN is not a number")
+        assert "negative" not in message
+    assert http.get(f"{server.url}/step/{testid}", timeout=5).json() == before
+
+
+def test_request_time_limit_answers_500() -> None:
+    with pytest.raises(ValueError, match="request_timeout_s"):
+        create_app(Factory(), request_timeout_s=0)
+    factory = Factory()
+    with BoptestServer(port=0, factory=factory, testcases=Factory.names, request_timeout_s=0.05) as srv:
+        with requests.Session() as http:
+            tid = http.post(f"{srv.url}/testcases/slow_zone/select", timeout=10).json()["testid"]
+            resp = http.post(f"{srv.url}/advance/{tid}", json={}, timeout=10)  # the advance takes 0.2 s
+            assert resp.status_code == 500
+            assert resp.headers["Content-Type"].startswith("text/plain")
+            assert resp.text.startswith(f"Timeout while sending command 'advance' to '{tid}'")
+            time.sleep(0.3)  # the simulation finishes in the background, as in BOPTEST's worker
+            resp = http.get(f"{srv.url}/step/{tid}", timeout=10)
+            assert resp.status_code == 200 and factory.last().in_advance == 0
+            body = {"point_names": ["zon_T_y"], "start_time": 3600, "final_time": 3600}
+            assert http.put(f"{srv.url}/results/{tid}", json=body, timeout=10).json()["payload"]["time"] == [3600.0]
+
+
+def test_command_line_has_the_request_time_limit(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--request-timeout-s", "0", "--port", "0"])
+    assert info.value.code == 2 and "request_timeout_s" in capsys.readouterr().err
