@@ -26,15 +26,11 @@ FastPath = Literal["affine", "none"]
 class StepPath(Protocol):
     """A faster way to the per-step vectors of plain step data (``None``: take the formulas)."""
 
-    name: str
-
     def vectors(self, data: StepData) -> StepVectors | None: ...
 
 
 class _NoFastPath:
     """Every step through the direct formulas."""
-
-    name = "none"
 
     def vectors(self, data: StepData) -> StepVectors | None:  # noqa: ARG002 - the protocol's signature
         return None

@@ -77,8 +77,6 @@ class AffineStepMap:
         The direct formulas of the same builder (constants, history map, probes).
     """
 
-    name = "affine"
-
     def __init__(self, formulas: VectorFormulas) -> None:
         self.f = formulas
         pb, lay = formulas.problem, formulas.layout

@@ -241,3 +241,21 @@ def test_fast_path_leaves_unusual_data_to_the_general_path() -> None:
     flipped[:, 0] = np.inf  # absent lower side given as +inf: the general path rejects u_min > u_max
     with pytest.raises(ProblemError, match=r"u_min/u_max: expected u_min <= u_max"):
         b.step_vectors(StepData(data.y_past, data.u_past, data.d_forecast, data.d_past, u_min=flipped))
+
+
+@pytest.mark.parametrize("form", ["sparse", "condensed"])
+def test_fast_path_is_a_swappable_strategy(form) -> None:  # type: ignore[no-untyped-def]
+    """``fast_path="none"`` takes the direct formulas at every step: the same vectors."""
+    pb, data = random_problem(15, tracking=True, rate=True, hard_y=True)
+    fast, direct = QPBuilder(pb, form), QPBuilder(pb, form, fast_path="none")
+    rng = np.random.default_rng(6)
+    for d in (data, random_step(pb, rng), random_step(pb, rng)):
+        assert fast._fast_vectors(d) is not None and direct._fast_vectors(d) is None  # noqa: SLF001
+        a, _ = fast.step_vectors(d)
+        b, _ = direct.step_vectors(d)
+        for name in ("q", "lower", "upper"):
+            np.testing.assert_array_equal(np.isinf(getattr(a, name)), np.isinf(getattr(b, name)))
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10, atol=1e-10)
+        assert a.offset == pytest.approx(b.offset, rel=1e-10, abs=1e-10)
+    with pytest.raises(ProblemError, match=r"fast_path: expected 'affine' or 'none', got 'fast'"):
+        QPBuilder(pb, fast_path="fast")  # type: ignore[arg-type]
