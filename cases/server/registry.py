@@ -119,10 +119,6 @@ class Registry:
         self._tests: dict[str, LiveTest] = {}
         self._lock = threading.Lock()
 
-    def __len__(self) -> int:
-        with self._lock:
-            return len(self._tests)
-
     def reap(self) -> list[LiveTest]:
         """Remove and stop every idle test; return them."""
         now = time.monotonic()

@@ -128,11 +128,8 @@ class BoptestServer:
             target=self._server.serve_forever, args=(0.1,), name="boptest-server", daemon=True
         )
         self._thread.start()
-        if "boptest" in self.app.extensions:
-            self._reaper = threading.Thread(
-                target=self._reap_loop, name="boptest-reaper", daemon=True
-            )
-            self._reaper.start()
+        self._reaper = threading.Thread(target=self._reap_loop, name="boptest-reaper", daemon=True)
+        self._reaper.start()
         return self
 
     def serve_forever(self) -> None:
@@ -167,8 +164,8 @@ class BoptestServer:
         if self._reaper is not None:
             self._reaper.join(timeout=10)
             self._reaper = None
-        registry: Registry | None = self.app.extensions.get("boptest")
-        tests = registry.pop_all() if registry is not None else []
+        registry: Registry = self.app.extensions["boptest"]
+        tests = registry.pop_all()
         single: LiveTest | None = self.app.extensions.get("boptest_single")
         if single is not None:
             tests.append(single)
