@@ -13,10 +13,11 @@ Per configuration: the per-step vector time (median, p90), the set-up cost (cons
 the first two steps, where the maps are compiled) and, for the sparse form, a persistent OSQP
 solver (settings of ``qpmpc bench``) with and without the fast path: its update time (vectors,
 value update, warm start) and its solve time, to set the saving against the whole step.
-Writes ``<out>.csv`` and the Markdown table ``<out>.md`` generated from it.
+``--output FILE.csv`` writes the rows and the Markdown table ``FILE.md`` generated from them
+(``--render FILE.csv`` regenerates it without measuring)::
 
     PYTHONPATH=$PWD OMP_NUM_THREADS=1 python benchmarks/bench_builder.py \\
-        --out benchmarks/results/builder_fastpath
+        --output benchmarks/results/builder_fastpath.csv
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -38,7 +40,8 @@ from qpmpc.solver import MPCSolver
 
 PATHS = ("affine", "formulas + history map", "formulas")
 FIELDS = ("size", "N", "form", "path", "steps", "vectors_median_us", "vectors_p90_us", "setup_ms",
-          "osqp_update_median_us", "osqp_update_p90_us", "osqp_solve_median_us")
+          "osqp_update_median_us", "osqp_update_p90_us", "osqp_solve_median_us", "command", "commit", "load_start",
+          "load_end")
 
 
 def _builder(pb: MPCProblem, form: str, path: str) -> QPBuilder:
@@ -145,17 +148,20 @@ def _decision(rows: Sequence[dict[str, object]]) -> list[str]:
         if r.get("osqp_update_median_us") not in (None, ""):
             a, b = num(r, "osqp_update_median_us"), num(hist, "osqp_update_median_us")
             step = a + num(r, "osqp_solve_median_us")
-            line += (f"; OSQP update {a:.0f} µs against {b:.0f} µs, i.e. {(b - a) / step:.0%} of the median "
+            line += (f"; OSQP update {a:.0f} µs against {b:.0f} µs, i.e. {(b - a) / step:.1%} of the median "
                      f"update+solve ({step / 1e3:.3f} ms)")
         out.append(line + ".")
     return out
 
 
-def markdown(rows: Sequence[dict[str, object]], command: str, load: tuple[float, float]) -> str:
+def markdown(rows: Sequence[dict[str, object]]) -> str:
+    """The Markdown table of the rows (as written to, or read from, the CSV), and the decision."""
+    command = rows[0]["command"]
+    load = (float(rows[0]["load_start"]), float(rows[-1]["load_end"]))  # type: ignore[arg-type]
     lines = [
         "# Builder fast path: per-step vectors and update+solve",
         "",
-        f"Command: `{command}`",
+        f"Command: `{command}` (commit {rows[0]['commit']})",
         "",
         (f"Machine: {machine()}; load average {load[0]:.1f} at the start, {load[1]:.1f} at the end "
          "(a shared machine: absolute times are inflated, the ratios of paths run side by side are what "
@@ -173,25 +179,60 @@ def markdown(rows: Sequence[dict[str, object]], command: str, load: tuple[float,
     return "\n".join(lines + _decision(rows) + DECISION) + "\n"
 
 
+def _commit() -> str:
+    """The checked-out commit (with ``+`` when the tree has changes), or ``""`` outside git."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+    return head.stdout.strip() + ("+" if dirty.stdout.strip() else "")
+
+
+def _write_csv(path: Path, rows: Sequence[dict[str, object]]) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _read_csv(path: Path) -> list[dict[str, object]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="S1,S2,S3", help="comma-separated subset of S1,S2,S3 (default all)")
     ap.add_argument("--steps", type=int, default=200, help="closed-loop steps (S3: a quarter, default 200)")
     ap.add_argument("--repeats", type=int, default=3, help="passes over the sequence for the vector timings")
-    ap.add_argument("--out", required=True, help="output path without suffix: writes <out>.csv and <out>.md")
+    ap.add_argument("--output", default=None, metavar="FILE",
+                    help="FILE.csv: the rows, and FILE.md generated from them; another suffix: the Markdown only "
+                         "(default: print the Markdown)")
+    ap.add_argument("--render", default=None, metavar="CSV",
+                    help="measure nothing: regenerate the Markdown beside CSV from its rows")
     args = ap.parse_args(argv)
+    if args.render is not None:
+        path = Path(args.render)
+        path.with_suffix(".md").write_text(markdown(_read_csv(path)), encoding="utf-8")
+        return 0
+    args_text = " ".join(argv if argv is not None else sys.argv[1:])
+    command = f"PYTHONPATH=$PWD OMP_NUM_THREADS=1 python benchmarks/bench_builder.py {args_text}".strip()
     load0 = os.getloadavg()[0]
     rows = run(args.sizes.split(","), args.steps, args.repeats)
-    load = (load0, os.getloadavg()[0])
-    out = Path(args.out)
+    for r in rows:
+        r.update(command=command, commit=_commit(), load_start=f"{load0:.1f}", load_end=f"{os.getloadavg()[0]:.1f}")
+    if args.output is None:
+        print(markdown(rows), end="")
+        return 0
+    out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out.with_suffix(".csv"), "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-    args_text = " ".join(argv if argv is not None else sys.argv[1:])
-    command = f"PYTHONPATH=$PWD OMP_NUM_THREADS=1 python benchmarks/bench_builder.py {args_text}"
-    out.with_suffix(".md").write_text(markdown(rows, command, load), encoding="utf-8")
+    if out.suffix == ".csv":
+        _write_csv(out, rows)
+        out.with_suffix(".md").write_text(markdown(_read_csv(out)), encoding="utf-8")  # from the CSV as written
+    else:
+        out.write_text(markdown(rows), encoding="utf-8")
     return 0
 
 
