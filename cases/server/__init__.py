@@ -37,8 +37,8 @@ Modules: :mod:`~cases.server.app` (the Flask application and its routes),
 :mod:`~cases.server.registry` (the live tests: start-up, locks, idle reaping, stop),
 :mod:`~cases.server.handlers` (the worker's side: one handler per endpoint, submit),
 :mod:`~cases.server.wire` (request parsing, JSON payloads, response bodies),
-:mod:`~cases.server.running` (:class:`BoptestServer`, :func:`serve`) and
-:mod:`~cases.server.cli` (``python -m cases.server``).
+:mod:`~cases.server.running` (:class:`BoptestServer`, :func:`serve`); its command line is
+``qpmpc serve`` (also ``python -m cases`` and ``python -m cases.server``).
 
 As in BOPTEST, ``GET /version`` and the submit payload carry the content of BOPTEST's version
 file (``cases/data/version.txt``, trailing newline included); ``POST /submit`` counts every body
@@ -62,7 +62,6 @@ http://127.0.0.1:54321
 from __future__ import annotations
 
 from cases.server.app import create_app
-from cases.server.cli import main
 from cases.server.registry import DEFAULT_TESTCASES
 from cases.server.registry import quiet_boptest_warnings as _quiet_boptest_warnings  # noqa: F401 - tests use it
 from cases.server.running import BoptestServer, serve
@@ -74,6 +73,5 @@ __all__ = [
     "DEFAULT_TESTCASES",
     "BoptestServer",
     "create_app",
-    "main",
     "serve",
 ]

@@ -1,5 +1,8 @@
-"""``python -m cases.server``."""
+"""``python -m cases.server``: ``qpmpc serve`` (:mod:`qpmpc.cli.serve`), an entry point of the command line."""
 
-from cases.server.cli import main
+import sys
 
-raise SystemExit(main())
+from qpmpc.cli.serve import main
+
+if __name__ == "__main__":
+    sys.exit(main(prog="python -m cases.server"))

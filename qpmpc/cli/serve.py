@@ -14,7 +14,7 @@ __all__ = ["SERVER_DEFAULTS", "main", "register"]
 #: :class:`cases.server.BoptestServer`'s defaults, without importing cases (and flask) to build the
 #: parser; tests/qpmpc/test_cli.py checks that they agree.
 SERVER_DEFAULTS: dict[str, Any] = {"host": "127.0.0.1", "port": 8000, "max_tests": 32, "idle_timeout_s": 900.0,
-                                   "max_request_bytes": 1 << 20}
+                                   "request_timeout_s": 1200.0, "max_request_bytes": 1 << 20}
 
 _DESCRIPTION = "BOPTEST-compatible REST server hosting qpmpc's embedded emulators."
 _EPILOG = """\
@@ -34,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-tests", type=int, default=d["max_tests"], help="maximum number of live tests")
     p.add_argument("--idle-timeout-s", type=float, default=d["idle_timeout_s"],
                    help="stop tests idle for this many seconds (BOPTEST_TIMEOUT)")
+    p.add_argument("--request-timeout-s", type=float, default=d["request_timeout_s"],
+                   help="answer 500 when one request runs longer than this many seconds (BOPTEST's 20 min)")
     p.add_argument("--max-request-bytes", type=int, default=d["max_request_bytes"],
                    help="largest accepted request body in bytes")
     p.add_argument("--single-test-case", default=None, metavar="NAME",
@@ -66,7 +68,7 @@ def _serve(args: argparse.Namespace) -> int:
     try:
         server = BoptestServer(args.host, args.port, testcases=args.testcase, max_tests=args.max_tests,
                                max_request_bytes=args.max_request_bytes, idle_timeout_s=args.idle_timeout_s,
-                               single_test_case=args.single_test_case, quiet=args.quiet)
+                               request_timeout_s=args.request_timeout_s, single_test_case=args.single_test_case, quiet=args.quiet)
     except (ValueError, LookupError) as exc:
         ap.error(str(exc))
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
@@ -83,7 +85,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None, *, prog: str = "qpmpc serve") -> int:
-    """``qpmpc serve`` under another program name (``python -m cases``).
+    """``qpmpc serve`` under another program name (``python -m cases``, ``python -m cases.server``).
 
     Parameters
     ----------

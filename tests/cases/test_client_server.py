@@ -23,7 +23,8 @@ from cases.client import (
     BoptestTestIdError,
 )
 from cases.interface import BoptestError, BoptestWarning, Emulator
-from cases.server import BoptestServer, create_app, main
+from cases.server import BoptestServer, create_app
+from qpmpc.cli.serve import main
 
 try:
     from fake_emulator import FakeEmulator
