@@ -192,7 +192,8 @@ def series_metrics(params: MultizoneParams, bd: BoundaryData
     for name in SERIES:
         ref = read_series(name)
         t0, t1 = _span(ref)
-        sim = compare(ref, simulate(params, t0, t1, bd))
+        raw = simulate(params, t0, t1, bd)
+        sim = compare(ref, raw)
         m: dict[str, float] = {}
         for z in ZONES:
             if TZON[z] in ref:
@@ -206,7 +207,49 @@ def series_metrics(params: MultizoneParams, bd: BoundaryData
                 m[f"energy_{p}_kWh_sim"] = e_sim
         out[name] = m
         curves[name] = {"time": ref["time"], "ref": ref, "sim": sim}
+        if name == RING_SERIES:
+            curves[name]["raw"] = raw
+            m.update(ringing_metrics(ref, raw))
     return out, curves
+
+
+#: zone temperature RMSE target (K) on every reference series (issue 20)
+RMSE_TARGET_K = 0.5
+#: the reference series of the ringing check (January, heating all day)
+RING_SERIES = "results_peak_heat_day"
+
+
+def _occupied_diff_std(t: np.ndarray, y: np.ndarray, first_h: float) -> float:
+    """Std (K) of the 15-min differences of ``y(t)`` (linear interpolation on a 900-s grid) whose
+    end lies in the occupied period, from ``first_h`` (h) to 19:00."""
+    g = np.arange(t[0], t[-1], 900.0)
+    d = np.diff(np.interp(g, t, y))
+    tod = g[1:] % 86400.0
+    sel = (tod >= first_h * 3600.0) & (tod < 19.0 * 3600.0)
+    return float(np.std(d[sel]))
+
+
+def ringing_metrics(ref: dict[str, np.ndarray], raw: dict[str, np.ndarray]) -> dict[str, float]:
+    """Short-period zone-temperature variation, model / BOPTEST (issue 20's ringing target).
+
+    Std of the 15-min differences during occupied hours (06:00-19:00, and 07:00-19:00 without
+    the morning start), per zone of the reference. ``ratio``: the model sampled at the
+    reference's own times (~26 min) and resampled exactly as BOPTEST's series (so both pass the
+    same interpolation); ``ratio_raw``: the model's 30-s series on the 15-min grid.
+    """
+    m: dict[str, float] = {}
+    t = ref["time"]
+    for z in ZONES:
+        k = TZON[z]
+        if k not in ref:
+            continue
+        at_ref = np.interp(t, raw["time"], raw[k])
+        for tag, first in (("06", 6.0), ("07", 7.0)):
+            b = _occupied_diff_std(t, ref[k], first)
+            m[f"ring_{z}_{tag}_std_ref_K"] = b
+            m[f"ring_{z}_{tag}_ratio"] = _occupied_diff_std(t, at_ref, first) / b
+            m[f"ring_{z}_{tag}_ratio_raw"] = _occupied_diff_std(raw["time"], raw[k], first) / b
+    return m
 
 
 def read_sim_heat_cool() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -336,6 +379,7 @@ def _plots(curves: dict[str, dict[str, np.ndarray]], annual: dict[str, object]) 
         fig.savefig(DOCS / fname, dpi=80)
         plt.close(fig)
         names.append(fname)
+    names.append(_morning_plot(plt, curves[RING_SERIES]))
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
     months = np.arange(1, 13)
     for ax, kind in zip(axes, ("heating", "cooling")):
@@ -352,6 +396,35 @@ def _plots(curves: dict[str, dict[str, np.ndarray]], annual: dict[str, object]) 
     plt.close(fig)
     names.append(fname)
     return names
+
+
+def _morning_plot(plt, c: dict[str, dict[str, np.ndarray]]) -> str:  # noqa: ANN001
+    """Zone temperatures after the morning start, BOPTEST vs model (30-s), on three mornings of
+    the ringing series; returns the file name."""
+    ref, raw = c["ref"], c["raw"]
+    day0 = np.floor(ref["time"][0] / 86400.0)
+    zones = [z for z in ZONES if TZON[z] in ref]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), sharey=True)
+    for ax, day in zip(axes, (day0 + 2, day0 + 3, day0 + 4)):
+        t0, t1 = (day * 86400.0 + 4.0 * 3600.0), (day * 86400.0 + 13.0 * 3600.0)
+        for i, z in enumerate(zones):
+            sel = (ref["time"] >= t0) & (ref["time"] <= t1)
+            ax.plot((ref["time"][sel] - day * 86400.0) / 3600.0, ref[TZON[z]][sel] - 273.15,
+                    color=f"C{i}", marker=".", lw=1.0, label=f"{z} BOPTEST")
+            sel = (raw["time"] >= t0) & (raw["time"] <= t1)
+            ax.plot((raw["time"][sel] - day * 86400.0) / 3600.0, raw[TZON[z]][sel] - 273.15,
+                    color=f"C{i}", ls="--", lw=1.0, label=f"{z} model")
+        ax.axhline(20.0, color="k", lw=0.5)
+        ax.set_title(f"day {int(day) + 1}")
+        ax.set_xlabel("hour")
+    axes[0].set_ylabel("zone T (degC)")
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{CASE}: {RING_SERIES.replace('results_', '')}, morning start (baseline control)")
+    fig.tight_layout()
+    fname = "multizone_office_simple_air_morning_start.png"
+    fig.savefig(DOCS / fname, dpi=80)
+    plt.close(fig)
+    return fname
 
 
 def report(params: MultizoneParams, bd: BoundaryData, fit_info: dict[str, float] | None) -> None:
@@ -390,10 +463,12 @@ def _write_markdown(params: MultizoneParams, series: dict[str, dict[str, float]]
         "The model is a reduced-order RC + static-HVAC model (two first-order lags: AHU coil "
         "section, terminal reheat; a duct-pressure start-up ramp) written for this project, not "
         "BOPTEST's Modelica model; the numbers below say how close it is under BOPTEST's "
-        "baseline control. Targets (issue 4): zone RMSE <= 0.8 K per zone on each reference "
-        "series; annual heating/cooling within +-15 % of `sim_heat_cool.csv`; baseline "
-        "`ener_tot` within +-10 % and `tdis_tot` within +-25 % of the published 14-day "
-        "baselines.",
+        "baseline control. Targets (issue 20, tightening issue 4's): zone RMSE <= 0.5 K per "
+        "zone on each reference series; baseline `ener_tot` within +-10 % and `tdis_tot` within "
+        "+-15 % of the published 14-day baselines; `idis_tot` within +-30 % where BOPTEST's is "
+        "non-zero; no ringing (std of the 15-min zone-temperature differences during occupied "
+        "heating within 1.5 x BOPTEST's on `results_peak_heat_day`); annual heating/cooling "
+        "within +-15 % of `sim_heat_cool.csv` (issue 4).",
         "",
         "## Parameters",
         "",
@@ -414,9 +489,25 @@ def _write_markdown(params: MultizoneParams, series: dict[str, dict[str, float]]
               "|---|" + "---|" * (len(ZONES) + 1)]
     for name, m in series.items():
         vals = [m.get(f"rmse_{z}_K") for z in ZONES]
-        ok = all(v <= 0.8 for v in vals if v is not None)
+        ok = all(v <= RMSE_TARGET_K for v in vals if v is not None)
         lines.append(f"| `{name}` | " + " | ".join("–" if v is None else f"{v:.2f}"
                                                    for v in vals) + f" | {'yes' if ok else 'NO'} |")
+    ring = series[RING_SERIES]
+    lines += ["", "## Ringing after the morning start", "",
+              f"`{RING_SERIES}`: std of the 15-min zone-temperature differences during occupied "
+              "hours, BOPTEST (K) and model / BOPTEST; `resampled`: the model taken at "
+              "BOPTEST's ~26-min sample times and interpolated to the 15-min grid as BOPTEST's "
+              "series is (the like-for-like ratio, the target's), `30-s`: the model's own "
+              "series. 06-19 h includes the morning start, 07-19 h is the rest of the day.", "",
+              "| zone | hours | BOPTEST std (K) | ratio resampled | ratio 30-s | target <= 1.5 |",
+              "|---|---|---|---|---|---|"]
+    for z in ZONES:
+        for tag, hours in (("06", "06-19"), ("07", "07-19")):
+            if f"ring_{z}_{tag}_ratio" in ring:
+                r = ring[f"ring_{z}_{tag}_ratio"]
+                lines.append(f"| {z} | {hours} | {ring[f'ring_{z}_{tag}_std_ref_K']:.3f} | "
+                             f"{r:.2f} | {ring[f'ring_{z}_{tag}_ratio_raw']:.2f} | "
+                             f"{'met' if r <= 1.5 else 'MISSED'} |")
     lines += ["", "## Power and energy on the reference series", "",
               "| series | signal | RMSE (kW) | energy BOPTEST (kWh) | energy model (kWh) | error |",
               "|---|---|---|---|---|---|"]
@@ -449,11 +540,11 @@ def _write_markdown(params: MultizoneParams, series: dict[str, dict[str, float]]
               "| period | KPI | published | model | error | target |", "|---|---|---|---|---|---|"]
     for period in PERIODS:
         km, kp = kpis[f"{period}|constant"], pub[f"{period}|constant"]
-        for key, tol in (("ener_tot", 10.0), ("tdis_tot", 25.0), ("idis_tot", None),
+        for key, tol in (("ener_tot", 10.0), ("tdis_tot", 15.0), ("idis_tot", 30.0),
                          ("emis_tot", None), ("pele_tot", None)):
             err = 100.0 * (km[key] - kp[key]) / kp[key] if kp[key] else None
-            tgt = "–" if tol is None else ("met" if err is not None and abs(err) <= tol
-                                           else "MISSED")
+            tgt = "–" if tol is None or (key == "idis_tot" and not kp[key]) else (
+                "met" if err is not None and abs(err) <= tol else "MISSED")
             lines.append(f"| {period} | `{key}` | {kp[key]:.4g} | {km[key]:.4g} | "
                          f"{'n/a' if err is None else f'{err:+.1f} %'} | {tgt} |")
         for price in ("constant", "dynamic", "highly_dynamic"):

@@ -84,8 +84,10 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
   selector, transition ``t3``), pre-cool (05:30-06:00, outdoor
   < 13 degC, mean > 24 degC: 12/24 degC, 12 degC, economiser); zero minimum OA when unoccupied.
 * C1 per zone (Buildings ``VAVReheat`` ``RoomVAV``, "dual maximum with constant volume
-  heating"): PI (``k = 0.1, Ti = 120 s``, anti-windup) for cooling ``y_c`` and heating
-  ``y_h``; ``r_min = max(1.5 V_oa / V_des, 0.15)``, ``r_hea = 0.3``. Default
+  heating"): PI (``k = 0.1, Ti = 120 s``, back-calculation anti-windup) for cooling ``y_c``
+  (``Ni = 0.9``) and heating ``y_h`` (``Ni = 10``, BOPTEST's ``conHea``: while the zone is
+  above its heating set point the integrator winds well below zero, so the reheat comes late
+  after the morning start); ``r_min = max(1.5 V_oa / V_des, 0.15)``, ``r_hea = 0.3``. Default
   (``heating_flow_hysteresis_k`` = 0): airflow ratio ``r = max(r_min + (1 - r_min) y_c,
   r_hea)`` while ``y_h > 0``, else ``r_min + (1 - r_min) y_c``. With
   ``heating_flow_hysteresis_k`` = ``dT`` > 0 (BOPTEST's logic, ``dT`` = 0.5 K):

@@ -19,6 +19,9 @@ from cases.emulators.multizone.params import _CAP, _R_HEA_MAX, _R_MIN, Multizone
 _PI_K = 0.1
 _PI_TI = 120.0
 _PI_NI = 0.9
+#: anti-windup ``Ni`` of the zone heating loop: BOPTEST's ``RoomVAV`` builds ``conHea`` as a CDL
+#: ``PID`` with ``Ni = 10`` (``conCoo`` keeps the default 0.9)
+_PI_NI_HEA = 10.0
 _C3_K = 0.01
 _C3_TI = 120.0
 # C3 signal split of BOPTEST's ``SupplyAirTemperature`` block (ASHRAE 2006 VAV 2A2-21232), in
@@ -52,13 +55,13 @@ _ECON_BY_MODE = (True, False, False, True, False, True)
 _REHEAT_BY_MODE = (True, True, False, False, False, True)
 
 
-def _pi(ops, e, i, dt, decay, commit):
+def _pi(ops, e, i, dt, decay, commit, ni=_PI_NI):
     """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator after ``dt`` when
-    ``commit`` (anti-windup factor ``decay = exp(-dt / (Ni Ti))``)."""
+    ``commit`` (anti-windup gain ``1 / ni``, factor ``decay = exp(-dt / (ni Ti))``)."""
     v = _PI_K * (e + i)
     y = ops.clip(v, 0.0, 1.0)
     if commit:
-        i_star = e * (_PI_NI - 1.0) + y / _PI_K
+        i_star = e * (ni - 1.0) + y / _PI_K
         i = ops.where(y == v, i + dt / _PI_TI * e, i_star + (i - i_star) * decay)
     return y, i
 
@@ -123,6 +126,7 @@ def zone_loops(ops, p: MultizoneParams, st, ta, mode, ov: Mapping[str, float], d
     i_coo = st.i_coo
     i_hea = st.i_hea
     dec = decays[0] if commit else None
+    dec_h = decays[4] if commit else None
     y_v0 = p.reheat_valve_start
     hys = -p.heating_flow_hysteresis_k
     hea_flow = st.hea_flow
@@ -132,7 +136,7 @@ def zone_loops(ops, p: MultizoneParams, st, ta, mode, ov: Mapping[str, float], d
         t_hea[z] = th
         t_coo[z] = tc
         yc, ic = _pi(ops, ta[z] - tc, i_coo[z], dt, dec, commit)
-        yh, ih = _pi(ops, th - ta[z], i_hea[z], dt, dec, commit)
+        yh, ih = _pi(ops, th - ta[z], i_hea[z], dt, dec_h, commit, _PI_NI_HEA)
         if commit:
             i_coo[z] = ic
             i_hea[z] = ih
@@ -215,12 +219,13 @@ def supply_air_loop(ops, p: MultizoneParams, st, tsup_set, m_tot, mode, fan_on, 
     return y_hea_b, y_oa_b, y_coo_b
 
 
-def decays(params: MultizoneParams, dt: float) -> tuple[float, float, float, float]:
-    """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone loops and the supply loop,
-    and the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static)."""
+def decays(params: MultizoneParams, dt: float) -> tuple[float, float, float, float, float]:
+    """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone cooling loops and the supply loop,
+    the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static), and the
+    anti-windup factor of the zone heating loops."""
     tau = params.coil_time_constant_s
     lag = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
     tau = params.reheat_time_constant_s
     lag_rh = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
     return (math.exp(-dt / (_PI_NI * _PI_TI)), math.exp(-dt / (_PI_NI * _C3_TI)), lag,
-            lag_rh)
+            lag_rh, math.exp(-dt / (_PI_NI_HEA * _PI_TI)))

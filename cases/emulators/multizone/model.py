@@ -182,6 +182,8 @@ class MultizoneModel:
             link(0, z, p.interzone_w_k)
         self._a = g / cap[:, None]
         self._b = b / cap[:, None]
+        #: heat capacities (J/K) of the 14 thermal states (zone air, internal mass, walls)
+        self.capacities_j_k = cap
         self._a_win = tuple(_WWR * length * _HEIGHT for _, length, _ in _FACADES)
 
     def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -290,7 +292,7 @@ class MultizoneModel:
         )
         return row, q_zone, vz, c_sup
 
-    def _decays(self, dt: float) -> tuple[float, float, float, float]:
+    def _decays(self, dt: float) -> tuple[float, float, float, float, float]:
         """:func:`cases.emulators.multizone.controls.decays` of these parameters."""
         return decays(self.params, dt)
 
