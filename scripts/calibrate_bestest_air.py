@@ -179,6 +179,55 @@ def emulator_kpis(time_period: str, price: str = "constant") -> dict[str, float]
     return {k: float(out[k]) for k in KPI_NAMES if out.get(k) is not None}
 
 
+#: centre days of the published rolling 14-day windows checked for the cooling season
+COOLING_WINDOW_DAYS = (120, 153, 180, 200, 220, 240, 260, 289)
+ROLLING_KPIS_PATH = Path("/work/shared/boptest/bestest_air/baseline_kpis_14day.csv")
+COOLING_WINDOWS_PATH = ROOT / "cases" / "data" / "bestest_air" / "calibration" / "cooling_windows.json"
+
+
+def cooling_windows() -> dict[str, object]:
+    """14-day baseline KPIs of the cooling season against BOPTEST's published rolling windows.
+
+    Each window ``DayN`` of the snapshot's ``baseline_kpis_14day.csv`` (constant price) is the 14-day test
+    centred on day ``N`` after a 7-day warm-up; ours through the embedded emulator (900-s steps).
+    """
+    from cases.emulators import make_emulator
+
+    pub: dict[int, dict[str, float]] = {}
+    # the vendored copy holds only the five scenario rows; the rolling windows are in the snapshot
+    with ROLLING_KPIS_PATH.open() as fh:
+        for r in csv.DictReader(fh):
+            price, day = r["Scenario"].split("+")
+            if price == "constant" and day.startswith("Day"):
+                pub[int(day[3:])] = {k: float(r[k]) for k in KPI_NAMES if r[k] != ""}
+    rows = {}
+    for d in COOLING_WINDOW_DAYS:
+        emu = make_emulator("bestest_air")
+        emu.set_step(900.0)
+        emu.initialize((d - 7) * DAY_S, WARMUP_S)
+        for _ in range(int(TEST_S / 900.0)):
+            emu.advance({})
+        ours = {k: float(v) for k, v in emu.get_kpis().items() if k in KPI_NAMES and v is not None}
+        emu.stop()
+        rows[str(d)] = {"published": pub[d], "ours": ours}
+    out = {"command": "nice .venv/bin/python scripts/calibrate_bestest_air.py --cooling-windows",
+           "windows": rows}
+    COOLING_WINDOWS_PATH.write_text(json.dumps(out, indent=1) + "\n")
+    return out
+
+
+def cooling_windows_table(data: dict[str, object]) -> list[str]:
+    """Markdown rows of :func:`cooling_windows` (errors of ``cost_tot``, ``pele_tot``, ...)."""
+    names = ("cost_tot", "pele_tot", "ener_tot", "tdis_tot")
+    lines = ["| window centre (day) | " + " | ".join(f"`{n}` error" for n in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for d, r in data["windows"].items():  # type: ignore[union-attr]
+        cells = [f"{100.0 * (r['ours'][n] - r['published'][n]) / r['published'][n]:+.1f} %"
+                 for n in names]
+        lines.append(f"| {d} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def resample(res: dict[str, np.ndarray], name: str, times: np.ndarray) -> np.ndarray:
     """Our 30-s signal linearly interpolated at the reference's (500-point) times."""
     return np.interp(times, res["time"], res[name])
@@ -664,7 +713,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="start the fit from the dataclass priors instead of params.json")
     ap.add_argument("--holdout", action="store_true",
                     help="also refit without the 14-day KPIs and score them out of sample")
+    ap.add_argument("--cooling-windows", action="store_true",
+                    help="only score the cooling-season rolling 14-day windows (writes "
+                         "cooling_windows.json and prints the table)")
     args = ap.parse_args(argv)
+    if args.cooling_windows:
+        print("\n".join(cooling_windows_table(cooling_windows())))
+        return 0
     cal = Calibrator()
     if args.holdout:
         print("hold-out fit ...", flush=True)
