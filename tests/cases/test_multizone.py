@@ -595,3 +595,20 @@ def test_reheat_valve_characteristic(quick: float) -> None:
         assert heat(y) == pytest.approx(q_des * f(y), rel=2e-3)
     if quick > 0.0:
         assert heat(0.01) > 8.0 * 0.01 * q_des
+
+
+def test_zone_heating_loops_do_not_ring_after_the_morning_start(bd):
+    """Issue 20: an occupied January day under baseline control, after 08:00 the 15-min
+    zone-temperature differences stay small in every zone (BOPTEST: std 0.024-0.026 K on the
+    zones of ``results_peak_heat_day``; the earlier model's reheat-lag limit cycle: 0.21-0.37 K)."""
+    ph = MultizonePhysics()
+    t0 = 14 * 86400.0
+    ph.reset(t0, bd)
+    out = ph.simulate(t0, t0 + 2 * 86400.0, {}, bd)
+    t = out["time"]
+    on_grid = t % 900.0 == 0.0
+    tq = t[on_grid][1:]
+    day2 = (tq >= t0 + 86400.0) & (tq % 86400.0 >= 8 * 3600.0) & (tq % 86400.0 < 19 * 3600.0)
+    for z in CAP.values():
+        d = np.diff(out[f"hvac_reaZon{z}_TZon_y"][on_grid])
+        assert np.std(d[day2]) < 0.1, f"zone {z}: std of 15-min differences {np.std(d[day2]):.3f} K"
