@@ -96,7 +96,7 @@ Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
   (BOPTEST's ``results_set_scenario``: the south box drops 0.30 -> 0.174 when the zone passes
   20.5 degC and returns to 0.30 below 20.0 degC; the other boxes stay at 0.30 all occupied
   day at 20.0 degC with the valve near 0). Reheat valve ``y_rh = max((y_h - s) / (1 - s),
-  0)`` (``s = reheat_valve_start``, calibrated 0.15; 0: ``y_rh = y_h``), held at 0 in the warm-up,
+  0)`` (``s = reheat_valve_start``, hand-set 0.1; 0: ``y_rh = y_h``), held at 0 in the warm-up,
   setback and set-up modes (the 35 degC AHU supply heats alone, as in BOPTEST's
   ``results_initialize_initial``).
 * C2: duct pressure reset ``dp_set = max(clip(dp_n (max_z r / 0.9)^2, 50, 410), p_r)``: the
