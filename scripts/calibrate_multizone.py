@@ -398,7 +398,7 @@ def _plots(curves: dict[str, dict[str, np.ndarray]], annual: dict[str, object]) 
     return names
 
 
-def _morning_plot(plt, c: dict[str, dict[str, np.ndarray]]) -> str:  # noqa: ANN001
+def _morning_plot(plt, c: dict[str, dict[str, np.ndarray]]) -> str:
     """Zone temperatures after the morning start, BOPTEST vs model (30-s), on three mornings of
     the ringing series; returns the file name."""
     ref, raw = c["ref"], c["raw"]

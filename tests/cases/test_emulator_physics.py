@@ -30,11 +30,11 @@ def boundaries() -> dict[str, BoundaryData]:
     return {c: BoundaryData.for_case(c) for c in (BESTEST, MZ)}
 
 
-def _physics(case: str):  # noqa: ANN202
+def _physics(case: str):
     return BestestAirPhysics() if case == BESTEST else MultizonePhysics()
 
 
-def _warm(case: str, bd: BoundaryData, t: float):  # noqa: ANN202
+def _warm(case: str, bd: BoundaryData, t: float):
     """Physics after 2 h of baseline control ending at ``t``."""
     ph = _physics(case)
     ph.reset(t - 7200.0, bd)
@@ -66,7 +66,7 @@ def test_random_admissible_inputs_keep_outputs_finite_and_powers_non_negative(ca
                 assert np.all(v > 390.0), f"{k} below the outdoor level under {ov}"
 
 
-def _stored_heat(ph) -> float:  # noqa: ANN001
+def _stored_heat(ph) -> float:
     caps = ph.model.capacities_j_k
     return float(caps @ ph.state.x[:caps.size])
 
