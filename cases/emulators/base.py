@@ -71,6 +71,7 @@ import math
 import time as _time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -82,8 +83,20 @@ from cases.specs import CaseSpec
 
 __all__ = ["BOPTEST_VERSION", "SAMPLE_S", "CasePhysics", "EmbeddedEmulator", "sample_times"]
 
-#: Version string reported by ``get_version`` (BOPTEST's at the vendored snapshot).
-BOPTEST_VERSION = "1.0.0-dev"
+_VERSION_FILE = Path(__file__).resolve().parents[1] / "data" / "version.txt"
+
+
+def _read_version() -> str:
+    """BOPTEST's version file as vendored in ``cases/data`` (``scripts/vendor_boptest.py``), byte for byte."""
+    try:
+        return _VERSION_FILE.read_bytes().decode("utf-8")
+    except OSError:  # pragma: no cover - a package without its data
+        return "1.0.0-dev\n"
+
+
+#: What ``get_version``, ``GET /version`` and the submit payload report: the content of BOPTEST's
+#: version file, trailing newline included (BOPTEST's web server sends the file as read, untrimmed).
+BOPTEST_VERSION = _read_version()
 #: Result storage interval (s).
 SAMPLE_S = 30.0
 _WARMUP_S = 7 * 86400.0
@@ -277,7 +290,7 @@ class EmbeddedEmulator:
         return {"name": self.spec.name}
 
     def get_version(self) -> dict[str, str]:
-        """``{"version": "1.0.0-dev"}``."""
+        """``{"version": BOPTEST_VERSION}``: BOPTEST's version file, untrimmed (``"1.0.0-dev\\n"``)."""
         self.last_message = "Queried the version number successfully."
         return {"version": BOPTEST_VERSION}
 

@@ -10,29 +10,15 @@ import html
 import json
 import math
 from collections.abc import Mapping
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from cases.emulators.base import BOPTEST_VERSION
 
 if TYPE_CHECKING:
     from flask import Response
 
 __all__ = ["BOPTEST_VERSION", "BodyError", "envelope", "express_404", "invalid_testid", "jsonable",
            "parse_params", "plain_json", "point_names", "text"]
-
-_VERSION_FILE = Path(__file__).resolve().parents[1] / "data" / "version.txt"
-
-
-def _read_version() -> str:
-    """BOPTEST's version file as vendored in ``cases/data`` (``scripts/vendor_boptest.py``), byte for byte."""
-    try:
-        return _VERSION_FILE.read_bytes().decode("utf-8")
-    except OSError:  # pragma: no cover - a package without its data
-        return "1.0.0-dev\n"
-
-
-#: What ``GET /version`` and the submit payload report: the content of BOPTEST's version file,
-#: trailing newline included (BOPTEST's web server sends the file as read, untrimmed).
-BOPTEST_VERSION = _read_version()
 
 
 class BodyError(Exception):

@@ -109,7 +109,7 @@ class FakeEmulator:
 
     def get_version(self) -> dict[str, str]:
         self.last_message = "Queried the version number successfully."
-        return {"version": "1.0.0-dev"}
+        return {"version": "1.0.0-dev\n"}
 
     def get_step(self) -> float:
         self.last_message = "Queried the control step successfully."

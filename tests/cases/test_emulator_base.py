@@ -125,7 +125,7 @@ def test_protocols_and_select_state(emu: EmbeddedEmulator) -> None:
                                   "seed": None}
     assert emu.time == 0.0
     assert emu.get_name() == {"name": "bestest_air"}
-    assert emu.get_version() == {"version": "1.0.0-dev"}
+    assert emu.get_version() == {"version": "1.0.0-dev\n"}
     assert emu.get_results(["zon_reaTRooAir_y"], -math.inf, math.inf)["time"] == [0.0]
 
 
