@@ -10,12 +10,13 @@ from qpmpc.build import Layout, QPBuilder, StepVectors, build_qp
 from qpmpc.controller import MPCController, StepReport
 from qpmpc.errors import BackendNotFound, ProblemError, QPMPCError, SolveFailed
 from qpmpc.options import TOLERANCE_TABLE, SolverOptions
+from qpmpc.plan import Plan, PlanResult, Timings
 from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, StepData
 from qpmpc.qp import QP, kkt_residuals
 from qpmpc.solution import QPResult, Solution, Status
 from qpmpc.solver import MPCSolver
-from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions, SQPResult, SQPSolver
+from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions, SQPSolver, rti_options
 
 __version__ = "0.1.0"
 
@@ -28,6 +29,8 @@ __all__ = [
     "MPCController",
     "MPCProblem",
     "MPCSolver",
+    "Plan",
+    "PlanResult",
     "Prediction",
     "ProblemError",
     "QP",
@@ -35,7 +38,6 @@ __all__ = [
     "QPMPCError",
     "QPResult",
     "SQPOptions",
-    "SQPResult",
     "SQPSolver",
     "Solution",
     "SolveFailed",
@@ -45,6 +47,8 @@ __all__ = [
     "StepReport",
     "StepVectors",
     "TOLERANCE_TABLE",
+    "Timings",
     "build_qp",
     "kkt_residuals",
+    "rti_options",
 ]

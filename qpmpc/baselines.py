@@ -25,9 +25,11 @@ from qpmpc.errors import ProblemError
 from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
-from qpmpc.sqp import Linearizable, SQPResult, mpc_objective
+from qpmpc.plan import PlanResult, Timings
+from qpmpc.sqp import Linearizable, mpc_objective
 
-__all__ = ["GDMOptions", "GDMSolver", "SLSQPOptions", "SLSQPSolver", "objective_gradient", "solve_gdm", "solve_slsqp"]
+__all__ = ["GDM_PAPER", "GDMOptions", "GDMSolver", "SLSQPOptions", "SLSQPSolver", "SLSQP_CONVERGED", "objective_gradient",
+           "solve_gdm", "solve_slsqp"]
 
 
 @dataclass(frozen=True)
@@ -48,10 +50,36 @@ class GDMOptions:
 
 @dataclass(frozen=True)
 class SLSQPOptions:
-    """``scipy.optimize.minimize(method="SLSQP")`` settings."""
+    r"""``scipy.optimize.minimize(method="SLSQP")`` settings.
+
+    Parameters
+    ----------
+    maxiter : int
+        Iteration cap.
+    ftol : float
+        SciPy's stopping tolerance on the change of the minimised function (absolute).
+    relative : bool
+        Minimise :math:`J / \max(|J(U_0)|, 10^{-12})` instead of :math:`J` (same minimiser), so that
+        ``ftol`` is relative to the objective at the start: MPC objectives in currency per step can
+        be about ``1e-3``, where an absolute ``ftol = 1e-6`` stops SLSQP after one to three
+        iterations far from its optimum.
+    """
 
     maxiter: int = 100
     ftol: float = 1e-6
+    relative: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.maxiter, bool) or not isinstance(self.maxiter, int) or self.maxiter < 1:
+            raise ProblemError(f"maxiter: expected a positive integer, got {self.maxiter!r}")
+        if not (isinstance(self.ftol, (int, float)) and self.ftol > 0):
+            raise ProblemError(f"ftol: expected a positive number, got {self.ftol!r}")
+
+
+#: GDM with the paper's stopping rule: 100 projected Adam iterations (also the default).
+GDM_PAPER = GDMOptions(iterations=100)
+#: SLSQP run to convergence: ``ftol`` relative to the objective at the start, a higher cap.
+SLSQP_CONVERGED = SLSQPOptions(maxiter=300, ftol=1e-9, relative=True)
 
 
 def _dJ(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -116,7 +144,7 @@ def _start(problem: MPCProblem, st: ResolvedStep, u_init: NDArray[np.float64] | 
 
 
 def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: NDArray[np.float64] | None = None,
-              options: GDMOptions | None = None) -> SQPResult:
+              options: GDMOptions | None = None) -> PlanResult:
     """GDM baseline: projected Adam on ``U`` for a fixed number of iterations.
 
     Examples
@@ -157,12 +185,13 @@ def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: 
     if best[0] < J:  # report the best iterate seen
         J, u, y = best
     status = Status.SOLVED if np.isfinite(J) else Status.ERROR
-    return SQPResult(status, u, y, float(J), opt.iterations, tuple(history), t_grad, 0.0, time.perf_counter() - t0,
-                     f"{opt.iterations} projected Adam iterations")
+    timings = Timings(linearize_s=t_grad, qp_s=0.0, total_s=time.perf_counter() - t0)
+    return PlanResult(status=status, u=u, y=y, objective=float(J), iterations=opt.iterations, timings=timings,
+                      message=f"{opt.iterations} projected Adam iterations", objectives=tuple(history))
 
 
 def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init: NDArray[np.float64] | None = None,
-                options: SLSQPOptions | None = None) -> SQPResult:
+                options: SLSQPOptions | None = None) -> PlanResult:
     """SLSQP baseline: ``scipy.optimize.minimize(method="SLSQP")`` with the exact gradient and box bounds.
 
     Examples
@@ -184,13 +213,18 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
     shape = u0.shape
     history: list[float] = []
     t_grad = [0.0]
+    scale = [1.0]
 
     def fun(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         tg = time.perf_counter()
         J, g, _ = objective_gradient(problem, model, st, x.reshape(shape))
         t_grad[0] += time.perf_counter() - tg
         history.append(J)
-        return J, g.ravel()
+        return J / scale[0], g.ravel() / scale[0]
+
+    if opt.relative:
+        J0 = mpc_objective(problem, st, u0, model.rollout(st.y_past, st.u_past, st.d_past, u0, st.d))
+        scale[0] = max(abs(J0), 1e-12) if np.isfinite(J0) else 1.0
 
     lo, hi = st.u_min.ravel(), st.u_max.ravel()
     bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b) for a, b in zip(lo, hi, strict=True)]
@@ -199,7 +233,9 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
     y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
     J = mpc_objective(problem, st, u, y)
     status = Status.SOLVED if res.success else Status.MAX_ITERATIONS if res.status == 9 else Status.INACCURATE
-    return SQPResult(status, u, y, float(J), int(res.nit), tuple(history), t_grad[0], 0.0, time.perf_counter() - t0, str(res.message))
+    timings = Timings(linearize_s=t_grad[0], qp_s=0.0, total_s=time.perf_counter() - t0)
+    return PlanResult(status=status, u=u, y=y, objective=float(J), iterations=int(res.nit), timings=timings,
+                      message=str(res.message), objectives=tuple(history))
 
 
 class _Baseline:
@@ -216,7 +252,7 @@ class _Baseline:
         self.options = options
         self._last: NDArray[np.float64] | None = None
 
-    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> PlanResult:
         if u_init is None and self._last is not None:
             u_init = np.vstack([self._last[1:], self._last[-1:]])
         res = self._solve(self.problem, self.model, data, u_init, self.options)

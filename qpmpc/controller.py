@@ -5,15 +5,12 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Protocol
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qpmpc.errors import ProblemError
-from qpmpc.problem import MPCProblem, StepData
-from qpmpc.solution import Solution
-from qpmpc.sqp import SQPResult
+from qpmpc.plan import Plan, Planner
+from qpmpc.problem import StepData
 
 __all__ = ["MPCController", "Planner", "StepReport"]
 
@@ -40,17 +37,6 @@ class StepReport:
     linearize_time_s: float = float("nan")
     solve_time_s: float = float("nan")
     y_next: NDArray[np.float64] | None = None
-
-
-class Planner(Protocol):
-    """Anything with ``problem`` and ``solve(data)`` returning a result with ``status``, ``u``,
-    ``objective``, ``iterations`` and ``message``: :class:`~qpmpc.solver.MPCSolver`,
-    :class:`~qpmpc.sqp.SQPSolver`, :class:`~qpmpc.baselines.GDMSolver`,
-    :class:`~qpmpc.baselines.SLSQPSolver`."""
-
-    problem: MPCProblem
-
-    def solve(self, data: StepData) -> Solution | SQPResult: ...
 
 
 @dataclass
@@ -101,7 +87,7 @@ class MPCController:
     def step(self, data: StepData) -> StepReport:
         """Solve one step and return the input to apply with its provenance."""
         t0 = time.perf_counter()
-        sol: Solution | SQPResult | None = None
+        sol: Plan | None = None
         message = ""
         try:
             sol = self.solver.solve(data)
@@ -111,18 +97,21 @@ class MPCController:
             message = f"planner raised {type(exc).__name__}: {exc}"
         if sol is not None and sol.status.value in self.accept and sol.status.has_solution:
             self._plan = sol.u
-            lin, solve = _split_times(sol)
+            tm = sol.timings
             self.sources["solution"] += 1
-            return StepReport(np.array(sol.u[0], dtype=np.float64), "solution", sol.status.value, sol.objective,
-                              sol.iterations, time.perf_counter() - t0, "", lin, solve, np.array(sol.y[0], dtype=np.float64))
+            return StepReport(u=np.array(sol.u[0], dtype=np.float64), source="solution", status=sol.status.value,
+                              objective=sol.objective, iterations=sol.iterations, wall_time_s=time.perf_counter() - t0,
+                              message="", linearize_time_s=tm.linearize_s, solve_time_s=tm.qp_s,
+                              y_next=np.array(sol.y[0], dtype=np.float64))
         if sol is not None:
             message = f"solver status {sol.status.value}: {sol.message}"
         rep = self.fallback(message, t0)
         if sol is None:
             return rep
-        lin, solve = _split_times(sol)
-        return StepReport(rep.u, rep.source, sol.status.value, sol.objective, sol.iterations, rep.wall_time_s,
-                          message, lin, solve)
+        tm = sol.timings
+        return StepReport(u=rep.u, source=rep.source, status=sol.status.value, objective=sol.objective,
+                          iterations=sol.iterations, wall_time_s=rep.wall_time_s, message=message,
+                          linearize_time_s=tm.linearize_s, solve_time_s=tm.qp_s)
 
     def fallback(self, message: str = "", t0: float | None = None) -> StepReport:
         """Apply the fallback without solving (the step's data could not be assembled)."""
@@ -135,11 +124,6 @@ class MPCController:
             self._plan = None
             u, source = np.asarray(self.safe_input), "safe"
         self.sources[source] += 1
-        return StepReport(np.array(u, dtype=np.float64), source, "error", float("nan"), 0,
-                          time.perf_counter() - t0, message)
+        return StepReport(u=np.array(u, dtype=np.float64), source=source, status="error", objective=float("nan"),
+                          iterations=0, wall_time_s=time.perf_counter() - t0, message=message)
 
-
-def _split_times(sol: Solution | SQPResult) -> tuple[float, float]:
-    if isinstance(sol, Solution):
-        return 0.0, sol.update_time_s + sol.solve_time_s
-    return sol.linearize_time_s, sol.solve_time_s

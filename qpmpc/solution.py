@@ -8,6 +8,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from qpmpc.plan import Timings
+
 __all__ = ["QPResult", "Solution", "Status"]
 
 
@@ -111,6 +113,12 @@ class Solution:
     def first_input(self) -> NDArray[np.float64]:
         """``u[0]``, the input to apply now."""
         return self.u[0]
+
+    @property
+    def timings(self) -> Timings:
+        """The planner contract's :class:`~qpmpc.plan.Timings` (no linearisation; QP = update + solve)."""
+        qp = self.update_time_s + self.solve_time_s
+        return Timings(linearize_s=0.0, qp_s=qp, total_s=qp)
 
 
 def _of(cls: type, values: tuple[object, ...]) -> object:

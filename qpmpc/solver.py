@@ -99,8 +99,11 @@ class MPCSolver:
         b = self.backend
         return f"qpsolvers:{b.solver}" if b.name == "qpsolvers" else b.name  # type: ignore[attr-defined]
 
-    def solve(self, data: StepData) -> Solution:
-        """Solve one step. Never raises on solver failure unless ``raise_on_failure``."""
+    def solve(self, data: StepData, u_init: object = None) -> Solution:
+        """Solve one step. Never raises on solver failure unless ``raise_on_failure``.
+
+        ``u_init`` is accepted for the planner contract (:class:`qpmpc.plan.Planner`) and unused:
+        a convex QP's solution does not depend on it (the warm start is the previous solution)."""
         t0 = time.perf_counter()
         v, model = self.builder.step_vectors(data)
         if not self._is_setup:

@@ -8,7 +8,7 @@ lags (an LSTM) is linearised instead into a :class:`~qpmpc.prediction.Prediction
 warm-started) gives a candidate plan; a backtracking line search on the true objective
 (nonlinear rollout, exact L1 comfort penalty ``γ·max(y_lo-y, y-y_hi, 0) + ½ρ·(·)²``) globalises
 it, optionally inside a trust region ``|U - Ū| ≤ Δ``. One iteration per control step is the
-real-time-iteration mode (``SQPOptions(max_iter=1)``).
+real-time-iteration mode (:func:`rti_options`: one linearisation and one QP per control step).
 
 The surrogate enters through the numpy-only :class:`Linearizable` protocol, so qpmpc never
 imports torch.
@@ -26,12 +26,13 @@ from numpy.typing import NDArray
 from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
 from qpmpc.options import SolverOptions
+from qpmpc.plan import PlanResult, Timings
 from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
 from qpmpc.solver import MPCSolver
 
-__all__ = ["ARXLinearizable", "Linearizable", "SQPOptions", "SQPResult", "SQPSolver", "mpc_objective"]
+__all__ = ["ARXLinearizable", "Linearizable", "SQPOptions", "SQPSolver", "mpc_objective", "rti_options"]
 
 
 @runtime_checkable
@@ -126,24 +127,47 @@ class SQPOptions:
             raise ProblemError(f"trust_radius: expected a positive number or None, got {self.trust_radius!r}")
 
 
-@dataclass(frozen=True, eq=False)
-class SQPResult:
-    """Outcome of one SQP solve: the plan, its true objective, and where the time went."""
+def rti_options(qps: int = 1, *, safeguard: bool = True) -> SQPOptions:
+    r"""The real-time-iteration (RTI) mode of :class:`SQPSolver`: one linearisation and one QP per step.
 
-    status: Status
-    u: NDArray[np.float64]
-    y: NDArray[np.float64]
-    objective: float
-    iterations: int
-    objectives: tuple[float, ...]
-    linearize_time_s: float
-    solve_time_s: float
-    total_time_s: float
-    message: str
+    At control step ``k`` the previous plan :math:`U_{k-1}` is shifted by one stage (its last input
+    repeated), :math:`\bar U = (u_{k-1}[1], \dots, u_{k-1}[N-1], u_{k-1}[N-1])`, clipped to the box.
+    The surrogate is linearised once along its rollout :math:`\bar Y = F(\bar U)` (an LTV-ARX model,
+    exact in value and first derivatives at :math:`(\bar U, \bar Y)`, or the prediction
+    :math:`Y \approx \bar Y + G (U - \bar U)` of an LSTM), and the QP of DESIGN §3 on that model is
+    solved once; its plan :math:`U^+` is the step's plan,
 
-    @property
-    def first_input(self) -> NDArray[np.float64]:
-        return self.u[0]
+    .. math::  U_k = U^+ = \arg\min_U\; J_{QP}(U;\, \bar U),
+
+    one Newton-type step of the SQP from the shifted plan (Diehl et al., 2005). As the plan moves
+    on by one stage per step, the iterations of SQP are spread over the control steps: the
+    linearisation point of step ``k+1`` is the (shifted) result of step ``k``'s QP. The QP keeps
+    its structure between steps (persistent backend, same sparsity pattern, values-only update,
+    warm start from the previous QP solution shifted by one stage), so a step costs one rollout,
+    one reverse pass of the surrogate (its linearisation), one QP update and solve, and one rollout
+    of :math:`U^+` for the true objective.
+
+    Parameters
+    ----------
+    qps : int
+        QPs per step (``2``: a second linearisation at :math:`U^+` and a second QP).
+    safeguard : bool
+        Accept :math:`U^+` only if its true objective :math:`J(U^+, F(U^+))` is below that of
+        :math:`\bar U` (one rollout, no backtracking); otherwise the step's plan is :math:`\bar U`.
+        ``False``: always the full step (the textbook RTI).
+
+    Returns
+    -------
+    SQPOptions
+
+    Examples
+    --------
+    >>> rti_options().max_iter, rti_options(2).max_iter, rti_options(safeguard=False).line_search
+    (1, 2, False)
+    """
+    if isinstance(qps, bool) or qps not in (1, 2):
+        raise ProblemError(f"qps: expected 1 or 2 QPs per real-time iteration, got {qps!r}")
+    return SQPOptions(max_iter=qps, tol_step=0.0, tol_decrease=0.0, line_search=bool(safeguard), min_alpha=1.0)
 
 
 def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
@@ -267,7 +291,7 @@ class SQPSolver:
         hi = np.where(np.isfinite(st.u_max), st.u_max, np.inf)
         return np.clip(u, lo, hi)
 
-    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> PlanResult:
         """Run SQP from ``u_init`` (default: the previous plan shifted by one step)."""
         t_start = time.perf_counter()
         pb, opt = self.problem, self.sqp
@@ -344,4 +368,6 @@ class SQPSolver:
                 message = "converged: objective decrease below tol_decrease"
                 break
         self._last = u
-        return SQPResult(status, u, y, J, it, tuple(history), t_lin, t_qp, time.perf_counter() - t_start, message)
+        timings = Timings(linearize_s=t_lin, qp_s=t_qp, total_s=time.perf_counter() - t_start)
+        return PlanResult(status=status, u=u, y=y, objective=J, iterations=it, timings=timings, message=message,
+                          objectives=tuple(history))

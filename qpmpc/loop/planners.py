@@ -6,6 +6,10 @@
     :class:`~qpmpc.sqp.SQPSolver` on a nonlinear :class:`~qpmpc.sqp.Linearizable` model
     (its ``form`` attribute, if any, picks the QP form: ``condensed`` for prediction-matrix
     linearisations such as an LSTM's).
+``rti-<backend>``
+    The same :class:`~qpmpc.sqp.SQPSolver` in its real-time-iteration mode
+    (:func:`~qpmpc.sqp.rti_options`): one linearisation at the shifted previous plan and one QP
+    per step.
 ``gdm``, ``slsqp``
     The paper's baselines (:mod:`qpmpc.baselines`) on the same model.
 
@@ -31,12 +35,13 @@ from typing import Any
 from qpmpc.errors import ProblemError
 from qpmpc.options import SolverOptions
 from qpmpc.problem import MPCProblem
-from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions
+from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions, rti_options
 
-__all__ = ["PAPER_SOLVERS", "QP_SOLVERS", "SQP_SOLVERS", "make_planner"]
+__all__ = ["PAPER_SOLVERS", "QP_SOLVERS", "RTI_SOLVERS", "SQP_SOLVERS", "make_planner"]
 
 QP_SOLVERS = ("qp-osqp", "qp-clarabel")
 SQP_SOLVERS = ("sqp-osqp", "sqp-clarabel")
+RTI_SOLVERS = ("rti-osqp", "rti-clarabel")
 PAPER_SOLVERS = ("gdm", "slsqp")
 
 #: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
@@ -71,16 +76,16 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     Parameters
     ----------
     name : str
-        ``qp-<backend>``, ``sqp-<backend>``, ``gdm`` or ``slsqp``.
+        ``qp-<backend>``, ``sqp-<backend>``, ``rti-<backend>``, ``gdm`` or ``slsqp``.
     problem : MPCProblem
         For ``qp-*`` its model is the prediction model; for the others it fixes sizes, lags,
         weights and bounds (``dense_coefficients=True`` for SQP with an LTV linearisation).
     model : Linearizable, optional
-        Nonlinear model for ``sqp-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
+        Nonlinear model for ``sqp-*``, ``rti-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
     options : SolverOptions, optional
         QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
-        Default :data:`LOOP_SQP`.
+        Default :data:`LOOP_SQP` for ``sqp-*``, :func:`~qpmpc.sqp.rti_options` for ``rti-*``.
     baseline_options : GDMOptions or SLSQPOptions, optional
     """
     if not isinstance(name, str):
@@ -94,15 +99,16 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
         from qpmpc.solver import MPCSolver
 
         return MPCSolver(problem, name[3:], options=opts)
-    if name.startswith("sqp-"):
+    if name.startswith(("sqp-", "rti-")):
         from qpmpc.sqp import SQPSolver
 
         form = getattr(lin, "form", "sparse")
         pb = problem if problem.dense_coefficients else replace(problem, dense_coefficients=True)
-        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=LOOP_SQP if sqp is None else sqp)
+        default = LOOP_SQP if name.startswith("sqp-") else rti_options()
+        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=default if sqp is None else sqp)
     if name in PAPER_SOLVERS:
         from qpmpc.baselines import GDMSolver, SLSQPSolver
 
         cls = GDMSolver if name == "gdm" else SLSQPSolver
         return cls(problem, lin, baseline_options)
-    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'gdm' or 'slsqp', got {name!r}")
+    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'rti-<backend>', 'gdm' or 'slsqp', got {name!r}")
