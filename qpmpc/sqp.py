@@ -152,9 +152,11 @@ def rti_options(qps: int = 1, *, safeguard: bool = True) -> SQPOptions:
     qps : int
         QPs per step (``2``: a second linearisation at :math:`U^+` and a second QP).
     safeguard : bool
-        Accept :math:`U^+` only if its true objective :math:`J(U^+, F(U^+))` is below that of
-        :math:`\bar U` (one rollout, no backtracking); otherwise the step's plan is :math:`\bar U`.
-        ``False``: always the full step (the textbook RTI).
+        Accept the step :math:`\bar U + \alpha (U^+ - \bar U)` with the first :math:`\alpha \in
+        \{1, \tfrac12, \tfrac14\}` whose true objective :math:`J(U, F(U))` is below that of
+        :math:`\bar U` (one rollout per try, usually one); when none is, the step's plan is
+        :math:`\bar U`. ``False``: always the full step (the textbook RTI, no extra rollout beyond
+        the one that gives the plan's outputs and objective).
 
     Returns
     -------
@@ -167,7 +169,7 @@ def rti_options(qps: int = 1, *, safeguard: bool = True) -> SQPOptions:
     """
     if isinstance(qps, bool) or qps not in (1, 2):
         raise ProblemError(f"qps: expected 1 or 2 QPs per real-time iteration, got {qps!r}")
-    return SQPOptions(max_iter=qps, tol_step=0.0, tol_decrease=0.0, line_search=bool(safeguard), min_alpha=1.0)
+    return SQPOptions(max_iter=qps, tol_step=0.0, tol_decrease=0.0, line_search=bool(safeguard), min_alpha=0.25)
 
 
 def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:

@@ -65,10 +65,11 @@ def test_rti_is_one_linearisation_and_one_qp() -> None:
     J0 = mpc_objective(pb, st, u0, toy.rollout(st.y_past, st.u_past, st.d_past, u0, st.d))
     u_qp = np.clip(qp.u, st.u_min, st.u_max)
     J_qp = mpc_objective(pb, st, u_qp, toy.rollout(st.y_past, st.u_past, st.d_past, u_qp, st.d))
+    alphas = [a for a in (1.0, 0.5, 0.25) if np.allclose(plan.u, u0 + a * (u_qp - u0), atol=1e-6)]
     if J_qp < J0:
-        np.testing.assert_allclose(plan.u, u_qp, atol=1e-6)
+        assert alphas[:1] == [1.0]
     else:
-        np.testing.assert_array_equal(plan.u, u0)
+        assert alphas or np.array_equal(plan.u, u0)
     assert plan.objective <= J0
     two = SQPSolver(pb, Counting(), "clarabel", sqp=rti_options(2)).solve(DATA, u_init=u0)
     assert two.objective <= plan.objective + 1e-12 and two.iterations <= 2

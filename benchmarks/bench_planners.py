@@ -1,0 +1,266 @@
+"""Planners side by side: our QP / RTI / SQP against the paper's GDM and SLSQP, same data and warm start.
+
+For each case (``bestest_air``, ``multizone_office_simple_air``) and surrogate kind (``linear``,
+``mlp``, ``lstm``) one closed loop on the embedded emulator is driven by our default planner
+(``qp-clarabel`` for a linear surrogate, whose QP is exact; ``rti-clarabel`` otherwise); at every step
+every planner solves the same step data from the same warm start (the driver's previous plan shifted
+by one step), and its plan's true objective (nonlinear rollout, :func:`qpmpc.sqp.mpc_objective`) and
+wall time are kept. The baselines run twice where that differs: SLSQP as configured today
+(``ftol=1e-6`` absolute) and converged (``ftol`` relative to the objective,
+:data:`qpmpc.baselines.SLSQP_CONVERGED`); GDM has the paper's stopping rule (100 projected Adam
+iterations), which is also today's configuration.
+
+Per case and kind, the *better baseline* is the baseline variant with the lower mean objective;
+the speed-up is its median step time over our default planner's, and ``le_better`` the share of steps
+where our objective is no worse than the better baseline's at that step (relative tolerance 1e-9).
+The last line is ``qp_speedup_vs_paper_solvers_min=<x>``, the smallest speed-up over cases and kinds.
+
+Run (the result committed under ``benchmarks/results/``)::
+
+    OMP_NUM_THREADS=1 PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_planners.py --quick \\
+        --models runs/bench-planners-models --out benchmarks/results/planners_quick
+
+Surrogates are small and quickly trained (a few epochs on a small generated dataset, cached in
+``--models``; a file ``<case>-<kind>.pt`` there is used as it is).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qpmpc.baselines import GDM_PAPER, SLSQP_CONVERGED, SLSQPOptions
+from qpmpc.controller import MPCController
+from qpmpc.problem import ResolvedStep, StepData
+from qpmpc.sqp import mpc_objective
+
+CASES = ("bestest_air", "multizone_office_simple_air")
+KINDS = ("linear", "mlp", "lstm")
+#: Our planners per kind, the default first.
+OURS = {"linear": ("qp-clarabel", "qp-osqp"),
+        "mlp": ("rti-clarabel", "rti-osqp", "sqp-clarabel"),
+        "lstm": ("rti-clarabel", "rti-osqp", "sqp-clarabel")}
+#: Baselines: (planner name, options) per label.
+BASELINES: dict[str, tuple[str, Any]] = {"gdm": ("gdm", GDM_PAPER), "slsqp": ("slsqp", SLSQPOptions()),
+                                         "slsqp-converged": ("slsqp", SLSQP_CONVERGED)}
+PERIOD = "peak_heat_day"
+CSV_FIELDS = ("case", "kind", "planner", "role", "steps", "time_median_ms", "time_p90_ms", "linearize_median_ms",
+              "qp_median_ms", "objective_mean", "le_better_baseline", "le_sqp", "rel_gap_vs_sqp_median",
+              "failed_steps")
+
+
+@dataclass
+class SideBySide:
+    """A planner that runs every planner on the same step data and warm start (the driver's plan drives)."""
+
+    planners: dict[str, Any]
+    driver: str
+    model: Any
+    objectives: dict[str, list[float]] = field(default_factory=dict)
+    times: dict[str, list[float]] = field(default_factory=dict)
+    lin: dict[str, list[float]] = field(default_factory=dict)
+    qp: dict[str, list[float]] = field(default_factory=dict)
+    _last: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.problem = self.planners[self.driver].problem
+        for rec in (self.objectives, self.times, self.lin, self.qp):
+            rec.update({name: [] for name in self.planners})
+
+    def solve(self, data: StepData, u_init: np.ndarray | None = None) -> Any:
+        pb = self.problem
+        st = ResolvedStep.from_data(pb, data)
+        warm = None if self._last is None else np.vstack([self._last[1:], self._last[-1:]])
+        out = None
+        for name, planner in self.planners.items():
+            t0 = time.perf_counter()
+            try:
+                res = planner.solve(data, u_init=warm)
+            except Exception as exc:  # noqa: BLE001 - a planner's failure is a failed step, not the end
+                res = None
+                if name == self.driver:
+                    raise RuntimeError(f"driver {name} raised {type(exc).__name__}: {exc}") from exc
+            dt = time.perf_counter() - t0
+            J = math.nan
+            if res is not None and res.status.has_solution:
+                u = np.clip(res.u, st.u_min, st.u_max)
+                J = mpc_objective(pb, st, u, self.model.rollout(st.y_past, st.u_past, st.d_past, u, st.d))
+            self.objectives[name].append(J)
+            self.times[name].append(dt)
+            self.lin[name].append(res.timings.linearize_s if res is not None else math.nan)
+            self.qp[name].append(res.timings.qp_s if res is not None else math.nan)
+            if name == self.driver:
+                out = res
+        if out is not None and out.status.has_solution:
+            self._last = np.asarray(out.u)
+        return out
+
+
+def _surrogate(case: str, kind: str, models: Path, quick: bool, hidden: int) -> Any:
+    from qpmpc.loop.pipeline import default_dataset
+    from surrogates import Surrogate, SurrogateConfig, TrainConfig
+
+    given = models / f"{case}-{kind}.pt"
+    if given.exists():
+        return Surrogate.load(given)
+    K, T = (12, 300) if quick else (30, 400)
+    epochs = {"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 10, "lstm": 6}
+    path = models / f"{case}-{kind}-h{hidden}-{K}x{T}-e{epochs[kind]}.pt"
+    if path.exists():
+        return Surrogate.load(path)
+    ds = default_dataset(case, models / f"{case}-data-{K}x{T}", n_trajectories=K, n_steps=T, progress=False,
+                         max_workers=1)
+    cfg = SurrogateConfig(kind, lags=(1, 5, 5), hidden=hidden, lstm_hidden=hidden)
+    tc = TrainConfig(epochs=epochs[kind], progress=False, device="cpu", closed_form=kind == "linear",
+                     rollout_horizon=1 if kind == "linear" else 5, batch_size=512,
+                     windows_per_epoch=None if kind == "linear" else 8192, patience=None)
+    t0 = time.perf_counter()
+    sur = Surrogate(cfg).fit(ds, tc)
+    print(f"[train] {case} {kind}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sur.save(path)
+    return sur
+
+
+def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[dict[str, Any]]:
+    """The side-by-side loop of one case and kind; one CSV row per planner."""
+    from cases.emulators import make_emulator
+    from qpmpc.loop.pipeline import build_controller, formulation_for, predictor_for
+    from qpmpc.loop.runner import run_closed_loop
+
+    f = formulation_for(sur, case, electricity_price="dynamic")
+    pred = predictor_for(sur, precision)
+    planners: dict[str, Any] = {}
+    for name in OURS[kind]:
+        planners[name] = build_controller(name, f, sur, predictor=pred).solver
+    for label, (name, opts) in BASELINES.items():
+        planners[label] = build_controller(name, f, sur, predictor=pred, baseline_options=opts).solver
+    sbs = SideBySide(planners, driver=OURS[kind][0], model=f.scaled(pred))
+    run_closed_loop(make_emulator(case), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=steps,
+                    offset_gain=0.3)
+    J = {n: np.where(np.isfinite(v), v, np.inf) for n, v in ((n, np.array(v)) for n, v in sbs.objectives.items())}
+    base = [n for n in BASELINES]
+    better = min(base, key=lambda n: float(np.mean(J[n])) if np.isfinite(J[n]).any() else math.inf)
+    Jb = np.min([J[n] for n in base], axis=0)
+    sqp = "sqp-clarabel" if "sqp-clarabel" in J else None
+    rows = []
+    for n in planners:
+        t = np.array(sbs.times[n]) * 1e3
+        fin = np.isfinite(J[n])
+        gap = (J[n] - J[sqp]) / np.maximum(np.abs(J[sqp]), 1e-12) if sqp else None
+        rows.append({
+            "case": case, "kind": kind, "planner": n,
+            "role": "default" if n == OURS[kind][0] else "ours" if n in OURS[kind] else
+                    "better baseline" if n == better else "baseline",
+            "steps": len(t), "time_median_ms": float(np.median(t)), "time_p90_ms": float(np.percentile(t, 90)),
+            "linearize_median_ms": float(np.nanmedian(np.array(sbs.lin[n]) * 1e3)),
+            "qp_median_ms": float(np.nanmedian(np.array(sbs.qp[n]) * 1e3)),
+            "objective_mean": float(np.mean(J[n][fin])) if fin.any() else math.nan,
+            "le_better_baseline": float(np.mean(J[n] <= Jb + 1e-9 * np.abs(Jb) + 1e-12)),
+            "le_sqp": float(np.mean(J[n] <= J[sqp] + 1e-9 * np.abs(J[sqp]) + 1e-12)) if sqp else math.nan,
+            "rel_gap_vs_sqp_median": float(np.median(gap[np.isfinite(gap)])) if gap is not None and np.isfinite(gap).any()
+            else math.nan,
+            "failed_steps": int((~fin).sum())})
+    return rows
+
+
+def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per case and kind: our default planner against the better baseline."""
+    out = []
+    keys = dict.fromkeys((r["case"], r["kind"]) for r in rows)
+    for case, kind in keys:
+        rs = [r for r in rows if r["case"] == case and r["kind"] == kind]
+        ours = next(r for r in rs if r["role"] == "default")
+        better = next(r for r in rs if r["role"] == "better baseline")
+        fastest = min((r for r in rs if r["role"] in ("baseline", "better baseline")), key=lambda r: r["time_median_ms"])
+        out.append({"case": case, "kind": kind, "default": ours["planner"], "median_ms": ours["time_median_ms"],
+                    "better_baseline": better["planner"], "better_median_ms": better["time_median_ms"],
+                    "speedup": better["time_median_ms"] / ours["time_median_ms"],
+                    "speedup_vs_fastest_baseline": fastest["time_median_ms"] / ours["time_median_ms"],
+                    "le_better_baseline": ours["le_better_baseline"]})
+    return out
+
+
+def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str:
+    """The result tables (generated from the CSV rows)."""
+    f = lambda v, fmt=".3g": "—" if isinstance(v, float) and not math.isfinite(v) else format(v, fmt)
+    lines = ["# Planners side by side (same step data and warm start at every step)", "",
+             "Machine: 2-core AMD EPYC VM, no GPU, `OMP_NUM_THREADS=1`, shared with other jobs.", "",
+             f"Command: `{command}` ({wall_s:.0f} s). Period `{PERIOD}`, price `dynamic`, horizon 10, 900 s.", "",
+             "| case | kind | planner | role | median ms | p90 ms | linearise ms | QP ms | mean objective "
+             "| ≤ better baseline | ≤ SQP | median gap vs SQP | failed |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['kind']} | {r['planner']} | {r['role']} | {f(r['time_median_ms'])} | "
+                     f"{f(r['time_p90_ms'])} | {f(r['linearize_median_ms'])} | {f(r['qp_median_ms'])} | "
+                     f"{f(r['objective_mean'], '.6g')} | {f(100 * r['le_better_baseline'], '.0f')} % | "
+                     f"{f(100 * r['le_sqp'], '.0f') + ' %' if math.isfinite(r['le_sqp']) else '—'} | "
+                     f"{f(r['rel_gap_vs_sqp_median'], '.2e')} | {r['failed_steps']} |")
+    s = summary(rows)
+    lines += ["", "| case | kind | default | median ms | better baseline | its median ms | speed-up "
+              "| vs fastest baseline | ≤ better baseline |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in s:
+        lines.append(f"| {r['case']} | {r['kind']} | {r['default']} | {f(r['median_ms'])} | {r['better_baseline']} | "
+                     f"{f(r['better_median_ms'])} | {f(r['speedup'])} | {f(r['speedup_vs_fastest_baseline'])} | "
+                     f"{100 * r['le_better_baseline']:.0f} % |")
+    lines += ["", "```", *tail(rows), "```", ""]
+    return "\n".join(lines)
+
+
+def tail(rows: Sequence[dict[str, Any]]) -> list[str]:
+    s = summary(rows)
+    share = float(np.mean([r["le_better_baseline"] for r in s])) if s else math.nan
+    return [f"qp_speedup_vs_fastest_baseline_min={min(r['speedup_vs_fastest_baseline'] for r in s):.1f}",
+            f"le_better_baseline_share_min={min(r['le_better_baseline'] for r in s):.3f} (mean {share:.3f})",
+            f"qp_speedup_vs_paper_solvers_min={min(r['speedup'] for r in s):.1f}"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="12 steps per loop, smaller data and fewer epochs")
+    ap.add_argument("--models", type=Path, default=Path("runs/bench-planners-models"), help="surrogate cache folder")
+    ap.add_argument("--out", type=Path, default=None, help="write <out>.csv and <out>.md")
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
+    ap.add_argument("--steps", type=int, default=None, help="steps per loop (default 12 quick, 96 otherwise)")
+    ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
+    ap.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    args = ap.parse_args(argv)
+    steps = args.steps or (12 if args.quick else 96)
+    if steps < 1:
+        raise SystemExit(f"--steps: expected a positive number of steps, got {steps}")
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    for case in args.cases:
+        for kind in args.kinds:
+            sur = _surrogate(case, kind, args.models, args.quick, args.hidden)
+            rs = run_one(case, kind, sur, steps, args.precision)
+            rows += rs
+            for r in rs:
+                print(f"{case:28s} {kind:6s} {r['planner']:16s} median {r['time_median_ms']:8.2f} ms  "
+                      f"p90 {r['time_p90_ms']:8.2f} ms  J {r['objective_mean']:.6g}  "
+                      f"<= better baseline {100 * r['le_better_baseline']:.0f} %", flush=True)
+    command = "OMP_NUM_THREADS=1 PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_planners.py " + " ".join(
+        argv if argv is not None else sys.argv[1:])
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out.with_suffix(".csv"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+        args.out.with_suffix(".md").write_text(markdown(rows, command, time.perf_counter() - t0))
+    print("\n".join(tail(rows)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
