@@ -34,7 +34,7 @@ from torch.func import jacfwd, jacrev, vmap
 from surrogates.errors import SurrogateError
 from surrogates.models import ARXNet, PhysicalModel
 
-__all__ = ["Linearization", "ltv_arx", "objective_and_grad", "prediction_matrix", "prediction_matrix_from_ltv"]
+__all__ = ["Linearization", "ltv_arx", "prediction_matrix", "prediction_matrix_from_ltv"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -235,56 +235,3 @@ def prediction_matrix(
     G, y = jac(ut.reshape(-1))
     return Linearization(y_bar=y.detach().view(N, ny).double().numpy(), u_bar=np.array(u, dtype=np.float64),
                          G=G.detach().double().numpy())
-
-
-def objective_and_grad(
-    model: PhysicalModel,
-    problem: object,
-    data: object,
-    u: NDArray[np.float64],
-) -> tuple[float, NDArray[np.float64]]:
-    r"""DESIGN section 3 objective on the nonlinear rollout, and its gradient in ``u``.
-
-    .. math::
-
-        J(U) = \sum_t c_u[t]^\top u[t] + c_y[t]^\top y[t+1] + \Delta u[t]^\top R\,\Delta u[t]
-               + (y[t+1]-y_{ref}[t])^\top Q[t] (y[t+1]-y_{ref}[t]) + \gamma[t]^\top s[t] + \tfrac12 \rho[t]^\top s[t]^2
-
-    with ``Y = F(U)`` the surrogate's rollout, ``Δu[t] = u[t] - u[t-1]`` (``u[-1]`` the last applied
-    input) and the exact penalty :math:`s = \max(y_{lo} - y, 0) + \max(y - y_{hi}, 0)` on the soft
-    outputs (the paper's ReLU penalty).
-
-    ``problem``/``data`` are a :class:`qpmpc.MPCProblem` and :class:`qpmpc.StepData` whose model
-    has the surrogate's sizes and lags.
-    """
-    from qpmpc.problem import ResolvedStep
-
-    rs = ResolvedStep.from_data(problem, data)  # type: ignore[arg-type]
-    pb = problem
-    N = pb.horizon  # type: ignore[attr-defined]
-    m = rs.model
-    q, r = m.q, m.r
-    yp = _t(rs.y_past)
-    up = _t(rs.u_past[len(rs.u_past) - (q - 1):] if q > 1 else np.zeros((0, m.nu)))
-    dp = _t(rs.d_past[len(rs.d_past) - (r - 1):] if r > 1 else np.zeros((0, m.nd)))
-    dt = _t(rs.d)
-    soft = list(pb.soft_outputs)  # type: ignore[attr-defined]
-    c_u, c_y, R = _t(rs.c_u), _t(rs.c_y), _t(pb.R)  # type: ignore[attr-defined]
-    gamma, rho = _t(rs.gamma), _t(pb.rho)  # type: ignore[attr-defined]
-    y_lo, y_hi = _t(rs.y_lo), _t(rs.y_hi)
-    u_prev = _t(rs.u_prev)
-    Q = None if pb.Q is None else _t(pb.Q)  # type: ignore[attr-defined]
-    y_ref = None if rs.y_ref is None else _t(rs.y_ref)
-    ut = _t(np.asarray(u, dtype=np.float64)).reshape(N, m.nu).clone().requires_grad_(True)
-    Y = model.rollout(yp, up, dp, ut, dt)
-    du = ut - torch.cat([u_prev[None], ut[:-1]], 0)
-    J = (c_u * ut).sum() + (c_y * Y).sum() + torch.einsum("ti,ij,tj->", du, R, du)
-    if Q is not None and y_ref is not None:
-        err = Y - y_ref
-        J = J + torch.einsum("ti,tij,tj->", err, Q, err)
-    if soft:
-        ys = Y[:, soft]
-        s = torch.relu(y_lo - ys) + torch.relu(ys - y_hi)
-        J = J + (gamma * s).sum() + 0.5 * (rho * s * s).sum()
-    (g,) = torch.autograd.grad(J, ut)
-    return float(J.detach()), g.numpy().copy()

@@ -28,7 +28,6 @@ from surrogates.errors import NotFittedError, SurrogateError
 from surrogates.linearize import (
     Linearization,
     ltv_arx,
-    objective_and_grad,
     prediction_matrix,
     prediction_matrix_from_ltv,
 )
@@ -278,21 +277,6 @@ class Surrogate:
         if mode == "ltv" or (mode == "auto" and self.config.kind != "lstm"):
             return prediction_matrix_from_ltv(ltv_arx(self._module_as(dtype), *arrs))
         return prediction_matrix(self._module_as(dtype), *arrs, mode=mode)
-
-    def objective_and_grad(self, problem: Any, data: Any, u: ArrayLike) -> tuple[float, NDArray[np.float64]]:
-        """Objective of DESIGN section 3 on the nonlinear rollout and its gradient ``(N, nu)``.
-
-        See :func:`surrogates.linearize.objective_and_grad`.
-        """
-        self._check_fitted()
-        ny, nu, nd = self.sizes
-        pb_model = getattr(problem, "model", None)
-        want = (ny, nu, nd, *self.config.lags)
-        got = tuple(getattr(pb_model, a, None) for a in ("ny", "nu", "nd", "p", "q", "r"))
-        if got != want:
-            raise SurrogateError(f"problem.model: expected sizes and lags (ny, nu, nd, p, q, r) = {want} of the surrogate, received {got}")
-        uu = _arr("u", u, 2, nu, rows=int(problem.horizon))
-        return objective_and_grad(self._module64(), problem, data, uu)
 
     def to_arx(self) -> Any:
         """The LTI ``qpmpc.ARXModel`` of a linear surrogate (physical units)."""

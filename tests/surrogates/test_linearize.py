@@ -101,7 +101,12 @@ def test_lstm_has_no_ltv_arx_form(fitted, tiny_ds):
 
 @pytest.mark.parametrize("kind", ("mlp", "lstm"))
 def test_objective_gradient_matches_finite_differences(fitted, tiny_ds, kind):
-    from qpmpc import ARXModel, MPCProblem, StepData
+    """The planners' gradient (qpmpc.baselines.objective_gradient through SurrogatePredictor.rollout_vjp)
+    against central differences of the objective on the rollout."""
+    from qpmpc import ARXModel, MPCProblem, ProblemError, StepData
+    from qpmpc.baselines import objective_gradient
+    from qpmpc.problem import ResolvedStep
+    from surrogates import SurrogatePredictor
 
     m = fitted[kind]
     p, q, r = m.config.lags
@@ -111,13 +116,14 @@ def test_objective_gradient_matches_finite_differences(fitted, tiny_ds, kind):
                     y_lo=293.2, y_hi=293.25)
     y_past, u_past, d_past, u, d = history(tiny_ds, 0, 7, m.config.lags, N)
     data = StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past)
-    val, grad = m.objective_and_grad(pb, data, u)
+    pred, st = SurrogatePredictor(m), ResolvedStep.from_data(pb, data)
+    val, grad, _ = objective_gradient(pb, pred, st, u)
     assert grad.shape == (N, 2) and np.isfinite(val)
-    g_fd = _fd(lambda uu: np.array([m.objective_and_grad(pb, data, uu)[0]]), u)[0].reshape(N, 2)
+    g_fd = _fd(lambda uu: np.array([objective_gradient(pb, pred, st, uu)[0]]), u)[0].reshape(N, 2)
     assert _rel(grad, g_fd) <= 1e-5
     wrong = MPCProblem(ARXModel(np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), np.zeros((1, 2, 1))), horizon=N)
-    with pytest.raises(SurrogateError, match=r"problem.model: expected sizes and lags"):
-        m.objective_and_grad(wrong, data, u)
+    with pytest.raises(ProblemError, match=r"_past: expected shape"):
+        ResolvedStep.from_data(wrong, data)
 
 
 def test_float32_linearization_is_close(fitted, tiny_ds):
