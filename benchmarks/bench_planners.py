@@ -41,14 +41,17 @@ import numpy as np
 from qpmpc.baselines import GDM_PAPER, SLSQP_CONVERGED, SLSQPOptions
 from qpmpc.controller import MPCController
 from qpmpc.problem import ResolvedStep, StepData
-from qpmpc.sqp import mpc_objective
+from qpmpc.sqp import mpc_objective, rti_options
 
 CASES = ("bestest_air", "multizone_office_simple_air")
 KINDS = ("linear", "mlp", "lstm")
-#: Our planners per kind, the default first.
-OURS = {"linear": ("qp-clarabel", "qp-osqp"),
-        "mlp": ("rti-clarabel", "rti-osqp", "sqp-clarabel"),
-        "lstm": ("rti-clarabel", "rti-osqp", "sqp-clarabel")}
+#: Our planners per kind, the default first: label -> (planner name, SQP options or None for the name's default).
+_NONLINEAR: dict[str, tuple[str, Any]] = {"rti-clarabel": ("rti-clarabel", None), "rti-osqp": ("rti-osqp", None),
+                                          "rti2-clarabel": ("rti-clarabel", rti_options(2)),
+                                          "sqp-clarabel": ("sqp-clarabel", None)}
+OURS: dict[str, dict[str, tuple[str, Any]]] = {
+    "linear": {"qp-clarabel": ("qp-clarabel", None), "qp-osqp": ("qp-osqp", None)},
+    "mlp": dict(_NONLINEAR), "lstm": dict(_NONLINEAR)}
 #: Baselines: (planner name, options) per label.
 BASELINES: dict[str, tuple[str, Any]] = {"gdm": ("gdm", GDM_PAPER), "slsqp": ("slsqp", SLSQPOptions()),
                                          "slsqp-converged": ("slsqp", SLSQP_CONVERGED)}
@@ -140,11 +143,12 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
     f = formulation_for(sur, case, electricity_price="dynamic")
     pred = predictor_for(sur, precision)
     planners: dict[str, Any] = {}
-    for name in OURS[kind]:
-        planners[name] = build_controller(name, f, sur, predictor=pred).solver
+    for label, (name, sqp) in OURS[kind].items():
+        planners[label] = build_controller(name, f, sur, predictor=pred, sqp=sqp).solver
     for label, (name, opts) in BASELINES.items():
         planners[label] = build_controller(name, f, sur, predictor=pred, baseline_options=opts).solver
-    sbs = SideBySide(planners, driver=OURS[kind][0], model=f.scaled(pred))
+    default = next(iter(OURS[kind]))
+    sbs = SideBySide(planners, driver=default, model=f.scaled(pred))
     run_closed_loop(make_emulator(case), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=steps,
                     offset_gain=0.3)
     J = {n: np.where(np.isfinite(v), v, np.inf) for n, v in ((n, np.array(v)) for n, v in sbs.objectives.items())}
@@ -159,7 +163,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
         gap = (J[n] - J[sqp]) / np.maximum(np.abs(J[sqp]), 1e-12) if sqp else None
         rows.append({
             "case": case, "kind": kind, "planner": n,
-            "role": "default" if n == OURS[kind][0] else "ours" if n in OURS[kind] else
+            "role": "default" if n == default else "ours" if n in OURS[kind] else
                     "better baseline" if n == better else "baseline",
             "steps": len(t), "time_median_ms": float(np.median(t)), "time_p90_ms": float(np.percentile(t, 90)),
             "linearize_median_ms": float(np.nanmedian(np.array(sbs.lin[n]) * 1e3)),

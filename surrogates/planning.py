@@ -59,7 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from surrogates.errors import SurrogateError
 from surrogates.linearize import _fused_layers, ltv_arx, prediction_matrix
 from surrogates.models import PhysicalModel
-from surrogates.planning_arx import ARXKernels, _centered_layers, _check_tanh_chain
+from surrogates.planning_arx import ARXKernels, BlockDiagonal, _centered_layers, _check_tanh_chain, block_diagonal
 from surrogates.planning_lstm import LSTMKernels, _LSTMLayers
 from surrogates.surrogate import Surrogate, _arr
 
@@ -192,8 +192,12 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
             self._W1u = np.ascontiguousarray(W1[:, ky:ky + ku])   # (h1, q nu), for the VJP
             self._W1x_T = np.ascontiguousarray(W1[:, ky:].T)      # (q nu + r nd, h1)
             self._b1 = b1
-            self._rest = [(cast(W), cast(b)) for W, b in folded[1:]]
-            self._rest_T = [np.ascontiguousarray(W.T) for W, _ in self._rest]  # for the VJP
+            K = _ensemble_members(s)
+            # hidden layers of an ensemble of K equal members: block-diagonal (cost K, not K^2)
+            self._rest = [(block_diagonal(cast(W), K) if i < len(folded) - 2 else cast(W), cast(b))
+                          for i, (W, b) in enumerate(folded[1:])]
+            self._rest_T = [W.T if isinstance(W, BlockDiagonal) else np.ascontiguousarray(W.T)
+                            for W, _ in self._rest]               # for the VJP
             self._diag = (np.arange(ny), np.arange(ky - ny, ky))  # J entries of the identity term m * y[t]
             self._mask = mask.numpy().astype(self._np_dtype)
             self._torch_layers = layers
@@ -392,3 +396,11 @@ def _readonly(model: Any) -> Any:
     for name in ("A", "B", "C", "e"):
         getattr(model, name).flags.writeable = False
     return model
+
+
+def _ensemble_members(s: Surrogate) -> int:
+    """``K`` for an ensemble of ``K`` MLPs of equal widths (:func:`surrogates.ensemble`), else 1."""
+    ens = (getattr(s, "metadata_", None) or {}).get("ensemble") or {}
+    widths = list(ens.get("hidden") or [])
+    return len(widths) if len(widths) > 1 and len(set(widths)) == 1 else 1
+

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from surrogates.errors import SurrogateError
 from surrogates.models import PhysicalModel
 
-__all__ = ["ARXKernels"]
+__all__ = ["ARXKernels", "BlockDiagonal", "block_diagonal"]
 
 
 class ARXKernels:
@@ -86,12 +86,12 @@ class ARXKernels:
         Y = np.empty((p + N, ny), self._np_dtype)
         Y[:p] = yp
         H = [np.empty((N, W.shape[1]), self._np_dtype) for W, _ in rest]
-        tanh, dot = np.tanh, np.dot
+        tanh, dot = np.tanh, np.dot                         # W.dot: a dense layer or a BlockDiagonal one
         for t in range(N):
             a = dot(W1y, Y[t:t + p].reshape(-1))
             a += pre[t]
             for (W, b), Hl in zip(rest, H):
-                a = dot(W, tanh(a, out=Hl[t]))
+                a = W.dot(tanh(a, out=Hl[t]))
                 a += b
             a += mask * Y[t + p - 1]
             Y[t + p] = a
@@ -183,7 +183,7 @@ class ARXKernels:
             g = lam[t + p]                                  # complete: every later step is done
             v = g
             for k in range(len(rest_T) - 1, -1, -1):
-                v = dot(rest_T[k], v)
+                v = rest_T[k].dot(v)
                 v *= S[k][t]
             V[t] = v
             lam[t + p - 1] += mask * g
@@ -224,3 +224,56 @@ def _check_tanh_chain(model: PhysicalModel) -> None:
     if not ok:
         names = [type(m).__name__ for m in mods]
         raise SurrogateError(f"surrogate: expected a Linear/Tanh chain for a linear or mlp network, received {names}")
+
+
+class BlockDiagonal:
+    r"""A square block-diagonal matrix of ``K`` equal ``(h, h)`` blocks, stored as ``(K, h, h)``.
+
+    The hidden layers of an ensemble of ``K`` MLPs (:func:`surrogates.ensemble`) are block-diagonal;
+    a product with the blocks costs ``K h^2`` instead of the dense ``(K h)^2``. Supports what the
+    ARX kernels use: ``W.dot(x)`` for a vector ``x (K h,)``, ``M @ W`` for ``M (rows, K h)``, ``W.T``
+    and ``W.shape``.
+    """
+
+    __array_ufunc__ = None  # ``ndarray @ BlockDiagonal`` defers to __rmatmul__
+
+    def __init__(self, blocks: NDArray[Any]) -> None:
+        if blocks.ndim != 3 or blocks.shape[1] != blocks.shape[2]:
+            raise SurrogateError(f"blocks: expected an array (K, h, h), received shape {blocks.shape}")
+        self.blocks = np.ascontiguousarray(blocks)
+        self.K, self.h = int(blocks.shape[0]), int(blocks.shape[1])
+        self.shape = (self.K * self.h, self.K * self.h)
+        self.dtype = blocks.dtype
+
+    def dot(self, x: NDArray[Any]) -> NDArray[Any]:
+        """``W x`` for a vector ``x (K h,)``."""
+        return np.matmul(self.blocks, x.reshape(self.K, self.h, 1)).reshape(-1)
+
+    def __rmatmul__(self, M: NDArray[Any]) -> NDArray[Any]:
+        """``M W`` for ``M (rows, K h)``: per block ``M[:, k] W_k``."""
+        rows = M.shape[0]
+        out = np.matmul(M.reshape(rows, self.K, self.h).transpose(1, 0, 2), self.blocks)  # (K, rows, h)
+        return out.transpose(1, 0, 2).reshape(rows, self.K * self.h)
+
+    @property
+    def T(self) -> BlockDiagonal:  # noqa: N802 - the numpy name
+        return BlockDiagonal(self.blocks.transpose(0, 2, 1))
+
+    def toarray(self) -> NDArray[Any]:
+        """The dense ``(K h, K h)`` matrix."""
+        out = np.zeros(self.shape, self.dtype)
+        for k in range(self.K):
+            out[k * self.h:(k + 1) * self.h, k * self.h:(k + 1) * self.h] = self.blocks[k]
+        return out
+
+
+def block_diagonal(W: NDArray[Any], K: int) -> NDArray[Any] | BlockDiagonal:
+    """``W`` as a :class:`BlockDiagonal` of ``K`` equal blocks when it is one exactly, else ``W`` itself."""
+    n = W.shape[0]
+    if K < 2 or W.ndim != 2 or W.shape[1] != n or n % K:
+        return W
+    h = n // K
+    blocks = np.stack([W[k * h:(k + 1) * h, k * h:(k + 1) * h] for k in range(K)])
+    dense = BlockDiagonal(blocks).toarray()
+    return BlockDiagonal(blocks) if np.array_equal(dense, W) else W
+

@@ -105,3 +105,25 @@ def test_ensemble_rejects_what_cannot_be_merged(mlps, fitted, tiny_ds):
     other_data = Surrogate(a.config).fit(synthetic_dataset(seed=5), TC)
     with pytest.raises(SurrogateError, match=r"members\[1\].normalizer_.y_offset: differs"):
         ensemble([a, other_data])
+
+
+def test_predictor_uses_block_diagonal_hidden_layers_of_equal_members(mlps, tiny_ds):
+    """Block-aware passes (cost K, not K^2) give the dense passes' rollout, LTV-ARX model and VJP."""
+    from surrogates import SurrogatePredictor
+    from surrogates.planning_arx import BlockDiagonal
+
+    e = ensemble(mlps[:2])
+    fast = SurrogatePredictor(e)
+    hidden = [W for W, _ in fast._rest[:-1]]
+    assert hidden and all(isinstance(W, BlockDiagonal) and W.K == 2 for W in hidden)
+    dense = SurrogatePredictor(e)
+    dense._rest = [(W.toarray() if isinstance(W, BlockDiagonal) else W, b) for W, b in dense._rest]
+    dense._rest_T = [np.ascontiguousarray(W.T) for W, _ in dense._rest]
+    h = history(tiny_ds, 1, 5, e.config.lags, 7)
+    np.testing.assert_allclose(fast.rollout(*h), dense.rollout(*h), rtol=1e-13, atol=1e-12)
+    a, b = fast.linearize(*h), dense.linearize(*h)
+    for name in ("A", "B", "C", "e"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12, err_msg=name)
+    gy = np.random.default_rng(0).normal(size=(7, e.sizes[0]))
+    np.testing.assert_allclose(fast.rollout_vjp(*h, gy), dense.rollout_vjp(*h, gy), rtol=1e-12, atol=1e-12)
+    assert not isinstance(SurrogatePredictor(ensemble(mlps[1:]))._rest[0][0], BlockDiagonal)  # widths 12 and 7
