@@ -2,7 +2,7 @@
 
 For each case (``bestest_air``, ``multizone_office_simple_air``) and surrogate kind (``linear``,
 ``mlp``, ``lstm``) one closed loop on the embedded emulator is driven by our default planner
-(``qp-clarabel`` for a linear surrogate, whose QP is exact; ``rti-clarabel`` otherwise); at every step
+(``qp-clarabel`` for a linear surrogate, whose QP is exact; ``rti2-clarabel`` otherwise: two real-time iterations); at every step
 every planner solves the same step data from the same warm start (the driver's previous plan shifted
 by one step), and its plan's true objective (nonlinear rollout, :func:`qpmpc.sqp.mpc_objective`) and
 wall time are kept. The baselines run twice where that differs: SLSQP as configured today
@@ -41,13 +41,13 @@ import numpy as np
 from qpmpc.baselines import GDM_PAPER, SLSQP_CONVERGED, SLSQPOptions
 from qpmpc.controller import MPCController
 from qpmpc.problem import ResolvedStep, StepData
-from qpmpc.sqp import mpc_objective, rti_options
+from qpmpc.sqp import mpc_objective
 
 CASES = ("bestest_air", "multizone_office_simple_air")
 KINDS = ("linear", "mlp", "lstm")
 #: Our planners per kind, the default first: label -> (planner name, SQP options or None for the name's default).
-_NONLINEAR: dict[str, tuple[str, Any]] = {"rti-clarabel": ("rti-clarabel", None), "rti-osqp": ("rti-osqp", None),
-                                          "rti2-clarabel": ("rti-clarabel", rti_options(2)),
+_NONLINEAR: dict[str, tuple[str, Any]] = {"rti2-clarabel": ("rti2-clarabel", None),
+                                          "rti-clarabel": ("rti-clarabel", None),
                                           "sqp-clarabel": ("sqp-clarabel", None)}
 OURS: dict[str, dict[str, tuple[str, Any]]] = {
     "linear": {"qp-clarabel": ("qp-clarabel", None), "qp-osqp": ("qp-osqp", None)},

@@ -207,7 +207,7 @@ def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64],
         ys = y[:, list(pb.soft_outputs)]
         with np.errstate(invalid="ignore"):
             s = np.maximum(np.maximum(st.y_lo - ys, ys - st.y_hi), 0.0)
-        s = np.nan_to_num(s, nan=0.0, posinf=0.0)
+        s = np.where(np.isfinite(s), s, 0.0)  # NaN or +inf (an unbounded side): no penalty
         J += float(np.sum(st.gamma * s) + 0.5 * np.sum(pb.rho * s**2))
     if pb.y_min is not None:
         w = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))

@@ -6,10 +6,10 @@
     :class:`~qpmpc.sqp.SQPSolver` on a nonlinear :class:`~qpmpc.sqp.Linearizable` model
     (its ``form`` attribute, if any, picks the QP form: ``condensed`` for prediction-matrix
     linearisations such as an LSTM's).
-``rti-<backend>``
+``rti-<backend>``, ``rti2-<backend>``
     The same :class:`~qpmpc.sqp.SQPSolver` in its real-time-iteration mode
     (:func:`~qpmpc.sqp.rti_options`): one linearisation at the shifted previous plan and one QP
-    per step.
+    per step (``rti2``: a second linearisation and QP at the first QP's plan).
 ``gdm``, ``slsqp``
     The paper's baselines (:mod:`qpmpc.baselines`) on the same model.
 
@@ -41,7 +41,7 @@ __all__ = ["PAPER_SOLVERS", "QP_SOLVERS", "RTI_SOLVERS", "SQP_SOLVERS", "make_pl
 
 QP_SOLVERS = ("qp-osqp", "qp-clarabel")
 SQP_SOLVERS = ("sqp-osqp", "sqp-clarabel")
-RTI_SOLVERS = ("rti-osqp", "rti-clarabel")
+RTI_SOLVERS = ("rti-osqp", "rti-clarabel", "rti2-osqp", "rti2-clarabel")
 PAPER_SOLVERS = ("gdm", "slsqp")
 
 #: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
@@ -76,7 +76,7 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     Parameters
     ----------
     name : str
-        ``qp-<backend>``, ``sqp-<backend>``, ``rti-<backend>``, ``gdm`` or ``slsqp``.
+        ``qp-<backend>``, ``sqp-<backend>``, ``rti-<backend>``, ``rti2-<backend>``, ``gdm`` or ``slsqp``.
     problem : MPCProblem
         For ``qp-*`` its model is the prediction model; for the others it fixes sizes, lags,
         weights and bounds (``dense_coefficients=True`` for SQP with an LTV linearisation).
@@ -85,7 +85,8 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     options : SolverOptions, optional
         QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
-        Default :data:`LOOP_SQP` for ``sqp-*``, :func:`~qpmpc.sqp.rti_options` for ``rti-*``.
+        Default :data:`LOOP_SQP` for ``sqp-*``, :func:`~qpmpc.sqp.rti_options` for ``rti-*`` (``rti_options(2)``
+        for ``rti2-*``).
     baseline_options : GDMOptions or SLSQPOptions, optional
     """
     if not isinstance(name, str):
@@ -99,16 +100,17 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
         from qpmpc.solver import MPCSolver
 
         return MPCSolver(problem, name[3:], options=opts)
-    if name.startswith(("sqp-", "rti-")):
+    if name.startswith(("sqp-", "rti-", "rti2-")):
         from qpmpc.sqp import SQPSolver
 
         form = getattr(lin, "form", "sparse")
         pb = problem if problem.dense_coefficients else replace(problem, dense_coefficients=True)
-        default = LOOP_SQP if name.startswith("sqp-") else rti_options()
-        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=default if sqp is None else sqp)
+        default = LOOP_SQP if name.startswith("sqp-") else rti_options(2 if name.startswith("rti2-") else 1)
+        return SQPSolver(pb, lin, backend, options=opts, form=form, sqp=default if sqp is None else sqp)
     if name in PAPER_SOLVERS:
         from qpmpc.baselines import GDMSolver, SLSQPSolver
 
         cls = GDMSolver if name == "gdm" else SLSQPSolver
         return cls(problem, lin, baseline_options)
-    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'rti-<backend>', 'gdm' or 'slsqp', got {name!r}")
+    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'rti-<backend>', 'rti2-<backend>', 'gdm' or "
+                       f"'slsqp', got {name!r}")

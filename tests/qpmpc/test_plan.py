@@ -108,6 +108,7 @@ def test_rti_planner_by_name() -> None:
     pb = MPCProblem(M, horizon=N, soft_outputs=(0,), c_u=[0.3, 0.2], u_min=-1, u_max=1, y_lo=1, y_hi=3)
     p = make_planner("rti-clarabel", pb)
     assert isinstance(p, SQPSolver) and p.sqp == rti_options() and p.problem.dense_coefficients
+    assert make_planner("rti2-osqp", pb).sqp == rti_options(2)
 
 
 def test_plan_result_is_built_by_keyword() -> None:
