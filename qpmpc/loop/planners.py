@@ -85,8 +85,9 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     options : SolverOptions, optional
         QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
-        Default :data:`LOOP_SQP` for ``sqp-*``, :func:`~qpmpc.sqp.rti_options` for ``rti-*`` (``rti_options(2)``
-        for ``rti2-*``).
+        Default :data:`LOOP_SQP` for ``sqp-*``. ``rti-*`` and ``rti2-*`` run :func:`~qpmpc.sqp.rti_options`
+        (one or two QPs) and take only the trust region (``trust_radius``, ``trust_relative``,
+        ``trust_adapt``) from ``sqp``.
     baseline_options : GDMOptions or SLSQPOptions, optional
     """
     if not isinstance(name, str):
@@ -105,8 +106,14 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
 
         form = getattr(lin, "form", "sparse")
         pb = problem if problem.dense_coefficients else replace(problem, dense_coefficients=True)
-        default = LOOP_SQP if name.startswith("sqp-") else rti_options(2 if name.startswith("rti2-") else 1)
-        return SQPSolver(pb, lin, backend, options=opts, form=form, sqp=default if sqp is None else sqp)
+        if name.startswith("sqp-"):
+            opt = LOOP_SQP if sqp is None else sqp
+        else:  # an RTI is its one or two QPs: of ``sqp`` only the trust region applies
+            opt = rti_options(2 if name.startswith("rti2-") else 1)
+            if sqp is not None:
+                opt = replace(opt, trust_radius=sqp.trust_radius, trust_relative=sqp.trust_relative,
+                              trust_adapt=sqp.trust_adapt)
+        return SQPSolver(pb, lin, backend, options=opts, form=form, sqp=opt)
     if name in PAPER_SOLVERS:
         from qpmpc.baselines import GDMSolver, SLSQPSolver
 

@@ -9,7 +9,7 @@ from qpmpc import ARXModel, MPCProblem, MPCSolver, Plan, PlanResult, ProblemErro
 from qpmpc.baselines import SLSQP_CONVERGED, GDMSolver, SLSQPOptions, SLSQPSolver, solve_slsqp
 from qpmpc.loop.planners import make_planner
 from qpmpc.problem import ResolvedStep
-from qpmpc.sqp import ARXLinearizable, SQPSolver, mpc_objective, rti_options
+from qpmpc.sqp import ARXLinearizable, SQPOptions, SQPSolver, mpc_objective, rti_options
 from tests.qpmpc.test_sqp import DATA, N, Toy, _problem
 
 M = ARXModel(A=[[[0.85]]], B=[[[1.0, -0.5]]], C=[[[0.1]]])
@@ -109,6 +109,8 @@ def test_rti_planner_by_name() -> None:
     p = make_planner("rti-clarabel", pb)
     assert isinstance(p, SQPSolver) and p.sqp == rti_options() and p.problem.dense_coefficients
     assert make_planner("rti2-osqp", pb).sqp == rti_options(2)
+    tr = make_planner("rti-osqp", pb, sqp=SQPOptions(max_iter=6, trust_radius=0.1, trust_relative=True)).sqp
+    assert tr.max_iter == 1 and tr.trust_radius == 0.1 and tr.trust_relative and tr.min_alpha == rti_options().min_alpha
 
 
 def test_plan_result_is_built_by_keyword() -> None:
