@@ -38,6 +38,7 @@ from surrogates import (
     TrajectoryDataset,
     ensemble,
 )
+from surrogates.planning_arx import BlockDiagonal
 
 SIZES = {"bestest": (4, 2, 8), "multizone": (13, 12, 24)}
 
@@ -119,7 +120,7 @@ def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[t
     new = lambda der, dt="float64": SurrogatePredictor(s, dt, derivatives=der)
     r, lt, ln, l32, st, sn, s32, vt, vn = (new("numpy"), new("torch"), new("numpy"), new("numpy", "float32"), new("torch"),
                                            new("numpy"), new("numpy", "float32"), new("torch"), new("numpy"))
-    return {
+    out = {
         "rollout, numpy": alternating(lambda x: r.rollout(*x)),
         "linearize, torch vmap(jacrev) (before)": alternating(lambda x: lt.linearize(*x)),
         "linearize, numpy analytic, cold (after)": alternating(lambda x: ln.linearize(*x)),
@@ -130,6 +131,12 @@ def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[t
         "rollout_vjp, torch autograd (before)": alternating(lambda x: vt.rollout_vjp(*x, gy)),
         "rollout_vjp, numpy reverse pass, cold (after)": alternating(lambda x: vn.rollout_vjp(*x, gy)),
     }
+    if any(isinstance(W, BlockDiagonal) for W, _ in ln._rest):  # an ensemble: its passes with dense hidden layers
+        dn = new("numpy")
+        dn._rest = [(W.toarray() if isinstance(W, BlockDiagonal) else W, b) for W, b in dn._rest]
+        dn._rest_T = [np.ascontiguousarray(W.T) for W, _ in dn._rest]
+        out["rollout + linearize at the same plan (SQP), numpy, dense hidden layers (K^2)"] = alternating(_sqp(dn))
+    return out
 
 
 def _lstm_calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[type-arg]
