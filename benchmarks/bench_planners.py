@@ -10,10 +10,12 @@ wall time are kept. The baselines run twice where that differs: SLSQP as configu
 :data:`qpmpc.baselines.SLSQP_CONVERGED`); GDM has the paper's stopping rule (100 projected Adam
 iterations), which is also today's configuration.
 
-Per case and kind, the *better baseline* is the baseline variant with the lower mean objective;
-the speed-up is its median step time over our default planner's, and ``le_better`` the share of steps
-where our objective is no worse than the better baseline's at that step (relative tolerance 1e-9).
-The last line is ``qp_speedup_vs_paper_solvers_min=<x>``, the smallest speed-up over cases and kinds.
+Per case and kind, the *better baseline* is the baseline variant with the lowest objective of the
+baselines on the most steps (a failed step is no win; ties to the lower mean objective); the speed-up
+is its median step time over our default planner's, and ``le_better`` the share of steps where our
+objective is no worse than the best baseline objective of that step (relative tolerance 1e-9). The
+last line is ``qp_speedup_vs_paper_solvers_min=<x>``, the smallest speed-up over cases and kinds; the
+line before it, the same against the fastest baseline variant (whatever its objective).
 
 Run (the result committed under ``benchmarks/results/``)::
 
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 import time
@@ -152,9 +155,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
     run_closed_loop(make_emulator(case), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=steps,
                     offset_gain=0.3)
     J = {n: np.where(np.isfinite(v), v, np.inf) for n, v in ((n, np.array(v)) for n, v in sbs.objectives.items())}
-    base = [n for n in BASELINES]
-    better = min(base, key=lambda n: float(np.mean(J[n])) if np.isfinite(J[n]).any() else math.inf)
-    Jb = np.min([J[n] for n in base], axis=0)
+    Jb = np.min([J[n] for n in BASELINES], axis=0)
     sqp = "sqp-clarabel" if "sqp-clarabel" in J else None
     rows = []
     for n in planners:
@@ -163,8 +164,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
         gap = (J[n] - J[sqp]) / np.maximum(np.abs(J[sqp]), 1e-12) if sqp else None
         rows.append({
             "case": case, "kind": kind, "planner": n,
-            "role": "default" if n == default else "ours" if n in OURS[kind] else
-                    "better baseline" if n == better else "baseline",
+            "role": "default" if n == default else "ours" if n in OURS[kind] else "baseline",
             "steps": len(t), "time_median_ms": float(np.median(t)), "time_p90_ms": float(np.percentile(t, 90)),
             "linearize_median_ms": float(np.nanmedian(np.array(sbs.lin[n]) * 1e3)),
             "qp_median_ms": float(np.nanmedian(np.array(sbs.qp[n]) * 1e3)),
@@ -174,7 +174,29 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
             "rel_gap_vs_sqp_median": float(np.median(gap[np.isfinite(gap)])) if gap is not None and np.isfinite(gap).any()
             else math.nan,
             "failed_steps": int((~fin).sum())})
-    return rows
+    return with_roles(rows)
+
+
+def with_roles(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mark, per case and kind, the better baseline: the variant with the lowest objective on the most
+    steps (``le_better_baseline``, a failed step counting as no win), ties to the lower mean objective."""
+    out = [dict(r) for r in rows]
+    for case, kind in dict.fromkeys((r["case"], r["kind"]) for r in out):
+        base = [r for r in out if r["case"] == case and r["kind"] == kind and r["role"] in ("baseline", "better baseline")]
+        for r in base:
+            r["role"] = "baseline"
+        mean = lambda r: r["objective_mean"] if math.isfinite(r["objective_mean"]) else math.inf
+        max(base, key=lambda r: (r["le_better_baseline"], -mean(r)))["role"] = "better baseline"
+    return out
+
+
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    """Rows of a result CSV with their numbers parsed."""
+    ints = {"steps", "failed_steps"}
+    with open(path, newline="") as fh:
+        return [{k: (int(v) if k in ints else float(v)) if k in ints or k.endswith(("_ms", "_mean", "_baseline", "_sqp",
+                                                                                   "_median")) else v
+                 for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
 def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -199,7 +221,9 @@ def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str
     f = lambda v, fmt=".3g": "—" if isinstance(v, float) and not math.isfinite(v) else format(v, fmt)
     lines = ["# Planners side by side (same step data and warm start at every step)", "",
              "Machine: 2-core AMD EPYC VM, no GPU, `OMP_NUM_THREADS=1`, shared with other jobs.", "",
-             f"Command: `{command}` ({wall_s:.0f} s). Period `{PERIOD}`, price `dynamic`, horizon 10, 900 s.", "",
+             f"Command: `{command}` ({wall_s:.0f} s). Period `{PERIOD}`, price `dynamic`, horizon 10, 900 s. "
+             "The tables are generated from the CSV beside this file (the same command with `--tables-only` "
+             "regenerates them).", "",
              "| case | kind | planner | role | median ms | p90 ms | linearise ms | QP ms | mean objective "
              "| ≤ better baseline | ≤ SQP | median gap vs SQP | failed |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -216,7 +240,10 @@ def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str
         lines.append(f"| {r['case']} | {r['kind']} | {r['default']} | {f(r['median_ms'])} | {r['better_baseline']} | "
                      f"{f(r['better_median_ms'])} | {f(r['speedup'])} | {f(r['speedup_vs_fastest_baseline'])} | "
                      f"{100 * r['le_better_baseline']:.0f} % |")
-    lines += ["", "```", *tail(rows), "```", ""]
+    lines += ["", "Better baseline: the baseline variant with the lowest objective of the baselines on the most steps "
+              "(a failed step is no win). ≤ better baseline: share of steps where the planner's objective is no worse "
+              "than the lowest baseline objective of that step (relative 1e-9). Gap vs SQP: (J - J_SQP) / |J_SQP| "
+              "per step, median.", "", "```", *tail(rows), "```", ""]
     return "\n".join(lines)
 
 
@@ -238,7 +265,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=None, help="steps per loop (default 12 quick, 96 otherwise)")
     ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
     ap.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="regenerate <out>.md from <out>.csv and <out>.json (the run's command) without running")
     args = ap.parse_args(argv)
+    if args.tables_only:
+        if args.out is None:
+            raise SystemExit("--tables-only: expected --out, the result to regenerate, got none")
+        meta = json.loads(args.out.with_suffix(".json").read_text())
+        rows = with_roles(read_csv(args.out.with_suffix(".csv")))
+        args.out.with_suffix(".md").write_text(markdown(rows, meta["command"], meta["wall_s"]))
+        print("\n".join(tail(rows)))
+        return 0
     steps = args.steps or (12 if args.quick else 96)
     if steps < 1:
         raise SystemExit(f"--steps: expected a positive number of steps, got {steps}")
@@ -261,7 +298,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
             w.writeheader()
             w.writerows(rows)
-        args.out.with_suffix(".md").write_text(markdown(rows, command, time.perf_counter() - t0))
+        wall = time.perf_counter() - t0
+        args.out.with_suffix(".json").write_text(json.dumps({"command": command, "wall_s": round(wall, 1)}, indent=1) + "\n")
+        args.out.with_suffix(".md").write_text(markdown(rows, command, wall))
     print("\n".join(tail(rows)))
     return 0
 
