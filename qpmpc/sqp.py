@@ -294,7 +294,11 @@ class SQPSolver:
         return np.clip(u, lo, hi)
 
     def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> PlanResult:
-        """Run SQP from ``u_init`` (default: the previous plan shifted by one step)."""
+        """Run SQP from ``u_init`` (default: the previous plan shifted by one step).
+
+        Returns a :class:`~qpmpc.plan.PlanResult`: the plan, its rollout and true objective, the
+        objective after every accepted iterate, and the time in linearisations, QPs and in all.
+        """
         t_start = time.perf_counter()
         pb, opt = self.problem, self.sqp
         st = ResolvedStep.from_data(pb, data)

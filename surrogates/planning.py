@@ -41,6 +41,12 @@ part and the decoder batched over the horizon; ``G`` (lower block triangular, th
 see ``U``) from forward tangents of the first inputs and reverse cotangents of the last outputs that
 meet at one state, see :meth:`SurrogatePredictor._g_lstm`; ``rollout_vjp`` is one reverse pass.
 
+The kernels live in :mod:`surrogates.planning_arx` (linear and MLP) and
+:mod:`surrogates.planning_lstm`. The hidden layers of an ensemble of ``K`` equal MLPs
+(:func:`surrogates.ensemble`, block-diagonal) are kept as their ``K`` blocks
+(:class:`surrogates.planning_arx.BlockDiagonal`), so the rollout, the linearisation and the VJP cost
+``K`` times one member's, not ``K^2``.
+
 ``derivatives="torch"`` keeps the earlier torch paths (:func:`surrogates.linearize.ltv_arx`'s
 ``vmap(jacrev)``, :func:`surrogates.linearize.prediction_matrix`'s ``jacrev``/``jacfwd`` of the
 LSTM rollout, autograd through the rollout) on a frozen copy of the network. Inputs that are already
