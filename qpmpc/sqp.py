@@ -105,6 +105,9 @@ class SQPOptions:
         Adapt ``Δ`` within one solve: double it (up to 8× the start) after a full step that
         reached the boundary, halve it (down to 1/64) when the line search had to cut the step,
         and retry a rejected step with a halved ``Δ`` instead of stopping.
+    first_max_iter : int or None
+        Iteration cap of a cold solve (no ``u_init`` and no previous plan), e.g. a converged start
+        for the real-time iteration (:func:`rti_options`); ``None``: ``max_iter``.
     """
 
     max_iter: int = 10
@@ -115,10 +118,15 @@ class SQPOptions:
     trust_radius: float | None = None
     trust_relative: bool = False
     trust_adapt: bool = False
+    first_max_iter: int | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise ProblemError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
+        for name in ("max_iter", "first_max_iter"):
+            v = getattr(self, name)
+            if name == "first_max_iter" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ProblemError(f"{name}: expected a positive integer, got {v!r}")
         for name in ("tol_step", "tol_decrease", "min_alpha"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or v < 0:
@@ -127,7 +135,7 @@ class SQPOptions:
             raise ProblemError(f"trust_radius: expected a positive number or None, got {self.trust_radius!r}")
 
 
-def rti_options(qps: int = 1, *, safeguard: bool = True) -> SQPOptions:
+def rti_options(qps: int = 1, *, safeguard: bool = True, first_max_iter: int | None = 10) -> SQPOptions:
     r"""The real-time-iteration (RTI) mode of :class:`SQPSolver`: one linearisation and one QP per step.
 
     At control step ``k`` the previous plan :math:`U_{k-1}` is shifted by one stage (its last input
@@ -169,7 +177,8 @@ def rti_options(qps: int = 1, *, safeguard: bool = True) -> SQPOptions:
     """
     if isinstance(qps, bool) or qps not in (1, 2):
         raise ProblemError(f"qps: expected 1 or 2 QPs per real-time iteration, got {qps!r}")
-    return SQPOptions(max_iter=qps, tol_step=0.0, tol_decrease=0.0, line_search=bool(safeguard), min_alpha=0.25)
+    return SQPOptions(max_iter=qps, tol_step=0.0, tol_decrease=0.0, line_search=bool(safeguard), min_alpha=0.25,
+                      first_max_iter=first_max_iter)
 
 
 def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
@@ -306,7 +315,9 @@ class SQPSolver:
             # a trust region set after construction: the QP needs a row for every input box
             backend, options = self._qp_args
             self.qp = MPCSolver(_qp_problem(pb, opt), backend, options=options, form=self.form)  # type: ignore[arg-type]
+        cold = u_init is None and self._last is None
         u = self._initial(st, u_init)
+        max_iter = opt.first_max_iter if cold and opt.first_max_iter is not None else opt.max_iter
         args = (st.y_past, st.u_past, st.d_past)
         y = self.model.rollout(*args, u, st.d)
         J = mpc_objective(pb, st, u, y)
@@ -319,7 +330,7 @@ class SQPSolver:
             radius0 = np.where(np.isfinite(span), opt.trust_radius * span, opt.trust_radius) if opt.trust_relative \
                 else np.full_like(u, opt.trust_radius)
             radius = radius0.copy()
-        for it in range(1, opt.max_iter + 1):
+        for it in range(1, max_iter + 1):
             t0 = time.perf_counter()
             lin = self.model.linearize(*args, u, st.d)
             t_lin += time.perf_counter() - t0

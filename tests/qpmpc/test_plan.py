@@ -102,6 +102,18 @@ def test_rti_on_a_linear_model_is_the_qp_solution() -> None:
 def test_rti_options_are_checked() -> None:
     with pytest.raises(ProblemError, match="qps: expected 1 or 2"):
         rti_options(3)
+    with pytest.raises(ProblemError, match="first_max_iter: expected a positive integer"):
+        rti_options(first_max_iter=0)
+
+
+def test_rti_starts_cold_with_more_iterations() -> None:
+    """A cold solve (no previous plan, no u_init) runs up to first_max_iter iterations, later ones one."""
+    pb = _problem(M)
+    rti = SQPSolver(pb, Toy(), "clarabel", sqp=rti_options(first_max_iter=5))
+    first = rti.solve(DATA)
+    assert 1 < first.iterations <= 5
+    assert rti.solve(DATA).iterations == 1
+    assert SQPSolver(pb, Toy(), "clarabel", sqp=rti_options(first_max_iter=None)).solve(DATA).iterations == 1
 
 
 def test_rti_planner_by_name() -> None:
