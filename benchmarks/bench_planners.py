@@ -2,7 +2,8 @@
 
 For each case (``bestest_air``, ``multizone_office_simple_air``) and surrogate kind (``linear``,
 ``mlp``, ``lstm``) one closed loop on the embedded emulator is driven by our default planner
-(``qp-clarabel`` for a linear surrogate, whose QP is exact; ``rti2-clarabel`` otherwise: two real-time iterations); at every step
+(``qp-clarabel`` for a linear surrogate, whose QP is exact; ``rti2-clarabel`` otherwise: two real-time
+iterations); at every step
 every planner solves the same step data from the same warm start (the driver's previous plan shifted
 by one step), and its plan's true objective (nonlinear rollout, :func:`qpmpc.sqp.mpc_objective`) and
 wall time are kept. The baselines run twice where that differs: SLSQP as configured today
@@ -171,8 +172,8 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
             "objective_mean": float(np.mean(J[n][fin])) if fin.any() else math.nan,
             "le_better_baseline": float(np.mean(J[n] <= Jb + 1e-9 * np.abs(Jb) + 1e-12)),
             "le_sqp": float(np.mean(J[n] <= J[sqp] + 1e-9 * np.abs(J[sqp]) + 1e-12)) if sqp else math.nan,
-            "rel_gap_vs_sqp_median": float(np.median(gap[np.isfinite(gap)])) if gap is not None and np.isfinite(gap).any()
-            else math.nan,
+            "rel_gap_vs_sqp_median": float(np.median(gap[np.isfinite(gap)]))
+            if gap is not None and np.isfinite(gap).any() else math.nan,
             "failed_steps": int((~fin).sum())})
     return with_roles(rows)
 
@@ -182,7 +183,8 @@ def with_roles(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     steps (``le_better_baseline``, a failed step counting as no win), ties to the lower mean objective."""
     out = [dict(r) for r in rows]
     for case, kind in dict.fromkeys((r["case"], r["kind"]) for r in out):
-        base = [r for r in out if r["case"] == case and r["kind"] == kind and r["role"] in ("baseline", "better baseline")]
+        base = [r for r in out
+                if r["case"] == case and r["kind"] == kind and r["role"] in ("baseline", "better baseline")]
         for r in base:
             r["role"] = "baseline"
         mean = lambda r: r["objective_mean"] if math.isfinite(r["objective_mean"]) else math.inf
@@ -207,7 +209,8 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         rs = [r for r in rows if r["case"] == case and r["kind"] == kind]
         ours = next(r for r in rs if r["role"] == "default")
         better = next(r for r in rs if r["role"] == "better baseline")
-        fastest = min((r for r in rs if r["role"] in ("baseline", "better baseline")), key=lambda r: r["time_median_ms"])
+        fastest = min((r for r in rs if r["role"] in ("baseline", "better baseline")),
+                      key=lambda r: r["time_median_ms"])
         out.append({"case": case, "kind": kind, "default": ours["planner"], "median_ms": ours["time_median_ms"],
                     "better_baseline": better["planner"], "better_median_ms": better["time_median_ms"],
                     "speedup": better["time_median_ms"] / ours["time_median_ms"],
@@ -299,7 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             w.writeheader()
             w.writerows(rows)
         wall = time.perf_counter() - t0
-        args.out.with_suffix(".json").write_text(json.dumps({"command": command, "wall_s": round(wall, 1)}, indent=1) + "\n")
+        meta = {"command": command, "wall_s": round(wall, 1)}
+        args.out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
         args.out.with_suffix(".md").write_text(markdown(rows, command, wall))
     print("\n".join(tail(rows)))
     return 0

@@ -271,7 +271,8 @@ class _Phi:
 
 def _g_forward(L: _LSTMLayers, coef: NDArray[Any], bc: NDArray[Any], sf: NDArray[Any], D: NDArray[Any],
                Gout: NDArray[Any], m: int, phi: _Phi, phi_rows: int) -> tuple[NDArray[Any], NDArray[Any]]:
-    """Forward tangents of ``u[s]``, ``s < m``, through states ``1..m``; writes ``Gout[k < m]``, returns ``(dH, dC)``."""
+    """Forward tangents of ``u[s]``, ``s < m``, through states ``1..m``; writes ``Gout[k < m]``; returns ``(dH, dC)``.
+    """
     hs, dt = L.hs, Gout.dtype
     nu = L.Wxu.shape[0]
     WhT, Wxu3 = L.WhT, L.Wxu.reshape(nu, 4, hs)

@@ -58,9 +58,9 @@ def test_rti_is_one_linearisation_and_one_qp() -> None:
     plan = rti.solve(DATA, u_init=u0)
     assert calls["lin"] == 1 and plan.iterations == 1
     # the plan is the QP's solution on the linearisation at u0 (or u0 itself when that is no better)
-    qp = MPCSolver(pb, "clarabel").solve(StepData(DATA.y_past, DATA.u_past, DATA.d_forecast,
-                                                   model=toy.linearize(np.asarray(DATA.y_past), np.asarray(DATA.u_past),
-                                                                       np.zeros((0, 1)), u0, np.asarray(DATA.d_forecast))))
+    lin = toy.linearize(np.asarray(DATA.y_past), np.asarray(DATA.u_past), np.zeros((0, 1)), u0,
+                        np.asarray(DATA.d_forecast))
+    qp = MPCSolver(pb, "clarabel").solve(StepData(DATA.y_past, DATA.u_past, DATA.d_forecast, model=lin))
     st = ResolvedStep.from_data(pb, DATA)
     J0 = mpc_objective(pb, st, u0, toy.rollout(st.y_past, st.u_past, st.d_past, u0, st.d))
     u_qp = np.clip(qp.u, st.u_min, st.u_max)
