@@ -8,7 +8,7 @@ lags (an LSTM) is linearised instead into a :class:`~qpmpc.prediction.Prediction
 warm-started) gives a candidate plan; a backtracking line search on the true objective
 (nonlinear rollout, exact L1 comfort penalty ``γ·max(y_lo-y, y-y_hi, 0) + ½ρ·(·)²``) globalises
 it, optionally inside a trust region ``|U - Ū| ≤ Δ``. One iteration per control step is the
-real-time-iteration mode (``SQPOptions(max_iter=1)``).
+real-time-iteration mode (:func:`rti_options`: one linearisation and one QP per control step).
 
 The surrogate enters through the numpy-only :class:`Linearizable` protocol, so qpmpc never
 imports torch.
@@ -26,12 +26,13 @@ from numpy.typing import NDArray
 from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
 from qpmpc.options import SolverOptions
+from qpmpc.plan import PlanResult, Timings
 from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
 from qpmpc.solver import MPCSolver
 
-__all__ = ["ARXLinearizable", "Linearizable", "SQPOptions", "SQPResult", "SQPSolver", "mpc_objective"]
+__all__ = ["ARXLinearizable", "Linearizable", "SQPOptions", "SQPSolver", "mpc_objective", "rti_options"]
 
 
 @runtime_checkable
@@ -104,6 +105,9 @@ class SQPOptions:
         Adapt ``Δ`` within one solve: double it (up to 8× the start) after a full step that
         reached the boundary, halve it (down to 1/64) when the line search had to cut the step,
         and retry a rejected step with a halved ``Δ`` instead of stopping.
+    first_max_iter : int or None
+        Iteration cap of a cold solve (no ``u_init`` and no previous plan), e.g. a converged start
+        for the real-time iteration (:func:`rti_options`); ``None``: ``max_iter``.
     """
 
     max_iter: int = 10
@@ -114,10 +118,15 @@ class SQPOptions:
     trust_radius: float | None = None
     trust_relative: bool = False
     trust_adapt: bool = False
+    first_max_iter: int | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
-            raise ProblemError(f"max_iter: expected a positive integer, got {self.max_iter!r}")
+        for name in ("max_iter", "first_max_iter"):
+            v = getattr(self, name)
+            if name == "first_max_iter" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ProblemError(f"{name}: expected a positive integer, got {v!r}")
         for name in ("tol_step", "tol_decrease", "min_alpha"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or v < 0:
@@ -126,24 +135,50 @@ class SQPOptions:
             raise ProblemError(f"trust_radius: expected a positive number or None, got {self.trust_radius!r}")
 
 
-@dataclass(frozen=True, eq=False)
-class SQPResult:
-    """Outcome of one SQP solve: the plan, its true objective, and where the time went."""
+def rti_options(qps: int = 1, *, safeguard: bool = True, first_max_iter: int | None = 10) -> SQPOptions:
+    r"""The real-time-iteration (RTI) mode of :class:`SQPSolver`: one linearisation and one QP per step.
 
-    status: Status
-    u: NDArray[np.float64]
-    y: NDArray[np.float64]
-    objective: float
-    iterations: int
-    objectives: tuple[float, ...]
-    linearize_time_s: float
-    solve_time_s: float
-    total_time_s: float
-    message: str
+    At control step ``k`` the previous plan :math:`U_{k-1}` is shifted by one stage (its last input
+    repeated), :math:`\bar U = (u_{k-1}[1], \dots, u_{k-1}[N-1], u_{k-1}[N-1])`, clipped to the box.
+    The surrogate is linearised once along its rollout :math:`\bar Y = F(\bar U)` (an LTV-ARX model,
+    exact in value and first derivatives at :math:`(\bar U, \bar Y)`, or the prediction
+    :math:`Y \approx \bar Y + G (U - \bar U)` of an LSTM), and the QP of DESIGN §3 on that model is
+    solved once; its plan :math:`U^+` is the step's plan,
 
-    @property
-    def first_input(self) -> NDArray[np.float64]:
-        return self.u[0]
+    .. math::  U_k = U^+ = \arg\min_U\; J_{QP}(U;\, \bar U),
+
+    one Newton-type step of the SQP from the shifted plan (Diehl et al., 2005). As the plan moves
+    on by one stage per step, the iterations of SQP are spread over the control steps: the
+    linearisation point of step ``k+1`` is the (shifted) result of step ``k``'s QP. The QP keeps
+    its structure between steps (persistent backend, same sparsity pattern, values-only update,
+    warm start from the previous QP solution shifted by one stage), so a step costs one rollout,
+    one reverse pass of the surrogate (its linearisation), one QP update and solve, and one rollout
+    of :math:`U^+` for the true objective.
+
+    Parameters
+    ----------
+    qps : int
+        QPs per step (``2``: a second linearisation at :math:`U^+` and a second QP).
+    safeguard : bool
+        Accept the step :math:`\bar U + \alpha (U^+ - \bar U)` with the first :math:`\alpha \in
+        \{1, \tfrac12, \tfrac14\}` whose true objective :math:`J(U, F(U))` is below that of
+        :math:`\bar U` (one rollout per try, usually one); when none is, the step's plan is
+        :math:`\bar U`. ``False``: always the full step (the textbook RTI, no extra rollout beyond
+        the one that gives the plan's outputs and objective).
+
+    Returns
+    -------
+    SQPOptions
+
+    Examples
+    --------
+    >>> rti_options().max_iter, rti_options(2).max_iter, rti_options(safeguard=False).line_search
+    (1, 2, False)
+    """
+    if isinstance(qps, bool) or qps not in (1, 2):
+        raise ProblemError(f"qps: expected 1 or 2 QPs per real-time iteration, got {qps!r}")
+    return SQPOptions(max_iter=qps, tol_step=0.0, tol_decrease=0.0, line_search=bool(safeguard), min_alpha=0.25,
+                      first_max_iter=first_max_iter)
 
 
 def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
@@ -181,7 +216,7 @@ def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64],
         ys = y[:, list(pb.soft_outputs)]
         with np.errstate(invalid="ignore"):
             s = np.maximum(np.maximum(st.y_lo - ys, ys - st.y_hi), 0.0)
-        s = np.nan_to_num(s, nan=0.0, posinf=0.0)
+        s = np.where(np.isfinite(s), s, 0.0)  # NaN or +inf (an unbounded side): no penalty
         J += float(np.sum(st.gamma * s) + 0.5 * np.sum(pb.rho * s**2))
     if pb.y_min is not None:
         w = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))
@@ -267,8 +302,12 @@ class SQPSolver:
         hi = np.where(np.isfinite(st.u_max), st.u_max, np.inf)
         return np.clip(u, lo, hi)
 
-    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> SQPResult:
-        """Run SQP from ``u_init`` (default: the previous plan shifted by one step)."""
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> PlanResult:
+        """Run SQP from ``u_init`` (default: the previous plan shifted by one step).
+
+        Returns a :class:`~qpmpc.plan.PlanResult`: the plan, its rollout and true objective, the
+        objective after every accepted iterate, and the time in linearisations, QPs and in all.
+        """
         t_start = time.perf_counter()
         pb, opt = self.problem, self.sqp
         st = ResolvedStep.from_data(pb, data)
@@ -276,7 +315,9 @@ class SQPSolver:
             # a trust region set after construction: the QP needs a row for every input box
             backend, options = self._qp_args
             self.qp = MPCSolver(_qp_problem(pb, opt), backend, options=options, form=self.form)  # type: ignore[arg-type]
+        cold = u_init is None and self._last is None
         u = self._initial(st, u_init)
+        max_iter = opt.first_max_iter if cold and opt.first_max_iter is not None else opt.max_iter
         args = (st.y_past, st.u_past, st.d_past)
         y = self.model.rollout(*args, u, st.d)
         J = mpc_objective(pb, st, u, y)
@@ -289,7 +330,7 @@ class SQPSolver:
             radius0 = np.where(np.isfinite(span), opt.trust_radius * span, opt.trust_radius) if opt.trust_relative \
                 else np.full_like(u, opt.trust_radius)
             radius = radius0.copy()
-        for it in range(1, opt.max_iter + 1):
+        for it in range(1, max_iter + 1):
             t0 = time.perf_counter()
             lin = self.model.linearize(*args, u, st.d)
             t_lin += time.perf_counter() - t0
@@ -344,4 +385,6 @@ class SQPSolver:
                 message = "converged: objective decrease below tol_decrease"
                 break
         self._last = u
-        return SQPResult(status, u, y, J, it, tuple(history), t_lin, t_qp, time.perf_counter() - t_start, message)
+        timings = Timings(linearize_s=t_lin, qp_s=t_qp, total_s=time.perf_counter() - t_start)
+        return PlanResult(status=status, u=u, y=y, objective=J, iterations=it, timings=timings, message=message,
+                          objectives=tuple(history))

@@ -6,6 +6,10 @@
     :class:`~qpmpc.sqp.SQPSolver` on a nonlinear :class:`~qpmpc.sqp.Linearizable` model
     (its ``form`` attribute, if any, picks the QP form: ``condensed`` for prediction-matrix
     linearisations such as an LSTM's).
+``rti-<backend>``, ``rti2-<backend>``
+    The same :class:`~qpmpc.sqp.SQPSolver` in its real-time-iteration mode
+    (:func:`~qpmpc.sqp.rti_options`): one linearisation at the shifted previous plan and one QP
+    per step (``rti2``: a second linearisation and QP at the first QP's plan).
 ``gdm``, ``slsqp``
     The paper's baselines (:mod:`qpmpc.baselines`) on the same model.
 
@@ -31,12 +35,13 @@ from typing import Any
 from qpmpc.errors import ProblemError
 from qpmpc.options import SolverOptions
 from qpmpc.problem import MPCProblem
-from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions
+from qpmpc.sqp import ARXLinearizable, Linearizable, SQPOptions, rti_options
 
-__all__ = ["PAPER_SOLVERS", "QP_SOLVERS", "SQP_SOLVERS", "make_planner"]
+__all__ = ["PAPER_SOLVERS", "QP_SOLVERS", "RTI_SOLVERS", "SQP_SOLVERS", "make_planner"]
 
 QP_SOLVERS = ("qp-osqp", "qp-clarabel")
 SQP_SOLVERS = ("sqp-osqp", "sqp-clarabel")
+RTI_SOLVERS = ("rti-osqp", "rti-clarabel", "rti2-osqp", "rti2-clarabel")
 PAPER_SOLVERS = ("gdm", "slsqp")
 
 #: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
@@ -71,16 +76,18 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     Parameters
     ----------
     name : str
-        ``qp-<backend>``, ``sqp-<backend>``, ``gdm`` or ``slsqp``.
+        ``qp-<backend>``, ``sqp-<backend>``, ``rti-<backend>``, ``rti2-<backend>``, ``gdm`` or ``slsqp``.
     problem : MPCProblem
         For ``qp-*`` its model is the prediction model; for the others it fixes sizes, lags,
         weights and bounds (``dense_coefficients=True`` for SQP with an LTV linearisation).
     model : Linearizable, optional
-        Nonlinear model for ``sqp-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
+        Nonlinear model for ``sqp-*``, ``rti-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
     options : SolverOptions, optional
         QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
-        Default :data:`LOOP_SQP`.
+        Default :data:`LOOP_SQP` for ``sqp-*``. ``rti-*`` and ``rti2-*`` run :func:`~qpmpc.sqp.rti_options`
+        (one or two QPs) and take only the trust region (``trust_radius``, ``trust_relative``,
+        ``trust_adapt``) from ``sqp``.
     baseline_options : GDMOptions or SLSQPOptions, optional
     """
     if not isinstance(name, str):
@@ -94,15 +101,23 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
         from qpmpc.solver import MPCSolver
 
         return MPCSolver(problem, name[3:], options=opts)
-    if name.startswith("sqp-"):
+    if name.startswith(("sqp-", "rti-", "rti2-")):
         from qpmpc.sqp import SQPSolver
 
         form = getattr(lin, "form", "sparse")
         pb = problem if problem.dense_coefficients else replace(problem, dense_coefficients=True)
-        return SQPSolver(pb, lin, name[4:], options=opts, form=form, sqp=LOOP_SQP if sqp is None else sqp)
+        if name.startswith("sqp-"):
+            opt = LOOP_SQP if sqp is None else sqp
+        else:  # an RTI is its one or two QPs: of ``sqp`` only the trust region applies
+            opt = rti_options(2 if name.startswith("rti2-") else 1)
+            if sqp is not None:
+                opt = replace(opt, trust_radius=sqp.trust_radius, trust_relative=sqp.trust_relative,
+                              trust_adapt=sqp.trust_adapt)
+        return SQPSolver(pb, lin, backend, options=opts, form=form, sqp=opt)
     if name in PAPER_SOLVERS:
         from qpmpc.baselines import GDMSolver, SLSQPSolver
 
         cls = GDMSolver if name == "gdm" else SLSQPSolver
         return cls(problem, lin, baseline_options)
-    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'gdm' or 'slsqp', got {name!r}")
+    raise ProblemError(f"name: expected 'qp-<backend>', 'sqp-<backend>', 'rti-<backend>', 'rti2-<backend>', 'gdm' or "
+                       f"'slsqp', got {name!r}")
