@@ -2,7 +2,10 @@
 
 A :class:`CaseSpec` is built from BOPTEST's own metadata vendored in ``cases/data/<case>/``
 (``config.json``, ``days.json``, ``kpis.json`` and the exact ``/inputs``, ``/measurements``,
-``/forecast_points`` payloads) plus what the MPC drives (DESIGN.md section 7).
+``/forecast_points`` payloads) plus what the MPC drives (docs/design.md, "The cases").
+
+Further cases (your own building) join through :mod:`cases.registry`: :func:`get_spec` and
+:func:`list_cases` read the two built-in cases and every registered one.
 
 Example
 -------
@@ -21,7 +24,7 @@ Example
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
@@ -36,7 +39,11 @@ __all__ = [
     "WEATHER_POINTS",
     "get_spec",
     "list_cases",
+    "YEAR_S",
 ]
+
+#: Seconds of a (non-leap) simulation year: times are seconds since 1 January 00:00.
+YEAR_S = 365 * 86400.0
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -105,18 +112,19 @@ class ComfortSignal:
         Zone temperature measurement (K).
     lower_bound, upper_bound : str
         Forecast points of the comfort band (``LowerSetp[z]``, ``UpperSetp[z]``, K).
-    co2_measurement : str
-        Zone CO2 measurement (ppm), bounded above by ``co2_upper_bound``.
-    co2_upper_bound : str
-        Forecast point ``UpperCO2[z]`` (ppm).
+    co2_measurement : str or None
+        Zone CO2 measurement (ppm), bounded above by ``co2_upper_bound``; ``None`` for a case
+        without CO2 (a registered case may have none).
+    co2_upper_bound : str or None
+        Forecast point ``UpperCO2[z]`` (ppm), ``None`` without CO2.
     """
 
     zone: str
     measurement: str
     lower_bound: str
     upper_bound: str
-    co2_measurement: str
-    co2_upper_bound: str
+    co2_measurement: str | None = None
+    co2_upper_bound: str | None = None
 
 
 @dataclass(frozen=True)
@@ -164,6 +172,17 @@ class CaseSpec:
     output_bounds : Mapping[str, tuple[float, float]]
         Constant bounds of non-comfort outputs (K), e.g. multizone ``hvac_reaAhu_TSup_y`` in
         [5, 20] degC as in the paper; comfort bounds come from the forecast points instead.
+    price_points : Mapping[str, Mapping[str, str]]
+        Power source -> electricity price scenario (``constant``, ``dynamic``,
+        ``highly_dynamic``) -> forecast point of its price (currency/kWh); read through
+        :meth:`price_point`. BOPTEST's: ``PriceElectricPower<Scenario>``, ``Price<Source>``.
+    start_window_s : tuple of float
+        ``(first, last)`` times (s of the year) within which data-generation trajectories and
+        closed loops without a scenario ``time_period`` run (a season); the whole year for the
+        BOPTEST cases.
+    emulator : str or None
+        ``"module:factory"`` of the case's emulator factory (a registered case from a case
+        file); ``None`` for the built-in cases (:func:`cases.emulators.make_emulator`).
     """
 
     name: str
@@ -186,6 +205,26 @@ class CaseSpec:
     outputs: tuple[str, ...]
     disturbances: tuple[str, ...]
     output_bounds: Mapping[str, tuple[float, float]]
+    price_points: Mapping[str, Mapping[str, str]] = field(default_factory=lambda: MappingProxyType({}))
+    start_window_s: tuple[float, float] = (0.0, YEAR_S)
+    emulator: str | None = None
+
+    def price_point(self, source: str, scenario: str = "constant") -> str:
+        """Forecast point of the price of power ``source`` under electricity price ``scenario``.
+
+        Raises
+        ------
+        ValueError
+            Unknown source, or a scenario the case has no price for (the message lists both).
+        """
+        if source not in self.price_points:
+            raise ValueError(f"source: expected a priced power source of {self.name} "
+                             f"{list(self.price_points)}, received {source!r}")
+        by_scenario = self.price_points[source]
+        if scenario not in by_scenario:
+            raise ValueError(f"electricity_price: expected one of {list(by_scenario)} for {source} of "
+                             f"{self.name}, received {scenario!r}")
+        return by_scenario[scenario]
 
     @property
     def data_dir(self) -> Path:
@@ -227,14 +266,14 @@ def _control_inputs(name: str) -> tuple[str, ...]:
     return tuple(per_zone) + ("hvac_oveAhu_yHea_u", "hvac_oveAhu_yCoo_u")
 
 
-@lru_cache(maxsize=None)
 def get_spec(name: str) -> CaseSpec:
-    """Return the :class:`CaseSpec` of a BOPTEST test case.
+    """Return the :class:`CaseSpec` of a test case: a built-in BOPTEST case or a registered one.
 
     Parameters
     ----------
     name : str
-        ``"bestest_air"`` or ``"multizone_office_simple_air"``.
+        ``"bestest_air"``, ``"multizone_office_simple_air"`` or a case registered with
+        :func:`cases.registry.register_case` (or loaded from a case file).
 
     Returns
     -------
@@ -250,8 +289,28 @@ def get_spec(name: str) -> CaseSpec:
     >>> get_spec("multizone_office_simple_air").area_m2
     1662.66
     """
+    from cases.registry import registered_spec
+
+    spec = registered_spec(name)
+    if spec is not None:
+        return spec
     if name not in _CASES:
-        raise ValueError(f"name: expected one of {list(_CASES)}, received {name!r}")
+        raise ValueError(f"name: expected one of {list(list_cases())}, received {name!r}")
+    return _builtin_spec(name)
+
+
+_SCENARIOS: tuple[str, ...] = ("constant", "dynamic", "highly_dynamic")
+_SUFFIX = {"constant": "Constant", "dynamic": "Dynamic", "highly_dynamic": "HighlyDynamic"}
+
+
+def _boptest_prices(sources: tuple[str, ...]) -> dict[str, Mapping[str, str]]:
+    """BOPTEST's price points: ``PriceElectricPower<Scenario>``, otherwise ``Price<Source>``."""
+    return {src: _freeze({sc: ("PriceElectricPower" + _SUFFIX[sc] if src == "ElectricPower" else "Price" + src)
+                          for sc in _SCENARIOS}) for src in sources}
+
+
+@lru_cache(maxsize=None)
+def _builtin_spec(name: str) -> CaseSpec:
     d = DATA_DIR / name
     config = _load_json(d / "config.json")
     days = _load_json(d / "days.json")
@@ -316,9 +375,12 @@ def get_spec(name: str) -> CaseSpec:
         outputs=zone_outputs + powers + extra,
         disturbances=disturbances,
         output_bounds=_freeze(output_bounds),
+        price_points=_freeze(_boptest_prices(tuple(power))),
     )
 
 
 def list_cases() -> tuple[str, ...]:
-    """Names of the available test cases."""
-    return _CASES
+    """Names of the available test cases: the built-in BOPTEST cases, then the registered ones."""
+    from cases.registry import registered_cases
+
+    return _CASES + tuple(n for n in registered_cases() if n not in _CASES)

@@ -400,14 +400,19 @@ class GenerationConfig:
         return out
 
     def start_times(self) -> NDArray[np.float64]:
-        """``(K,)`` start times (s of the year): stratified over the days that fit a whole trajectory."""
+        """``(K,)`` start times (s of the year): stratified over the days of the case's start window
+        (``CaseSpec.start_window_s``, the whole year for BOPTEST) that fit a whole trajectory."""
+        from cases.specs import get_spec
+
         step = self.resolved()["step_s"]
         duration = self.n_steps * step
-        span = max(365 * 86400.0 - duration - self.warmup_s, 86400.0)
+        first, last = get_spec(self.case).start_window_s  # the case's season (default the whole year)
+        first = max(float(first), self.warmup_s)
+        span = max(float(last) - duration - first, 86400.0)
         rng = np.random.default_rng([int(self.seed), 2**31 - 1])
         xi = rng.uniform(size=self.n_trajectories)
         k = np.arange(self.n_trajectories)
-        start = self.warmup_s + (k + xi) * span / self.n_trajectories
+        start = first + (k + xi) * span / self.n_trajectories
         return np.floor(start / step) * step
 
     def splits(self) -> tuple[str, ...]:
@@ -565,8 +570,9 @@ def _batch_simulator(case: str, config: Mapping[str, Any]) -> Any | None:
     """A lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``) when
     its physics has one and every generated signal is one of its output columns, else None."""
     from cases.emulators import available_emulators, make_emulator
+    from cases.registry import registered_spec
 
-    if case not in available_emulators():
+    if case not in available_emulators() or registered_spec(case) is not None:  # a registered case: one by one
         return None
     emu = make_emulator(case)
     make = getattr(emu.physics, "batch", None)

@@ -33,7 +33,10 @@ def _physics_class(name: str) -> type:
 
 
 def available_emulators() -> tuple[str, ...]:
-    """Test cases whose embedded physics can be imported."""
+    """Test cases whose embedded physics can be imported, then the registered cases with an
+    emulator factory (:mod:`cases.registry`)."""
+    from cases.registry import has_emulator_factory, registered_cases
+
     out = []
     for name in _PHYSICS:
         try:
@@ -41,16 +44,18 @@ def available_emulators() -> tuple[str, ...]:
         except (ImportError, AttributeError):
             continue
         out.append(name)
+    out += [n for n in registered_cases() if has_emulator_factory(n)]
     return tuple(out)
 
 
 def make_emulator(name: str) -> EmbeddedEmulator:
-    """Embedded emulator of a BOPTEST test case, in BOPTEST's post-``select`` state.
+    """Emulator of a test case, in BOPTEST's post-``select`` state: the embedded emulator of a
+    built-in BOPTEST case, or what a registered case's factory returns (:mod:`cases.registry`).
 
     Parameters
     ----------
     name : str
-        Test-case name.
+        Test-case name (:func:`cases.specs.list_cases`).
 
     Raises
     ------
@@ -59,6 +64,14 @@ def make_emulator(name: str) -> EmbeddedEmulator:
     NotImplementedError
         Known test case whose physics is not available yet (e.g. the multizone case).
     """
+    from cases.registry import emulator_factory, registered_spec
+
+    if registered_spec(name) is not None:
+        factory = emulator_factory(name)
+        if factory is None:
+            raise NotImplementedError(f"registered case {name!r} has no emulator factory; register one "
+                                      "(register_case(spec, factory), 'emulator' in its case file or --emulator)")
+        return factory()  # type: ignore[no-any-return]
     if name not in list_cases():
         raise ValueError(f"name: expected one of {list(list_cases())}, received {name!r}")
     if name not in _PHYSICS:

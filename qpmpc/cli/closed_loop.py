@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from qpmpc.cli._common import add_command, positive_float, unit_float
+from qpmpc.cli._common import add_case_arguments, add_command, positive_float, resolve_cases, unit_float
 from qpmpc.cli.run import add_nonlinear_arguments
 
 __all__ = ["CASES", "QUICK_DAYS", "Reference", "Settings", "main", "register", "run_benchmark", "tables"]
@@ -194,7 +194,7 @@ def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The flags of ``qpmpc bench closed-loop``."""
     ap.add_argument("--quick", action="store_true", help=f"small data and networks, {QUICK_DAYS:g} day of each case")
-    ap.add_argument("--cases", nargs="+", default=list(CASES), help="BOPTEST test cases")
+    add_case_arguments(ap, cases=True)
     ap.add_argument("--days", type=positive_float, default=None,
                     help=f"days of each period (default 14; quick {QUICK_DAYS:g})")
     ap.add_argument("--period", default="peak_heat_day", help="BOPTEST time period of every case")
@@ -231,11 +231,7 @@ def settings_from(args: argparse.Namespace, ap: argparse.ArgumentParser) -> Sett
         if not sep or not sep2 or kind_ not in KINDS or not Path(path).exists():
             ap.error(f"--model: expected CASE:KIND=PATH with KIND in {list(KINDS)} and an existing file, got {spec!r}")
         pretrained[(case_, kind_)] = Path(path)
-    from cases.specs import list_cases
-
-    bad = [c for c in args.cases if c not in list_cases()]
-    if bad:
-        ap.error(f"--cases: expected names among {list(list_cases())}, got {bad}")
+    resolve_cases(args, ap, list(CASES))
     return Settings.preset(args.quick, cases=args.cases, period=args.period, days=args.days, price=args.price,
                            kinds=args.kinds, models_dir=args.models_dir, out_dir=args.out,
                            offset_gain=args.offset_gain, trust_radius=args.trust_radius, pretrained=pretrained,

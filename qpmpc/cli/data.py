@@ -7,7 +7,7 @@ import os
 import sys
 from typing import Any
 
-from qpmpc.cli._common import add_command, nonnegative_float, positive_float, positive_int
+from qpmpc.cli._common import add_case_arguments, add_command, nonnegative_float, positive_float, positive_int, resolve_case
 
 __all__ = ["register"]
 
@@ -53,10 +53,10 @@ def register(sub: Any) -> None:
         help="random-excitation training data from an emulator",
         description="Generate a surrogate training dataset: trajectories of random inputs (uniform in each "
                     "input's box, held for a random number of steps) on an embedded emulator or a BOPTEST "
-                    "service, start days stratified over the year, split into train/val/test by trajectory.",
+                    "service, start days stratified over the case's start window (the year for BOPTEST), split into train/val/test by trajectory.",
         epilog=_EPILOG,
     )
-    p.add_argument("--case", default="bestest_air", help="BOPTEST test case")
+    add_case_arguments(p)
     p.add_argument("--trajectories", type=positive_int, default=g["n_trajectories"], metavar="K",
                    help="number of trajectories (paper: 120 for bestest_air, 600 for multizone_office_simple_air)")
     p.add_argument("--steps", type=positive_int, default=g["n_steps"], metavar="T",
@@ -106,10 +106,7 @@ def _collect(args: argparse.Namespace) -> int:
     if args.url is None and args.timeout_s is not None:
         ap.error(f"--timeout-s: only applies with --url, received {args.timeout_s:g} without --url")
 
-    from cases.specs import list_cases
-
-    if args.case not in list_cases():
-        ap.error(f"--case: expected one of {list(list_cases())}, received {args.case!r}")
+    resolve_case(args, ap)
 
     from concurrent.futures import Executor, ThreadPoolExecutor
 

@@ -8,8 +8,10 @@ from pathlib import Path
 from typing import Any
 
 from qpmpc.cli._common import (
+    add_case_arguments,
     add_command,
     fmt,
+    load_case_arguments,
     nonnegative_float,
     nonnegative_int,
     positive_float,
@@ -95,6 +97,7 @@ def register(sub: Any) -> None:
     t.add_argument("--time-of-day", action="store_true",
                    help="add the clock disturbances tod_sin, tod_cos (cases.clock) to a dataset recorded without them")
     t.add_argument("--quiet", action="store_true", help="no per-epoch progress on stderr")
+    add_case_arguments(t, emulator=False, name=False)
 
     e = add_command(
         sub, "evaluate", handler=_evaluate,
@@ -107,6 +110,7 @@ def register(sub: Any) -> None:
     e.add_argument("--data", required=True, metavar="PATH",
                    help="dataset folder from qpmpc collect (its dataset.npz) or a dataset .npz file")
     e.add_argument("--horizon", type=positive_int, default=_EVAL_HORIZON, metavar="H", help="rollout steps")
+    add_case_arguments(e, emulator=False, name=False)
     e.add_argument("--stride", type=positive_int, default=1, help="distance between window starts")
     e.add_argument("--units", choices=("model", "minmax"), default="model",
                    help="model: each model's normalisation; minmax: errors divided by each output's range over "
@@ -161,6 +165,7 @@ def _train(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else None
     if out is not None and out.is_dir():
         ap.error(f"--out: expected a file path such as model.pt, received the folder {args.out!r}")
+    load_case_arguments(args, ap)  # a dataset of a case of your own names it
     ds = _dataset(ap, args.data)
     if args.time_of_day:
         from surrogates.data import with_time_of_day
@@ -220,6 +225,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     for text in args.models:
         if not Path(text).is_file():
             ap.error(f"MODEL.pt: expected a model file saved by qpmpc train, received {text!r} (not found)")
+    load_case_arguments(args, ap)  # a dataset of a case of your own names it
     ds = _dataset(ap, args.data)
 
     from surrogates.errors import SurrogateError

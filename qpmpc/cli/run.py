@@ -10,11 +10,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from qpmpc.cli._common import add_command, fmt, nonnegative_float, positive_float, positive_int, unit_float
+from qpmpc.cli._common import (
+    add_case_arguments,
+    add_command,
+    fmt,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    resolve_case,
+    unit_float,
+)
 
 if TYPE_CHECKING:
     from cases.interface import Emulator
@@ -27,7 +37,8 @@ _KPI_ROWS = (("ener_tot", "energy (kWh/m²)"), ("cost_tot", "cost (/m²)"), ("td
 _EPILOG = """\
 examples:
   qpmpc run --days 2                          # default linear surrogate, QP-MPC vs the baseline
-  qpmpc run --model models/mlp.pt --planner sqp-osqp --horizon 24"""
+  qpmpc run --model models/mlp.pt --planner sqp-osqp --horizon 24
+  qpmpc run --case-file my_building.toml --start-day 20 --days 1   # a building of your own"""
 
 
 def add_nonlinear_arguments(ap: argparse.ArgumentParser) -> None:
@@ -48,7 +59,7 @@ def register(sub: Any) -> None:
     """Add ``run``."""
     ap = add_command(sub, "run", handler=_run, help="closed-loop MPC on a BOPTEST case (qpmpc.loop)",
                      description=(__doc__ or "").strip(), epilog=_EPILOG)
-    ap.add_argument("--case", default="bestest_air", help="BOPTEST test case")
+    add_case_arguments(ap)
     ap.add_argument("--model", default=None, metavar="PT",
                     help="saved surrogate (qpmpc train); default: a linear ARX surrogate collected and fitted on the "
                          "embedded case, cached in --models-dir")
@@ -57,6 +68,11 @@ def register(sub: Any) -> None:
     add_planner_argument(ap, "qp-<backend> (linear model), sqp-<backend>, gdm or slsqp; default qp-clarabel for a "
                              "linear model, sqp-clarabel otherwise")
     ap.add_argument("--period", default="peak_heat_day", help="BOPTEST time period (7-day warmup + 14-day test)")
+    ap.add_argument("--start-day", type=_day_of_year, default=None, metavar="DAY",
+                    help="start on this day of the year (1-based, fractions allowed) instead of a --period; default "
+                         "for a case without scenario periods: the first day of its start window")
+    ap.add_argument("--warmup-days", type=nonnegative_float, default=1.0, metavar="DAYS",
+                    help="warmup under the building's own control before a --start-day run")
     ap.add_argument("--price", default="dynamic", choices=("constant", "dynamic", "highly_dynamic"),
                     help="BOPTEST electricity price scenario")
     ap.add_argument("--days", type=positive_float, default=None, help="days to run (default: the whole 14-day test)")
@@ -74,6 +90,34 @@ def register(sub: Any) -> None:
     ap.add_argument("--no-baseline", action="store_true", help="skip the baseline-controller run")
     ap.add_argument("--no-plot", action="store_true", help="do not write control.png")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _day_of_year(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a day of the year in [1, 366), received {text!r}") from None
+    if not 1.0 <= v < 366.0:
+        raise argparse.ArgumentTypeError(f"expected a day of the year in [1, 366), received {text!r}")
+    return v
+
+
+def _start(args: argparse.Namespace, ap: argparse.ArgumentParser) -> tuple[str | None, float | None, str]:
+    """``(time_period, start_time_s, label)`` of the run: a scenario period of the case, or a start day
+    (``--start-day``, else the first day of the start window of a case without periods)."""
+    from cases.specs import get_spec
+
+    spec = get_spec(args.case)
+    if args.start_day is not None:
+        return None, (args.start_day - 1.0) * 86400.0, f"day{args.start_day:g}"
+    if args.period in spec.days or (args.url and not spec.days):
+        return args.period, None, args.period
+    if spec.days:
+        ap.error(f"--period: expected one of the time periods of {args.case} {list(spec.days)}, "
+                 f"received {args.period!r} (or give --start-day)")
+    first = max(spec.start_window_s[0], args.warmup_days * 86400.0)
+    start = float(math.ceil(first / 86400.0) * 86400.0)
+    return None, start, f"day{start / 86400.0 + 1:g}"
 
 
 def _emulator(args: argparse.Namespace) -> Emulator:
@@ -94,6 +138,8 @@ def _run(args: argparse.Namespace) -> int:
     from qpmpc.loop.runner import run_baseline, run_closed_loop
     from surrogates.pipeline import default_surrogate, planning_model
 
+    resolve_case(args, args.parser)
+    period, start_s, where = _start(args, args.parser)
     progress = not args.quiet
     if args.model:
         from surrogates import Surrogate
@@ -117,19 +163,22 @@ def _run(args: argparse.Namespace) -> int:
     except ProblemError as exc:
         print(f"qpmpc run: error: {exc}", file=sys.stderr)
         return 2
-    steps = None if args.days is None else max(1, int(round(args.days * 86400.0 / args.step)))
+    days = args.days if args.days is not None or period is not None else 1.0  # a start day: one day by default
+    steps = None if days is None else max(1, int(round(days * 86400.0 / args.step)))
     label = f"{surrogate.config.kind} {planner}"
-    out = Path(args.out or f"runs/{args.case}-{args.period}-{planner}")
-    res = run_closed_loop(_emulator(args), f, ctl, time_period=args.period, steps=steps, name=label, progress=progress,
-                          offset_gain=args.offset_gain)
+    out = Path(args.out or f"runs/{args.case}-{where}-{planner}")
+    start = {"time_period": period} if period is not None else {"start_time_s": start_s,
+                                                                 "warmup_s": args.warmup_days * 86400.0}
+    res = run_closed_loop(_emulator(args), f, ctl, steps=steps, name=label, progress=progress,
+                          offset_gain=args.offset_gain, **start)
     res.save(out / "mpc")
     runs = [res]
     base = None
     if not args.no_baseline:
-        base = run_baseline(_emulator(args), f, time_period=args.period, steps=steps, progress=progress)
+        base = run_baseline(_emulator(args), f, steps=steps, progress=progress, **start)
         base.save(out / "baseline")
         runs.insert(0, base)
-    print(f"{args.case} · {args.period} · price {args.price} · {res.steps} steps of {args.step:g} s")
+    print(f"{args.case} · {where} · price {args.price} · {res.steps} steps of {args.step:g} s")
     if f.fixed_inputs:
         print("held constant as in the surrogate's data: " + ", ".join(f"{n}={v:g}" for n, v in f.fixed_inputs))
     print(f"{'KPI':<28}{label:>20}" + (f"{'baseline':>14}" if base else ""))

@@ -436,10 +436,12 @@ def formulate(
     missing = [c.measurement for c in spec.comfort if c.measurement not in ys]
     if missing:
         raise ProblemError(f"outputs: expected every zone temperature of {case} among the outputs, missing {missing}")
-    suffix = _PRICE_SUFFIX[electricity_price]
     price_of = {}
     for source, sigs in spec.power_signals.items():
-        point = "PriceElectricPower" + suffix if source == "ElectricPower" else "Price" + source
+        try:
+            point = spec.price_point(source, electricity_price)
+        except ValueError as exc:
+            raise ProblemError(str(exc)) from None
         for s in sigs:
             price_of[s] = point
     soft: list[SoftBound] = []
