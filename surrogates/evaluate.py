@@ -11,7 +11,10 @@ scale from the training trajectories, :class:`~surrogates.Normalizer`), or in mi
 
     \mathrm{MSE}_H = \frac{1}{|W| H n_y} \sum_{w \in W} \sum_{h=1}^{H} \lVert z(\hat y_w[t_w+h]) - z(y_w[t_w+h]) \rVert^2
 
-Tables report ``MSE x 1e5`` like the paper's Tables 1-2.
+Tables report ``MSE x 1e5`` like the paper's Tables 1-2. The same rollouts in **physical units**
+(:func:`physical_errors`, :func:`format_physical`): per output, the root-mean-square error in the
+output's own unit (K for temperatures, so a kelvin error is a °C error; W for powers) at chosen
+steps of the horizon and over all of it.
 
 Command line (:mod:`qpmpc.cli.surrogates`; ``qpmpc surrogates`` is the same)::
 
@@ -35,8 +38,8 @@ from surrogates.errors import SurrogateError
 from surrogates.models import SurrogateConfig
 from surrogates.training import TrainConfig, make_windows
 
-__all__ = ["evaluate", "evaluation_table", "format_per_output", "format_table", "lag_study", "output_ranges",
-           "per_output", "plot_predictions", "rollout_errors", "rollout_mse"]
+__all__ = ["evaluate", "evaluation_table", "format_per_output", "format_physical", "format_table", "lag_study",
+           "output_ranges", "per_output", "physical_errors", "plot_predictions", "rollout_errors", "rollout_mse"]
 
 
 def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
@@ -183,6 +186,52 @@ def per_output(model: Any, dataset: TrajectoryDataset, split: str = "test", hori
             "share": po / tot if tot > 0 else np.zeros_like(po), "per_step": e.mean(axis=1)}
 
 
+def physical_errors(model: Any, dataset: TrajectoryDataset, split: str = "test", horizon: int = 40,
+                    stride: int = 1) -> dict[str, Any]:
+    """Rollout errors of one split in physical units: per output, the RMSE in the output's unit.
+
+    Same windows as :func:`rollout_errors`, with the error taken in the dataset's units (scale 1).
+
+    Returns
+    -------
+    dict
+        ``{"outputs": names, "units": units (the dataset's, "" when unknown), "rmse": (ny,) RMSE
+        over the horizon, "rmse_step": (horizon, ny) RMSE at each step}``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
+    >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "test"),
+    ...                        ("y",), ("u",), (), units={"y": "K"})
+    >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
+    >>> r = physical_errors(m, ds, horizon=5)
+    >>> r["units"], bool(r["rmse"][0] < 1e-4)
+    (('K',), True)
+    """
+    if split not in dataset.split:
+        raise SurrogateError(f"split: expected one of {sorted(set(dataset.split))}, received {split!r}")
+    ones = np.ones(len(model.output_names_))
+    e = rollout_errors(model, dataset.select(split), horizon, stride, scale=ones)
+    units = tuple(str(dataset.units.get(n, "")) for n in model.output_names_)
+    return {"outputs": tuple(model.output_names_), "units": units, "rmse": np.sqrt(e.mean(axis=0)),
+            "rmse_step": np.sqrt(e)}
+
+
+def format_physical(result: dict[str, Any], title: str = "", steps: Sequence[int] = (1, 10, 40)) -> str:
+    """Markdown table of :func:`physical_errors`: one row per output, RMSE in its unit (powers in kW)."""
+    e = result["rmse_step"]
+    st = [h for h in steps if 1 <= h <= e.shape[0]]
+    lines = [f"**{title}**", ""] if title else []
+    lines += ["| Output | unit | RMSE | " + " | ".join(f"step {h}" for h in st) + " |", "|---|---|---|" + "---|" * len(st)]
+    for j, (name, unit) in enumerate(zip(result["outputs"], result["units"])):
+        f, u = (1e-3, "kW") if unit == "W" else (1.0, unit or "?")
+        cells = [f"{result['rmse'][j] * f:.4g}"] + [f"{e[h - 1, j] * f:.4g}" for h in st]
+        lines.append(f"| {name} | {u} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def format_per_output(result: dict[str, Any], title: str = "", steps: Sequence[int] = (1, 5, 10, 20, 40)) -> str:
     """Markdown table of :func:`per_output`: one row per output (MSE x 1e5, share of the error, MSE
     at the prediction ``steps``), then the all-outputs row."""
@@ -280,8 +329,11 @@ def plot_predictions(
 
 
 def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon: int = 40, stride: int = 1,
-                     units: str = "model", outputs: Sequence[str | int] | None = None) -> str:
-    """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``.
+                     units: str = "model", outputs: Sequence[str | int] | None = None, *,
+                     physical: bool = True) -> str:
+    """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``,
+    followed (``physical=True``) by each model's RMSE per output in physical units on the test split
+    (:func:`format_physical`).
 
     The ``table`` command of ``python -m surrogates`` and ``qpmpc evaluate``; ``outputs``
     restricts the MSE to those outputs (named in the title).
@@ -291,4 +343,13 @@ def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon:
     if outputs is not None and models:
         names = tuple(models[0].output_names_)
         title += f", outputs {', '.join(names[i] for i in _output_index(models[0], outputs))}"
-    return format_table(rows, title)
+    table = format_table(rows, title)
+    split = "test" if "test" in dataset.split else ("val" if "val" in dataset.split else None)
+    if not physical or split is None:
+        return table
+    parts = [table]
+    for m in models:
+        r = physical_errors(m, dataset, split, horizon, stride)
+        parts.append(format_physical(r, f"{m.config.kind} {m.config.lags}: {horizon}-step rollout RMSE on {split}, "
+                                        "physical units", steps=(1, max(1, horizon // 4), horizon)))
+    return "\n\n".join(parts)

@@ -88,8 +88,32 @@ def load_run(folder: str | os.PathLike[str]) -> RunResult:
         wall_time_s=float(summ.get("wall_time_s") or 0.0), completed=bool(meta.get("completed", True)))
 
 
+_KELVIN = 273.15
+
+
+def _kelvin_inputs(runs: list[RunResult]) -> list[bool]:
+    """Which inputs are temperatures in K (plotted in °C): the case spec's unit, or for a case that
+    is not registered here, values that all lie in [200, 400]."""
+    ref = runs[0]
+    try:
+        from cases.specs import get_spec
+
+        spec = get_spec(ref.case)
+        return [spec.inputs[n].unit == "K" if n in spec.inputs else False for n in ref.inputs]
+    except (ImportError, ValueError):
+        out = []
+        for j in range(len(ref.inputs)):
+            v = np.concatenate([r.u[:, j] for r in runs])
+            v = v[np.isfinite(v)]
+            out.append(bool(v.size) and bool(((v > 200.0) & (v < 400.0)).all()))
+        return out
+
+
 def plot_run(results: RunResult | list[RunResult], path: str | os.PathLike[str], *, zone: int = 0) -> Path:
     """The control figure: zone temperature and comfort band, inputs, weather (PNG).
+
+    Temperatures are drawn in °C: the zone temperature, its comfort band, the outdoor temperature
+    and every input whose unit is K (set-points such as ``fcu_oveTSup_u``).
 
     Several runs of the same case overlay (e.g. the baseline and each planner), one colour per
     run in every panel. Drawn on a bare :class:`matplotlib.figure.Figure`, so no pyplot backend
@@ -107,6 +131,7 @@ def plot_run(results: RunResult | list[RunResult], path: str | os.PathLike[str],
     colours = [f"C{k % 10}" for k in range(len(runs))]
     t0 = ref.time_s[0]
     days = (ref.time_s - t0) / 86400.0
+    kelvin = _kelvin_inputs(runs)
     if ref.comfort_outputs:
         axes[0].fill_between(days, ref.lower[:, zone] - 273.15, ref.upper[:, zone] - 273.15, step="post",
                              color="0.88", label="comfort band")
@@ -117,10 +142,11 @@ def plot_run(results: RunResult | list[RunResult], path: str | os.PathLike[str],
         axes[0].plot(d, res.y[:, k] - 273.15, lw=1, color=c, label=res.planner)
         for j in range(nu):
             if np.isfinite(res.u[:, j]).any():
-                axes[1 + j].step(d[:-1], res.u[:, j], where="post", lw=1, color=c, label=res.planner)
+                shift = _KELVIN if kelvin[j] else 0.0
+                axes[1 + j].step(d[:-1], res.u[:, j] - shift, where="post", lw=1, color=c, label=res.planner)
     axes[0].legend(loc="upper right", fontsize=7, ncol=min(len(runs) + 1, 4))
     for j, name in enumerate(ref.inputs):
-        axes[1 + j].set_ylabel(name, fontsize=8)
+        axes[1 + j].set_ylabel(f"{name}\n(°C)" if kelvin[j] else name, fontsize=8)
         if axes[1 + j].lines:
             axes[1 + j].legend(loc="upper right", fontsize=7)
     ax = axes[-1]
