@@ -1,6 +1,6 @@
 """BOPTEST boundary data: weather, prices, emission factors, comfort bounds, gains, occupancy.
 
-Reproduces BOPTEST's boundary-data pipeline (BOPTEST.md section 2.3) from the data vendored in
+Reproduces BOPTEST's boundary-data pipeline (docs/boptest.md §2.3) from the data vendored in
 ``cases/data/<case>/``:
 
 * **Weather reader curve** (what the weather station measures). For every ``.mos`` column an
@@ -437,7 +437,7 @@ class BoundaryData:
 
 
 # ----------------------------------------------------------------------------------------------
-# uncertain forecasts (BOPTEST.md section 1.5.7)
+# uncertain forecasts (docs/boptest.md §1.5.7)
 # ----------------------------------------------------------------------------------------------
 #: ``forecast_uncertainty_params.json`` of BOPTEST: temperature AR(1) Gaussian (F0, K0, F, K, mu)
 #: and solar AR(1) Laplace (ag0, bg0, phi, ag, bg) error parameters per level.
@@ -489,7 +489,7 @@ def uncertain_forecast(
     point: str, level: str, deterministic: np.ndarray, horizon: float, seed: int | None,
     rng: np.random.RandomState | None = None,
 ) -> np.ndarray:
-    """Hourly uncertain forecast of ``TDryBul`` or ``HGloHor`` (BOPTEST.md section 1.5.7).
+    """Hourly uncertain forecast of ``TDryBul`` or ``HGloHor`` (docs/boptest.md §1.5.7).
 
     ``forecast = deterministic - e`` at the hourly points ``t_h, t_h + 3600, ...`` (t_h = current
     time floored to the hour, ``len = int((horizon + 3600)/3600 + 1)``):

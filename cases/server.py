@@ -1,7 +1,7 @@
 """A BOPTEST-compatible HTTP server hosting embedded emulators.
 
 The server speaks the BOPTEST web-service REST API (``ibpsa/project1-boptest``, v1.0.0-dev;
-see ``BOPTEST.md`` section 1): the same paths, ``{"status", "message", "payload"}`` envelope,
+see ``docs/boptest.md`` §1): the same paths, ``{"status", "message", "payload"}`` envelope,
 HTTP status codes and error bodies.  Any BOPTEST client -- :class:`cases.client.BoptestClient`,
 BOPTEST's own example scripts, a third party's -- can therefore drive the embedded emulators
 unchanged.  By default it listens where BOPTEST's local service does, ``127.0.0.1:8000``.

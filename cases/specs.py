@@ -47,7 +47,7 @@ YEAR_S = 365 * 86400.0
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
-#: The 23 weather forecast points (linearly interpolated by BOPTEST, BOPTEST.md section 1.5.7).
+#: The 23 weather forecast points (linearly interpolated by BOPTEST, docs/boptest.md §1.5.7).
 WEATHER_POINTS: tuple[str, ...] = (
     "TDryBul", "TDewPoi", "TWetBul", "TBlaSky", "relHum", "pAtm", "HGloHor", "HDirNor", "HDifHor",
     "HHorIR", "winSpe", "winDir", "nTot", "nOpa", "ceiHei", "lat", "lon", "cloTim", "solTim",
@@ -154,7 +154,7 @@ class CaseSpec:
     kpi_signals : Mapping[str, tuple[str, ...]]
         ``kpis.json``: source label -> measurement names.
     control_inputs : tuple[str, ...]
-        ``_u`` inputs the MPC drives (DESIGN.md section 7).
+        ``_u`` inputs the MPC drives (docs/design.md §7).
     power_signals : Mapping[str, tuple[str, ...]]
         Priced power measurements (W) by source (``ElectricPower``, ``GasPower``).
     comfort : tuple[ComfortSignal, ...]

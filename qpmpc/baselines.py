@@ -1,6 +1,6 @@
-r"""The paper's baselines on the same objective: GDM (projected Adam) and SciPy SLSQP (DESIGN §5).
+r"""The paper's baselines on the same objective: GDM (projected Adam) and SciPy SLSQP (docs/design.md §5).
 
-Both minimise the MPC objective of DESIGN §3 over the inputs ``U`` with the outputs given by
+Both minimise the MPC objective of docs/design.md §3 over the inputs ``U`` with the outputs given by
 the nonlinear rollout ``Y = F(U)`` and the comfort penalty in ReLU form
 (:func:`qpmpc.sqp.mpc_objective`), input boxes as bounds. The gradient is
 

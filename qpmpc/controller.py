@@ -1,4 +1,4 @@
-"""Receding-horizon control with fallbacks (DESIGN §6): a bad step never ends the loop."""
+"""Receding-horizon control with fallbacks (docs/design.md §6): a bad step never ends the loop."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-r"""The canonical MPC problem (DESIGN §3) and the per-step data of a receding horizon.
+r"""The canonical MPC problem (docs/design.md §3) and the per-step data of a receding horizon.
 
 .. math::
 

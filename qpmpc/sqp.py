@@ -1,4 +1,4 @@
-r"""Sequential quadratic programming for nonlinear surrogates (DESIGN §4).
+r"""Sequential quadratic programming for nonlinear surrogates (docs/design.md §4).
 
 At the iterate :math:`\bar U` with rollout :math:`\bar Y = F(\bar U)` the surrogate is
 linearised along the trajectory into an LTV-ARX model (exact at :math:`(\bar U, \bar Y)`),
@@ -165,7 +165,7 @@ def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
 
 
 def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> float:
-    """The MPC objective of DESIGN §3 at ``(u, y)`` with optimal slacks ``s = max(y_lo-y, y-y_hi, 0)``.
+    """The MPC objective of docs/design.md §3 at ``(u, y)`` with optimal slacks ``s = max(y_lo-y, y-y_hi, 0)``.
 
     Hard output bounds, if any, enter as an L1 penalty with weight ``1e3·max(1, max γ)`` (they
     are hard in each QP, but a line-search point of a nonlinear model may violate them).

@@ -138,7 +138,7 @@ def _peak(t: np.ndarray, p: np.ndarray, t0: float) -> float:
 
 def kpis(res: dict[str, np.ndarray], bd: BoundaryData, t_from: float,
          t_to: float | None = None, price: str = "PriceElectricPowerConstant") -> dict[str, float]:
-    """BOPTEST core KPIs (BOPTEST.md section 3) of a result window ``[t_from, t_to]``."""
+    """BOPTEST core KPIs (docs/boptest.md §3) of a result window ``[t_from, t_to]``."""
     t_all = res["time"]
     sel = (t_all >= t_from - 1e-6) & (t_all <= (np.inf if t_to is None else t_to + 1e-6))
     t = t_all[sel]
@@ -320,7 +320,7 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
         "layer, floor slab), beam/diffuse solar on the 12 m² south glazing (Fresnel double glazing) "
         "and on every opaque surface (sol-air temperature with sky long-wave loss), 0.5 ACH "
         "infiltration, the BOPTEST internal-gain schedule, the ideal fan-coil unit and the baseline "
-        "thermostat of BOPTEST.md 2.1, and a two-state CO2 balance (zone and sensor lag). It is not "
+        "thermostat of docs/boptest.md §2.1, and a two-state CO2 balance (zone and sensor lag). It is not "
         "the Modelica model; the numbers below say how close it is.")
     add("")
     add("## Fitted parameters")
@@ -433,7 +433,7 @@ def report(cal: Calibrator, params: BestestAirParams, info: dict[str, object]) -
     # --- 14-day KPIs
     add("## 14-day baseline KPIs (7-day warmup, constant electricity price)")
     add("")
-    add("Published values: `baseline_kpis_14day.csv` (BOPTEST v0.6.0 baselines, BOPTEST.md 4.3). "
+    add("Published values: `baseline_kpis_14day.csv` (BOPTEST v0.6.0 baselines, docs/boptest.md §4.3). "
         "Ours: the embedded emulator through its BOPTEST API, `make_emulator('bestest_air')`, "
         "`set_scenario({'time_period': <period>, 'electricity_price': 'constant'})`, 14 daily "
         "`advance({})` under baseline control, `get_kpis()`. "

@@ -11,7 +11,7 @@ override with ``--src``) and writes ``cases/data/``:
   (raw ``.mos`` values, float64, original units) plus the location header.
 * ``cases/data/<case>/boundary_zoh.npz`` -- every non-weather boundary column (prices, emission
   factors, set points, CO2 limits, gains, occupancy) already put on BOPTEST's internal one-year
-  grid by zero-order hold (BOPTEST.md section 2.3 item 1), stored losslessly as change points
+  grid by zero-order hold (docs/boptest.md §2.3 item 1), stored losslessly as change points
   ``<name>.t`` (s) / ``<name>.v``. The multizone ``internal_setpoints_occupancy.csv`` (absent from
   the BOPTEST snapshot) is rebuilt from ``sim.csv`` first (section 2.3 item 4).
 * ``cases/data/<case>/reference/`` -- small reference outputs of the real emulator (initial values,
@@ -143,7 +143,7 @@ def copy_file(src: Path, dst: Path) -> None:
 # boundary data
 # --------------------------------------------------------------------------------------------
 def multizone_internal_setpoints(sim_csv: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Rebuild multizone ``internal_setpoints_occupancy.csv`` from ``sim.csv`` (BOPTEST.md 2.3/4)."""
+    """Rebuild multizone ``internal_setpoints_occupancy.csv`` from ``sim.csv`` (docs/boptest.md §2.3/4)."""
     header, data = read_csv_columns(sim_csv)
     col = {h: data[:, i] for i, h in enumerate(header)}
     t = col["Time"]
@@ -282,11 +282,11 @@ Contents (per test case `bestest_air/`, `multizone_office_simple_air/`):
 * `weather_mos.npz`: hourly TMY3 columns of the `.mos` weather file (raw values and units:
   time s, temperatures degC, RH %, pressure Pa, radiation Wh/m2, wind deg and m/s, sky cover
   tenths, ceiling m) and the location (lat/lon deg, time zone h). `cases.boundary` turns them into
-  BOPTEST's weather (Modelica's Akima spline, BOPTEST.md section 2.3).
+  BOPTEST's weather (Modelica's Akima spline, docs/boptest.md §2.3).
 * `boundary_zoh.npz`: every non-weather boundary column on BOPTEST's internal one-year grid
   (`grid_step_s`: 600 s bestest_air, 900 s multizone), zero-order hold, stored as change points
   `<column>.t` / `<column>.v` (lossless). Multizone `internal_setpoints_occupancy` rebuilt from
-  `sim.csv` (BOPTEST.md section 2.3 item 4).
+  `sim.csv` (docs/boptest.md §2.3 item 4).
 * `reference/`: outputs of the real BOPTEST emulator (baseline control) used by tests and
   calibration, and `baseline_kpis_14day.csv` (first 15 rows: official scenarios x prices).
 

@@ -1,6 +1,6 @@
 r"""Training data: random-input trajectories from a BOPTEST emulator, and the dataset they form.
 
-Protocol (the paper's, DESIGN section 7): for trajectory ``k = 0..K-1``
+Protocol (the paper's, docs/design.md §7): for trajectory ``k = 0..K-1``
 
 1. start day of year ``s_k`` stratified over the year
    (:math:`s_k = (k + \xi_k)\,S/K`, :math:`\xi_k \sim U(0, 1)`, ``S`` the usable span), then

@@ -1,4 +1,4 @@
-r"""Batched linearisation of a surrogate along a trajectory with ``torch.func`` (DESIGN section 4).
+r"""Batched linearisation of a surrogate along a trajectory with ``torch.func`` (docs/design.md §4).
 
 At the warm start :math:`\bar U = (\bar u[0..N-1])` with rollout :math:`\bar Y = F(\bar U)`:
 
@@ -16,7 +16,7 @@ At the warm start :math:`\bar U = (\bar u[0..N-1])` with rollout :math:`\bar Y =
   with :math:`G = \partial\,\mathrm{vec}\,F / \partial\,\mathrm{vec}\,U` of shape ``(N ny, N nu)``
   (stage-major), from one ``jacrev`` or ``jacfwd`` of the whole rollout (whichever has fewer
   passes: ``N ny`` vs ``N nu``).
-* **Objective and gradient** of DESIGN section 3 on the nonlinear rollout (the GDM/SLSQP baselines).
+* **Objective and gradient** of docs/design.md §3 on the nonlinear rollout (the GDM/SLSQP baselines).
 
 Everything runs in float64 on a double copy of the model; numpy in, numpy out.
 """
@@ -243,7 +243,7 @@ def objective_and_grad(
     data: object,
     u: NDArray[np.float64],
 ) -> tuple[float, NDArray[np.float64]]:
-    r"""DESIGN section 3 objective on the nonlinear rollout, and its gradient in ``u``.
+    r"""docs/design.md §3 objective on the nonlinear rollout, and its gradient in ``u``.
 
     .. math::
 

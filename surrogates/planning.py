@@ -8,7 +8,7 @@ imports torch. With ``Y = F(U)`` the surrogate's rollout over the horizon from t
 
 * :meth:`~SurrogatePredictor.rollout` is :math:`F(U)`, ``(N, ny)``;
 * :meth:`~SurrogatePredictor.linearize` is exact (value and first derivatives) at :math:`\bar U`:
-  an LTV-ARX model for linear and MLP surrogates (DESIGN section 4, sparse QP form),
+  an LTV-ARX model for linear and MLP surrogates (docs/design.md §4, sparse QP form),
 
   .. math::
 

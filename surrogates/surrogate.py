@@ -280,7 +280,7 @@ class Surrogate:
         return prediction_matrix(self._module_as(dtype), *arrs, mode=mode)
 
     def objective_and_grad(self, problem: Any, data: Any, u: ArrayLike) -> tuple[float, NDArray[np.float64]]:
-        """Objective of DESIGN section 3 on the nonlinear rollout and its gradient ``(N, nu)``.
+        """Objective of docs/design.md §3 on the nonlinear rollout and its gradient ``(N, nu)``.
 
         See :func:`surrogates.linearize.objective_and_grad`.
         """

@@ -1,4 +1,4 @@
-"""The import direction of DESIGN §2, read from the source (``ast``), lazy imports included.
+"""The import direction of docs/design.md §2, read from the source (``ast``), lazy imports included.
 
 Layers and what each may import (besides the standard library and third-party packages):
 
@@ -106,7 +106,7 @@ def test_every_import_follows_the_direction_of_design_section_2() -> None:
     assert len(MODULES) > 50 and "qpmpc.loop.runner" in MODULES and "qpmpc.cli" in MODULES
     wrong = [v for name, path in MODULES.items()
              for v in violations(name, path.read_text(encoding="utf-8"), path.name == "__init__.py")]
-    assert not wrong, "imports against DESIGN §2:\n" + "\n".join(wrong)
+    assert not wrong, "imports against docs/design.md §2:\n" + "\n".join(wrong)
 
 
 def test_the_checker_sees_lazy_relative_and_dynamic_imports() -> None:

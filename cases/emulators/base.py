@@ -1,7 +1,7 @@
 """Embedded BOPTEST emulator: BOPTEST's test-case semantics around a pluggable physics model.
 
 :class:`EmbeddedEmulator` implements :class:`cases.interface.Emulator` with the semantics of
-BOPTEST's ``testcase.py`` (BOPTEST.md section 1.5): select state, ``initialize`` with warmup under
+BOPTEST's ``testcase.py`` (docs/boptest.md §1.5): select state, ``initialize`` with warmup under
 baseline control, step, ``advance`` with validation / clipping / sticky overrides, 30-s result
 storage, ``results`` windows, forecasts, scenarios, KPIs. Everything that is physics (zone
 temperatures, powers, the baseline controller) lives in a :class:`CasePhysics` plug-in.
@@ -406,7 +406,7 @@ class EmbeddedEmulator:
         return parsed, warns
 
     def advance(self, u: Mapping[str, Any] | None = None) -> dict[str, float]:
-        """Simulate one control step with the given overrides (BOPTEST.md section 1.5.5).
+        """Simulate one control step with the given overrides (docs/boptest.md §1.5.5).
 
         Parameters
         ----------
@@ -496,7 +496,7 @@ class EmbeddedEmulator:
     def get_forecast(
         self, point_names: Sequence[str] | str, horizon: float, interval: float
     ) -> dict[str, list[float]]:
-        """Forecast of boundary points from the current time (BOPTEST.md section 1.5.7)."""
+        """Forecast of boundary points from the current time (docs/boptest.md §1.5.7)."""
         self._check_alive()
         names = [point_names] if isinstance(point_names, str) else list(point_names)
         try:
@@ -670,7 +670,7 @@ class EmbeddedEmulator:
         return totals
 
     def get_kpis_disaggregated(self) -> dict[str, dict[str, float] | None]:
-        """Per-element KPI dicts (not a BOPTEST route at 1.0.0-dev; see BOPTEST.md 1.5.12)."""
+        """Per-element KPI dicts (not a BOPTEST route at 1.0.0-dev; see docs/boptest.md §1.5.12)."""
         self._check_alive()
         self.last_message = "Queried disaggregated KPIs successfully."
         return self.kpi_report().disaggregated()

@@ -24,7 +24,7 @@ film ``h_o = h_c + h_r``, sky view factor ``F_sky``)::
 ``I_surf`` is the beam (``HDirNor cos(theta)``), isotropic sky-diffuse and ground-reflected
 irradiance on each facade / the roof, and ``Q_sol`` the solar power transmitted by the 12 m2
 south glazing (Fresnel double clear glazing, beam and diffuse). Internal gains are split into
-convective ``Q_con`` and radiant ``Q_rad`` parts (BOPTEST.md 2.1).
+convective ``Q_con`` and radiant ``Q_rad`` parts (docs/boptest.md §2.1).
 
 CO2 (ppm): zone ``C`` and sensor ``C_s`` (first-order lag)::
 
@@ -126,7 +126,7 @@ INPUTS: tuple[str, ...] = ("con_oveTSetCoo_u", "con_oveTSetHea_u", "fcu_oveFan_u
 #: Weather points the physics needs.
 PHYSICS_WEATHER: tuple[str, ...] = ("TDryBul", "TBlaSky", "HDirNor", "HDifHor", "HGloHor", "solDec", "solHouAng")
 
-# Geometry (BOPTEST.md 2.1).
+# Geometry (docs/boptest.md §2.1).
 _A_FLOOR = 48.0
 _VOLUME = 48.0 * 2.7
 _A_WIN = 12.0
@@ -159,7 +159,7 @@ _CO2_OUT_PPM = 400.0
 # CO2 generation per person, ppm*m3/s (8.64e-6 kg/s, mole fraction with M_air/M_CO2)
 _CO2_GEN_PPM_M3_S = 8.64e-6 / _RHO_AIR * (28.97 / 44.01) * 1e6
 
-# Internal gains (W) occupied / unoccupied (BOPTEST.md 2.1)
+# Internal gains (W) occupied / unoccupied (docs/boptest.md §2.1)
 _Q_RAD = (552.24, 46.464)
 _Q_CON = (419.36, 36.096)
 _P_LIG = (566.4, 56.64)
@@ -182,7 +182,7 @@ def fan_power_w(fan: np.ndarray | float) -> np.ndarray:
     return m / _RHO_AIR * _DP_DESIGN_PA * (f * f) / _ETA_FAN
 
 
-#: Prior (uncalibrated) parameter values: BESTEST 900 physics where stated (BOPTEST.md 2.1),
+#: Prior (uncalibrated) parameter values: BESTEST 900 physics where stated (docs/boptest.md §2.1),
 #: engineering guesses otherwise. The calibration starts from these.
 PRIOR_PARAMS: dict[str, float] = {
     "air_capacity_factor": 2.0,

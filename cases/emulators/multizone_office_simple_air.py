@@ -10,7 +10,7 @@ C1-C3 are simplified (ideal sequencing where BOPTEST has PI loops on fast variab
 Model
 -----
 Zones ``z`` in {cor, eas, nor, sou, wes} (floor areas, design flows, minimum outdoor air and
-reheat loads of BOPTEST.md 2.2; height 2.74 m; perimeter depth 4.57 m, facades 49.91 m N/S and
+reheat loads of docs/boptest.md §2.2; height 2.74 m; perimeter depth 4.57 m, facades 49.91 m N/S and
 33.27 m E/W, window-to-wall ratio 0.33). Thermal states (K): zone air ``T_a,z`` (air plus
 furnishings, ``C_a = f_air rho c_p V``), internal mass ``T_m,z`` (floor slab / ceiling /
 partitions, ``C_m = c_m A``) and, for the four perimeter zones, the exterior wall ``T_w,z``::
@@ -72,7 +72,7 @@ HVAC (static maps, except the two lags, the duct-pressure reset and the hysteres
   coil load is cut, the supply air warms); distribution pumps ``P = V_w 45 kPa / 0.49`` with ``V_w = Q / (rho_w c_w dT_w)``;
   AHU coil pumps ``P = P_nom y_pum``.
 
-Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
+Baseline control (acting on every input that is not overridden; docs/boptest.md §2.2):
 
 * Modes: occupied 06:00-19:00 (20/24 degC, fan on, supply 12 degC, economiser, minimum OA);
   otherwise off (12/30 degC) unless: setback (min zone T < 12 degC, until > 13 degC and at
@@ -192,7 +192,7 @@ ROW: tuple[str, ...] = _ROW
 _PHYSICS_WEATHER = ("TDryBul", "TDewPoi", "TBlaSky", "winSpe", "HDirNor", "HDifHor", "HGloHor",
                     "solDec", "solHouAng")
 
-# ---------------------------------------------------------------------- geometry (BOPTEST.md 2.2)
+# ---------------------------------------------------------------------- geometry (docs/boptest.md §2.2)
 _AREA = (984.672, 131.416, 207.58, 207.58, 131.416)
 _HEIGHT = 2.74
 _VOL = tuple(a * _HEIGHT for a in _AREA)
@@ -309,7 +309,7 @@ _WARMUP = 4
 _PRECOOL = 5
 _MODE_NAMES = ("occupied", "off", "setback", "setup", "warmup", "precool")
 
-#: Prior parameter values (BOPTEST.md 2.2 where stated, engineering estimates otherwise).
+#: Prior parameter values (docs/boptest.md §2.2 where stated, engineering estimates otherwise).
 PRIOR_PARAMS: dict[str, float] = {
     "air_capacity_factor": 5.0,
     "mass_capacity_j_m2k": 1.5e5,
@@ -812,7 +812,7 @@ class MultizoneModel:
 
     # ------------------------------------------------------------------ state
     def initial_state(self, time_s: float) -> MultizoneState:
-        """All temperatures 293.15 K, CO2 400 ppm, controllers at rest (BOPTEST.md 2.2)."""
+        """All temperatures 293.15 K, CO2 400 ppm, controllers at rest (docs/boptest.md §2.2)."""
         return MultizoneState(float(time_s), np.full(self.N_STATE, 293.15), [_CO2_OUT] * 5,
                               mode=_OFF, mode_since_s=float(time_s) - 3600.0)
 

@@ -1,4 +1,4 @@
-r"""MPC formulation of a BOPTEST case from its spec (DESIGN §3, §6, §7).
+r"""MPC formulation of a BOPTEST case from its spec (docs/design.md §3, §6, §7).
 
 A :class:`CaseFormulation` maps the case's signals onto the canonical problem:
 

@@ -1,4 +1,4 @@
-"""Planner factory: one name per solver of the benchmark (DESIGN §4–§6).
+"""Planner factory: one name per solver of the benchmark (docs/design.md §4–§6).
 
 ``qp-<backend>``
     :class:`~qpmpc.solver.MPCSolver` on the problem's own (linear ARX) model.

@@ -1,4 +1,4 @@
-r"""Closed-loop runs on any BOPTEST emulator (embedded, our server, or the real service) (DESIGN §6).
+r"""Closed-loop runs on any BOPTEST emulator (embedded, our server, or the real service) (docs/design.md §6).
 
 Each control step at time ``τ``:
 

@@ -115,7 +115,7 @@ def test_year_end_wraps(bd: BoundaryData) -> None:
 
 
 def test_zero_order_hold_and_occupancy_artefact() -> None:
-    """bestest_air: occupied band over [08:00, 18:10) as in BOPTEST's CSV (BOPTEST.md 2.1)."""
+    """bestest_air: occupied band over [08:00, 18:10) as in BOPTEST's CSV (docs/boptest.md §2.1)."""
     bd = BoundaryData.for_case("bestest_air")
     t = np.array([28799.0, 28800.0, 18 * 3600.0 + 300.0, 18 * 3600.0 + 600.0])
     assert bd.lookup_zoh("LowerSetp[1]", t).tolist() == [288.15, 294.15, 294.15, 288.15]
@@ -127,7 +127,7 @@ def test_zero_order_hold_and_occupancy_artefact() -> None:
 
 
 def test_multizone_setpoints_gains_occupancy() -> None:
-    """Rebuilt from sim.csv (BOPTEST.md 2.3 item 4); values of BOPTEST.md 2.2."""
+    """Rebuilt from sim.csv (docs/boptest.md §2.3 item 4); values of docs/boptest.md §2.2."""
     bd = BoundaryData.for_case("multizone_office_simple_air")
     noon, night = np.array([13.5 * 3600.0]), np.array([2 * 3600.0])
     for z in ("cor", "eas", "nor", "sou", "wes"):
@@ -151,7 +151,7 @@ def test_weather_point_validation(bd: BoundaryData) -> None:
 
 
 def test_uncertain_temperature_error_statistics() -> None:
-    """AR(1) Gaussian error of BOPTEST.md 1.5.7 (forecast = deterministic - error)."""
+    """AR(1) Gaussian error of docs/boptest.md §1.5.7 (forecast = deterministic - error)."""
     from cases.boundary import UNCERTAINTY_PARAMS, uncertain_forecast
 
     det = np.full(26, 270.0)

@@ -1,7 +1,7 @@
 """BOPTEST semantics of EmbeddedEmulator, driven by a small deterministic test physics.
 
 The physics here is a test double (a first-order zone with a proportional baseline
-controller); the contracts checked are BOPTEST's (BOPTEST.md section 1.5) and the key sets /
+controller); the contracts checked are BOPTEST's (docs/boptest.md §1.5) and the key sets /
 orders of BOPTEST's own reference payloads.
 """
 
@@ -451,7 +451,7 @@ def test_registry_errors() -> None:
 
 
 def test_uncertain_forecasts(emu: EmbeddedEmulator) -> None:
-    """BOPTEST.md 1.5.7: seeded, fixed within the hour, 48-h limit, hourly-interval warning."""
+    """docs/boptest.md §1.5.7: seeded, fixed within the hour, 48-h limit, hourly-interval warning."""
     emu.set_step(300)
     emu.set_scenario({"temperature_uncertainty": "medium", "solar_uncertainty": "low",
                       "seed": 1})

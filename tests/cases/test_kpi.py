@@ -123,7 +123,7 @@ def test_kpis_of_resampled_day_roughly_match_boptest(case: str) -> None:
     """``kpis_initialize_advance.csv`` from ``results_initialize_advance.csv``.
 
     That result file is NOT raw: BOPTEST's test harness re-interpolated the 30-s samples onto
-    500 equally spaced times (BOPTEST.md section 4.2), so only a loose agreement is possible:
+    500 equally spaced times (docs/boptest.md §4.2), so only a loose agreement is possible:
     the energy-type integrals (ener, cost, emis) within 2 %, CO2 discomfort within 1 %. tdis and
     the 15-min peaks are too sensitive to the resampling to be compared. Exact agreement is
     shown on raw data by the testcase2 conformance tests above.
@@ -162,7 +162,7 @@ def test_bestest_two_day_kpis_from_resampled_results(period: str) -> None:
 
     ``results_<period>.csv`` holds the KPI signals of bestest_air over the 7-day warmup and the
     first 2 test days, but re-interpolated by BOPTEST's harness onto 500 points (~1558 s apart,
-    BOPTEST.md section 4.2): not raw data, so only ener/cost/emis (5 %), idis (2 %) and the
+    docs/boptest.md §4.2): not raw data, so only ener/cost/emis (5 %), idis (2 %) and the
     price-scenario cost ratios (1 %, which isolate the price look-ups) can be compared.
     """
     spec = get_spec("bestest_air")
