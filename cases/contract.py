@@ -168,14 +168,15 @@ def check_emulator(emulator: Any, spec: Any = None, *, start_time: float | None 
         if gone:
             problems.append(f"get_measurements(): expected every output of the spec, missing {gone}")
     points_needed = list(dict.fromkeys(
-        [d for d in spec.disturbances if d not in ("tod_sin", "tod_cos")]
+        ["TDryBul", "HGloHor"] + [d for d in spec.disturbances if d not in ("tod_sin", "tod_cos")]
         + [b for c in spec.comfort for b in (c.lower_bound, c.upper_bound)]
         + [spec.price_point(src, "constant") for src in spec.power_signals if "constant" in spec.price_points[src]]))
     fps = _call(problems, "get_forecast_points()", emulator.get_forecast_points)
     if isinstance(fps, Mapping):
         gone = [n for n in points_needed if n not in fps]
         if gone:
-            problems.append(f"get_forecast_points(): expected the points the formulation reads, missing {gone}")
+            problems.append(f"get_forecast_points(): expected the points the closed loop reads (TDryBul, HGloHor, "
+                            f"disturbances, comfort bounds, prices), missing {gone}")
 
     dt = float(step if step is not None else spec.step_s)
     got = _call(problems, f"set_step({dt:g})", emulator.set_step, dt)

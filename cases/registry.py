@@ -26,7 +26,7 @@ Example
 ...     "name": "one_zone", "area_m2": 100.0, "step_s": 900.0,
 ...     "inputs": {"oveTSet_u": {"unit": "K", "min": 288.15, "max": 299.15}},
 ...     "measurements": {"reaTZon_y": {"unit": "K"}, "reaPEle_y": {"unit": "W"}},
-...     "forecast_points": {"TDryBul": {"unit": "K"}, "LowerSetp[z]": {"unit": "K"},
+...     "forecast_points": {"TDryBul": {"unit": "K"}, "HGloHor": {"unit": "W/m2"}, "LowerSetp[z]": {"unit": "K"},
 ...                         "UpperSetp[z]": {"unit": "K"}, "PriceElectricPowerConstant": {"unit": "EUR/kWh"}},
 ...     "control_inputs": ["oveTSet_u"], "disturbances": ["TDryBul"],
 ...     "powers": {"ElectricPower": ["reaPEle_y"]},
@@ -79,6 +79,8 @@ CASE_FILES_ENV = "QPMPC_CASE_FILES"
 TEMPERATURE_UNIT, POWER_UNIT, CO2_UNIT = "K", "W", "ppm"
 
 _BUILTIN = ("bestest_air", "multizone_office_simple_air")
+#: Weather forecast points every closed loop records next to its trajectories (qpmpc.loop.runner).
+_LOOP_POINTS = ("TDryBul", "HGloHor")
 _SCENARIOS = ("constant", "dynamic", "highly_dynamic")
 _LOCK = threading.RLock()
 _SPECS: dict[str, CaseSpec] = {}
@@ -327,7 +329,8 @@ def spec_from_mapping(data: Mapping[str, Any]) -> CaseSpec:
         inputs*          {<stem>_u: {unit, min, max, description}}: every input the emulator takes;
                          each has an <stem>_activate partner (1: override, 0: the building's own control)
         measurements*    {name: {unit, description}}: what advance/initialize return
-        forecast_points* {name: {unit, description}}: what get_forecast serves
+        forecast_points* {name: {unit, description}}: what get_forecast serves; TDryBul (K) and
+                         HGloHor (W/m2) among them (every closed loop records them)
         control_inputs*  the inputs the MPC plans
         powers*          {source: [measurements in W]}: the priced powers by source label
         prices*          {source: point} or {source: {constant|dynamic|highly_dynamic: point}}:
@@ -394,6 +397,11 @@ def spec_from_mapping(data: Mapping[str, Any]) -> CaseSpec:
         raise CaseError("inputs: expected at least one input, received none")
     measurements = _points(d["measurements"], "measurements")
     forecast = _points(d["forecast_points"], "forecast_points")
+    gone = [n for n in _LOOP_POINTS if n not in forecast]
+    if gone:
+        raise CaseError(f"forecast_points: expected {list(_LOOP_POINTS)} (outdoor temperature in K and global "
+                        f"horizontal radiation, recorded by every closed loop), missing {gone}")
+    _unit(forecast, "TDryBul", TEMPERATURE_UNIT, "forecast_points.TDryBul", "the outdoor temperature is in K")
     control = _names(d["control_inputs"], "control_inputs", inputs, "inputs")
     if not control:
         raise CaseError("control_inputs: expected at least one input, received none")

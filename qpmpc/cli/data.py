@@ -145,7 +145,10 @@ def _collect(args: argparse.Namespace) -> int:
         max_workers = min(args.workers or os.cpu_count() or 1, args.trajectories)
         if max_workers == 1:
             executor = ThreadPoolExecutor(1)  # in this process: no worker start-up for small runs
-        where = "embedded emulator"
+        from cases.registry import registered_spec
+
+        spec = registered_spec(args.case)
+        where = "embedded emulator" if spec is None else f"emulator {spec.emulator or args.emulator or 'registered'}"
     try:
         ds = generate_dataset(cfg, out, executor=executor, max_workers=max_workers, factory=factory,
                               progress=not args.quiet)

@@ -13,7 +13,7 @@ BASE = {
     "name": "toy_zone", "area_m2": 50.0, "step_s": 900.0, "emulator": "tests.cases.toy_emulator:make_toy",
     "inputs": {"oveTSet_u": {"unit": "K", "min": 288.15, "max": 300.15, "description": "zone set-point"}},
     "measurements": {"reaTZon_y": {"unit": "K"}, "reaPEle_y": {"unit": "W"}},
-    "forecast_points": {"TDryBul": {"unit": "K"}, "LowerSetp[z]": {"unit": "K"}, "UpperSetp[z]": {"unit": "K"},
+    "forecast_points": {"TDryBul": {"unit": "K"}, "HGloHor": {"unit": "W/m2"}, "LowerSetp[z]": {"unit": "K"}, "UpperSetp[z]": {"unit": "K"},
                         "PriceElectricPowerConstant": {"unit": "EUR/kWh"}},
     "control_inputs": ["oveTSet_u"], "disturbances": ["TDryBul"],
     "powers": {"ElectricPower": ["reaPEle_y"]}, "prices": {"ElectricPower": "PriceElectricPowerConstant"},
@@ -37,6 +37,7 @@ reaTZon_y = { unit = "K" }
 reaPEle_y = { unit = "W" }
 [forecast_points]
 TDryBul = { unit = "K" }
+HGloHor = { unit = "W/m2" }
 "LowerSetp[z]" = { unit = "K" }
 "UpperSetp[z]" = { unit = "K" }
 Price = { unit = "EUR/kWh" }
@@ -93,6 +94,7 @@ def test_builtin_names_and_duplicates_are_refused(toy) -> None:
     (lambda d: d["forecast_points"].update({"LowerSetp[z]": {"unit": "degC"}}), r"comfort\[0\].lower_bound.*'K'"),
     (lambda d: d["inputs"].update(bad={"unit": "K", "min": 0, "max": 1}), r"inputs.bad: expected an input name"),
     (lambda d: d.pop("prices"), r"prices: expected a value"),
+    (lambda d: d["forecast_points"].pop("HGloHor"), r"forecast_points: expected \['TDryBul', 'HGloHor'\]"),
     (lambda d: d["prices"].update(ElectricPower="Nope"), r"prices.ElectricPower.constant: expected a forecast point"),
     (lambda d: d["comfort"][0].update(co2_measurement="reaTZon_y"), r"both co2_measurement and co2_upper_bound"),
     (lambda d: d.update(emulator="no-colon"), r"emulator: expected 'package.module:factory'"),

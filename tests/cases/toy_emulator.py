@@ -98,7 +98,7 @@ class ToyEmulator:
         return {"reaTZon_y": {"Unit": "K"}, "reaPEle_y": {"Unit": "W"}}
 
     def get_forecast_points(self) -> dict[str, dict[str, Any]]:
-        return {k: {"Unit": u} for k, u in (("TDryBul", "K"), ("LowerSetp[z]", "K"), ("UpperSetp[z]", "K"),
+        return {k: {"Unit": u} for k, u in (("TDryBul", "K"), ("HGloHor", "W/m2"), ("LowerSetp[z]", "K"), ("UpperSetp[z]", "K"),
                                             ("PriceElectricPowerConstant", "EUR/kWh"))}
 
     def get_forecast(self, point_names: Sequence[str], horizon: float, interval: float) -> dict[str, list[float]]:
@@ -108,6 +108,8 @@ class ToyEmulator:
         for name in point_names:
             if name == "TDryBul":
                 out[name] = [self._out(t) for t in times]
+            elif name == "HGloHor":
+                out[name] = [max(0.0, 400.0 * math.sin(2 * math.pi * (t / 86400.0 - 0.25))) for t in times]
             elif name == "LowerSetp[z]":
                 out[name] = [self._band(t)[0] for t in times]
             elif name == "UpperSetp[z]":

@@ -44,3 +44,23 @@ def test_bad_case_file_and_emulator_are_usage_errors(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["collect", "--emulator", "tests.cases.toy_emulator:nothing"])
     assert "--emulator: 'tests.cases.toy_emulator' has no attribute 'nothing'" in capsys.readouterr().err
+
+
+def test_case_file_runs_collect_train_and_run(tmp_path, capsys) -> None:
+    p = tmp_path / "toy.toml"
+    p.write_text('emulator = "tests.cases.toy_emulator:make_toy"\n' + TOML.replace('Price = { unit = "EUR/kWh" }',
+                 'PriceElectricPowerConstant = { unit = "EUR/kWh" }').replace('ElectricPower = "Price"',
+                 'ElectricPower = "PriceElectricPowerConstant"'))
+    cf = ["--case-file", str(p)]
+    try:
+        assert main(["collect", *cf, "--trajectories", "3", "--steps", "48", "--step-s", "900", "--warmup-days",
+                     "0.5", "--hold", "1", "4", "--workers", "1", "--out", str(tmp_path / "d"), "--quiet"]) == 0
+        assert main(["train", *cf, "--data", str(tmp_path / "d"), "--kind", "linear", "--lags", "1", "1", "1",
+                     "--eval-horizon", "8", "--out", str(tmp_path / "m.pt"), "--quiet"]) == 0
+        code = main(["run", *cf, "--model", str(tmp_path / "m.pt"), "--start-day", "12", "--days", "0.25",
+                     "--price", "constant", "--horizon", "4", "--out", str(tmp_path / "r"), "--no-plot", "--quiet"])
+        out = capsys.readouterr().out
+        assert code == 0, out
+        assert "toy_file · day12" in out and "baseline" in out
+    finally:
+        unregister_case("toy_file")
