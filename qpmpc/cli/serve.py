@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from qpmpc.cli._common import Formatter, add_command
+from qpmpc.cli._common import Formatter, add_case_arguments, add_command, check_cases, load_case_arguments
 
 __all__ = ["SERVER_DEFAULTS", "main", "register"]
 
@@ -41,6 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--testcase", action="append", default=None, metavar="NAME",
                    help="test case to offer (repeatable; default: all embedded ones)")
     p.add_argument("--quiet", action="store_true", help="do not log every request")
+    add_case_arguments(p, emulator=False, name=False)
 
 
 def register(sub: Any) -> None:
@@ -52,6 +53,9 @@ def register(sub: Any) -> None:
 
 def _serve(args: argparse.Namespace) -> int:
     ap: argparse.ArgumentParser = args.parser
+    load_case_arguments(args, ap)  # registered cases with an emulator are offered too
+    if args.testcase:
+        check_cases(args.testcase, ap, "--testcase")
     try:
         import logging
         import signal

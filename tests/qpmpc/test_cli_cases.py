@@ -64,3 +64,27 @@ def test_case_file_runs_collect_train_and_run(tmp_path, capsys) -> None:
         assert "toy_file · day12" in out and "baseline" in out
     finally:
         unregister_case("toy_file")
+
+
+def test_serve_checks_its_testcases(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["serve", "--testcase", "nope", "--port", "0"])
+    assert "--testcase: expected one of the registered cases" in capsys.readouterr().err
+
+
+def test_server_offers_a_registered_case() -> None:
+    pytest.importorskip("flask")
+    from cases.registry import register_case
+    from cases.server import create_app
+    from tests.cases.test_registry import BASE
+
+    register_case(BASE, replace=True)
+    try:
+        client = create_app().test_client()
+        names = [t["testcaseid"] for t in client.get("/testcases").get_json()]
+        assert "toy_zone" in names and "bestest_air" in names
+        tid = client.post("/testcases/toy_zone/select").get_json()["testid"]
+        assert client.get(f"/name/{tid}").get_json()["payload"] == {"name": "toy_zone"}
+        client.put(f"/stop/{tid}")
+    finally:
+        unregister_case(BASE["name"])
