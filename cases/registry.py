@@ -85,6 +85,7 @@ _SCENARIOS = ("constant", "dynamic", "highly_dynamic")
 _LOCK = threading.RLock()
 _SPECS: dict[str, CaseSpec] = {}
 _FACTORIES: dict[str, Callable[[], Any] | None] = {}
+_FILES: dict[str, str] = {}
 
 
 class CaseError(ValueError):
@@ -139,10 +140,18 @@ def register_case(spec: CaseSpec | Mapping[str, Any], emulator_factory: Callable
 
 
 def unregister_case(name: str) -> None:
-    """Remove a registered case (no error when it is not registered)."""
+    """Remove a registered case (no error when it is not registered); its case file, if it came
+    from one, leaves ``QPMPC_CASE_FILES``."""
     with _LOCK:
         _SPECS.pop(name, None)
         _FACTORIES.pop(name, None)
+        path = _FILES.pop(name, None)
+    if path is not None:
+        known = [s for s in os.environ.get(CASE_FILES_ENV, "").split(os.pathsep) if s and s != path]
+        if known:
+            os.environ[CASE_FILES_ENV] = os.pathsep.join(known)
+        else:
+            os.environ.pop(CASE_FILES_ENV, None)
 
 
 def registered_cases() -> tuple[str, ...]:
@@ -244,6 +253,8 @@ def load_case_file(path: str | os.PathLike[str], *, replace: bool = True) -> Cas
         raise CaseError(f"case file {str(p)!r}: {exc}") from None
     register_case(spec, replace=replace)
     _remember(p.resolve())
+    with _LOCK:
+        _FILES[spec.name] = str(p.resolve())
     return spec
 
 

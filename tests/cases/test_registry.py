@@ -120,3 +120,24 @@ def test_case_file_registers_and_reports_bad_toml(tmp_path) -> None:
         load_case_file(p)
     with pytest.raises(CaseError, match="expected a readable TOML file"):
         load_case_file(tmp_path / "missing.toml")
+
+
+def test_case_files_reach_worker_processes_and_leave_with_unregister(tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    from cases.registry import CASE_FILES_ENV
+
+    p = tmp_path / "case.toml"
+    p.write_text(TOML)
+    load_case_file(p)
+    try:
+        assert str(p.resolve()) in os.environ[CASE_FILES_ENV]
+        code = "from cases.specs import list_cases; print(list_cases()[-1])"
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                             env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}).stdout
+        assert out.strip() == "toy_file"
+    finally:
+        unregister_case("toy_file")
+    assert str(p.resolve()) not in os.environ.get(CASE_FILES_ENV, "")
