@@ -159,7 +159,8 @@ def check_emulator(emulator: Any, spec: Any = None, *, start_time: float | None 
         for u in [u for u in spec.control_inputs if u in inputs]:
             meta = inputs[u]
             if not (isinstance(meta, Mapping) and {"Unit", "Minimum", "Maximum"} <= set(meta)):
-                problems.append(f"get_inputs()[{u!r}]: expected a mapping with Unit, Minimum, Maximum, received {meta!r}")
+                problems.append(f"get_inputs()[{u!r}]: expected a mapping with Unit, Minimum, Maximum, "
+                                f"received {meta!r}")
     elif inputs is not None:
         problems.append(f"get_inputs(): expected a mapping name -> metadata, received {type(inputs).__name__}")
     meas = _call(problems, "get_measurements()", emulator.get_measurements)
@@ -211,7 +212,8 @@ def check_emulator(emulator: Any, spec: Any = None, *, start_time: float | None 
             problems.append(f"get_forecast(...): expected key 'time' with the 3 absolute times of the points "
                             f"(horizon 2 steps, interval 1 step), received {times!r}")
         elif abs(float(times[0]) - t0) > 1e-3 or abs(float(times[1]) - float(times[0]) - dt) > 1e-3:
-            problems.append(f"get_forecast(...): expected 'time' = [{t0:g}, {t0 + dt:g}, ...], received {list(times[:3])}")
+            problems.append(f"get_forecast(...): expected 'time' = [{t0:g}, {t0 + dt:g}, ...], "
+                            f"received {list(times[:3])}")
         for n in points_needed:
             v = fc.get(n)
             if not isinstance(v, (list, tuple)) or len(v) < 3 or not all(_finite(x) for x in v[:3]):

@@ -224,7 +224,8 @@ def format_physical(result: dict[str, Any], title: str = "", steps: Sequence[int
     e = result["rmse_step"]
     st = [h for h in steps if 1 <= h <= e.shape[0]]
     lines = [f"**{title}**", ""] if title else []
-    lines += ["| Output | unit | RMSE | " + " | ".join(f"step {h}" for h in st) + " |", "|---|---|---|" + "---|" * len(st)]
+    lines += ["| Output | unit | RMSE | " + " | ".join(f"step {h}" for h in st) + " |",
+              "|---|---|---|" + "---|" * len(st)]
     for j, (name, unit) in enumerate(zip(result["outputs"], result["units"])):
         f, u = (1e-3, "kW") if unit == "W" else (1.0, unit or "?")
         cells = [f"{result['rmse'][j] * f:.4g}"] + [f"{e[h - 1, j] * f:.4g}" for h in st]

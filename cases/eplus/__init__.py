@@ -18,11 +18,24 @@ Example
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cases.eplus.adapter import EnergyPlusBuilding, EnergyPlusEmulator, idf_holidays, pyenergyplus_available
 
-__all__ = ["CASE_FILE", "OFFICE_SMALL_ZONES", "EnergyPlusBuilding", "EnergyPlusEmulator", "office_small",
-           "idf_holidays", "office_small_building", "pyenergyplus_available", "register_office_small"]
+__all__ = [
+    "CASE_FILE",
+    "OFFICE_SMALL_ZONES",
+    "EnergyPlusBuilding",
+    "EnergyPlusEmulator",
+    "idf_holidays",
+    "office_small",
+    "office_small_building",
+    "pyenergyplus_available",
+    "register_office_small",
+]
+
+if TYPE_CHECKING:
+    from cases.specs import CaseSpec
 
 #: Case file of ``eplus_office_small``.
 CASE_FILE = Path(__file__).resolve().parent / "office_small.toml"
@@ -59,7 +72,7 @@ def office_small() -> EnergyPlusEmulator:
     return EnergyPlusEmulator(office_small_building())
 
 
-def register_office_small():  # noqa: ANN201 - CaseSpec, imported lazily
+def register_office_small() -> CaseSpec:
     """Register ``eplus_office_small`` from :data:`CASE_FILE` (idempotent); returns its spec."""
     from cases.registry import load_case_file
 

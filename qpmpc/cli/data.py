@@ -7,7 +7,14 @@ import os
 import sys
 from typing import Any
 
-from qpmpc.cli._common import add_case_arguments, add_command, nonnegative_float, positive_float, positive_int, resolve_case
+from qpmpc.cli._common import (
+    add_case_arguments,
+    add_command,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    resolve_case,
+)
 
 __all__ = ["register"]
 

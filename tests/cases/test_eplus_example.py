@@ -41,7 +41,7 @@ def test_adapter_honours_the_contract() -> None:
 @pytest.mark.slow
 @needs_eplus
 def test_worked_example_runs_from_the_idf_to_kpis(capsys) -> None:
-    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
+    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.DOTALL)
     code = next(b for b in blocks if "register_office_small" in b)
     scope: dict[str, object] = {}
     try:

@@ -13,7 +13,8 @@ BASE = {
     "name": "toy_zone", "area_m2": 50.0, "step_s": 900.0, "emulator": "tests.cases.toy_emulator:make_toy",
     "inputs": {"oveTSet_u": {"unit": "K", "min": 288.15, "max": 300.15, "description": "zone set-point"}},
     "measurements": {"reaTZon_y": {"unit": "K"}, "reaPEle_y": {"unit": "W"}},
-    "forecast_points": {"TDryBul": {"unit": "K"}, "HGloHor": {"unit": "W/m2"}, "LowerSetp[z]": {"unit": "K"}, "UpperSetp[z]": {"unit": "K"},
+    "forecast_points": {"TDryBul": {"unit": "K"}, "HGloHor": {"unit": "W/m2"}, "LowerSetp[z]": {"unit": "K"},
+                        "UpperSetp[z]": {"unit": "K"},
                         "PriceElectricPowerConstant": {"unit": "EUR/kWh"}},
     "control_inputs": ["oveTSet_u"], "disturbances": ["TDryBul"],
     "powers": {"ElectricPower": ["reaPEle_y"]}, "prices": {"ElectricPower": "PriceElectricPowerConstant"},
@@ -90,7 +91,8 @@ def test_builtin_names_and_duplicates_are_refused(toy) -> None:
 
 
 @pytest.mark.parametrize("edit, match", [
-    (lambda d: d["measurements"].update(reaPEle_y={"unit": "kW"}), r"powers.ElectricPower: expected 'reaPEle_y' in 'W'"),
+    (lambda d: d["measurements"].update(reaPEle_y={"unit": "kW"}),
+     r"powers.ElectricPower: expected 'reaPEle_y' in 'W'"),
     (lambda d: d["forecast_points"].update({"LowerSetp[z]": {"unit": "degC"}}), r"comfort\[0\].lower_bound.*'K'"),
     (lambda d: d["inputs"].update(bad={"unit": "K", "min": 0, "max": 1}), r"inputs.bad: expected an input name"),
     (lambda d: d.pop("prices"), r"prices: expected a value"),

@@ -98,7 +98,8 @@ class ToyEmulator:
         return {"reaTZon_y": {"Unit": "K"}, "reaPEle_y": {"Unit": "W"}}
 
     def get_forecast_points(self) -> dict[str, dict[str, Any]]:
-        return {k: {"Unit": u} for k, u in (("TDryBul", "K"), ("HGloHor", "W/m2"), ("LowerSetp[z]", "K"), ("UpperSetp[z]", "K"),
+        return {k: {"Unit": u} for k, u in (("TDryBul", "K"), ("HGloHor", "W/m2"), ("LowerSetp[z]", "K"),
+                                            ("UpperSetp[z]", "K"),
                                             ("PriceElectricPowerConstant", "EUR/kWh"))}
 
     def get_forecast(self, point_names: Sequence[str], horizon: float, interval: float) -> dict[str, list[float]]:
