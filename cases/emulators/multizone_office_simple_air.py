@@ -10,7 +10,7 @@ C1-C3 are simplified (ideal sequencing where BOPTEST has PI loops on fast variab
 Model
 -----
 Zones ``z`` in {cor, eas, nor, sou, wes} (floor areas, design flows, minimum outdoor air and
-reheat loads of BOPTEST.md 2.2; height 2.74 m; perimeter depth 4.57 m, facades 49.91 m N/S and
+reheat loads of docs/boptest.md §2.2; height 2.74 m; perimeter depth 4.57 m, facades 49.91 m N/S and
 33.27 m E/W, window-to-wall ratio 0.33). Thermal states (K): zone air ``T_a,z`` (air plus
 furnishings, ``C_a = f_air rho c_p V``), internal mass ``T_m,z`` (floor slab / ceiling /
 partitions, ``C_m = c_m A``) and, for the four perimeter zones, the exterior wall ``T_w,z``::
@@ -73,7 +73,7 @@ HVAC (static maps, except the two lags, the duct-pressure reset and the hysteres
   ``V_w = Q / (rho_w c_w dT_w)``;
   AHU coil pumps ``P = P_nom y_pum``.
 
-Baseline control (acting on every input that is not overridden; BOPTEST.md 2.2):
+Baseline control (acting on every input that is not overridden; docs/boptest.md §2.2):
 
 * Modes: occupied 06:00-19:00 (20/24 degC, fan on, supply 12 degC, economiser, minimum OA);
   otherwise off (12/30 degC) unless: setback (min zone T < 12 degC, until > 13 degC and at

@@ -233,7 +233,7 @@ class MultizoneModel:
 
     # ------------------------------------------------------------------ state
     def initial_state(self, time_s: float) -> MultizoneState:
-        """All temperatures 293.15 K, CO2 400 ppm, controllers at rest (BOPTEST.md 2.2)."""
+        """All temperatures 293.15 K, CO2 400 ppm, controllers at rest (docs/boptest.md §2.2)."""
         return MultizoneState(float(time_s), np.full(self.N_STATE, 293.15), [_CO2_OUT] * 5,
                               mode=_OFF, mode_since_s=float(time_s) - 3600.0)
 

@@ -51,7 +51,7 @@ ROW: tuple[str, ...] = _ROW
 _PHYSICS_WEATHER = ("TDryBul", "TDewPoi", "TBlaSky", "winSpe", "HDirNor", "HDifHor", "HGloHor",
                     "solDec", "solHouAng")
 
-# ---------------------------------------------------------------------- geometry (BOPTEST.md 2.2)
+# ---------------------------------------------------------------------- geometry (docs/boptest.md §2.2)
 _AREA = (984.672, 131.416, 207.58, 207.58, 131.416)
 _HEIGHT = 2.74
 _VOL = tuple(a * _HEIGHT for a in _AREA)
@@ -88,7 +88,7 @@ _COIL_FLOW_HW = 2.9 / _RHO_W
 _COIL_FLOW_CHW = 4.3 / _RHO_W
 CHILLER_TABLE_PATH = PARAMS_PATH.parents[1] / "chiller_york_ycal0033ee.json"
 
-#: Prior parameter values (BOPTEST.md 2.2 where stated, engineering estimates otherwise).
+#: Prior parameter values (docs/boptest.md §2.2 where stated, engineering estimates otherwise).
 PRIOR_PARAMS: dict[str, float] = {
     "air_capacity_factor": 5.0,
     "mass_capacity_j_m2k": 1.5e5,
