@@ -144,6 +144,11 @@ class CaseFormulation:
     fixed_inputs : tuple of (str, float)
         Case inputs outside the plan held at a constant value on every step (e.g. the constant AHU
         fan speed a surrogate's data were generated with); :meth:`advance_payload` sends them.
+    fan_coil : qpmpc.loop.fancoil.FanCoil or None
+        With a fan-coil, the planned inputs are the delivered heating and cooling powers (kW,
+        :data:`~qpmpc.loop.fancoil.POWER_INPUTS`): each step's upper bounds are the capacity at
+        the measured zone temperature, and :meth:`advance_payload` maps the first input onto
+        BOPTEST's supply temperature and fan signals (:mod:`qpmpc.loop.fancoil`).
     """
 
     case: str
@@ -162,6 +167,7 @@ class CaseFormulation:
     output_scale: NDArray[np.float64] = field(repr=False, default_factory=lambda: np.ones(0))
     _points: tuple[str, ...] = field(repr=False, default=())
     fixed_inputs: tuple[tuple[str, float], ...] = ()
+    fan_coil: Any = None
 
     @property
     def ny(self) -> int:
@@ -348,27 +354,72 @@ class CaseFormulation:
                     hi[:, j] += offsets[kz] * self.output_scale[s.index]
                 kz += 1
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
+        u_max = None
+        if self.fan_coil is not None:
+            tz = float(np.asarray(y_past, dtype=np.float64).reshape(-1, self.ny)[-1, self.outputs.index(self.fan_coil.zone_output)])
+            if math.isfinite(tz):
+                u_max = np.tile(np.minimum(self.fan_coil.capacity_kw(tz), self.u_max), (N, 1))
         return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
-                        y_lo=lo, y_hi=hi, gamma=gamma)
+                        y_lo=lo, y_hi=hi, gamma=gamma, u_max=u_max)
 
-    def advance_payload(self, u: ArrayLike) -> dict[str, float]:
-        """``/advance`` body overriding every MPC input with ``u`` and every fixed input with its
-        value (``_activate = 1``)."""
+    def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
+                      ) -> NDArray[np.float64]:
+        """``(nu_case,)`` BOPTEST values of the planned input ``u`` (:attr:`case_inputs` order): ``u`` itself,
+        or with a :attr:`fan_coil` the supply temperature and fan signals delivering it between the
+        measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units)."""
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         if uu.shape != (self.nu,) or not np.isfinite(uu).all():
             raise ProblemError(f"u: expected {self.nu} finite input values, got {uu.tolist()}")
+        uu = np.clip(uu, self.u_min, self.u_max)
+        if self.fan_coil is None:
+            return uu
+        iz = self.outputs.index(self.fan_coil.zone_output)
+        if y_now is None or not math.isfinite(float(np.asarray(y_now, dtype=np.float64).reshape(-1)[iz])):
+            raise ProblemError("y_now: expected the measured outputs (finite zone temperature) to map the powers "
+                               f"onto {self.case_inputs}, got {y_now!r}")
+        t0 = float(np.asarray(y_now, dtype=np.float64).reshape(-1)[iz])
+        t1 = None if y_next is None else float(np.asarray(y_next, dtype=np.float64).reshape(-1)[iz])
+        t1 = t1 if t1 is not None and math.isfinite(t1) else None
+        return np.array(self.fan_coil.signals(uu, t0, t1))
+
+    @property
+    def case_inputs(self) -> tuple[str, ...]:
+        """The BOPTEST ``_u`` signals the plan drives: :attr:`inputs`, or the fan-coil's supply
+        temperature and fan signals."""
+        if self.fan_coil is None:
+            return self.inputs
+        return (self.fan_coil.supply_input, self.fan_coil.fan_input)
+
+    def inputs_from_signals(self, signals: ArrayLike, y_now: ArrayLike, y_next: ArrayLike | None = None
+                            ) -> NDArray[np.float64]:
+        """The planned-input values equivalent to applied BOPTEST ``signals`` (:attr:`case_inputs`
+        order; e.g. the case's own controller's), from the zone temperatures at both ends of the step."""
+        sig = np.asarray(signals, dtype=np.float64).reshape(-1)
+        if self.fan_coil is None:
+            return sig
+        iz = self.outputs.index(self.fan_coil.zone_output)
+        t0 = float(np.asarray(y_now, dtype=np.float64).reshape(-1)[iz])
+        t1 = t0 if y_next is None else float(np.asarray(y_next, dtype=np.float64).reshape(-1)[iz])
+        q = float(self.fan_coil.step_energy_kw(sig[0], sig[1], t0, t1))
+        return np.array([max(q, 0.0), max(-q, 0.0)])
+
+    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
+                        ) -> dict[str, float]:
+        """``/advance`` body overriding every MPC input with ``u`` (through :meth:`input_signals`,
+        which needs ``y_now`` with a fan-coil) and every fixed input with its value (``_activate = 1``)."""
+        sig = self.input_signals(u, y_now, y_next)
         out: dict[str, float] = {}
         for name, value in self.fixed_inputs:
             out[name] = value
             out[name[:-2] + "_activate"] = 1.0
-        for name, v in zip(self.inputs, np.clip(uu, self.u_min, self.u_max), strict=True):
+        for name, v in zip(self.case_inputs, sig, strict=True):
             out[name] = float(v)
             out[name[:-2] + "_activate"] = 1.0
         return out
 
     def release_payload(self) -> dict[str, float]:
         """``/advance`` body that hands every MPC input and every fixed input back to the case's own controller."""
-        return {name[:-2] + "_activate": 0.0 for name in (*self.inputs, *(n for n, _ in self.fixed_inputs))}
+        return {name[:-2] + "_activate": 0.0 for name in (*self.case_inputs, *(n for n, _ in self.fixed_inputs))}
 
 
 def formulate(
@@ -382,6 +433,7 @@ def formulate(
     electricity_price: str = "constant",
     weights: Weights | None = None,
     fixed_inputs: Mapping[str, float] | None = None,
+    fan_coil: Any = None,
 ) -> CaseFormulation:
     """Build the :class:`CaseFormulation` of a BOPTEST case from its spec.
 
@@ -404,6 +456,10 @@ def formulate(
     fixed_inputs : mapping of str to float, optional
         Case inputs, not among ``inputs``, held at a constant value on every step (the
         ``fixed_inputs`` a surrogate's data were generated with, e.g. ``{"hvac_oveAhu_yFan_u": 0.6}``).
+    fan_coil : qpmpc.loop.fancoil.FanCoil, optional
+        Plan the delivered heating and cooling powers (kW) of this fan-coil instead of its BOPTEST
+        signals (:mod:`qpmpc.loop.fancoil`); ``inputs`` must then be
+        :data:`~qpmpc.loop.fancoil.POWER_INPUTS` or ``None``.
     """
     from cases.clock import CLOCK_SIGNALS, disturbance_points, is_clock_signal
     from cases.specs import get_spec
@@ -421,9 +477,25 @@ def formulate(
     if not isinstance(w, Weights):
         raise ProblemError(f"weights: expected a Weights, got {type(w).__name__}")
     ys = tuple(spec.outputs if outputs is None else outputs)
-    us = tuple(spec.control_inputs if inputs is None else inputs)
     ds = tuple(spec.disturbances if disturbances is None else disturbances)
-    for label, names, pool, what in (("outputs", ys, spec.measurements, "measurements"), ("inputs", us, spec.inputs, "inputs"),
+    if fan_coil is not None:
+        from qpmpc.loop.fancoil import POWER_INPUTS, FanCoil
+
+        if not isinstance(fan_coil, FanCoil):
+            raise ProblemError(f"fan_coil: expected a qpmpc.loop.fancoil.FanCoil, got {type(fan_coil).__name__}")
+        us = POWER_INPUTS if inputs is None else tuple(inputs)
+        if us != POWER_INPUTS:
+            raise ProblemError(f"inputs: with a fan_coil expected {list(POWER_INPUTS)} or None, got {list(us)}")
+        for n in (fan_coil.supply_input, fan_coil.fan_input):
+            if n not in spec.inputs:
+                raise ProblemError(f"fan_coil: expected {case}'s inputs, got unknown {n!r}")
+        if fan_coil.zone_output not in ys:
+            raise ProblemError(f"outputs: expected the fan-coil's zone temperature {fan_coil.zone_output!r} among them")
+        in_pool: Any = {n: None for n in POWER_INPUTS}
+    else:
+        us = tuple(spec.control_inputs if inputs is None else inputs)
+        in_pool = spec.inputs
+    for label, names, pool, what in (("outputs", ys, spec.measurements, "measurements"), ("inputs", us, in_pool, "inputs"),
                                      ("disturbances", ds, disturbance_points(spec),
                                       f"forecast points or clock signals {list(CLOCK_SIGNALS)}")):
         bad = [n for n in names if n not in pool]
@@ -458,8 +530,12 @@ def formulate(
             if isinstance(b, str):
                 points.append(b)
     points += list(prices)
-    u_min = np.array([spec.inputs[n].minimum for n in us])
-    u_max = np.array([spec.inputs[n].maximum for n in us])
+    if fan_coil is not None:  # capacity at a 17 °C / 29 °C zone; each step tightens it (step_data)
+        u_min = np.zeros(2)
+        u_max = np.array([fan_coil.capacity_kw(290.15)[0], fan_coil.capacity_kw(302.15)[1]])
+    else:
+        u_min = np.array([spec.inputs[n].minimum for n in us])
+        u_max = np.array([spec.inputs[n].maximum for n in us])
     if not (u_max > u_min).all():
         raise ProblemError(f"inputs: expected inputs with a range (max > min), got bounds {list(zip(u_min, u_max))}")
     fixed: list[tuple[str, float]] = []
@@ -476,4 +552,4 @@ def formulate(
     scale = np.ones(len(ys))
     scale[list(power_idx)] = 1e-3  # W -> kW
     return CaseFormulation(case, ys, us, ds, int(horizon), step, electricity_price, w, u_min, u_max,
-                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)), tuple(fixed))
+                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)), tuple(fixed), fan_coil)

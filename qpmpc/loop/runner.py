@@ -284,6 +284,8 @@ def run_closed_loop(
         steps = int(round((float(end) - float(state["time"])) / f.step_s))
     y0 = _measure(state, f.outputs)
     u0 = np.clip(np.nan_to_num(_measure(state, f.inputs), nan=0.0), f.u_min, f.u_max)
+    if f.fan_coil is not None:
+        u0 = np.zeros(f.nu)
     clock = ([f.disturbances.index(n) for n in f.clock_disturbances], f.clock_disturbances)
     hist = _History(p, q, r, np.nan_to_num(y0, nan=0.0), u0, f.nd, clock, f.step_s)
     comfort = tuple(s for s in f.soft if s.kind == "comfort")
@@ -359,9 +361,16 @@ def run_closed_loop(
                     faults["solver_fallback" if data is not None and np.isfinite(y_now).all() else "data_fallback"] += 1
                     if rep.message:
                         messages.append(f"step {t}: {rep.source}: {rep.message}")
-                payload = f.release_payload() if rep.source == "safe" else f.advance_payload(rep.u)
-                u_applied = rep.u
                 predicted = None if rep.y_next is None else rep.y_next / f.output_scale
+                try:
+                    payload = f.release_payload() if rep.source == "safe" else f.advance_payload(rep.u, y_now, predicted)
+                except ProblemError as exc:  # e.g. no zone temperature to map the powers with
+                    faults["data_fallback"] += 1
+                    messages.append(f"step {t}: {exc}")
+                    rep = controller.fallback(str(exc))
+                    rep = StepReport(f.u_min.copy(), "safe", rep.status, rep.objective, 0, rep.wall_time_s, str(exc))
+                    payload = f.release_payload()
+                u_applied = rep.u
             try:
                 state = _retry(lambda: emulator.advance(payload), faults, "advance_connection_error", retries, retry_wait_s)
             except OSError as exc:
@@ -375,7 +384,11 @@ def run_closed_loop(
             if rep.source in ("baseline", "safe"):
                 # the case's controller acted: its input is not measured; BOPTEST echoes the
                 # inactive override values, which stand in for the lag history
-                echoed = _measure(state, f.inputs)
+                echoed = _measure(state, f.case_inputs)
+                if f.fan_coil is not None and np.isfinite(echoed).all():
+                    echoed = f.inputs_from_signals(echoed, y_now, _measure(state, f.outputs))
+                elif f.fan_coil is not None:
+                    echoed = np.full(f.nu, np.nan)
                 u_hist = np.where(np.isfinite(echoed), echoed, hist.u[-1])
                 u_rec = np.full(f.nu, np.nan)
             else:
