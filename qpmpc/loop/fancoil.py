@@ -50,7 +50,7 @@ Example
 >>> t_sup, fan = fc.signals([2.0, 0.0], 294.15)
 >>> round(t_sup - 273.15, 2), round(fan, 3)
 (40.0, 0.19)
->>> [round(v, 3) for v in fc.delivered_kw(t_sup, fan, 294.15)]
+>>> [round(float(v), 3) for v in fc.delivered_kw(t_sup, fan, 294.15)]
 [2.0, 0.0]
 """
 

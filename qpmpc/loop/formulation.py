@@ -319,7 +319,8 @@ class CaseFormulation:
         ``comfort_offset`` (K, one per comfort output) shifts the comfort band the *model* must
         respect: with a model that over-predicts the zone temperature by ``b``, the band
         ``[lo + b, hi + b]`` in model terms is ``[lo, hi]`` in reality (offset-free MPC with a
-        constant output disturbance, applied to the constraints).
+        constant output disturbance, applied to the constraints); an ``(N, n_comfort)`` array gives
+        one shift per step of the horizon (e.g. minus :meth:`qpmpc.estimation.OffsetEstimator.response`).
         """
         N = self.horizon
         rows = self._forecast_rows(forecast, self._points + (("time",) if self._clock[1] else ()), N + 1)
@@ -333,9 +334,12 @@ class CaseFormulation:
         margin = self.weights.comfort_margin_K
         offsets = None
         if comfort_offset is not None:
-            offsets = np.asarray(comfort_offset, dtype=np.float64).reshape(-1)
-            if offsets.shape != (len(self.comfort_indices),) or not np.isfinite(offsets).all():
-                raise ProblemError(f"comfort_offset: expected {len(self.comfort_indices)} finite values (K), got {offsets.tolist()}")
+            nz = len(self.comfort_indices)
+            offsets = np.asarray(comfort_offset, dtype=np.float64)
+            offsets = np.tile(offsets.reshape(-1), (N, 1)) if offsets.ndim <= 1 else offsets
+            if offsets.shape != (N, nz) or not np.isfinite(offsets).all():
+                raise ProblemError(f"comfort_offset: expected {nz} finite values (K) or an ({N}, {nz}) array, "
+                                   f"got shape {np.shape(comfort_offset)}")
         kz = 0
         for j, s in enumerate(self.soft):
             if s.kind == "power_floor":
@@ -350,8 +354,8 @@ class CaseFormulation:
                     lo[:, j] = np.minimum(lo[:, j] + margin, mid)
                     hi[:, j] = np.maximum(hi[:, j] - margin, mid)
                 if offsets is not None:
-                    lo[:, j] += offsets[kz] * self.output_scale[s.index]
-                    hi[:, j] += offsets[kz] * self.output_scale[s.index]
+                    lo[:, j] += offsets[:, kz] * self.output_scale[s.index]
+                    hi[:, j] += offsets[:, kz] * self.output_scale[s.index]
                 kz += 1
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
         u_max = None

@@ -217,6 +217,7 @@ def run_closed_loop(
     retries: int = 3,
     retry_wait_s: float = 0.5,
     offset_gain: float = 0.0,
+    estimator: Any = None,
 ) -> RunResult:
     """Run MPC in closed loop on ``emulator`` and return trajectories, statistics and KPIs.
 
@@ -246,7 +247,12 @@ def run_closed_loop(
         Offset-free comfort: each step, the zone temperatures the last plan predicted minus the
         measured ones, filtered with this gain (``b ← b + g·(error − b)``, 0 = off, clipped to
         ±3 K), shift the comfort band the model must respect
-        (:meth:`~qpmpc.loop.formulation.CaseFormulation.step_data`).
+        (:meth:`~qpmpc.loop.formulation.CaseFormulation.step_data`). Superseded by ``estimator``.
+    estimator : qpmpc.estimation.OffsetEstimator, optional
+        Offset-free estimation on a physical-units ARX model of the formulation's signals: each
+        step it filters the residual of the last one-step prediction (from the applied input,
+        whoever chose it) and the comfort band moves by minus its horizon response (exact for a
+        constant disturbance; :mod:`qpmpc.estimation`). Not combined with ``offset_gain``.
 
     Examples
     --------
@@ -271,6 +277,17 @@ def run_closed_loop(
         raise ProblemError(f"steps: expected a positive integer, got {steps!r}")
     if not (isinstance(offset_gain, (int, float)) and 0.0 <= offset_gain <= 1.0):
         raise ProblemError(f"offset_gain: expected a number in [0, 1], got {offset_gain!r}")
+    if estimator is not None:
+        from qpmpc.estimation import OffsetEstimator
+
+        if not isinstance(estimator, OffsetEstimator):
+            raise ProblemError(f"estimator: expected a qpmpc.estimation.OffsetEstimator, got {type(estimator).__name__}")
+        em = estimator.model
+        if (em.ny, em.nu, em.nd) != (f.ny, f.nu, f.nd) or (em.p, em.q, em.r) != (p, q, r):
+            raise ProblemError(f"estimator: expected a model with (ny, nu, nd) = {(f.ny, f.nu, f.nd)} and lags {(p, q, r)}, "
+                               f"got {(em.ny, em.nu, em.nd)} and {(em.p, em.q, em.r)}")
+        if offset_gain > 0:
+            raise ProblemError("offset_gain: expected 0 with an estimator (the estimator replaces the filtered shift)")
     t_wall = time.perf_counter()
     faults: Counter[str] = Counter()
     messages: list[str] = []
@@ -313,6 +330,8 @@ def run_closed_loop(
                 faults["nan_measurement"] += 1
             if t > 0:
                 hist.push_y(y_now)
+            if estimator is not None and t > 0:
+                estimator.update(y_now)
             if offset_gain > 0 and predicted is not None:
                 err = predicted[comfort_idx] - y_now[comfort_idx]
                 if np.isfinite(err).all():
@@ -352,7 +371,10 @@ def run_closed_loop(
                 data = None
                 if bad_fc is None:
                     try:
-                        data = f.step_data(y_arr, u_arr, d_arr, fc, bias if offset_gain > 0 else None)
+                        shift = bias if offset_gain > 0 else None
+                        if estimator is not None:
+                            shift = -estimator.response(f.horizon)[:, comfort_idx]
+                        data = f.step_data(y_arr, u_arr, d_arr, fc, shift)
                     except ProblemError as exc:  # a malformed forecast: the controller falls back
                         faults["invalid_forecast"] += 1
                         messages.append(f"step {t}: {exc}")
@@ -393,6 +415,9 @@ def run_closed_loop(
                 u_rec = np.full(f.nu, np.nan)
             else:
                 u_hist = u_rec = np.asarray(u_applied, dtype=np.float64)
+            if estimator is not None:
+                y_e, u_e, d_e = hist.arrays(y_now, d0, r, rec_t[-1])
+                estimator.predict(y_e, u_e, d_e, np.clip(u_hist, f.u_min, f.u_max), d0)
             hist.push_ud(np.clip(u_hist, f.u_min, f.u_max), d0, rec_t[-1])
             rec_u.append(u_rec)
             rec_t.append(float(state.get("time", expected)))
