@@ -1,0 +1,149 @@
+"""The default closed-loop configuration of ``qpmpc run`` and of the scoreboard.
+
+:data:`DEFAULT_CONFIG` (``bestest_air``) is the best configuration found on the tuning
+scenarios (``peak_heat_day`` and ``typical_cool_day``, dynamic price; every other scenario ×
+price is held out, ``benchmarks/results/scoreboard_bestest_air.md``):
+
+* planned inputs: the fan-coil's delivered heating and cooling power (kW) with the static
+  inverse map onto ``fcu_oveTSup_u`` / ``fcu_oveFan_u`` (:mod:`qpmpc.loop.fancoil`), which makes
+  the linear QP exact in the powers and linear in the zone temperature;
+* model: the zone temperature's ARX in the delivered power, lags ``(3, 3, 3)``, fitted in closed
+  form on delivered-power excitation data (``surrogates.control_data``, about 20–40 s to collect
+  on one core, cached);
+* offset-free estimation: :class:`~qpmpc.estimation.OffsetEstimator` on the zone temperature
+  (``noise_ratio`` 0.1, ``|δ̂| ≤ 3 K``) replacing the filtered band shift;
+* weights: :class:`~qpmpc.loop.formulation.Weights` with a 0.05 K comfort margin, planner
+  ``qp-clarabel``, horizon 10 steps of 900 s.
+
+:func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
+the baseline) takes well under five minutes on a fresh machine.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from qpmpc.errors import ProblemError
+from qpmpc.loop.formulation import CaseFormulation, Weights, formulate
+
+__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "build_default", "power_dataset"]
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """One closed-loop configuration (frozen).
+
+    Parameters
+    ----------
+    case : str
+        Only ``bestest_air`` (the fan-coil parametrisation) so far.
+    lags : (p, q, r)
+        Lags of the zone temperature's ARX model.
+    weights : Weights
+    noise_ratio : float
+        ``Q/R`` of the offset estimator's random walk (0: no estimator).
+    estimator_limit_K : float
+        Bound on the estimated disturbance.
+    planner : str
+        ``qp-<backend>``.
+    horizon, step_s : int, float
+    n_trajectories, n_steps, data_seed : int
+        Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``).
+    """
+
+    case: str = "bestest_air"
+    lags: tuple[int, int, int] = (3, 3, 3)
+    weights: Weights = field(default_factory=lambda: Weights(comfort_margin_K=0.05))
+    noise_ratio: float = 0.1
+    estimator_limit_K: float = 3.0
+    planner: str = "qp-clarabel"
+    horizon: int = 10
+    step_s: float = 900.0
+    n_trajectories: int = 20
+    n_steps: int = 400
+    data_seed: int = 0
+
+    @property
+    def label(self) -> str:
+        return f"power-arx{''.join(map(str, self.lags))} {self.planner}"
+
+
+#: The configuration ``qpmpc run`` uses by default.
+DEFAULT_CONFIG = ControlConfig()
+
+
+@dataclass(eq=False)
+class DefaultController:
+    """What :func:`build_default` returns: pass ``formulation``, ``controller`` and
+    ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`."""
+
+    formulation: CaseFormulation
+    controller: Any
+    estimator: Any
+    model: Any
+    config: ControlConfig
+
+
+def power_dataset(config: ControlConfig, cache_dir: str | os.PathLike[str], *, progress: bool = False) -> Any:
+    """The delivered-power excitation dataset of ``config`` (collected once, cached in ``cache_dir``)."""
+    from surrogates import TrajectoryDataset
+    from surrogates.control_data import generate_power_dataset
+
+    path = Path(cache_dir) / (f"{config.case}-power-data-{config.n_trajectories}x{config.n_steps}"
+                              f"-s{config.data_seed}.npz")
+    if path.exists():
+        return TrajectoryDataset.load(path)
+    if progress:
+        import sys
+
+        print(f"[data] delivered-power excitation of {config.case}: {config.n_trajectories} trajectories of "
+              f"{config.n_steps} steps …", file=sys.stderr)
+    ds = generate_power_dataset(config.case, n_trajectories=config.n_trajectories, n_steps=config.n_steps,
+                                seed=config.data_seed, step_s=config.step_s)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ds.save(path)
+    return ds
+
+
+def build_default(cache_dir: str | os.PathLike[str] = "runs/models", *, electricity_price: str = "dynamic",
+                  config: ControlConfig | None = None, dataset: Any = None, progress: bool = False) -> DefaultController:
+    """Formulation, QP controller and offset estimator of ``config`` (default :data:`DEFAULT_CONFIG`).
+
+    Parameters
+    ----------
+    cache_dir : path
+        Where the excitation data are cached.
+    electricity_price : str
+        BOPTEST price scenario of the formulation.
+    config : ControlConfig, optional
+    dataset : TrajectoryDataset, optional
+        Data to fit on instead of the cached excitation data.
+    progress : bool
+        Say on stderr when data are collected.
+    """
+    from qpmpc.controller import MPCController
+    from qpmpc.estimation import OffsetEstimator
+    from qpmpc.loop.fancoil import FanCoil, fit_power_arx
+    from qpmpc.loop.planners import make_planner
+
+    cfg = DEFAULT_CONFIG if config is None else config
+    if not isinstance(cfg, ControlConfig):
+        raise ProblemError(f"config: expected a ControlConfig, got {type(cfg).__name__}")
+    if cfg.case != "bestest_air":
+        raise ProblemError(f"config.case: expected 'bestest_air' (the fan-coil parametrisation), got {cfg.case!r}")
+    if not cfg.planner.startswith("qp-"):
+        raise ProblemError(f"config.planner: expected 'qp-<backend>' (the model is linear), got {cfg.planner!r}")
+    ds = power_dataset(cfg, cache_dir, progress=progress) if dataset is None else dataset
+    fc = FanCoil()
+    model = fit_power_arx(ds, ds.output_names, ds.disturbance_names, fan_coil=fc, lags=cfg.lags)
+    f = formulate(cfg.case, ds.output_names, None, ds.disturbance_names, horizon=cfg.horizon, step_s=cfg.step_s,
+                  electricity_price=electricity_price, weights=cfg.weights, fan_coil=fc)
+    ctl = MPCController(make_planner(cfg.planner, f.problem(model)), safe_input=f.u_min)
+    est = None
+    if cfg.noise_ratio > 0:
+        est = OffsetEstimator(model, [f.outputs.index(fc.zone_output)], noise_ratio=cfg.noise_ratio,
+                              limit=cfg.estimator_limit_K)
+    return DefaultController(f, ctl, est, model, cfg)
