@@ -11,7 +11,7 @@ price is held out, ``benchmarks/results/scoreboard_bestest_air.md``):
   form on delivered-power excitation data (``surrogates.control_data``, about 20–40 s to collect
   on one core, cached);
 * offset-free estimation: :class:`~qpmpc.estimation.OffsetEstimator` on the zone temperature
-  (``noise_ratio`` 0.1, ``|δ̂| ≤ 3 K``) replacing the filtered band shift;
+  (``noise_ratio`` 0.3, ``|δ̂| ≤ 3 K``) replacing the filtered band shift;
 * weights: :class:`~qpmpc.loop.formulation.Weights` with a 0.05 K comfort margin, planner
   ``qp-clarabel``, horizon 10 steps of 900 s.
 
@@ -57,7 +57,7 @@ class ControlConfig:
     case: str = "bestest_air"
     lags: tuple[int, int, int] = (3, 3, 3)
     weights: Weights = field(default_factory=lambda: Weights(comfort_margin_K=0.05))
-    noise_ratio: float = 0.1
+    noise_ratio: float = 0.3
     estimator_limit_K: float = 3.0
     planner: str = "qp-clarabel"
     horizon: int = 10
