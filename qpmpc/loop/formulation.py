@@ -147,8 +147,10 @@ class CaseFormulation:
     fan_coil : qpmpc.loop.fancoil.FanCoil or None
         With a fan-coil, the planned inputs are the delivered heating and cooling powers (kW,
         :data:`~qpmpc.loop.fancoil.POWER_INPUTS`): each step's upper bounds are the capacity at
-        the measured zone temperature, and :meth:`advance_payload` maps the first input onto
-        BOPTEST's supply temperature and fan signals (:mod:`qpmpc.loop.fancoil`).
+        the measured zone temperature, :meth:`advance_payload` maps the first input onto
+        BOPTEST's supply temperature and fan signals (:mod:`qpmpc.loop.fancoil`), and negative
+        prices are floored at 0 (the unit delivers only the net power, so a plan that heats and
+        cools at once to "earn" from a negative price would not be what happens).
     """
 
     case: str
@@ -329,6 +331,11 @@ class CaseFormulation:
         k = self.price_to_cost()
         for idx, point in zip(self.power_indices, self.price_points, strict=True):
             c_y[:, idx] = rows[point][:N] * k / self.output_scale[idx]
+        if self.fan_coil is not None:
+            # the fan-coil delivers only the net power q_hea - q_coo: at a negative price the QP would
+            # "earn" from cooling it then cancels by heating, which never happens; a price floor of 0
+            # keeps the plan's powers the delivered ones (it never heats and cools at once)
+            c_y = np.maximum(c_y, 0.0)
         lo, hi, gamma = self._default_bounds()
         floor_gamma = self.weights.power_floor * float(np.max(c_y, initial=0.0))
         margin = self.weights.comfort_margin_K

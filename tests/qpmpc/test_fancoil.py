@@ -74,3 +74,16 @@ def test_formulation_maps_powers_to_boptest_signals():
         f.advance_payload([1.0, 0.0])
     with pytest.raises(ProblemError, match="inputs"):
         formulate("bestest_air", OUTS, ("fcu_oveTSup_u", "fcu_oveFan_u"), ("TDryBul",), fan_coil=FanCoil())
+
+
+def test_negative_prices_are_floored_with_a_fan_coil():
+    f = formulate("bestest_air", OUTS, None, ("TDryBul",), fan_coil=FanCoil(), electricity_price="highly_dynamic")
+    N = f.horizon
+    fc = {n: np.full(N + 1, 290.0) for n in f.forecast_points}
+    fc.update({"LowerSetp[1]": np.full(N + 1, 294.15), "UpperSetp[1]": np.full(N + 1, 297.15),
+               "PriceElectricPowerHighlyDynamic": np.full(N + 1, -0.02), "PriceGasPower": np.full(N + 1, 0.003)})
+    data = f.step_data(np.full((1, 4), 295.0), np.zeros((1, 2)), np.zeros((0, 1)), fc)
+    c = np.asarray(data.c_y)
+    assert (c >= 0).all() and c[:, 3].min() > 0  # gas still priced, the negative electricity price floored
+    plain = formulate("bestest_air", OUTS, ("fcu_oveTSup_u", "fcu_oveFan_u"), ("TDryBul",), electricity_price="highly_dynamic")
+    assert (np.asarray(plain.step_data(np.full((1, 4), 295.0), np.zeros((1, 2)), np.zeros((0, 1)), fc).c_y) < 0).any()
