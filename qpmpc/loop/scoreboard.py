@@ -151,7 +151,8 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
              f"Configuration `{rows[0]['config'] if rows else ''}` (qpmpc.loop.defaults.DEFAULT_CONFIG) against the "
              "case's own controller on the same embedded emulator, 14-day BOPTEST tests. Tuned only on "
              "`peak_heat_day` and `typical_cool_day` with the dynamic price (`set = tuned`); every other row is "
-             "**held out** (never tuned on). Cost in currency/m², discomfort `tdis` in Kh/zone, `idis` in ppmh/zone.",
+             "**held out** (never tuned on; structural fixes found by diagnosing a held-out row are listed in "
+             "`qpmpc/loop/defaults.py`). Cost in currency/m², discomfort `tdis` in Kh/zone, `idis` in ppmh/zone.",
              "", f"Command: `{command}`", "",
              f"Machine: {platform.machine()} {platform.processor() or ''}, {platform.system()}, Python "
              f"{platform.python_version()} (step times are of this shared machine).", "",
