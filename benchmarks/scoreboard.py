@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from qpmpc.loop.scoreboard import main
+from qpmpc.cli.kpis import main
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    raise SystemExit(main(sys.argv[1:], prog="benchmarks/scoreboard.py"))

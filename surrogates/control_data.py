@@ -3,27 +3,30 @@
 Random excitation of BOPTEST's ``(T_sup, fan)`` box spends most steps where no controller
 operates (full flow at 40 °C, the zone pulled towards the supply temperature within one step)
 and the delivered power then varies strongly within a step. :func:`generate_power_dataset`
-instead excites the case the way :mod:`qpmpc.loop.fancoil`'s controller drives it: a random
+instead excites the case the way :mod:`qpmpc.fancoil`'s controller drives it: a random
 piecewise-constant net power (heating or cooling kW, held 1–4 steps, within the fan-coil's
 capacity at the measured zone temperature), translated each step into ``(T_sup, fan)`` by the
 same static inverse map, with a guard that turns heating on below 17 °C and cooling on above
 29 °C so that the zone stays near the comfort range. The dataset's inputs are the commanded
-powers :data:`qpmpc.loop.fancoil.POWER_INPUTS` as delivered over each step (the applied signals
-and the zone temperatures at both ends, :meth:`~qpmpc.loop.fancoil.FanCoil.step_energy_kw`).
+powers :data:`qpmpc.fancoil.POWER_INPUTS` as delivered over each step (the applied signals
+and the zone temperatures at both ends, :meth:`~qpmpc.fancoil.FanCoil.step_energy_kw`).
 
 >>> ds = generate_power_dataset(n_trajectories=2, n_steps=8, seed=1)  # doctest: +SKIP
 """
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from surrogates.data import TrajectoryDataset, _forecast_arrays, _forecast_names
 
-__all__ = ["generate_power_dataset"]
+__all__ = ["generate_power_dataset", "power_dataset"]
 
 _OUTPUTS = ("zon_reaTRooAir_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_reaPHea_y")
 _DISTURBANCES = ("TDryBul", "HGloHor", "HDirNor", "HDifHor", "InternalGainsRad[1]", "InternalGainsCon[1]")
@@ -47,13 +50,13 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
         Control step and warmup before each trajectory (s).
     outputs, disturbances : sequence of str
         Recorded measurements and forecast points.
-    fan_coil : qpmpc.loop.fancoil.FanCoil, optional
+    fan_coil : qpmpc.fancoil.FanCoil, optional
     heat_kw, cool_kw : float
         Largest commanded heating and cooling powers (kW; also capped by the capacity).
     emulator_factory : callable, optional
         ``() -> emulator`` (default the embedded ``cases.emulators.make_emulator(case)``).
     """
-    from qpmpc.loop.fancoil import POWER_INPUTS, FanCoil
+    from qpmpc.fancoil import POWER_INPUTS, FanCoil
 
     fc = FanCoil() if fan_coil is None else fan_coil
     for name, v in (("n_trajectories", n_trajectories), ("n_steps", n_steps)):
@@ -112,3 +115,34 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
         "heat_kw": heat_kw, "cool_kw": cool_kw, "warmup_s": warmup_s, "fixed_inputs": {}}}
     return TrajectoryDataset(np.array(Y), np.array(U), np.array(D), np.array(TT), split, tuple(outs), POWER_INPUTS,
                              tuple(dists), metadata=meta)
+
+
+def power_dataset(cache_dir: str | os.PathLike[str], config: Any, *, progress: bool = False) -> TrajectoryDataset:
+    """The delivered-power excitation data of a closed-loop configuration, collected once and cached.
+
+    Parameters
+    ----------
+    cache_dir : path
+        Folder of the cached ``.npz`` files.
+    config : qpmpc.loop.defaults.ControlConfig
+        Its ``case``, ``n_trajectories``, ``n_steps``, ``data_seed`` and ``step_s`` fix the data.
+    progress : bool
+        Say on stderr when the data are collected.
+
+    Returns
+    -------
+    TrajectoryDataset
+        What :func:`generate_power_dataset` returns for those settings.
+    """
+    path = Path(cache_dir) / (f"{config.case}-power-data-{config.n_trajectories}x{config.n_steps}"
+                              f"-s{config.data_seed}.npz")
+    if path.exists():
+        return TrajectoryDataset.load(path)
+    if progress:
+        print(f"[data] delivered-power excitation of {config.case}: {config.n_trajectories} trajectories of "
+              f"{config.n_steps} steps …", file=sys.stderr)
+    ds = generate_power_dataset(config.case, n_trajectories=config.n_trajectories, n_steps=config.n_steps,
+                                seed=config.data_seed, step_s=config.step_s)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ds.save(path)
+    return ds

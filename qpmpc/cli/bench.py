@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from qpmpc.cli import closed_loop
+from qpmpc.cli import closed_loop, kpis
 from qpmpc.cli._common import add_command, positive_float, positive_int
 
 __all__ = ["register"]
@@ -14,15 +14,18 @@ _EPILOG = """\
 closed-loop benchmark:
   qpmpc bench closed-loop [args]   the paper's Tables 3 and 4 on the embedded emulators;
                                    see qpmpc bench closed-loop --help
+  qpmpc bench kpis [args]          the scoreboard: KPIs against the baseline controller on
+                                   every scenario x price; see qpmpc bench kpis --help
 
 examples:
   qpmpc bench --quick
   qpmpc bench --output benchmarks/table.md
-  qpmpc bench closed-loop --quick"""
+  qpmpc bench closed-loop --quick
+  qpmpc bench kpis --quick"""
 
 
 def register(sub: Any) -> None:
-    """Add ``bench`` and its subcommand ``closed-loop``."""
+    """Add ``bench`` and its subcommands ``closed-loop`` and ``kpis``."""
     ap = add_command(sub, "bench", handler=_bench,
                      help="benchmarks: QP backends (default; --quick prints speedup_vs_cvxpy_small) or "
                           "`bench closed-loop`",
@@ -35,7 +38,9 @@ def register(sub: Any) -> None:
     ap.add_argument("--eps", type=positive_float, default=1e-4,
                     help="OSQP tolerance (eps_abs = eps_rel) for native and cvxpy")
     ap.add_argument("--output", default=None, help="write the Markdown table to this file")
-    closed_loop.register(ap.add_subparsers(dest="bench_command", metavar="{closed-loop}"))
+    sub_bench = ap.add_subparsers(dest="bench_command", metavar="{closed-loop,kpis}")
+    closed_loop.register(sub_bench)
+    kpis.register(sub_bench)
 
 
 def _bench(args: argparse.Namespace) -> int:

@@ -1,9 +1,12 @@
 """``qpmpc run``: one closed loop on a BOPTEST case (embedded by default), KPIs and a plot.
 
-Out of the box it collects a small random-excitation dataset of the embedded ``bestest_air``,
-fits a linear ARX surrogate in closed form (both cached under ``runs/models``), runs QP-MPC
-over the 14-day ``peak_heat_day`` scenario next to the case's own controller, prints both
-KPI sets and writes the artefacts and the control figure.
+Out of the box (``--kind power``, :mod:`qpmpc.loop.defaults`) it collects delivered-power
+excitation data of the embedded ``bestest_air``, fits the zone temperature's ARX model in the
+fan-coil's delivered heating and cooling power in closed form (data cached under
+``runs/models``), runs QP-MPC with a Kalman offset estimator over the 14-day ``peak_heat_day``
+scenario next to the case's own controller, prints both KPI sets and writes the artefacts and
+the control figure. ``--kind linear|mlp|lstm`` or ``--model`` plan BOPTEST's own inputs with a
+surrogate instead.
 """
 
 from __future__ import annotations
@@ -31,12 +34,19 @@ if TYPE_CHECKING:
 
 __all__ = ["add_nonlinear_arguments", "add_planner_argument", "register"]
 
+#: The case of the delivered-power default controller, and the kinds of model ``--kind`` takes.
+POWER_CASE = "bestest_air"
+KINDS = ("power", "linear", "mlp", "lstm")
+#: Filter gain of the band shift of the surrogate kinds (``--offset-gain``).
+OFFSET_GAIN = 0.3
+
 _KPI_ROWS = (("ener_tot", "energy (kWh/m²)"), ("cost_tot", "cost (/m²)"), ("tdis_tot", "discomfort (Kh/zone)"),
              ("idis_tot", "CO2 discomfort (ppmh/zone)"), ("emis_tot", "emissions (kgCO2/m²)"))
 
 _EPILOG = """\
 examples:
-  qpmpc run --days 2                          # default linear surrogate, QP-MPC vs the baseline
+  qpmpc run --days 2                          # the default controller vs the baseline, 2 days
+  qpmpc run --kind linear                     # a linear ARX surrogate of BOPTEST's inputs instead
   qpmpc run --model models/mlp.pt --planner sqp-osqp --horizon 24
   qpmpc run --case-file my_building.toml --start-day 20 --days 1   # a building of your own"""
 
@@ -61,10 +71,12 @@ def register(sub: Any) -> None:
                      description=(__doc__ or "").strip(), epilog=_EPILOG)
     add_case_arguments(ap)
     ap.add_argument("--model", default=None, metavar="PT",
-                    help="saved surrogate (qpmpc train); default: a linear ARX surrogate collected and fitted on the "
+                    help="saved surrogate (qpmpc train); default: the --kind model collected and fitted on the "
                          "embedded case, cached in --models-dir")
-    ap.add_argument("--kind", default="linear", choices=("linear", "mlp", "lstm"),
-                    help="kind of the default surrogate when --model is not given")
+    ap.add_argument("--kind", default=None, choices=KINDS,
+                    help="model when --model is not given: 'power' (bestest_air's default: the zone's ARX in the "
+                         "fan-coil's delivered power with the Kalman offset estimator, qpmpc.loop.defaults), or a "
+                         "surrogate of the BOPTEST inputs ('linear', the default of the other cases; 'mlp', 'lstm')")
     add_planner_argument(ap, "qp-<backend> (linear model), sqp-<backend>, gdm or slsqp; default qp-clarabel for a "
                              "linear model, sqp-clarabel otherwise")
     ap.add_argument("--period", default="peak_heat_day", help="BOPTEST time period (7-day warmup + 14-day test)")
@@ -81,9 +93,10 @@ def register(sub: Any) -> None:
     ap.add_argument("--url", default=None, help="BOPTEST service URL (default: the embedded emulator)")
     ap.add_argument("--out", default=None, help="artefact folder (default runs/<case>-<period>-<planner>)")
     ap.add_argument("--models-dir", default="runs/models", help="cache of the default dataset and surrogate")
-    ap.add_argument("--offset-gain", type=unit_float, default=0.3,
-                    help="offset-free comfort: filter gain of the zone-temperature prediction error that shifts the "
-                         "comfort band (0: off)")
+    ap.add_argument("--offset-gain", type=unit_float, default=None,
+                    help="offset-free comfort of the surrogate kinds: filter gain of the zone-temperature prediction "
+                         f"error that shifts the comfort band (0: off; default {OFFSET_GAIN}; 'power' uses its "
+                         "Kalman offset estimator instead)")
     ap.add_argument("--sqp-iterations", type=positive_int, default=6,
                     help="SQP iteration cap per control step (1: real-time iteration)")
     add_nonlinear_arguments(ap)
@@ -132,15 +145,17 @@ def _emulator(args: argparse.Namespace) -> Emulator:
 
 def _run(args: argparse.Namespace) -> int:
     from qpmpc.errors import ProblemError
-    from qpmpc.loop.artifacts import plot_run
     from qpmpc.loop.pipeline import build_controller, formulation_for
     from qpmpc.loop.planners import loop_sqp
-    from qpmpc.loop.runner import run_baseline, run_closed_loop
+    from qpmpc.loop.runner import run_closed_loop
     from surrogates.pipeline import default_surrogate, planning_model
 
     resolve_case(args, args.parser)
     period, start_s, where = _start(args, args.parser)
     progress = not args.quiet
+    kind = args.kind or ("power" if args.case == POWER_CASE and not args.model else "linear")
+    if kind == "power":
+        return _run_power(args, period, start_s, where)
     if args.model:
         from surrogates import Surrogate
 
@@ -153,7 +168,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         if progress:
             print(f"default {args.kind} surrogate of {args.case} (cached in {args.models_dir}) …", file=sys.stderr)
-        surrogate = default_surrogate(args.case, args.models_dir, kind=args.kind, progress=progress)
+        surrogate = default_surrogate(args.case, args.models_dir, kind=kind, progress=progress)
     planner = args.planner or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
     try:
         model = planning_model(surrogate, args.precision)
@@ -169,8 +184,56 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{args.case}-{where}-{planner}")
     start = {"time_period": period} if period is not None else {"start_time_s": start_s,
                                                                  "warmup_s": args.warmup_days * 86400.0}
+    offset_gain = OFFSET_GAIN if args.offset_gain is None else args.offset_gain
     res = run_closed_loop(_emulator(args), f, ctl, steps=steps, name=label, progress=progress,
-                          offset_gain=args.offset_gain, **start)
+                          offset_gain=offset_gain, **start)
+    return _report(args, f, res, label, out, steps, start, where)
+
+
+def _run_power(args: argparse.Namespace, period: str | None, start_s: float | None, where: str) -> int:
+    """The default controller of bestest_air (:func:`qpmpc.loop.defaults.build_default`)."""
+    from dataclasses import replace
+
+    from qpmpc.errors import ProblemError
+    from qpmpc.loop.defaults import DEFAULT_CONFIG, build_default
+    from qpmpc.loop.runner import run_closed_loop
+    from surrogates.control_data import power_dataset
+
+    ap: argparse.ArgumentParser = args.parser
+    if args.model:
+        ap.error("--kind power: the delivered-power model is fitted by the command; --model takes a surrogate")
+    if args.case != POWER_CASE:
+        ap.error(f"--kind power: expected --case {POWER_CASE} (a fan-coil unit), got {args.case!r}")
+    if args.offset_gain is not None:
+        ap.error("--offset-gain: the 'power' controller removes offsets with its Kalman estimator; "
+                 "use --kind linear for the filtered band shift")
+    planner = args.planner or DEFAULT_CONFIG.planner
+    cfg = replace(DEFAULT_CONFIG, horizon=args.horizon, step_s=args.step, planner=planner)
+    progress = not args.quiet
+    try:
+        ds = power_dataset(args.models_dir, cfg, progress=progress)
+        built = build_default(ds, electricity_price=args.price, config=cfg)
+    except ProblemError as exc:
+        print(f"qpmpc run: error: {exc}", file=sys.stderr)
+        return 2
+    days = args.days if args.days is not None or period is not None else 1.0
+    steps = None if days is None else max(1, int(round(days * 86400.0 / args.step)))
+    label = cfg.label
+    out = Path(args.out or f"runs/{args.case}-{where}-{planner}")
+    start = {"time_period": period} if period is not None else {"start_time_s": start_s,
+                                                                 "warmup_s": args.warmup_days * 86400.0}
+    res = run_closed_loop(_emulator(args), built.formulation, built.controller, steps=steps, name=label,
+                          progress=progress, estimator=built.estimator, **start)
+    return _report(args, built.formulation, res, label, out, steps, start, where)
+
+
+def _report(args: argparse.Namespace, f: Any, res: Any, label: str, out: Path, steps: int | None,
+            start: dict[str, Any], where: str) -> int:
+    """Save the run, run the baseline beside it, print both sets of KPIs, plot."""
+    from qpmpc.loop.artifacts import plot_run
+    from qpmpc.loop.runner import run_baseline
+
+    progress = not args.quiet
     res.save(out / "mpc")
     runs = [res]
     base = None
@@ -181,9 +244,10 @@ def _run(args: argparse.Namespace) -> int:
     print(f"{args.case} · {where} · price {args.price} · {res.steps} steps of {args.step:g} s")
     if f.fixed_inputs:
         print("held constant as in the surrogate's data: " + ", ".join(f"{n}={v:g}" for n, v in f.fixed_inputs))
-    print(f"{'KPI':<28}{label:>20}" + (f"{'baseline':>14}" if base else ""))
+    w = max(20, len(label) + 2)
+    print(f"{'KPI':<28}{label:>{w}}" + (f"{'baseline':>14}" if base else ""))
     for key, title in _KPI_ROWS:
-        row = f"{title:<28}{fmt(res.kpis.get(key)):>20}"
+        row = f"{title:<28}{fmt(res.kpis.get(key)):>{w}}"
         if base:
             row += f"{fmt(base.kpis.get(key)):>14}"
         print(row)

@@ -5,7 +5,7 @@ scenarios (``peak_heat_day`` and ``typical_cool_day``, dynamic price; every othe
 price is held out, ``benchmarks/results/scoreboard_bestest_air.md``):
 
 * planned inputs: the fan-coil's delivered heating and cooling power (kW) with the static
-  inverse map onto ``fcu_oveTSup_u`` / ``fcu_oveFan_u`` (:mod:`qpmpc.loop.fancoil`), which makes
+  inverse map onto ``fcu_oveTSup_u`` / ``fcu_oveFan_u`` (:mod:`qpmpc.fancoil`), which makes
   the linear QP exact in the powers and linear in the zone temperature;
 * model: the zone temperature's ARX in the delivered power, lags ``(3, 3, 3)``, fitted in closed
   form on delivered-power excitation data (``surrogates.control_data``, about 20–40 s to collect
@@ -34,15 +34,13 @@ the baseline) takes well under five minutes on a fresh machine.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from qpmpc.errors import ProblemError
 from qpmpc.loop.formulation import CaseFormulation, Weights, formulate
 
-__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "build_default", "power_dataset"]
+__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "build_default"]
 
 
 @dataclass(frozen=True)
@@ -103,46 +101,23 @@ class DefaultController:
     config: ControlConfig
 
 
-def power_dataset(config: ControlConfig, cache_dir: str | os.PathLike[str], *, progress: bool = False) -> Any:
-    """The delivered-power excitation dataset of ``config`` (collected once, cached in ``cache_dir``)."""
-    from surrogates import TrajectoryDataset
-    from surrogates.control_data import generate_power_dataset
-
-    path = Path(cache_dir) / (f"{config.case}-power-data-{config.n_trajectories}x{config.n_steps}"
-                              f"-s{config.data_seed}.npz")
-    if path.exists():
-        return TrajectoryDataset.load(path)
-    if progress:
-        import sys
-
-        print(f"[data] delivered-power excitation of {config.case}: {config.n_trajectories} trajectories of "
-              f"{config.n_steps} steps …", file=sys.stderr)
-    ds = generate_power_dataset(config.case, n_trajectories=config.n_trajectories, n_steps=config.n_steps,
-                                seed=config.data_seed, step_s=config.step_s)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ds.save(path)
-    return ds
-
-
-def build_default(cache_dir: str | os.PathLike[str] = "runs/models", *, electricity_price: str = "dynamic",
-                  config: ControlConfig | None = None, dataset: Any = None, progress: bool = False) -> DefaultController:
+def build_default(dataset: Any, *, electricity_price: str = "dynamic",
+                  config: ControlConfig | None = None) -> DefaultController:
     """Formulation, QP controller and offset estimator of ``config`` (default :data:`DEFAULT_CONFIG`).
 
     Parameters
     ----------
-    cache_dir : path
-        Where the excitation data are cached.
+    dataset : TrajectoryDataset
+        Delivered-power excitation data of ``config`` to fit on
+        (``surrogates.control_data.power_dataset(cache_dir, config)``, cached; or any dataset with
+        the same signals).
     electricity_price : str
         BOPTEST price scenario of the formulation.
     config : ControlConfig, optional
-    dataset : TrajectoryDataset, optional
-        Data to fit on instead of the cached excitation data.
-    progress : bool
-        Say on stderr when data are collected.
     """
     from qpmpc.controller import MPCController
     from qpmpc.estimation import OffsetEstimator
-    from qpmpc.loop.fancoil import FanCoil, fit_power_arx
+    from qpmpc.fancoil import FanCoil, fit_power_arx
     from qpmpc.loop.planners import make_planner
 
     cfg = DEFAULT_CONFIG if config is None else config
@@ -152,7 +127,7 @@ def build_default(cache_dir: str | os.PathLike[str] = "runs/models", *, electric
         raise ProblemError(f"config.case: expected 'bestest_air' (the fan-coil parametrisation), got {cfg.case!r}")
     if not cfg.planner.startswith("qp-"):
         raise ProblemError(f"config.planner: expected 'qp-<backend>' (the model is linear), got {cfg.planner!r}")
-    ds = power_dataset(cfg, cache_dir, progress=progress) if dataset is None else dataset
+    ds = dataset
     fc = FanCoil()
     dists = tuple(ds.disturbance_names) if cfg.disturbances is None else tuple(cfg.disturbances)
     model = fit_power_arx(ds, ds.output_names, dists, fan_coil=fc, lags=cfg.lags)

@@ -144,11 +144,11 @@ class CaseFormulation:
     fixed_inputs : tuple of (str, float)
         Case inputs outside the plan held at a constant value on every step (e.g. the constant AHU
         fan speed a surrogate's data were generated with); :meth:`advance_payload` sends them.
-    fan_coil : qpmpc.loop.fancoil.FanCoil or None
+    fan_coil : qpmpc.fancoil.FanCoil or None
         With a fan-coil, the planned inputs are the delivered heating and cooling powers (kW,
-        :data:`~qpmpc.loop.fancoil.POWER_INPUTS`): each step's upper bounds are the capacity at
+        :data:`~qpmpc.fancoil.POWER_INPUTS`): each step's upper bounds are the capacity at
         the measured zone temperature, :meth:`advance_payload` maps the first input onto
-        BOPTEST's supply temperature and fan signals (:mod:`qpmpc.loop.fancoil`), and negative
+        BOPTEST's supply temperature and fan signals (:mod:`qpmpc.fancoil`), and negative
         prices are floored at 0 (the unit delivers only the net power, so a plan that heats and
         cools at once to "earn" from a negative price would not be what happens).
     """
@@ -467,10 +467,10 @@ def formulate(
     fixed_inputs : mapping of str to float, optional
         Case inputs, not among ``inputs``, held at a constant value on every step (the
         ``fixed_inputs`` a surrogate's data were generated with, e.g. ``{"hvac_oveAhu_yFan_u": 0.6}``).
-    fan_coil : qpmpc.loop.fancoil.FanCoil, optional
+    fan_coil : qpmpc.fancoil.FanCoil, optional
         Plan the delivered heating and cooling powers (kW) of this fan-coil instead of its BOPTEST
-        signals (:mod:`qpmpc.loop.fancoil`); ``inputs`` must then be
-        :data:`~qpmpc.loop.fancoil.POWER_INPUTS` or ``None``.
+        signals (:mod:`qpmpc.fancoil`); ``inputs`` must then be
+        :data:`~qpmpc.fancoil.POWER_INPUTS` or ``None``.
     """
     from cases.clock import CLOCK_SIGNALS, disturbance_points, is_clock_signal
     from cases.specs import get_spec
@@ -490,10 +490,10 @@ def formulate(
     ys = tuple(spec.outputs if outputs is None else outputs)
     ds = tuple(spec.disturbances if disturbances is None else disturbances)
     if fan_coil is not None:
-        from qpmpc.loop.fancoil import POWER_INPUTS, FanCoil
+        from qpmpc.fancoil import POWER_INPUTS, FanCoil
 
         if not isinstance(fan_coil, FanCoil):
-            raise ProblemError(f"fan_coil: expected a qpmpc.loop.fancoil.FanCoil, got {type(fan_coil).__name__}")
+            raise ProblemError(f"fan_coil: expected a qpmpc.fancoil.FanCoil, got {type(fan_coil).__name__}")
         us = POWER_INPUTS if inputs is None else tuple(inputs)
         if us != POWER_INPUTS:
             raise ProblemError(f"inputs: with a fan_coil expected {list(POWER_INPUTS)} or None, got {list(us)}")

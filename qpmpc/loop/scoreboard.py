@@ -20,14 +20,12 @@ solar forecast errors (the baseline is unaffected by forecasts and is rerun on t
 
 Example (the committed results)::
 
-    PYTHONPATH=$PWD python benchmarks/scoreboard.py --case bestest_air --out benchmarks/results
+    qpmpc bench kpis --case bestest_air --out benchmarks/results   (or benchmarks/scoreboard.py)
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
-import json
 import math
 import platform
 import sys
@@ -36,7 +34,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PRICES", "TUNED", "main", "run_scoreboard", "score_row", "summary_line"]
+__all__ = ["PRICES", "TUNED", "run_scoreboard", "score_row", "summary_line", "write_results"]
 
 PRICES = ("constant", "dynamic", "highly_dynamic")
 #: The only scenario × price combinations tuned on.
@@ -91,12 +89,16 @@ def summary_line(rows: Sequence[dict[str, Any]]) -> str:
     return f"kpi_dominated={k}/{len(main_rows)} cost_ratio_mean={mean(cr):.4f} tdis_ratio_mean={mean(tr):.4f}"
 
 
-def run_scoreboard(case: str = "bestest_air", *, config: Any = None, scenarios: Sequence[str] | None = None,
-                   prices: Sequence[str] = PRICES, days: float | None = None, cache_dir: str = "runs/models",
+def run_scoreboard(dataset: Any, case: str = "bestest_air", *, config: Any = None,
+                   scenarios: Sequence[str] | None = None, prices: Sequence[str] = PRICES, days: float | None = None,
                    uncertainty: str | None = None, seeds: Sequence[int] = (), progress: bool = True
                    ) -> list[dict[str, Any]]:
     """Run the configuration and the baseline on every scenario × price; returns the rows
-    (:func:`score_row`). ``days`` shortens every run (default: the 14-day test)."""
+    (:func:`score_row`).
+
+    ``dataset`` is the configuration's excitation data (``surrogates.control_data.power_dataset``,
+    which ``qpmpc bench kpis`` passes); ``days`` shortens every run (default: the 14-day test).
+    """
     from cases.emulators import make_emulator
     from qpmpc.loop.defaults import DEFAULT_CONFIG, build_default
     from qpmpc.loop.runner import run_baseline, run_closed_loop
@@ -111,7 +113,7 @@ def run_scoreboard(case: str = "bestest_air", *, config: Any = None, scenarios: 
                  for sc in periods for s in seeds]
     for sc, pr, unc in jobs:
         t0 = time.perf_counter()
-        built = build_default(cache_dir, electricity_price=pr, config=cfg, progress=progress)
+        built = build_default(dataset, electricity_price=pr, config=cfg)
         mpc = run_closed_loop(make_emulator(case), built.formulation, built.controller, time_period=sc, steps=steps,
                               scenario=unc, name=cfg.label, estimator=built.estimator)
         base = run_baseline(make_emulator(case), built.formulation, time_period=sc, steps=steps, scenario=unc)
@@ -192,45 +194,3 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
     except ImportError:  # pragma: no cover - matplotlib is a dependency of the plots
         paths.pop("png")
     return paths
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``qpmpc bench kpis`` / ``benchmarks/scoreboard.py``: run, write, print the summary line."""
-    ap = argparse.ArgumentParser(prog="qpmpc bench kpis", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--case", default="bestest_air", choices=("bestest_air",), help="BOPTEST case")
-    ap.add_argument("--scenarios", nargs="*", default=None, help="time periods (default: all five)")
-    ap.add_argument("--prices", nargs="*", default=list(PRICES), choices=PRICES, help="electricity price profiles")
-    ap.add_argument("--days", type=float, default=None, help="days per run (default: the 14-day test)")
-    ap.add_argument("--uncertainty", default=None, choices=("low", "medium", "high"),
-                    help="also run the dynamic price with this temperature and solar forecast uncertainty")
-    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3], help="seeds of the forecast-uncertainty runs")
-    ap.add_argument("--data-seed", type=int, default=None, help="seed of the excitation data (noise spread)")
-    ap.add_argument("--models-dir", default="runs/models", help="cache of the excitation data")
-    ap.add_argument("--out", default="benchmarks/results", help="folder of the CSV, Markdown table and figure")
-    ap.add_argument("--quick", action="store_true", help="one scenario and price, one day (pipeline check)")
-    ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args(argv)
-    from dataclasses import replace
-
-    from qpmpc.loop.defaults import DEFAULT_CONFIG
-
-    cfg = DEFAULT_CONFIG if args.data_seed is None else replace(DEFAULT_CONFIG, data_seed=args.data_seed)
-    if args.quick:
-        cfg = replace(cfg, n_trajectories=4, n_steps=200)
-        args.scenarios, args.prices, args.days = args.scenarios or ["peak_heat_day"], ["dynamic"], args.days or 1.0
-    if args.days is not None and not args.days > 0:
-        print(f"qpmpc bench kpis: error: --days: expected a positive number, got {args.days}", file=sys.stderr)
-        return 2
-    rows = run_scoreboard(args.case, config=cfg, scenarios=args.scenarios, prices=args.prices, days=args.days,
-                          cache_dir=args.models_dir, uncertainty=args.uncertainty, seeds=args.seeds,
-                          progress=not args.quiet)
-    command = "PYTHONPATH=$PWD python benchmarks/scoreboard.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    paths = write_results(rows, Path(args.out), args.case, command.strip())
-    if not args.quiet:
-        print(json.dumps({k: str(v) for k, v in paths.items()}), file=sys.stderr)
-    print(summary_line(rows))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

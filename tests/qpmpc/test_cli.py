@@ -37,7 +37,7 @@ heavy = {HEAVY!r}
 # no command's help imports surrogates or cases: handlers import what they need
 allowed = {{}}
 out = {{}}
-for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}] + [["bench", "closed-loop", "--help"],
+for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}] + [["bench", "closed-loop", "--help"], ["bench", "kpis", "--help"],
                                                                   ["surrogates", "table", "--help"]]:
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
@@ -378,3 +378,28 @@ def test_shared_helpers_do_what_their_examples_say() -> None:
     for mod in (qpmpc.cli._common, qpmpc._json):
         result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
         assert result.attempted > 0 and result.failed == 0, mod.__name__
+
+
+def test_run_power_controller_refuses_what_it_does_not_use(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _usage_error(capsys, ["run", "--kind", "power", "--offset-gain", "0.3"])
+    assert "--offset-gain" in err and "Kalman" in err
+    err = _usage_error(capsys, ["run", "--kind", "power", "--case", "multizone_office_simple_air"])
+    assert "--kind power" in err and "bestest_air" in err
+
+
+def test_bench_kpis_is_a_bench_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "kpis", "--help"])
+    out = capsys.readouterr().out
+    assert info.value.code == 0 and "kpi_dominated" in out and "--quick" in out
+    err = _usage_error(capsys, ["bench", "kpis", "--days", "0"])
+    assert "--days" in err
+
+
+@pytest.mark.slow
+def test_bench_kpis_quick_runs_the_pipeline(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["bench", "kpis", "--quick", "--days", "0.25", "--models-dir", str(tmp_path / "m"),
+               "--out", str(tmp_path / "out"), "--quiet"])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert rc == 0 and last.startswith("kpi_dominated=") and "/1 " in last
+    assert (tmp_path / "out" / "scoreboard_bestest_air.csv").exists()

@@ -1,4 +1,4 @@
-"""Delivered-power parametrisation of the fan-coil (qpmpc.loop.fancoil) and its formulation."""
+"""Delivered-power parametrisation of the fan-coil (qpmpc.fancoil) and its formulation."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from qpmpc.errors import ProblemError
-from qpmpc.loop.fancoil import POWER_INPUTS, FanCoil, fit_power_arx
+from qpmpc.fancoil import POWER_INPUTS, FanCoil, fit_power_arx
 from qpmpc.loop.formulation import formulate
 
 OUTS = ("zon_reaTRooAir_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_reaPHea_y")

@@ -39,7 +39,7 @@ def test_default_configuration_runs_closed_loop_with_its_estimator():
     from surrogates.control_data import generate_power_dataset
 
     ds = generate_power_dataset(n_trajectories=2, n_steps=40, seed=2, warmup_s=3600.0)
-    built = build_default(config=ControlConfig(lags=(2, 2, 2)), dataset=ds)
+    built = build_default(ds, config=ControlConfig(lags=(2, 2, 2)))
     res = run_closed_loop(make_emulator("bestest_air"), built.formulation, built.controller, start_time_s=30 * 86400.0,
                           warmup_s=3600.0, steps=6, estimator=built.estimator)
     assert res.source == ["solution"] * 6 and not res.faults
