@@ -14,8 +14,19 @@ def _shape_str(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("?" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
 
+def _no_complex(name: str, value: object) -> None:
+    try:
+        cplx = np.iscomplexobj(value) and bool(np.iscomplex(value).any())
+    except (TypeError, ValueError):
+        return  # not an array at all: the conversion that follows names the field
+    if cplx:
+        raise ProblemError(f"{name}: expected real numbers, got complex values (imaginary parts would be dropped)")
+
+
 def to_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    """``np.asarray(value, float)`` with a ProblemError naming the field on failure."""
+    """``np.asarray(value, float)`` with a ProblemError naming the field on failure (complex data included)."""
+    if not isinstance(value, np.ndarray) or value.dtype != np.float64:
+        _no_complex(name, value)
     try:
         return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -31,6 +42,8 @@ def as_array(
     allow_nan: bool = False,
 ) -> NDArray[np.float64]:
     """Convert ``value`` to a float array of ``shape`` (``None`` = any length) or raise ProblemError."""
+    if not isinstance(value, np.ndarray) or value.dtype != np.float64:
+        _no_complex(name, value)
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -50,7 +63,8 @@ def broadcast_time(
     name: str, value: ArrayLike, horizon: int, width: int, *, allow_inf: bool = False
 ) -> NDArray[np.float64]:
     """Accept a scalar, a ``(width,)`` vector (constant over time) or a time-major ``(horizon, width)`` array."""
-    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, np.ndarray) else value.astype(np.float64, copy=False)
+    arr = to_float_array(name, value) if not isinstance(value, np.ndarray) or np.iscomplexobj(value) else \
+        value.astype(np.float64, copy=False)
     if arr.ndim == 0:
         arr = np.full((horizon, width), float(arr))
     elif arr.ndim == 1:
@@ -65,6 +79,15 @@ def broadcast_time(
     out = np.array(arr, dtype=np.float64)
     as_array(name, out, (horizon, width), allow_inf=allow_inf)
     return out
+
+
+def check_side(name: str, value: NDArray[np.float64], lower: bool) -> None:
+    """A lower bound may be ``-inf`` (absent) but not ``+inf``; an upper bound the reverse."""
+    bad = value == (np.inf if lower else -np.inf)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        want, got = ("a number or -inf (no bound)", "+inf") if lower else ("a number or +inf (no bound)", "-inf")
+        raise ProblemError(f"{name}{list(idx)}: expected {want}, got {got} (no point could satisfy it)")
 
 
 def check_int(name: str, value: object, minimum: int) -> int:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["BackendNotFound", "ProblemError", "QPMPCError", "SolveFailed"]
+__all__ = ["BackendNotFound", "OptionError", "ProblemError", "QPMPCError", "SolveFailed"]
 
 
 class QPMPCError(Exception):
@@ -11,6 +11,10 @@ class QPMPCError(Exception):
 
 class ProblemError(QPMPCError, ValueError):
     """Problem data are malformed: the message names the field, what was expected and what came."""
+
+
+class OptionError(ProblemError, TypeError):
+    """A solver option is unknown to the backend, or one it cannot honour: the message names it."""
 
 
 class BackendNotFound(QPMPCError, ImportError):

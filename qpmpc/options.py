@@ -5,14 +5,17 @@ ours        osqp                 clarabel                 piqp           proxqp 
 =========== ==================== ======================== ============== =============== ===============
 eps_abs     eps_abs              tol_gap_abs, tol_feas    eps_abs        eps_abs+gap       (fixed) / dual/primal_feasibility_tolerance
 eps_rel     eps_rel              tol_gap_rel              eps_rel        eps_rel         (fixed) / –
-max_iter    max_iter             max_iter                 max_iter       max_iter        iter_limit / –
-time_limit  time_limit           time_limit               –              –               – / time_limit
+max_iter    max_iter             max_iter                 max_iter       max_iter        iter_limit / (refused)
+time_limit  time_limit           time_limit               (refused)      (refused)       time_limit / time_limit
 verbose     verbose              verbose                  verbose        verbose         – / output_flag
 warm_start  warm_starting        (interior point: none)   (none)         initial guess   –
 =========== ==================== ======================== ============== =============== ===============
 
+An option a solver cannot honour (``max_iter`` on HiGHS, ``time_limit_s`` on PIQP, ProxQP,
+SCS, ECOS) is refused with an :class:`~qpmpc.errors.OptionError` naming it, never dropped.
 Settings outside this vocabulary go in ``SolverOptions.backend_options``, a mapping checked
-against the backend's own setting names: a typo raises ``TypeError`` naming the valid names.
+against the backend's own setting names: a typo raises ``OptionError`` (a ``TypeError`` and a
+``ProblemError``) naming the valid names.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from qpmpc.errors import ProblemError
+from qpmpc.errors import OptionError, ProblemError
 
 __all__ = ["SolverOptions", "TOLERANCE_TABLE", "native_settings"]
 
@@ -63,11 +66,13 @@ class SolverOptions:
     def __post_init__(self) -> None:
         for name in ("eps_abs", "eps_rel"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not v > 0:
-                raise ProblemError(f"{name}: expected a positive number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
+                raise ProblemError(f"{name}: expected a positive number, got {v!r}" + (" (it must be finite)" if v == float("inf") else ""))
         if self.max_iter is not None and (isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1):
             raise ProblemError(f"max_iter: expected a positive integer or None, got {self.max_iter!r}")
-        if self.time_limit_s is not None and not (isinstance(self.time_limit_s, (int, float)) and self.time_limit_s > 0):
+        if self.time_limit_s is not None and not (isinstance(self.time_limit_s, (int, float))
+                                                  and not isinstance(self.time_limit_s, bool)
+                                                  and 0 < self.time_limit_s < float("inf")):
             raise ProblemError(f"time_limit_s: expected a positive number or None, got {self.time_limit_s!r}")
         if not isinstance(self.backend_options, Mapping):
             raise ProblemError(f"backend_options: expected a mapping of setting name to value, got {type(self.backend_options).__name__}")
@@ -85,7 +90,7 @@ TOLERANCE_TABLE: Mapping[str, Mapping[str, tuple[str, ...] | None]] = MappingPro
                  "time_limit_s": None, "verbose": ("verbose",), "warm_start": None},
         "proxqp": {"eps_abs": ("eps_abs", "eps_duality_gap_abs"), "eps_rel": ("eps_rel", "eps_duality_gap_rel"), "max_iter": ("max_iter",),
                    "time_limit_s": None, "verbose": ("verbose",), "warm_start": None},
-        "daqp": {"eps_abs": None, "eps_rel": None, "max_iter": ("iter_limit",), "time_limit_s": None,
+        "daqp": {"eps_abs": None, "eps_rel": None, "max_iter": ("iter_limit",), "time_limit_s": ("time_limit",),
                  "verbose": None, "warm_start": None},
         "highs": {"eps_abs": ("dual_feasibility_tolerance", "primal_feasibility_tolerance"), "eps_rel": None,
                   "max_iter": None, "time_limit_s": ("time_limit",), "verbose": ("output_flag",), "warm_start": None},
@@ -95,6 +100,10 @@ TOLERANCE_TABLE: Mapping[str, Mapping[str, tuple[str, ...] | None]] = MappingPro
                  "verbose": ("verbose",), "warm_start": None},
     }
 )
+
+
+#: options that mean something when set, and are refused where a solver has no such setting
+_REFUSABLE = frozenset({"max_iter", "time_limit_s"})
 
 
 def native_settings(
@@ -116,6 +125,8 @@ def native_settings(
     out: dict[str, Any] = {}
     for ours, natives in table.items():
         value = getattr(options, ours)
+        if natives is None and value is not None and ours in _REFUSABLE:
+            raise OptionError(f"{ours}: {solver} cannot honour it (no such setting); expected None, got {value!r}")
         if natives is None or value is None:
             continue
         if ours == "verbose" and solver == "highs":
@@ -125,7 +136,7 @@ def native_settings(
     if valid_names is not None:
         unknown = sorted(set(options.backend_options) - valid_names)
         if unknown:
-            raise TypeError(
+            raise OptionError(
                 f"backend_options: unknown {solver} setting(s) {unknown}; valid names: {sorted(valid_names)}"
             )
     if solver == "proxqp":

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from qpmpc._validate import as_array, broadcast_time, check_int
+from qpmpc._validate import as_array, broadcast_time, check_int, check_side, to_float_array
 from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
 from qpmpc.prediction import Prediction
@@ -114,13 +114,23 @@ class MPCProblem:
         m = self.model
         if m.time_varying and m.horizon != N:
             raise ProblemError(f"model: expected an LTV model with horizon {N}, got one with {m.horizon} steps")
-        soft = tuple(self.soft_outputs)
+        try:
+            soft = tuple(self.soft_outputs)
+        except TypeError:
+            raise ProblemError(f"soft_outputs: expected a tuple of output indices, got {self.soft_outputs!r} "
+                               f"({type(self.soft_outputs).__name__})") from None
         for j in soft:
             if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 0 <= j < m.ny:
                 raise ProblemError(f"soft_outputs: expected output indices in [0, {m.ny}), got {soft}")
         if len(set(soft)) != len(soft):
             raise ProblemError(f"soft_outputs: expected distinct indices, got {soft}")
         ns = len(soft)
+        if ns == 0:
+            for name in ("y_lo", "y_hi"):
+                v = getattr(self, name)
+                if v is not None and np.size(v) and np.isfinite(to_float_array(name, v)).any():
+                    raise ProblemError(f"{name}: comfort bounds given but soft_outputs is empty, so they would be "
+                                       f"discarded; expected soft_outputs=(indices of the soft outputs,) or no {name}")
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
         set_("soft_outputs", tuple(int(j) for j in soft))
         set_("c_u", broadcast_time("c_u", self.c_u, N, m.nu))
@@ -147,6 +157,8 @@ class MPCProblem:
             lv = broadcast_time(lo, -_INF if lv is None else lv, N, width, allow_inf=True)
             hv = broadcast_time(hi, _INF if hv is None else hv, N, width, allow_inf=True)
             _check_order(lo, hi, lv, hv)
+            check_side(lo, lv, True)
+            check_side(hi, hv, False)
             set_(lo, lv)
             set_(hi, hv)
         if self.dense_coefficients is None:
@@ -288,11 +300,24 @@ class ResolvedStep:
             hv = timed(hi, width, getattr(pb, hi), True)
             if (lv is not getattr(pb, lo) or hv is not getattr(pb, hi)) and (lv > hv).any():
                 _check_order(lo, hi, lv, hv)
+            if lv is not getattr(pb, lo) and width and lv.max() == _INF:
+                check_side(lo, lv, True)
+            if hv is not getattr(pb, hi) and width and hv.min() == -_INF:
+                check_side(hi, hv, False)
             bounds[lo], bounds[hi] = lv, hv
         gamma = timed("gamma", pb.ns, pb.gamma)
         if data.gamma is not None and (gamma < 0).any():
             raise ProblemError(f"gamma: expected non-negative values, got min {gamma.min()}")
+        if pb.ns == 0:
+            for name in ("y_lo", "y_hi"):
+                v = getattr(data, name)
+                if v is not None and np.size(v) and np.isfinite(to_float_array(name, v)).any():
+                    raise ProblemError(f"{name}: comfort bounds given but the problem has no soft outputs, so they "
+                                       "would be discarded; expected None")
         y_ref = None
+        if data.y_ref is not None and pb.Q is None:
+            raise ProblemError("y_ref: given but the problem has no tracking weight Q, so it would be ignored; "
+                               "expected None (or an MPCProblem with Q)")
         if data.y_ref is not None:
             y_ref = timed("y_ref", m.ny, np.zeros((N, m.ny)))
         elif pb.Q is not None:

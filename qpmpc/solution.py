@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -83,6 +83,12 @@ class Solution:
         Backend name.
     z, dual : ndarray
         Raw QP primal and dual vectors (for warm starts and embedding).
+    message : str
+        The backend's own status text (and, for an answer the certificate rejected, why).
+    duality_gap : float
+        Duality gap of ``(z, dual)`` computed from our QP data by :mod:`qpmpc.certificate`
+        (NaN when not certified). ``primal_residual``/``dual_residual`` are then the
+        certificate's too (largest bound violation, ``‖Pz + q + Aᵀy‖∞``).
     """
 
     status: Status
@@ -100,11 +106,13 @@ class Solution:
     z: NDArray[np.float64] = field(repr=False)
     dual: NDArray[np.float64] = field(repr=False)
     message: str = ""
+    duality_gap: float = float("nan")
 
     @classmethod
     def of(cls, *values: object) -> Solution:
-        """Every field in order, positionally; the same object as ``Solution(*values)``, built
-        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path)."""
+        """Fields in order, positionally (trailing fields with defaults may be left out); the same
+        object as ``Solution(*values)``, built without the frozen dataclass's per-field
+        ``object.__setattr__`` (a per-step hot path)."""
         return _of(cls, values)
 
     @property
@@ -114,14 +122,22 @@ class Solution:
 
 
 def _of(cls: type, values: tuple[object, ...]) -> object:
-    names = _FIELDS.get(cls)
-    if names is None:
-        names = _FIELDS[cls] = tuple(f.name for f in fields(cls))
-    if len(values) != len(names):
-        raise TypeError(f"{cls.__name__}.of: expected {len(names)} values ({', '.join(names)}), got {len(values)}")
+    spec = _FIELDS.get(cls)
+    if spec is None:
+        fs = fields(cls)
+        required = sum(1 for f in fs if f.default is MISSING and f.default_factory is MISSING)
+        tail = {f.name: f.default for f in fs if f.default is not MISSING}
+        spec = _FIELDS[cls] = (tuple(f.name for f in fs), required, tail)
+    names, required, tail = spec
+    if not required <= len(values) <= len(names):
+        raise TypeError(f"{cls.__name__}.of: expected {required} to {len(names)} values ({', '.join(names)}), "
+                        f"got {len(values)}")
     obj = object.__new__(cls)
-    obj.__dict__.update(zip(names, values))
+    d = obj.__dict__
+    if len(values) < len(names):
+        d.update({k: tail[k] for k in names[len(values):]})
+    d.update(zip(names, values))
     return obj
 
 
-_FIELDS: dict[type, tuple[str, ...]] = {}
+_FIELDS: dict[type, tuple[tuple[str, ...], int, dict[str, object]]] = {}

@@ -10,14 +10,16 @@ import numpy as np
 from qpmpc.arx import ARXModel
 from qpmpc.backends import Backend, make_backend
 from qpmpc.build import Form, QPBuilder
-from qpmpc.errors import ProblemError, SolveFailed
+from qpmpc.certificate import Certifier
+from qpmpc.errors import ProblemError, QPMPCError, SolveFailed
 from qpmpc.options import SolverOptions
-from qpmpc.problem import MPCProblem, StepData
-from qpmpc.solution import QPResult, Solution
+from qpmpc.problem import MPCProblem, ResolvedStep, StepData
+from qpmpc.solution import QPResult, Solution, Status
 
 __all__ = ["MPCSolver", "WarmStart"]
 
 WarmStart = Literal["shift", "previous", "none"]
+NAN = float("nan")
 
 
 class MPCSolver:
@@ -42,6 +44,14 @@ class MPCSolver:
     raise_on_failure : bool
         Raise :class:`SolveFailed` when a solve returns no solution, instead of returning
         the failing :class:`Solution`.
+    certify : bool
+        Check every answer the backend calls solved against our own QP data
+        (:mod:`qpmpc.certificate`: bound violation row by row, dual residual, duality gap, at
+        10× the requested ``eps_abs``/``eps_rel``); an answer that fails is returned as
+        ``inaccurate`` with the reason in ``message``. On by default (a few µs a step).
+
+    A solver that raises, or refuses a setup or an update (extreme data it cannot take),
+    gives a ``Solution`` with status ``error`` and NaN arrays: never the previous step's plan.
 
     Examples
     --------
@@ -63,6 +73,7 @@ class MPCSolver:
         form: Form = "sparse",
         warm_start: WarmStart = "shift",
         raise_on_failure: bool = False,
+        certify: bool = True,
     ) -> None:
         if warm_start not in ("shift", "previous", "none"):
             raise ProblemError(f"warm_start: expected 'shift', 'previous' or 'none', got {warm_start!r}")
@@ -93,6 +104,11 @@ class MPCSolver:
         k = self._stage_rows
         self._shift_y = None if k is None else np.r_[k:m, m - k:m] if k else np.arange(m)
         self._can_warm = self.backend.supports_warm_start and self.backend.options.warm_start
+        if not isinstance(certify, bool):
+            raise ProblemError(f"certify: expected True or False, got {certify!r}")
+        o = self.backend.options
+        self.certifier = Certifier(o.eps_abs, o.eps_rel) if certify else None
+        self._no_Q = problem.Q is None
 
     @property
     def backend_name(self) -> str:
@@ -102,40 +118,76 @@ class MPCSolver:
     def solve(self, data: StepData) -> Solution:
         """Solve one step. Never raises on solver failure unless ``raise_on_failure``."""
         t0 = time.perf_counter()
+        if self._no_Q and getattr(data, "y_ref", None) is not None:
+            ResolvedStep.from_data(self.problem, data)  # raises: a reference without Q would be ignored
         v, model = self.builder.step_vectors(data)
-        if not self._is_setup:
-            qp = self.builder.build(data)
-            ts = time.perf_counter()
-            self.backend.setup(qp)
-            self._setup_time = time.perf_counter() - ts
-            self._is_setup = True
-            self._model = model
-            update_time = 0.0
-        else:
-            if model is self._model:
-                self.backend.update(q=v.q, lower=v.lower, upper=v.upper, offset=v.offset)
-            else:
-                kw: dict[str, object] = {"q": v.q, "lower": v.lower, "upper": v.upper, "offset": v.offset,
-                                         "A_values": self.builder.A_values(model)}
-                if self.builder.P_depends_on_model:
-                    kw["P_values"] = self.builder.P_values(model)
+        update_time = 0.0
+        try:
+            if not self._is_setup:
+                qp = self.builder.build(data)
+                ts = time.perf_counter()
+                self.backend.setup(qp)
+                self._setup_time = time.perf_counter() - ts
+                self._is_setup = True
                 self._model = model
-                self.backend.update(**kw)  # type: ignore[arg-type]
-            self._warm()
-            update_time = time.perf_counter() - t0
+            else:
+                if model is self._model:
+                    self.backend.update(q=v.q, lower=v.lower, upper=v.upper, offset=v.offset)
+                else:
+                    kw: dict[str, object] = {"q": v.q, "lower": v.lower, "upper": v.upper, "offset": v.offset,
+                                             "A_values": self.builder.A_values(model)}
+                    if self.builder.P_depends_on_model:
+                        kw["P_values"] = self.builder.P_values(model)
+                    self._model = model
+                    self.backend.update(**kw)  # type: ignore[arg-type]
+                self._warm()
+                update_time = time.perf_counter() - t0
+        except QPMPCError:
+            raise  # our own validation (bad data, unknown options): the caller's error, not a status
+        except Exception as exc:  # noqa: BLE001 - a solver refusing our data is a status, not a stale plan
+            self._last = None
+            self._is_setup = False  # the solver's data are now unknown: the next step sets it up afresh
+            return self._failed(Status.ERROR, f"{self.backend_name} refused the data: {exc!r}", update_time)
         ts = time.perf_counter()
         res = self.backend.solve()
         solve_time = time.perf_counter() - ts
-        if res.status.has_solution:
+        status, message, r_prim, r_dual, gap = res.status, res.message, res.primal_residual, res.dual_residual, NAN
+        iters = res.iterations
+        if status.has_solution:
+            if self.certifier is not None:
+                cert = self.certifier.check(self.backend.qp, res.x, res.y)
+                if not cert.ok and status is Status.SOLVED:
+                    ts = time.perf_counter()
+                    again = self.backend.refine()
+                    solve_time += time.perf_counter() - ts
+                    if again is not None:
+                        iters += again.iterations
+                    if again is not None and again.status is Status.SOLVED:
+                        cert2 = self.certifier.check(self.backend.qp, again.x, again.y)
+                        if cert2.ok:
+                            res, cert, message = again, cert2, f"{again.message} (refined at tolerances / 10)"
+                    if not cert.ok:
+                        status, message = Status.INACCURATE, f"{message}; certificate: {cert.reason}"
+                r_prim, r_dual, gap = cert.primal_residual, cert.dual_residual, cert.gap
             self._last = res
             u, y, s = self.builder.split(res.x, v, model)
         else:
+            self._last = None
             N, pb = self.problem.horizon, self.problem
             u, y, s = np.full((N, pb.nu), np.nan), np.full((N, pb.ny), np.nan), np.full((N, pb.ns), np.nan)
-        sol = Solution.of(res.status, res.objective, u, y, s, res.iterations, self._setup_time, update_time, solve_time,
-                          res.primal_residual, res.dual_residual, self.backend_name, res.x, res.y, res.message)
-        if self.raise_on_failure and not res.status.has_solution:
-            raise SolveFailed(f"{self.backend_name}: solve ended with status {res.status.value} ({res.message})", sol)
+        sol = Solution.of(status, res.objective, u, y, s, iters, self._setup_time, update_time, solve_time,
+                          r_prim, r_dual, self.backend_name, res.x, res.y, message, gap)
+        if self.raise_on_failure and not status.has_solution:
+            raise SolveFailed(f"{self.backend_name}: solve ended with status {status.value} ({message})", sol)
+        return sol
+
+    def _failed(self, status: Status, message: str, update_time: float) -> Solution:
+        N, pb, lay = self.problem.horizon, self.problem, self.builder.layout
+        sol = Solution.of(status, NAN, np.full((N, pb.nu), np.nan), np.full((N, pb.ny), np.nan),
+                          np.full((N, pb.ns), np.nan), 0, self._setup_time, update_time, 0.0, NAN, NAN,
+                          self.backend_name, np.full(lay.n, np.nan), np.full(lay.m, np.nan), message, NAN)
+        if self.raise_on_failure:
+            raise SolveFailed(f"{self.backend_name}: solve ended with status {status.value} ({message})", sol)
         return sol
 
     def _warm(self) -> None:

@@ -103,6 +103,11 @@ class Backend(abc.ABC):
     def warm_start(self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None) -> None:
         """Offer a primal (and dual) guess; ignored by backends that cannot use one."""
 
+    def refine(self) -> QPResult | None:
+        """Solve again from the current iterate at tighter tolerances, for an answer whose
+        certificate failed; ``None`` where the backend has no such continuation."""
+        return None
+
     @abc.abstractmethod
     def _setup(self, qp: QP) -> None: ...
 

@@ -3,8 +3,12 @@
 DAQP solves ``min ½xᵀHx + fᵀx s.t. blower ≤ Ax ≤ bupper`` with dense matrices; equality rows
 are marked with sense 5. It suits small QPs, especially the condensed form (outputs
 eliminated, ``H`` positive definite when ``R ≻ 0`` and ``ρ > 0``). After ``update`` DAQP
-starts from the previous active set, which is its warm start. A singular ``H`` (sparse form
-without tracking) is handled by DAQP's automatic proximal regularisation (``eps_prox < 0``).
+starts from the previous active set, which is its warm start. A singular ``H`` (``R`` absent
+or rank-deficient, sparse form without tracking) is handled by DAQP's own proximal default
+(``eps_prox = -1e-6``: proximal iterations only where needed). An earlier ``eps_prox = -1.0``
+returned suboptimal "solved" answers (up to 226× the optimal cost) and false infeasibility
+verdicts on such problems; set ``backend_options={"eps_prox": ...}`` only with care.
+``time_limit_s`` maps to DAQP's ``time_limit`` (exit flag -7).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ __all__ = ["DAQPBackend"]
 _BIG = 1e30
 DAQP_SETTINGS = frozenset({"primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol", "iter_limit",
                            "fval_bound", "eps_prox", "eta_prox", "rho_soft", "rel_subopt", "abs_subopt", "sing_tol",
-                           "refactor_tol", "eq_reduction", "presolve"})
+                           "refactor_tol", "eq_reduction", "presolve", "time_limit", "w_soft"})
 
 
 class DAQPBackend(Backend):
@@ -51,7 +55,6 @@ class DAQPBackend(Backend):
         H = qp.full_P().toarray()
         A = qp.A.toarray()
         st = native_settings("daqp", self.options, DAQP_SETTINGS)
-        st.setdefault("eps_prox", -1.0)  # automatic regularisation for singular H
         self._model.setup(H, qp.q.copy(), A, np.minimum(qp.upper, _BIG), np.maximum(qp.lower, -_BIG), self._sense)
         settings = dict(self._model.settings)
         settings.update({k: v for k, v in st.items() if v is not None})
@@ -86,7 +89,7 @@ class DAQPBackend(Backend):
         except Exception as exc:  # noqa: BLE001
             return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"daqp raised {exc!r}")
         dt = time.perf_counter() - t0
-        status = Status.SOLVED if flag in (1, 2) else Status.INFEASIBLE if flag == -1 else Status.MAX_ITERATIONS if flag == -4 else Status.ERROR
+        status = Status.SOLVED if flag in (1, 2) else Status.INFEASIBLE if flag == -1 else Status.MAX_ITERATIONS if flag == -4 else Status.TIME_LIMIT if flag == -7 else Status.ERROR
         x = np.array(x, dtype=np.float64)
         if not status.has_solution or not all_finite(x):
             status = status if not status.has_solution else Status.ERROR

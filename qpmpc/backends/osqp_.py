@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from qpmpc.backends.base import Backend, all_finite, import_optional, nan_result
+from qpmpc.errors import OptionError
 from qpmpc.options import native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
 
-__all__ = ["OSQPBackend"]
+__all__ = ["OSQPBackend", "OSQPUpdateRefused"]
 
 _STATUS = {
     "solved": Status.SOLVED,
@@ -32,6 +33,10 @@ OSQP_SETTINGS = frozenset({
     "max_iter", "polish_refine_iter", "polishing", "rho", "scaled_termination", "scaling", "sigma",
     "time_limit", "verbose", "warm_starting",
 })
+
+
+class OSQPUpdateRefused(RuntimeError):
+    """OSQP rejected new data (its update returned a non-zero code): the loaded data are stale."""
 
 
 class OSQPBackend(Backend):
@@ -57,6 +62,9 @@ class OSQPBackend(Backend):
             settings.pop("time_limit", None)
         if self.options.max_iter is None:
             settings.pop("max_iter", None)
+        for k, v in self.options.backend_options.items():
+            if isinstance(v, str) or not isinstance(v, (bool, int, float, np.integer, np.floating)):
+                raise OptionError(f"backend_options[{k!r}]: expected a number or a bool for OSQP, got {v!r}")
         self._solver = osqp.OSQP()
         self._solver.setup(qp.P, qp.q, qp.A, qp.lower, qp.upper, **settings)
         # OSQP 1.x's Python wrapper rebuilds an info namespace and re-imports a constant on
@@ -73,10 +81,14 @@ class OSQPBackend(Backend):
         if ext is not None:
             inf = self._inf
             if q is not None or lower is not None or upper is not None:
-                ext.update_data_vec(q=q, l=None if lower is None else np.maximum(lower, -inf, out=self._lbuf),
-                                    u=None if upper is None else np.minimum(upper, inf, out=self._ubuf))
+                rc = ext.update_data_vec(q=q, l=None if lower is None else np.maximum(lower, -inf, out=self._lbuf),
+                                         u=None if upper is None else np.minimum(upper, inf, out=self._ubuf))
+                if rc:
+                    raise OSQPUpdateRefused(f"osqp refused the new vectors q/l/u (exit code {rc})")
             if A_values is not None or P_values is not None:
-                ext.update_data_mat(P_x=P_values, P_i=None, A_x=A_values, A_i=None)
+                rc = ext.update_data_mat(P_x=P_values, P_i=None, A_x=A_values, A_i=None)
+                if rc:
+                    raise OSQPUpdateRefused(f"osqp refused the new matrix values P/A (exit code {rc})")
             return
         kw = {}
         if q is not None:
@@ -90,7 +102,9 @@ class OSQPBackend(Backend):
         if P_values is not None:
             kw["Px"] = P_values
         if kw:
-            self._solver.update(**kw)
+            rc = self._solver.update(**kw)  # the public wrapper drops the code (None); the certificate still checks
+            if rc:
+                raise OSQPUpdateRefused(f"osqp refused the update of {sorted(kw)} (exit code {rc})")
 
     def warm_start(self, x, y=None) -> None:  # type: ignore[no-untyped-def]
         if self._ext is not None:
@@ -99,6 +113,17 @@ class OSQPBackend(Backend):
             self._solver.warm_start(x=x)
         else:
             self._solver.warm_start(x=x, y=y)
+
+    def refine(self) -> QPResult | None:
+        """Continue from the current iterate at a tenth of the tolerances (ADMM's "solved" is
+        judged on global norms; our certificate judges each row), then restore them."""
+        st = self._solver.settings
+        ea, er = float(st.eps_abs), float(st.eps_rel)
+        self._solver.update_settings(eps_abs=ea / 10.0, eps_rel=er / 10.0)
+        try:
+            return self.solve()
+        finally:
+            self._solver.update_settings(eps_abs=ea, eps_rel=er)
 
     def solve(self) -> QPResult:
         qp = self.qp

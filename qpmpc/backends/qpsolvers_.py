@@ -15,12 +15,76 @@ import numpy as np
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
-from qpmpc.errors import BackendNotFound, ProblemError
+from qpmpc.errors import BackendNotFound, OptionError, ProblemError
 from qpmpc.options import TOLERANCE_TABLE, SolverOptions, native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
 
 __all__ = ["QpsolversBackend"]
+
+
+#: solvers whose time limit qpsolvers passes through (and our table maps)
+_TIME_LIMIT = frozenset({"osqp", "clarabel", "highs"})
+
+
+def _osqp_names() -> frozenset[str]:
+    from qpmpc.backends.osqp_ import OSQP_SETTINGS
+
+    return OSQP_SETTINGS
+
+
+def _clarabel_names() -> frozenset[str]:
+    import clarabel
+
+    return frozenset(a for a in dir(clarabel.DefaultSettings()) if not a.startswith("_"))
+
+
+def _piqp_names() -> frozenset[str]:
+    import piqp
+
+    return frozenset(a for a in dir(piqp.SparseSolver().settings) if not a.startswith("_")) | {"backend"}
+
+
+def _daqp_names() -> frozenset[str]:
+    from qpmpc.backends.daqp_ import DAQP_SETTINGS
+
+    return DAQP_SETTINGS
+
+
+def _proxqp_names() -> frozenset[str]:
+    import re
+
+    import proxsuite
+
+    head = (proxsuite.proxqp.sparse.solve.__doc__ or "").split("->", 1)[0]
+    return frozenset(re.findall(r"(\w+):", head)) - {"H", "g", "A", "b", "C", "l", "u", "x", "y", "z"} | {"backend"}
+
+
+def _highs_names() -> frozenset[str]:
+    import highspy
+
+    return frozenset(a for a in dir(highspy.Highs().getOptions()) if not a.startswith("_"))
+
+
+def _scs_names() -> frozenset[str]:
+    return frozenset({"max_iters", "eps_abs", "eps_rel", "eps_infeas", "alpha", "rho_x", "scale", "normalize",
+                      "adaptive_scale", "acceleration_lookback", "acceleration_interval", "time_limit_secs",
+                      "write_data_filename", "log_csv_filename", "warm_start"})
+
+
+_NAMES = {"osqp": _osqp_names, "clarabel": _clarabel_names, "piqp": _piqp_names, "daqp": _daqp_names,
+          "proxqp": _proxqp_names, "highs": _highs_names, "scs": _scs_names}
+
+
+def _valid_names(solver: str) -> frozenset[str] | None:
+    """The setting names ``solver`` accepts through qpsolvers (``None``: not known here)."""
+    fn = _NAMES.get(solver)
+    if fn is None:
+        return None
+    try:
+        return fn()
+    except Exception:  # noqa: BLE001 - a solver whose settings cannot be listed is treated as unknown
+        return None
 
 
 class QpsolversBackend(Backend):
@@ -55,6 +119,24 @@ class QpsolversBackend(Backend):
             )
         self.solver = solver
         self._qpsolvers = qpsolvers
+        if self.options.time_limit_s is not None and solver not in _TIME_LIMIT:
+            raise OptionError(f"time_limit_s: qpsolvers:{solver} cannot honour a time limit through qpsolvers "
+                               f"(only {sorted(_TIME_LIMIT)} can); expected None, got {self.options.time_limit_s!r}")
+        if self.options.max_iter is not None and solver not in TOLERANCE_TABLE:
+            raise OptionError(f"max_iter: no iteration setting of qpsolvers:{solver} is known; expected None, "
+                               f"got {self.options.max_iter!r}")
+        valid = _valid_names(solver)
+        if valid is not None:
+            if solver in TOLERANCE_TABLE:
+                native_settings(solver, self.options, valid)  # refuses options the solver cannot honour
+            unknown = sorted(set(self.options.backend_options) - valid)
+            if unknown:
+                raise OptionError(f"backend_options: unknown qpsolvers:{solver} setting(s) {unknown}; "
+                                   f"valid names: {sorted(valid)}")
+        elif self.options.backend_options:
+            raise OptionError(f"backend_options: the settings of qpsolvers:{solver} are not known here, so "
+                               f"{sorted(self.options.backend_options)} cannot be checked; use a solver among "
+                               f"{sorted(_NAMES)} or none")
         self._dense = solver not in qpsolvers.sparse_solvers
         self._x0: np.ndarray | None = None
 

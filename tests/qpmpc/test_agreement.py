@@ -54,6 +54,8 @@ def test_qpsolvers_backends_agree_with_cvxpy(backend: str, case) -> None:  # typ
     opts = TIGHT.get(solver, SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
     if solver == "osqp":
         opts = SolverOptions(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, backend_options={"polishing": True})
+    if solver == "highs":  # HiGHS's QP duals stop at ~1e-7 stationarity whatever its tolerances (certificate, measured)
+        opts = SolverOptions(eps_abs=1e-6, eps_rel=1e-6)
     sol = MPCSolver(pb, backend, options=opts).solve(data)
     _assert_agree(sol, ref, pb, data, backend)
 

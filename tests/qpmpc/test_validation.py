@@ -132,3 +132,42 @@ def test_step_data_errors_after_the_fast_path_is_compiled(change, pattern) -> No
     solver.solve(good)
     with pytest.raises(ProblemError, match=pattern):
         solver.solve(bad)
+
+
+@pytest.mark.parametrize(
+    ("build", "pattern"),
+    [
+        (lambda: pb(u_min=np.inf, u_max=np.inf), r"u_min\[0, 0\]: expected a number or -inf \(no bound\), got \+inf"),
+        (lambda: pb(u_min=-np.inf, u_max=-np.inf), r"u_max\[0, 0\]: expected a number or \+inf \(no bound\), got -inf"),
+        (lambda: pb(y_lo=np.inf, y_hi=np.inf), r"y_lo\[0, 0\]: expected a number or -inf"),
+        (lambda: pb(y_min=np.inf, y_max=np.inf), r"y_min\[0, 0\]: expected a number or -inf"),
+        (lambda: pb(du_min=-np.inf, du_max=-np.inf), r"du_max\[0, 0\]: expected a number or \+inf"),
+        (lambda: pb(soft_outputs=()), r"y_lo: comfort bounds given but soft_outputs is empty"),
+        (lambda: pb(soft_outputs=0), r"soft_outputs: expected a tuple of output indices, got 0 \(int\)"),
+        (lambda: pb(c_u="cheap"), r"c_u: expected a numeric array, got str"),
+        (lambda: pb(c_u=[1.0 + 1.0j, 2.0]), r"c_u: expected real numbers, got complex values"),
+        (lambda: ARXModel(A=[[[0.9 + 0.1j]]], B=[[[0.1]]], C=[[[0.0]]]), r"A: expected real numbers, got complex"),
+        (lambda: SolverOptions(eps_abs=np.inf), r"eps_abs: expected a positive number, got inf \(it must be finite\)"),
+        (lambda: SolverOptions(time_limit_s=np.inf), r"time_limit_s: expected a positive number or None, got inf"),
+    ],
+)
+def test_values_that_would_be_silently_reinterpreted_are_refused(build, pattern) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ProblemError, match=pattern):
+        build()
+
+
+@pytest.mark.parametrize(
+    ("problem", "change", "pattern"),
+    [
+        (lambda: pb(), {"y_ref": np.zeros((4, 1))}, r"y_ref: given but the problem has no tracking weight Q"),
+        (lambda: pb(soft_outputs=(), y_lo=-np.inf, y_hi=np.inf), {"y_lo": 21.0},
+         r"y_lo: comfort bounds given but the problem has no soft outputs"),
+        (lambda: pb(), {"u_min": np.full((4, 2), np.inf), "u_max": np.full((4, 2), np.inf)},
+         r"u_min"),
+        (lambda: pb(u_min=-np.inf, u_max=np.inf), {"u_min": np.full((4, 2), np.inf)},
+         r"u_min\[0, 0\]: expected a number or -inf"),
+    ],
+)
+def test_step_values_that_would_be_dropped_are_refused(problem, change, pattern) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ProblemError, match=pattern):
+        QPBuilder(problem()).build(StepData(**{**GOOD, **change}))

@@ -1,0 +1,229 @@
+r"""An independent certificate of a QP answer, computed from our own QP data.
+
+A backend's "solved" is its own word, measured on its own (scaled, regularised, reformulated)
+problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` against the QP
+``min ½xᵀPx + qᵀx  s.t.  l ≤ Ax ≤ u`` as we built it:
+
+* **hard bounds, row by row**: ``viol_i = max(l_i - (Ax)_i, (Ax)_i - u_i, 0)`` must stay within
+  ``K·(eps_abs + eps_rel·max(|(Ax)_i|, |l_i|, |u_i|))`` (finite sides only). A row-wise test,
+  unlike a norm over all rows, cannot hide a broken input box behind a large dynamics row;
+* **dual residual**: ``‖Px + q + Aᵀy‖∞ ≤ K·(eps_abs + eps_rel·max(‖Px‖∞, ‖Aᵀy‖∞, ‖q‖∞))``,
+  with ``y`` first projected onto its cone (no multiplier on an absent side);
+* **duality gap**: ``|xᵀPx + qᵀx + uᵀy₊ + lᵀy₋| ≤ K·(eps_abs + eps_rel·max(1, xᵀPx, |qᵀx|, |uᵀy₊|, |lᵀy₋|))``
+  (the terms' sizes as PIQP measures them, ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
+  suboptimality of ``x`` once the residuals are small.
+
+Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms each solver stops on. The cost is a
+few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR kernels of scipy
+without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
+skips the row-wise scales; one product ``[A 0; A 0; -P -Aᵀ]·[x; y]`` gives every residual. Measured in ``benchmarks/results/qp_certificate.md``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from qpmpc.qp import QP
+
+__all__ = ["EPS_FLOOR", "FACTOR", "Certificate", "Certifier"]
+
+#: the certificate accepts residuals up to this multiple of the requested tolerances
+FACTOR = 10.0
+
+#: tolerances below this are certified at this level: residuals of a few 1e-9 are rounding noise
+#: after the cancellations of a gap or a dynamics row (PIQP asked for 1e-10 returns gaps of 2e-9)
+EPS_FLOOR = 1e-9
+
+#: below this many entries (or above this density) the matrices are held dense
+_DENSE_ENTRIES = 40_000
+_DENSE_FILL = 0.25
+_BIG = 1e300
+_max, _min = np.maximum.reduce, np.minimum.reduce
+
+
+class Certificate(NamedTuple):
+    """Outcome of :meth:`Certifier.check`.
+
+    Attributes
+    ----------
+    ok : bool
+        Every test passed.
+    primal_residual : float
+        Largest bound violation ``max_i viol_i`` (absolute).
+    dual_residual : float
+        ``‖Px + q + Aᵀy‖∞`` with the projected ``y``.
+    gap : float
+        Duality gap ``xᵀPx + qᵀx + uᵀy₊ + lᵀy₋`` (absolute).
+    reason : str
+        Which test failed (empty when ``ok``).
+    """
+
+    ok: bool
+    primal_residual: float
+    dual_residual: float
+    gap: float
+    reason: str = ""
+
+
+try:  # the CSR kernel behind ``csr_matrix @ vector``, without the wrapper's checks (a few µs a call)
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - scipy moved it
+    _csr_matvec = None
+
+
+class _MatVec:
+    """``M @ v`` for a fixed matrix: dense BLAS or the raw CSR kernel."""
+
+    __slots__ = ("dense", "csr", "shape")
+
+    def __init__(self, M: sp.spmatrix) -> None:
+        rows, cols = M.shape
+        self.shape = (rows, cols)
+        entries = rows * cols
+        if entries <= _DENSE_ENTRIES or (entries and M.nnz >= _DENSE_FILL * entries) or _csr_matvec is None:
+            self.dense = np.ascontiguousarray(M.toarray())
+            self.csr = None
+        else:
+            self.dense = None
+            c = sp.csr_matrix(M)
+            c.sum_duplicates()
+            self.csr = (rows, cols, c.indptr, c.indices, np.ascontiguousarray(c.data, dtype=np.float64))
+
+    def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self.dense is not None:
+            return self.dense @ v
+        rows, cols, ip, ix, data = self.csr  # type: ignore[misc]
+        out = np.zeros(rows)
+        _csr_matvec(rows, cols, ip, ix, data, v, out)
+        return out
+
+
+class Certifier:
+    """Check answers to the QPs of one sparsity pattern (matrices cached by identity).
+
+    Parameters
+    ----------
+    eps_abs, eps_rel : float
+        The requested tolerances (those of the solver's :class:`~qpmpc.options.SolverOptions`).
+    factor : float
+        Multiple of the tolerances accepted (default :data:`FACTOR`).
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> from qpmpc import QP
+    >>> qp = QP(sp.csc_matrix(np.eye(1)), np.array([-2.0]), sp.csc_matrix(np.eye(1)), np.zeros(1), np.ones(1))
+    >>> c = Certifier(1e-6, 1e-6)
+    >>> c.check(qp, np.array([1.0]), np.array([1.0])).ok, c.check(qp, np.array([1.2]), np.array([0.8])).ok
+    (True, False)
+    """
+
+    def __init__(self, eps_abs: float, eps_rel: float, factor: float = FACTOR) -> None:
+        self.eps_abs, self.eps_rel = max(float(eps_abs), EPS_FLOOR), max(float(eps_rel), EPS_FLOOR)
+        self.factor = float(factor)
+        self._A_key: object = None
+        self._P_key: object = None
+
+    def _matrices(self, qp: QP) -> None:
+        if qp.A is self._A_key and qp.P is self._P_key:
+            return
+        A, P = qp.A, qp.full_P()
+        n, m = qp.n, qp.m
+        # one product gives [Ax; Ax; -(Px + Aᵀy)] from w = [x; y]
+        K = sp.bmat([[A, None], [A, None], [-P, -A.T]], format="csr")
+        if K.shape[1] != n + m:  # pragma: no cover - bmat drops an empty block column
+            K = sp.csr_matrix(K, shape=(2 * m + n, n + m))
+        self._K = _MatVec(K)
+        self._A = _MatVec(A)
+        self._A_key, self._P_key = qp.A, qp.P
+        self._m = m
+
+    def _pattern(self, qp: QP) -> None:
+        """Which sides are absent (fixed for a solver: the builder keeps the finiteness pattern)."""
+        lo, up = qp.lower, qp.upper
+        fin_lo, fin_up = np.isfinite(lo), np.isfinite(up)
+        self._fin = (fin_lo, fin_up)
+        # where a side is absent its multiplier must be 0: y is clipped into [ylo, yhi]
+        self._ylo = np.where(fin_lo, -np.inf, 0.0)
+        self._yhi = np.where(fin_up, np.inf, 0.0)
+        self._one_sided = not (fin_lo.all() and fin_up.all())
+        m = lo.size
+        # in c = [u; l; q] absent sides become ±BIG, so that 0·(u - Ax) stays 0 in the gap
+        self._inf_idx = np.concatenate((np.flatnonzero(~fin_up), m + np.flatnonzero(~fin_lo)))
+        self._inf_val = np.concatenate((np.full(int((~fin_up).sum()), _BIG), np.full(int((~fin_lo).sum()), -_BIG)))
+
+    def check(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64]) -> Certificate:
+        """Certify ``(x, y)`` for ``qp``.
+
+        Parameters
+        ----------
+        qp : QP
+            The QP as solved (after updates).
+        x, y : ndarray
+            Primal ``(n,)`` and dual ``(m,)`` vectors in OSQP's sign convention.
+
+        Returns
+        -------
+        Certificate
+        """
+        self._matrices(qp)
+        lo, up = qp.lower, qp.upper
+        fin = self.__dict__.get("_fin")
+        if fin is None or fin[0].shape != lo.shape:
+            self._pattern(qp)
+        K, ea, er = self.factor, self.eps_abs, self.eps_rel
+        m = self._m
+        if self._one_sided:
+            y = np.minimum(np.maximum(y, self._ylo), self._yhi)
+        c = np.concatenate((up, lo, qp.q))
+        c[self._inf_idx] = self._inf_val
+        t = self._K(np.concatenate((x, y)))
+        t -= c  # [Ax - u; Ax - l; -(Px + q + Aᵀy)]
+        t1, t2, t3 = t[:m], t[m:2 * m], t[2 * m:]
+        r_prim = max(float(_max(t1)), -float(_min(t2)), 0.0) if m else 0.0
+        r_dual = float(_max(np.abs(t3))) if t3.size else 0.0
+        # gap = xᵀPx + qᵀx + uᵀy₊ + lᵀy₋ = -(y₊ᵀ(Ax - u) + y₋ᵀ(Ax - l) + xᵀ(-(Px + q + Aᵀy)))
+        gap = -float(np.concatenate((np.maximum(y, 0.0), np.minimum(y, 0.0), x)) @ t)
+        if r_prim <= K * ea and r_dual <= K * ea and abs(gap) <= K * ea:
+            return Certificate(True, r_prim, r_dual, gap, "")
+        return self._slow(qp, x, y, r_prim, r_dual, gap)
+
+    def _slow(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64], r_prim: float, r_dual: float,
+              gap: float) -> Certificate:
+        """The scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
+        K, ea, er = self.factor, self.eps_abs, self.eps_rel
+        if not (np.isfinite(r_prim) and np.isfinite(r_dual) and np.isfinite(gap)):
+            return Certificate(False, r_prim, r_dual, gap, "residuals not finite (or a multiplier on an absent side)")
+        lo, up = qp.lower, qp.upper
+        Ax = self._A(x)
+        viol = np.maximum(np.maximum(lo - Ax, Ax - up), 0.0)
+        if r_prim > K * ea:
+            fin_lo, fin_up = self._fin
+            bscale = np.maximum(np.where(fin_lo, np.abs(lo), 0.0), np.where(fin_up, np.abs(up), 0.0))
+            tol = K * (ea + er * np.maximum(np.abs(Ax), bscale))
+            if (viol > tol).any():
+                i = int(np.argmax(viol - tol))
+                return Certificate(False, r_prim, r_dual, gap,
+                                   f"row {i} violates its bounds by {viol[i]:.3g} (tolerance {tol[i]:.3g})")
+        Px = qp.full_P() @ x
+        ATy = qp.A.T @ y
+        if r_dual > K * ea:
+            scale = max(float(np.abs(Px).max(initial=0.0)), float(np.abs(ATy).max(initial=0.0)),
+                        float(np.abs(qp.q).max(initial=0.0)))
+            if r_dual > K * (ea + er * scale):
+                return Certificate(False, r_prim, r_dual, gap,
+                                   f"dual residual {r_dual:.3g} above tolerance {K * (ea + er * scale):.3g}")
+        if abs(gap) > K * ea:
+            fin_lo, fin_up = self._fin
+            ypos = np.maximum(y, 0.0)
+            uy = float(np.where(fin_up, up, 0.0) @ ypos)
+            ly = float(np.where(fin_lo, lo, 0.0) @ (y - ypos))
+            scale = max(1.0, float(x @ Px), abs(float(qp.q @ x)), abs(uy), abs(ly))
+            if abs(gap) > K * (ea + er * scale):
+                return Certificate(False, r_prim, r_dual, gap,
+                                   f"duality gap {gap:.3g} above tolerance {K * (ea + er * scale):.3g}")
+        return Certificate(True, r_prim, r_dual, gap, "")
