@@ -9,8 +9,9 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
   unlike a norm over all rows, cannot hide a broken input box behind a large dynamics row;
 * **dual residual**: ``‖Px + q + Aᵀy‖∞ ≤ K·(eps_abs + eps_rel·max(‖Px‖∞, ‖Aᵀy‖∞, ‖q‖∞))``,
   with ``y`` first projected onto its cone (no multiplier on an absent side);
-* **duality gap**: ``|xᵀPx + qᵀx + uᵀy₊ + lᵀy₋| ≤ K·(eps_abs + eps_rel·max(1, xᵀPx, |qᵀx|, |uᵀy₊|, |lᵀy₋|))``
-  (the terms' sizes as PIQP measures them, ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
+* **duality gap**: ``|xᵀPx + qᵀx + uᵀy₊ + lᵀy₋| ≤ ½K·(eps_abs + eps_rel·max(1, min(|p|, |p + r|)))``
+  (``p = ½xᵀPx + qᵀx``, ``r`` the QP's constant, so the test is relative to the MPC cost too;
+  ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
   suboptimality of ``x`` once the residuals are small.
 
 Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms each solver stops on. The cost is a
@@ -188,7 +189,7 @@ class Certifier:
         r_dual = float(_max(np.abs(t3))) if t3.size else 0.0
         # gap = xᵀPx + qᵀx + uᵀy₊ + lᵀy₋ = -(y₊ᵀ(Ax - u) + y₋ᵀ(Ax - l) + xᵀ(-(Px + q + Aᵀy)))
         gap = -float(np.concatenate((np.maximum(y, 0.0), np.minimum(y, 0.0), x)) @ t)
-        if r_prim <= K * ea and r_dual <= K * ea and abs(gap) <= K * ea:
+        if r_prim <= K * ea and r_dual <= K * ea and abs(gap) <= 0.5 * K * ea:
             return Certificate(True, r_prim, r_dual, gap, "")
         return self._slow(qp, x, y, r_prim, r_dual, gap)
 
@@ -217,13 +218,11 @@ class Certifier:
             if r_dual > K * (ea + er * scale):
                 return Certificate(False, r_prim, r_dual, gap,
                                    f"dual residual {r_dual:.3g} above tolerance {K * (ea + er * scale):.3g}")
-        if abs(gap) > K * ea:
-            fin_lo, fin_up = self._fin
-            ypos = np.maximum(y, 0.0)
-            uy = float(np.where(fin_up, up, 0.0) @ ypos)
-            ly = float(np.where(fin_lo, lo, 0.0) @ (y - ypos))
-            scale = max(1.0, float(x @ Px), abs(float(qp.q @ x)), abs(uy), abs(ly))
-            if abs(gap) > K * (ea + er * scale):
+        Kg = 0.5 * K  # the gap bounds the suboptimality: a margin below the K·eps the answer is judged by
+        if abs(gap) > Kg * ea:
+            primal = 0.5 * float(x @ Px) + float(qp.q @ x)
+            scale = max(1.0, min(abs(primal), abs(primal + qp.offset)))
+            if abs(gap) > Kg * (ea + er * scale):
                 return Certificate(False, r_prim, r_dual, gap,
-                                   f"duality gap {gap:.3g} above tolerance {K * (ea + er * scale):.3g}")
+                                   f"duality gap {gap:.3g} above tolerance {Kg * (ea + er * scale):.3g}")
         return Certificate(True, r_prim, r_dual, gap, "")

@@ -5,6 +5,9 @@ cone, each finite upper side to a non-negative row ``a_iᵀz ≤ u_i``, each fin
 ``-a_iᵀz ≤ -l_i``. Infinite sides are dropped at setup, so presolve never removes rows and data
 updates stay allowed.
 
+Explicit zeros of ``P`` (the builder reserves whole ``R`` blocks) are dropped at setup: at
+N = 96 they are 88 % of ``P``'s entries and cost about a third of the solve time (measured).
+
 What it cannot update: the sparsity pattern, the cone structure (which rows are equalities and
 which sides are finite: a change raises ``ProblemError``; build a new solver), and it has no
 warm start (interior-point methods restart from their own central point).
@@ -39,6 +42,16 @@ _STATUS = {
     "CallbackTerminated": Status.ERROR,
     "Unsolved": Status.ERROR,
 }
+
+
+def _drop_zeros(P: "sp.csc_matrix") -> "sp.csc_matrix":
+    """``P`` without its explicit zeros, keeping CSC order (so values map by ``P.data[keep]``)."""
+    import scipy.sparse as sp
+
+    keep = P.data != 0.0
+    cols = np.repeat(np.arange(P.shape[1]), np.diff(P.indptr))[keep]
+    indptr = np.concatenate(([0], np.cumsum(np.bincount(cols, minlength=P.shape[1]))))
+    return sp.csc_matrix((P.data[keep], P.indices[keep], indptr), shape=P.shape)
 
 
 class _RowMap:
@@ -109,7 +122,13 @@ class ClarabelBackend(Backend):
             cones.append(clarabel.ZeroConeT(int(self._rows.eq.size)))
         if self._rows.up.size + self._rows.lo.size:
             cones.append(clarabel.NonnegativeConeT(int(self._rows.up.size + self._rows.lo.size)))
-        self._solver = clarabel.DefaultSolver(qp.P, qp.q, self._rows.sel.matrix(qp.A.data),
+        # the builder reserves whole R blocks (dense pattern, mostly explicit zeros: 22,308 of 25,271
+        # entries at N=96, nu=13); Clarabel factors them all. Only the non-zeros go in; a P update
+        # that fills a dropped entry sets the solver up again.
+        self._P_keep = np.flatnonzero(qp.P.data != 0.0)
+        P = qp.P if self._P_keep.size == qp.P.nnz else _drop_zeros(qp.P)
+        self._settings, self._cones = settings, cones
+        self._solver = clarabel.DefaultSolver(P, qp.q, self._rows.sel.matrix(qp.A.data),
                                               self._rows.b(qp.lower, qp.upper), cones, settings)
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
@@ -121,7 +140,11 @@ class ClarabelBackend(Backend):
         if A_values is not None:
             kw["A"] = self._rows.sel.values(np.asarray(A_values, dtype=np.float64))
         if P_values is not None:
-            kw["P"] = np.asarray(P_values, dtype=np.float64)
+            Pv = np.asarray(P_values, dtype=np.float64)
+            if np.count_nonzero(Pv) != np.count_nonzero(Pv[self._P_keep]):
+                self._setup(new)  # a new non-zero outside the loaded pattern: set up afresh
+                return
+            kw["P"] = Pv[self._P_keep] if self._P_keep.size != Pv.size else Pv
         if kw:
             if not self._solver.is_data_update_allowed():  # pragma: no cover - presolve is off
                 raise ProblemError("Clarabel refused a data update (presolve or chordal decomposition active)")
