@@ -17,7 +17,7 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
 Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms each solver stops on. The cost is a
 few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR kernels of scipy
 without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
-skips the row-wise scales; one product ``[A 0; A 0; -P -Aᵀ]·[x; y]`` gives every residual. Measured in ``benchmarks/results/qp_certificate.md``.
+skips the row-wise scales; one product with ``[x; y; u; l; q]`` gives every residual. Measured in ``benchmarks/results/qp_certificate.md``.
 """
 
 from __future__ import annotations
@@ -134,11 +134,12 @@ class Certifier:
             return
         A, P = qp.A, qp.full_P()
         n, m = qp.n, qp.m
-        # one product gives [Ax; Ax; -(Px + Aᵀy)] from w = [x; y]
-        K = sp.bmat([[A, None], [A, None], [-P, -A.T]], format="csr")
-        if K.shape[1] != n + m:  # pragma: no cover - bmat drops an empty block column
-            K = sp.csr_matrix(K, shape=(2 * m + n, n + m))
-        self._K = _MatVec(K)
+        I_m, I_n = sp.identity(m, format="csr"), sp.identity(n, format="csr")
+        # one product gives t = [Ax - u; l - Ax; -r; r] from w = [x; y; u; l; q], r = Px + Aᵀy + q:
+        # every entry is ≤ 0 at an exact answer, so two reductions give both residuals
+        K = sp.bmat([[A, None, -I_m, None, None], [-A, None, None, I_m, None], [-P, -A.T, None, None, -I_n],
+                     [P, A.T, None, None, I_n]], format="csr")
+        self._K = _MatVec(sp.csr_matrix(K, shape=(2 * m + 2 * n, 2 * n + 3 * m)))
         self._A = _MatVec(A)
         self._A_key, self._P_key = qp.A, qp.P
         self._m = m
@@ -148,14 +149,13 @@ class Certifier:
         lo, up = qp.lower, qp.upper
         fin_lo, fin_up = np.isfinite(lo), np.isfinite(up)
         self._fin = (fin_lo, fin_up)
-        # where a side is absent its multiplier must be 0: y is clipped into [ylo, yhi]
-        self._ylo = np.where(fin_lo, -np.inf, 0.0)
-        self._yhi = np.where(fin_up, np.inf, 0.0)
-        self._one_sided = not (fin_lo.all() and fin_up.all())
-        m = lo.size
-        # in c = [u; l; q] absent sides become ±BIG, so that 0·(u - Ax) stays 0 in the gap
-        self._inf_idx = np.concatenate((np.flatnonzero(~fin_up), m + np.flatnonzero(~fin_lo)))
-        self._inf_val = np.concatenate((np.full(int((~fin_up).sum()), _BIG), np.full(int((~fin_lo).sum()), -_BIG)))
+        n, m = qp.n, qp.m
+        # w = [x; y; u; l; q] is clipped into [wlo, whi]: a multiplier on an absent side is 0, and an
+        # absent side becomes ±BIG (finite, so that 0·(u - Ax) stays 0 in the gap)
+        inf_n = np.full(n, np.inf)
+        big = np.full(m, _BIG)
+        self._wlo = np.concatenate((-inf_n, np.where(fin_lo, -np.inf, 0.0), -big, -big, -inf_n))
+        self._whi = np.concatenate((inf_n, np.where(fin_up, np.inf, 0.0), big, big, inf_n))
 
     def check(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64]) -> Certificate:
         """Certify ``(x, y)`` for ``qp``.
@@ -172,26 +172,25 @@ class Certifier:
         Certificate
         """
         self._matrices(qp)
-        lo, up = qp.lower, qp.upper
         fin = self.__dict__.get("_fin")
-        if fin is None or fin[0].shape != lo.shape:
+        if fin is None or fin[0].shape != qp.lower.shape:
             self._pattern(qp)
-        K, ea, er = self.factor, self.eps_abs, self.eps_rel
-        m = self._m
-        if self._one_sided:
-            y = np.minimum(np.maximum(y, self._ylo), self._yhi)
-        c = np.concatenate((up, lo, qp.q))
-        c[self._inf_idx] = self._inf_val
-        t = self._K(np.concatenate((x, y)))
-        t -= c  # [Ax - u; Ax - l; -(Px + q + Aᵀy)]
-        t1, t2, t3 = t[:m], t[m:2 * m], t[2 * m:]
-        r_prim = max(float(_max(t1)), -float(_min(t2)), 0.0) if m else 0.0
-        r_dual = float(_max(np.abs(t3))) if t3.size else 0.0
-        # gap = xᵀPx + qᵀx + uᵀy₊ + lᵀy₋ = -(y₊ᵀ(Ax - u) + y₋ᵀ(Ax - l) + xᵀ(-(Px + q + Aᵀy)))
-        gap = -float(np.concatenate((np.maximum(y, 0.0), np.minimum(y, 0.0), x)) @ t)
+        m, n = self._m, x.shape[0]
+        w = np.concatenate((x, y, qp.upper, qp.lower, qp.q))
+        np.minimum(np.maximum(w, self._wlo, out=w), self._whi, out=w)
+        t = self._K(w)
+        yc = w[n:n + m]
+        m2 = 2 * m
+        r_prim = max(float(_max(t[:m2])), 0.0) if m else 0.0
+        r_dual = max(float(_max(t[m2:])), 0.0) if n else 0.0
+        # gap = xᵀPx + qᵀx + uᵀy₊ + lᵀy₋ = -(y₊ᵀ(Ax - u) + (-y₋)ᵀ(l - Ax) + xᵀ(-r))
+        W = np.concatenate((yc, -yc, x))
+        np.maximum(W[:m2], 0.0, out=W[:m2])
+        gap = -float(W @ t[:m2 + n])
+        K, ea = self.factor, self.eps_abs
         if r_prim <= K * ea and r_dual <= K * ea and abs(gap) <= 0.5 * K * ea:
             return Certificate(True, r_prim, r_dual, gap, "")
-        return self._slow(qp, x, y, r_prim, r_dual, gap)
+        return self._slow(qp, x, yc.copy(), r_prim, r_dual, gap)
 
     def _slow(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64], r_prim: float, r_dual: float,
               gap: float) -> Certificate:
