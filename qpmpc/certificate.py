@@ -9,8 +9,10 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
   unlike a norm over all rows, cannot hide a broken input box behind a large dynamics row;
 * **dual residual**: ``‖Px + q + Aᵀy‖∞ ≤ K·(eps_abs + eps_rel·max(‖Px‖∞, ‖Aᵀy‖∞, ‖q‖∞))``,
   with ``y`` first projected onto its cone (no multiplier on an absent side);
-* **duality gap**: ``|xᵀPx + qᵀx + uᵀy₊ + lᵀy₋| ≤ ½K·(eps_abs + eps_rel·max(1, min(|p|, |p + r|)))``
-  (``p = ½xᵀPx + qᵀx``, ``r`` the QP's constant, so the test is relative to the MPC cost too;
+* **duality gap** ``xᵀPx + qᵀx + uᵀy₊ + lᵀy₋ = xᵀr + y₊ᵀ(u - Ax) + y₋ᵀ(l - Ax)`` (``r`` the dual
+  residual vector): each of its two parts, which can cancel in the sum (OSQP on badly scaled
+  units, measured), within ``½K·(eps_abs + eps_rel·max(1, min(|p|, |p + c|)))``
+  (``p = ½xᵀPx + qᵀx``, ``c`` the QP's constant, so the test is relative to the MPC cost too;
   ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
   suboptimality of ``x`` once the residuals are small.
 
@@ -184,16 +186,19 @@ class Certifier:
         r_prim = max(float(_max(t[:m2])), 0.0) if m else 0.0
         r_dual = max(float(_max(t[m2:])), 0.0) if n else 0.0
         # gap = xᵀPx + qᵀx + uᵀy₊ + lᵀy₋ = -(y₊ᵀ(Ax - u) + (-y₋)ᵀ(l - Ax) + xᵀ(-r))
-        W = np.concatenate((yc, -yc, x))
-        np.maximum(W[:m2], 0.0, out=W[:m2])
-        gap = -float(W @ t[:m2 + n])
+        # two parts that may cancel in the sum, so each is judged: xᵀr (stationarity weighted by x)
+        # and the complementarity y₊ᵀ(u - Ax) + y₋ᵀ(l - Ax) ≥ 0
+        W = np.maximum(np.concatenate((yc, -yc)), 0.0)
+        comp = -float(W @ t[:m2]) if m else 0.0
+        xr = -float(x @ t[m2:m2 + n]) if n else 0.0
+        gap = xr + comp
         K, ea = self.factor, self.eps_abs
-        if r_prim <= K * ea and r_dual <= K * ea and abs(gap) <= 0.5 * K * ea:
+        if r_prim <= K * ea and r_dual <= K * ea and max(abs(xr), abs(comp)) <= 0.5 * K * ea:
             return Certificate(True, r_prim, r_dual, gap, "")
-        return self._slow(qp, x, yc.copy(), r_prim, r_dual, gap)
+        return self._slow(qp, x, yc.copy(), r_prim, r_dual, gap, xr, comp)
 
     def _slow(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64], r_prim: float, r_dual: float,
-              gap: float) -> Certificate:
+              gap: float, xr: float, comp: float) -> Certificate:
         """The scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
         K, ea, er = self.factor, self.eps_abs, self.eps_rel
         if not (np.isfinite(r_prim) and np.isfinite(r_dual) and np.isfinite(gap)):
@@ -218,10 +223,12 @@ class Certifier:
                 return Certificate(False, r_prim, r_dual, gap,
                                    f"dual residual {r_dual:.3g} above tolerance {K * (ea + er * scale):.3g}")
         Kg = 0.5 * K  # the gap bounds the suboptimality: a margin below the K·eps the answer is judged by
-        if abs(gap) > Kg * ea:
+        worst = max(abs(xr), abs(comp))
+        if worst > Kg * ea:
             primal = 0.5 * float(x @ Px) + float(qp.q @ x)
             scale = max(1.0, min(abs(primal), abs(primal + qp.offset)))
-            if abs(gap) > Kg * (ea + er * scale):
+            if worst > Kg * (ea + er * scale):
                 return Certificate(False, r_prim, r_dual, gap,
-                                   f"duality gap {gap:.3g} above tolerance {Kg * (ea + er * scale):.3g}")
+                                   f"duality gap {gap:.3g} (xᵀr {xr:.3g}, complementarity {comp:.3g}) above "
+                                   f"tolerance {Kg * (ea + er * scale):.3g}")
         return Certificate(True, r_prim, r_dual, gap, "")
