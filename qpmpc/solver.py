@@ -47,8 +47,10 @@ class MPCSolver:
     certify : bool
         Check every answer the backend calls solved against our own QP data
         (:mod:`qpmpc.certificate`: bound violation row by row, dual residual, duality gap, at
-        10× the requested ``eps_abs``/``eps_rel``); an answer that fails is returned as
-        ``inaccurate`` with the reason in ``message``. On by default (a few µs a step).
+        10× the requested ``eps_abs``/``eps_rel``, the gap's parts at 5×). A failing answer of a
+        backend that can continue (OSQP: from its iterate at a tenth of the tolerances) is
+        refined once; one that still fails is returned as ``inaccurate`` with the reason in
+        ``message``. On by default; its cost is in ``benchmarks/results/qp_certificate.md``.
 
     A solver that raises, or refuses a setup or an update (extreme data it cannot take),
     gives a ``Solution`` with status ``error`` and NaN arrays: never the previous step's plan.
