@@ -13,6 +13,7 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
   residual vector): each of its two parts, which can cancel in the sum (OSQP on badly scaled
   units, measured), within ``½K·(eps_abs + eps_rel·max(1, min(|p|, |p + c|)))``
   (``p = ½xᵀPx + qᵀx``, ``c`` the QP's constant, so the test is relative to the MPC cost too;
+  the same bound holds for ``Σ|y_i|·viol_i``, what the violations are worth in the objective;
   ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
   suboptimality of ``x`` once the residuals are small.
 
@@ -192,13 +193,16 @@ class Certifier:
         comp = -float(W @ t[:m2]) if m else 0.0
         xr = -float(x @ t[m2:m2 + n]) if n else 0.0
         gap = xr + comp
+        # what the bound violations cost in the objective, Σ|y_i|·viol_i: a violation tiny in absolute
+        # terms matters on a row in small units with a large multiplier (outputs in units 1e-4, measured)
+        pv = float(np.abs(yc) @ np.maximum(np.maximum(t[:m], t[m:m2]), 0.0)) if m else 0.0
         K, ea = self.factor, self.eps_abs
-        if r_prim <= K * ea and r_dual <= K * ea and max(abs(xr), abs(comp)) <= 0.5 * K * ea:
+        if r_prim <= K * ea and r_dual <= K * ea and max(abs(xr), abs(comp), pv) <= 0.5 * K * ea:
             return Certificate(True, r_prim, r_dual, gap, "")
-        return self._slow(qp, x, yc.copy(), r_prim, r_dual, gap, xr, comp)
+        return self._slow(qp, x, yc.copy(), r_prim, r_dual, gap, xr, comp, pv)
 
     def _slow(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64], r_prim: float, r_dual: float,
-              gap: float, xr: float, comp: float) -> Certificate:
+              gap: float, xr: float, comp: float, pv: float) -> Certificate:
         """The scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
         K, ea, er = self.factor, self.eps_abs, self.eps_rel
         if not (np.isfinite(r_prim) and np.isfinite(r_dual) and np.isfinite(gap)):
@@ -223,12 +227,13 @@ class Certifier:
                 return Certificate(False, r_prim, r_dual, gap,
                                    f"dual residual {r_dual:.3g} above tolerance {K * (ea + er * scale):.3g}")
         Kg = 0.5 * K  # the gap bounds the suboptimality: a margin below the K·eps the answer is judged by
-        worst = max(abs(xr), abs(comp))
+        worst = max(abs(xr), abs(comp), pv)
         if worst > Kg * ea:
             primal = 0.5 * float(x @ Px) + float(qp.q @ x)
             scale = max(1.0, min(abs(primal), abs(primal + qp.offset)))
             if worst > Kg * (ea + er * scale):
                 return Certificate(False, r_prim, r_dual, gap,
-                                   f"duality gap {gap:.3g} (xᵀr {xr:.3g}, complementarity {comp:.3g}) above "
+                                   f"duality gap {gap:.3g} (xᵀr {xr:.3g}, complementarity {comp:.3g}, "
+                                   f"multiplier-weighted violation {pv:.3g}) above "
                                    f"tolerance {Kg * (ea + er * scale):.3g}")
         return Certificate(True, r_prim, r_dual, gap, "")
