@@ -144,6 +144,8 @@ class Certifier:
                      [P, A.T, None, None, I_n]], format="csr")
         self._K = _MatVec(sp.csr_matrix(K, shape=(2 * m + 2 * n, 2 * n + 3 * m)))
         self._A = _MatVec(A)
+        self._P = _MatVec(P)
+        self._AT = _MatVec(A.T)
         self._A_key, self._P_key = qp.A, qp.P
         self._m = m
 
@@ -218,8 +220,8 @@ class Certifier:
                 i = int(np.argmax(viol - tol))
                 return Certificate(False, r_prim, r_dual, gap,
                                    f"row {i} violates its bounds by {viol[i]:.3g} (tolerance {tol[i]:.3g})")
-        Px = qp.full_P() @ x
-        ATy = qp.A.T @ y
+        Px = self._P(x)
+        ATy = self._AT(y)
         if r_dual > K * ea:
             scale = max(float(np.abs(Px).max(initial=0.0)), float(np.abs(ATy).max(initial=0.0)),
                         float(np.abs(qp.q).max(initial=0.0)))
