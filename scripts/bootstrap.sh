@@ -7,3 +7,10 @@ PY=${PYTHON:-python3}
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet "torch==2.13.0"
 .venv/bin/python -m pip install --quiet -e ".[all,dev]"
+# Optional: the hpipm backend's libraries (BLASFEO + HPIPM) into .venv/lib, when a compiler is present.
+# The package never needs them; the backend is registered only when they load.
+if command -v cc >/dev/null && command -v cmake >/dev/null && command -v make >/dev/null; then
+    scripts/build_hpipm.sh "${HPIPM_SRC:-../shared/vendor}" || echo "bootstrap: HPIPM build failed; going on without the hpipm backend"
+else
+    echo "bootstrap: no C compiler/cmake/make; going on without the hpipm backend (scripts/build_hpipm.sh builds it)"
+fi
