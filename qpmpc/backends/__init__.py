@@ -7,6 +7,7 @@ name                      backend
 ``"clarabel"``            native Clarabel (interior point), in-place data updates
 ``"piqp"``                native PIQP (proximal interior point), in-place updates
 ``"daqp"``                native DAQP (dense dual active set), best with ``form="condensed"``
+``"hpipm"``               HPIPM (stage-wise OCP), only when libhpipm loads; sparse form, via ``HPIPMSolver``
 ``"qpsolvers:<solver>"``  any installed qpsolvers solver (a new solver per call)
 ========================= ==================================================================
 
@@ -35,7 +36,7 @@ def available_backends() -> list[str]:
         import qpsolvers
 
         names += [f"qpsolvers:{s}" for s in sorted(qpsolvers.available_solvers)]
-    return names
+    return names + _hpipm_names()
 
 
 def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
@@ -54,8 +55,24 @@ def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
             raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{mod}]\"")
         module = importlib.import_module(f"qpmpc.backends.{file}")
         return getattr(module, cls)(options)
+    if name == "hpipm":
+        return _hpipm_backend(options)
     if name.startswith("qpsolvers:"):
         from qpmpc.backends.qpsolvers_ import QpsolversBackend
 
         return QpsolversBackend(name.split(":", 1)[1], options)
     raise ProblemError(f"backend: expected one of {sorted(_NATIVE)} or 'qpsolvers:<solver>', got {name!r}")
+
+
+# --- hpipm: registered only when its compiled library loads (qpmpc/backends/hpipm_.py) ---------------
+def _hpipm_names() -> list[str]:
+    from qpmpc.backends import hpipm_
+
+    return ["hpipm"] if hpipm_.available() else []
+
+
+def _hpipm_backend(options: SolverOptions | None) -> Backend:
+    from qpmpc.backends import hpipm_
+
+    hpipm_.load_library()  # BackendNotFound naming scripts/build_hpipm.sh when it is not built
+    return hpipm_.HPIPMBackend(options)

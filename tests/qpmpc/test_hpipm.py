@@ -1,0 +1,118 @@
+"""The HPIPM backend (stage-wise OCP form): agreement with the cvxpy reference, duals, updates, statuses.
+
+Skipped when libhpipm is not built (scripts/build_hpipm.sh builds it; scripts/bootstrap.sh runs that
+when a compiler is present).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from qpmpc import MPCSolver, SolverOptions, Status, kkt_residuals
+from qpmpc.errors import ProblemError
+from qpmpc.reference import CvxpyReference
+
+from .conftest import needs_cvxpy
+from .problems import mpc_cost, problems, random_problem, random_step
+
+hpipm_ = pytest.importorskip("qpmpc.backends.hpipm_")
+pytestmark = pytest.mark.skipif(not hpipm_.available(), reason="libhpipm not built (run scripts/build_hpipm.sh)")
+
+TIGHT = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200)
+REF = SolverOptions(eps_abs=1e-10, eps_rel=1e-10)
+
+
+def _solver(pb, options=TIGHT, **kw):  # type: ignore[no-untyped-def]
+    return hpipm_.HPIPMSolver(pb, options=options, **kw)
+
+
+def _assert_agree(sol, ref, pb, data, label):  # type: ignore[no-untyped-def]
+    assert sol.status is Status.SOLVED, f"{label}: {sol.status} {sol.message}"
+    scale = max(1.0, abs(ref.objective))
+    assert abs(sol.objective - ref.objective) <= 1e-5 * scale, f"{label}: objective {sol.objective} vs {ref.objective}"
+    assert np.max(np.abs(sol.u - ref.u)) <= 1e-4, f"{label}: inputs differ by {np.max(np.abs(sol.u - ref.u))}"
+    assert abs(mpc_cost(pb, data, sol.u, sol.y, sol.slack) - sol.objective) <= 1e-6 * scale
+
+
+@needs_cvxpy
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=problems())
+def test_hpipm_agrees_with_cvxpy(case) -> None:  # type: ignore[no-untyped-def]
+    pb, data = case
+    ref = CvxpyReference(pb, "CLARABEL", REF).solve(data)
+    assert ref.status is Status.SOLVED
+    _assert_agree(_solver(pb).solve(data), ref, pb, data, "hpipm")
+
+
+@settings(max_examples=15, deadline=None)
+@given(case=problems())
+def test_hpipm_duals_satisfy_kkt(case) -> None:  # type: ignore[no-untyped-def]
+    """The QP duals recovered from HPIPM's stage multipliers satisfy stationarity in our sign convention."""
+    pb, data = case
+    s = _solver(pb)
+    sol = s.solve(data)
+    assert sol.status is Status.SOLVED, sol.message
+    qp = s.backend.qp
+    r_prim, r_dual = kkt_residuals(qp, sol.z, sol.dual)
+    scale = max(1.0, float(np.abs(qp.q).max()))
+    assert r_prim <= 1e-6 * scale
+    assert r_dual <= 1e-5 * scale
+
+
+@needs_cvxpy
+@pytest.mark.parametrize("warm_start", ["shift", "none"])
+def test_receding_horizon_value_updates(warm_start: str) -> None:
+    """One persistent solver over changing step data (vectors only) agrees with a fresh reference each step."""
+    pb, data = random_problem(3, ny=2, nu=3, lags=(2, 2, 1), N=8, tracking=True, rate=True)
+    rng = np.random.default_rng(7)
+    s = _solver(pb, warm_start=warm_start)
+    ref = CvxpyReference(pb, "CLARABEL", REF)
+    for step in range(4):
+        d = data if step == 0 else random_step(pb, rng)
+        _assert_agree(s.solve(d), ref.solve(d), pb, d, f"step {step}")
+
+
+@needs_cvxpy
+def test_new_model_values_update_the_stage_matrices() -> None:
+    """An LTV model in the step data (SQP-like) rewrites A_k, B_k on the same dimensions."""
+    pb, data = random_problem(5, ny=2, nu=2, lags=(2, 1, 1), N=5, ltv=True)
+    s = _solver(pb)
+    s.solve(data)
+    m = pb.model
+    model = type(m)(m.A * 0.8, m.B * 1.2, m.C, m.e)
+    d2 = type(data)(data.y_past, data.u_past, data.d_forecast, data.d_past, c_u=data.c_u, y_lo=data.y_lo,
+                    y_hi=data.y_hi, model=model)
+    _assert_agree(s.solve(d2), CvxpyReference(pb, "CLARABEL", REF).solve(d2), pb, d2, "new model")
+
+
+def test_max_iterations_is_not_solved() -> None:
+    pb, data = random_problem(1, N=6)
+    sol = _solver(pb, options=SolverOptions(eps_abs=1e-12, eps_rel=1e-12, max_iter=1)).solve(data)
+    assert sol.status is Status.MAX_ITERATIONS
+    assert np.isnan(sol.u).all()
+
+
+def test_status_table_covers_every_hpipm_status() -> None:
+    """SUCCESS is the only status reported as solved; a minimum-step exit never is."""
+    table = hpipm_._STATUS  # noqa: SLF001
+    assert set(table) == {0, 1, 2, 3, 4}
+    assert [k for k, (st, _) in table.items() if st is Status.SOLVED] == [0]
+    assert table[2][0] is not Status.SOLVED
+
+
+def test_unbound_backend_and_condensed_form_are_refused() -> None:
+    pb, data = random_problem(2, N=4)
+    with pytest.raises(ProblemError, match="layout"):
+        MPCSolver(pb, hpipm_.HPIPMBackend(TIGHT)).solve(data)
+    b = hpipm_.HPIPMBackend(TIGHT)
+    with pytest.raises(ProblemError, match="sparse"):
+        b.bind(MPCSolver(pb, "osqp", form="condensed").builder.layout)
+
+
+def test_unknown_backend_option_is_named() -> None:
+    with pytest.raises(TypeError, match="nonsense"):
+        hpipm_.HPIPMBackend(SolverOptions(backend_options={"nonsense": 1}))
+    with pytest.raises(ProblemError, match="mode"):
+        hpipm_.HPIPMBackend(SolverOptions(backend_options={"mode": "fastest"}))
