@@ -30,11 +30,14 @@ length: the iteration stalled) → inaccurate when the residuals meet the tolera
 without HPIPM's own success.
 
 ``backend_options``: ``mode`` (``"speed_abs"``, ``"speed"``, ``"balance"``, ``"robust"``;
-default ``"balance"``), and any of HPIPM's ``d_ocp_qp_ipm_arg_set_*`` names that take one number
-(``mu0``, ``alpha_min``, ``reg_prim``, ``pred_corr``, ``ric_alg``, ``tol_comp``, …). The
-Riccati recursion is the classical one (``ric_alg=0``): the square-root one, the default of HPIPM's
-relative modes, needs a positive-definite cost-to-go and ends at the minimum step on these problems
-(the carried input ``u_{k-1}`` has no Hessian of its own).
+default ``"speed"``), and any of HPIPM's ``d_ocp_qp_ipm_arg_set_*`` names that take one number
+(``mu0``, ``alpha_min``, ``reg_prim``, ``pred_corr``, ``ric_alg``, ``tol_comp``, …). The Riccati
+recursion is the classical one (``ric_alg=0``) unless set: HPIPM's square-root recursion factors
+the cost-to-go, which is singular here (the carried input ``u_{k-1}`` and an output without
+tracking have no Hessian of their own); with it the relative modes end at the minimum step and the
+absolute mode may report success with a stationarity residual of 1e24 (measured). The residuals at
+exit are computed in every mode (``comp_res_exit=1``): a success whose residuals exceed
+``max(1e-6, 1000·eps_abs)`` is reported as inaccurate, not solved.
 Warm start: HPIPM's primal warm start (``warm_start=1``) from the shifted plan.
 """
 
@@ -179,9 +182,11 @@ class _Stages:
         self.buf = np.zeros(max(int(self.off[-1]), 1))
         self.stages = [k for k, s in enumerate(sizes) if s > 0]
         self._base = _ptr(self.buf)
+        self._ptrs = [(k, self._base + 8 * int(self.off[k])) for k in self.stages]
 
     def ptrs(self) -> list[tuple[int, int]]:
-        return [(k, self._base + 8 * int(self.off[k])) for k in self.stages]
+        """``(stage, pointer)`` of every stage with a non-empty part."""
+        return self._ptrs
 
     def part(self, k: int) -> NDArray[np.float64]:
         return self.buf[self.off[k]:self.off[k + 1]]
@@ -201,7 +206,7 @@ class HPIPMBackend(Backend):
         self._layout: Layout | None = None
         self._warm: NDArray[np.float64] | None = None
         bo = dict(self.options.backend_options)
-        mode = bo.pop("mode", "balance")
+        mode = bo.pop("mode", "speed")
         if mode not in _MODES:
             raise ProblemError(f"backend_options['mode']: expected one of {sorted(_MODES)}, got {mode!r}")
         self._mode = _MODES[mode]
@@ -231,6 +236,7 @@ class HPIPMBackend(Backend):
         self._lib = lib
         self._structure(qp, L)
         self._create()
+        self._recover_maps()
         self._load_matrices(qp)
         self._load_vectors(qp)
 
@@ -464,9 +470,10 @@ class HPIPMBackend(Backend):
         for name in ("tol_stat", "tol_eq", "tol_ineq", "tol_comp"):
             self._set_arg(name, tol)
         self._set_arg("iter_max", int(o.max_iter) if o.max_iter is not None else 100)
-        # the classical Riccati recursion: the square-root one (the default of the relative modes) factors
-        # the cost-to-go and stalls at the minimum step when a state has no Hessian of its own (u_{k-1})
+        # the classical Riccati recursion: the square-root one (HPIPM's default) factors the cost-to-go,
+        # which is singular when a state has no Hessian of its own (u_{k-1}, an output without tracking)
         self._set_arg("ric_alg", 0)
+        self._set_arg("comp_res_exit", 1)  # the residuals at exit, also in the absolute mode (for the status)
         for k, v in self._args.items():
             self._set_arg(k, v)
         self._ws = _Mem(lib.d_ocp_qp_ipm_ws_strsize(), lib.d_ocp_qp_ipm_ws_memsize(self._dim.p, self._arg.p))
@@ -593,7 +600,9 @@ class HPIPMBackend(Backend):
                         getattr(lib, f"d_ocp_qp_set_{name}")(k, _ptr(M), p)
         # quadratic slack weights
         d = Pf.diagonal()
+        self._rho = d
         self.f_Z.buf[: self._z_slack.size] = d[self._z_slack]
+        self._dual_map()
         for k, ptr in self.f_Z.ptrs():
             lib.d_ocp_qp_set_Zl(k, ptr, p)
             lib.d_ocp_qp_set_Zu(k, ptr, p)
@@ -676,13 +685,11 @@ class HPIPMBackend(Backend):
             z = self._warm
             u, x = self._out["u"], self._out["x"]
             u.buf[: self._q_u.size] = z[self._q_u]
-            xi = np.concatenate(self._xs)
-            x.buf[: xi.size] = z[xi]
-            for k in range(self.N + 1):
-                if self.nu[k]:
-                    lib.d_ocp_qp_sol_set_u(k, _ptr(u.buf) + 8 * int(u.off[k]), self._sol.p)
-                if self.nx[k]:
-                    lib.d_ocp_qp_sol_set_x(k, _ptr(x.buf) + 8 * int(x.off[k]), self._sol.p)
+            x.buf[: self._r_xi.size] = z[self._r_xi]
+            for k, ptr in u.ptrs():
+                lib.d_ocp_qp_sol_set_u(k, ptr, self._sol.p)
+            for k, ptr in x.ptrs():
+                lib.d_ocp_qp_sol_set_x(k, ptr, self._sol.p)
             self._warm = None
         self._set_arg("warm_start", 1 if warm else 0)
         lib.d_ocp_qp_ipm_solve(self._qpm.p, self._sol.p, self._arg.p, self._ws.p)
@@ -697,8 +704,11 @@ class HPIPMBackend(Backend):
             res[name] = v.value
         status, label = _STATUS.get(st.value, (Status.ERROR, f"status {st.value}"))
         tol = float(self.options.eps_abs)
+        worst = max(res["stat"], res["eq"], res["ineq"])
         if st.value == 2 and max(res.values()) <= 10 * tol:
             status = Status.INACCURATE  # stalled at the minimum step, but within ten times the tolerances
+        elif st.value == 0 and not worst <= max(1e-6, 1e3 * tol):
+            status = Status.INACCURATE  # a success on the duality measure alone, with large residuals
         msg = f"{label} (res stat {res['stat']:.1e}, eq {res['eq']:.1e}, ineq {res['ineq']:.1e}, comp {res['comp']:.1e})"
         if not status.has_solution:
             return nan_result(status, qp.n, qp.m, iterations=it.value, solve_time_s=dt, message=msg)
@@ -708,53 +718,92 @@ class HPIPMBackend(Backend):
             return nan_result(Status.ERROR, qp.n, qp.m, iterations=it.value, solve_time_s=dt, message="NaN in solution")
         return QPResult(status, z, y, qp.objective(z), it.value, dt, max(res["eq"], res["ineq"]), res["stat"], msg)
 
+    def _recover_maps(self) -> None:
+        """Index arrays that turn HPIPM's stage-wise solution into the QP's vectors (built once)."""
+        N = self.N
+        lb_off = self._out["lam_lb"].off
+        bu_pos, hx_rows, hx_pos, hx_coef = [], [], [], []
+        sx_pos, sx_lo, sx_hi, sx_y, sx_s, sx_srow = [], [], [], [], [], []
+        ix = 0
+        for k in range(N + 1):
+            nbu = int(self.nbu[k])
+            bu_pos += [int(lb_off[k]) + i for i in range(nbu)]
+            for i, (rlo, rhi, v, sv) in enumerate(self._boxx[k]):
+                pos = int(lb_off[k]) + nbu + i
+                if sv < 0:
+                    hx_rows.append(rlo)
+                    hx_pos.append(pos)
+                    hx_coef.append(self._bx_coef[ix + i])
+                else:
+                    sx_pos.append(pos)
+                    sx_lo.append(rlo)
+                    sx_hi.append(rhi)
+                    sx_y.append(v)
+                    sx_s.append(sv)
+                    sx_srow.append(self._slack_rows_of[sv])
+            ix += len(self._boxx[k])
+        i64 = lambda v: np.array(v, np.int64)  # noqa: E731
+        self._r_bu_pos = i64(bu_pos)
+        self._r_hx = (i64(hx_rows), i64(hx_pos), np.array(hx_coef))
+        lo, hi = i64(sx_lo), i64(sx_hi)
+        self._r_sx = (i64(sx_pos), lo, hi, i64(sx_y), i64(sx_s), i64(sx_srow))
+        self._r_sx_lo_has, self._r_sx_hi_has = lo >= 0, hi >= 0
+        self._r_xi = np.concatenate(self._xs)
+
+    def _dual_map(self) -> None:
+        """``y[dynamics rows] = M @ pi`` (``M`` holds ``-E_k⁻ᵀ`` of every stage; rebuilt with the matrices)."""
+        pi_off = self._out["pi"].off
+        rows_all, blocks_r, blocks_c, blocks_v = [], [], [], []
+        r0 = 0
+        for k in range(self.N):
+            rows, new = self._dyn[k]
+            if not rows.size:
+                continue
+            sel = np.array([self._pos_x[k + 1][int(v)] for v in new], np.int64)
+            Mt = -self._bmaps[k][sel].T  # rows x new: Bmap restricted to the new outputs is E⁻¹
+            rr, cc = np.nonzero(np.ones_like(Mt, bool))
+            blocks_r.append(r0 + rr)
+            blocks_c.append(int(pi_off[k]) + sel[cc])
+            blocks_v.append(Mt[rr, cc])
+            rows_all.append(rows)
+            r0 += rows.size
+        if rows_all:
+            self._r_dyn_rows = np.concatenate(rows_all)
+            self._r_dyn = sp.csr_matrix((np.concatenate(blocks_v), (np.concatenate(blocks_r), np.concatenate(blocks_c))),
+                                        shape=(r0, self._out["pi"].buf.size))
+        else:
+            self._r_dyn_rows, self._r_dyn = np.zeros(0, np.int64), None
+
     def _recover(self, qp: QP) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The QP's primal and dual vectors from HPIPM's stage-wise solution."""
         o = self._out
         z = np.zeros(qp.n)
         z[self._q_u] = o["u"].buf[: self._q_u.size]
-        xi = np.concatenate(self._xs)
-        z[xi] = o["x"].buf[: xi.size]
+        z[self._r_xi] = o["x"].buf[: self._r_xi.size]
         y = np.zeros(qp.m)
-        lo = np.append(qp.lower, -np.inf)
-        hi = np.append(qp.upper, np.inf)
-        # slacks exactly from the outputs: s = max(0, y_lo - y, y - y_hi)
-        sl, su = self._bx_lo_rows[self._bx_soft], self._bx_hi_rows[self._bx_soft]
-        yv = np.array([v for k in range(self.N + 1) for _, _, v, s in self._boxx[k] if s >= 0], np.int64)
-        if yv.size:
-            z[self._z_slack] = np.maximum(0.0, np.maximum(lo[sl] - z[yv], z[yv] - hi[su]))
-        # duals (y = λ_upper - λ_lower on each row: Pz + q + Aᵀy = 0)
-        Pf_diag = qp.full_P().diagonal() if self._z_slack.size else None
-        lam_lb, lam_ub, lam_lg, lam_ug = o["lam_lb"], o["lam_ub"], o["lam_lg"], o["lam_ug"]
-        iu = 0
-        ix = 0
-        for k in range(self.N + 1):
-            nbu = int(self.nbu[k])
-            lb, ub = lam_lb.part(k), lam_ub.part(k)
-            rows, a = self._bu[0][iu:iu + nbu], self._bu[1][iu:iu + nbu]
-            y[rows] = (ub[:nbu] - lb[:nbu]) / a
-            iu += nbu
-            for i, (rlo, rhi, v, s) in enumerate(self._boxx[k]):
-                lam_l, lam_u = lb[nbu + i], ub[nbu + i]
-                if s < 0:
-                    y[rlo] = (lam_u - lam_l) / self._bx_coef[ix + i]
-                else:
-                    if rlo >= 0:
-                        y[rlo] = -lam_l
-                    if rhi >= 0:
-                        y[rhi] = lam_u
-                    rs = self._slack_rows_of[s]
-                    y[rs] = lam_l + lam_u - qp.q[s] - Pf_diag[s] * z[s]  # type: ignore[index]
-            ix += len(self._boxx[k])
-            if self.ng[k]:
-                y[np.array(self._gen[k])] = lam_ug.part(k) - lam_lg.part(k)
-        pi = o["pi"]
-        for k in range(self.N):
-            rows, new = self._dyn[k]
-            if rows.size:
-                pik = pi.part(k)
-                sel = [self._pos_x[k + 1][int(v)] for v in new]
-                y[rows] = -(self._bmaps[k][sel].T @ pik[sel])  # Bmap restricted to the new outputs is E⁻¹
+        lam_lb, lam_ub = o["lam_lb"].buf, o["lam_ub"].buf
+        # input boxes and hard state boxes: y = (λ_u - λ_l) / a for the row l <= a v <= u
+        rows, a = self._bu
+        if rows.size:
+            y[rows] = (lam_ub[self._r_bu_pos] - lam_lb[self._r_bu_pos]) / a
+        hrows, hpos, hcoef = self._r_hx
+        if hrows.size:
+            y[hrows] = (lam_ub[hpos] - lam_lb[hpos]) / hcoef
+        pos, rlo, rhi, yv, sv, srow = self._r_sx
+        if pos.size:
+            # slacks exactly from the outputs: s = max(0, y_lo - y, y - y_hi)
+            lo = np.where(self._r_sx_lo_has, qp.lower[rlo], -np.inf)
+            hi = np.where(self._r_sx_hi_has, qp.upper[rhi], np.inf)
+            z[sv] = np.maximum(0.0, np.maximum(lo - z[yv], z[yv] - hi))
+            ll, lu = lam_lb[pos], lam_ub[pos]
+            y[rlo[self._r_sx_lo_has]] = -ll[self._r_sx_lo_has]
+            y[rhi[self._r_sx_hi_has]] = lu[self._r_sx_hi_has]
+            # stationarity in s: γ + ρ s - λ_l - λ_u + y_slack = 0
+            y[srow] = ll + lu - qp.q[sv] - self._rho[sv] * z[sv]
+        if self._g_rows.size:
+            y[self._g_rows] = o["lam_ug"].buf[: self._g_rows.size] - o["lam_lg"].buf[: self._g_rows.size]
+        if self._r_dyn is not None:
+            y[self._r_dyn_rows] = self._r_dyn @ o["pi"].buf
         return z, y
 
 

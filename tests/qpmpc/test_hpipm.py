@@ -21,6 +21,7 @@ hpipm_ = pytest.importorskip("qpmpc.backends.hpipm_")
 pytestmark = pytest.mark.skipif(not hpipm_.available(), reason="libhpipm not built (run scripts/build_hpipm.sh)")
 
 TIGHT = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200)
+ABSOLUTE = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200, backend_options={"mode": "speed_abs"})
 REF = SolverOptions(eps_abs=1e-10, eps_rel=1e-10)
 
 
@@ -32,18 +33,19 @@ def _assert_agree(sol, ref, pb, data, label):  # type: ignore[no-untyped-def]
     assert sol.status is Status.SOLVED, f"{label}: {sol.status} {sol.message}"
     scale = max(1.0, abs(ref.objective))
     assert abs(sol.objective - ref.objective) <= 1e-5 * scale, f"{label}: objective {sol.objective} vs {ref.objective}"
-    assert np.max(np.abs(sol.u - ref.u)) <= 1e-4, f"{label}: inputs differ by {np.max(np.abs(sol.u - ref.u))}"
+    assert np.max(np.abs(sol.u - ref.u)) <= 1e-4, f"{label}: inputs differ by {np.max(np.abs(sol.u - ref.u))} ({sol.message})"
     assert abs(mpc_cost(pb, data, sol.u, sol.y, sol.slack) - sol.objective) <= 1e-6 * scale
 
 
 @needs_cvxpy
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.parametrize("options", [TIGHT, ABSOLUTE], ids=["speed", "speed_abs"])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=problems())
-def test_hpipm_agrees_with_cvxpy(case) -> None:  # type: ignore[no-untyped-def]
+def test_hpipm_agrees_with_cvxpy(options: SolverOptions, case) -> None:  # type: ignore[no-untyped-def]
     pb, data = case
     ref = CvxpyReference(pb, "CLARABEL", REF).solve(data)
     assert ref.status is Status.SOLVED
-    _assert_agree(_solver(pb).solve(data), ref, pb, data, "hpipm")
+    _assert_agree(_solver(pb, options).solve(data), ref, pb, data, "hpipm")
 
 
 @settings(max_examples=15, deadline=None)
@@ -116,3 +118,13 @@ def test_unknown_backend_option_is_named() -> None:
         hpipm_.HPIPMBackend(SolverOptions(backend_options={"nonsense": 1}))
     with pytest.raises(ProblemError, match="mode"):
         hpipm_.HPIPMBackend(SolverOptions(backend_options={"mode": "fastest"}))
+
+
+def test_square_root_riccati_success_with_large_residuals_is_not_solved() -> None:
+    """HPIPM's absolute mode with its square-root Riccati recursion can stop on the duality measure alone
+    with a huge stationarity residual (an output without any Hessian): that is never reported as solved."""
+    pb, data = random_problem(11, ny=3, nu=2, lags=(1, 1, 1), N=6)
+    opts = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, backend_options={"mode": "speed_abs", "ric_alg": 1})
+    sol = _solver(pb, opts).solve(data)
+    res_stat = float(sol.message.split("res stat ")[1].split(",")[0])
+    assert (sol.status is Status.SOLVED) == (res_stat <= 1e-6)
