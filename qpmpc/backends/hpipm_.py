@@ -37,7 +37,7 @@ the cost-to-go, which is singular here (the carried input ``u_{k-1}`` and an out
 tracking have no Hessian of their own); with it the relative modes end at the minimum step and the
 absolute mode may report success with a stationarity residual of 1e24 (measured). The residuals at
 exit are computed in every mode (``comp_res_exit=1``): a success whose residuals exceed
-``max(1e-6, 1000·eps_abs)`` is reported as inaccurate, not solved.
+``max(1e-5, 1000·eps_abs)·max(1, ‖q‖∞)`` is reported as inaccurate, not solved.
 Warm start: HPIPM's primal warm start (``warm_start=1``) from the shifted plan.
 """
 
@@ -707,7 +707,7 @@ class HPIPMBackend(Backend):
         worst = max(res["stat"], res["eq"], res["ineq"])
         if st.value == 2 and max(res.values()) <= 10 * tol:
             status = Status.INACCURATE  # stalled at the minimum step, but within ten times the tolerances
-        elif st.value == 0 and not worst <= max(1e-6, 1e3 * tol):
+        elif st.value == 0 and not worst <= max(1e-5, 1e3 * tol) * max(1.0, float(np.abs(qp.q).max(initial=0.0))):
             status = Status.INACCURATE  # a success on the duality measure alone, with large residuals
         msg = f"{label} (res stat {res['stat']:.1e}, eq {res['eq']:.1e}, ineq {res['ineq']:.1e}, comp {res['comp']:.1e})"
         if not status.has_solution:

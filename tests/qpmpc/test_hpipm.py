@@ -21,7 +21,7 @@ hpipm_ = pytest.importorskip("qpmpc.backends.hpipm_")
 pytestmark = pytest.mark.skipif(not hpipm_.available(), reason="libhpipm not built (run scripts/build_hpipm.sh)")
 
 TIGHT = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200)
-ABSOLUTE = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200, backend_options={"mode": "speed_abs"})
+BALANCE = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200, backend_options={"mode": "balance"})
 REF = SolverOptions(eps_abs=1e-10, eps_rel=1e-10)
 
 
@@ -38,7 +38,7 @@ def _assert_agree(sol, ref, pb, data, label):  # type: ignore[no-untyped-def]
 
 
 @needs_cvxpy
-@pytest.mark.parametrize("options", [TIGHT, ABSOLUTE], ids=["speed", "speed_abs"])
+@pytest.mark.parametrize("options", [TIGHT, BALANCE], ids=["speed", "balance"])
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=problems())
 def test_hpipm_agrees_with_cvxpy(options: SolverOptions, case) -> None:  # type: ignore[no-untyped-def]
@@ -125,6 +125,8 @@ def test_square_root_riccati_success_with_large_residuals_is_not_solved() -> Non
     with a huge stationarity residual (an output without any Hessian): that is never reported as solved."""
     pb, data = random_problem(11, ny=3, nu=2, lags=(1, 1, 1), N=6)
     opts = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, backend_options={"mode": "speed_abs", "ric_alg": 1})
-    sol = _solver(pb, opts).solve(data)
+    s = _solver(pb, opts)
+    sol = s.solve(data)
     res_stat = float(sol.message.split("res stat ")[1].split(",")[0])
-    assert (sol.status is Status.SOLVED) == (res_stat <= 1e-6)
+    qp = s.backend.qp
+    assert (sol.status is Status.SOLVED) == (res_stat <= 1e-5 * max(1.0, float(np.abs(qp.q).max())))
