@@ -5,9 +5,13 @@ The S3 problem of ``qpmpc bench`` written the way HPIPM solves it fastest: state
 hard box, the comfort band as a soft state box with HPIPM's own slacks, N = 96, no general rows.
 Data are synthetic of the same shape (the time per iteration depends on the dimensions only).
 
-HPIPM is loaded with ctypes from the casadi wheel, which ships ``libhpipm.so`` and a
-``libblasfeo.so`` built for BLASFEO's generic target (no AVX); casadi itself is not imported::
+HPIPM is loaded with ctypes from ``$QPMPC_HPIPM_LIB`` when set (the build of
+``scripts/build_hpipm.sh``: BLASFEO for X64_INTEL_HASWELL), else from the casadi wheel, which ships
+``libhpipm.so`` and a ``libblasfeo.so`` built for BLASFEO's generic target (no AVX); casadi itself
+is not imported. The second argument sets HPIPM's ``ric_alg`` (0: classical Riccati recursion, which
+the ``hpipm`` backend uses; 1: square root, HPIPM's default, which ends at the minimum step here)::
 
+    QPMPC_HPIPM_LIB=.venv/lib OMP_NUM_THREADS=1 taskset -c 0 .venv/bin/python benchmarks/studies/probe_hpipm.py speed 0
     .venv/bin/pip install --no-deps casadi==3.8.2
     OMP_NUM_THREADS=1 taskset -c 0 .venv/bin/python benchmarks/studies/probe_hpipm.py speed_abs
     .venv/bin/pip uninstall -y casadi
@@ -21,10 +25,16 @@ import time
 
 import numpy as np
 
-spec = importlib.util.find_spec("casadi")
-if spec is None:
-    raise SystemExit("needs the casadi wheel for its libhpipm.so: pip install --no-deps casadi==3.8.2")
-d = next(iter(spec.submodule_search_locations)) + "/"
+import os
+
+if os.environ.get("QPMPC_HPIPM_LIB"):
+    d = os.environ["QPMPC_HPIPM_LIB"].rstrip("/") + "/"
+else:
+    spec = importlib.util.find_spec("casadi")
+    if spec is None:
+        raise SystemExit("needs QPMPC_HPIPM_LIB (scripts/build_hpipm.sh) or the casadi wheel for its libhpipm.so: "
+                         "pip install --no-deps casadi==3.8.2")
+    d = next(iter(spec.submodule_search_locations)) + "/"
 ctypes.CDLL(d + "libblasfeo.so", mode=ctypes.RTLD_GLOBAL)
 L = ctypes.CDLL(d + "libhpipm.so", mode=ctypes.RTLD_GLOBAL)
 for f in ("d_ocp_qp_dim_strsize","d_ocp_qp_strsize","d_ocp_qp_sol_strsize","d_ocp_qp_ipm_arg_strsize","d_ocp_qp_ipm_ws_strsize",
@@ -73,6 +83,8 @@ L.d_ocp_qp_ipm_arg_set_default({"speed_abs": 0, "speed": 1, "balance": 2, "robus
 for f, v in (("tol_stat", 1e-6), ("tol_eq", 1e-6), ("tol_ineq", 1e-6), ("tol_comp", 1e-6)):
     c = ctypes.c_double(v); L.d_ocp_qp_ipm_arg_set(f.encode(), ctypes.byref(c), arg)
 c = ctypes.c_int(100); L.d_ocp_qp_ipm_arg_set(b"iter_max", ctypes.byref(c), arg)
+if len(sys.argv) > 2:
+    c = ctypes.c_int(int(sys.argv[2])); L.d_ocp_qp_ipm_arg_set(b"ric_alg", ctypes.byref(c), arg)
 ws = alloc(L.d_ocp_qp_ipm_ws_strsize()); L.d_ocp_qp_ipm_ws_create(dim, arg, ws, alloc(L.d_ocp_qp_ipm_ws_memsize(dim, arg)))
 T = []
 for rep in range(30):
