@@ -34,13 +34,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from render import write_table  # noqa: E402
+from render import write_table
 
-from qpmpc.backends import available_backends  # noqa: E402
-from qpmpc.examples import building_problem  # noqa: E402
-from qpmpc.options import SolverOptions  # noqa: E402
-from qpmpc.problem import MPCProblem, StepData  # noqa: E402
-from qpmpc.solver import MPCSolver  # noqa: E402
+from qpmpc.backends import available_backends
+from qpmpc.examples import building_problem
+from qpmpc.options import SolverOptions
+from qpmpc.problem import MPCProblem, StepData
+from qpmpc.solver import MPCSolver
 
 #: zones -> inputs (S1: 1/2, S3: 5/13, S4: 25/60)
 INPUTS = {1: 2, 2: 5, 5: 13, 10: 24, 25: 60, 50: 120}
@@ -55,7 +55,8 @@ OSQP = SolverOptions(eps_abs=1e-4, eps_rel=1e-4, max_iter=4000, backend_options=
 def _hpipm(pb: MPCProblem, mode: str = "speed") -> MPCSolver:
     from qpmpc.backends.hpipm_ import HPIPMSolver
 
-    return HPIPMSolver(pb, options=dataclasses.replace(IPM, backend_options={"mode": mode}))  # type: ignore[no-any-return]
+    opts = dataclasses.replace(IPM, backend_options={"mode": mode})
+    return HPIPMSolver(pb, options=opts)  # type: ignore[no-any-return]
 
 
 def native_configs() -> dict[str, Callable[[MPCProblem], MPCSolver]]:
@@ -133,9 +134,10 @@ def section_sizes(sizes: Sequence[str], steps: dict[str, int], cap_s: float, pro
         if progress:
             print(f"  {size}: reference {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         nvar = N * (nu + 2 * ny)
-        plan: list[tuple[str, Callable[[], object]]] = [(k, lambda f=f: f(pb)) for k, f in native_configs().items()]
+        plan: list[tuple[str, Callable[[], object]]] = [(k, lambda f=f, pb=pb: f(pb))
+                                                      for k, f in native_configs().items()]
         if "hpipm" in available_backends():
-            plan.insert(1, ("hpipm speed_abs", lambda: _hpipm(pb, "speed_abs")))
+            plan.insert(1, ("hpipm speed_abs", lambda pb=pb: _hpipm(pb, "speed_abs")))
         installed = set(cvxpy.installed_solvers())
         for name, opts in (("CLARABEL", IPM), ("PIQP", IPM), ("OSQP", OSQP)):
             if name in installed:
@@ -157,7 +159,8 @@ SWEEP_HEADER = ["axis", "zones", "inputs", "N", "variables", "backend", "median 
                 "rel. gap max", "not solved", "steps"]
 
 
-def section_sweep(steps: int, cap_s: float, progress: bool, horizons: Sequence[int], zones: Sequence[int]) -> list[list[str]]:
+def section_sweep(steps: int, cap_s: float, progress: bool, horizons: Sequence[int],
+                  zones: Sequence[int]) -> list[list[str]]:
     """Median step time against N (5 zones) and against the zones (N = 96) for every native backend."""
     rows = []
     points = [("N", 5, N) for N in horizons] + [("zones", z, 96) for z in zones]
@@ -166,13 +169,13 @@ def section_sweep(steps: int, cap_s: float, progress: bool, horizons: Sequence[i
         nu = INPUTS[ny]
         pb, seq = sequence(ny, nu, N, steps)
         nvar = N * (nu + 2 * ny)
-        ref = run(lambda: MPCSolver(pb, "piqp", options=dataclasses.replace(
+        ref = run(lambda pb=pb: MPCSolver(pb, "piqp", options=dataclasses.replace(
             EXACT, backend_options={"kkt_solver": "sparse_multistage"})), seq, cap_s)["objs"]
         for label, f in native_configs().items():
             if (axis, label) in stopped:
                 continue
             t0 = time.perf_counter()
-            r = run(lambda f=f: f(pb), seq, cap_s)
+            r = run(lambda f=f, pb=pb: f(pb), seq, cap_s)
             wall = time.perf_counter() - t0
             t = r["times"]
             rows.append([axis, str(ny), str(nu), str(N), str(nvar), label, f"{np.median(t):.3f}",

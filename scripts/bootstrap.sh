@@ -10,7 +10,8 @@ PY=${PYTHON:-python3}
 # Optional: the hpipm backend's libraries (BLASFEO + HPIPM) into .venv/lib, when a compiler is present.
 # The package never needs them; the backend is registered only when they load.
 if command -v cc >/dev/null && command -v cmake >/dev/null && command -v make >/dev/null; then
-    scripts/build_hpipm.sh "${HPIPM_SRC:-../shared/vendor}" || echo "bootstrap: HPIPM build failed; going on without the hpipm backend"
+    scripts/build_hpipm.sh "${HPIPM_SRC:-../shared/vendor}" \
+        || echo "bootstrap: HPIPM build failed; going on without the hpipm backend"
 else
     echo "bootstrap: no C compiler/cmake/make; going on without the hpipm backend (scripts/build_hpipm.sh builds it)"
 fi

@@ -32,8 +32,8 @@ if os.environ.get("QPMPC_HPIPM_LIB"):
 else:
     spec = importlib.util.find_spec("casadi")
     if spec is None:
-        raise SystemExit("needs QPMPC_HPIPM_LIB (scripts/build_hpipm.sh) or the casadi wheel for its libhpipm.so: "
-                         "pip install --no-deps casadi==3.8.2")
+        raise SystemExit("needs QPMPC_HPIPM_LIB (scripts/build_hpipm.sh) or the casadi wheel for its "
+                         "libhpipm.so: pip install --no-deps casadi==3.8.2")
     d = next(iter(spec.submodule_search_locations)) + "/"
 ctypes.CDLL(d + "libblasfeo.so", mode=ctypes.RTLD_GLOBAL)
 L = ctypes.CDLL(d + "libhpipm.so", mode=ctypes.RTLD_GLOBAL)

@@ -95,7 +95,10 @@ def load_library() -> ctypes.CDLL:
         raise BackendNotFound(_LIB_ERROR)
     tried = []
     for d in [*library_dirs(), None]:
-        blasfeo, hpipm = ("libblasfeo.so", "libhpipm.so") if d is None else (str(d / "libblasfeo.so"), str(d / "libhpipm.so"))
+        if d is None:
+            blasfeo, hpipm = "libblasfeo.so", "libhpipm.so"
+        else:
+            blasfeo, hpipm = str(d / "libblasfeo.so"), str(d / "libhpipm.so")
         if d is not None and not (Path(blasfeo).is_file() and Path(hpipm).is_file()):
             tried.append(str(d))
             continue
@@ -232,7 +235,8 @@ class HPIPMBackend(Backend):
             raise ProblemError("hpipm backend: no stage layout; use qpmpc.backends.hpipm_.HPIPMSolver, "
                                "or call backend.bind(solver.builder.layout) before the first solve")
         if (L.n, L.m) != (qp.n, qp.m):
-            raise ProblemError(f"qp: expected {L.n} variables and {L.m} rows as in the bound layout, got {qp.n} and {qp.m}")
+            raise ProblemError(f"qp: expected {L.n} variables and {L.m} rows as in the bound layout, "
+                               f"got {qp.n} and {qp.m}")
         self._lib = lib
         self._structure(qp, L)
         self._create()
@@ -240,7 +244,7 @@ class HPIPMBackend(Backend):
         self._load_matrices(qp)
         self._load_vectors(qp)
 
-    def _structure(self, qp: QP, L: Layout) -> None:  # noqa: C901 - one pass over the QP's structure
+    def _structure(self, qp: QP, L: Layout) -> None:
         N = L.u_idx.shape[0]
         n, m = qp.n, qp.m
         self.N = N
@@ -327,7 +331,8 @@ class HPIPMBackend(Backend):
         Pc = Pf.tocoo()
         off = Pc.row != Pc.col
         if np.any(off & (slack[Pc.row] | slack[Pc.col])):
-            raise ProblemError("qp: P couples a slack with another variable; the hpipm backend needs a diagonal slack weight")
+            raise ProblemError("qp: P couples a slack with another variable; "
+                               "the hpipm backend needs a diagonal slack weight")
         for i, j in zip(Pc.row[off & ~slack[Pc.row]], Pc.col[off & ~slack[Pc.row]]):
             s = int(max(avail[i], avail[j]))
             needs(np.array([i, j]), s)
@@ -449,14 +454,16 @@ class HPIPMBackend(Backend):
         self.f_z = _Stages([int(s) for s in self.ns])
         self.f_Z = _Stages([int(s) for s in self.ns])
         self.f_mask = {name: _Stages([int(s) for s in sizes]) for name, sizes in (
-            ("lbu", self.nbu), ("ubu", self.nbu), ("lbx", self.nbx), ("ubx", self.nbx), ("lg", self.ng), ("ug", self.ng))}
+            ("lbu", self.nbu), ("ubu", self.nbu), ("lbx", self.nbx), ("ubx", self.nbx), ("lg", self.ng),
+            ("ug", self.ng))}
         self._mask_key: bytes | None = None
 
     def _create(self) -> None:
         lib, N = self._lib, self.N
         self._dim = _Mem(lib.d_ocp_qp_dim_strsize(), lib.d_ocp_qp_dim_memsize(N))
         lib.d_ocp_qp_dim_create(N, self._dim.p, self._dim.m)
-        self._dims = [np.ascontiguousarray(a, np.int32) for a in (self.nx, self.nu, self.nbx, self.nbu, self.ng, self.ns)]
+        self._dims = [np.ascontiguousarray(a, np.int32)
+                      for a in (self.nx, self.nu, self.nbx, self.nbu, self.ng, self.ns)]
         lib.d_ocp_qp_dim_set_all(*[_ptr(a) for a in self._dims], self._dim.p)
         self._qpm = _Mem(lib.d_ocp_qp_strsize(), lib.d_ocp_qp_memsize(self._dim.p))
         lib.d_ocp_qp_create(self._dim.p, self._qpm.p, self._qpm.m)
@@ -570,7 +577,6 @@ class HPIPMBackend(Backend):
         self._b_identity = self._b_mat is not None and self._b_mat.shape[0] == self._b_mat.shape[1] and \
             abs(self._b_mat - sp.identity(self._b_mat.shape[0])).sum() == 0
         # costs
-        slack = self._kind == 2
         for k in range(N + 1):
             xk, uk = self._xs[k], self._us[k]
             nxk, nuk = xk.size, uk.size
@@ -709,7 +715,8 @@ class HPIPMBackend(Backend):
             status = Status.INACCURATE  # stalled at the minimum step, but within ten times the tolerances
         elif st.value == 0 and not worst <= max(1e-5, 1e3 * tol) * max(1.0, float(np.abs(qp.q).max(initial=0.0))):
             status = Status.INACCURATE  # a success on the duality measure alone, with large residuals
-        msg = f"{label} (res stat {res['stat']:.1e}, eq {res['eq']:.1e}, ineq {res['ineq']:.1e}, comp {res['comp']:.1e})"
+        msg = (f"{label} (res stat {res['stat']:.1e}, eq {res['eq']:.1e}, ineq {res['ineq']:.1e}, "
+               f"comp {res['comp']:.1e})")
         if not status.has_solution:
             return nan_result(status, qp.n, qp.m, iterations=it.value, solve_time_s=dt, message=msg)
         lib.d_ocp_qp_sol_get_all(self._sol.p, *self._out_ptrs)
@@ -742,7 +749,7 @@ class HPIPMBackend(Backend):
                     sx_s.append(sv)
                     sx_srow.append(self._slack_rows_of[sv])
             ix += len(self._boxx[k])
-        i64 = lambda v: np.array(v, np.int64)  # noqa: E731
+        i64 = lambda v: np.array(v, np.int64)
         self._r_bu_pos = i64(bu_pos)
         self._r_hx = (i64(hx_rows), i64(hx_pos), np.array(hx_coef))
         lo, hi = i64(sx_lo), i64(sx_hi)
@@ -769,8 +776,8 @@ class HPIPMBackend(Backend):
             r0 += rows.size
         if rows_all:
             self._r_dyn_rows = np.concatenate(rows_all)
-            self._r_dyn = sp.csr_matrix((np.concatenate(blocks_v), (np.concatenate(blocks_r), np.concatenate(blocks_c))),
-                                        shape=(r0, self._out["pi"].buf.size))
+            ij = (np.concatenate(blocks_r), np.concatenate(blocks_c))
+            self._r_dyn = sp.csr_matrix((np.concatenate(blocks_v), ij), shape=(r0, self._out["pi"].buf.size))
         else:
             self._r_dyn_rows, self._r_dyn = np.zeros(0, np.int64), None
 
@@ -824,7 +831,7 @@ class HPIPMSolver:
     """
 
     def __new__(cls, problem: Any, *, options: SolverOptions | None = None, warm_start: str = "shift",
-                raise_on_failure: bool = False) -> Any:  # noqa: D102
+                raise_on_failure: bool = False) -> Any:
         from dataclasses import replace
 
         from qpmpc.solver import MPCSolver

@@ -33,7 +33,8 @@ def _assert_agree(sol, ref, pb, data, label):  # type: ignore[no-untyped-def]
     assert sol.status is Status.SOLVED, f"{label}: {sol.status} {sol.message}"
     scale = max(1.0, abs(ref.objective))
     assert abs(sol.objective - ref.objective) <= 1e-5 * scale, f"{label}: objective {sol.objective} vs {ref.objective}"
-    assert np.max(np.abs(sol.u - ref.u)) <= 1e-4, f"{label}: inputs differ by {np.max(np.abs(sol.u - ref.u))} ({sol.message})"
+    du = np.max(np.abs(sol.u - ref.u))
+    assert du <= 1e-4, f"{label}: inputs differ by {du} ({sol.message})"
     assert abs(mpc_cost(pb, data, sol.u, sol.y, sol.slack) - sol.objective) <= 1e-6 * scale
 
 
@@ -98,7 +99,7 @@ def test_max_iterations_is_not_solved() -> None:
 
 def test_status_table_covers_every_hpipm_status() -> None:
     """SUCCESS is the only status reported as solved; a minimum-step exit never is."""
-    table = hpipm_._STATUS  # noqa: SLF001
+    table = hpipm_._STATUS
     assert set(table) == {0, 1, 2, 3, 4}
     assert [k for k, (st, _) in table.items() if st is Status.SOLVED] == [0]
     assert table[2][0] is not Status.SOLVED
@@ -130,3 +131,11 @@ def test_square_root_riccati_success_with_large_residuals_is_not_solved() -> Non
     res_stat = float(sol.message.split("res stat ")[1].split(",")[0])
     qp = s.backend.qp
     assert (sol.status is Status.SOLVED) == (res_stat <= 1e-5 * max(1.0, float(np.abs(qp.q).max())))
+
+
+def test_registered_by_name_when_the_library_loads() -> None:
+    from qpmpc.backends import available_backends, make_backend
+
+    assert "hpipm" in available_backends()
+    b = make_backend("hpipm", TIGHT)
+    assert isinstance(b, hpipm_.HPIPMBackend) and b.supports_warm_start
