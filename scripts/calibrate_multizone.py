@@ -198,6 +198,15 @@ def series_metrics(params: MultizoneParams, bd: BoundaryData
         for z in ZONES:
             if TZON[z] in ref:
                 m[f"rmse_{z}_K"] = float(np.sqrt(np.mean((sim[TZON[z]] - ref[TZON[z]]) ** 2)))
+        for z in ZONES:
+            c = f"hvac_reaZon{CAP[z]}_CO2Zon_y"
+            ok = np.isfinite(ref[c]) if c in ref else None
+            if ok is not None and ok.any():
+                e = sim[c][ok] - ref[c][ok]
+                m[f"co2_rmse_{z}_ppm"] = float(np.sqrt(np.mean(e ** 2)))
+                m[f"co2_bias_{z}_ppm"] = float(np.mean(e))
+                m[f"co2_max_{z}_ppm_ref"] = float(np.max(ref[c][ok]))
+                m[f"co2_max_{z}_ppm_sim"] = float(np.max(sim[c][ok]))
         for p in POWERS:
             if p in ref:
                 m[f"rmse_{p}_kW"] = float(np.sqrt(np.mean((sim[p] - ref[p]) ** 2))) / 1e3
@@ -492,6 +501,17 @@ def _write_markdown(params: MultizoneParams, series: dict[str, dict[str, float]]
         ok = all(v <= RMSE_TARGET_K for v in vals if v is not None)
         lines.append(f"| `{name}` | " + " | ".join("–" if v is None else f"{v:.2f}"
                                                    for v in vals) + f" | {'yes' if ok else 'NO'} |")
+    lines += ["", "## Zone CO2 on the reference series", "",
+              "The references hold the CO2 of the south and east zones only. RMSE / mean error "
+              "(model - BOPTEST) / maximum BOPTEST -> model, ppm; limit `UpperCO2` 894 ppm.", "",
+              "| series | zone | RMSE | mean error | max BOPTEST | max model |",
+              "|---|---|---|---|---|---|"]
+    for name, m in series.items():
+        for z in ZONES:
+            if f"co2_rmse_{z}_ppm" in m:
+                lines.append(f"| `{name}` | {z} | {m[f'co2_rmse_{z}_ppm']:.0f} | "
+                             f"{m[f'co2_bias_{z}_ppm']:+.0f} | {m[f'co2_max_{z}_ppm_ref']:.0f} | "
+                             f"{m[f'co2_max_{z}_ppm_sim']:.0f} |")
     ring = series[RING_SERIES]
     lines += ["", "## Ringing after the morning start", "",
               f"`{RING_SERIES}`: std of the 15-min zone-temperature differences during occupied "

@@ -321,7 +321,8 @@ def test_embedded_scenario_runs_through_the_emulator() -> None:
     {"heating_flow_hysteresis_k": 0.5},
     {"duct_pressure_reset_gain_pa_s": 0.0, "box_control_dp_pa": 0.0},
     {"reheat_valve_quick_fraction": 0.104, "heating_flow_hysteresis_k": 0.5},
-], ids=["default", "hysteresis", "static-c2-sqrt-boxes", "quick-valve-hysteresis"])
+    {"co2_infiltration_factor": 0.3, "co2_interzone_factor": 2.0},
+], ids=["default", "hysteresis", "static-c2-sqrt-boxes", "quick-valve-hysteresis", "co2-exchange"])
 def test_batch_buildings_equal_single_buildings(bd: BoundaryData, variant: dict) -> None:
     """Each building of a lockstep batch gives exactly (bit for bit) the values of one
     MultizonePhysics driven through the same calls: winter night (warm-up, setback), summer
@@ -516,6 +517,8 @@ def test_heating_airflow_hysteresis_holds_the_box_until_half_a_kelvin_above_set_
     ("box_overflow_per_pa", float("nan"), r"box_overflow_per_pa: expected a flow fraction per Pa"),
     ("reheat_valve_quick_fraction", 1.5, r"reheat_valve_quick_fraction: expected a share of the reheat capacity in \[0, 1\]"),
     ("reheat_valve_quick_signal", 0.0, r"reheat_valve_quick_signal: expected a valve signal in \(0, 1\]"),
+    ("co2_infiltration_factor", -0.1, r"co2_infiltration_factor: expected a factor in \[0, 10\]"),
+    ("co2_interzone_factor", float("nan"), r"co2_interzone_factor: expected a factor in \[0, 10\]"),
 ])
 def test_params_reject_out_of_range_values(field: str, value: float, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -612,3 +615,30 @@ def test_zone_heating_loops_do_not_ring_after_the_morning_start(bd):
     for z in CAP.values():
         d = np.diff(out[f"hvac_reaZon{z}_TZon_y"][on_grid])
         assert np.std(d[day2]) < 0.1, f"zone {z}: std of 15-min differences {np.std(d[day2]):.3f} K"
+
+
+def test_co2_exchange_factors_move_only_the_co2(bd: BoundaryData) -> None:
+    """The CO2 air-exchange factors leave temperatures and powers bit for bit unchanged (CO2 does
+    not feed back); less core-perimeter exchange raises the occupied core CO2 and lowers the
+    perimeter's, less infiltration raises the night CO2 of every zone."""
+    t0, t1 = 190 * 86400.0, 191 * 86400.0
+
+    def run(**kw: float) -> dict[str, np.ndarray]:
+        ph = MultizonePhysics(MultizoneParams.from_dict(
+            {**MultizoneParams().to_dict(), "co2_infiltration_factor": 1.0,
+             "co2_interzone_factor": 1.0, **kw}))
+        ph.reset(t0 - 86400.0, bd)
+        ph.simulate(t0 - 86400.0, t0, {}, bd)
+        return ph.simulate(t0, t1, {}, bd)
+
+    base, iso, tight = run(), run(co2_interzone_factor=0.05), run(co2_infiltration_factor=0.2)
+    for k in base:
+        if "CO2" not in k:
+            assert np.array_equal(base[k], iso[k]) and np.array_equal(base[k], tight[k]), k
+    tod = (base["time"] % 86400.0) / 3600.0
+    day, night = (tod >= 12.0) & (tod < 17.0), tod < 5.0
+    assert iso["hvac_reaZonCor_CO2Zon_y"][day].mean() > base["hvac_reaZonCor_CO2Zon_y"][day].mean() + 5.0
+    assert iso["hvac_reaZonSou_CO2Zon_y"][day].mean() < base["hvac_reaZonSou_CO2Zon_y"][day].mean()
+    for c in CAP.values():
+        k = f"hvac_reaZon{c}_CO2Zon_y"
+        assert tight[k][night].mean() > base[k][night].mean() + 5.0

@@ -346,6 +346,8 @@ class MultizoneModel:
         x = state.x
         v_iz = self.params.interzone_w_k / (_RHO * _CP)
         inf_base = self.params.infiltration_ach_per_h / 3600.0 / 4.0
+        inf_co2 = inf_base * self.params.co2_infiltration_factor
+        v_iz_co2 = v_iz * self.params.co2_interzone_factor
         ev = self._evaluate
         ops = _FloatOps
         decays = self._decays
@@ -361,7 +363,7 @@ class MultizoneModel:
             else:
                 x = sp[0] @ x + sp[1] @ q + w[k]
             state.x = x
-            state.co2 = _co2_next(state.co2, vz, c_sup, dt, inf_base * wind_l[k], v_iz,
+            state.co2 = _co2_next(state.co2, vz, c_sup, dt, inf_co2 * wind_l[k], v_iz_co2,
                                   [o[k] for o in occ])
             state.time_s = t_l[k + 1]
         row, _, _, _ = ev(ops, state, t_l[n], t_out_l[n], w_out_l[n], wind_l[n], lat_l[n],
@@ -456,6 +458,8 @@ class MultizoneModel:
         rows = np.empty((n, b, _N_ROW))
         v_iz = self.params.interzone_w_k / (_RHO * _CP)
         inf_base = self.params.infiltration_ach_per_h / 3600.0 / 4.0
+        inf_co2 = inf_base * self.params.co2_infiltration_factor
+        v_iz_co2 = v_iz * self.params.co2_interzone_factor
         ev = self._evaluate
         ops = _ArrayOps
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -478,7 +482,7 @@ class MultizoneModel:
                 for bi, phi_k, gq_k in special.get(k, ()):
                     xn[bi] = phi_k @ x[bi] + gq_k @ qa[bi] + w[bi, k]
                 state.x = xn
-                state.co2 = _co2_next(state.co2, vz, c_sup, dt, inf_base * wind[:, k], v_iz,
+                state.co2 = _co2_next(state.co2, vz, c_sup, dt, inf_co2 * wind[:, k], v_iz_co2,
                                       [o[:, k] for o in occ])
                 state.time_s = t_all[:, k + 1].copy()
             row, _, _, _ = ev(ops, state, t_all[:, n], t_out[:, n], w_out[:, n], wind[:, n],

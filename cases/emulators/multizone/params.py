@@ -118,6 +118,8 @@ PRIOR_PARAMS: dict[str, float] = {
     "box_overflow_per_pa": 5.2e-4,
     "reheat_valve_quick_fraction": 0.0,
     "reheat_valve_quick_signal": 0.0033,
+    "co2_infiltration_factor": 1.0,
+    "co2_interzone_factor": 1.0,
 }
 
 
@@ -210,6 +212,13 @@ class MultizoneParams:
         0.02-0.05, then linear); 0: a linear valve.
     reheat_valve_quick_signal : float
         ``y_q`` above: the valve signal (> 0) over which the quick part opens.
+    co2_infiltration_factor : float
+        Outdoor-air change of the zone CO2 balance as a multiple of the thermal infiltration
+        (``infiltration_ach_per_h``), in [0, 10]; fitted to the zone CO2 of the reference series.
+    co2_interzone_factor : float
+        Core-perimeter air exchange of the CO2 balance as a multiple of ``interzone_w_k / (rho
+        c_p)`` (the thermal inter-zone conductance lumps partition conduction with the door
+        airflow), in [0, 10].
     """
 
     air_capacity_factor: float = _CAL["air_capacity_factor"]
@@ -240,6 +249,8 @@ class MultizoneParams:
     box_overflow_per_pa: float = _CAL["box_overflow_per_pa"]
     reheat_valve_quick_fraction: float = _CAL["reheat_valve_quick_fraction"]
     reheat_valve_quick_signal: float = _CAL["reheat_valve_quick_signal"]
+    co2_infiltration_factor: float = _CAL["co2_infiltration_factor"]
+    co2_interzone_factor: float = _CAL["co2_interzone_factor"]
 
     def __post_init__(self) -> None:
         for name in ("coil_time_constant_s", "reheat_time_constant_s", "chiller_capacity_w"):
@@ -256,7 +267,9 @@ class MultizoneParams:
                 ("box_control_dp_pa", 0.0, 410.0, "a duct pressure in [0, 410] Pa (0: pressure-dependent boxes)"),
                 ("box_overflow_per_pa", 0.0, 0.01, "a flow fraction per Pa in [0, 0.01]"),
                 ("reheat_valve_quick_fraction", 0.0, 1.0, "a share of the reheat capacity in [0, 1] (0: linear valve)"),
-                ("reheat_valve_quick_signal", 0.0, 1.0, "a valve signal in (0, 1]")):
+                ("reheat_valve_quick_signal", 0.0, 1.0, "a valve signal in (0, 1]"),
+                ("co2_infiltration_factor", 0.0, 10.0, "a factor in [0, 10] on the infiltration air change"),
+                ("co2_interzone_factor", 0.0, 10.0, "a factor in [0, 10] on the inter-zone exchange")):
             v = getattr(self, name)
             open_low = name == "reheat_valve_quick_signal"
             if not ((v > low if open_low else v >= low) and v <= high):
