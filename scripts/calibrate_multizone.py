@@ -502,8 +502,9 @@ def _write_markdown(params: MultizoneParams, series: dict[str, dict[str, float]]
         lines.append(f"| `{name}` | " + " | ".join("–" if v is None else f"{v:.2f}"
                                                    for v in vals) + f" | {'yes' if ok else 'NO'} |")
     lines += ["", "## Zone CO2 on the reference series", "",
-              "The references hold the CO2 of the south and east zones only. RMSE / mean error "
-              "(model - BOPTEST) / maximum BOPTEST -> model, ppm; limit `UpperCO2` 894 ppm.", "",
+              "`results_<period>` hold the CO2 of the south and east zones only, the other "
+              "series every zone's. RMSE and mean error (model - BOPTEST) over every sample, "
+              "maxima, ppm; limit `UpperCO2` 894 ppm.", "",
               "| series | zone | RMSE | mean error | max BOPTEST | max model |",
               "|---|---|---|---|---|---|"]
     for name, m in series.items():
