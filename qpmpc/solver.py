@@ -90,6 +90,7 @@ class MPCSolver:
 
                 opts = replace(opts, warm_start=False)
             self.backend = make_backend(backend, opts)
+        self.backend.bind(self.builder.layout)  # structure-exploiting backends read the stages
         self.warm_start = warm_start
         self.raise_on_failure = raise_on_failure
         self._model: ARXModel = problem.model

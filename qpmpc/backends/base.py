@@ -7,7 +7,7 @@ import importlib
 import importlib.util
 import math
 from types import ModuleType
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,6 +64,13 @@ class Backend(abc.ABC):
         if self._qp is None:
             raise ProblemError("backend: call setup(qp) before update/solve")
         return self._qp
+
+    def bind(self, layout: Any) -> None:  # noqa: B027 - optional hook, nothing to do by default
+        """Receive the builder's variable and row layout (``qpmpc.build.Layout``) before setup.
+
+        A structure-exploiting backend (``hpipm``: the stage-wise form) reads the stages from it;
+        the others need only the QP itself and ignore it. :class:`~qpmpc.solver.MPCSolver` calls it.
+        """
 
     def setup(self, qp: QP) -> None:
         """Load ``qp`` (pattern and values)."""

@@ -18,8 +18,8 @@ give ``A_k, B_k, b_k``; the input boxes, hard output bounds and rate rows give b
 rows. Receding-horizon steps write only the vectors (``b, q, r``, bounds, slack weights); a new
 model (``A_values``) rewrites the stage matrices on the same dimensions.
 
-The backend needs the layout: use :class:`HPIPMSolver` (an :class:`~qpmpc.solver.MPCSolver`
-that hands its builder's layout to the backend), or call :meth:`HPIPMBackend.bind` before
+The backend needs the layout: ``MPCSolver(problem, "hpipm")`` hands over its builder's layout
+(:meth:`Backend.bind`; :class:`HPIPMSolver` is the same), or call :meth:`HPIPMBackend.bind` before
 ``setup``. The shared libraries are found in ``$QPMPC_HPIPM_LIB`` (a folder), else in the
 active virtual environment's ``lib`` (``scripts/build_hpipm.sh`` puts them there), else on
 the loader's path. :func:`available` tells whether they load.

@@ -108,10 +108,21 @@ def test_status_table_covers_every_hpipm_status() -> None:
 def test_unbound_backend_and_condensed_form_are_refused() -> None:
     pb, data = random_problem(2, N=4)
     with pytest.raises(ProblemError, match="layout"):
-        MPCSolver(pb, hpipm_.HPIPMBackend(TIGHT)).solve(data)
+        hpipm_.HPIPMBackend(TIGHT).setup(MPCSolver(pb, "osqp").builder.build(data))
     b = hpipm_.HPIPMBackend(TIGHT)
     with pytest.raises(ProblemError, match="sparse"):
         b.bind(MPCSolver(pb, "osqp", form="condensed").builder.layout)
+    with pytest.raises(ProblemError, match="sparse"):
+        MPCSolver(pb, "hpipm", form="condensed")
+
+
+def test_mpc_solver_by_name_binds_the_layout() -> None:
+    """``MPCSolver(problem, "hpipm")`` hands the builder's layout over (Backend.bind), as HPIPMSolver does."""
+    pb, data = random_problem(3, N=6)
+    by_name = MPCSolver(pb, "hpipm", options=TIGHT).solve(data)
+    wrapped = hpipm_.HPIPMSolver(pb, options=TIGHT).solve(data)
+    assert by_name.status is Status.SOLVED and wrapped.status is Status.SOLVED
+    np.testing.assert_allclose(by_name.u, wrapped.u, atol=1e-9)
 
 
 def test_unknown_backend_option_is_named() -> None:
