@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
 from render import parse_markdown, write_table  # benchmarks/render.py, beside this script
+
 from surrogates import GenerationConfig, Normalizer, SurrogateConfig, generate_dataset
 from surrogates.linearize import ltv_arx, prediction_matrix, prediction_matrix_from_ltv
 from surrogates.models import PhysicalModel, build_network

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from render import read_csv, to_csv  # noqa: E402  (benchmarks/render.py, beside this script)
 
 from surrogates import (
     GenerationConfig,
@@ -49,8 +50,6 @@ from surrogates import (
 )
 from surrogates.evaluate import output_ranges, rollout_errors
 from surrogates.training import make_windows, resolve_device, train
-
-from render import read_csv, to_csv  # noqa: E402  (benchmarks/render.py, beside this script)
 
 GRID = [(1, 1, 1), (1, 1, 5), (1, 5, 1), (5, 1, 1), (1, 5, 5), (5, 1, 5), (5, 5, 1), (5, 5, 5)]
 

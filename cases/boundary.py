@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -210,7 +210,7 @@ class ZohTable:
                       for k, (t, v) in columns.items()}
 
     @classmethod
-    def from_npz(cls, path: Path | str) -> "ZohTable":
+    def from_npz(cls, path: Path | str) -> ZohTable:
         """Load a ``boundary_zoh.npz`` written by ``scripts/vendor_boptest.py``."""
         z = np.load(path)
         cols = {k[:-2]: (z[k], z[k[:-2] + ".v"]) for k in z.files if k.endswith(".t")}
@@ -270,8 +270,8 @@ class BoundaryData:
         self._grid_t = np.arange(0.0, YEAR_S + 1.0, self.grid_step_s)
 
     @classmethod
-    @lru_cache(maxsize=None)
-    def for_case(cls, case: str) -> "BoundaryData":
+    @cache
+    def for_case(cls, case: str) -> BoundaryData:
         """Shared (cached) instance for a test case; the object is read-only."""
         return cls(case)
 

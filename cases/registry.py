@@ -141,7 +141,8 @@ def register_case(spec: CaseSpec | Mapping[str, Any], emulator_factory: Callable
 
 def unregister_case(name: str) -> None:
     """Remove a registered case (no error when it is not registered); its case file, if it came
-    from one, leaves ``QPMPC_CASE_FILES``."""
+    from one, leaves ``QPMPC_CASE_FILES``.
+    """
     with _LOCK:
         _SPECS.pop(name, None)
         _FACTORIES.pop(name, None)

@@ -24,11 +24,12 @@ Example
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = [
     "CaseSpec",
@@ -309,7 +310,7 @@ def _boptest_prices(sources: tuple[str, ...]) -> dict[str, Mapping[str, str]]:
                           for sc in _SCENARIOS}) for src in sources}
 
 
-@lru_cache(maxsize=None)
+@cache
 def _builtin_spec(name: str) -> CaseSpec:
     d = DATA_DIR / name
     config = _load_json(d / "config.json")

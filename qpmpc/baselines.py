@@ -22,10 +22,10 @@ from numpy.typing import NDArray
 from qpmpc.arx import ARXModel
 from qpmpc.build import prediction_matrix
 from qpmpc.errors import ProblemError
+from qpmpc.plan import PlanResult, Timings
 from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
-from qpmpc.plan import PlanResult, Timings
 from qpmpc.sqp import Linearizable, mpc_objective
 
 __all__ = ["GDM_PAPER", "GDMOptions", "GDMSolver", "SLSQPOptions", "SLSQPSolver", "SLSQP_CONVERGED", "objective_gradient",
@@ -240,7 +240,8 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
 
 class _Baseline:
     """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver);
-    the warm start is the previous plan shifted by one step."""
+    the warm start is the previous plan shifted by one step.
+    """
 
     _solve = staticmethod(solve_gdm)
 

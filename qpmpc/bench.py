@@ -103,7 +103,7 @@ def _run_resetup(size: str, name: str, pb: MPCProblem, backend: str, options: So
 
 def _run_cvxpy(size: str, name: str, pb: MPCProblem, solver: str, options: SolverOptions,
                seq: Sequence[StepData], ref: Sequence[float]) -> Row:
-    """cvxpy with Parameters (compiled once, on the first step)."""
+    """Cvxpy with Parameters (compiled once, on the first step)."""
     from qpmpc.reference import CvxpyReference
 
     cv = CvxpyReference(pb, solver, options)

@@ -104,7 +104,8 @@ class KalmanFilter:
 
     def update(self, z: ArrayLike, mask: ArrayLike | None = None) -> NDArray[np.float64]:
         """Measurement update with ``z``; entries that are NaN (or ``mask`` False) are skipped.
-        Returns the innovation (NaN where skipped)."""
+        Returns the innovation (NaN where skipped).
+        """
         zz = np.asarray(z, dtype=np.float64).reshape(-1)
         if zz.shape != (self.H.shape[0],):
             raise ProblemError(f"z: expected {self.H.shape[0]} measurements, got {zz.shape}")
@@ -183,7 +184,8 @@ class OffsetEstimator:
                 ) -> NDArray[np.float64]:
         """The model's one-step prediction ``ŷ[t+1 | t]`` (without ``δ̂``) for the applied input
         ``u (nu,)`` and disturbance ``d (nd,)`` from the histories (as :meth:`ARXModel.simulate`);
-        kept for the next :meth:`update`. A non-finite entry anywhere leaves nothing pending."""
+        kept for the next :meth:`update`. A non-finite entry anywhere leaves nothing pending.
+        """
         try:
             y1 = self.model.simulate(y_past, u_past, d_past, np.reshape(u, (1, -1)), np.reshape(d, (1, -1)))[0]
         except (ValueError, ProblemError):
@@ -193,7 +195,8 @@ class OffsetEstimator:
 
     def update(self, y: ArrayLike) -> NDArray[np.float64]:
         """Filter the residual of the measurement ``y (ny,)`` against the pending prediction;
-        returns :attr:`delta` (unchanged when no prediction is pending or ``y`` is not finite)."""
+        returns :attr:`delta` (unchanged when no prediction is pending or ``y`` is not finite).
+        """
         yy = np.asarray(y, dtype=np.float64).reshape(-1)
         if yy.shape != (self.model.ny,):
             raise ProblemError(f"y: expected {self.model.ny} measured outputs, got shape {yy.shape}")
@@ -212,7 +215,8 @@ class OffsetEstimator:
 
     def response(self, horizon: int) -> NDArray[np.float64]:
         """``(N, ny)`` shift ``Δy[1..N]`` of the model's prediction by the constant ``δ̂``: the
-        free response of the output lags to ``δ̂`` added at every step (inputs do not enter)."""
+        free response of the output lags to ``δ̂`` added at every step (inputs do not enter).
+        """
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ProblemError(f"horizon: expected a positive integer, got {horizon!r}")
         A = self._A

@@ -159,7 +159,8 @@ class FanCoil:
 
     def delivered_kw(self, t_sup: ArrayLike, fan: ArrayLike, t_zone: ArrayLike) -> NDArray[np.float64]:
         """``(..., 2)`` heating and cooling powers (kW) that ``(T_sup, fan)`` deliver at ``t_zone``
-        (the forward map; e.g. for the history of steps the case's own controller acted on)."""
+        (the forward map; e.g. for the history of steps the case's own controller acted on).
+        """
         q = np.asarray(fan, dtype=np.float64) * self.mcp_kw_k * (np.asarray(t_sup, dtype=np.float64)
                                                                  - np.asarray(t_zone, dtype=np.float64))
         return np.stack([np.maximum(q, 0.0), np.maximum(-q, 0.0)], axis=-1)
@@ -170,7 +171,8 @@ class FanCoil:
         temperature went from ``t_start`` to ``t_end``: ``f m_d c_p`` times the logarithmic mean of
         the supply-zone differences (exact when the zone relaxes exponentially towards ``T_sup``,
         as it does when the fan-coil dominates; the arithmetic mean where the differences are
-        close or of opposite signs)."""
+        close or of opposite signs).
+        """
         ts = np.asarray(t_sup, dtype=np.float64)
         a = ts - np.asarray(t_start, dtype=np.float64)
         b = ts - np.asarray(t_end, dtype=np.float64)
@@ -182,7 +184,8 @@ class FanCoil:
     @property
     def fan_w_per_kw(self) -> NDArray[np.float64]:
         """``(2,)`` secant of the fan power (W per kW delivered) at ``f = 0.3``, heating and cooling
-        at the supply bounds against a 21 °C / 25 °C zone."""
+        at the supply bounds against a 21 °C / 25 °C zone.
+        """
         f = 0.3
         dts = np.array([self.t_sup_max - 294.15, 298.15 - self.t_sup_min])
         return self.fan_power_w * f**3 / (f * self.mcp_kw_k * np.maximum(dts, 1.0))

@@ -106,7 +106,8 @@ class QP:
 
     def objective(self, z: NDArray[np.float64]) -> float:
         """Objective value ``½zᵀPz + qᵀz + offset`` (P stored as upper triangle ``U``:
-        ``½zᵀPz = zᵀUz - ½ Σ U_ii z_i²``)."""
+        ``½zᵀPz = zᵀUz - ½ Σ U_ii z_i²``).
+        """
         diag = self.__dict__.get("_diag")
         if diag is None:
             diag = self.P.diagonal()

@@ -55,7 +55,8 @@ class QPResult:
     @classmethod
     def of(cls, *values: object) -> QPResult:
         """Every field in order, positionally; the same object as ``QPResult(*values)``, built
-        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path)."""
+        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path).
+        """
         return _of(cls, values)
 
 
@@ -114,7 +115,8 @@ class Solution:
     def of(cls, *values: object) -> Solution:
         """Fields in order, positionally (trailing fields with defaults may be left out); the same
         object as ``Solution(*values)``, built without the frozen dataclass's per-field
-        ``object.__setattr__`` (a per-step hot path)."""
+        ``object.__setattr__`` (a per-step hot path).
+        """
         return _of(cls, values)
 
     @property

@@ -122,7 +122,8 @@ class MPCSolver:
         """Solve one step. Never raises on solver failure unless ``raise_on_failure``.
 
         ``u_init`` is accepted for the planner contract (:class:`qpmpc.plan.Planner`) and unused:
-        a convex QP's solution does not depend on it (the warm start is the previous solution)."""
+        a convex QP's solution does not depend on it (the warm start is the previous solution).
+        """
         t0 = time.perf_counter()
         if self._no_Q and getattr(data, "y_ref", None) is not None:
             ResolvedStep.from_data(self.problem, data)  # raises: a reference without Q would be ignored

@@ -401,7 +401,8 @@ class GenerationConfig:
 
     def start_times(self) -> NDArray[np.float64]:
         """``(K,)`` start times (s of the year): stratified over the days of the case's start window
-        (``CaseSpec.start_window_s``, the whole year for BOPTEST) that fit a whole trajectory."""
+        (``CaseSpec.start_window_s``, the whole year for BOPTEST) that fit a whole trajectory.
+        """
         from cases.specs import get_spec
 
         step = self.resolved()["step_s"]
@@ -523,7 +524,8 @@ def _fixed_command(config: Mapping[str, Any]) -> dict[str, float]:
 def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]:
     """``(T, nu)`` input values of trajectory ``index`` (before the emulator's clipping): uniform
     in each input's box, each held for a random number of steps in ``hold_steps``, drawn from
-    ``numpy.random.default_rng([seed, index])``."""
+    ``numpy.random.default_rng([seed, index])``.
+    """
     rng = np.random.default_rng([int(config["seed"]), int(index)])
     ins = list(config["inputs"])
     lo = np.array([config["bounds"][n][0] for n in ins])
@@ -552,7 +554,8 @@ def _forecast_names(names: Sequence[str]) -> list[str]:
 def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequence[str], start_s: NDArray[np.float64]
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(T, nd)`` disturbances and ``(T, ne)`` extra points of one trajectory from its forecast
-    ``fc``; clock signals among ``dists`` from the step start times ``start_s (T,)``."""
+    ``fc``; clock signals among ``dists`` from the step start times ``start_s (T,)``.
+    """
     from cases.clock import clock_values, is_clock_signal
 
     T = len(start_s)
@@ -568,7 +571,8 @@ def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequenc
 
 def _batch_simulator(case: str, config: Mapping[str, Any]) -> Any | None:
     """A lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``) when
-    its physics has one and every generated signal is one of its output columns, else None."""
+    its physics has one and every generated signal is one of its output columns, else None.
+    """
     from cases.emulators import available_emulators, make_emulator
     from cases.registry import registered_spec
 

@@ -235,7 +235,8 @@ def format_physical(result: dict[str, Any], title: str = "", steps: Sequence[int
 
 def format_per_output(result: dict[str, Any], title: str = "", steps: Sequence[int] = (1, 5, 10, 20, 40)) -> str:
     """Markdown table of :func:`per_output`: one row per output (MSE x 1e5, share of the error, MSE
-    at the prediction ``steps``), then the all-outputs row."""
+    at the prediction ``steps``), then the all-outputs row.
+    """
     e = result["errors"]
     H = e.shape[0]
     st = [h for h in steps if 1 <= h <= H]

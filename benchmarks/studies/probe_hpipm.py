@@ -20,12 +20,11 @@ Result on this machine: ``benchmarks/DECISIONS.md`` (HPIPM).
 """
 import ctypes
 import importlib.util
+import os
 import sys
 import time
 
 import numpy as np
-
-import os
 
 if os.environ.get("QPMPC_HPIPM_LIB"):
     d = os.environ["QPMPC_HPIPM_LIB"].rstrip("/") + "/"

@@ -20,11 +20,11 @@ relative objective errors against cvxpy + Clarabel at 1e-9. Rows:
 from __future__ import annotations
 
 import argparse
-import sys
 import dataclasses
+import sys
 import time
-from pathlib import Path
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp

@@ -34,7 +34,8 @@ def _physics_class(name: str) -> type:
 
 def available_emulators() -> tuple[str, ...]:
     """Test cases whose embedded physics can be imported, then the registered cases with an
-    emulator factory (:mod:`cases.registry`)."""
+    emulator factory (:mod:`cases.registry`).
+    """
     from cases.registry import has_emulator_factory, registered_cases
 
     out = []

@@ -330,7 +330,8 @@ class MultizoneBatch:
 
     def reset(self, start_times_s: np.ndarray) -> np.ndarray:
         """Initial states at ``start_times_s`` ``(B,)``; returns the ``(B, 72)`` outputs there
-        (columns :data:`ROW`)."""
+        (columns :data:`ROW`).
+        """
         t = np.asarray(start_times_s, dtype=float)
         if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
             raise ValueError(f"start_times_s: expected a non-empty 1-D array of finite times, "

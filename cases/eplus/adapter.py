@@ -475,7 +475,8 @@ class EnergyPlusEmulator:
 
     def get_kpis(self) -> dict[str, float | None]:
         """``ener_tot`` (kWh/m²), ``cost_tot`` (currency/m²) and ``tdis_tot`` (K·h per zone) since the
-        start, from the control-step averages of power and end-of-step zone temperatures."""
+        start, from the control-step averages of power and end-of-step zone temperatures.
+        """
         if not self._log:
             return {"ener_tot": 0.0, "cost_tot": 0.0, "tdis_tot": 0.0, "idis_tot": None, "pele_tot": None,
                     "pgas_tot": None, "pdih_tot": None, "emis_tot": None, "time_rat": None}

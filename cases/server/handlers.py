@@ -95,7 +95,8 @@ def _camel(key: str) -> str:
 
 def _tags(params: Mapping[str, Any]) -> Any:
     """The submitted tags: the value of every key containing "tag" (as BOPTEST counts them), but
-    ``None`` values; a list under ``tags`` as the only such key is taken as the list of tags."""
+    ``None`` values; a list under ``tags`` as the only such key is taken as the list of tags.
+    """
     keys = [k for k in params if "tag" in k]
     if keys == ["tags"] and isinstance(params["tags"], list):
         return params["tags"]

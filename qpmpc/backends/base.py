@@ -31,7 +31,8 @@ def import_optional(module: str, extra: str) -> ModuleType:
 
 def all_finite(x: NDArray[np.float64]) -> bool:
     """All entries finite: a finite sum says so in one reduction; otherwise the entries are
-    checked one by one (a sum of finite entries can overflow)."""
+    checked one by one (a sum of finite entries can overflow).
+    """
     return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
@@ -112,7 +113,8 @@ class Backend(abc.ABC):
 
     def refine(self) -> QPResult | None:
         """Solve again from the current iterate at tighter tolerances, for an answer whose
-        certificate failed; ``None`` where the backend has no such continuation."""
+        certificate failed; ``None`` where the backend has no such continuation.
+        """
         return None
 
     @abc.abstractmethod

@@ -44,7 +44,7 @@ _STATUS = {
 }
 
 
-def _drop_zeros(P: "sp.csc_matrix") -> "sp.csc_matrix":
+def _drop_zeros(P: sp.csc_matrix) -> sp.csc_matrix:
     """``P`` without its explicit zeros, keeping CSC order (so values map by ``P.data[keep]``)."""
     import scipy.sparse as sp
 

@@ -116,7 +116,8 @@ class OSQPBackend(Backend):
 
     def refine(self) -> QPResult | None:
         """Continue from the current iterate at a tenth of the tolerances (ADMM's "solved" is
-        judged on global norms; our certificate judges each row), then restore them."""
+        judged on global norms; our certificate judges each row), then restore them.
+        """
         st = self._solver.settings
         ea, er = float(st.eps_abs), float(st.eps_rel)
         self._solver.update_settings(eps_abs=ea / 10.0, eps_rel=er / 10.0)

@@ -48,7 +48,8 @@ def _name_value(text: str) -> tuple[str, float]:
 
 def _generation_defaults() -> dict[str, Any]:
     """``surrogates.GenerationConfig``'s defaults, without importing surrogates (and so torch) to build
-    the parser; tests/qpmpc/test_cli.py checks that they agree."""
+    the parser; tests/qpmpc/test_cli.py checks that they agree.
+    """
     return {"n_trajectories": 120, "n_steps": 500, "warmup_s": 7 * 86400.0, "hold_steps": (1, 1),
             "fractions": (5 / 6, 1 / 12), "seed": 0}
 

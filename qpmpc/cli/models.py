@@ -45,7 +45,8 @@ examples:
 
 def _model_defaults() -> dict[str, Any]:
     """``SurrogateConfig`` / ``TrainConfig`` defaults, without importing torch to build the parser
-    (tests/qpmpc/test_cli.py checks that they agree)."""
+    (tests/qpmpc/test_cli.py checks that they agree).
+    """
     return {"kind": "mlp", "lags": (1, 1, 1), "hidden": 256, "layers": 4, "lstm_hidden": 256,
             "normalization": "standard", "epochs": 1000, "lr": 1e-3, "batch_size": 256, "rollout_horizon": 1,
             "patience": 50, "weight_decay": 0.0, "ridge": 1e-8, "device": "auto", "seed": 0}

@@ -117,7 +117,8 @@ def _day_of_year(text: str) -> float:
 
 def _start(args: argparse.Namespace, ap: argparse.ArgumentParser) -> tuple[str | None, float | None, str]:
     """``(time_period, start_time_s, label)`` of the run: a scenario period of the case, or a start day
-    (``--start-day``, else the first day of the start window of a case without periods)."""
+    (``--start-day``, else the first day of the start window of a case without periods).
+    """
     from cases.specs import get_spec
 
     spec = get_spec(args.case)

@@ -93,7 +93,8 @@ _KELVIN = 273.15
 
 def _kelvin_inputs(runs: list[RunResult]) -> list[bool]:
     """Which inputs are temperatures in K (plotted in °C): the case spec's unit, or for a case that
-    is not registered here, values that all lie in [200, 400]."""
+    is not registered here, values that all lie in [200, 400].
+    """
     ref = runs[0]
     try:
         from cases.specs import get_spec

@@ -92,7 +92,8 @@ DEFAULT_CONFIG = ControlConfig()
 @dataclass(eq=False)
 class DefaultController:
     """What :func:`build_default` returns: pass ``formulation``, ``controller`` and
-    ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`."""
+    ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`.
+    """
 
     formulation: CaseFormulation
     controller: Any

@@ -191,7 +191,8 @@ class CaseFormulation:
     @property
     def forecast_points(self) -> tuple[str, ...]:
         """Every forecast point one step needs (disturbances, bounds, prices), without repeats;
-        the clock signals are not among them (they are derived from the forecast's ``time``)."""
+        the clock signals are not among them (they are derived from the forecast's ``time``).
+        """
         return self._points
 
     @property
@@ -377,7 +378,8 @@ class CaseFormulation:
                       ) -> NDArray[np.float64]:
         """``(nu_case,)`` BOPTEST values of the planned input ``u`` (:attr:`case_inputs` order): ``u`` itself,
         or with a :attr:`fan_coil` the supply temperature and fan signals delivering it between the
-        measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units)."""
+        measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units).
+        """
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         if uu.shape != (self.nu,) or not np.isfinite(uu).all():
             raise ProblemError(f"u: expected {self.nu} finite input values, got {uu.tolist()}")
@@ -396,7 +398,8 @@ class CaseFormulation:
     @property
     def case_inputs(self) -> tuple[str, ...]:
         """The BOPTEST ``_u`` signals the plan drives: :attr:`inputs`, or the fan-coil's supply
-        temperature and fan signals."""
+        temperature and fan signals.
+        """
         if self.fan_coil is None:
             return self.inputs
         return (self.fan_coil.supply_input, self.fan_coil.fan_input)
@@ -404,7 +407,8 @@ class CaseFormulation:
     def inputs_from_signals(self, signals: ArrayLike, y_now: ArrayLike, y_next: ArrayLike | None = None
                             ) -> NDArray[np.float64]:
         """The planned-input values equivalent to applied BOPTEST ``signals`` (:attr:`case_inputs`
-        order; e.g. the case's own controller's), from the zone temperatures at both ends of the step."""
+        order; e.g. the case's own controller's), from the zone temperatures at both ends of the step.
+        """
         sig = np.asarray(signals, dtype=np.float64).reshape(-1)
         if self.fan_coil is None:
             return sig
@@ -417,7 +421,8 @@ class CaseFormulation:
     def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
                         ) -> dict[str, float]:
         """``/advance`` body overriding every MPC input with ``u`` (through :meth:`input_signals`,
-        which needs ``y_now`` with a fan-coil) and every fixed input with its value (``_activate = 1``)."""
+        which needs ``y_now`` with a fan-coil) and every fixed input with its value (``_activate = 1``).
+        """
         sig = self.input_signals(u, y_now, y_next)
         out: dict[str, float] = {}
         for name, value in self.fixed_inputs:

@@ -121,7 +121,8 @@ class _History:
     def _repeat(self, d0: NDArray[np.float64], n: int, t_last_s: float) -> NDArray[np.float64]:
         """``n`` rows of ``d0`` standing for the steps that start at ``t_last_s - (n-1..0) step_s``
         (oldest first): the first-step stand-in for unknown past disturbances, except the clock
-        columns, whose past values are known exactly."""
+        columns, whose past values are known exactly.
+        """
         rows = np.tile(d0, (n, 1))
         if self.clock_idx:
             from cases.clock import clock_values

@@ -80,7 +80,8 @@ def score_row(case: str, scenario: str, price: str, mpc: Any, base: Any, *, labe
 
 def summary_line(rows: Sequence[dict[str, Any]]) -> str:
     """``kpi_dominated=<k>/<n> cost_ratio_mean=<x> tdis_ratio_mean=<y>`` over the rows without forecast
-    uncertainty (over all rows when every one has it)."""
+    uncertainty (over all rows when every one has it).
+    """
     main_rows = [r for r in rows if not r.get("uncertainty")] or list(rows)
     k = sum(1 for r in main_rows if r["dominates"])
     cr = [r["cost_ratio"] for r in main_rows if math.isfinite(r["cost_ratio"])]

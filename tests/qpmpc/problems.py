@@ -208,10 +208,10 @@ def property_configs() -> list[tuple[str, str]]:
 def property_reference(pb: MPCProblem, data: StepData):  # type: ignore[no-untyped-def]
     """cvxpy + Clarabel at 1e-10; cvxpy + PIQP where Clarabel fails (it calls some feasible
     problems with values ~1e5 infeasible). ``None`` when neither solves it."""
+    import cvxpy
+
     from qpmpc import SolverOptions, Status
     from qpmpc.reference import CvxpyReference
-
-    import cvxpy
 
     for solver in ("CLARABEL", "PIQP"):
         if solver not in cvxpy.installed_solvers():

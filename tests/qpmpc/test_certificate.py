@@ -88,7 +88,6 @@ def test_osqp_refused_update_is_an_error_never_the_last_plan() -> None:
 def test_daqp_semidefinite_problem_is_solved_right() -> None:
     """R absent: a singular Hessian in the sparse form; DAQP with its own proximal default."""
     from qpmpc import MPCProblem
-
     from qpmpc.reference import CvxpyReference
 
     pb0, data = random_problem(11, ny=2, nu=3, N=12)

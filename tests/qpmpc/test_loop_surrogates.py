@@ -15,9 +15,9 @@ import pytest
 pytest.importorskip("torch")
 
 from cases.emulators import make_emulator  # noqa: E402
+from qpmpc.cli.closed_loop import Settings, tables  # noqa: E402
 from qpmpc.controller import MPCController  # noqa: E402
 from qpmpc.loop import run_closed_loop  # noqa: E402
-from qpmpc.cli.closed_loop import Settings, tables  # noqa: E402
 from qpmpc.loop.benchmark import PLANNERS, SideBySide, run_case, speedup_min  # noqa: E402
 from qpmpc.loop.pipeline import PlanningModel, build_controller, formulation_for  # noqa: E402
 from qpmpc.loop.planners import loop_sqp  # noqa: E402

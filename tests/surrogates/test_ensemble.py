@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from surrogates import Surrogate, SurrogateConfig, SurrogateError, TrainConfig, ensemble, load
 from qpmpc.cli.surrogates import main as cli
+from surrogates import Surrogate, SurrogateConfig, SurrogateError, TrainConfig, ensemble, load
 from tests.surrogates.conftest import TINY, history, synthetic_dataset
 
 TC = TrainConfig(epochs=2, batch_size=64, progress=False)

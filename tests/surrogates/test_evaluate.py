@@ -3,6 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from qpmpc.cli.surrogates import main
 from surrogates import (
     SurrogateConfig,
     TrainConfig,
@@ -11,7 +12,6 @@ from surrogates import (
     lag_study,
     rollout_mse,
 )
-from qpmpc.cli.surrogates import main
 from tests.surrogates.conftest import TINY, synthetic_dataset
 
 

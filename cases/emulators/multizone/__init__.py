@@ -1,2 +1,3 @@
 """Reduced-order physics of BOPTEST's ``multizone_office_simple_air`` by responsibility; the
-public interface is :mod:`cases.emulators.multizone_office_simple_air`."""
+public interface is :mod:`cases.emulators.multizone_office_simple_air`.
+"""

@@ -57,7 +57,8 @@ _REHEAT_BY_MODE = (True, True, False, False, False, True)
 
 def _pi(ops, e, i, dt, decay, commit, ni=_PI_NI):
     """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator after ``dt`` when
-    ``commit`` (anti-windup gain ``1 / ni``, factor ``decay = exp(-dt / (ni Ti))``)."""
+    ``commit`` (anti-windup gain ``1 / ni``, factor ``decay = exp(-dt / (ni Ti))``).
+    """
     v = _PI_K * (e + i)
     y = ops.clip(v, 0.0, 1.0)
     if commit:
@@ -222,7 +223,8 @@ def supply_air_loop(ops, p: MultizoneParams, st, tsup_set, m_tot, mode, fan_on, 
 def decays(params: MultizoneParams, dt: float) -> tuple[float, float, float, float, float]:
     """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone cooling loops and the supply loop,
     the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static), and the
-    anti-windup factor of the zone heating loops."""
+    anti-windup factor of the zone heating loops.
+    """
     tau = params.coil_time_constant_s
     lag = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
     tau = params.reheat_time_constant_s

@@ -39,7 +39,8 @@ def _humidity_ratio(t_dew_k: np.ndarray | float) -> np.ndarray:
 
 def fan_and_boxes(ops, p: MultizoneParams, y_dam, dp_set, fan_sched, ov: Mapping[str, float]):
     """Supply fan, duct and VAV boxes: returns ``(y_fan, dp, fan_on, vz)`` (fan speed, duct
-    pressure (Pa), whether the fan runs, the 5 zone supply flows (m3/s))."""
+    pressure (Pa), whether the fan runs, the 5 zone supply flows (m3/s)).
+    """
     W = ops.where
     dp_n = p.dp_nominal_pa
     vd = [_V_DES[z] * y_dam[z] for z in range(5)]
@@ -93,7 +94,8 @@ def fan_and_boxes(ops, p: MultizoneParams, y_dam, dp_set, fan_sched, ov: Mapping
 
 def return_air(ops, vz, ta, co2, t_mean):
     """Return air: ``(v_tot, t_ret, c_ret)`` (total flow m3/s, temperature K, CO2 ppm; the zone
-    means when nothing flows)."""
+    means when nothing flows).
+    """
     W = ops.where
     div = ops.div
     v_tot = vz[0] + vz[1] + vz[2] + vz[3] + vz[4]
@@ -181,7 +183,8 @@ def ahu(ops, p: MultizoneParams, st, ov: Mapping[str, float], baseline, m_tot, f
 def terminal_units(ops, p: MultizoneParams, st, vz, y_rh, t_sup, ta, t_out, wind, decays,
                    commit: bool):
     """Terminal reheat and infiltration: returns ``(q_zone, t_dis, q_rh_tot)`` (the 5 zone heat
-    inputs ``Q_hvac + Q_inf`` (W), the 5 discharge temperatures (K), the total reheat (W))."""
+    inputs ``Q_hvac + Q_inf`` (W), the 5 discharge temperatures (K), the total reheat (W)).
+    """
     W = ops.where
     div = ops.div
     q_zone = [0.0] * 5

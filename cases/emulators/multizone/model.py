@@ -1,6 +1,7 @@
 """Time-stepping model of the ``multizone_office_simple_air`` emulator: the state, the linear
 thermal network (exact ZOH per sample), CO2 and the sample loop that calls the control, HVAC and
-plant functions (equations: the docstring of :mod:`cases.emulators.multizone_office_simple_air`)."""
+plant functions (equations: the docstring of :mod:`cases.emulators.multizone_office_simple_air`).
+"""
 
 from __future__ import annotations
 
@@ -376,7 +377,8 @@ class MultizoneModel:
                          gains: Mapping[str, np.ndarray], overrides: Mapping[str, float]
                          ) -> dict[str, float]:
         """Non-weather measurements and inputs in effect at ``state.time_s`` (one building;
-        weather and gains given as one-element arrays at that time)."""
+        weather and gains given as one-element arrays at that time).
+        """
         lat = float(sum(gains[g][0] for g in _LAT_POINTS))
         row, _, _, _ = self._evaluate(
             _FloatOps, state.copy(), state.time_s, float(weather["TDryBul"][0]),
@@ -493,7 +495,8 @@ class MultizoneModel:
     def outputs_at_batch_state(self, state: MultizoneState, weather: Mapping[str, np.ndarray],
                                gains: Mapping[str, np.ndarray]) -> np.ndarray:
         """:meth:`outputs_at_state` (no override) of a batch: ``(B, 72)`` (columns :data:`ROW`);
-        weather and gains as ``(B, 1)`` arrays."""
+        weather and gains as ``(B, 1)`` arrays.
+        """
         b = state.time_s.shape[0]
         lat = sum(gains[g][:, 0] for g in _LAT_POINTS)
         out = np.empty((b, _N_ROW))

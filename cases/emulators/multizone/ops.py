@@ -1,5 +1,6 @@
 """Element-wise operations of the ``multizone_office_simple_air`` equations: one building
-(floats) or a batch (``(B,)`` arrays)."""
+(floats) or a batch (``(B,)`` arrays).
+"""
 
 from __future__ import annotations
 

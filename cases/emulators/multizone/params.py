@@ -1,6 +1,7 @@
 """Parameters of the ``multizone_office_simple_air`` emulator: point names, geometry, physical
 constants, the priors and :class:`MultizoneParams` (equations: the docstring of
-:mod:`cases.emulators.multizone_office_simple_air`)."""
+:mod:`cases.emulators.multizone_office_simple_air`).
+"""
 
 from __future__ import annotations
 

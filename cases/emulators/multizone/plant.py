@@ -1,6 +1,7 @@
 """Plant of the ``multizone_office_simple_air`` emulator: heat pump, chiller (BOPTEST's York
 YCAL0033EE ElectricEIR curve), distribution and coil pumps, supply fan power (equations: the
-docstring of :mod:`cases.emulators.multizone_office_simple_air`)."""
+docstring of :mod:`cases.emulators.multizone_office_simple_air`).
+"""
 
 from __future__ import annotations
 
@@ -83,7 +84,8 @@ def chiller_cop(t_out_k, t_chw_k=_T_CHW):
 def plant(ops, p: MultizoneParams, q_hea, q_rh_tot, q_coo, q_lat_coil, t_out, t_mix, t_sup,
           v_tot, dp, y_pum_coo, y_pum_hea):
     """Plant and fan powers, flows and water temperatures: the first 17 values of an output row
-    (``chi_reaFloSup_y`` .. ``hvac_reaAhu_THeaCoiSup_y``, the order of ``_PHYS``)."""
+    (``chi_reaFloSup_y`` .. ``hvac_reaAhu_THeaCoiSup_y``, the order of ``_PHYS``).
+    """
     W = ops.where
     q_hp = q_hea + q_rh_tot
     t_eva = t_out - p.hp_evaporator_approach_k
