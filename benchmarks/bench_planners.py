@@ -113,44 +113,33 @@ class SideBySide:
 
 
 def _surrogate(case: str, kind: str, models: Path, quick: bool, hidden: int) -> Any:
-    from qpmpc.loop.pipeline import default_dataset
-    from surrogates import Surrogate, SurrogateConfig, TrainConfig
+    from surrogates import Surrogate
+    from surrogates.pipeline import benchmark_surrogate
 
     given = models / f"{case}-{kind}.pt"
     if given.exists():
         return Surrogate.load(given)
-    K, T = (12, 300) if quick else (30, 400)
+    data = (12, 300) if quick else (30, 400)
     epochs = {"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 10, "lstm": 6}
-    path = models / f"{case}-{kind}-h{hidden}-{K}x{T}-e{epochs[kind]}.pt"
-    if path.exists():
-        return Surrogate.load(path)
-    ds = default_dataset(case, models / f"{case}-data-{K}x{T}", n_trajectories=K, n_steps=T, progress=False,
-                         max_workers=1)
-    cfg = SurrogateConfig(kind, lags=(1, 5, 5), hidden=hidden, lstm_hidden=hidden)
-    tc = TrainConfig(epochs=epochs[kind], progress=False, device="cpu", closed_form=kind == "linear",
-                     rollout_horizon=1 if kind == "linear" else 5, batch_size=512,
-                     windows_per_epoch=None if kind == "linear" else 8192, patience=None)
-    t0 = time.perf_counter()
-    sur = Surrogate(cfg).fit(ds, tc)
-    print(f"[train] {case} {kind}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    sur.save(path)
-    return sur
+    return benchmark_surrogate(case, kind, data=data, epochs=epochs[kind], hidden=hidden, models_dir=models,
+                               progress=False)
 
 
 def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[dict[str, Any]]:
     """The side-by-side loop of one case and kind; one CSV row per planner."""
     from cases.emulators import make_emulator
-    from qpmpc.loop.pipeline import build_controller, formulation_for, predictor_for
+    from qpmpc.loop.pipeline import build_controller, formulation_for
     from qpmpc.loop.runner import run_closed_loop
+    from surrogates.pipeline import planning_model
 
-    f = formulation_for(sur, case, electricity_price="dynamic")
-    pred = predictor_for(sur, precision)
+    model = planning_model(sur, precision)
+    f = formulation_for(model, case, electricity_price="dynamic")
+    pred = model.predictor()
     planners: dict[str, Any] = {}
     for label, (name, sqp) in OURS[kind].items():
-        planners[label] = build_controller(name, f, sur, predictor=pred, sqp=sqp).solver
+        planners[label] = build_controller(name, f, model, sqp=sqp).solver
     for label, (name, opts) in BASELINES.items():
-        planners[label] = build_controller(name, f, sur, predictor=pred, baseline_options=opts).solver
+        planners[label] = build_controller(name, f, model, baseline_options=opts).solver
     default = next(iter(OURS[kind]))
     sbs = SideBySide(planners, driver=default, model=f.scaled(pred))
     run_closed_loop(make_emulator(case), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=steps,
