@@ -49,6 +49,11 @@ PAPER_SOLVERS = ("gdm", "slsqp")
 #: (linear energy costs, small quadratic terms): moderate tolerances, then solution polishing.
 LOOP_OPTIONS = SolverOptions(eps_abs=1e-10, eps_rel=1e-9, max_iter=200)
 OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
+#: Clarabel in the closed loop: :data:`LOOP_OPTIONS` without iterative refinement of the KKT solves. On the
+#: multizone QP (380 variables, 690 cone rows) refinement took half of Clarabel's time (CPU 18.4 -> 8.8 ms,
+#: same 14 iterations, objective within 1e-8 relative, plan within 1.3e-6); Clarabel's stopping test is
+#: on the unregularised residuals, so a ``Solved`` status still meets the tolerances.
+CLARABEL_LOOP_OPTIONS = replace(LOOP_OPTIONS, backend_options={"iterative_refinement_enable": False})
 #: SQP in the closed loop: a few iterations from the shifted plan (the warm start is good). An
 #: adaptive trust region (``trust_radius=0.05, trust_relative=True, trust_adapt=True``) helps the
 #: multizone SQP per step but made 14-day bestest_air runs far worse (benchmarks/RESULTS_closed_loop.md).
@@ -83,7 +88,8 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     model : Linearizable, optional
         Nonlinear model for ``sqp-*``, ``rti-*``, ``gdm`` and ``slsqp`` (default: the problem's ARX model).
     options : SolverOptions, optional
-        QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, else :data:`LOOP_OPTIONS`).
+        QP tolerances (default :data:`OSQP_LOOP_OPTIONS` for OSQP, :data:`CLARABEL_LOOP_OPTIONS` for Clarabel,
+        else :data:`LOOP_OPTIONS`).
     sqp : SQPOptions, optional
         Default :data:`LOOP_SQP` for ``sqp-*``. ``rti-*`` and ``rti2-*`` run :func:`~qpmpc.sqp.rti_options`
         (one or two QPs) and take only the trust region (``trust_radius``, ``trust_relative``,
@@ -93,7 +99,8 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     if not isinstance(name, str):
         raise ProblemError(f"name: expected a planner name such as 'qp-osqp', got {type(name).__name__}")
     backend = name.split("-", 1)[1] if "-" in name else ""
-    opts = (OSQP_LOOP_OPTIONS if backend == "osqp" else LOOP_OPTIONS) if options is None else options
+    defaults = {"osqp": OSQP_LOOP_OPTIONS, "clarabel": CLARABEL_LOOP_OPTIONS}
+    opts = defaults.get(backend, LOOP_OPTIONS) if options is None else options
     lin = ARXLinearizable(problem.model) if model is None else model
     if name.startswith("qp-"):
         if model is not None:
