@@ -232,3 +232,24 @@ def test_relative_and_adaptive_trust_region() -> None:
     long = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=40, trust_radius=0.05, trust_relative=True,
                                                            trust_adapt=True)).solve(DATA, u_init=u0)
     assert long.objective == pytest.approx(free.objective, rel=1e-5)
+
+
+def test_loop_clarabel_without_refinement_meets_the_loop_tolerances() -> None:
+    """The closed loop's Clarabel (no iterative refinement) gives the QP and RTI plans of the refined solver."""
+    from qpmpc.loop.planners import CLARABEL_LOOP_OPTIONS, LOOP_OPTIONS, make_planner
+
+    assert dict(CLARABEL_LOOP_OPTIONS.backend_options) == {"iterative_refinement_enable": False}
+    m = ARXModel(A=[[[0.8]]], B=[[[0.4, -0.3]]], C=[[[0.1]]])
+    pb = _problem(m, dense_coefficients=False)
+    fast, ref = make_planner("qp-clarabel", pb), make_planner("qp-clarabel", pb, options=LOOP_OPTIONS)
+    a, b = fast.solve(DATA), ref.solve(DATA)
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED
+    assert abs(a.objective - b.objective) <= 1e-8 * max(1.0, abs(b.objective))
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+    toy = Toy()
+    fast = make_planner("rti2-clarabel", _problem(m), toy)
+    ref = make_planner("rti2-clarabel", _problem(m), toy, options=LOOP_OPTIONS)
+    a, b = fast.solve(DATA), ref.solve(DATA)
+    assert a.status.has_solution and b.status.has_solution
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+    assert abs(a.objective - b.objective) <= 1e-8 * max(1.0, abs(b.objective))
