@@ -125,7 +125,17 @@ def _surrogate(case: str, kind: str, models: Path, quick: bool, hidden: int) -> 
                                progress=False)
 
 
-def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[dict[str, Any]]:
+def ours(kind: str, extra_backends: Sequence[str] = ()) -> dict[str, tuple[str, Any]]:
+    """Our planners of ``kind`` (the default first), plus ``qp-<b>`` / ``rti2-<b>`` for every extra backend."""
+    out = dict(OURS[kind])
+    for b in extra_backends:
+        name = f"qp-{b}" if kind == "linear" else f"rti2-{b}"
+        out.setdefault(name, (name, None))
+    return out
+
+
+def run_one(case: str, kind: str, sur: Any, steps: int, precision: str,
+            extra_backends: Sequence[str] = ()) -> list[dict[str, Any]]:
     """The side-by-side loop of one case and kind; one CSV row per planner."""
     from cases.emulators import make_emulator
     from qpmpc.loop.pipeline import build_controller, formulation_for
@@ -136,7 +146,8 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
     f = formulation_for(model, case, electricity_price="dynamic")
     pred = model.predictor()
     planners: dict[str, Any] = {}
-    for label, (name, sqp) in OURS[kind].items():
+    mine = ours(kind, extra_backends)
+    for label, (name, sqp) in mine.items():
         planners[label] = build_controller(name, f, model, sqp=sqp).solver
     for label, (name, opts) in BASELINES.items():
         planners[label] = build_controller(name, f, model, baseline_options=opts).solver
@@ -154,7 +165,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
         gap = (J[n] - J[sqp]) / np.maximum(np.abs(J[sqp]), 1e-12) if sqp else None
         rows.append({
             "case": case, "kind": kind, "planner": n,
-            "role": "default" if n == default else "ours" if n in OURS[kind] else "baseline",
+            "role": "default" if n == default else "ours" if n in mine else "baseline",
             "steps": len(t), "time_median_ms": float(np.median(t)), "time_p90_ms": float(np.percentile(t, 90)),
             "linearize_median_ms": float(np.nanmedian(np.array(sbs.lin[n]) * 1e3)),
             "qp_median_ms": float(np.nanmedian(np.array(sbs.qp[n]) * 1e3)),
@@ -257,6 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=None, help="steps per loop (default 12 quick, 96 otherwise)")
     ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
     ap.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    ap.add_argument("--extra-backends", nargs="+", default=[], metavar="BACKEND",
+                    help="also run qp-<backend> (linear) and rti2-<backend> (mlp, lstm) side by side, e.g. piqp")
     ap.add_argument("--tables-only", action="store_true",
                     help="regenerate <out>.md from <out>.csv and <out>.json (the run's command) without running")
     args = ap.parse_args(argv)
@@ -276,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for case in args.cases:
         for kind in args.kinds:
             sur = _surrogate(case, kind, args.models, args.quick, args.hidden)
-            rs = run_one(case, kind, sur, steps, args.precision)
+            rs = run_one(case, kind, sur, steps, args.precision, args.extra_backends)
             rows += rs
             for r in rs:
                 print(f"{case:28s} {kind:6s} {r['planner']:16s} median {r['time_median_ms']:8.2f} ms  "
