@@ -126,12 +126,22 @@ def _surrogate(case: str, kind: str, models: Path, quick: bool, hidden: int) -> 
 
 
 def ours(kind: str, extra_backends: Sequence[str] = ()) -> dict[str, tuple[str, Any]]:
-    """Our planners of ``kind`` (the default first), plus ``qp-<b>`` / ``rti2-<b>`` for every extra backend."""
+    """Our planners of ``kind`` (the default first), plus ``qp-<b>`` / ``rti2-<b>`` for every extra backend
+    (``clarabel-refined``: the default's Clarabel with iterative refinement, :data:`LOOP_OPTIONS`)."""
     out = dict(OURS[kind])
     for b in extra_backends:
         name = f"qp-{b}" if kind == "linear" else f"rti2-{b}"
         out.setdefault(name, (name, None))
     return out
+
+
+def _build(name: str, f: Any, model: Any, **kw: Any) -> Any:
+    from qpmpc.loop.pipeline import build_controller
+    from qpmpc.loop.planners import LOOP_OPTIONS
+
+    if name.endswith("-clarabel-refined"):
+        return build_controller(name.removesuffix("-refined"), f, model, options=LOOP_OPTIONS, **kw).solver
+    return build_controller(name, f, model, **kw).solver
 
 
 def run_one(case: str, kind: str, sur: Any, steps: int, precision: str,
@@ -148,7 +158,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str,
     planners: dict[str, Any] = {}
     mine = ours(kind, extra_backends)
     for label, (name, sqp) in mine.items():
-        planners[label] = build_controller(name, f, model, sqp=sqp).solver
+        planners[label] = _build(name, f, model, sqp=sqp)
     for label, (name, opts) in BASELINES.items():
         planners[label] = build_controller(name, f, model, baseline_options=opts).solver
     default = next(iter(OURS[kind]))
@@ -269,7 +279,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
     ap.add_argument("--precision", choices=("float64", "float32"), default="float64")
     ap.add_argument("--extra-backends", nargs="+", default=[], metavar="BACKEND",
-                    help="also run qp-<backend> (linear) and rti2-<backend> (mlp, lstm) side by side, e.g. piqp")
+                    help="also run qp-<backend> (linear) and rti2-<backend> (mlp, lstm) side by side, e.g. piqp; "
+                    "clarabel-refined: Clarabel with iterative refinement (the loop's default has none)")
     ap.add_argument("--tables-only", action="store_true",
                     help="regenerate <out>.md from <out>.csv and <out>.json (the run's command) without running")
     args = ap.parse_args(argv)
