@@ -229,8 +229,9 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str:
-    """The result tables (generated from the CSV rows)."""
+def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float, csv_path: Path | None = None) -> str:
+    """The result tables (generated from the CSV rows); with ``csv_path`` (under ``benchmarks/results``)
+    also the CSV itself as a generated table of :mod:`render` (``python benchmarks/render.py`` keeps it)."""
     f = lambda v, fmt=".3g": "—" if isinstance(v, float) and not math.isfinite(v) else format(v, fmt)
     lines = ["# Planners side by side (same step data and warm start at every step)", "",
              "Machine: 2-core AMD EPYC VM, no GPU, `OMP_NUM_THREADS=1`, shared with other jobs.", "",
@@ -257,6 +258,12 @@ def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str
               "(a failed step is no win). ≤ better baseline: share of steps where the planner's objective is no worse "
               "than the lowest baseline objective of that step (relative 1e-9). Gap vs SQP: (J - J_SQP) / |J_SQP| "
               "per step, median.", "", "```", *tail(rows), "```", ""]
+    import render
+
+    if csv_path is not None and csv_path.resolve().parent == render.BENCHMARKS / "results":
+        rel = f"results/{csv_path.name}"
+        lines += ["The CSV:", "", f"<!-- table: {rel} -->", render.render(render.BENCHMARKS / rel), "<!-- end table -->",
+                  ""]
     return "\n".join(lines)
 
 
@@ -289,7 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise SystemExit("--tables-only: expected --out, the result to regenerate, got none")
         meta = json.loads(args.out.with_suffix(".json").read_text())
         rows = with_roles(read_csv(args.out.with_suffix(".csv")))
-        args.out.with_suffix(".md").write_text(markdown(rows, meta["command"], meta["wall_s"]))
+        args.out.with_suffix(".md").write_text(markdown(rows, meta["command"], meta["wall_s"],
+                                                        args.out.with_suffix(".csv")))
         print("\n".join(tail(rows)))
         return 0
     steps = args.steps or (12 if args.quick else 96)
@@ -317,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         wall = time.perf_counter() - t0
         meta = {"command": command, "wall_s": round(wall, 1)}
         args.out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
-        args.out.with_suffix(".md").write_text(markdown(rows, command, wall))
+        args.out.with_suffix(".md").write_text(markdown(rows, command, wall, args.out.with_suffix(".csv")))
     print("\n".join(tail(rows)))
     return 0
 
