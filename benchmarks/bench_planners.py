@@ -113,44 +113,54 @@ class SideBySide:
 
 
 def _surrogate(case: str, kind: str, models: Path, quick: bool, hidden: int) -> Any:
-    from qpmpc.loop.pipeline import default_dataset
-    from surrogates import Surrogate, SurrogateConfig, TrainConfig
+    from surrogates import Surrogate
+    from surrogates.pipeline import benchmark_surrogate
 
     given = models / f"{case}-{kind}.pt"
     if given.exists():
         return Surrogate.load(given)
-    K, T = (12, 300) if quick else (30, 400)
+    data = (12, 300) if quick else (30, 400)
     epochs = {"linear": 1, "mlp": 3, "lstm": 2} if quick else {"linear": 1, "mlp": 10, "lstm": 6}
-    path = models / f"{case}-{kind}-h{hidden}-{K}x{T}-e{epochs[kind]}.pt"
-    if path.exists():
-        return Surrogate.load(path)
-    ds = default_dataset(case, models / f"{case}-data-{K}x{T}", n_trajectories=K, n_steps=T, progress=False,
-                         max_workers=1)
-    cfg = SurrogateConfig(kind, lags=(1, 5, 5), hidden=hidden, lstm_hidden=hidden)
-    tc = TrainConfig(epochs=epochs[kind], progress=False, device="cpu", closed_form=kind == "linear",
-                     rollout_horizon=1 if kind == "linear" else 5, batch_size=512,
-                     windows_per_epoch=None if kind == "linear" else 8192, patience=None)
-    t0 = time.perf_counter()
-    sur = Surrogate(cfg).fit(ds, tc)
-    print(f"[train] {case} {kind}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    sur.save(path)
-    return sur
+    return benchmark_surrogate(case, kind, data=data, epochs=epochs[kind], hidden=hidden, models_dir=models,
+                               progress=False)
 
 
-def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[dict[str, Any]]:
+def ours(kind: str, extra_backends: Sequence[str] = ()) -> dict[str, tuple[str, Any]]:
+    """Our planners of ``kind`` (the default first), plus ``qp-<b>`` / ``rti2-<b>`` for every extra backend
+    (``clarabel-refined``: the default's Clarabel with iterative refinement, :data:`LOOP_OPTIONS`)."""
+    out = dict(OURS[kind])
+    for b in extra_backends:
+        name = f"qp-{b}" if kind == "linear" else f"rti2-{b}"
+        out.setdefault(name, (name, None))
+    return out
+
+
+def _build(name: str, f: Any, model: Any, **kw: Any) -> Any:
+    from qpmpc.loop.pipeline import build_controller
+    from qpmpc.loop.planners import LOOP_OPTIONS
+
+    if name.endswith("-clarabel-refined"):
+        return build_controller(name.removesuffix("-refined"), f, model, options=LOOP_OPTIONS, **kw).solver
+    return build_controller(name, f, model, **kw).solver
+
+
+def run_one(case: str, kind: str, sur: Any, steps: int, precision: str,
+            extra_backends: Sequence[str] = ()) -> list[dict[str, Any]]:
     """The side-by-side loop of one case and kind; one CSV row per planner."""
     from cases.emulators import make_emulator
-    from qpmpc.loop.pipeline import build_controller, formulation_for, predictor_for
+    from qpmpc.loop.pipeline import build_controller, formulation_for
     from qpmpc.loop.runner import run_closed_loop
+    from surrogates.pipeline import planning_model
 
-    f = formulation_for(sur, case, electricity_price="dynamic")
-    pred = predictor_for(sur, precision)
+    model = planning_model(sur, precision)
+    f = formulation_for(model, case, electricity_price="dynamic")
+    pred = model.predictor()
     planners: dict[str, Any] = {}
-    for label, (name, sqp) in OURS[kind].items():
-        planners[label] = build_controller(name, f, sur, predictor=pred, sqp=sqp).solver
+    mine = ours(kind, extra_backends)
+    for label, (name, sqp) in mine.items():
+        planners[label] = _build(name, f, model, sqp=sqp)
     for label, (name, opts) in BASELINES.items():
-        planners[label] = build_controller(name, f, sur, predictor=pred, baseline_options=opts).solver
+        planners[label] = build_controller(name, f, model, baseline_options=opts).solver
     default = next(iter(OURS[kind]))
     sbs = SideBySide(planners, driver=default, model=f.scaled(pred))
     run_closed_loop(make_emulator(case), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=steps,
@@ -165,7 +175,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str) -> list[
         gap = (J[n] - J[sqp]) / np.maximum(np.abs(J[sqp]), 1e-12) if sqp else None
         rows.append({
             "case": case, "kind": kind, "planner": n,
-            "role": "default" if n == default else "ours" if n in OURS[kind] else "baseline",
+            "role": "default" if n == default else "ours" if n in mine else "baseline",
             "steps": len(t), "time_median_ms": float(np.median(t)), "time_p90_ms": float(np.percentile(t, 90)),
             "linearize_median_ms": float(np.nanmedian(np.array(sbs.lin[n]) * 1e3)),
             "qp_median_ms": float(np.nanmedian(np.array(sbs.qp[n]) * 1e3)),
@@ -219,8 +229,9 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str:
-    """The result tables (generated from the CSV rows)."""
+def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float, csv_path: Path | None = None) -> str:
+    """The result tables (generated from the CSV rows); with ``csv_path`` (under ``benchmarks/results``)
+    also the CSV itself as a generated table of :mod:`render` (``python benchmarks/render.py`` keeps it)."""
     f = lambda v, fmt=".3g": "—" if isinstance(v, float) and not math.isfinite(v) else format(v, fmt)
     lines = ["# Planners side by side (same step data and warm start at every step)", "",
              "Machine: 2-core AMD EPYC VM, no GPU, `OMP_NUM_THREADS=1`, shared with other jobs.", "",
@@ -247,6 +258,12 @@ def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float) -> str
               "(a failed step is no win). ≤ better baseline: share of steps where the planner's objective is no worse "
               "than the lowest baseline objective of that step (relative 1e-9). Gap vs SQP: (J - J_SQP) / |J_SQP| "
               "per step, median.", "", "```", *tail(rows), "```", ""]
+    import render
+
+    if csv_path is not None and csv_path.resolve().parent == render.BENCHMARKS / "results":
+        rel = f"results/{csv_path.name}"
+        lines += ["The CSV:", "", f"<!-- table: {rel} -->", render.render(render.BENCHMARKS / rel), "<!-- end table -->",
+                  ""]
     return "\n".join(lines)
 
 
@@ -268,6 +285,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=None, help="steps per loop (default 12 quick, 96 otherwise)")
     ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
     ap.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    ap.add_argument("--extra-backends", nargs="+", default=[], metavar="BACKEND",
+                    help="also run qp-<backend> (linear) and rti2-<backend> (mlp, lstm) side by side, e.g. piqp; "
+                    "clarabel-refined: Clarabel with iterative refinement (the loop's default has none)")
     ap.add_argument("--tables-only", action="store_true",
                     help="regenerate <out>.md from <out>.csv and <out>.json (the run's command) without running")
     args = ap.parse_args(argv)
@@ -276,7 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise SystemExit("--tables-only: expected --out, the result to regenerate, got none")
         meta = json.loads(args.out.with_suffix(".json").read_text())
         rows = with_roles(read_csv(args.out.with_suffix(".csv")))
-        args.out.with_suffix(".md").write_text(markdown(rows, meta["command"], meta["wall_s"]))
+        args.out.with_suffix(".md").write_text(markdown(rows, meta["command"], meta["wall_s"],
+                                                        args.out.with_suffix(".csv")))
         print("\n".join(tail(rows)))
         return 0
     steps = args.steps or (12 if args.quick else 96)
@@ -287,7 +308,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for case in args.cases:
         for kind in args.kinds:
             sur = _surrogate(case, kind, args.models, args.quick, args.hidden)
-            rs = run_one(case, kind, sur, steps, args.precision)
+            rs = run_one(case, kind, sur, steps, args.precision, args.extra_backends)
             rows += rs
             for r in rs:
                 print(f"{case:28s} {kind:6s} {r['planner']:16s} median {r['time_median_ms']:8.2f} ms  "
@@ -304,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         wall = time.perf_counter() - t0
         meta = {"command": command, "wall_s": round(wall, 1)}
         args.out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
-        args.out.with_suffix(".md").write_text(markdown(rows, command, wall))
+        args.out.with_suffix(".md").write_text(markdown(rows, command, wall, args.out.with_suffix(".csv")))
     print("\n".join(tail(rows)))
     return 0
 
