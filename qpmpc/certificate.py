@@ -17,10 +17,11 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
   ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
   suboptimality of ``x`` once the residuals are small.
 
-Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms each solver stops on. The cost is a
-few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR kernels of scipy
-without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
-skips the row-wise scales; one product with ``[x; y; u; l; q]`` gives every residual. Measured in ``benchmarks/results/qp_certificate.md``.
+Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms
+each solver stops on. The cost is a few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR
+kernels of scipy without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
+skips the row-wise scales; one product with ``[x; y; u; l; q]`` gives every residual. Measured in
+``benchmarks/results/qp_certificate.md``.
 """
 
 from __future__ import annotations
@@ -84,6 +85,9 @@ class _MatVec:
 
     __slots__ = ("dense", "csr", "shape")
 
+    dense: NDArray[np.float64] | None
+    csr: tuple[int, int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]] | None
+
     def __init__(self, M: sp.spmatrix) -> None:
         rows, cols = M.shape
         self.shape = (rows, cols)
@@ -100,7 +104,9 @@ class _MatVec:
     def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.dense is not None:
             return self.dense @ v
-        rows, cols, ip, ix, data = self.csr  # type: ignore[misc]
+        if self.csr is None:  # not reached: __init__ sets one of ``dense`` and ``csr``
+            raise RuntimeError("_MatVec holds neither a dense nor a CSR matrix")
+        rows, cols, ip, ix, data = self.csr
         out = np.zeros(rows)
         _csr_matvec(rows, cols, ip, ix, data, v, out)
         return out
@@ -205,7 +211,7 @@ class Certifier:
 
     def _slow(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64], r_prim: float, r_dual: float,
               gap: float, xr: float, comp: float, pv: float) -> Certificate:
-        """The scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
+        """Run the scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
         K, ea, er = self.factor, self.eps_abs, self.eps_rel
         if not (np.isfinite(r_prim) and np.isfinite(r_dual) and np.isfinite(gap)):
             return Certificate(False, r_prim, r_dual, gap, "residuals not finite (or a multiplier on an absent side)")

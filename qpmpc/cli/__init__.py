@@ -52,7 +52,7 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``qpmpc`` parser: every module of :data:`COMMAND_MODULES` registers its commands.
+    """Build the ``qpmpc`` parser: every module of :data:`COMMAND_MODULES` registers its commands.
 
     Returns
     -------

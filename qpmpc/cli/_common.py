@@ -67,7 +67,7 @@ def add_command(sub: Any, name: str, *, help: str, description: str, epilog: str
 
 
 def fmt(value: Any, missing: str = "\u2014") -> str:
-    """A number in four significant digits, ``missing`` for ``None`` or a non-finite float.
+    """Format a number in four significant digits, ``missing`` for ``None`` or a non-finite float.
 
     >>> fmt(0.0123456), fmt(None), fmt(float("nan"), missing="-")
     ('0.01235', '\u2014', '-')
@@ -178,8 +178,10 @@ def _attach_emulator(args: argparse.Namespace, ap: argparse.ArgumentParser, name
 
 
 def resolve_case(args: argparse.Namespace, ap: argparse.ArgumentParser) -> str:
-    """The case of a command with :func:`add_case_arguments`: registers ``--case-file``, attaches
-    ``--emulator``, checks ``--case``; usage errors name the flag and list the registered cases.
+    """Return the case of a command with :func:`add_case_arguments`.
+
+    Registers ``--case-file``, attaches ``--emulator``, checks ``--case``; usage errors name the flag and list the
+    registered cases.
 
     Returns
     -------

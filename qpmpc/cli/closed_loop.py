@@ -61,7 +61,7 @@ class Settings:
                models_dir: str | Path = "runs/bench-models", out_dir: str | Path | None = None,
                offset_gain: float = 0.3, trust_radius: float = 0.0,
                pretrained: dict[tuple[str, str], Path] | None = None, precision: str = "float64") -> Settings:
-        """The ``--quick`` (small data and networks, a few steps) or the full settings of :func:`main`."""
+        """Return the ``--quick`` (small data and networks, a few steps) or the full settings of :func:`main`."""
         return cls(
             cases=tuple(cases), period={c: period for c in cases},
             days=days if days is not None else (QUICK_DAYS if quick else 14.0),
@@ -81,7 +81,7 @@ class Settings:
 
 
 def _models(case: str, s: Settings, progress: bool) -> dict[str, Any]:
-    """The planning models of ``case``: saved surrogates (``--model``) or trained and cached ones."""
+    """Return the planning models of ``case``: saved surrogates (``--model``) or trained and cached ones."""
     from surrogates import Surrogate
     from surrogates.pipeline import benchmark_surrogate, planning_model
 
@@ -128,7 +128,7 @@ def _f(v: Any, spec: str = ".4g") -> str:
 
 def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, wall_s: float,
            reference: Reference | None = None) -> str:
-    """The Markdown report of :func:`run_benchmark`'s results.
+    """Render the Markdown report of :func:`run_benchmark`'s results.
 
     Parameters
     ----------
@@ -192,7 +192,7 @@ def tables(results: Sequence[dict[str, Any]], command: str, settings: Settings, 
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The flags of ``qpmpc bench closed-loop``."""
+    """Add the flags of ``qpmpc bench closed-loop``."""
     ap.add_argument("--quick", action="store_true", help=f"small data and networks, {QUICK_DAYS:g} day of each case")
     add_case_arguments(ap, cases=True)
     ap.add_argument("--days", type=positive_float, default=None,
@@ -223,7 +223,7 @@ def register(sub: Any) -> None:
 
 
 def settings_from(args: argparse.Namespace, ap: argparse.ArgumentParser) -> Settings:
-    """The :class:`Settings` of parsed ``closed-loop`` arguments; bad values are usage errors of ``ap``."""
+    """Return the :class:`Settings` of parsed ``closed-loop`` arguments; bad values are usage errors of ``ap``."""
     pretrained: dict[tuple[str, str], Path] = {}
     for spec in args.model:
         key, sep, path = spec.partition("=")

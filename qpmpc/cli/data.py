@@ -30,7 +30,7 @@ examples:
   qpmpc collect --case bestest_air --trajectories 120 --steps 500 --hold 1 8 --out data/bestest_air
   qpmpc collect --case multizone_office_simple_air --time-of-day --out data/mz-tod   # + tod_sin, tod_cos
   qpmpc collect --case bestest_air --time-of-day --extra-disturbances TBlaSky solZen solDec --out data/b-sun
-  qpmpc collect --case multizone_office_simple_air --fixed-input hvac_oveAhu_yFan_u=0.6 --out data/mz-fan  # constant fan
+  qpmpc collect --case multizone_office_simple_air --fixed-input hvac_oveAhu_yFan_u=0.6 --out data/mz-fan # constant fan
   qpmpc collect --url http://127.0.0.1:8000 --workers 8 --out data/remote   # a BOPTEST service
 """
 
@@ -47,8 +47,9 @@ def _name_value(text: str) -> tuple[str, float]:
 
 
 def _generation_defaults() -> dict[str, Any]:
-    """``surrogates.GenerationConfig``'s defaults, without importing surrogates (and so torch) to build
-    the parser; tests/qpmpc/test_cli.py checks that they agree.
+    """Return ``surrogates.GenerationConfig``'s defaults, without importing surrogates (and so torch).
+
+    They build the parser; tests/qpmpc/test_cli.py checks that they agree.
     """
     return {"n_trajectories": 120, "n_steps": 500, "warmup_s": 7 * 86400.0, "hold_steps": (1, 1),
             "fractions": (5 / 6, 1 / 12), "seed": 0}
@@ -61,7 +62,8 @@ def register(sub: Any) -> None:
         help="random-excitation training data from an emulator",
         description="Generate a surrogate training dataset: trajectories of random inputs (uniform in each "
                     "input's box, held for a random number of steps) on an embedded emulator or a BOPTEST "
-                    "service, start days stratified over the case's start window (the year for BOPTEST), split into train/val/test by trajectory.",
+                    "service, start days stratified over the case's start window (the year for BOPTEST), split into "
+                    "train/val/test by trajectory.",
         epilog=_EPILOG,
     )
     add_case_arguments(p)
@@ -79,7 +81,8 @@ def register(sub: Any) -> None:
                    help="train and val fractions of the trajectories, the rest is test (default: 5/6 1/12)")
     p.add_argument("--seed", type=int, default=g["seed"], help="master seed (trajectory k draws from [seed, k])")
     p.add_argument("--time-of-day", action="store_true",
-                   help="also record the clock as two disturbances, tod_sin and tod_cos = sin/cos(2 pi (t mod 86400)/86400) "
+                   help="also record the clock as two disturbances, tod_sin and tod_cos = "
+                        "sin/cos(2 pi (t mod 86400)/86400) "
                         "of each step's start time t (s), after the case's forecast-point disturbances")
     p.add_argument("--extra-disturbances", nargs="+", default=[], metavar="POINT",
                    help="more forecast points recorded as disturbances after the case's (and before the clock), "

@@ -34,7 +34,7 @@ examples:
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
-    """The flags of ``qpmpc bench kpis``."""
+    """Add the flags of ``qpmpc bench kpis``."""
     ap.add_argument("--case", default="bestest_air", choices=("bestest_air",), help="BOPTEST case")
     ap.add_argument("--scenarios", nargs="*", default=None, help="time periods (default: all five)")
     ap.add_argument("--prices", nargs="*", default=list(_PRICES), choices=_PRICES, help="electricity price profiles")
@@ -51,7 +51,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 def register(sub: Any) -> None:
     """Add ``kpis`` (a subcommand of ``bench``)."""
-    ap = add_command(sub, "kpis", handler=_kpis, help="the scoreboard: KPIs against the baseline, every scenario x price",
+    ap = add_command(sub, "kpis", handler=_kpis,
+                     help="the scoreboard: KPIs against the baseline, every scenario x price",
                      description=(__doc__ or "").strip().split("\n\n")[0], epilog=_EPILOG)
     add_arguments(ap)
 

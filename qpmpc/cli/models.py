@@ -44,8 +44,9 @@ examples:
 
 
 def _model_defaults() -> dict[str, Any]:
-    """``SurrogateConfig`` / ``TrainConfig`` defaults, without importing torch to build the parser
-    (tests/qpmpc/test_cli.py checks that they agree).
+    """Return ``SurrogateConfig`` / ``TrainConfig`` defaults, without importing torch to build the parser.
+
+    tests/qpmpc/test_cli.py checks that they agree.
     """
     return {"kind": "mlp", "lags": (1, 1, 1), "hidden": 256, "layers": 4, "lstm_hidden": 256,
             "normalization": "standard", "epochs": 1000, "lr": 1e-3, "batch_size": 256, "rollout_horizon": 1,
@@ -129,7 +130,7 @@ def register(sub: Any) -> None:
 
 # ------------------------------------------------------------------------------------ helpers
 def _dataset(ap: argparse.ArgumentParser, text: str) -> Any:
-    """The dataset at ``--data`` (a collect folder or an ``.npz``), or a usage error."""
+    """Load the dataset at ``--data`` (a collect folder or an ``.npz``), or a usage error."""
     from surrogates.data import TrajectoryDataset
     from surrogates.errors import SurrogateError
 

@@ -52,7 +52,7 @@ examples:
 
 
 def add_nonlinear_arguments(ap: argparse.ArgumentParser) -> None:
-    """Flags of the MLP/LSTM planners shared by ``qpmpc run`` and ``qpmpc bench closed-loop``."""
+    """Add the flags of the MLP/LSTM planners shared by ``qpmpc run`` and ``qpmpc bench closed-loop``."""
     ap.add_argument("--trust-radius", type=nonnegative_float, default=0.0,
                     help="SQP adaptive trust region as a fraction of each input's range (0: none)")
     ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
@@ -116,8 +116,10 @@ def _day_of_year(text: str) -> float:
 
 
 def _start(args: argparse.Namespace, ap: argparse.ArgumentParser) -> tuple[str | None, float | None, str]:
-    """``(time_period, start_time_s, label)`` of the run: a scenario period of the case, or a start day
-    (``--start-day``, else the first day of the start window of a case without periods).
+    """Return ``(time_period, start_time_s, label)`` of the run.
+
+    The run is a scenario period of the case, or a start day (``--start-day``, else the first day of the start
+    window of a case without periods).
     """
     from cases.specs import get_spec
 
@@ -192,7 +194,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _run_power(args: argparse.Namespace, period: str | None, start_s: float | None, where: str) -> int:
-    """The default controller of bestest_air (:func:`qpmpc.loop.defaults.build_default`)."""
+    """Build the default controller of bestest_air (:func:`qpmpc.loop.defaults.build_default`)."""
     from dataclasses import replace
 
     from qpmpc.errors import ProblemError

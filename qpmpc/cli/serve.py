@@ -27,7 +27,7 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The flags of ``qpmpc serve``."""
+    """Add the flags of ``qpmpc serve``."""
     d = SERVER_DEFAULTS
     p.add_argument("--host", default=d["host"], help="address to bind")
     p.add_argument("--port", type=int, default=d["port"], help="port (8000, as BOPTEST; 0: any free port)")
@@ -72,7 +72,8 @@ def _serve(args: argparse.Namespace) -> int:
     try:
         server = BoptestServer(args.host, args.port, testcases=args.testcase, max_tests=args.max_tests,
                                max_request_bytes=args.max_request_bytes, idle_timeout_s=args.idle_timeout_s,
-                               request_timeout_s=args.request_timeout_s, single_test_case=args.single_test_case, quiet=args.quiet)
+                               request_timeout_s=args.request_timeout_s, single_test_case=args.single_test_case,
+                               quiet=args.quiet)
     except (ValueError, LookupError) as exc:
         ap.error(str(exc))
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")

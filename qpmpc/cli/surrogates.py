@@ -21,7 +21,7 @@ def _lags(s: str) -> tuple[int, int, int]:
         raise argparse.ArgumentTypeError(f"expected p,q,r, received {s!r}") from None
     if len(parts) != 3 or min(parts) < 1:
         raise argparse.ArgumentTypeError(f"expected p,q,r, received {s!r}")
-    return parts  # type: ignore[return-value]
+    return parts
 
 
 def register(sub: Any) -> None:
