@@ -103,7 +103,8 @@ class KalmanFilter:
         return self.x
 
     def update(self, z: ArrayLike, mask: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Measurement update with ``z``; entries that are NaN (or ``mask`` False) are skipped.
+        """Update with the measurement ``z``; entries that are NaN (or ``mask`` False) are skipped.
+
         Returns the innovation (NaN where skipped).
         """
         zz = np.asarray(z, dtype=np.float64).reshape(-1)
@@ -128,7 +129,7 @@ class KalmanFilter:
         """The gain of the next :meth:`predict` + :meth:`update` cycle (all measurements)."""
         P = self.F @ self.P @ self.F.T + self.Q
         S = self.H @ P @ self.H.T + self.R
-        return np.linalg.solve(S.T, self.H @ P.T).T
+        return np.asarray(np.linalg.solve(S.T, self.H @ P.T).T, dtype=np.float64)
 
 
 class OffsetEstimator:
@@ -182,9 +183,11 @@ class OffsetEstimator:
 
     def predict(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike
                 ) -> NDArray[np.float64]:
-        """The model's one-step prediction ``ŷ[t+1 | t]`` (without ``δ̂``) for the applied input
-        ``u (nu,)`` and disturbance ``d (nd,)`` from the histories (as :meth:`ARXModel.simulate`);
-        kept for the next :meth:`update`. A non-finite entry anywhere leaves nothing pending.
+        """Return the model's one-step prediction ``ŷ[t+1 | t]`` (without ``δ̂``).
+
+        The prediction is for the applied input ``u (nu,)`` and disturbance ``d (nd,)`` from the histories (as
+        :meth:`ARXModel.simulate`); it is kept for the next :meth:`update`. A non-finite entry anywhere leaves
+        nothing pending.
         """
         try:
             y1 = self.model.simulate(y_past, u_past, d_past, np.reshape(u, (1, -1)), np.reshape(d, (1, -1)))[0]
@@ -194,8 +197,9 @@ class OffsetEstimator:
         return y1
 
     def update(self, y: ArrayLike) -> NDArray[np.float64]:
-        """Filter the residual of the measurement ``y (ny,)`` against the pending prediction;
-        returns :attr:`delta` (unchanged when no prediction is pending or ``y`` is not finite).
+        """Filter the residual of the measurement ``y (ny,)`` against the pending prediction.
+
+        Returns :attr:`delta` (unchanged when no prediction is pending or ``y`` is not finite).
         """
         yy = np.asarray(y, dtype=np.float64).reshape(-1)
         if yy.shape != (self.model.ny,):
@@ -206,7 +210,8 @@ class OffsetEstimator:
         self._pending = None
         if self.fixed_gain is not None:
             ok = np.isfinite(r)
-            self.filter.x = np.where(ok, self.filter.x + self.fixed_gain * (np.where(ok, r, 0.0) - self.filter.x), self.filter.x)
+            step = self.fixed_gain * (np.where(ok, r, 0.0) - self.filter.x)
+            self.filter.x = np.where(ok, self.filter.x + step, self.filter.x)
         else:
             self.filter.predict()
             self.filter.update(r)
@@ -214,8 +219,9 @@ class OffsetEstimator:
         return self.delta
 
     def response(self, horizon: int) -> NDArray[np.float64]:
-        """``(N, ny)`` shift ``Δy[1..N]`` of the model's prediction by the constant ``δ̂``: the
-        free response of the output lags to ``δ̂`` added at every step (inputs do not enter).
+        """Return the ``(N, ny)`` shift ``Δy[1..N]`` of the model's prediction by the constant ``δ̂``.
+
+        It is the free response of the output lags to ``δ̂`` added at every step (inputs do not enter).
         """
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ProblemError(f"horizon: expected a positive integer, got {horizon!r}")

@@ -75,8 +75,7 @@ POWER_INPUTS = ("fcu_qHea_kW", "fcu_qCoo_kW")
 
 @dataclass(frozen=True)
 class FanCoil:
-    """Catalogue data of the fan-coil and its BOPTEST signals (defaults: ``bestest_air``,
-    BOPTEST.md §2.1).
+    """Catalogue data of the fan-coil and its BOPTEST signals (defaults: ``bestest_air``, BOPTEST.md §2.1).
 
     Parameters
     ----------
@@ -130,10 +129,10 @@ class FanCoil:
         return np.array([max(self.t_sup_max - t, 0.0), max(t - self.t_sup_min, 0.0)]) * self.mcp_kw_k
 
     def signals(self, q_kw: ArrayLike, t_zone: float, t_zone_end: float | None = None) -> tuple[float, float]:
-        """BOPTEST ``(T_sup, fan)`` delivering ``q_kw = (q_hea, q_coo)`` over a step that starts at
-        zone temperature ``t_zone`` and is expected to end at ``t_zone_end`` (default: the same).
+        """Return the BOPTEST ``(T_sup, fan)`` delivering ``q_kw = (q_hea, q_coo)`` over one step.
 
-        The net power ``q_hea − q_coo`` is delivered against the logarithmic mean of the
+        The step starts at zone temperature ``t_zone`` and is expected to end at ``t_zone_end`` (default: the
+        same). The net power ``q_hea − q_coo`` is delivered against the logarithmic mean of the
         supply-zone differences at both ends (:meth:`step_energy_kw`); beyond the capacity the
         fan saturates at 1. With no power the fan stops (``T_sup`` is then the zone temperature,
         clipped to its bounds).
@@ -144,7 +143,8 @@ class FanCoil:
         t = float(t_zone)
         t1 = t if t_zone_end is None else float(t_zone_end)
         if not (math.isfinite(t) and math.isfinite(t1)):
-            raise ProblemError(f"t_zone, t_zone_end: expected finite zone temperatures (K), got {t_zone!r}, {t_zone_end!r}")
+            raise ProblemError(
+                f"t_zone, t_zone_end: expected finite zone temperatures (K), got {t_zone!r}, {t_zone_end!r}")
         net = float(q[0] - q[1])
         if net > 0:
             t_sup = self.t_sup_max
@@ -158,8 +158,9 @@ class FanCoil:
         return t_sup, min(net / (self.mcp_kw_k * dt), 1.0)
 
     def delivered_kw(self, t_sup: ArrayLike, fan: ArrayLike, t_zone: ArrayLike) -> NDArray[np.float64]:
-        """``(..., 2)`` heating and cooling powers (kW) that ``(T_sup, fan)`` deliver at ``t_zone``
-        (the forward map; e.g. for the history of steps the case's own controller acted on).
+        """Return the ``(..., 2)`` heating and cooling powers (kW) that ``(T_sup, fan)`` deliver at ``t_zone``.
+
+        This is the forward map; e.g. for the history of steps the case's own controller acted on.
         """
         q = np.asarray(fan, dtype=np.float64) * self.mcp_kw_k * (np.asarray(t_sup, dtype=np.float64)
                                                                  - np.asarray(t_zone, dtype=np.float64))
@@ -167,9 +168,10 @@ class FanCoil:
 
     def step_energy_kw(self, t_sup: ArrayLike, fan: ArrayLike, t_start: ArrayLike, t_end: ArrayLike
                        ) -> NDArray[np.float64]:
-        """Mean net power (kW, heating positive) of steps held at ``(T_sup, fan)`` whose zone
-        temperature went from ``t_start`` to ``t_end``: ``f m_d c_p`` times the logarithmic mean of
-        the supply-zone differences (exact when the zone relaxes exponentially towards ``T_sup``,
+        """Return the mean net power (kW, heating positive) of steps held at ``(T_sup, fan)``.
+
+        The steps' zone temperature went from ``t_start`` to ``t_end``; the power is ``f m_d c_p`` times the
+        logarithmic mean of the supply-zone differences (exact when the zone relaxes exponentially towards ``T_sup``,
         as it does when the fan-coil dominates; the arithmetic mean where the differences are
         close or of opposite signs).
         """
@@ -183,8 +185,9 @@ class FanCoil:
 
     @property
     def fan_w_per_kw(self) -> NDArray[np.float64]:
-        """``(2,)`` secant of the fan power (W per kW delivered) at ``f = 0.3``, heating and cooling
-        at the supply bounds against a 21 °C / 25 °C zone.
+        """``(2,)`` secant of the fan power (W per kW delivered) at ``f = 0.3``.
+
+        Heating and cooling at the supply bounds against a 21 °C / 25 °C zone.
         """
         f = 0.3
         dts = np.array([self.t_sup_max - 294.15, 298.15 - self.t_sup_min])
@@ -222,7 +225,7 @@ def fit_power_arx(dataset: Any, outputs: Sequence[str], disturbances: Sequence[s
     """
     fc = FanCoil() if fan_coil is None else fan_coil
     p, q, r = lags
-    for name, v in (("p", p), ("q", q), ("r", r)):
+    for v in (p, q, r):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ProblemError(f"lags: expected three positive integers (p, q, r), got {lags!r}")
     outs, dists = tuple(outputs), tuple(disturbances)
@@ -232,7 +235,8 @@ def fit_power_arx(dataset: Any, outputs: Sequence[str], disturbances: Sequence[s
         need += [("inputs", fc.supply_input, dataset.input_names), ("inputs", fc.fan_input, dataset.input_names)]
     for label, name, pool in need:
         if name not in pool:
-            raise ProblemError(f"dataset: expected {name!r} among its {label} (or inputs {POWER_INPUTS}), got {list(pool)}")
+            raise ProblemError(
+                f"dataset: expected {name!r} among its {label} (or inputs {POWER_INPUTS}), got {list(pool)}")
     if fc.zone_output not in outs:
         raise ProblemError(f"outputs: expected the zone temperature {fc.zone_output!r} among them, got {list(outs)}")
     known = {fc.zone_output, fc.heating_output, fc.cooling_output, fc.fan_output}
@@ -241,12 +245,16 @@ def fit_power_arx(dataset: Any, outputs: Sequence[str], disturbances: Sequence[s
         raise ProblemError(f"outputs: expected names among {sorted(known)}, got unknown {bad}")
     bad = [n for n in dists if n not in dataset.disturbance_names]
     if bad:
-        raise ProblemError(f"disturbances: expected names of the dataset's {list(dataset.disturbance_names)}, got {bad}")
+        raise ProblemError(
+            f"disturbances: expected names of the dataset's {list(dataset.disturbance_names)}, got {bad}")
     keep = [k for k, s in enumerate(dataset.split) if split is None or s == split]
     if not keep:
         raise ProblemError(f"split: no trajectory labelled {split!r} in the dataset")
     iz = dataset.output_names.index(fc.zone_output)
-    isup, ifan = (0, 1) if powers else (dataset.input_names.index(fc.supply_input), dataset.input_names.index(fc.fan_input))
+    if powers:
+        isup, ifan = 0, 1
+    else:
+        isup, ifan = dataset.input_names.index(fc.supply_input), dataset.input_names.index(fc.fan_input)
     idist = [dataset.disturbance_names.index(n) for n in dists]
     rows, target = [], []
     lag = max(p, q, r)
