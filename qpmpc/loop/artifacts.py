@@ -92,8 +92,10 @@ _KELVIN = 273.15
 
 
 def _kelvin_inputs(runs: list[RunResult]) -> list[bool]:
-    """Which inputs are temperatures in K (plotted in °C): the case spec's unit, or for a case that
-    is not registered here, values that all lie in [200, 400].
+    """Return which inputs are temperatures in K (plotted in °C).
+
+    They are read from the case spec's unit, or for a case that is not registered here, from values that all lie
+    in [200, 400].
     """
     ref = runs[0]
     try:
@@ -111,7 +113,7 @@ def _kelvin_inputs(runs: list[RunResult]) -> list[bool]:
 
 
 def plot_run(results: RunResult | list[RunResult], path: str | os.PathLike[str], *, zone: int = 0) -> Path:
-    """The control figure: zone temperature and comfort band, inputs, weather (PNG).
+    """Plot the control figure: zone temperature and comfort band, inputs, weather (PNG).
 
     Temperatures are drawn in °C: the zone temperature, its comfort band, the outdoor temperature
     and every input whose unit is K (set-points such as ``fcu_oveTSup_u``).

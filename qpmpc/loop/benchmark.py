@@ -30,12 +30,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.controller import MPCController
 from qpmpc.loop.artifacts import plot_run
 from qpmpc.loop.formulation import CaseFormulation
 from qpmpc.loop.pipeline import PlanningModel, build_controller, formulation_for
 from qpmpc.loop.runner import RunResult, run_baseline, run_closed_loop
+from qpmpc.plan import Plan
 from qpmpc.problem import ResolvedStep, StepData
 from qpmpc.sqp import Linearizable, SQPOptions, mpc_objective
 
@@ -73,10 +75,18 @@ class SideBySide:
             self.objectives[name] = []
             self.times[name] = []
 
-    def solve(self, data: StepData) -> Any:
+    def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> Plan:
+        """Run every planner on ``data``; return the driver's plan.
+
+        ``u_init`` is the iterative planners' initial plan (default: the driver's previous plan shifted by one
+        step); the QP planners do not use it.
+        """
         pb = self.problem
         st = ResolvedStep.from_data(pb, data)
-        warm = None if self._last is None else np.vstack([self._last[1:], self._last[-1:]])
+        if u_init is not None:
+            warm: NDArray[np.float64] | None = np.asarray(u_init, dtype=np.float64)
+        else:
+            warm = None if self._last is None else np.vstack([self._last[1:], self._last[-1:]])
         out = None
         for name, planner in self.planners.items():
             t0 = time.perf_counter()
@@ -96,6 +106,8 @@ class SideBySide:
                 out = res
                 if res is None:
                     raise RuntimeError(f"driver {name} raised: {msg}")
+        if out is None:  # not reached: __post_init__ found the driver among the planners
+            raise RuntimeError(f"driver {self.driver!r}: expected one of the planners {list(self.planners)}")
         if out.status.has_solution:
             self._last = np.asarray(out.u)
         return out
@@ -201,7 +213,7 @@ def speedup_min(results: Sequence[dict[str, Any]]) -> float:
     """Smallest ratio, over cases and models, of a paper solver's median side-by-side step time to one of ours."""
     ratios = []
     for r in results:
-        for kind, shares in r["side_by_side"].items():
+        for shares in r["side_by_side"].values():
             for ours in (p for p in shares if p not in PAPER):
                 for paper in PAPER:
                     if paper in shares:

@@ -22,8 +22,8 @@ price is held out, ``benchmarks/results/scoreboard_bestest_air.md``):
   scenarios).
 
 Tuning record (tuning scenarios only): comfort margin 0.03 / 0.05 / 0.08 K, estimator noise
-ratio 0.1 / 0.3, lags (3, 3, 3) / (4, 4, 4), horizon 10 / 20, with and without ``HGloHor``. One structural fix was found by
-diagnosing a held-out row (``typical_heat_day``, highly dynamic price, 33 steps heating and
+ratio 0.1 / 0.3, lags (3, 3, 3) / (4, 4, 4), horizon 10 / 20, with and without ``HGloHor``. One structural fix
+was found by diagnosing a held-out row (``typical_heat_day``, highly dynamic price, 33 steps heating and
 cooling at once to "earn" from negative electricity prices): the formulation floors prices at
 0 with a fan-coil (:class:`~qpmpc.loop.formulation.CaseFormulation`); no parameter was changed
 for it.
@@ -75,7 +75,8 @@ class ControlConfig:
     planner: str = "qp-clarabel"
     horizon: int = 10
     step_s: float = 900.0
-    disturbances: tuple[str, ...] | None = ("TDryBul", "HDirNor", "HDifHor", "InternalGainsRad[1]", "InternalGainsCon[1]")
+    disturbances: tuple[str, ...] | None = ("TDryBul", "HDirNor", "HDifHor", "InternalGainsRad[1]",
+                                            "InternalGainsCon[1]")
     n_trajectories: int = 20
     n_steps: int = 400
     data_seed: int = 0
@@ -91,8 +92,9 @@ DEFAULT_CONFIG = ControlConfig()
 
 @dataclass(eq=False)
 class DefaultController:
-    """What :func:`build_default` returns: pass ``formulation``, ``controller`` and
-    ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`.
+    """What :func:`build_default` returns.
+
+    Pass ``formulation``, ``controller`` and ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`.
     """
 
     formulation: CaseFormulation

@@ -50,7 +50,7 @@ class PlanningModel(Protocol):
 
 def formulation_for(model: PlanningModel, case: str, *, horizon: int = 10, step_s: float = 900.0,
                     electricity_price: str = "constant", weights: Weights | None = None) -> CaseFormulation:
-    """The case's formulation in the model's signal order, holding its fixed inputs.
+    """Return the case's formulation in the model's signal order, holding its fixed inputs.
 
     Parameters
     ----------
@@ -79,7 +79,7 @@ def formulation_for(model: PlanningModel, case: str, *, horizon: int = 10, step_
 def build_controller(planner: str, formulation: CaseFormulation, model: PlanningModel, *,
                      options: SolverOptions | None = None, sqp: SQPOptions | None = None,
                      baseline_options: Any = None) -> MPCController:
-    """An :class:`MPCController` running ``planner`` on ``model`` for ``formulation``.
+    """Build an :class:`MPCController` running ``planner`` on ``model`` for ``formulation``.
 
     Parameters
     ----------

@@ -24,16 +24,19 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from qpmpc.arx import ARXModel
+from qpmpc.errors import ProblemError
 from qpmpc.prediction import Prediction
 
 __all__ = ["ScaledModel", "scale_arx"]
 
 
 def scale_arx(model: ARXModel, s: NDArray[np.float64]) -> ARXModel:
-    """The ARX model of ``y' = s ⊙ y`` (LTI or LTV)."""
+    """Return the ARX model of ``y' = s ⊙ y`` (LTI or LTV)."""
+    if model.e is None:  # not reached: ARXModel.__post_init__ fills ``e`` with zeros
+        raise ProblemError("model.e: expected the validated offset array of an ARXModel, got None")
     ratio = s[:, None] / s[None, :]
     return ARXModel(model.A * ratio, model.B * s[:, None], model.C * s[:, None], model.e * s)
 
@@ -52,10 +55,12 @@ class ScaledModel:
         if hasattr(inner, "rollout_vjp"):
             self.rollout_vjp = self._rollout_vjp
 
-    def rollout(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+    def rollout(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                u: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
         return self.inner.rollout(y_past / self.scale, u_past, d_past, u, d) * self.scale
 
-    def linearize(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+    def linearize(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                  u: NDArray[np.float64], d: NDArray[np.float64]) -> ARXModel | Prediction:
         lin = self.inner.linearize(y_past / self.scale, u_past, d_past, u, d)
         if isinstance(lin, Prediction):
             N = lin.psi.shape[0]
@@ -63,7 +68,8 @@ class ScaledModel:
             return Prediction(lin.G * rows[:, None], lin.psi * self.scale)
         return scale_arx(lin, self.scale)
 
-    def _rollout_vjp(self, y_past, u_past, d_past, u, d, gy):  # type: ignore[no-untyped-def]
+    def _rollout_vjp(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                     u: NDArray[np.float64], d: NDArray[np.float64], gy: ArrayLike) -> NDArray[np.float64]:
         return self.inner.rollout_vjp(y_past / self.scale, u_past, d_past, u, d, np.asarray(gy) * self.scale)
 
     def arx_skeleton(self) -> ARXModel:
