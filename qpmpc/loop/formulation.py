@@ -63,7 +63,8 @@ _J_PER_KWH = 3.6e6
 
 
 def _positive(name: str, v: object, allow_zero: bool = True) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0
+            or (v == 0 and not allow_zero)):
         want = "a non-negative" if allow_zero else "a positive"
         raise ProblemError(f"{name}: expected {want} finite number, got {v!r}")
     return float(v)
@@ -190,8 +191,9 @@ class CaseFormulation:
 
     @property
     def forecast_points(self) -> tuple[str, ...]:
-        """Every forecast point one step needs (disturbances, bounds, prices), without repeats;
-        the clock signals are not among them (they are derived from the forecast's ``time``).
+        """Every forecast point one step needs (disturbances, bounds, prices), without repeats.
+
+        The clock signals are not among them (they are derived from the forecast's ``time``).
         """
         return self._points
 
@@ -218,13 +220,13 @@ class CaseFormulation:
 
     # ---------------------------------------------------------------------------- problem
     def scaled(self, model: Any) -> Any:
-        """A nonlinear (:class:`~qpmpc.sqp.Linearizable`) model in the problem's output units."""
+        """Wrap a nonlinear (:class:`~qpmpc.sqp.Linearizable`) model in the problem's output units."""
         from qpmpc.loop.scaling import ScaledModel
 
         return ScaledModel(model, self.output_scale)
 
     def problem(self, model: ARXModel, *, dense_coefficients: bool | None = None) -> MPCProblem:
-        """The :class:`~qpmpc.MPCProblem` with the physical ``model`` (sizes must match).
+        """Build the :class:`~qpmpc.MPCProblem` with the physical ``model`` (sizes must match).
 
         The model is rescaled to the problem's output units (:attr:`output_scale`). Default
         costs and bounds are placeholders of the right finiteness; each step's
@@ -234,7 +236,8 @@ class CaseFormulation:
             raise ProblemError(f"model: expected a qpmpc.ARXModel, got {type(model).__name__}")
         want = (self.ny, self.nu, self.nd)
         if (model.ny, model.nu, model.nd) != want:
-            raise ProblemError(f"model: expected (ny, nu, nd) = {want} of the formulation, got {(model.ny, model.nu, model.nd)}")
+            raise ProblemError(
+                f"model: expected (ny, nu, nd) = {want} of the formulation, got {(model.ny, model.nu, model.nd)}")
         from qpmpc.loop.scaling import scale_arx
 
         N = self.horizon
@@ -250,20 +253,25 @@ class CaseFormulation:
 
     def _default_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Fresh copies of the per-step default bounds and weights (callers write into them)."""
-        return tuple(a.copy() for a in self._defaults)  # type: ignore[return-value]
+        lo, hi, gamma = self._defaults
+        return lo.copy(), hi.copy(), gamma.copy()
 
     @cached_property
     def _defaults(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         N = self.horizon
         sc = [self.output_scale[s.index] for s in self.soft]
-        lo = np.array([-np.inf if s.lower is None else (s.lower * c if isinstance(s.lower, float) else 0.0) for s, c in zip(self.soft, sc)])
-        hi = np.array([np.inf if s.upper is None else (s.upper * c if isinstance(s.upper, float) else 1.0) for s, c in zip(self.soft, sc)])
-        gamma = np.array([self.weights.comfort if s.kind == "comfort" else self.weights.output_bounds for s in self.soft])
+        lo = np.array([-np.inf if s.lower is None else (s.lower * c if isinstance(s.lower, float) else 0.0)
+                       for s, c in zip(self.soft, sc)])
+        hi = np.array([np.inf if s.upper is None else (s.upper * c if isinstance(s.upper, float) else 1.0)
+                       for s, c in zip(self.soft, sc)])
+        gamma = np.array([self.weights.comfort if s.kind == "comfort" else self.weights.output_bounds
+                          for s in self.soft])
         return np.tile(lo, (N, 1)), np.tile(hi, (N, 1)), np.tile(gamma, (N, 1))
 
     # ------------------------------------------------------------------------------- step
-    def disturbance_forecast(self, forecast: Mapping[str, Sequence[float]], steps: int | None = None) -> NDArray[np.float64]:
-        r"""``(steps, nd)`` disturbances ``d[0..steps-1]`` (default ``N``) from one forecast.
+    def disturbance_forecast(self, forecast: Mapping[str, ArrayLike], steps: int | None = None
+                             ) -> NDArray[np.float64]:
+        r"""Return the ``(steps, nd)`` disturbances ``d[0..steps-1]`` (default ``N``) from one forecast.
 
         Forecast points are taken as given (``forecast[name][:steps]``); the clock signals
         (:attr:`clock_disturbances`) are computed from ``forecast["time"]``, the absolute
@@ -278,9 +286,9 @@ class CaseFormulation:
         names = dict.fromkeys([d for d in self.disturbances if d not in clock] + (["time"] if clock else []))
         return self._disturbance_rows(self._forecast_rows(forecast, names, int(n)), int(n))
 
-    def _forecast_rows(self, forecast: Mapping[str, Sequence[float]], names: Iterable[str], n: int
+    def _forecast_rows(self, forecast: Mapping[str, ArrayLike], names: Iterable[str], n: int
                        ) -> dict[str, NDArray[np.float64]]:
-        """The first ``n`` values of each forecast point ``names``, checked (present, 1-D, long enough)."""
+        """Return the first ``n`` values of each forecast point ``names``, checked (present, 1-D, long enough)."""
         rows: dict[str, NDArray[np.float64]] = {}
         for name in names:
             if name not in forecast:
@@ -289,7 +297,8 @@ class CaseFormulation:
                 raise ProblemError(f"forecast: expected point {name!r}{why}, got keys {sorted(forecast)[:8]}…")
             v = np.asarray(forecast[name], dtype=np.float64)
             if v.ndim != 1 or v.size < n:
-                raise ProblemError(f"forecast[{name!r}]: expected at least {n} values (horizon N·Δt at interval Δt), got shape {v.shape}")
+                raise ProblemError(f"forecast[{name!r}]: expected at least {n} values (horizon N·Δt at interval Δt), "
+                                   f"got shape {v.shape}")
             rows[name] = v[:n]
         return rows
 
@@ -311,7 +320,7 @@ class CaseFormulation:
         return out
 
     def step_data(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike,
-                  forecast: Mapping[str, Sequence[float]], comfort_offset: ArrayLike | None = None) -> StepData:
+                  forecast: Mapping[str, ArrayLike], comfort_offset: ArrayLike | None = None) -> StepData:
         """Step data from the histories and one forecast of :attr:`forecast_points`.
 
         ``forecast[name]`` holds ``N+1`` values at ``now, now+Δt, …, now+NΔt`` (BOPTEST's
@@ -368,7 +377,8 @@ class CaseFormulation:
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
         u_max = None
         if self.fan_coil is not None:
-            tz = float(np.asarray(y_past, dtype=np.float64).reshape(-1, self.ny)[-1, self.outputs.index(self.fan_coil.zone_output)])
+            iz = self.outputs.index(self.fan_coil.zone_output)
+            tz = float(np.asarray(y_past, dtype=np.float64).reshape(-1, self.ny)[-1, iz])
             if math.isfinite(tz):
                 u_max = np.tile(np.minimum(self.fan_coil.capacity_kw(tz), self.u_max), (N, 1))
         return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
@@ -376,9 +386,10 @@ class CaseFormulation:
 
     def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
                       ) -> NDArray[np.float64]:
-        """``(nu_case,)`` BOPTEST values of the planned input ``u`` (:attr:`case_inputs` order): ``u`` itself,
-        or with a :attr:`fan_coil` the supply temperature and fan signals delivering it between the
-        measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units).
+        """Return the ``(nu_case,)`` BOPTEST values of the planned input ``u`` (:attr:`case_inputs` order).
+
+        They are ``u`` itself, or with a :attr:`fan_coil` the supply temperature and fan signals delivering it
+        between the measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units).
         """
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         if uu.shape != (self.nu,) or not np.isfinite(uu).all():
@@ -397,8 +408,9 @@ class CaseFormulation:
 
     @property
     def case_inputs(self) -> tuple[str, ...]:
-        """The BOPTEST ``_u`` signals the plan drives: :attr:`inputs`, or the fan-coil's supply
-        temperature and fan signals.
+        """The BOPTEST ``_u`` signals the plan drives.
+
+        They are :attr:`inputs`, or the fan-coil's supply temperature and fan signals.
         """
         if self.fan_coil is None:
             return self.inputs
@@ -406,8 +418,10 @@ class CaseFormulation:
 
     def inputs_from_signals(self, signals: ArrayLike, y_now: ArrayLike, y_next: ArrayLike | None = None
                             ) -> NDArray[np.float64]:
-        """The planned-input values equivalent to applied BOPTEST ``signals`` (:attr:`case_inputs`
-        order; e.g. the case's own controller's), from the zone temperatures at both ends of the step.
+        """Return the planned-input values equivalent to applied BOPTEST ``signals``.
+
+        ``signals`` are in :attr:`case_inputs` order (e.g. the case's own controller's); the zone temperatures at
+        both ends of the step convert them.
         """
         sig = np.asarray(signals, dtype=np.float64).reshape(-1)
         if self.fan_coil is None:
@@ -420,8 +434,10 @@ class CaseFormulation:
 
     def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
                         ) -> dict[str, float]:
-        """``/advance`` body overriding every MPC input with ``u`` (through :meth:`input_signals`,
-        which needs ``y_now`` with a fan-coil) and every fixed input with its value (``_activate = 1``).
+        """Return the ``/advance`` body overriding every MPC input with ``u`` and every fixed input with its value.
+
+        The inputs go through :meth:`input_signals` (which needs ``y_now`` with a fan-coil); each override sets
+        ``_activate = 1``.
         """
         sig = self.input_signals(u, y_now, y_next)
         out: dict[str, float] = {}
@@ -511,7 +527,8 @@ def formulate(
     else:
         us = tuple(spec.control_inputs if inputs is None else inputs)
         in_pool = spec.inputs
-    for label, names, pool, what in (("outputs", ys, spec.measurements, "measurements"), ("inputs", us, in_pool, "inputs"),
+    for label, names, pool, what in (("outputs", ys, spec.measurements, "measurements"),
+                                     ("inputs", us, in_pool, "inputs"),
                                      ("disturbances", ds, disturbance_points(spec),
                                       f"forecast points or clock signals {list(CLOCK_SIGNALS)}")):
         bad = [n for n in names if n not in pool]
@@ -530,8 +547,8 @@ def formulate(
             point = spec.price_point(source, electricity_price)
         except ValueError as exc:
             raise ProblemError(str(exc)) from None
-        for s in sigs:
-            price_of[s] = point
+        for sig in sigs:
+            price_of[sig] = point
     soft: list[SoftBound] = []
     for c in spec.comfort:
         soft.append(SoftBound(c.measurement, ys.index(c.measurement), "comfort", c.lower_bound, c.upper_bound))
@@ -565,7 +582,8 @@ def formulate(
         lo, hi = spec.inputs[name].minimum, spec.inputs[name].maximum
         v = float(value)
         if not (math.isfinite(v) and lo <= v <= hi):
-            raise ProblemError(f"fixed_inputs: expected {name} in [{lo}, {hi}] ({spec.inputs[name].unit}), got {value!r}")
+            raise ProblemError(
+                f"fixed_inputs: expected {name} in [{lo}, {hi}] ({spec.inputs[name].unit}), got {value!r}")
         fixed.append((name, v))
     scale = np.ones(len(ys))
     scale[list(power_idx)] = 1e-3  # W -> kW
