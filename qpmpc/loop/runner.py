@@ -22,6 +22,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -119,9 +120,10 @@ class _History:
         self.step_s = step_s
 
     def _repeat(self, d0: NDArray[np.float64], n: int, t_last_s: float) -> NDArray[np.float64]:
-        """``n`` rows of ``d0`` standing for the steps that start at ``t_last_s - (n-1..0) step_s``
-        (oldest first): the first-step stand-in for unknown past disturbances, except the clock
-        columns, whose past values are known exactly.
+        """Return ``n`` rows of ``d0`` standing for the steps that start at ``t_last_s - (n-1..0) step_s``.
+
+        Rows are oldest first: the first-step stand-in for unknown past disturbances, except the clock columns,
+        whose past values are known exactly.
         """
         rows = np.tile(d0, (n, 1))
         if self.clock_idx:
@@ -181,11 +183,13 @@ def _start(emulator: Any, formulation: CaseFormulation, time_period: str | None,
         payload = emulator.set_scenario(scenario)
         state = payload.get("time_period") if isinstance(payload, Mapping) else None
         if not isinstance(state, Mapping):
-            raise RuntimeError(f"set_scenario: expected the initial measurements in payload['time_period'], got {type(state).__name__}")
+            raise RuntimeError("set_scenario: expected the initial measurements in payload['time_period'], "
+                               f"got {type(state).__name__}")
     else:
         emulator.set_scenario(scenario)
         if start_time_s is None:
-            raise ProblemError("start_time_s: expected a start time (s of the year) when no time_period is given, got None")
+            raise ProblemError(
+                "start_time_s: expected a start time (s of the year) when no time_period is given, got None")
         state = emulator.initialize(float(start_time_s), float(warmup_s))
         scenario["start_time_s"], scenario["warmup_s"] = float(start_time_s), float(warmup_s)
     return dict(state), scenario
@@ -282,11 +286,12 @@ def run_closed_loop(
         from qpmpc.estimation import OffsetEstimator
 
         if not isinstance(estimator, OffsetEstimator):
-            raise ProblemError(f"estimator: expected a qpmpc.estimation.OffsetEstimator, got {type(estimator).__name__}")
+            raise ProblemError(
+                f"estimator: expected a qpmpc.estimation.OffsetEstimator, got {type(estimator).__name__}")
         em = estimator.model
         if (em.ny, em.nu, em.nd) != (f.ny, f.nu, f.nd) or (em.p, em.q, em.r) != (p, q, r):
-            raise ProblemError(f"estimator: expected a model with (ny, nu, nd) = {(f.ny, f.nu, f.nd)} and lags {(p, q, r)}, "
-                               f"got {(em.ny, em.nu, em.nd)} and {(em.p, em.q, em.r)}")
+            raise ProblemError(f"estimator: expected a model with (ny, nu, nd) = {(f.ny, f.nu, f.nd)} and lags "
+                               f"{(p, q, r)}, got {(em.ny, em.nu, em.nd)} and {(em.p, em.q, em.r)}")
         if offset_gain > 0:
             raise ProblemError("offset_gain: expected 0 with an estimator (the estimator replaces the filtered shift)")
     t_wall = time.perf_counter()
@@ -295,9 +300,9 @@ def run_closed_loop(
     state, scen = _start(emulator, f, time_period, start_time_s, warmup_s, scenario or {})
     end = getattr(emulator, "end_time", None)
     if steps is None:
-        if time_period is None and (end is None or not math.isfinite(end)):
-            raise ProblemError("steps: expected a number of steps for a run without a time_period, got None")
-        if time_period is not None and (end is None or not math.isfinite(end)):
+        if end is None or not math.isfinite(end):
+            if time_period is None:
+                raise ProblemError("steps: expected a number of steps for a run without a time_period, got None")
             end = float(state["time"]) + 14 * 86400.0
         steps = int(round((float(end) - float(state["time"])) / f.step_s))
     y0 = _measure(state, f.outputs)
@@ -317,7 +322,7 @@ def run_closed_loop(
     rec_p: list[NDArray[np.float64]] = []
     reports: list[StepReport] = []
     points = list(f.forecast_points) + [n for n in _PLOT_POINTS if n not in f.forecast_points]
-    clock = bool(f.clock_disturbances)
+    has_clock = bool(f.clock_disturbances)
     last_fc: dict[str, NDArray[np.float64]] | None = None
     comfort_idx = list(f.comfort_indices)
     bias = np.zeros(len(comfort_idx))
@@ -341,7 +346,7 @@ def run_closed_loop(
                 fc_raw = _retry(lambda: emulator.get_forecast(points, f.forecast_horizon_s, f.step_s), faults,
                                 "forecast_connection_error", retries, retry_wait_s)
                 fc = {k: np.asarray(v, dtype=np.float64) for k, v in fc_raw.items()}
-                if clock and "time" not in fc:
+                if has_clock and "time" not in fc:
                     fc["time"] = rec_t[-1] + f.step_s * np.arange(f.horizon + 1)
             except OSError as exc:
                 if last_fc is None:
@@ -349,7 +354,8 @@ def run_closed_loop(
                 faults["forecast_reused"] += 1
                 messages.append(f"step {t}: forecast lost ({exc}); previous forecast shifted")
                 # values repeat the last one; the time axis moves on (the clock signals stay exact)
-                fc = {k: np.concatenate([v[1:], v[-1:] + f.step_s if k == "time" else v[-1:]]) for k, v in last_fc.items()}
+                fc = {k: np.concatenate([v[1:], v[-1:] + f.step_s if k == "time" else v[-1:]])
+                      for k, v in last_fc.items()}
             last_fc = fc
             try:
                 d0 = f.disturbance_forecast(fc, steps=1)[0] if f.nd else np.zeros(0)
@@ -359,8 +365,10 @@ def run_closed_loop(
                 messages.append(f"step {t}: {exc}")
                 bad_fc = exc
                 d0 = hist.d[-1].copy() if hist.d else np.full(f.nd, np.nan)
-            rec_lo.append(np.array([fc[s.lower][0] if isinstance(s.lower, str) else np.nan for s in comfort]) if nz else np.zeros(0))
-            rec_hi.append(np.array([fc[s.upper][0] if isinstance(s.upper, str) else np.nan for s in comfort]) if nz else np.zeros(0))
+            rec_lo.append(np.array([fc[s.lower][0] if isinstance(s.lower, str) else np.nan for s in comfort])
+                          if nz else np.zeros(0))
+            rec_hi.append(np.array([fc[s.upper][0] if isinstance(s.upper, str) else np.nan for s in comfort])
+                          if nz else np.zeros(0))
             rec_w.append(np.array([fc[n][0] if n in fc else np.nan for n in _PLOT_POINTS]))
             rec_p.append(np.array([fc[n][0] for n in f.price_points]))
             if controller is None:
@@ -381,12 +389,16 @@ def run_closed_loop(
                         messages.append(f"step {t}: {exc}")
                 rep = controller.step(data) if data is not None else controller.fallback("invalid forecast")
                 if rep.source != "solution":
-                    faults["solver_fallback" if data is not None and np.isfinite(y_now).all() else "data_fallback"] += 1
+                    solver_side = data is not None and np.isfinite(y_now).all()
+                    faults["solver_fallback" if solver_side else "data_fallback"] += 1
                     if rep.message:
                         messages.append(f"step {t}: {rep.source}: {rep.message}")
                 predicted = None if rep.y_next is None else rep.y_next / f.output_scale
                 try:
-                    payload = f.release_payload() if rep.source == "safe" else f.advance_payload(rep.u, y_now, predicted)
+                    if rep.source == "safe":
+                        payload = f.release_payload()
+                    else:
+                        payload = f.advance_payload(rep.u, y_now, predicted)
                 except ProblemError as exc:  # e.g. no zone temperature to map the powers with
                     faults["data_fallback"] += 1
                     messages.append(f"step {t}: {exc}")
@@ -395,7 +407,8 @@ def run_closed_loop(
                     payload = f.release_payload()
                 u_applied = rep.u
             try:
-                state = _retry(lambda: emulator.advance(payload), faults, "advance_connection_error", retries, retry_wait_s)
+                state = _retry(partial(emulator.advance, payload), faults, "advance_connection_error", retries,
+                               retry_wait_s)
             except OSError as exc:
                 messages.append(f"step {t}: advance failed after {retries} retries ({exc}); run ended")
                 completed = False

@@ -39,7 +39,8 @@ __all__ = ["PRICES", "TUNED", "run_scoreboard", "score_row", "summary_line", "wr
 PRICES = ("constant", "dynamic", "highly_dynamic")
 #: The only scenario × price combinations tuned on.
 TUNED = (("peak_heat_day", "dynamic"), ("typical_cool_day", "dynamic"))
-_KPI_ORDER = ("cost_tot", "tdis_tot", "ener_tot", "idis_tot", "emis_tot", "pele_tot", "pgas_tot", "pdih_tot", "time_rat")
+_KPI_ORDER = ("cost_tot", "tdis_tot", "ener_tot", "idis_tot", "emis_tot", "pele_tot", "pgas_tot", "pdih_tot",
+              "time_rat")
 
 
 def _scenarios(case: str) -> tuple[str, ...]:
@@ -79,14 +80,18 @@ def score_row(case: str, scenario: str, price: str, mpc: Any, base: Any, *, labe
 
 
 def summary_line(rows: Sequence[dict[str, Any]]) -> str:
-    """``kpi_dominated=<k>/<n> cost_ratio_mean=<x> tdis_ratio_mean=<y>`` over the rows without forecast
-    uncertainty (over all rows when every one has it).
+    """Return ``kpi_dominated=<k>/<n> cost_ratio_mean=<x> tdis_ratio_mean=<y>``.
+
+    The statistics are over the rows without forecast uncertainty (over all rows when every one has it).
     """
     main_rows = [r for r in rows if not r.get("uncertainty")] or list(rows)
     k = sum(1 for r in main_rows if r["dominates"])
     cr = [r["cost_ratio"] for r in main_rows if math.isfinite(r["cost_ratio"])]
     tr = [r["tdis_ratio"] for r in main_rows if math.isfinite(r["tdis_ratio"])]
-    mean = lambda v: sum(v) / len(v) if v else math.nan  # noqa: E731
+
+    def mean(v: list[float]) -> float:
+        return sum(v) / len(v) if v else math.nan
+
     return f"kpi_dominated={k}/{len(main_rows)} cost_ratio_mean={mean(cr):.4f} tdis_ratio_mean={mean(tr):.4f}"
 
 
@@ -94,8 +99,9 @@ def run_scoreboard(dataset: Any, case: str = "bestest_air", *, config: Any = Non
                    scenarios: Sequence[str] | None = None, prices: Sequence[str] = PRICES, days: float | None = None,
                    uncertainty: str | None = None, seeds: Sequence[int] = (), progress: bool = True
                    ) -> list[dict[str, Any]]:
-    """Run the configuration and the baseline on every scenario × price; returns the rows
-    (:func:`score_row`).
+    """Run the configuration and the baseline on every scenario × price.
+
+    Returns the rows (:func:`score_row`).
 
     ``dataset`` is the configuration's excitation data (``surrogates.control_data.power_dataset``,
     which ``qpmpc bench kpis`` passes); ``days`` shortens every run (default: the 14-day test).
@@ -110,7 +116,8 @@ def run_scoreboard(dataset: Any, case: str = "bestest_air", *, config: Any = Non
     rows: list[dict[str, Any]] = []
     jobs: list[tuple[str, str, dict[str, Any]]] = [(sc, pr, {}) for sc in periods for pr in prices]
     if uncertainty:
-        jobs += [(sc, "dynamic", {"temperature_uncertainty": uncertainty, "solar_uncertainty": uncertainty, "seed": int(s)})
+        jobs += [(sc, "dynamic",
+                  {"temperature_uncertainty": uncertainty, "solar_uncertainty": uncertainty, "seed": int(s)})
                  for sc in periods for s in seeds]
     for sc, pr, unc in jobs:
         t0 = time.perf_counter()
@@ -122,7 +129,8 @@ def run_scoreboard(dataset: Any, case: str = "bestest_air", *, config: Any = Non
         row = score_row(case, sc, pr, mpc, base, label=cfg.label, extra=extra)
         rows.append(row)
         if progress:
-            print(f"[scoreboard] {case} {sc} {pr}{' ' + extra['uncertainty'] if extra else ''}: cost x{row['cost_ratio']:.3f} "
+            label = f"{case} {sc} {pr}{' ' + extra['uncertainty'] if extra else ''}"
+            print(f"[scoreboard] {label}: cost x{row['cost_ratio']:.3f} "
                   f"tdis x{row['tdis_ratio']:.3f} fallbacks {row['fallbacks']} ({time.perf_counter() - t0:.0f} s)",
                   file=sys.stderr)
     return rows
@@ -137,9 +145,10 @@ def _fmt(v: Any, spec: str = ".4g") -> str:
 
 
 def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command: str) -> dict[str, Path]:
-    """``scoreboard_<case>.csv``, ``.md`` and ``.png`` in ``out``; returns their paths."""
+    """Write ``scoreboard_<case>.csv``, ``.md`` and ``.png`` in ``out``; return their paths."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"csv": out / f"scoreboard_{case}.csv", "md": out / f"scoreboard_{case}.md", "png": out / f"scoreboard_{case}.png"}
+    paths = {"csv": out / f"scoreboard_{case}.csv", "md": out / f"scoreboard_{case}.md",
+             "png": out / f"scoreboard_{case}.png"}
     keys: list[str] = []
     for r in rows:
         keys += [k for k in r if k not in keys]
@@ -162,10 +171,14 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
              head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         sc = r["scenario"] + (f" ({r['uncertainty']})" if r.get("uncertainty") else "")
-        lines.append(f"| {sc} | {r['price']} | {r['set']} | {_fmt(r.get('mpc_cost_tot'))} | {_fmt(r.get('base_cost_tot'))} "
-                     f"| {_fmt(r['cost_ratio'], '.3f')} | {_fmt(r.get('mpc_tdis_tot'))} | {_fmt(r.get('base_tdis_tot'))} "
-                     f"| {_fmt(r['tdis_ratio'], '.3f')} | {_fmt(r['ener_ratio'], '.3f')} | {_fmt(r.get('mpc_idis_tot'))} "
-                     f"| {_fmt(r.get('base_idis_tot'))} | {_fmt(r['step_median_ms'], '.2f')} / {_fmt(r['step_p90_ms'], '.2f')} "
+        lines.append(f"| {sc} | {r['price']} | {r['set']} | {_fmt(r.get('mpc_cost_tot'))} "
+                     f"| {_fmt(r.get('base_cost_tot'))} "
+                     f"| {_fmt(r['cost_ratio'], '.3f')} | {_fmt(r.get('mpc_tdis_tot'))} "
+                     f"| {_fmt(r.get('base_tdis_tot'))} "
+                     f"| {_fmt(r['tdis_ratio'], '.3f')} | {_fmt(r['ener_ratio'], '.3f')} "
+                     f"| {_fmt(r.get('mpc_idis_tot'))} "
+                     f"| {_fmt(r.get('base_idis_tot'))} | {_fmt(r['step_median_ms'], '.2f')} "
+                     f"/ {_fmt(r['step_p90_ms'], '.2f')} "
                      f"| {r['fallbacks']} ({_fmt(r['fallback_pct'], '.1f')} %) | {_fmt(r['dominates'])} |")
     lines += ["", "```", summary_line(rows), "```", ""]
     paths["md"].write_text("\n".join(lines))
@@ -178,7 +191,8 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
         fig, ax = plt.subplots(figsize=(6.4, 4.8))
         for r in rows:
             marker = "o" if r["set"] == "tuned" else ("^" if r.get("uncertainty") else "s")
-            color = {"constant": "tab:blue", "dynamic": "tab:orange", "highly_dynamic": "tab:green"}.get(r["price"], "k")
+            colors = {"constant": "tab:blue", "dynamic": "tab:orange", "highly_dynamic": "tab:green"}
+            color = colors.get(r["price"], "k")
             ax.scatter(r["tdis_ratio"], r["cost_ratio"], marker=marker, color=color,
                        edgecolors="k" if r["set"] == "tuned" else "none", s=50)
             ax.annotate(r["scenario"].replace("_day", ""), (r["tdis_ratio"], r["cost_ratio"]), fontsize=6,
@@ -187,8 +201,8 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
         ax.axvline(1.0, color="grey", lw=0.8)
         ax.set_xlabel("thermal discomfort / baseline")
         ax.set_ylabel("cost / baseline")
-        ax.set_title(f"{case}: MPC vs baseline (o tuned, s held out; blue constant, orange dynamic, green highly dynamic)",
-                     fontsize=7)
+        ax.set_title(f"{case}: MPC vs baseline (o tuned, s held out; blue constant, orange dynamic, "
+                     "green highly dynamic)", fontsize=7)
         fig.tight_layout()
         fig.savefig(paths["png"], dpi=120)
         plt.close(fig)
