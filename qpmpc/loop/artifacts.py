@@ -73,7 +73,10 @@ def load_run(folder: str | os.PathLike[str]) -> RunResult:
     _, steps = _read_csv(d / "steps.csv")
     _, traj = _read_csv(d / "trajectories.csv")
     nu, ny, nz = len(meta["inputs"]), len(meta["outputs"]), len(meta["comfort_outputs"])
-    f = lambda s: float(s) if s != "" else math.nan  # noqa: E731
+
+    def f(s: str) -> float:
+        return float(s) if s != "" else math.nan
+
     S = np.array([[f(x) for x in r[3:]] for r in steps]).reshape(len(steps), -1) if steps else np.zeros((0, 7 + nu))
     Tr = np.array([[f(x) for x in r] for r in traj])
     summ = meta.get("summary", {})

@@ -141,8 +141,11 @@ class _History:
         self.u.append(u.copy())
         if self.d is not None:
             if not self.d:  # first step: fill with the first forecast (none yet after a bad one)
+                n = self.d.maxlen
+                if n is None:  # not reached: __init__ bounds the deque at r - 1
+                    raise RuntimeError("_History.d: expected a deque bounded at r - 1, got an unbounded one")
                 if np.isfinite(d0).all():
-                    self.d.extend(list(self._repeat(d0, self.d.maxlen, t0_s)))  # type: ignore[arg-type]
+                    self.d.extend(list(self._repeat(d0, n, t0_s)))
             else:
                 self.d.append(d0.copy())
 
