@@ -64,8 +64,11 @@ def run(size: str, steps: int) -> list[dict[str, object]]:
                "certificate_share_pct": 100.0 * float(np.median(t_cert)) / med_off,
                "inaccurate_steps": inacc}
         rows.append(row)
-        print(f"  {size} {label:24s} step {row['step_median_ms']:.3f} ms  certificate {row['certificate_median_us']:.1f} µs"
-              f" ({row['certificate_share_pct']:.1f} %)  inaccurate {inacc}", file=sys.stderr)
+        print(
+            f"  {size} {label:24s} step {row['step_median_ms']:.3f} ms  certificate {row['certificate_median_us']:.1f} µs"
+            f" ({row['certificate_share_pct']:.1f} %)  inaccurate {inacc}",
+            file=sys.stderr,
+        )
     return rows
 
 

@@ -118,8 +118,17 @@ def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[t
     """The timed MLP calls, each on its own predictor, each alternating between two plans."""
     alternating = _alternating(args)
     new = lambda der, dt="float64": SurrogatePredictor(s, dt, derivatives=der)
-    r, lt, ln, l32, st, sn, s32, vt, vn = (new("numpy"), new("torch"), new("numpy"), new("numpy", "float32"), new("torch"),
-                                           new("numpy"), new("numpy", "float32"), new("torch"), new("numpy"))
+    r, lt, ln, l32, st, sn, s32, vt, vn = (
+        new("numpy"),
+        new("torch"),
+        new("numpy"),
+        new("numpy", "float32"),
+        new("torch"),
+        new("numpy"),
+        new("numpy", "float32"),
+        new("torch"),
+        new("numpy"),
+    )
     out = {
         "rollout, numpy": alternating(lambda x: r.rollout(*x)),
         "linearize, torch vmap(jacrev) (before)": alternating(lambda x: lt.linearize(*x)),
@@ -223,10 +232,12 @@ def main() -> None:
         raise SystemExit(f"--kinds: expected a comma-separated subset of mlp,lstm, received {a.kinds!r}")
     torch.set_num_threads(1)
     p, q, r = lags
-    print(f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} (1 thread), "
-          f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each; lags {lags}; "
-          f"numpy GEMM (130 x 256) @ (256 x 256): {_gemm_rate(np.float64):.1f} GFLOP/s float64, "
-          f"{_gemm_rate(np.float32):.1f} GFLOP/s float32")
+    print(
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} (1 thread), "
+        f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each; lags {lags}; "
+        f"numpy GEMM (130 x 256) @ (256 x 256): {_gemm_rate(np.float64):.1f} GFLOP/s float64, "
+        f"{_gemm_rate(np.float32):.1f} GFLOP/s float32"
+    )
     print()
     print("| size | model | call | median (ms) | p90 (ms) | CPU median (ms) |")
     print("|---|---|---|---|---|---|")
@@ -244,7 +255,10 @@ def main() -> None:
             gy = rng.normal(size=(a.N, ny))
             calls = _calls(s, args, gy) if kind == "mlp" else _lstm_calls(s, args, gy)
             for label, (med, p90, cpu) in _time_all(calls, a.reps).items():
-                print(f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {label_kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |", flush=True)
+                print(
+                    f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {label_kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |",
+                    flush=True,
+                )
             acc.append((name, label_kind, _accuracy(s, args, gy)))
     print(f"\nLoad average {os.getloadavg()[0]:.2f} at the end.\n")
     print("| size | model | comparison | max deviation / largest entry, per block |")

@@ -100,7 +100,9 @@ def _finetune(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], tc: 
     """Continue training the saved model ``path`` (its config, normalisation and weights) with ``tc``."""
     m = load(path)
     if m.config.kind != kind or m.config.lags != tuple(lags):
-        raise SystemExit(f"--init: expected a {kind} {tuple(lags)} model, received {m.config.kind} {m.config.lags} ({path})")
+        raise SystemExit(
+            f"--init: expected a {kind} {tuple(lags)} model, received {m.config.kind} {m.config.lags} ({path})"
+        )
     for field, have, want in (("output_names", m.output_names_, ds.output_names),
                               ("input_names", m.input_names_, ds.input_names),
                               ("disturbance_names", m.disturbance_names_, ds.disturbance_names)):
@@ -108,7 +110,9 @@ def _finetune(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], tc: 
             raise SystemExit(f"--init: the model's {field} must equal the dataset's (same --time-of-day setting?): "
                              f"expected {tuple(want)}, received {tuple(have)} ({path})")
     if minmax_weights:  # weights from the loaded model's own output scale
-        tc = dataclasses.replace(tc, output_weights=tuple(float(v) for v in (m.normalizer_.y_scale / output_ranges(ds)) ** 2))
+        tc = dataclasses.replace(
+            tc, output_weights=tuple(float(v) for v in (m.normalizer_.y_scale / output_ranges(ds)) ** 2)
+        )
     dev = resolve_device(tc.device)
     module = m._check_fitted().to(dev)
     tr, va = ds.select("train"), ds.select("val")
@@ -139,7 +143,9 @@ def _scores(m: Surrogate, ds: TrajectoryDataset, stride: int,
     return res, res_mm, res_t, test
 
 
-def _train(ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argparse.Namespace) -> tuple[Surrogate, dict]:
+def _train(
+    ds: TrajectoryDataset, kind: str, lags: tuple[int, int, int], a: argparse.Namespace
+) -> tuple[Surrogate, dict]:
     H = {"linear": 1, "mlp": a.horizon_mlp, "lstm": a.horizon_lstm}[kind]
     tc = _train_config(ds, H, a)
     if a.delta == "all":
@@ -185,8 +191,12 @@ def generate(argv: list[str]) -> None:
     ap.add_argument("--warmup-days", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--extra-outputs", nargs="*", default=[], help="measurements recorded as more outputs")
-    ap.add_argument("--extra-disturbances", nargs="*", default=[],
-                    help="forecast points or clock signals recorded as more disturbances (e.g. TBlaSky solZen tod_sin tod_cos)")
+    ap.add_argument(
+        "--extra-disturbances",
+        nargs="*",
+        default=[],
+        help="forecast points or clock signals recorded as more disturbances (e.g. TBlaSky solZen tod_sin tod_cos)",
+    )
     ap.add_argument("--fixed-input", nargs="*", default=[], metavar="NAME=VALUE",
                     help="case inputs held constant on every step (e.g. hvac_oveAhu_yFan_u=0.6)")
     a = ap.parse_args(argv)
@@ -261,10 +271,13 @@ def ensembles(argv: list[str]) -> None:
     best = min(range(len(rows)), key=lambda i: rows[i]["mse_minmax"].get("val", np.inf))
 
     f = _f
-    lines = [f"**Ensembles on {ds.metadata.get('case')}: 40-step rollout MSE (x1e-5), min-max units "
-             f"(z: the members' z units), eval stride {a.stride}; bold: best on validation**", "",
-             "| members | hidden | z: Test | Train | Val | Test | Test, temperatures | Test by step 1 / 5 / 10 / 20 / 40 |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"**Ensembles on {ds.metadata.get('case')}: 40-step rollout MSE (x1e-5), min-max units "
+        f"(z: the members' z units), eval stride {a.stride}; bold: best on validation**",
+        "",
+        "| members | hidden | z: Test | Train | Val | Test | Test, temperatures | Test by step 1 / 5 / 10 / 20 / 40 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for i, r in enumerate(rows):
         mm = r["mse_minmax"]
         cells = [f(r["mse"].get("test")), f(mm.get("train")), f(mm.get("val")), f(mm.get("test")),
@@ -309,7 +322,9 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=1, help="stride of the 40-step evaluation windows")
     ap.add_argument("--delta", choices=("temperatures", "all", "none"), default="temperatures",
                     help="outputs predicted as increments: temperatures (unit K), all, or none")
-    ap.add_argument("--val-horizon", type=int, default=None, help="loss horizon of early stopping (default: the training one)")
+    ap.add_argument(
+        "--val-horizon", type=int, default=None, help="loss horizon of early stopping (default: the training one)"
+    )
     ap.add_argument("--lr-schedule", choices=("cosine", "step", "plateau"), default=None, help="learning-rate decay")
     ap.add_argument("--lr-min", type=float, default=0.0)
     ap.add_argument("--lr-step", type=int, default=10, help="period (step) / patience (plateau) of the decay, epochs")
@@ -359,15 +374,17 @@ def main() -> None:
         text = (format_table(rows, title + ", z-score units", first="(M_x, M_u, M_d)") + "\n\n"
                 + format_table(rows_mm, title + ", min-max units", first="(M_x, M_u, M_d)") + "\n\n"
                 + format_table(rows_t, title + ", min-max units, temperature outputs only", first="(M_x, M_u, M_d)"))
-    settings = (f"dataset {a.dataset}: {ds.n_trajectories} trajectories x {ds.n_steps} steps "
-                f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
-                f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "
-                f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
-                f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}, lr {a.lr} schedule {a.lr_schedule} "
-                f"(min {a.lr_min}, step {a.lr_step}, gamma {a.lr_gamma}), grad clip {a.grad_clip}, "
-                f"weight decay {a.weight_decay}, horizon warmup {a.horizon_warmup}, loss weights {a.weights}, "
-                f"init {a.init}, "
-                f"time-of-day disturbances {a.time_of_day}")
+    settings = (
+        f"dataset {a.dataset}: {ds.n_trajectories} trajectories x {ds.n_steps} steps "
+        f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
+        f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "
+        f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
+        f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}, lr {a.lr} schedule {a.lr_schedule} "
+        f"(min {a.lr_min}, step {a.lr_step}, gamma {a.lr_gamma}), grad clip {a.grad_clip}, "
+        f"weight decay {a.weight_decay}, horizon warmup {a.horizon_warmup}, loss weights {a.weights}, "
+        f"init {a.init}, "
+        f"time-of-day disturbances {a.time_of_day}"
+    )
     details = "\n".join(f"- {i['kind']} {tuple(i['lags'])}: {i['epochs_run']} epochs run (best {i['best_epoch'] + 1}), "
                         f"{i['s_per_epoch']:.1f} s/epoch, fit {i['fit_s']:.0f} s" for i in infos)
     block = f"{text}\n\nSettings: {settings}.\n\n{details}\n"
@@ -375,10 +392,22 @@ def main() -> None:
     if a.output:
         header = ["model", "z: Train", "z: Val", "z: Test", "min-max: Train", "min-max: Val", "min-max: Test",
                   "min-max test, temperatures", "epochs run (best)", "s/epoch"]
-        _append_output(a.output, header, [
-            [f"{i['kind']} {tuple(i['lags'])}", *(_f(i["mse"].get(k)) for k in ("train", "val", "test")),
-             *(_f(i["mse_minmax"].get(k)) for k in ("train", "val", "test")), _f(i["mse_minmax_temperatures"].get("test")),
-             f"{i['epochs_run']} ({i['best_epoch'] + 1})", f"{i['s_per_epoch']:.1f}"] for i in infos], block)
+        _append_output(
+            a.output,
+            header,
+            [
+                [
+                    f"{i['kind']} {tuple(i['lags'])}",
+                    *(_f(i["mse"].get(k)) for k in ("train", "val", "test")),
+                    *(_f(i["mse_minmax"].get(k)) for k in ("train", "val", "test")),
+                    _f(i["mse_minmax_temperatures"].get("test")),
+                    f"{i['epochs_run']} ({i['best_epoch'] + 1})",
+                    f"{i['s_per_epoch']:.1f}",
+                ]
+                for i in infos
+            ],
+            block,
+        )
 
 
 if __name__ == "__main__":

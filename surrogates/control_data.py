@@ -101,7 +101,9 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
                                  fc.fan_input: fan, fc.fan_input[:-2] + "_activate": 1.0})
             y[t + 1] = [state[n] for n in outs]
             # the power delivered over the step, from the applied signals and both zone temperatures
-            qd = float(fc.step_energy_kw(state.get(fc.supply_input, t_sup), state.get(fc.fan_input, fan), tz, y[t + 1, iz]))
+            qd = float(
+                fc.step_energy_kw(state.get(fc.supply_input, t_sup), state.get(fc.fan_input, fan), tz, y[t + 1, iz])
+            )
             u[t] = [max(qd, 0.0), max(-qd, 0.0)]
             times[t + 1] = state["time"]
         d, _ = _forecast_arrays(fcst, dists, [], times[:-1])

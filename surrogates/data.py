@@ -121,7 +121,9 @@ class TrajectoryDataset:
         d = _float_array("d", self.d, 3)
         for name, a in (("u", u), ("d", d)):
             if a.shape[:2] != (K, T1 - 1):
-                raise SurrogateError(f"{name}: expected shape ({K}, {T1 - 1}, n) to match y {y.shape}, received {a.shape}")
+                raise SurrogateError(
+                    f"{name}: expected shape ({K}, {T1 - 1}, n) to match y {y.shape}, received {a.shape}"
+                )
         t = _float_array("time_s", self.time_s, 2)
         if t.shape != (K, T1):
             raise SurrogateError(f"time_s: expected shape ({K}, {T1}), received {t.shape}")
@@ -134,7 +136,9 @@ class TrajectoryDataset:
                 raise SurrogateError(f"{name}: expected {n} names, received {len(tuple(names))}")
         extra = np.zeros((K, T1 - 1, 0)) if self.extra is None else _float_array("extra", self.extra, 3, allow_nan=True)
         if extra.shape[:2] != (K, T1 - 1) or extra.shape[2] != len(self.extra_names):
-            raise SurrogateError(f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}")
+            raise SurrogateError(
+                f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}"
+            )
         s = lambda k, v: object.__setattr__(self, k, v)
         s("y", y), s("u", u), s("d", d), s("time_s", t), s("split", split), s("extra", extra)
         s("output_names", tuple(self.output_names)), s("input_names", tuple(self.input_names))
@@ -163,7 +167,9 @@ class TrajectoryDataset:
                 raise SurrogateError(f"split: expected one of {_SPLITS}, received {s!r}")
         idx = np.array([i for i, s in enumerate(self.split) if s in wanted], dtype=int)
         if idx.size == 0:
-            raise SurrogateError(f"split: no trajectory labelled {wanted} in this dataset (labels: {sorted(set(self.split))})")
+            raise SurrogateError(
+                f"split: no trajectory labelled {wanted} in this dataset (labels: {sorted(set(self.split))})"
+            )
         return TrajectoryDataset(self.y[idx], self.u[idx], self.d[idx], self.time_s[idx],
                                  tuple(self.split[i] for i in idx), self.output_names, self.input_names,
                                  self.disturbance_names, self.units, self.extra[idx], self.extra_names, self.metadata)
@@ -184,7 +190,9 @@ class TrajectoryDataset:
         with np.load(Path(path), allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta.get("version") != DATASET_VERSION:
-                raise SurrogateError(f"version: expected dataset format {DATASET_VERSION}, received {meta.get('version')!r}")
+                raise SurrogateError(
+                    f"version: expected dataset format {DATASET_VERSION}, received {meta.get('version')!r}"
+                )
             return cls(z["y"], z["u"], z["d"], z["time_s"], tuple(meta["split"]), tuple(meta["output_names"]),
                        tuple(meta["input_names"]), tuple(meta["disturbance_names"]), meta["units"], z["extra"],
                        tuple(meta["extra_names"]), meta["metadata"])
@@ -333,7 +341,9 @@ class GenerationConfig:
             pairs = fixed.items() if isinstance(fixed, Mapping) else fixed
             items = sorted((str(n), float(v)) for n, v in pairs)
         except (TypeError, ValueError):
-            raise SurrogateError(f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}") from None
+            raise SurrogateError(
+                f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}"
+            ) from None
         names = [n for n, _ in items]
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
@@ -352,7 +362,9 @@ class GenerationConfig:
             raise SurrogateError(f"hold_steps: expected (min, max) with 1 <= min <= max, received {self.hold_steps!r}")
         ftr, fva = self.fractions
         if not (0 < ftr and 0 <= fva and ftr + fva <= 1):
-            raise SurrogateError(f"fractions: expected (train, val) with train > 0 and train + val <= 1, received {self.fractions!r}")
+            raise SurrogateError(
+                f"fractions: expected (train, val) with train > 0 and train + val <= 1, received {self.fractions!r}"
+            )
 
     def resolved(self) -> dict[str, Any]:
         """Plain dict with every default filled in from the case spec (validates signal names)."""
@@ -389,7 +401,9 @@ class GenerationConfig:
                 raise SurrogateError(f"fixed_inputs: {n!r} is also a random input; expected an input not in inputs")
             lo, hi = spec.inputs[n].minimum, spec.inputs[n].maximum
             if not (math.isfinite(v) and lo <= v <= hi):
-                raise SurrogateError(f"fixed_inputs: expected {n} in [{lo}, {hi}] ({spec.inputs[n].unit}), received {v!r}")
+                raise SurrogateError(
+                    f"fixed_inputs: expected {n} in [{lo}, {hi}] ({spec.inputs[n].unit}), received {v!r}"
+                )
         units = {n: spec.inputs[n].unit for n in out["inputs"]}
         units.update({n: spec.measurements[n].unit for n in out["outputs"]})
         units.update({n: dist_pool[n].unit for n in out["disturbances"]})

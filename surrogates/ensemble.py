@@ -35,7 +35,9 @@ __all__ = ["ensemble"]
 def _linears(module: PhysicalModel) -> list[torch.nn.Linear]:
     net = module.net
     if not isinstance(net, ARXNet):
-        raise SurrogateError("members: expected linear or mlp surrogates, received an lstm (its recurrence cannot be merged)")
+        raise SurrogateError(
+            "members: expected linear or mlp surrogates, received an lstm (its recurrence cannot be merged)"
+        )
     return [m for m in net.net.modules() if isinstance(m, torch.nn.Linear)]
 
 
@@ -100,11 +102,15 @@ def ensemble(members: Sequence[Any]) -> Any:
         names = (m.output_names_, m.input_names_, m.disturbance_names_)
         for what, got, want in zip(("output_names_", "input_names_", "disturbance_names_"), names, names0):
             if tuple(got) != tuple(want):
-                raise SurrogateError(f"members[{i}].{what}: expected {list(want)} (as members[0]), received {list(got)}")
+                raise SurrogateError(
+                    f"members[{i}].{what}: expected {list(want)} (as members[0]), received {list(got)}"
+                )
         for k in _NORM_FIELDS:
             if not np.array_equal(getattr(m.normalizer_, k), getattr(n0, k)):
-                raise SurrogateError(f"members[{i}].normalizer_.{k}: differs from members[0]'s; ensemble members must be "
-                                     "fitted on the same training trajectories")
+                raise SurrogateError(
+                    f"members[{i}].normalizer_.{k}: differs from members[0]'s; ensemble members must be "
+                    "fitted on the same training trajectories"
+                )
     K = len(members)
     layers = [_linears(m.module_) for m in members]
     ny, nu, nd = first.sizes

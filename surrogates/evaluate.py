@@ -100,7 +100,9 @@ def rollout_errors(model: Any, dataset: TrajectoryDataset, horizon: int = 40, st
 
             hint = ("; add the clock signals to a dataset generated without them with surrogates.with_time_of_day"
                     if what == "disturbance_names" and any(n in CLOCK_SIGNALS and n not in got for n in exp) else "")
-            raise SurrogateError(f"dataset.{what}: expected {list(exp)} (the model's signals), received {list(got)}{hint}")
+            raise SurrogateError(
+                f"dataset.{what}: expected {list(exp)} (the model's signals), received {list(got)}{hint}"
+            )
     w = make_windows(module, dataset.y, dataset.u, dataset.d, model.config.lags, int(horizon), stride=stride)
     factor = None
     if scale is not None:

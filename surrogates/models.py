@@ -90,7 +90,9 @@ class SurrogateConfig:
         if self.kind not in KINDS:
             raise SurrogateError(f"kind: expected one of {KINDS}, received {self.kind!r}")
         lags = tuple(self.lags)
-        if len(lags) != 3 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in lags):
+        if len(lags) != 3 or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in lags
+        ):
             raise SurrogateError(f"lags: expected three integers (p, q, r) >= 1, received {self.lags!r}")
         object.__setattr__(self, "lags", tuple(int(v) for v in lags))
         for name in ("hidden", "layers", "enc_layers", "dec_layers", "lstm_hidden"):

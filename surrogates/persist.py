@@ -89,9 +89,13 @@ def load(path: str | os.PathLike[str]) -> Any:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
-        raise SurrogateError(f"path: {str(path)!r} is not a loadable surrogate file ({type(exc).__name__}: {exc})") from exc
+        raise SurrogateError(
+            f"path: {str(path)!r} is not a loadable surrogate file ({type(exc).__name__}: {exc})"
+        ) from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise SurrogateError(f"path: expected a {FORMAT!r} file, received {type(payload).__name__} without that format tag")
+        raise SurrogateError(
+            f"path: expected a {FORMAT!r} file, received {type(payload).__name__} without that format tag"
+        )
     if payload.get("version") != FORMAT_VERSION:
         raise SurrogateError(f"version: expected format version {FORMAT_VERSION}, received {payload.get('version')!r}")
     cfg = dict(payload["config"])

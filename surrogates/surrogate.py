@@ -44,7 +44,9 @@ from surrogates.training import (
 __all__ = ["Surrogate"]
 
 
-def _arr(name: str, v: ArrayLike, ndim: int, width: int, min_rows: int | None = None, rows: int | None = None) -> NDArray[np.float64]:
+def _arr(
+    name: str, v: ArrayLike, ndim: int, width: int, min_rows: int | None = None, rows: int | None = None
+) -> NDArray[np.float64]:
     try:
         a = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -137,7 +139,9 @@ class Surrogate:
             cache[dtype] = m
         return m
 
-    def _set_module(self, module: PhysicalModel, names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]) -> None:
+    def _set_module(
+        self, module: PhysicalModel, names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+    ) -> None:
         self.module_ = module.float().cpu().eval()
         self.normalizer_ = module.normalizer()
         self.output_names_, self.input_names_, self.disturbance_names_ = names
@@ -168,7 +172,9 @@ class Surrogate:
         va = dataset.select("val") if "val" in dataset.split else None
         ny, nu, nd = tr.sizes
         if cfg.output_weights is not None and len(cfg.output_weights) != ny:
-            raise SurrogateError(f"output_weights: expected {ny} weights (one per output), received {len(cfg.output_weights)}")
+            raise SurrogateError(
+                f"output_weights: expected {ny} weights (one per output), received {len(cfg.output_weights)}"
+            )
         norm = Normalizer.fit(tr.y, tr.u, tr.d, self.config.normalization)
         module = PhysicalModel(build_network(self.config, ny, nu, nd), norm)
         dev = resolve_device(cfg.device)
@@ -218,7 +224,9 @@ class Surrogate:
         dp = dp[..., dp.shape[-2] - (r - 1):, :]
         return yp, up, dp, uu, dd
 
-    def predict(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+    def predict(
+        self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike
+    ) -> NDArray[np.float64]:
         r"""Multi-step prediction ``y[1..N]`` by rollout (physical units).
 
         Each step feeds the model's own predictions back as lagged outputs; ``u`` and ``d`` are given.
@@ -282,12 +290,16 @@ class Surrogate:
         """The LTI ``qpmpc.ARXModel`` of a linear surrogate (physical units)."""
         self._check_fitted()
         if self.config.kind != "linear":
-            raise SurrogateError(f"kind: expected a 'linear' surrogate for to_arx, received {self.config.kind!r} (use linearize)")
+            raise SurrogateError(
+                f"kind: expected a 'linear' surrogate for to_arx, received {self.config.kind!r} (use linearize)"
+            )
         from qpmpc import ARXModel
 
         ny, nu, nd = self.sizes
         p, q, r = self.config.lags
-        lin = self.linearize(np.zeros((p, ny)), np.zeros((q - 1, nu)), np.zeros((r - 1, nd)), np.zeros((1, nu)), np.zeros((1, nd)))
+        lin = self.linearize(
+            np.zeros((p, ny)), np.zeros((q - 1, nu)), np.zeros((r - 1, nd)), np.zeros((1, nu)), np.zeros((1, nd))
+        )
         m = lin.model
         return ARXModel(m.A[0], m.B[0], m.C[0], m.e[0])  # type: ignore[union-attr]
 

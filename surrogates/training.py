@@ -28,8 +28,16 @@ from torch import Tensor
 from surrogates.errors import SurrogateError
 from surrogates.models import PhysicalModel
 
-__all__ = ["History", "TrainConfig", "Windows", "fit_linear_least_squares", "horizon_at", "make_windows", "resolve_device",
-           "train"]
+__all__ = [
+    "History",
+    "TrainConfig",
+    "Windows",
+    "fit_linear_least_squares",
+    "horizon_at",
+    "make_windows",
+    "resolve_device",
+    "train",
+]
 
 
 @dataclass(frozen=True)
@@ -132,7 +140,9 @@ class TrainConfig:
         if self.device not in ("auto", "cpu", "cuda"):
             raise SurrogateError(f"device: expected 'auto', 'cpu' or 'cuda', received {self.device!r}")
         if self.lr_schedule not in (None, "cosine", "step", "plateau"):
-            raise SurrogateError(f"lr_schedule: expected None, 'cosine', 'step' or 'plateau', received {self.lr_schedule!r}")
+            raise SurrogateError(
+                f"lr_schedule: expected None, 'cosine', 'step' or 'plateau', received {self.lr_schedule!r}"
+            )
         if isinstance(self.lr_min, bool) or not isinstance(self.lr_min, (int, float)) or not (
                 math.isfinite(self.lr_min) and 0 <= self.lr_min <= self.lr):
             raise SurrogateError(f"lr_min: expected a number in [0, lr = {self.lr}], received {self.lr_min!r}")
@@ -140,8 +150,11 @@ class TrainConfig:
             raise SurrogateError(f"lr_step: expected an integer >= 1, received {self.lr_step!r}")
         if isinstance(self.lr_gamma, bool) or not isinstance(self.lr_gamma, (int, float)) or not 0 < self.lr_gamma < 1:
             raise SurrogateError(f"lr_gamma: expected a number in (0, 1), received {self.lr_gamma!r}")
-        if self.grad_clip is not None and (isinstance(self.grad_clip, bool) or not isinstance(self.grad_clip, (int, float))
-                                           or not (math.isfinite(self.grad_clip) and self.grad_clip > 0)):
+        if self.grad_clip is not None and (
+            isinstance(self.grad_clip, bool)
+            or not isinstance(self.grad_clip, (int, float))
+            or not (math.isfinite(self.grad_clip) and self.grad_clip > 0)
+        ):
             raise SurrogateError(f"grad_clip: expected None or a positive number, received {self.grad_clip!r}")
         hw = self.horizon_warmup
         if isinstance(hw, bool) or not isinstance(hw, (int, np.integer)) or hw < 0:
@@ -156,7 +169,9 @@ class TrainConfig:
                 raise SurrogateError(f"output_weights: expected None or a tuple of numbers, received {ow!r}") from None
             if (not vals or any(isinstance(v, bool) for v in ow) or not all(math.isfinite(v) and v >= 0 for v in vals)
                     or sum(vals) == 0):
-                raise SurrogateError(f"output_weights: expected non-negative finite numbers, not all zero, received {ow!r}")
+                raise SurrogateError(
+                    f"output_weights: expected non-negative finite numbers, not all zero, received {ow!r}"
+                )
             object.__setattr__(self, "output_weights", vals)
 
 
@@ -185,7 +200,9 @@ def resolve_device(device: str) -> torch.device:
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if device == "cuda" and not torch.cuda.is_available():
-        raise SurrogateError("device: expected an available device, received 'cuda' but torch.cuda.is_available() is False")
+        raise SurrogateError(
+            "device: expected an available device, received 'cuda' but torch.cuda.is_available() is False"
+        )
     return torch.device(device)
 
 
@@ -210,7 +227,9 @@ class Windows:
     def count(self) -> int:
         return int(self.k.shape[0])
 
-    def gather(self, idx: Tensor | None = None, horizon: int | None = None) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+    def gather(
+        self, idx: Tensor | None = None, horizon: int | None = None
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
         """``(y_past, u_past, d_past, u, d, target)`` of the windows ``idx`` (default all)."""
         p, q, r = self.lags
         H = self.horizon if horizon is None else horizon
@@ -249,8 +268,10 @@ def make_windows(
     t0 = max(lags) - 1
     starts = np.arange(t0, T - horizon + 1, stride)
     if starts.size == 0:
-        raise SurrogateError(f"horizon: expected trajectories of at least max(lags) - 1 + horizon = {t0 + horizon} steps, "
-                             f"received {T} steps (lags {lags}, horizon {horizon})")
+        raise SurrogateError(
+            f"horizon: expected trajectories of at least max(lags) - 1 + horizon = {t0 + horizon} steps, "
+            f"received {T} steps (lags {lags}, horizon {horizon})"
+        )
     dev = device or torch.device("cpu")
     buf = model.y_offset
     with torch.no_grad():
@@ -317,7 +338,9 @@ def _scheduler(opt: torch.optim.Optimizer, config: TrainConfig) -> object | None
         return sched.StepLR(opt, step_size=int(config.lr_step), gamma=config.lr_gamma)
     if config.lr_schedule == "plateau":
         # torch lowers the rate after ``patience + 1`` epochs without improvement
-        return sched.ReduceLROnPlateau(opt, factor=config.lr_gamma, patience=int(config.lr_step) - 1, min_lr=config.lr_min)
+        return sched.ReduceLROnPlateau(
+            opt, factor=config.lr_gamma, patience=int(config.lr_step) - 1, min_lr=config.lr_min
+        )
     return None
 
 
@@ -354,7 +377,9 @@ def train(
     if config.output_weights is not None:
         ny = int(train_windows.y.shape[-1])
         if len(config.output_weights) != ny:
-            raise SurrogateError(f"output_weights: expected {ny} weights (one per output), received {len(config.output_weights)}")
+            raise SurrogateError(
+                f"output_weights: expected {ny} weights (one per output), received {len(config.output_weights)}"
+            )
         wt = torch.as_tensor(config.output_weights, dtype=train_windows.y.dtype, device=dev)
         weights = wt * (ny / wt.sum())
     best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -383,7 +408,9 @@ def train(
         hist.lr.append(float(opt.param_groups[0]["lr"]))
         hist.horizon.append(H)
         if not math.isfinite(tr):
-            raise SurrogateError(f"training diverged at epoch {epoch}: train loss {tr}; lower lr (received {config.lr})")
+            raise SurrogateError(
+                f"training diverged at epoch {epoch}: train loss {tr}; lower lr (received {config.lr})"
+            )
         lr_now = hist.lr[-1]
         # without a validation split the yardstick is the training loss, whose horizon grows during
         # the warm-up: losses of different horizons are not compared (latest weights kept until then)
@@ -402,8 +429,12 @@ def train(
         else:
             since_best += 1
         if config.progress:
-            print(f"[train] epoch {epoch + 1}/{config.epochs}  train {tr:.3e}  val {va:.3e}  best {hist.best_val_loss:.3e}"
-                  f" @ {hist.best_epoch + 1}  H {H}  lr {lr_now:.2e}  {time.perf_counter() - t_start:.1f} s", file=sys.stderr, flush=True)
+            print(
+                f"[train] epoch {epoch + 1}/{config.epochs}  train {tr:.3e}  val {va:.3e}  best {hist.best_val_loss:.3e}"
+                f" @ {hist.best_epoch + 1}  H {H}  lr {lr_now:.2e}  {time.perf_counter() - t_start:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
         if config.patience is not None and since_best >= config.patience:
             hist.stopped_early = True
             break

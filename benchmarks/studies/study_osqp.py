@@ -38,11 +38,23 @@ VARIANTS: list[tuple[str, float, dict[str, object], str, str]] = [
     ("+ adaptive_rho_interval 25", 1e-4, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "sparse"),
     ("+ adaptive rho off", 1e-4, {"check_termination": 5, "adaptive_rho": False}, "shift", "sparse"),
     ("+ polishing", 1e-4, {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True}, "shift", "sparse"),
-    ("eps 1e-3 + polishing", 1e-3, {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True}, "shift", "sparse"),
+    (
+        "eps 1e-3 + polishing",
+        1e-3,
+        {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True},
+        "shift",
+        "sparse",
+    ),
     ("eps 1e-3, no polishing", 1e-3, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "sparse"),
     ("eps 1e-5", 1e-5, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "sparse"),
     ("condensed form", 1e-4, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "condensed"),
-    ("condensed + polishing eps 1e-3", 1e-3, {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True}, "shift", "condensed"),
+    (
+        "condensed + polishing eps 1e-3",
+        1e-3,
+        {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True},
+        "shift",
+        "condensed",
+    ),
 ]
 
 
@@ -75,8 +87,15 @@ def variable_order(size: str, pb, seq) -> list[Row]:  # type: ignore[no-untyped-
     grouped = np.concatenate([lay.u_idx.ravel(), lay.y_idx.ravel(), lay.s_idx.ravel()])
     rows = []
     for label, perm in (("order stage-wise", np.arange(lay.n)), ("order grouped (u, y, s)", grouped)):
-        for backend, opts in (("osqp", SolverOptions(eps_abs=1e-4, eps_rel=1e-4, backend_options={"check_termination": 5, "adaptive_rho_interval": 25})),
-                              ("piqp", SolverOptions(eps_abs=1e-8, eps_rel=1e-8, backend_options={"kkt_solver": "sparse_multistage"}))):
+        for backend, opts in (
+            (
+                "osqp",
+                SolverOptions(
+                    eps_abs=1e-4, eps_rel=1e-4, backend_options={"check_termination": 5, "adaptive_rho_interval": 25}
+                ),
+            ),
+            ("piqp", SolverOptions(eps_abs=1e-8, eps_rel=1e-8, backend_options={"kkt_solver": "sparse_multistage"})),
+        ):
             Pm = sp.csc_matrix(np.eye(lay.n)[:, perm])
             qps = []
             for d in seq:

@@ -85,7 +85,15 @@ def split_soft_bounds(pb, seq, ref) -> Row:  # type: ignore[no-untyped-def]
     keep = np.setdiff1d(np.arange(n), np.concatenate([ys, ss]))
     rows = np.concatenate([keep, ys, ys, ss, ss])
     cols = np.concatenate([keep, ys, ss, ys, ss])
-    vals = np.concatenate([np.ones(keep.size), np.full(ys.size, 0.5), np.full(ys.size, 0.5), np.full(ss.size, 0.5), np.full(ss.size, -0.5)])
+    vals = np.concatenate(
+        [
+            np.ones(keep.size),
+            np.full(ys.size, 0.5),
+            np.full(ys.size, 0.5),
+            np.full(ss.size, 0.5),
+            np.full(ss.size, -0.5),
+        ]
+    )
     T = sp.csc_matrix((vals, (rows, cols)), shape=(n, n))  # z = T w
 
     def args(qp):  # type: ignore[no-untyped-def]
@@ -112,7 +120,9 @@ def split_soft_bounds(pb, seq, ref) -> Row:  # type: ignore[no-untyped-def]
     solver.settings.kkt_solver = piqp.KKTSolver.sparse_multistage
     first = args(qps[0])
     solver.setup(**first)
-    row = Row("S3", f"PIQP multistage, soft bounds as (y+s, y-s): {first['G'].shape[0]} general rows", [], [], [], [], 0)
+    row = Row(
+        "S3", f"PIQP multistage, soft bounds as (y+s, y-s): {first['G'].shape[0]} general rows", [], [], [], [], 0
+    )
     for qp, r in zip(qps, ref):
         a = args(qp)  # the vectors are built outside the timed region (the matrices do not change)
         t0 = time.perf_counter()
@@ -121,7 +131,15 @@ def split_soft_bounds(pb, seq, ref) -> Row:  # type: ignore[no-untyped-def]
         solver.solve()
         t2 = time.perf_counter()
         res = solver.result
-        _record(row, t2 - t0, t2 - t1, int(res.info.iter), res.info.status.name == "PIQP_SOLVED", qp.objective(T @ np.array(res.x)), r)
+        _record(
+            row,
+            t2 - t0,
+            t2 - t1,
+            int(res.info.iter),
+            res.info.status.name == "PIQP_SOLVED",
+            qp.objective(T @ np.array(res.x)),
+            r,
+        )
     return row
 
 
@@ -133,24 +151,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     pb, seq = sequence("S3", a.steps)
     refsolver = CvxpyReference(pb, "CLARABEL", SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
     ref = [refsolver.solve(d).objective for d in seq]
-    ms_reuse = dataclasses.replace(IPM, backend_options={"kkt_solver": "sparse_multistage", "preconditioner_reuse_on_update": True})
+    ms_reuse = dataclasses.replace(
+        IPM, backend_options={"kkt_solver": "sparse_multistage", "preconditioner_reuse_on_update": True}
+    )
     ms_threads = dataclasses.replace(IPM, backend_options={"kkt_solver": "sparse_multistage", "num_threads": 2})
     plan: list[Callable[[], Row]] = [
-        lambda: _run_mpc("S3", "PIQP multistage (benchmark configuration)", lambda: MPCSolver(pb, "piqp", options=MULTISTAGE), seq, ref),
-        lambda: _run_mpc("S3", "PIQP multistage, scaling reused on update", lambda: MPCSolver(pb, "piqp", options=ms_reuse), seq, ref),
-        lambda: _run_mpc("S3", "PIQP multistage, num_threads 2", lambda: MPCSolver(pb, "piqp", options=ms_threads), seq, ref),
+        lambda: _run_mpc(
+            "S3",
+            "PIQP multistage (benchmark configuration)",
+            lambda: MPCSolver(pb, "piqp", options=MULTISTAGE),
+            seq,
+            ref,
+        ),
+        lambda: _run_mpc(
+            "S3", "PIQP multistage, scaling reused on update", lambda: MPCSolver(pb, "piqp", options=ms_reuse), seq, ref
+        ),
+        lambda: _run_mpc(
+            "S3", "PIQP multistage, num_threads 2", lambda: MPCSolver(pb, "piqp", options=ms_threads), seq, ref
+        ),
         lambda: split_soft_bounds(pb, seq, ref),
         *[lambda e=e: run_polished(pb, seq, ref, e, cascade=False) for e in (1e-3, 3e-4, 1e-4)],
         *[lambda e=e: run_polished(pb, seq, ref, e, cascade=True) for e in (1e-3, 3e-4, 1e-4)],
         lambda: _run_cvxpy("S3", "cvxpy + OSQP polished eps 1e-3", pb, "OSQP", polished(1e-3), seq, ref),
         lambda: _run_cvxpy("S3", "cvxpy + PIQP", pb, "PIQP", IPM, seq, ref),
-        lambda: _run_mpc("S3", "PIQP multistage (benchmark configuration), again", lambda: MPCSolver(pb, "piqp", options=MULTISTAGE), seq, ref),
+        lambda: _run_mpc(
+            "S3",
+            "PIQP multistage (benchmark configuration), again",
+            lambda: MPCSolver(pb, "piqp", options=MULTISTAGE),
+            seq,
+            ref,
+        ),
     ]
     rows = []
     for fn in plan:
         rows.append(fn())
         st = rows[-1].stats()
-        print(f"  {rows[-1].name:70s} median {st['median']:7.2f} ms  p90 {st['p90']:7.2f}  gap max {st['gap_max']:.1e}", flush=True)
+        print(
+            f"  {rows[-1].name:70s} median {st['median']:7.2f} ms  p90 {st['p90']:7.2f}  gap max {st['gap_max']:.1e}",
+            flush=True,
+        )
     text = table(rows)
     print(f"Machine: {machine()}\n\n{text}")
     if a.output:

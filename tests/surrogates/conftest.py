@@ -39,7 +39,9 @@ def fitted(tiny_ds: TrajectoryDataset) -> dict[str, Surrogate]:
     for kind in ("linear", "mlp", "lstm"):
         delta = True if kind == "linear" else (True, False)  # per-output increments: T as a state, P algebraic
         cfg = SurrogateConfig(kind, lags=(2, 3, 2), seed=1, predict_delta=delta, **TINY)
-        out[kind] = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=3, batch_size=64, progress=False, closed_form=kind == "linear"))
+        out[kind] = Surrogate(cfg).fit(
+            tiny_ds, TrainConfig(epochs=3, batch_size=64, progress=False, closed_form=kind == "linear")
+        )
     return out
 
 

@@ -16,7 +16,9 @@ from surrogates import (
     generate_dataset,
 )
 
-SMALL = dict(n_trajectories=4, n_steps=6, step_s=900.0, warmup_s=3600.0, hold_steps=(1, 3), fractions=(0.5, 0.25), seed=3)
+SMALL = dict(
+    n_trajectories=4, n_steps=6, step_s=900.0, warmup_s=3600.0, hold_steps=(1, 3), fractions=(0.5, 0.25), seed=3
+)
 
 
 def test_generate_small_dataset(tmp_path):
@@ -113,11 +115,15 @@ def test_process_pool_default(tmp_path):
 
 
 def test_bad_generation_inputs():
-    with pytest.raises(SurrogateError, match=r"outputs: expected measurements of bestest_air, received unknown \['nope_y'\]"):
+    with pytest.raises(
+        SurrogateError, match=r"outputs: expected measurements of bestest_air, received unknown \['nope_y'\]"
+    ):
         GenerationConfig("bestest_air", outputs=("nope_y",)).resolved()
     with pytest.raises(SurrogateError, match=r"inputs: expected inputs"):
         GenerationConfig("bestest_air", inputs=("fcu_oveTSup",)).resolved()
-    with pytest.raises(SurrogateError, match=r"disturbances: expected distinct names, received \['TDryBul'\] more than once"):
+    with pytest.raises(
+        SurrogateError, match=r"disturbances: expected distinct names, received \['TDryBul'\] more than once"
+    ):
         GenerationConfig("bestest_air", disturbances=("TDryBul", "HGloHor", "TDryBul")).resolved()
     with pytest.raises(SurrogateError, match="case:"):
         GenerationConfig("no_such_case").resolved()
@@ -146,10 +152,14 @@ def test_dataset_validation_and_signal_mismatch(fitted, tiny_ds):
 
 
 def test_dask_executor(tmp_path):
-    distributed = pytest.importorskip("distributed", reason="dask.distributed not installed (pip install 'dask[distributed]')")
+    distributed = pytest.importorskip(
+        "distributed", reason="dask.distributed not installed (pip install 'dask[distributed]')"
+    )
     cfg = GenerationConfig("bestest_air", n_trajectories=2, n_steps=3, step_s=900.0, warmup_s=0.0, fractions=(0.5, 0.5))
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         ds = generate_dataset(cfg, tmp_path, executor=client.get_executor(), progress=False)
     with ThreadPoolExecutor(1) as ex:
         ref = generate_dataset(cfg, tmp_path / "ref", executor=ex, progress=False)
@@ -164,7 +174,9 @@ def test_boptest_service_over_http_with_threads(tmp_path):
 
     cfg = GenerationConfig("bestest_air", n_trajectories=2, n_steps=3, step_s=900.0, warmup_s=0.0, fractions=(0.5, 0.5))
     with BoptestServer(port=0, max_tests=4) as server, ThreadPoolExecutor(2) as ex:
-        ds = generate_dataset(cfg, tmp_path, executor=ex, factory=ServiceFactory(server.url, "bestest_air"), progress=False)
+        ds = generate_dataset(
+            cfg, tmp_path, executor=ex, factory=ServiceFactory(server.url, "bestest_air"), progress=False
+        )
     with ThreadPoolExecutor(1) as ex:
         ref = generate_dataset(cfg, tmp_path / "ref", executor=ex, progress=False)
     np.testing.assert_allclose(ds.y, ref.y, rtol=1e-12)
@@ -250,8 +262,11 @@ def test_lockstep_batch_with_the_clock_equals_adding_it_afterwards(tmp_path):
 
 
 def test_clock_names_are_validated():
-    with pytest.raises(SurrogateError, match=r"disturbances: expected forecast points or clock signals "
-                                             r"\['tod_sin', 'tod_cos'\] of bestest_air, received unknown \['tod_tan'\]"):
+    with pytest.raises(
+        SurrogateError,
+        match=r"disturbances: expected forecast points or clock signals "
+        r"\['tod_sin', 'tod_cos'\] of bestest_air, received unknown \['tod_tan'\]",
+    ):
         GenerationConfig("bestest_air", disturbances=("TDryBul", "tod_tan")).resolved()
     with pytest.raises(SurrogateError, match=r"extra_points: expected forecast points .*unknown \['tod_sin'\]"):
         GenerationConfig("bestest_air", extra_points=("tod_sin",)).resolved()
@@ -259,7 +274,9 @@ def test_clock_names_are_validated():
 
     ds = TrajectoryDataset(np.zeros((1, 3, 1)), np.zeros((1, 2, 1)), np.zeros((1, 2, 0)), np.zeros((1, 3)),
                            ("train",), ("y",), ("u",), ())
-    with pytest.raises(SurrogateError, match=r"names: expected clock signals \['tod_sin', 'tod_cos'\], received unknown \['TDryBul'\]"):
+    with pytest.raises(
+        SurrogateError, match=r"names: expected clock signals \['tod_sin', 'tod_cos'\], received unknown \['TDryBul'\]"
+    ):
         with_time_of_day(ds, ["TDryBul"])
     with pytest.raises(SurrogateError, match="names: expected a sequence of clock signal names"):
         with_time_of_day(ds, "tod_sin")
@@ -290,7 +307,9 @@ def test_a_short_forecast_is_an_error_naming_the_point_not_a_broadcast() -> None
 
     start = 900.0 * np.arange(4)
     fc = {"TDryBul": [280.0] * 4, "HGloHor": [0.0]}
-    with pytest.raises(SurrogateError, match=r"forecast: expected 4 values of each point \(one per step\), received \{'HGloHor': 1\}"):
+    with pytest.raises(
+        SurrogateError, match=r"forecast: expected 4 values of each point \(one per step\), received \{'HGloHor': 1\}"
+    ):
         _forecast_arrays(fc, ("TDryBul", "HGloHor", "tod_sin"), (), start)
     d, e = _forecast_arrays({"TDryBul": [280.0] * 5}, ("TDryBul", "tod_cos"), (), start)
     assert d.shape == (4, 2) and e.shape == (4, 0)
@@ -305,7 +324,10 @@ def test_with_time_of_day_rejects_derived_metadata_that_is_not_a_mapping() -> No
     with pytest.raises(SurrogateError, match=r"dataset.metadata\['derived_disturbances'\]: expected a mapping"):
         with_time_of_day(ds)
     ok = with_time_of_day(TrajectoryDataset(ds.y, ds.u, ds.d, ds.time_s, ds.split, ("y",), ("u",), ()))
-    assert ok.disturbance_names == ("tod_sin", "tod_cos") and set(ok.metadata["derived_disturbances"]) == {"tod_sin", "tod_cos"}
+    assert ok.disturbance_names == ("tod_sin", "tod_cos") and set(ok.metadata["derived_disturbances"]) == {
+        "tod_sin",
+        "tod_cos",
+    }
 
 
 # ------------------------------------------------------------------------ constant overrides

@@ -48,7 +48,13 @@ def test_ensemble_rollout_feeds_back_the_mean(mlps, tiny_ds):
     k, t0, N = 2, 4, 6
     y = tiny_ds.y[k].copy()
     for t in range(t0, t0 + N):  # y[t+1] = mean_k f_k(window of the ensemble's own predictions)
-        h = (y[t - p + 1:t + 1], tiny_ds.u[k, t - q + 1:t], tiny_ds.d[k, t - r + 1:t], tiny_ds.u[k, t:t + 1], tiny_ds.d[k, t:t + 1])
+        h = (
+            y[t - p + 1 : t + 1],
+            tiny_ds.u[k, t - q + 1 : t],
+            tiny_ds.d[k, t - r + 1 : t],
+            tiny_ds.u[k, t : t + 1],
+            tiny_ds.d[k, t : t + 1],
+        )
         y[t + 1] = np.mean([m.predict(*h)[0] for m in members], axis=0)
     pred = e.predict(*history(tiny_ds, k, t0, e.config.lags, N))
     np.testing.assert_allclose(pred, y[t0 + 1:t0 + N + 1], rtol=1e-5)

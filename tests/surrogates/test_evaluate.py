@@ -35,10 +35,17 @@ def test_metric_matches_manual_rollouts(fitted, tiny_ds):
 
 def test_lag_study_and_cli(tmp_path, capsys):
     ds = synthetic_dataset(K=4, T=25)
-    rows = lag_study(ds, SurrogateConfig("mlp", **TINY), [(1, 1, 1), (2, 2, 1)], TrainConfig(epochs=1, progress=False), horizon=5)
+    rows = lag_study(
+        ds, SurrogateConfig("mlp", **TINY), [(1, 1, 1), (2, 2, 1)], TrainConfig(epochs=1, progress=False), horizon=5
+    )
     assert [r[0] for r in rows] == ["(1, 1, 1)", "(2, 2, 1)"]
     path = ds.save(tmp_path / "ds.npz")
-    assert main(["lag-study", str(path), "--kind", "linear", "--lags", "1,1,1", "2,1,1", "--epochs", "1", "--horizon", "5"]) == 0
+    assert (
+        main(
+            ["lag-study", str(path), "--kind", "linear", "--lags", "1,1,1", "2,1,1", "--epochs", "1", "--horizon", "5"]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "| (2, 1, 1) |" in out
     from surrogates import Surrogate
@@ -52,7 +59,9 @@ def test_prediction_plot(fitted, tiny_ds, tmp_path):
     pytest.importorskip("matplotlib", reason="matplotlib not installed (extra: plot)")
     from surrogates import plot_predictions
 
-    fig = plot_predictions(fitted["mlp"], tiny_ds, trajectory=0, output="T", horizon=8, every=10, path=tmp_path / "p.png")
+    fig = plot_predictions(
+        fitted["mlp"], tiny_ds, trajectory=0, output="T", horizon=8, every=10, path=tmp_path / "p.png"
+    )
     assert (tmp_path / "p.png").stat().st_size > 1000
     import matplotlib.pyplot as plt
 
@@ -111,7 +120,10 @@ def test_per_output_breakdown(fitted, tiny_ds, tmp_path, capsys):
         per_output(m, tiny_ds, "holdout", horizon=6)
     path = tiny_ds.save(tmp_path / "ds.npz")
     mp = m.save(tmp_path / "lstm.pt")
-    assert main(["table", str(path), str(mp), "--horizon", "6", "--units", "minmax", "--per-output", "--outputs", "T"]) == 0
+    assert (
+        main(["table", str(path), str(mp), "--horizon", "6", "--units", "minmax", "--per-output", "--outputs", "T"])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "outputs T" in out and "per-output 6-step rollout MSE" in out and "| P |" in out
 

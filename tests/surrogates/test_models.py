@@ -78,7 +78,14 @@ def test_linear_least_squares_recovers_true_arx():
     d = rng.normal(size=(K, T, 1))
     y = np.zeros((K, T + 1, 1))
     for t in range(T):
-        y[:, t + 1] = 0.8 * y[:, t] + 0.1 * (y[:, t - 1] if t else 0) + 0.5 * u[:, t] - 0.2 * (u[:, t - 1] if t else 0) + 0.3 * d[:, t] + 1.0
+        y[:, t + 1] = (
+            0.8 * y[:, t]
+            + 0.1 * (y[:, t - 1] if t else 0)
+            + 0.5 * u[:, t]
+            - 0.2 * (u[:, t - 1] if t else 0)
+            + 0.3 * d[:, t]
+            + 1.0
+        )
     ds = TrajectoryDataset(y, u, d, np.zeros((K, T + 1)), ("train",) * 3 + ("val",), ("y",), ("u",), ("d",))
     m = Surrogate(SurrogateConfig("linear", lags=(2, 2, 1))).fit(ds, TrainConfig(progress=False, ridge=0.0))
     arx = m.to_arx()

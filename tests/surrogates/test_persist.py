@@ -14,7 +14,11 @@ def test_save_load_round_trip(fitted, tiny_ds, tmp_path, kind):
     path = m.save(tmp_path / f"{kind}.pt")
     m2 = Surrogate.load(path)
     assert m2.config == m.config
-    assert (m2.output_names_, m2.input_names_, m2.disturbance_names_) == (m.output_names_, m.input_names_, m.disturbance_names_)
+    assert (m2.output_names_, m2.input_names_, m2.disturbance_names_) == (
+        m.output_names_,
+        m.input_names_,
+        m.disturbance_names_,
+    )
     np.testing.assert_array_equal(m2.normalizer_.y_offset, m.normalizer_.y_offset)
     assert m2.normalizer_.kind == m.normalizer_.kind
     h = history(tiny_ds, 0, 5, m.config.lags, 5)
