@@ -65,7 +65,8 @@ def run(size: str, steps: int) -> list[dict[str, object]]:
                "inaccurate_steps": inacc}
         rows.append(row)
         print(
-            f"  {size} {label:24s} step {row['step_median_ms']:.3f} ms  certificate {row['certificate_median_us']:.1f} µs"
+            f"  {size} {label:24s} step {row['step_median_ms']:.3f} ms  "
+            f"certificate {row['certificate_median_us']:.1f} µs"
             f" ({row['certificate_share_pct']:.1f} %)  inaccurate {inacc}",
             file=sys.stderr,
         )

@@ -82,14 +82,16 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Clarabel at N = 96 (S3): native vs cvxpy",
         "",
-        f"Command: `PYTHONPATH=$PWD OMP_NUM_THREADS=1 nice -n 5 python benchmarks/bench_clarabel_n96.py --steps {args.steps}`",
+        "Command: `PYTHONPATH=$PWD OMP_NUM_THREADS=1 nice -n 5 python benchmarks/bench_clarabel_n96.py "
+        f"--steps {args.steps}`",
         "",
         f"Machine: {machine()} (shared; the three run interleaved, so compare ratios).",
         "",
         f"QP: n = {qp.n}, m = {qp.m}, nnz(A) = {qp.A.nnz}; P (upper triangle) reserves {qp.P.nnz} entries, "
         f"{int((qp.P.data == 0).sum())} of them explicit zeros (whole nu×nu blocks for R, which is diagonal here).",
         "",
-        "| configuration | median step (ms) | p90 (ms) | cvxpy median / this median | max rel. objective gap vs cvxpy |",
+        "| configuration | median step (ms) | p90 (ms) | cvxpy median / this median "
+        "| max rel. objective gap vs cvxpy |",
         "|---|---|---|---|---|",
     ]
     for r in rows:

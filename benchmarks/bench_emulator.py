@@ -1,4 +1,6 @@
-"""Benchmark: embedded emulators (``bestest_air``, ``multizone_office_simple_air``), 7-day warmup + 14-day scenario at 900-s steps.
+"""Benchmark: embedded emulators (``bestest_air``, ``multizone_office_simple_air``), 7-day warmup + 14 days.
+
+The scenario runs at 900-s steps.
 
 Times ``initialize`` (warmup included) plus 1344 ``advance`` calls of 900 s under baseline
 control, i.e. 21 simulated days, through the emulator API when ``cases.emulators.base`` provides

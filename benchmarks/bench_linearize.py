@@ -1,4 +1,4 @@
-"""Timing of ``SurrogatePredictor.linearize`` / ``rollout`` / ``rollout_vjp`` for MLP and LSTM surrogates, horizon N = 10.
+"""Timing of ``SurrogatePredictor.linearize`` / ``rollout`` / ``rollout_vjp``, MLP and LSTM surrogates, N = 10.
 
 Bestest (ny=4, nu=2, nd=8) and multizone (ny=13, nu=12, nd=24) sizes (others with ``--size``), lags
 (1, 5, 5) (others with ``--lags``), MLP 4 x 256
@@ -9,7 +9,8 @@ MLP: ``linearize`` (the LTV-ARX model) with the numpy analytic Jacobian (``deriv
 default; float64 and float32) and with torch ``vmap(jacrev)`` (``derivatives="torch"``, the earlier
 path). LSTM: ``linearize`` (``G`` and ``Ȳ``) in numpy (the default; float64 and float32) and with
 torch ``jacrev``/``jacfwd`` of the rollout (``derivatives="torch"``), the rollout in numpy and in
-torch. Both: ``rollout_vjp`` in numpy and with torch autograd. "Cold": inputs that differ from the previous call's, so the kept forward pass
+torch. Both: ``rollout_vjp`` in numpy and with torch autograd. "Cold": inputs that differ from the previous
+call's, so the kept forward pass
 cannot be reused; "SQP": as ``SQPSolver`` calls it (a rollout, then the linearisation at the same plan).
 
 Prints markdown tables: the timings (wall-clock median and p90, and process-CPU-time median, of
@@ -117,7 +118,9 @@ def _sqp(pr: SurrogatePredictor):  # type: ignore[no-untyped-def]
 def _calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ignore[type-arg]
     """The timed MLP calls, each on its own predictor, each alternating between two plans."""
     alternating = _alternating(args)
-    new = lambda der, dt="float64": SurrogatePredictor(s, dt, derivatives=der)
+    def new(der, dt="float64"):
+        return SurrogatePredictor(s, dt, derivatives=der)
+
     r, lt, ln, l32, st, sn, s32, vt, vn = (
         new("numpy"),
         new("torch"),
@@ -158,7 +161,9 @@ def _lstm_calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ign
         with torch.no_grad():
             return module.rollout(*(torch.as_tensor(a) for a in tr._args(*x))).numpy()
 
-    new = lambda der, dt="float64", mode="auto": SurrogatePredictor(s, dt, derivatives=der, lstm_mode=mode)
+    def new(der, dt="float64", mode="auto"):
+        return SurrogatePredictor(s, dt, derivatives=der, lstm_mode=mode)
+
     r, vt, vn = new("numpy"), new("torch"), new("numpy")
     calls = {"rollout, torch (before)": alternating(torch_rollout),
              "rollout, numpy (after)": alternating(lambda x: r.rollout(*x))}
@@ -179,7 +184,9 @@ def _lstm_calls(s: Surrogate, args: tuple, gy: np.ndarray) -> dict:  # type: ign
 
 def _accuracy(s: Surrogate, args: tuple, gy: np.ndarray) -> dict[str, dict[str, float]]:  # type: ignore[type-arg]
     """Max deviation relative to each block's largest entry: numpy float64 vs torch float64, float32 vs float64."""
-    rel = lambda a, b: float(np.abs(a - b).max() / np.abs(b).max())
+    def rel(a, b):
+        return float(np.abs(a - b).max() / np.abs(b).max())
+
     p64, p32, pt = SurrogatePredictor(s), SurrogatePredictor(s, "float32"), SurrogatePredictor(s, derivatives="torch")
     blocks = "ABCe" if p64.kind != "lstm" else ("G", "psi")
     l64, l32, lt = p64.linearize(*args), p32.linearize(*args), pt.linearize(*args)
@@ -234,7 +241,8 @@ def main() -> None:
     p, q, r = lags
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} (1 thread), "
-        f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; N = {a.N}, {a.reps} calls each; lags {lags}; "
+        f"numpy {np.__version__}, load average {os.getloadavg()[0]:.2f} at start; "
+        f"N = {a.N}, {a.reps} calls each; lags {lags}; "
         f"numpy GEMM (130 x 256) @ (256 x 256): {_gemm_rate(np.float64):.1f} GFLOP/s float64, "
         f"{_gemm_rate(np.float32):.1f} GFLOP/s float32"
     )
@@ -256,7 +264,8 @@ def main() -> None:
             calls = _calls(s, args, gy) if kind == "mlp" else _lstm_calls(s, args, gy)
             for label, (med, p90, cpu) in _time_all(calls, a.reps).items():
                 print(
-                    f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {label_kind} | {label} | {med:.2f} | {p90:.2f} | {cpu:.2f} |",
+                    f"| {name} (ny={ny}, nu={nu}, nd={nd}) | {label_kind} | {label} | "
+                    f"{med:.2f} | {p90:.2f} | {cpu:.2f} |",
                     flush=True,
                 )
             acc.append((name, label_kind, _accuracy(s, args, gy)))

@@ -114,7 +114,8 @@ def _model(kind: str, lags: tuple[int, int, int], sizes: tuple[int, int, int], d
 
 def bench_training(cases: list[str], batches: int) -> list[str]:
     rows = [
-        "| case | model | lags | loss horizon | windows/epoch (paper size) | ms/batch (256) | s/epoch | 1000 epochs (h) |",
+        "| case | model | lags | loss horizon | windows/epoch (paper size) | ms/batch (256) | s/epoch "
+        "| 1000 epochs (h) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for case in cases:
@@ -147,7 +148,8 @@ def bench_training(cases: list[str], batches: int) -> list[str]:
                 ms = float(np.median(ts)) * 1e3
                 per_epoch = ms / 1e3 * n_windows / 256
                 rows.append(
-                    f"| {case} | {kind} | {lags} | {H} | {n_windows} | {ms:.1f} | {per_epoch:.0f} | {per_epoch * 1000 / 3600:.1f} |"
+                    f"| {case} | {kind} | {lags} | {H} | {n_windows} | {ms:.1f} | {per_epoch:.0f} "
+                    f"| {per_epoch * 1000 / 3600:.1f} |"
                 )
     return rows
 
@@ -174,8 +176,8 @@ def bench_linearization(cases: list[str], reps: int, N: int = 10) -> list[str]:
                 methods["LTV-ARX vmap(jacrev), float64"] = lambda: ltv_arx(m64, *args)  # noqa: B023
                 methods["LTV-ARX vmap(jacrev), float32"] = lambda: ltv_arx(m32, *args)  # noqa: B023
                 methods["G = LTV-ARX + chain (mode 'ltv'), float64"] = lambda: prediction_matrix_from_ltv(
-                    ltv_arx(m64, *args)
-                )  # noqa: B023
+                    ltv_arx(m64, *args)  # noqa: B023
+                )
             methods["G jacrev of rollout, float64"] = lambda: prediction_matrix(m64, *args, mode="rev")  # noqa: B023
             methods["G jacfwd of rollout, float64"] = lambda: prediction_matrix(m64, *args, mode="fwd")  # noqa: B023
             if kind == "lstm":

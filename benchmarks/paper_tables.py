@@ -13,7 +13,8 @@ Linear and MLP models land on the paper's, which suggests min-max is what it use
 Usage (datasets from :func:`surrogates.generate_dataset`)::
 
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate bestest_air 120 500 DATA_B
-    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate multizone_office_simple_air 600 1000 DATA_MZ
+    nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py generate \
+        multizone_office_simple_air 600 1000 DATA_MZ
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table1 DATA/dataset.npz \
         --epochs 1000 --output table1.csv
     nice -n 19 taskset -c 1 .venv/bin/python benchmarks/paper_tables.py table2 DATA/dataset.npz --epochs 1000
@@ -376,9 +377,11 @@ def main() -> None:
                 + format_table(rows_t, title + ", min-max units, temperature outputs only", first="(M_x, M_u, M_d)"))
     settings = (
         f"dataset {a.dataset}: {ds.n_trajectories} trajectories x {ds.n_steps} steps "
-        f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/{sum(s == 'test' for s in ds.split)}), "
+        f"({sum(s == 'train' for s in ds.split)}/{sum(s == 'val' for s in ds.split)}/"
+        f"{sum(s == 'test' for s in ds.split)}), "
         f"step {ds.metadata.get('step_s')} s; epochs <= {a.epochs}, patience {a.patience}, batch {a.batch_size}, "
-        f"windows/epoch {a.windows_per_epoch or 'all'}, rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
+        f"windows/epoch {a.windows_per_epoch or 'all'}, "
+        f"rollout-loss horizon mlp {a.horizon_mlp} / lstm {a.horizon_lstm}, "
         f"eval stride {a.stride}, increments for {a.delta}, seed {a.seed}, lr {a.lr} schedule {a.lr_schedule} "
         f"(min {a.lr_min}, step {a.lr_step}, gamma {a.lr_gamma}), grad clip {a.grad_clip}, "
         f"weight decay {a.weight_decay}, horizon warmup {a.horizon_warmup}, loss weights {a.weights}, "

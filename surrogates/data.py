@@ -139,7 +139,10 @@ class TrajectoryDataset:
             raise SurrogateError(
                 f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}"
             )
-        s = lambda k, v: object.__setattr__(self, k, v)
+
+        def s(k: str, v: object) -> None:
+            object.__setattr__(self, k, v)
+
         s("y", y), s("u", u), s("d", d), s("time_s", t), s("split", split), s("extra", extra)
         s("output_names", tuple(self.output_names)), s("input_names", tuple(self.input_names))
         s("disturbance_names", tuple(self.disturbance_names)), s("extra_names", tuple(self.extra_names))
@@ -827,7 +830,10 @@ def generate_dataset(
     finally:
         if own and ex is not None:
             ex.shutdown(wait=True, cancel_futures=True)
-    stack = lambda key: np.stack([done[k][key] for k in range(K)])
+
+    def stack(key: str) -> np.ndarray:
+        return np.stack([done[k][key] for k in range(K)])
+
     meta = {"case": config.case, "step_s": resolved["step_s"], "seed": int(config.seed),
             "generation": resolved, "start_s": [float(s) for s in starts], "dataset_version": DATASET_VERSION,
             "created_unix": time.time()}

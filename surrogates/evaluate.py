@@ -9,7 +9,8 @@ scale from the training trajectories, :class:`~surrogates.Normalizer`), or in mi
 
 .. math::
 
-    \mathrm{MSE}_H = \frac{1}{|W| H n_y} \sum_{w \in W} \sum_{h=1}^{H} \lVert z(\hat y_w[t_w+h]) - z(y_w[t_w+h]) \rVert^2
+    \mathrm{MSE}_H = \frac{1}{|W| H n_y} \sum_{w \in W} \sum_{h=1}^{H}
+        \lVert z(\hat y_w[t_w+h]) - z(y_w[t_w+h]) \rVert^2
 
 Tables report ``MSE x 1e5`` like the paper's Tables 1-2. The same rollouts in **physical units**
 (:func:`physical_errors`, :func:`format_physical`): per output, the root-mean-square error in the
@@ -84,7 +85,8 @@ def rollout_errors(model: Any, dataset: TrajectoryDataset, horizon: int = 40, st
     >>> import numpy as np
     >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
     >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
-    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"),
+    ...                        ("y",), ("u",), ())
     >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
     >>> rollout_errors(m, ds, horizon=5).shape
     (5, 1)
@@ -138,7 +140,8 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
     >>> import numpy as np
     >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
     >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
-    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"),
+    ...                        ("y",), ("u",), ())
     >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
     >>> rollout_mse(m, ds, horizon=5) < 1e-8
     True

@@ -247,7 +247,10 @@ class ARXNet(nn.Module):
         return self.step_flat(z, yw[..., -1, :])
 
     def rollout(self, y_past: Tensor, u_past: Tensor, d_past: Tensor, u: Tensor, d: Tensor) -> Tensor:
-        """``(B, N, ny)`` outputs ``y[1..N]`` from ``(B, p, ny)``, ``(B, q-1, nu)``, ``(B, r-1, nd)`` pasts and ``(B, N, ·)`` futures."""
+        """Return ``(B, N, ny)`` outputs ``y[1..N]``.
+
+        From ``(B, p, ny)``, ``(B, q-1, nu)``, ``(B, r-1, nd)`` pasts and ``(B, N, ·)`` futures.
+        """
         us = torch.cat([u_past, u], dim=-2)
         ds = torch.cat([d_past, d], dim=-2)
         ys = [y_past[..., i, :] for i in range(self.p)]
@@ -261,15 +264,15 @@ class ARXNet(nn.Module):
 
 
 class LSTMNet(nn.Module):
-    """Encoder MLP -> LSTM cell driven by ``[u, d]`` -> decoder MLP, normalised units.
+    r"""Encoder MLP -> LSTM cell driven by ``[u, d]`` -> decoder MLP, normalised units.
 
     The cell is written out (``gates = W_x x + W_h h + b``) so that ``torch.func`` transforms
     apply without special batching rules:
 
     .. math::
 
-        i, f, g, o = \\sigma, \\sigma, \\tanh, \\sigma\\,(W_x [u_k, d_k] + W_h h_k + b),\\quad
-        c_{k+1} = f c_k + i g,\\quad h_{k+1} = o \\tanh c_{k+1}
+        i, f, g, o = \sigma, \sigma, \tanh, \sigma\,(W_x [u_k, d_k] + W_h h_k + b),\quad
+        c_{k+1} = f c_k + i g,\quad h_{k+1} = o \tanh c_{k+1}
     """
 
     recurrent = True

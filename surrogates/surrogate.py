@@ -97,7 +97,8 @@ class Surrogate:
     >>> ds = TrajectoryDataset(y, u, np.zeros((3, 30, 0)), np.zeros((3, 31)), ("train", "val", "test"),
     ...                        ("T",), ("fan",), ())
     >>> m = Surrogate(SurrogateConfig("linear", lags=(1, 1, 1))).fit(ds, TrainConfig(progress=False))
-    >>> np.round(m.predict(y[0, :1], u[0, :0], np.zeros((0, 0)), u[0, :3], np.zeros((3, 0))), 6).ravel().tolist() == np.round(y[0, 1:4], 6).ravel().tolist()
+    >>> pred = m.predict(y[0, :1], u[0, :0], np.zeros((0, 0)), u[0, :3], np.zeros((3, 0)))
+    >>> np.round(pred, 6).ravel().tolist() == np.round(y[0, 1:4], 6).ravel().tolist()
     True
     """
 

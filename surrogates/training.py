@@ -237,7 +237,10 @@ class Windows:
         t = self.t if idx is None else self.t[idx]
         dev = k.device
         kk = k[:, None]
-        ar = lambda a, b: torch.arange(a, b, device=dev)[None, :] + t[:, None]
+
+        def ar(a: int, b: int) -> Tensor:
+            return torch.arange(a, b, device=dev)[None, :] + t[:, None]
+
         y_past = self.y[kk, ar(-p + 1, 1)]
         u_past = self.u[kk, ar(-q + 1, 0)]
         d_past = self.d[kk, ar(-r + 1, 0)]
@@ -285,9 +288,9 @@ def make_windows(
 
 
 def fit_linear_least_squares(model: PhysicalModel, windows: Windows, ridge: float = 1e-8) -> float:
-    """Set a linear model's weights to the one-step least-squares solution; returns the train MSE.
+    r"""Set a linear model's weights to the one-step least-squares solution; returns the train MSE.
 
-    Solves :math:`\\min_{W,b} \\lVert Z W^T + b - Y \\rVert^2 + \\lambda \\lVert W \\rVert^2` in
+    Solves :math:`\min_{W,b} \lVert Z W^T + b - Y \rVert^2 + \lambda \lVert W \rVert^2` in
     float64 over all windows (``Y`` the normalised target or increment).
     """
     net = model.net
@@ -430,7 +433,8 @@ def train(
             since_best += 1
         if config.progress:
             print(
-                f"[train] epoch {epoch + 1}/{config.epochs}  train {tr:.3e}  val {va:.3e}  best {hist.best_val_loss:.3e}"
+                f"[train] epoch {epoch + 1}/{config.epochs}  train {tr:.3e}  val {va:.3e}  "
+                f"best {hist.best_val_loss:.3e}"
                 f" @ {hist.best_epoch + 1}  H {H}  lr {lr_now:.2e}  {time.perf_counter() - t_start:.1f} s",
                 file=sys.stderr,
                 flush=True,

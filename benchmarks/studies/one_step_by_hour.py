@@ -25,7 +25,7 @@ from surrogates.training import make_windows  # noqa: E402
 
 
 def one_step_errors(model, dataset: TrajectoryDataset, split: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(windows, ny)`` squared one-step errors in min-max units of ``split`` and the start time (s) of each predicted step."""
+    """``(windows, ny)`` squared one-step errors in min-max units of ``split``, and each predicted step's start (s)."""
     import torch
 
     module = model._check_fitted()

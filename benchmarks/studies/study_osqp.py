@@ -70,7 +70,7 @@ def slack_curvature(size: str, steps: int) -> list[Row]:
         ny, nu, N = {"S1": (1, 2, 10), "S2": (5, 13, 10), "S3": (5, 13, 96)}[size]
         sc = building_problem(ny, nu, N, rho=rho)
         pol = MPCSolver(sc.problem, "clarabel", options=SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
-        seq = [d for d, _ in sc.closed_loop(steps, lambda d: pol.solve(d).u[0])]
+        seq = [d for d, _ in sc.closed_loop(steps, lambda d, pol=pol: pol.solve(d).u[0])]
         cv = CvxpyReference(sc.problem, "CLARABEL", SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
         ref = [cv.solve(d).objective for d in seq]
         rows.append(run_variant(size, f"slack curvature rho = {rho:g}", sc.problem, seq, ref, 1e-4,

@@ -7,7 +7,7 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="torch not installed (extra: torch)")
 
-from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
+from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset  # noqa: E402 (after importorskip)
 
 TINY = {"hidden": 12, "layers": 2, "enc_layers": 1, "dec_layers": 1, "lstm_hidden": 6}
 
