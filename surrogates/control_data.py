@@ -120,7 +120,7 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
 
 
 def power_dataset(cache_dir: str | os.PathLike[str], config: Any, *, progress: bool = False) -> TrajectoryDataset:
-    """The delivered-power excitation data of a closed-loop configuration, collected once and cached.
+    """Return the delivered-power excitation data of a closed-loop configuration, collected once and cached.
 
     Parameters
     ----------

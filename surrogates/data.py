@@ -163,7 +163,7 @@ class TrajectoryDataset:
         return int(self.y.shape[2]), int(self.u.shape[2]), int(self.d.shape[2])
 
     def select(self, split: str | Sequence[str]) -> TrajectoryDataset:
-        """The trajectories of one split (or several)."""
+        """Return the trajectories of one split (or several)."""
         wanted = (split,) if isinstance(split, str) else tuple(split)
         for s in wanted:
             if s not in _SPLITS:
@@ -417,8 +417,10 @@ class GenerationConfig:
         return out
 
     def start_times(self) -> NDArray[np.float64]:
-        """``(K,)`` start times (s of the year): stratified over the days of the case's start window
-        (``CaseSpec.start_window_s``, the whole year for BOPTEST) that fit a whole trajectory.
+        """Return ``(K,)`` start times (s of the year).
+
+        The times are stratified over the days of the case's start window (``CaseSpec.start_window_s``,
+        the whole year for BOPTEST) that fit a whole trajectory.
         """
         from cases.specs import get_spec
 
@@ -539,9 +541,10 @@ def _fixed_command(config: Mapping[str, Any]) -> dict[str, float]:
 
 
 def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]:
-    """``(T, nu)`` input values of trajectory ``index`` (before the emulator's clipping): uniform
-    in each input's box, each held for a random number of steps in ``hold_steps``, drawn from
-    ``numpy.random.default_rng([seed, index])``.
+    """Return ``(T, nu)`` input values of trajectory ``index`` (before the emulator's clipping).
+
+    The values are uniform in each input's box, each held for a random number of steps in
+    ``hold_steps``, drawn from ``numpy.random.default_rng([seed, index])``.
     """
     rng = np.random.default_rng([int(config["seed"]), int(index)])
     ins = list(config["inputs"])
@@ -562,7 +565,7 @@ def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]
 
 
 def _forecast_names(names: Sequence[str]) -> list[str]:
-    """The forecast points among ``names`` (what an emulator is asked for): all but the clock signals."""
+    """Return the forecast points among ``names`` (what an emulator is asked for): all but the clock signals."""
     from cases.clock import split_names
 
     return split_names(names)[0]
@@ -570,8 +573,10 @@ def _forecast_names(names: Sequence[str]) -> list[str]:
 
 def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequence[str], start_s: NDArray[np.float64]
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``(T, nd)`` disturbances and ``(T, ne)`` extra points of one trajectory from its forecast
-    ``fc``; clock signals among ``dists`` from the step start times ``start_s (T,)``.
+    """Return ``(T, nd)`` disturbances and ``(T, ne)`` extra points of one trajectory.
+
+    They come from its forecast ``fc``; clock signals among ``dists`` from the step start times
+    ``start_s (T,)``.
     """
     from cases.clock import clock_values, is_clock_signal
 
@@ -587,8 +592,9 @@ def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequenc
 
 
 def _batch_simulator(case: str, config: Mapping[str, Any]) -> Any | None:
-    """A lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``) when
-    its physics has one and every generated signal is one of its output columns, else None.
+    """Return a lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``), or None.
+
+    There is one when its physics has one and every generated signal is one of its output columns.
     """
     from cases.emulators import available_emulators, make_emulator
     from cases.registry import registered_spec
@@ -611,8 +617,9 @@ def generate_batch(
     indices: Sequence[int],
     starts_s: Sequence[float],
 ) -> list[dict[str, NDArray[np.float64]]]:
-    """Run trajectories ``indices`` together on the lockstep batch simulator of an embedded
-    emulator; returns, per trajectory, exactly what :func:`generate_trajectory` returns with
+    """Run trajectories ``indices`` together on the lockstep batch simulator of an embedded emulator.
+
+    Returns, per trajectory, exactly what :func:`generate_trajectory` returns with
     :class:`EmbeddedFactory` (same warmup, clipping, inputs, forecasts and sample times).
 
     ``config`` is :meth:`GenerationConfig.resolved`; raises ``SurrogateError`` when the case

@@ -51,7 +51,7 @@ def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
 
 
 def _output_index(model: Any, outputs: Sequence[str | int] | None) -> np.ndarray:
-    """Indices of ``outputs`` (names or indices of the model's outputs; ``None``: all)."""
+    """Return the indices of ``outputs`` (names or indices of the model's outputs; ``None``: all)."""
     names = tuple(model.output_names_)
     if outputs is None:
         return np.arange(len(names))
@@ -239,8 +239,10 @@ def format_physical(result: dict[str, Any], title: str = "", steps: Sequence[int
 
 
 def format_per_output(result: dict[str, Any], title: str = "", steps: Sequence[int] = (1, 5, 10, 20, 40)) -> str:
-    """Markdown table of :func:`per_output`: one row per output (MSE x 1e5, share of the error, MSE
-    at the prediction ``steps``), then the all-outputs row.
+    """Return a Markdown table of :func:`per_output`.
+
+    One row per output (MSE x 1e5, share of the error, MSE at the prediction ``steps``), then the
+    all-outputs row.
     """
     e = result["errors"]
     H = e.shape[0]
@@ -338,8 +340,9 @@ def plot_predictions(
 def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon: int = 40, stride: int = 1,
                      units: str = "model", outputs: Sequence[str | int] | None = None, *,
                      physical: bool = True) -> str:
-    """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``,
-    followed (``physical=True``) by each model's RMSE per output in physical units on the test split
+    """Return the Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``.
+
+    It is followed (``physical=True``) by each model's RMSE per output in physical units on the test split
     (:func:`format_physical`).
 
     The ``table`` command of ``python -m surrogates`` and ``qpmpc evaluate``; ``outputs``

@@ -290,7 +290,7 @@ class LSTMNet(nn.Module):
         self.decoder = _mlp(self.hs, config.hidden, config.dec_layers, ny)
 
     def rollout(self, y_past: Tensor, u_past: Tensor, d_past: Tensor, u: Tensor, d: Tensor) -> Tensor:
-        """Same signature as :meth:`ARXNet.rollout`."""
+        """Roll out ``(B, N, ny)`` outputs; same signature as :meth:`ARXNet.rollout`."""
         z = torch.cat([y_past.flatten(-2), u_past.flatten(-2), d_past.flatten(-2)], dim=-1)
         hc = torch.tanh(self.encoder(z))
         h, c = hc[..., :self.hs], hc[..., self.hs:]
@@ -309,7 +309,7 @@ class LSTMNet(nn.Module):
 
 
 def build_network(config: SurrogateConfig, ny: int, nu: int, nd: int) -> ARXNet | LSTMNet:
-    """The normalised-units network of ``config`` (weights seeded by ``config.seed``)."""
+    """Build the normalised-units network of ``config`` (weights seeded by ``config.seed``)."""
     gen_state = torch.random.get_rng_state()
     torch.manual_seed(int(config.seed))
     try:
@@ -346,7 +346,7 @@ class PhysicalModel(nn.Module):
         return bool(self.net.recurrent)
 
     def normalizer(self) -> Normalizer:
-        """The float64 normaliser this model was built with (or last given)."""
+        """Return the float64 normaliser this model was built with (or last given)."""
         return self.exact_normalizer
 
     def norm(self, y: Tensor, u: Tensor, d: Tensor) -> tuple[Tensor, Tensor, Tensor]:

@@ -78,7 +78,7 @@ def default_dataset(case: str, folder: str | os.PathLike[str], *, n_trajectories
 def default_surrogate(case: str, cache_dir: str | os.PathLike[str], *, kind: str = "linear",
                       lags: tuple[int, int, int] = (1, 5, 5), progress: bool = True,
                       dataset: TrajectoryDataset | None = None, epochs: int = 40) -> Surrogate:
-    """A surrogate of ``case`` from ``cache_dir`` (trained on :func:`default_dataset` if absent).
+    """Load a surrogate of ``case`` from ``cache_dir`` (trained on :func:`default_dataset` if absent).
 
     ``linear`` is fitted in closed form (seconds); ``mlp``/``lstm`` train for ``epochs`` epochs.
 
@@ -116,7 +116,7 @@ def default_surrogate(case: str, cache_dir: str | os.PathLike[str], *, kind: str
 
 def benchmark_surrogate(case: str, kind: str, *, data: tuple[int, int], epochs: int, hidden: int,
                         models_dir: str | os.PathLike[str], progress: bool = True) -> Surrogate:
-    """The surrogate of the closed-loop benchmark's rows for ``(case, kind)``, trained once and cached.
+    """Return the surrogate of the closed-loop benchmark's rows for ``(case, kind)``, trained once and cached.
 
     Parameters
     ----------
@@ -154,8 +154,9 @@ def benchmark_surrogate(case: str, kind: str, *, data: tuple[int, int], epochs: 
 
 
 def fixed_inputs_of(surrogate: Any) -> dict[str, float]:
-    """The inputs a surrogate's training data held constant (``GenerationConfig.fixed_inputs``,
-    from its dataset metadata); empty for data without them.
+    """Return the inputs a surrogate's training data held constant.
+
+    They are ``GenerationConfig.fixed_inputs``, from its dataset metadata; empty for data without them.
 
     Parameters
     ----------
@@ -177,7 +178,7 @@ def _check_precision(precision: str) -> None:
 
 
 def predictor_for(surrogate: Surrogate, precision: str = "float64") -> SurrogatePredictor:
-    """The surrogate as a qpmpc :class:`~qpmpc.sqp.Linearizable` (:class:`~surrogates.SurrogatePredictor`).
+    """Wrap the surrogate as a qpmpc :class:`~qpmpc.sqp.Linearizable` (:class:`~surrogates.SurrogatePredictor`).
 
     Parameters
     ----------
@@ -247,13 +248,13 @@ class SurrogateModel:
         return fixed_inputs_of(self.surrogate)
 
     def predictor(self) -> Linearizable:
-        """The nonlinear model the SQP/GDM/SLSQP planners roll out and linearise (one per model)."""
+        """Return the nonlinear model the SQP/GDM/SLSQP planners roll out and linearise (one per model)."""
         if self._predictor is None:
             self._predictor = predictor_for(self.surrogate, self.precision)
         return self._predictor
 
     def arx(self) -> ARXModel:
-        """The exact ARX model of a linear surrogate; the predictor's skeleton (lags, sizes) otherwise."""
+        """Return the exact ARX model of a linear surrogate; the predictor's skeleton (lags, sizes) otherwise."""
         if self.kind == "linear":
             return self.surrogate.to_arx()  # type: ignore[no-any-return]
         return self.predictor().arx_skeleton()  # type: ignore[attr-defined,no-any-return]

@@ -288,7 +288,7 @@ class Surrogate:
         return prediction_matrix(self._module_as(dtype), *arrs, mode=mode)
 
     def to_arx(self) -> Any:
-        """The LTI ``qpmpc.ARXModel`` of a linear surrogate (physical units)."""
+        """Return the LTI ``qpmpc.ARXModel`` of a linear surrogate (physical units)."""
         self._check_fitted()
         if self.config.kind != "linear":
             raise SurrogateError(
