@@ -107,7 +107,10 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
             u[t] = [max(qd, 0.0), max(-qd, 0.0)]
             times[t + 1] = state["time"]
         d, _ = _forecast_arrays(fcst, dists, [], times[:-1])
-        Y.append(y), U.append(u), D.append(d), TT.append(times)
+        Y.append(y)
+        U.append(u)
+        D.append(d)
+        TT.append(times)
         stop = getattr(emu, "stop", None)
         if callable(stop):
             stop()

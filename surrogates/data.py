@@ -38,7 +38,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -140,13 +140,12 @@ class TrajectoryDataset:
                 f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}"
             )
 
-        def s(k: str, v: object) -> None:
+        for k, v in (("y", y), ("u", u), ("d", d), ("time_s", t), ("split", split), ("extra", extra),
+                     ("output_names", tuple(self.output_names)), ("input_names", tuple(self.input_names)),
+                     ("disturbance_names", tuple(self.disturbance_names)),
+                     ("extra_names", tuple(self.extra_names)), ("units", dict(self.units)),
+                     ("metadata", dict(self.metadata))):
             object.__setattr__(self, k, v)
-
-        s("y", y), s("u", u), s("d", d), s("time_s", t), s("split", split), s("extra", extra)
-        s("output_names", tuple(self.output_names)), s("input_names", tuple(self.input_names))
-        s("disturbance_names", tuple(self.disturbance_names)), s("extra_names", tuple(self.extra_names))
-        s("units", dict(self.units)), s("metadata", dict(self.metadata))
 
     @property
     def n_trajectories(self) -> int:
@@ -162,6 +161,10 @@ class TrajectoryDataset:
         """``(ny, nu, nd)``."""
         return int(self.y.shape[2]), int(self.u.shape[2]), int(self.d.shape[2])
 
+    def _extra(self) -> NDArray[np.float64]:
+        # ``__post_init__`` replaces a None ``extra`` with a ``(K, T, 0)`` array
+        return cast(NDArray[np.float64], self.extra)
+
     def select(self, split: str | Sequence[str]) -> TrajectoryDataset:
         """Return the trajectories of one split (or several)."""
         wanted = (split,) if isinstance(split, str) else tuple(split)
@@ -175,7 +178,8 @@ class TrajectoryDataset:
             )
         return TrajectoryDataset(self.y[idx], self.u[idx], self.d[idx], self.time_s[idx],
                                  tuple(self.split[i] for i in idx), self.output_names, self.input_names,
-                                 self.disturbance_names, self.units, self.extra[idx], self.extra_names, self.metadata)
+                                 self.disturbance_names, self.units, self._extra()[idx], self.extra_names,
+                                 self.metadata)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write one ``.npz`` (no pickles; metadata as a JSON string), atomically."""
@@ -183,7 +187,7 @@ class TrajectoryDataset:
         meta = {"version": DATASET_VERSION, "split": list(self.split), "output_names": list(self.output_names),
                 "input_names": list(self.input_names), "disturbance_names": list(self.disturbance_names),
                 "extra_names": list(self.extra_names), "units": dict(self.units), "metadata": dict(self.metadata)}
-        _atomic_npz(path, y=self.y, u=self.u, d=self.d, time_s=self.time_s, extra=self.extra,
+        _atomic_npz(path, y=self.y, u=self.u, d=self.d, time_s=self.time_s, extra=self._extra(),
                     meta=np.array(json.dumps(meta)))
         return path
 
@@ -278,7 +282,7 @@ def _atomic_npz(path: Path, **arrays: NDArray[Any]) -> None:
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
+            np.savez(fh, allow_pickle=True, **arrays)  # numpy's default, named so that **arrays cannot be it
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -396,8 +400,9 @@ class GenerationConfig:
             if repeated:
                 raise SurrogateError(f"{key}: expected distinct names, received {repeated} more than once")
         out["bounds"] = {n: [spec.inputs[n].minimum, spec.inputs[n].maximum] for n in out["inputs"]}
-        out["fixed_inputs"] = dict(self.fixed_inputs)
-        for n, v in self.fixed_inputs:
+        fixed_inputs = dict(self.fixed_inputs)
+        out["fixed_inputs"] = fixed_inputs
+        for n, v in fixed_inputs.items():
             if n not in spec.inputs:
                 raise SurrogateError(f"fixed_inputs: expected inputs (…_u) of {self.case}, received unknown {n!r}")
             if n in out["inputs"]:
@@ -675,7 +680,7 @@ def _run_group(sim: Any, config: Mapping[str, Any], indices: list[int], starts: 
     y[:, 0] = last[:, c_out]
     times_s[:, 0] = time_now
     points = _forecast_names(dists + extra)
-    fcs = [sim.boundary.forecast(points, float(t), T * step, step) if points else {"time": []}
+    fcs: list[Mapping[str, Any]] = [sim.boundary.forecast(points, float(t), T * step, step) if points else {"time": []}
            for t in time_now]
     fixed = {n: np.full(B, float(v)) for n, v in dict(config.get("fixed_inputs", {})).items()}
     for t in range(T):

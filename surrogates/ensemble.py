@@ -123,10 +123,11 @@ def ensemble(members: Sequence[Any]) -> Any:
     with torch.no_grad():
         n = len(target)
         for j, lin in enumerate(target):
-            ws, bs = [ls[j].weight for ls in layers], [ls[j].bias for ls in layers]
+            ws: list[torch.Tensor] = [ls[j].weight for ls in layers]
+            bs: list[torch.Tensor] = [ls[j].bias for ls in layers]
             if j == n - 1:  # the output layer (the only one of a linear model): the mean
-                lin.weight.copy_(torch.cat(ws, dim=1) / K if n > 1 else sum(ws) / K)
-                lin.bias.copy_(sum(bs) / K)
+                lin.weight.copy_(torch.cat(ws, dim=1) / K if n > 1 else sum(ws[1:], ws[0]) / K)
+                lin.bias.copy_(sum(bs[1:], bs[0]) / K)
             else:  # the members side by side: the first layer stacked, hidden layers block-diagonal
                 lin.weight.copy_(torch.cat(ws, dim=0) if j == 0 else torch.block_diag(*ws))
                 lin.bias.copy_(torch.cat(bs))

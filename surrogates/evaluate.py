@@ -282,7 +282,7 @@ def lag_study(
 
     rows = []
     for lags in lags_grid:
-        m = Surrogate(replace(config, lags=tuple(lags))).fit(dataset, training)
+        m = Surrogate(replace(config, lags=(*lags,))).fit(dataset, training)
         rows.append((str(tuple(lags)), evaluate(m, dataset, horizon, stride)))
     return rows
 

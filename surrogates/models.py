@@ -195,7 +195,11 @@ class Normalizer:
 
     @classmethod
     def from_dict(cls, d: dict[str, object]) -> Normalizer:
-        return cls(*(np.asarray(d[k], dtype=np.float64) for k in _NORM_FIELDS), kind=str(d["kind"]))
+        def arr(k: str) -> NDArray[np.float64]:
+            return np.asarray(d[k], dtype=np.float64)
+
+        return cls(arr("y_offset"), arr("y_scale"), arr("u_offset"), arr("u_scale"), arr("d_offset"), arr("d_scale"),
+                   kind=str(d["kind"]))
 
 
 _NORM_FIELDS = ("y_offset", "y_scale", "u_offset", "u_scale", "d_offset", "d_scale")
@@ -224,6 +228,7 @@ class ARXNet(nn.Module):
     """One-step network ``y[t+1] = f(window)`` (linear or MLP), normalised units."""
 
     recurrent = False
+    delta_mask: Tensor  # buffer registered in __init__
 
     def __init__(self, config: SurrogateConfig, ny: int, nu: int, nd: int) -> None:
         super().__init__()
@@ -276,6 +281,7 @@ class LSTMNet(nn.Module):
     """
 
     recurrent = True
+    delta_mask: Tensor  # buffer registered in __init__
 
     def __init__(self, config: SurrogateConfig, ny: int, nu: int, nd: int) -> None:
         super().__init__()
@@ -324,6 +330,14 @@ class PhysicalModel(nn.Module):
     Buffers ``y_offset, y_scale, u_offset, ...`` hold the :class:`Normalizer`, so they travel
     with ``state_dict`` and ``.double()``.
     """
+
+    # buffers registered in __init__ (one per ``_NORM_FIELDS`` entry)
+    y_offset: Tensor
+    y_scale: Tensor
+    u_offset: Tensor
+    u_scale: Tensor
+    d_offset: Tensor
+    d_scale: Tensor
 
     def __init__(self, net: ARXNet | LSTMNet, normalizer: Normalizer) -> None:
         super().__init__()

@@ -28,6 +28,7 @@ from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
 from qpmpc.sqp import Linearizable
 from surrogates.data import GenerationConfig, TrajectoryDataset, generate_dataset
+from surrogates.errors import SurrogateError
 from surrogates.models import SurrogateConfig
 from surrogates.planning import SurrogatePredictor
 from surrogates.surrogate import Surrogate
@@ -256,8 +257,15 @@ class SurrogateModel:
     def arx(self) -> ARXModel:
         """Return the exact ARX model of a linear surrogate; the predictor's skeleton (lags, sizes) otherwise."""
         if self.kind == "linear":
-            return self.surrogate.to_arx()  # type: ignore[no-any-return]
-        return self.predictor().arx_skeleton()  # type: ignore[attr-defined,no-any-return]
+            return self.surrogate.to_arx()
+        predictor = self.predictor()
+        skeleton = getattr(predictor, "arx_skeleton", None)
+        if not callable(skeleton):
+            raise SurrogateError(
+                f"predictor: expected a predictor with an arx_skeleton() method (e.g. a SurrogatePredictor), "
+                f"received {type(predictor).__name__}"
+            )
+        return skeleton()
 
 
 def planning_model(surrogate: Any, precision: str = "float64", *,

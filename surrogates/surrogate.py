@@ -17,7 +17,7 @@ import copy
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -102,6 +102,8 @@ class Surrogate:
     True
     """
 
+    _copies: dict[str, PhysicalModel]  # per-dtype frozen copies of ``module_`` (see ``_module_as``)
+
     def __init__(self, config: SurrogateConfig | None = None) -> None:
         self.config = config if config is not None else SurrogateConfig()
 
@@ -128,7 +130,7 @@ class Surrogate:
         """Frozen CPU copy of the model in ``dtype`` (cached until the next fit/load)."""
         if dtype not in ("float64", "float32"):
             raise SurrogateError(f"dtype: expected 'float64' or 'float32', received {dtype!r}")
-        cache = getattr(self, "_copies", None)
+        cache: dict[str, PhysicalModel] | None = getattr(self, "_copies", None)
         if cache is None:
             cache = self._copies = {}
         m = cache.get(dtype)
@@ -146,7 +148,7 @@ class Surrogate:
         self.module_ = module.float().cpu().eval()
         self.normalizer_ = module.normalizer()
         self.output_names_, self.input_names_, self.disturbance_names_ = names
-        self._copies: dict[str, PhysicalModel] = {}
+        self._copies = {}
 
     # --------------------------------------------------------------------------------- fit
     def fit(self, dataset: TrajectoryDataset, training: TrainConfig | None = None) -> Surrogate:
@@ -195,9 +197,9 @@ class Surrogate:
             hist.seconds = hist.seconds_per_epoch = time.perf_counter() - t0
         else:
             w = make_windows(module, tr.y, tr.u, tr.d, lags, cfg.rollout_horizon, device=dev)
-            wv = (make_windows(module, va.y, va.u, va.d, lags, int(cfg.val_horizon or 1), device=dev)
-                  if va is not None else None)
-            hist = train(module, w, wv, cfg)
+            w_val = (make_windows(module, va.y, va.u, va.d, lags, int(cfg.val_horizon or 1), device=dev)
+                     if va is not None else None)
+            hist = train(module, w, w_val, cfg)
         self._set_module(module, (dataset.output_names, dataset.input_names, dataset.disturbance_names))
         self.history_ = hist
         self.metadata_: dict[str, Any] = {
@@ -208,7 +210,8 @@ class Surrogate:
 
     # ---------------------------------------------------------------------------- predict
     def _inputs(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike,
-                batched: bool) -> tuple[NDArray[np.float64], ...]:
+                batched: bool) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                        NDArray[np.float64], NDArray[np.float64]]:
         ny, nu, nd = self.sizes
         p, q, r = self.config.lags
         nd_ = 3 if batched else 2
@@ -302,7 +305,10 @@ class Surrogate:
             np.zeros((p, ny)), np.zeros((q - 1, nu)), np.zeros((r - 1, nd)), np.zeros((1, nu)), np.zeros((1, nd))
         )
         m = lin.model
-        return ARXModel(m.A[0], m.B[0], m.C[0], m.e[0])  # type: ignore[union-attr]
+        if not isinstance(m, ARXModel):
+            raise SurrogateError(f"model: expected the LTV-ARX model of the linearisation, received {type(m).__name__}")
+        e = cast(NDArray[np.float64], m.e)  # ARXModel fills a None ``e`` with zeros
+        return ARXModel(m.A[0], m.B[0], m.C[0], e[0])
 
     # -------------------------------------------------------------------------- persist
     def save(self, path: str | os.PathLike[str]) -> Path:

@@ -284,7 +284,7 @@ def make_windows(
     kk = np.repeat(np.arange(K), starts.size)
     tt = np.tile(starts, K)
     return Windows(yn.to(dev, dtype), un.to(dev, dtype), dn.to(dev, dtype), torch.as_tensor(kk, device=dev),
-                   torch.as_tensor(tt, device=dev), tuple(lags), int(horizon))
+                   torch.as_tensor(tt, device=dev), (*lags,), int(horizon))
 
 
 def fit_linear_least_squares(model: PhysicalModel, windows: Windows, ridge: float = 1e-8) -> float:
@@ -333,7 +333,9 @@ def horizon_at(config: TrainConfig, epoch: int) -> int:
     return 1 + round((H - 1) * epoch / (n - 1))
 
 
-def _scheduler(opt: torch.optim.Optimizer, config: TrainConfig) -> object | None:
+def _scheduler(
+    opt: torch.optim.Optimizer, config: TrainConfig
+) -> torch.optim.lr_scheduler.LRScheduler | torch.optim.lr_scheduler.ReduceLROnPlateau | None:
     sched = torch.optim.lr_scheduler
     if config.lr_schedule == "cosine":
         return sched.CosineAnnealingLR(opt, T_max=max(int(config.epochs) - 1, 1), eta_min=config.lr_min)
@@ -418,11 +420,11 @@ def train(
         # without a validation split the yardstick is the training loss, whose horizon grows during
         # the warm-up: losses of different horizons are not compared (latest weights kept until then)
         comparable = val_windows is not None or H == config.rollout_horizon
-        if sched is not None:
-            if config.lr_schedule != "plateau":
-                sched.step()
-            elif comparable:
+        if isinstance(sched, torch.optim.lr_scheduler.ReduceLROnPlateau):  # lr_schedule == "plateau"
+            if comparable:
                 sched.step(va)
+        elif sched is not None:
+            sched.step()
         if not comparable:
             hist.best_val_loss, hist.best_epoch, since_best = math.inf, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
