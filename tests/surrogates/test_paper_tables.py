@@ -24,36 +24,11 @@ def _run(*args: str) -> list[dict]:
 def test_table1_options_and_finetune(tmp_path):
     path = synthetic_dataset(K=5, T=60).save(tmp_path / "ds.npz")
     models = tmp_path / "m"
-    (info,) = _run(
-        "table1",
-        str(path),
-        "--kinds",
-        "mlp",
-        "--epochs",
-        "3",
-        "--horizon-mlp",
-        "4",
-        "--horizon-warmup",
-        "2",
-        "--lr-schedule",
-        "cosine",
-        "--lr-min",
-        "1e-5",
-        "--grad-clip",
-        "1",
-        "--weights",
-        "minmax",
-        "--val-horizon",
-        "6",
-        "--delta",
-        "all",
-        "--weight-decay",
-        "1e-4",
-        "--models",
-        str(models),
-        "--output",
-        str(tmp_path / "t1.csv"),
-    )
+    (info,) = _run("table1", str(path), "--kinds", "mlp", "--epochs", "3", "--horizon-mlp", "4",
+                   "--horizon-warmup", "2", "--lr-schedule", "cosine", "--lr-min", "1e-5", "--grad-clip", "1",
+                   "--weights", "minmax",
+                   "--val-horizon", "6", "--delta", "all", "--weight-decay", "1e-4", "--models", str(models),
+                   "--output", str(tmp_path / "t1.csv"))
     assert info["rollout_horizon"] == 4 and info["temperatures"] == ["T"] and info["weight_decay"] == 1e-4
     assert set(info["test_minmax_per_output"]) == {"T", "P"}
     assert info["mse_minmax_temperatures"]["test"] > 0
@@ -117,18 +92,9 @@ def test_one_step_by_hour_matches_the_one_step_rollout_error(tmp_path):
     expected = rollout_errors(m, full.select("test"), horizon=1, scale=output_ranges(full))[0]
     np.testing.assert_allclose(err.mean(axis=0), expected, rtol=1e-9)
     assert np.all(np.isin(start, full.time_s))
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "studies" / "one_step_by_hour.py"),
-            str(tmp_path / "m.pt"),
-            str(path),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
+    script = ROOT / "benchmarks" / "studies" / "one_step_by_hour.py"
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / "m.pt"), str(path)],
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert "one-step min-max MSE (x1e-5), test split" in out and "all outputs:" in out
     with pytest.raises(SystemExit, match="--outputs: expected names among"):
         main([str(tmp_path / "m.pt"), str(path), "--outputs", "nope"])
@@ -139,31 +105,13 @@ def test_generate_records_extra_outputs_after_the_default_ones(tmp_path):
     from surrogates import TrajectoryDataset
 
     out = tmp_path / "g"
-    subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "paper_tables.py"),
-            "generate",
-            "bestest_air",
-            "2",
-            "3",
-            str(out),
-            "--warmup-days",
-            "0.05",
-            "--extra-outputs",
-            "fcu_reaFloSup_y",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "generate", "bestest_air", "2", "3",
+                    str(out), "--warmup-days", "0.05", "--extra-outputs", "fcu_reaFloSup_y"],
+                   cwd=ROOT, capture_output=True, text=True, check=True)
     ds = TrajectoryDataset.load(out / "dataset.npz")
     assert ds.output_names == get_spec("bestest_air").outputs + ("fcu_reaFloSup_y",)
-    assert (
-        ds.y.shape == (2, 4, 5)
-        and ds.units["fcu_reaFloSup_y"] == get_spec("bestest_air").measurements["fcu_reaFloSup_y"].unit
-    )
+    assert ds.y.shape == (2, 4, 5)
+    assert ds.units["fcu_reaFloSup_y"] == get_spec("bestest_air").measurements["fcu_reaFloSup_y"].unit
 
 
 def test_generate_records_extra_disturbances(tmp_path):
@@ -191,14 +139,8 @@ def test_generate_fixed_input_is_recorded_and_applied(tmp_path):
 
     from surrogates import TrajectoryDataset
 
-    base = [
-        sys.executable,
-        str(ROOT / "benchmarks" / "paper_tables.py"),
-        "generate",
-        "multizone_office_simple_air",
-        "2",
-        "3",
-    ]
+    base = [sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "generate", "multizone_office_simple_air",
+            "2", "3"]
     for out, extra in ((tmp_path / "a", []), (tmp_path / "b", ["--fixed-input", "hvac_oveAhu_yFan_u=0.6"])):
         subprocess.run([*base, str(out), "--warmup-days", "0.05", *extra], cwd=ROOT, capture_output=True, check=True)
     a, b = (TrajectoryDataset.load(tmp_path / n / "dataset.npz") for n in "ab")
@@ -221,8 +163,7 @@ def test_ensembles_table_scores_every_combination(tmp_path):
     paths = []
     for s in range(3):
         m = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=8, layers=2, seed=s)).fit(
-            ds, TrainConfig(epochs=2, progress=False)
-        )
+            ds, TrainConfig(epochs=2, progress=False))
         paths.append(str(m.save(tmp_path / f"m{s}.pt")))
     out = tmp_path / "table.md"
     infos = _run("ensembles", str(path), *(f"{n}={p}" for n, p in zip("abc", paths)), "--max-members", "2",
@@ -242,10 +183,6 @@ def test_ensembles_table_scores_every_combination(tmp_path):
         rows = list(csv.DictReader(fh))
     assert [r["members"] for r in rows] == ["a", "b", "c"]
     assert float(rows[2]["min-max: Val"]) == pytest.approx(infos[2]["mse_minmax"]["val"] * 1e5, rel=1e-3)
-    bad = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "ensembles", str(path), paths[0]],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+    bad = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "paper_tables.py"), "ensembles", str(path),
+                          paths[0]], cwd=ROOT, capture_output=True, text=True)
     assert bad.returncode != 0 and "expected NAME=MODEL.pt" in bad.stderr
