@@ -324,10 +324,8 @@ def test_with_time_of_day_rejects_derived_metadata_that_is_not_a_mapping() -> No
     with pytest.raises(SurrogateError, match=r"dataset.metadata\['derived_disturbances'\]: expected a mapping"):
         with_time_of_day(ds)
     ok = with_time_of_day(TrajectoryDataset(ds.y, ds.u, ds.d, ds.time_s, ds.split, ("y",), ("u",), ()))
-    assert ok.disturbance_names == ("tod_sin", "tod_cos") and set(ok.metadata["derived_disturbances"]) == {
-        "tod_sin",
-        "tod_cos",
-    }
+    assert ok.disturbance_names == ("tod_sin", "tod_cos")
+    assert set(ok.metadata["derived_disturbances"]) == {"tod_sin", "tod_cos"}
 
 
 # ------------------------------------------------------------------------ constant overrides
