@@ -38,7 +38,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -121,7 +121,9 @@ class TrajectoryDataset:
         d = _float_array("d", self.d, 3)
         for name, a in (("u", u), ("d", d)):
             if a.shape[:2] != (K, T1 - 1):
-                raise SurrogateError(f"{name}: expected shape ({K}, {T1 - 1}, n) to match y {y.shape}, received {a.shape}")
+                raise SurrogateError(
+                    f"{name}: expected shape ({K}, {T1 - 1}, n) to match y {y.shape}, received {a.shape}"
+                )
         t = _float_array("time_s", self.time_s, 2)
         if t.shape != (K, T1):
             raise SurrogateError(f"time_s: expected shape ({K}, {T1}), received {t.shape}")
@@ -134,12 +136,16 @@ class TrajectoryDataset:
                 raise SurrogateError(f"{name}: expected {n} names, received {len(tuple(names))}")
         extra = np.zeros((K, T1 - 1, 0)) if self.extra is None else _float_array("extra", self.extra, 3, allow_nan=True)
         if extra.shape[:2] != (K, T1 - 1) or extra.shape[2] != len(self.extra_names):
-            raise SurrogateError(f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}")
-        s = lambda k, v: object.__setattr__(self, k, v)
-        s("y", y), s("u", u), s("d", d), s("time_s", t), s("split", split), s("extra", extra)
-        s("output_names", tuple(self.output_names)), s("input_names", tuple(self.input_names))
-        s("disturbance_names", tuple(self.disturbance_names)), s("extra_names", tuple(self.extra_names))
-        s("units", dict(self.units)), s("metadata", dict(self.metadata))
+            raise SurrogateError(
+                f"extra: expected shape ({K}, {T1 - 1}, {len(self.extra_names)}), received {extra.shape}"
+            )
+
+        for k, v in (("y", y), ("u", u), ("d", d), ("time_s", t), ("split", split), ("extra", extra),
+                     ("output_names", tuple(self.output_names)), ("input_names", tuple(self.input_names)),
+                     ("disturbance_names", tuple(self.disturbance_names)),
+                     ("extra_names", tuple(self.extra_names)), ("units", dict(self.units)),
+                     ("metadata", dict(self.metadata))):
+            object.__setattr__(self, k, v)
 
     @property
     def n_trajectories(self) -> int:
@@ -155,18 +161,25 @@ class TrajectoryDataset:
         """``(ny, nu, nd)``."""
         return int(self.y.shape[2]), int(self.u.shape[2]), int(self.d.shape[2])
 
+    def _extra(self) -> NDArray[np.float64]:
+        # ``__post_init__`` replaces a None ``extra`` with a ``(K, T, 0)`` array
+        return cast(NDArray[np.float64], self.extra)
+
     def select(self, split: str | Sequence[str]) -> TrajectoryDataset:
-        """The trajectories of one split (or several)."""
+        """Return the trajectories of one split (or several)."""
         wanted = (split,) if isinstance(split, str) else tuple(split)
         for s in wanted:
             if s not in _SPLITS:
                 raise SurrogateError(f"split: expected one of {_SPLITS}, received {s!r}")
         idx = np.array([i for i, s in enumerate(self.split) if s in wanted], dtype=int)
         if idx.size == 0:
-            raise SurrogateError(f"split: no trajectory labelled {wanted} in this dataset (labels: {sorted(set(self.split))})")
+            raise SurrogateError(
+                f"split: no trajectory labelled {wanted} in this dataset (labels: {sorted(set(self.split))})"
+            )
         return TrajectoryDataset(self.y[idx], self.u[idx], self.d[idx], self.time_s[idx],
                                  tuple(self.split[i] for i in idx), self.output_names, self.input_names,
-                                 self.disturbance_names, self.units, self.extra[idx], self.extra_names, self.metadata)
+                                 self.disturbance_names, self.units, self._extra()[idx], self.extra_names,
+                                 self.metadata)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write one ``.npz`` (no pickles; metadata as a JSON string), atomically."""
@@ -174,7 +187,7 @@ class TrajectoryDataset:
         meta = {"version": DATASET_VERSION, "split": list(self.split), "output_names": list(self.output_names),
                 "input_names": list(self.input_names), "disturbance_names": list(self.disturbance_names),
                 "extra_names": list(self.extra_names), "units": dict(self.units), "metadata": dict(self.metadata)}
-        _atomic_npz(path, y=self.y, u=self.u, d=self.d, time_s=self.time_s, extra=self.extra,
+        _atomic_npz(path, y=self.y, u=self.u, d=self.d, time_s=self.time_s, extra=self._extra(),
                     meta=np.array(json.dumps(meta)))
         return path
 
@@ -184,7 +197,9 @@ class TrajectoryDataset:
         with np.load(Path(path), allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta.get("version") != DATASET_VERSION:
-                raise SurrogateError(f"version: expected dataset format {DATASET_VERSION}, received {meta.get('version')!r}")
+                raise SurrogateError(
+                    f"version: expected dataset format {DATASET_VERSION}, received {meta.get('version')!r}"
+                )
             return cls(z["y"], z["u"], z["d"], z["time_s"], tuple(meta["split"]), tuple(meta["output_names"]),
                        tuple(meta["input_names"]), tuple(meta["disturbance_names"]), meta["units"], z["extra"],
                        tuple(meta["extra_names"]), meta["metadata"])
@@ -267,7 +282,7 @@ def _atomic_npz(path: Path, **arrays: NDArray[Any]) -> None:
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
+            np.savez(fh, allow_pickle=True, **arrays)  # numpy's default, named so that **arrays cannot be it
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -333,7 +348,9 @@ class GenerationConfig:
             pairs = fixed.items() if isinstance(fixed, Mapping) else fixed
             items = sorted((str(n), float(v)) for n, v in pairs)
         except (TypeError, ValueError):
-            raise SurrogateError(f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}") from None
+            raise SurrogateError(
+                f"fixed_inputs: expected a mapping of input names to numbers, received {fixed!r}"
+            ) from None
         names = [n for n, _ in items]
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
@@ -352,7 +369,9 @@ class GenerationConfig:
             raise SurrogateError(f"hold_steps: expected (min, max) with 1 <= min <= max, received {self.hold_steps!r}")
         ftr, fva = self.fractions
         if not (0 < ftr and 0 <= fva and ftr + fva <= 1):
-            raise SurrogateError(f"fractions: expected (train, val) with train > 0 and train + val <= 1, received {self.fractions!r}")
+            raise SurrogateError(
+                f"fractions: expected (train, val) with train > 0 and train + val <= 1, received {self.fractions!r}"
+            )
 
     def resolved(self) -> dict[str, Any]:
         """Plain dict with every default filled in from the case spec (validates signal names)."""
@@ -381,15 +400,18 @@ class GenerationConfig:
             if repeated:
                 raise SurrogateError(f"{key}: expected distinct names, received {repeated} more than once")
         out["bounds"] = {n: [spec.inputs[n].minimum, spec.inputs[n].maximum] for n in out["inputs"]}
-        out["fixed_inputs"] = dict(self.fixed_inputs)
-        for n, v in self.fixed_inputs:
+        fixed_inputs = dict(self.fixed_inputs)
+        out["fixed_inputs"] = fixed_inputs
+        for n, v in fixed_inputs.items():
             if n not in spec.inputs:
                 raise SurrogateError(f"fixed_inputs: expected inputs (…_u) of {self.case}, received unknown {n!r}")
             if n in out["inputs"]:
                 raise SurrogateError(f"fixed_inputs: {n!r} is also a random input; expected an input not in inputs")
             lo, hi = spec.inputs[n].minimum, spec.inputs[n].maximum
             if not (math.isfinite(v) and lo <= v <= hi):
-                raise SurrogateError(f"fixed_inputs: expected {n} in [{lo}, {hi}] ({spec.inputs[n].unit}), received {v!r}")
+                raise SurrogateError(
+                    f"fixed_inputs: expected {n} in [{lo}, {hi}] ({spec.inputs[n].unit}), received {v!r}"
+                )
         units = {n: spec.inputs[n].unit for n in out["inputs"]}
         units.update({n: spec.measurements[n].unit for n in out["outputs"]})
         units.update({n: dist_pool[n].unit for n in out["disturbances"]})
@@ -400,8 +422,10 @@ class GenerationConfig:
         return out
 
     def start_times(self) -> NDArray[np.float64]:
-        """``(K,)`` start times (s of the year): stratified over the days of the case's start window
-        (``CaseSpec.start_window_s``, the whole year for BOPTEST) that fit a whole trajectory.
+        """Return ``(K,)`` start times (s of the year).
+
+        The times are stratified over the days of the case's start window (``CaseSpec.start_window_s``,
+        the whole year for BOPTEST) that fit a whole trajectory.
         """
         from cases.specs import get_spec
 
@@ -522,9 +546,10 @@ def _fixed_command(config: Mapping[str, Any]) -> dict[str, float]:
 
 
 def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]:
-    """``(T, nu)`` input values of trajectory ``index`` (before the emulator's clipping): uniform
-    in each input's box, each held for a random number of steps in ``hold_steps``, drawn from
-    ``numpy.random.default_rng([seed, index])``.
+    """Return ``(T, nu)`` input values of trajectory ``index`` (before the emulator's clipping).
+
+    The values are uniform in each input's box, each held for a random number of steps in
+    ``hold_steps``, drawn from ``numpy.random.default_rng([seed, index])``.
     """
     rng = np.random.default_rng([int(config["seed"]), int(index)])
     ins = list(config["inputs"])
@@ -545,7 +570,7 @@ def _random_inputs(config: Mapping[str, Any], index: int) -> NDArray[np.float64]
 
 
 def _forecast_names(names: Sequence[str]) -> list[str]:
-    """The forecast points among ``names`` (what an emulator is asked for): all but the clock signals."""
+    """Return the forecast points among ``names`` (what an emulator is asked for): all but the clock signals."""
     from cases.clock import split_names
 
     return split_names(names)[0]
@@ -553,8 +578,10 @@ def _forecast_names(names: Sequence[str]) -> list[str]:
 
 def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequence[str], start_s: NDArray[np.float64]
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``(T, nd)`` disturbances and ``(T, ne)`` extra points of one trajectory from its forecast
-    ``fc``; clock signals among ``dists`` from the step start times ``start_s (T,)``.
+    """Return ``(T, nd)`` disturbances and ``(T, ne)`` extra points of one trajectory.
+
+    They come from its forecast ``fc``; clock signals among ``dists`` from the step start times
+    ``start_s (T,)``.
     """
     from cases.clock import clock_values, is_clock_signal
 
@@ -570,8 +597,9 @@ def _forecast_arrays(fc: Mapping[str, Any], dists: Sequence[str], extra: Sequenc
 
 
 def _batch_simulator(case: str, config: Mapping[str, Any]) -> Any | None:
-    """A lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``) when
-    its physics has one and every generated signal is one of its output columns, else None.
+    """Return a lockstep batch simulator of the embedded ``case`` (``physics.batch(boundary)``), or None.
+
+    There is one when its physics has one and every generated signal is one of its output columns.
     """
     from cases.emulators import available_emulators, make_emulator
     from cases.registry import registered_spec
@@ -594,8 +622,9 @@ def generate_batch(
     indices: Sequence[int],
     starts_s: Sequence[float],
 ) -> list[dict[str, NDArray[np.float64]]]:
-    """Run trajectories ``indices`` together on the lockstep batch simulator of an embedded
-    emulator; returns, per trajectory, exactly what :func:`generate_trajectory` returns with
+    """Run trajectories ``indices`` together on the lockstep batch simulator of an embedded emulator.
+
+    Returns, per trajectory, exactly what :func:`generate_trajectory` returns with
     :class:`EmbeddedFactory` (same warmup, clipping, inputs, forecasts and sample times).
 
     ``config`` is :meth:`GenerationConfig.resolved`; raises ``SurrogateError`` when the case
@@ -651,7 +680,7 @@ def _run_group(sim: Any, config: Mapping[str, Any], indices: list[int], starts: 
     y[:, 0] = last[:, c_out]
     times_s[:, 0] = time_now
     points = _forecast_names(dists + extra)
-    fcs = [sim.boundary.forecast(points, float(t), T * step, step) if points else {"time": []}
+    fcs: list[Mapping[str, Any]] = [sim.boundary.forecast(points, float(t), T * step, step) if points else {"time": []}
            for t in time_now]
     fixed = {n: np.full(B, float(v)) for n, v in dict(config.get("fixed_inputs", {})).items()}
     for t in range(T):
@@ -813,7 +842,10 @@ def generate_dataset(
     finally:
         if own and ex is not None:
             ex.shutdown(wait=True, cancel_futures=True)
-    stack = lambda key: np.stack([done[k][key] for k in range(K)])
+
+    def stack(key: str) -> np.ndarray:
+        return np.stack([done[k][key] for k in range(K)])
+
     meta = {"case": config.case, "step_s": resolved["step_s"], "seed": int(config.seed),
             "generation": resolved, "start_s": [float(s) for s in starts], "dataset_version": DATASET_VERSION,
             "created_unix": time.time()}

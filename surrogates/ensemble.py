@@ -35,7 +35,9 @@ __all__ = ["ensemble"]
 def _linears(module: PhysicalModel) -> list[torch.nn.Linear]:
     net = module.net
     if not isinstance(net, ARXNet):
-        raise SurrogateError("members: expected linear or mlp surrogates, received an lstm (its recurrence cannot be merged)")
+        raise SurrogateError(
+            "members: expected linear or mlp surrogates, received an lstm (its recurrence cannot be merged)"
+        )
     return [m for m in net.net.modules() if isinstance(m, torch.nn.Linear)]
 
 
@@ -100,11 +102,15 @@ def ensemble(members: Sequence[Any]) -> Any:
         names = (m.output_names_, m.input_names_, m.disturbance_names_)
         for what, got, want in zip(("output_names_", "input_names_", "disturbance_names_"), names, names0):
             if tuple(got) != tuple(want):
-                raise SurrogateError(f"members[{i}].{what}: expected {list(want)} (as members[0]), received {list(got)}")
+                raise SurrogateError(
+                    f"members[{i}].{what}: expected {list(want)} (as members[0]), received {list(got)}"
+                )
         for k in _NORM_FIELDS:
             if not np.array_equal(getattr(m.normalizer_, k), getattr(n0, k)):
-                raise SurrogateError(f"members[{i}].normalizer_.{k}: differs from members[0]'s; ensemble members must be "
-                                     "fitted on the same training trajectories")
+                raise SurrogateError(
+                    f"members[{i}].normalizer_.{k}: differs from members[0]'s; ensemble members must be "
+                    "fitted on the same training trajectories"
+                )
     K = len(members)
     layers = [_linears(m.module_) for m in members]
     ny, nu, nd = first.sizes
@@ -117,10 +123,11 @@ def ensemble(members: Sequence[Any]) -> Any:
     with torch.no_grad():
         n = len(target)
         for j, lin in enumerate(target):
-            ws, bs = [ls[j].weight for ls in layers], [ls[j].bias for ls in layers]
+            ws: list[torch.Tensor] = [ls[j].weight for ls in layers]
+            bs: list[torch.Tensor] = [ls[j].bias for ls in layers]
             if j == n - 1:  # the output layer (the only one of a linear model): the mean
-                lin.weight.copy_(torch.cat(ws, dim=1) / K if n > 1 else sum(ws) / K)
-                lin.bias.copy_(sum(bs) / K)
+                lin.weight.copy_(torch.cat(ws, dim=1) / K if n > 1 else sum(ws[1:], ws[0]) / K)
+                lin.bias.copy_(sum(bs[1:], bs[0]) / K)
             else:  # the members side by side: the first layer stacked, hidden layers block-diagonal
                 lin.weight.copy_(torch.cat(ws, dim=0) if j == 0 else torch.block_diag(*ws))
                 lin.bias.copy_(torch.cat(bs))

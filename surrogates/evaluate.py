@@ -9,7 +9,8 @@ scale from the training trajectories, :class:`~surrogates.Normalizer`), or in mi
 
 .. math::
 
-    \mathrm{MSE}_H = \frac{1}{|W| H n_y} \sum_{w \in W} \sum_{h=1}^{H} \lVert z(\hat y_w[t_w+h]) - z(y_w[t_w+h]) \rVert^2
+    \mathrm{MSE}_H = \frac{1}{|W| H n_y} \sum_{w \in W} \sum_{h=1}^{H}
+        \lVert z(\hat y_w[t_w+h]) - z(y_w[t_w+h]) \rVert^2
 
 Tables report ``MSE x 1e5`` like the paper's Tables 1-2. The same rollouts in **physical units**
 (:func:`physical_errors`, :func:`format_physical`): per output, the root-mean-square error in the
@@ -50,7 +51,7 @@ def output_ranges(dataset: TrajectoryDataset) -> np.ndarray:
 
 
 def _output_index(model: Any, outputs: Sequence[str | int] | None) -> np.ndarray:
-    """Indices of ``outputs`` (names or indices of the model's outputs; ``None``: all)."""
+    """Return the indices of ``outputs`` (names or indices of the model's outputs; ``None``: all)."""
     names = tuple(model.output_names_)
     if outputs is None:
         return np.arange(len(names))
@@ -84,7 +85,8 @@ def rollout_errors(model: Any, dataset: TrajectoryDataset, horizon: int = 40, st
     >>> import numpy as np
     >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
     >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
-    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"),
+    ...                        ("y",), ("u",), ())
     >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
     >>> rollout_errors(m, ds, horizon=5).shape
     (5, 1)
@@ -100,7 +102,9 @@ def rollout_errors(model: Any, dataset: TrajectoryDataset, horizon: int = 40, st
 
             hint = ("; add the clock signals to a dataset generated without them with surrogates.with_time_of_day"
                     if what == "disturbance_names" and any(n in CLOCK_SIGNALS and n not in got for n in exp) else "")
-            raise SurrogateError(f"dataset.{what}: expected {list(exp)} (the model's signals), received {list(got)}{hint}")
+            raise SurrogateError(
+                f"dataset.{what}: expected {list(exp)} (the model's signals), received {list(got)}{hint}"
+            )
     w = make_windows(module, dataset.y, dataset.u, dataset.d, model.config.lags, int(horizon), stride=stride)
     factor = None
     if scale is not None:
@@ -136,7 +140,8 @@ def rollout_mse(model: Any, dataset: TrajectoryDataset, horizon: int = 40, strid
     >>> import numpy as np
     >>> from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
     >>> y = np.cumsum(np.ones((2, 11, 1)), axis=1)
-    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"), ("y",), ("u",), ())
+    >>> ds = TrajectoryDataset(y, np.ones((2, 10, 1)), np.zeros((2, 10, 0)), np.zeros((2, 11)), ("train", "val"),
+    ...                        ("y",), ("u",), ())
     >>> m = Surrogate(SurrogateConfig("linear")).fit(ds, TrainConfig(progress=False))
     >>> rollout_mse(m, ds, horizon=5) < 1e-8
     True
@@ -234,8 +239,10 @@ def format_physical(result: dict[str, Any], title: str = "", steps: Sequence[int
 
 
 def format_per_output(result: dict[str, Any], title: str = "", steps: Sequence[int] = (1, 5, 10, 20, 40)) -> str:
-    """Markdown table of :func:`per_output`: one row per output (MSE x 1e5, share of the error, MSE
-    at the prediction ``steps``), then the all-outputs row.
+    """Return a Markdown table of :func:`per_output`.
+
+    One row per output (MSE x 1e5, share of the error, MSE at the prediction ``steps``), then the
+    all-outputs row.
     """
     e = result["errors"]
     H = e.shape[0]
@@ -275,7 +282,7 @@ def lag_study(
 
     rows = []
     for lags in lags_grid:
-        m = Surrogate(replace(config, lags=tuple(lags))).fit(dataset, training)
+        m = Surrogate(replace(config, lags=(*lags,))).fit(dataset, training)
         rows.append((str(tuple(lags)), evaluate(m, dataset, horizon, stride)))
     return rows
 
@@ -333,8 +340,9 @@ def plot_predictions(
 def evaluation_table(dataset: TrajectoryDataset, models: Sequence[Any], horizon: int = 40, stride: int = 1,
                      units: str = "model", outputs: Sequence[str | int] | None = None, *,
                      physical: bool = True) -> str:
-    """Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``,
-    followed (``physical=True``) by each model's RMSE per output in physical units on the test split
+    """Return the Markdown table (:func:`format_table`) of :func:`evaluate` for fitted ``models`` on ``dataset``.
+
+    It is followed (``physical=True``) by each model's RMSE per output in physical units on the test split
     (:func:`format_physical`).
 
     The ``table`` command of ``python -m surrogates`` and ``qpmpc evaluate``; ``outputs``

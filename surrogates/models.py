@@ -90,7 +90,9 @@ class SurrogateConfig:
         if self.kind not in KINDS:
             raise SurrogateError(f"kind: expected one of {KINDS}, received {self.kind!r}")
         lags = tuple(self.lags)
-        if len(lags) != 3 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in lags):
+        if len(lags) != 3 or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in lags
+        ):
             raise SurrogateError(f"lags: expected three integers (p, q, r) >= 1, received {self.lags!r}")
         object.__setattr__(self, "lags", tuple(int(v) for v in lags))
         for name in ("hidden", "layers", "enc_layers", "dec_layers", "lstm_hidden"):
@@ -193,7 +195,11 @@ class Normalizer:
 
     @classmethod
     def from_dict(cls, d: dict[str, object]) -> Normalizer:
-        return cls(*(np.asarray(d[k], dtype=np.float64) for k in _NORM_FIELDS), kind=str(d["kind"]))
+        def arr(k: str) -> NDArray[np.float64]:
+            return np.asarray(d[k], dtype=np.float64)
+
+        return cls(arr("y_offset"), arr("y_scale"), arr("u_offset"), arr("u_scale"), arr("d_offset"), arr("d_scale"),
+                   kind=str(d["kind"]))
 
 
 _NORM_FIELDS = ("y_offset", "y_scale", "u_offset", "u_scale", "d_offset", "d_scale")
@@ -222,6 +228,7 @@ class ARXNet(nn.Module):
     """One-step network ``y[t+1] = f(window)`` (linear or MLP), normalised units."""
 
     recurrent = False
+    delta_mask: Tensor  # buffer registered in __init__
 
     def __init__(self, config: SurrogateConfig, ny: int, nu: int, nd: int) -> None:
         super().__init__()
@@ -245,7 +252,10 @@ class ARXNet(nn.Module):
         return self.step_flat(z, yw[..., -1, :])
 
     def rollout(self, y_past: Tensor, u_past: Tensor, d_past: Tensor, u: Tensor, d: Tensor) -> Tensor:
-        """``(B, N, ny)`` outputs ``y[1..N]`` from ``(B, p, ny)``, ``(B, q-1, nu)``, ``(B, r-1, nd)`` pasts and ``(B, N, ·)`` futures."""
+        """Return ``(B, N, ny)`` outputs ``y[1..N]``.
+
+        From ``(B, p, ny)``, ``(B, q-1, nu)``, ``(B, r-1, nd)`` pasts and ``(B, N, ·)`` futures.
+        """
         us = torch.cat([u_past, u], dim=-2)
         ds = torch.cat([d_past, d], dim=-2)
         ys = [y_past[..., i, :] for i in range(self.p)]
@@ -259,18 +269,19 @@ class ARXNet(nn.Module):
 
 
 class LSTMNet(nn.Module):
-    """Encoder MLP -> LSTM cell driven by ``[u, d]`` -> decoder MLP, normalised units.
+    r"""Encoder MLP -> LSTM cell driven by ``[u, d]`` -> decoder MLP, normalised units.
 
     The cell is written out (``gates = W_x x + W_h h + b``) so that ``torch.func`` transforms
     apply without special batching rules:
 
     .. math::
 
-        i, f, g, o = \\sigma, \\sigma, \\tanh, \\sigma\\,(W_x [u_k, d_k] + W_h h_k + b),\\quad
-        c_{k+1} = f c_k + i g,\\quad h_{k+1} = o \\tanh c_{k+1}
+        i, f, g, o = \sigma, \sigma, \tanh, \sigma\,(W_x [u_k, d_k] + W_h h_k + b),\quad
+        c_{k+1} = f c_k + i g,\quad h_{k+1} = o \tanh c_{k+1}
     """
 
     recurrent = True
+    delta_mask: Tensor  # buffer registered in __init__
 
     def __init__(self, config: SurrogateConfig, ny: int, nu: int, nd: int) -> None:
         super().__init__()
@@ -285,7 +296,7 @@ class LSTMNet(nn.Module):
         self.decoder = _mlp(self.hs, config.hidden, config.dec_layers, ny)
 
     def rollout(self, y_past: Tensor, u_past: Tensor, d_past: Tensor, u: Tensor, d: Tensor) -> Tensor:
-        """Same signature as :meth:`ARXNet.rollout`."""
+        """Roll out ``(B, N, ny)`` outputs; same signature as :meth:`ARXNet.rollout`."""
         z = torch.cat([y_past.flatten(-2), u_past.flatten(-2), d_past.flatten(-2)], dim=-1)
         hc = torch.tanh(self.encoder(z))
         h, c = hc[..., :self.hs], hc[..., self.hs:]
@@ -304,7 +315,7 @@ class LSTMNet(nn.Module):
 
 
 def build_network(config: SurrogateConfig, ny: int, nu: int, nd: int) -> ARXNet | LSTMNet:
-    """The normalised-units network of ``config`` (weights seeded by ``config.seed``)."""
+    """Build the normalised-units network of ``config`` (weights seeded by ``config.seed``)."""
     gen_state = torch.random.get_rng_state()
     torch.manual_seed(int(config.seed))
     try:
@@ -319,6 +330,14 @@ class PhysicalModel(nn.Module):
     Buffers ``y_offset, y_scale, u_offset, ...`` hold the :class:`Normalizer`, so they travel
     with ``state_dict`` and ``.double()``.
     """
+
+    # buffers registered in __init__ (one per ``_NORM_FIELDS`` entry)
+    y_offset: Tensor
+    y_scale: Tensor
+    u_offset: Tensor
+    u_scale: Tensor
+    d_offset: Tensor
+    d_scale: Tensor
 
     def __init__(self, net: ARXNet | LSTMNet, normalizer: Normalizer) -> None:
         super().__init__()
@@ -341,7 +360,7 @@ class PhysicalModel(nn.Module):
         return bool(self.net.recurrent)
 
     def normalizer(self) -> Normalizer:
-        """The float64 normaliser this model was built with (or last given)."""
+        """Return the float64 normaliser this model was built with (or last given)."""
         return self.exact_normalizer
 
     def norm(self, y: Tensor, u: Tensor, d: Tensor) -> tuple[Tensor, Tensor, Tensor]:

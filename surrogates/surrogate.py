@@ -17,7 +17,7 @@ import copy
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -44,7 +44,9 @@ from surrogates.training import (
 __all__ = ["Surrogate"]
 
 
-def _arr(name: str, v: ArrayLike, ndim: int, width: int, min_rows: int | None = None, rows: int | None = None) -> NDArray[np.float64]:
+def _arr(
+    name: str, v: ArrayLike, ndim: int, width: int, min_rows: int | None = None, rows: int | None = None
+) -> NDArray[np.float64]:
     try:
         a = np.asarray(v, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -95,9 +97,12 @@ class Surrogate:
     >>> ds = TrajectoryDataset(y, u, np.zeros((3, 30, 0)), np.zeros((3, 31)), ("train", "val", "test"),
     ...                        ("T",), ("fan",), ())
     >>> m = Surrogate(SurrogateConfig("linear", lags=(1, 1, 1))).fit(ds, TrainConfig(progress=False))
-    >>> np.round(m.predict(y[0, :1], u[0, :0], np.zeros((0, 0)), u[0, :3], np.zeros((3, 0))), 6).ravel().tolist() == np.round(y[0, 1:4], 6).ravel().tolist()
+    >>> pred = m.predict(y[0, :1], u[0, :0], np.zeros((0, 0)), u[0, :3], np.zeros((3, 0)))
+    >>> np.round(pred, 6).ravel().tolist() == np.round(y[0, 1:4], 6).ravel().tolist()
     True
     """
+
+    _copies: dict[str, PhysicalModel]  # per-dtype frozen copies of ``module_`` (see ``_module_as``)
 
     def __init__(self, config: SurrogateConfig | None = None) -> None:
         self.config = config if config is not None else SurrogateConfig()
@@ -125,7 +130,7 @@ class Surrogate:
         """Frozen CPU copy of the model in ``dtype`` (cached until the next fit/load)."""
         if dtype not in ("float64", "float32"):
             raise SurrogateError(f"dtype: expected 'float64' or 'float32', received {dtype!r}")
-        cache = getattr(self, "_copies", None)
+        cache: dict[str, PhysicalModel] | None = getattr(self, "_copies", None)
         if cache is None:
             cache = self._copies = {}
         m = cache.get(dtype)
@@ -137,11 +142,13 @@ class Surrogate:
             cache[dtype] = m
         return m
 
-    def _set_module(self, module: PhysicalModel, names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]) -> None:
+    def _set_module(
+        self, module: PhysicalModel, names: tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+    ) -> None:
         self.module_ = module.float().cpu().eval()
         self.normalizer_ = module.normalizer()
         self.output_names_, self.input_names_, self.disturbance_names_ = names
-        self._copies: dict[str, PhysicalModel] = {}
+        self._copies = {}
 
     # --------------------------------------------------------------------------------- fit
     def fit(self, dataset: TrajectoryDataset, training: TrainConfig | None = None) -> Surrogate:
@@ -168,7 +175,9 @@ class Surrogate:
         va = dataset.select("val") if "val" in dataset.split else None
         ny, nu, nd = tr.sizes
         if cfg.output_weights is not None and len(cfg.output_weights) != ny:
-            raise SurrogateError(f"output_weights: expected {ny} weights (one per output), received {len(cfg.output_weights)}")
+            raise SurrogateError(
+                f"output_weights: expected {ny} weights (one per output), received {len(cfg.output_weights)}"
+            )
         norm = Normalizer.fit(tr.y, tr.u, tr.d, self.config.normalization)
         module = PhysicalModel(build_network(self.config, ny, nu, nd), norm)
         dev = resolve_device(cfg.device)
@@ -188,9 +197,9 @@ class Surrogate:
             hist.seconds = hist.seconds_per_epoch = time.perf_counter() - t0
         else:
             w = make_windows(module, tr.y, tr.u, tr.d, lags, cfg.rollout_horizon, device=dev)
-            wv = (make_windows(module, va.y, va.u, va.d, lags, int(cfg.val_horizon or 1), device=dev)
-                  if va is not None else None)
-            hist = train(module, w, wv, cfg)
+            w_val = (make_windows(module, va.y, va.u, va.d, lags, int(cfg.val_horizon or 1), device=dev)
+                     if va is not None else None)
+            hist = train(module, w, w_val, cfg)
         self._set_module(module, (dataset.output_names, dataset.input_names, dataset.disturbance_names))
         self.history_ = hist
         self.metadata_: dict[str, Any] = {
@@ -201,7 +210,8 @@ class Surrogate:
 
     # ---------------------------------------------------------------------------- predict
     def _inputs(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike,
-                batched: bool) -> tuple[NDArray[np.float64], ...]:
+                batched: bool) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                                        NDArray[np.float64], NDArray[np.float64]]:
         ny, nu, nd = self.sizes
         p, q, r = self.config.lags
         nd_ = 3 if batched else 2
@@ -218,7 +228,9 @@ class Surrogate:
         dp = dp[..., dp.shape[-2] - (r - 1):, :]
         return yp, up, dp, uu, dd
 
-    def predict(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+    def predict(
+        self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike
+    ) -> NDArray[np.float64]:
         r"""Multi-step prediction ``y[1..N]`` by rollout (physical units).
 
         Each step feeds the model's own predictions back as lagged outputs; ``u`` and ``d`` are given.
@@ -279,17 +291,24 @@ class Surrogate:
         return prediction_matrix(self._module_as(dtype), *arrs, mode=mode)
 
     def to_arx(self) -> Any:
-        """The LTI ``qpmpc.ARXModel`` of a linear surrogate (physical units)."""
+        """Return the LTI ``qpmpc.ARXModel`` of a linear surrogate (physical units)."""
         self._check_fitted()
         if self.config.kind != "linear":
-            raise SurrogateError(f"kind: expected a 'linear' surrogate for to_arx, received {self.config.kind!r} (use linearize)")
+            raise SurrogateError(
+                f"kind: expected a 'linear' surrogate for to_arx, received {self.config.kind!r} (use linearize)"
+            )
         from qpmpc import ARXModel
 
         ny, nu, nd = self.sizes
         p, q, r = self.config.lags
-        lin = self.linearize(np.zeros((p, ny)), np.zeros((q - 1, nu)), np.zeros((r - 1, nd)), np.zeros((1, nu)), np.zeros((1, nd)))
+        lin = self.linearize(
+            np.zeros((p, ny)), np.zeros((q - 1, nu)), np.zeros((r - 1, nd)), np.zeros((1, nu)), np.zeros((1, nd))
+        )
         m = lin.model
-        return ARXModel(m.A[0], m.B[0], m.C[0], m.e[0])  # type: ignore[union-attr]
+        if not isinstance(m, ARXModel):
+            raise SurrogateError(f"model: expected the LTV-ARX model of the linearisation, received {type(m).__name__}")
+        e = cast(NDArray[np.float64], m.e)  # ARXModel fills a None ``e`` with zeros
+        return ARXModel(m.A[0], m.B[0], m.C[0], e[0])
 
     # -------------------------------------------------------------------------- persist
     def save(self, path: str | os.PathLike[str]) -> Path:

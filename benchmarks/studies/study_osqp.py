@@ -38,11 +38,23 @@ VARIANTS: list[tuple[str, float, dict[str, object], str, str]] = [
     ("+ adaptive_rho_interval 25", 1e-4, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "sparse"),
     ("+ adaptive rho off", 1e-4, {"check_termination": 5, "adaptive_rho": False}, "shift", "sparse"),
     ("+ polishing", 1e-4, {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True}, "shift", "sparse"),
-    ("eps 1e-3 + polishing", 1e-3, {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True}, "shift", "sparse"),
+    (
+        "eps 1e-3 + polishing",
+        1e-3,
+        {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True},
+        "shift",
+        "sparse",
+    ),
     ("eps 1e-3, no polishing", 1e-3, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "sparse"),
     ("eps 1e-5", 1e-5, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "sparse"),
     ("condensed form", 1e-4, {"check_termination": 5, "adaptive_rho_interval": 25}, "shift", "condensed"),
-    ("condensed + polishing eps 1e-3", 1e-3, {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True}, "shift", "condensed"),
+    (
+        "condensed + polishing eps 1e-3",
+        1e-3,
+        {"check_termination": 5, "adaptive_rho_interval": 25, "polishing": True},
+        "shift",
+        "condensed",
+    ),
 ]
 
 
@@ -58,7 +70,7 @@ def slack_curvature(size: str, steps: int) -> list[Row]:
         ny, nu, N = {"S1": (1, 2, 10), "S2": (5, 13, 10), "S3": (5, 13, 96)}[size]
         sc = building_problem(ny, nu, N, rho=rho)
         pol = MPCSolver(sc.problem, "clarabel", options=SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
-        seq = [d for d, _ in sc.closed_loop(steps, lambda d: pol.solve(d).u[0])]
+        seq = [d for d, _ in sc.closed_loop(steps, lambda d, pol=pol: pol.solve(d).u[0])]
         cv = CvxpyReference(sc.problem, "CLARABEL", SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
         ref = [cv.solve(d).objective for d in seq]
         rows.append(run_variant(size, f"slack curvature rho = {rho:g}", sc.problem, seq, ref, 1e-4,
@@ -75,8 +87,15 @@ def variable_order(size: str, pb, seq) -> list[Row]:  # type: ignore[no-untyped-
     grouped = np.concatenate([lay.u_idx.ravel(), lay.y_idx.ravel(), lay.s_idx.ravel()])
     rows = []
     for label, perm in (("order stage-wise", np.arange(lay.n)), ("order grouped (u, y, s)", grouped)):
-        for backend, opts in (("osqp", SolverOptions(eps_abs=1e-4, eps_rel=1e-4, backend_options={"check_termination": 5, "adaptive_rho_interval": 25})),
-                              ("piqp", SolverOptions(eps_abs=1e-8, eps_rel=1e-8, backend_options={"kkt_solver": "sparse_multistage"}))):
+        for backend, opts in (
+            (
+                "osqp",
+                SolverOptions(
+                    eps_abs=1e-4, eps_rel=1e-4, backend_options={"check_termination": 5, "adaptive_rho_interval": 25}
+                ),
+            ),
+            ("piqp", SolverOptions(eps_abs=1e-8, eps_rel=1e-8, backend_options={"kkt_solver": "sparse_multistage"})),
+        ):
             Pm = sp.csc_matrix(np.eye(lay.n)[:, perm])
             qps = []
             for d in seq:

@@ -7,7 +7,7 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="torch not installed (extra: torch)")
 
-from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset
+from surrogates import Surrogate, SurrogateConfig, TrainConfig, TrajectoryDataset  # noqa: E402 (after importorskip)
 
 TINY = {"hidden": 12, "layers": 2, "enc_layers": 1, "dec_layers": 1, "lstm_hidden": 6}
 
@@ -39,7 +39,9 @@ def fitted(tiny_ds: TrajectoryDataset) -> dict[str, Surrogate]:
     for kind in ("linear", "mlp", "lstm"):
         delta = True if kind == "linear" else (True, False)  # per-output increments: T as a state, P algebraic
         cfg = SurrogateConfig(kind, lags=(2, 3, 2), seed=1, predict_delta=delta, **TINY)
-        out[kind] = Surrogate(cfg).fit(tiny_ds, TrainConfig(epochs=3, batch_size=64, progress=False, closed_form=kind == "linear"))
+        out[kind] = Surrogate(cfg).fit(
+            tiny_ds, TrainConfig(epochs=3, batch_size=64, progress=False, closed_form=kind == "linear")
+        )
     return out
 
 
