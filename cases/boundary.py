@@ -11,10 +11,10 @@ Reproduces BOPTEST's boundary-data pipeline (docs/boptest.md §2.3) from the dat
   ``w1 = |d_{i+1} - d_i|``, ``w2 = |d_{i-1} - d_{i-2}|`` and ``(d_{i-1} + d_i)/2`` only when
   ``w1 + w2 == 0`` exactly (no tolerance: with floating-point noise in the differences this picks
   one side, which BOPTEST's outputs show, and which ``scipy``'s Akima with its relative tolerance
-  does not reproduce); cubic Hermite between the knots, linear with the end slopes outside the table. The
-  short-wave radiation columns (``HGloHor``, ``HDirNor``, ``HDifHor``) are shifted 1800 s earlier. The reader's limiters clip radiation, ``HHorIR``,
-  ``winSpe``, ``ceiHei`` at 0, ``relHum``, ``nTot``, ``nOpa`` to [0, 1] and ``winDir`` to
-  [0, 2 pi]. Conversions (after the spline): K = degC + 273.15,
+  does not reproduce); cubic Hermite between the knots, linear with the end slopes outside the table.
+  The short-wave radiation columns (``HGloHor``, ``HDirNor``, ``HDifHor``) are shifted 1800 s earlier.
+  The reader's limiters clip radiation, ``HHorIR``, ``winSpe``, ``ceiHei`` at 0, ``relHum``, ``nTot``,
+  ``nOpa`` to [0, 1] and ``winDir`` to [0, 2 pi]. Conversions (after the spline): K = degC + 273.15,
   ``relHum`` % / 100, sky covers tenths / 10, ``winDir`` deg -> rad, ``pAtm`` = 101325 Pa. So a file
   starting after t = 0 (DRYCOLD, 3600 s) is linear over ``[0, t_first]`` (as BOPTEST's station
   outputs are). Derived quantities as the Modelica Buildings reader computes them:
@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np

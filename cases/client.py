@@ -580,7 +580,7 @@ class BoptestClient:
         return self._call("GET", "name")
 
     def get_version(self) -> dict[str, str]:
-        """``GET /version``: ``{"version": "1.0.0-dev\\n"}`` (BOPTEST's version file, untrimmed)."""
+        r"""``GET /version``: ``{"version": "1.0.0-dev\n"}`` (BOPTEST's version file, untrimmed)."""
         return self._request("GET", f"{self.base_url}/version")
 
     def get_step(self) -> float:

@@ -104,8 +104,9 @@ def clock_values(names: Sequence[str], time_s: ArrayLike) -> NDArray[np.float64]
 
 
 def disturbance_points(spec: CaseSpec) -> Mapping[str, PointSpec]:
-    """Every name a model of ``spec``'s case may take as a disturbance: the case's forecast points
-    (BOPTEST order) followed by the derived clock signals.
+    """Return every name a model of ``spec``'s case may take as a disturbance.
+
+    These are the case's forecast points (BOPTEST order) followed by the derived clock signals.
     """
     return MappingProxyType({**dict(spec.forecast_points), **dict(CLOCK_SIGNALS)})
 

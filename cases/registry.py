@@ -140,8 +140,9 @@ def register_case(spec: CaseSpec | Mapping[str, Any], emulator_factory: Callable
 
 
 def unregister_case(name: str) -> None:
-    """Remove a registered case (no error when it is not registered); its case file, if it came
-    from one, leaves ``QPMPC_CASE_FILES``.
+    """Remove a registered case (no error when it is not registered).
+
+    Its case file, if it came from one, leaves ``QPMPC_CASE_FILES``.
     """
     with _LOCK:
         _SPECS.pop(name, None)
@@ -162,13 +163,13 @@ def registered_cases() -> tuple[str, ...]:
 
 
 def registered_spec(name: str) -> CaseSpec | None:
-    """The spec of a registered case, ``None`` when ``name`` is not registered."""
+    """Return the spec of a registered case, ``None`` when ``name`` is not registered."""
     with _LOCK:
         return _SPECS.get(name)
 
 
 def emulator_factory(name: str) -> Callable[[], Any] | None:
-    """The emulator factory of a registered case (strings imported now), ``None`` without one.
+    """Return the emulator factory of a registered case (strings imported now), ``None`` without one.
 
     Raises
     ------

@@ -33,8 +33,10 @@ def _physics_class(name: str) -> type:
 
 
 def available_emulators() -> tuple[str, ...]:
-    """Test cases whose embedded physics can be imported, then the registered cases with an
-    emulator factory (:mod:`cases.registry`).
+    """List the emulators that can be made.
+
+    These are the test cases whose embedded physics can be imported, then the registered cases with
+    an emulator factory (:mod:`cases.registry`).
     """
     from cases.registry import has_emulator_factory, registered_cases
 
@@ -50,8 +52,10 @@ def available_emulators() -> tuple[str, ...]:
 
 
 def make_emulator(name: str) -> EmbeddedEmulator:
-    """Emulator of a test case, in BOPTEST's post-``select`` state: the embedded emulator of a
-    built-in BOPTEST case, or what a registered case's factory returns (:mod:`cases.registry`).
+    """Make the emulator of a test case, in BOPTEST's post-``select`` state.
+
+    This is the embedded emulator of a built-in BOPTEST case, or what a registered case's factory
+    returns (:mod:`cases.registry`).
 
     Parameters
     ----------

@@ -222,7 +222,7 @@ class EmbeddedEmulator:
         self._n = need
 
     def _stored(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Stored ``time`` and signals (read-only views of the first ``n`` rows)."""
+        """Return the stored ``time`` and signals (read-only views of the first ``n`` rows)."""
         view = self._buf[: self._n]
         t = view[:, 0]
         return t, {k: view[:, j] for j, k in enumerate(self._store_keys, start=1)}
@@ -290,7 +290,7 @@ class EmbeddedEmulator:
         return {"name": self.spec.name}
 
     def get_version(self) -> dict[str, str]:
-        """``{"version": BOPTEST_VERSION}``: BOPTEST's version file, untrimmed (``"1.0.0-dev\\n"``)."""
+        r"""``{"version": BOPTEST_VERSION}``: BOPTEST's version file, untrimmed (``"1.0.0-dev\n"``)."""
         self.last_message = "Queried the version number successfully."
         return {"version": BOPTEST_VERSION}
 
@@ -477,7 +477,7 @@ class EmbeddedEmulator:
     def get_results(
         self, point_names: Sequence[str] | str, start_time: float, final_time: float
     ) -> dict[str, list[float]]:
-        """Stored 30-s trajectories of measurements/inputs within ``[start_time, final_time]``."""
+        """Return the stored 30-s trajectories of measurements/inputs within ``[start_time, final_time]``."""
         self._check_alive()
         names = [point_names] if isinstance(point_names, str) else list(point_names)
         bounds = []
@@ -593,7 +593,7 @@ class EmbeddedEmulator:
             out["HGloHor"] = np.interp(times, index, st["solar"]).tolist()
 
     def get_scenario(self) -> dict[str, Any]:
-        """Current scenario dict (``time_period`` is the period name or ``None``)."""
+        """Return the current scenario dict (``time_period`` is the period name or ``None``)."""
         self._check_alive()
         self.last_message = "Queried current test case for scenario successfully."
         return dict(self.scenario)

@@ -206,8 +206,10 @@ _CAL = calibrated_values(PARAMS_PATH, PRIOR_PARAMS)
 
 @dataclass(frozen=True)
 class BestestAirParams:
-    """Physical parameters; the defaults are the calibrated values of
-    ``cases/data/bestest_air/calibration/params.json`` (:data:`PRIOR_PARAMS` are the priors).
+    """Physical parameters of the ``bestest_air`` emulator.
+
+    The defaults are the calibrated values of ``cases/data/bestest_air/calibration/params.json``
+    (:data:`PRIOR_PARAMS` are the priors).
 
     Attributes
     ----------
@@ -793,7 +795,7 @@ class BestestAirPhysics:
         return self._cache.at(times)
 
     def reset(self, start_time_s: float, boundary: BoundaryData | None = None) -> dict[str, float]:
-        """Initial state (20 degC everywhere, CO2 sensor 0 ppm, controllers at rest) at ``start_time_s``.
+        """Set the initial state (20 degC everywhere, CO2 sensor 0 ppm, controllers at rest) at ``start_time_s``.
 
         Returns ``time``, every measurement and every ``_u`` input at ``start_time_s``
         (weather-station values from ``boundary``, default the vendored bestest_air data).

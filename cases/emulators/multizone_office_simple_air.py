@@ -209,7 +209,7 @@ class MultizonePhysics:
         return self._state
 
     def batch(self, boundary: BoundaryData | None = None) -> MultizoneBatch:
-        """Buildings of these parameters simulated in lockstep (:class:`MultizoneBatch`)."""
+        """Return buildings of these parameters simulated in lockstep (:class:`MultizoneBatch`)."""
         return MultizoneBatch(boundary, self.model.params)
 
     def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
@@ -224,7 +224,7 @@ class MultizonePhysics:
 
     def reset(self, start_time_s: float, boundary: BoundaryData | None = None
               ) -> dict[str, float]:
-        """Initial state at ``start_time_s``: every measurement and ``_u`` input there."""
+        """Set the initial state at ``start_time_s``; return every measurement and ``_u`` input there."""
         if boundary is None:
             boundary = BoundaryData.for_case(CASE)
         self._state = self.model.initial_state(float(start_time_s))
@@ -329,8 +329,9 @@ class MultizoneBatch:
                 for g in _GAIN_POINTS}
 
     def reset(self, start_times_s: np.ndarray) -> np.ndarray:
-        """Initial states at ``start_times_s`` ``(B,)``; returns the ``(B, 72)`` outputs there
-        (columns :data:`ROW`).
+        """Set the initial states at ``start_times_s`` ``(B,)``; return the ``(B, 72)`` outputs there.
+
+        The columns are :data:`ROW`.
         """
         t = np.asarray(start_times_s, dtype=float)
         if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):

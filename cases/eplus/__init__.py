@@ -48,7 +48,7 @@ _MISSING = ("the EnergyPlus example needs pyenergyplus (EnergyPlus and its proto
 
 
 def office_small_building(weather: str = "usa_co_denver") -> EnergyPlusBuilding:
-    """The :class:`EnergyPlusBuilding` of the small office prototype with a shipped TMY3 weather file.
+    """Return the :class:`EnergyPlusBuilding` of the small office prototype with a shipped TMY3 weather file.
 
     Raises
     ------

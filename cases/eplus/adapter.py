@@ -254,7 +254,7 @@ class EnergyPlusEmulator:
         for z in self._ids:
             out[f"LowerSetp[{z}]"] = {"Unit": "K"}
             out[f"UpperSetp[{z}]"] = {"Unit": "K"}
-        for sc, suffix in (("constant", "Constant"), ("dynamic", "Dynamic"), ("highly_dynamic", "HighlyDynamic")):
+        for suffix in ("Constant", "Dynamic", "HighlyDynamic"):
             out["PriceElectricPower" + suffix] = {"Unit": "EUR/kWh"}
         return {k: {"Description": "", **v} for k, v in out.items()}
 
@@ -474,8 +474,9 @@ class EnergyPlusEmulator:
         return out
 
     def get_kpis(self) -> dict[str, float | None]:
-        """``ener_tot`` (kWh/m²), ``cost_tot`` (currency/m²) and ``tdis_tot`` (K·h per zone) since the
-        start, from the control-step averages of power and end-of-step zone temperatures.
+        """Return ``ener_tot`` (kWh/m²), ``cost_tot`` (currency/m²) and ``tdis_tot`` (K·h per zone) since the start.
+
+        They come from the control-step averages of power and end-of-step zone temperatures.
         """
         if not self._log:
             return {"ener_tot": 0.0, "cost_tot": 0.0, "tdis_tot": 0.0, "idis_tot": None, "pele_tot": None,

@@ -169,7 +169,7 @@ def _error_pages(app: Flask, max_request_bytes: int) -> None:
 
 def _service_routes(app: Flask, registry: Registry, make: EmulatorFactory, names: tuple[str, ...],
                     call: Caller) -> None:
-    """The BOPTEST-Service routes: test cases, select, status, stop and every test endpoint."""
+    """Add the BOPTEST-Service routes: test cases, select, status, stop and every test endpoint."""
     from flask import request
 
     def listing(namespace: str = _IBPSA_NAMESPACE) -> Response:

@@ -94,8 +94,10 @@ def _camel(key: str) -> str:
 
 
 def _tags(params: Mapping[str, Any]) -> Any:
-    """The submitted tags: the value of every key containing "tag" (as BOPTEST counts them), but
-    ``None`` values; a list under ``tags`` as the only such key is taken as the list of tags.
+    """Return the submitted tags.
+
+    These are the value of every key containing "tag" (as BOPTEST counts them), but ``None`` values;
+    a list under ``tags`` as the only such key is taken as the list of tags.
     """
     keys = [k for k in params if "tag" in k]
     if keys == ["tags"] and isinstance(params["tags"], list):
@@ -186,7 +188,7 @@ def _run(test: LiveTest, handler: str, params: Mapping[str, Any], version: str) 
 
 def make_caller(queue_wait_s: float, request_timeout_s: float, version: str
                 ) -> Callable[[LiveTest, str, Any], Response]:
-    """The function the routes call: ``call(test, handler, params) -> Response``.
+    """Make the function the routes call: ``call(test, handler, params) -> Response``.
 
     Parameters
     ----------

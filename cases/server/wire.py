@@ -86,21 +86,21 @@ def envelope(status: int, message: str, payload: Any) -> Response:
 
 
 def plain_json(obj: Any, status: int = 200) -> Response:
-    """A JSON answer without the envelope (``/testcases``, ``/select``, ``/status``)."""
+    """Return a JSON answer without the envelope (``/testcases``, ``/select``, ``/status``)."""
     from flask import Response
 
     return Response(json.dumps(jsonable(obj), allow_nan=False), status=status, mimetype="application/json")
 
 
 def text(body: str, status: int) -> Response:
-    """A plain-text answer (Express's ``res.send`` of a string)."""
+    """Return a plain-text answer (Express's ``res.send`` of a string)."""
     from flask import Response
 
     return Response(body, status=status, mimetype="text/plain")
 
 
 def invalid_testid(testid: str) -> Response:
-    """The express-validator body of an unknown or expired test id (400)."""
+    """Return the express-validator body of an unknown or expired test id (400)."""
     return plain_json(
         {"errors": [{"value": testid, "msg": f"Invalid testid: {testid}", "param": "testid", "location": "params"}]},
         400,

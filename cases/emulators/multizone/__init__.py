@@ -1,3 +1,4 @@
-"""Reduced-order physics of BOPTEST's ``multizone_office_simple_air`` by responsibility; the
-public interface is :mod:`cases.emulators.multizone_office_simple_air`.
+"""Reduced-order physics of BOPTEST's ``multizone_office_simple_air`` by responsibility.
+
+The public interface is :mod:`cases.emulators.multizone_office_simple_air`.
 """

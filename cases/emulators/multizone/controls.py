@@ -1,6 +1,7 @@
-"""Baseline control of the ``multizone_office_simple_air`` emulator: the mode selector, the zone
-loops (C1), the duct-pressure reset (C2) and the supply-air loop (C3) (equations: the docstring
-of :mod:`cases.emulators.multizone_office_simple_air`).
+"""Baseline control of the ``multizone_office_simple_air`` emulator.
+
+The mode selector, the zone loops (C1), the duct-pressure reset (C2) and the supply-air loop (C3)
+(equations: the docstring of :mod:`cases.emulators.multizone_office_simple_air`).
 
 Every function works on one building (``ops`` = :class:`~cases.emulators.multizone.ops._FloatOps`)
 or on a batch (``_ArrayOps``: ``(B,)`` arrays); ``st`` is the
@@ -56,8 +57,9 @@ _REHEAT_BY_MODE = (True, True, False, False, False, True)
 
 
 def _pi(ops, e, i, dt, decay, commit, ni=_PI_NI):
-    """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator after ``dt`` when
-    ``commit`` (anti-windup gain ``1 / ni``, factor ``decay = exp(-dt / (ni Ti))``).
+    """LimPID-like PI: output ``clamp(k (e + I), 0, 1)``, integrator after ``dt`` when ``commit``.
+
+    Anti-windup gain ``1 / ni``, factor ``decay = exp(-dt / (ni Ti))``.
     """
     v = _PI_K * (e + i)
     y = ops.clip(v, 0.0, 1.0)
@@ -191,8 +193,7 @@ def duct_pressure(ops, p: MultizoneParams, st, r_set, y_rh, mode0, held, fan_sch
 
 def supply_air_loop(ops, p: MultizoneParams, st, tsup_set, m_tot, mode, fan_on, y_fan,
                     econ_mode, t_out, t_ret, dt, decays, commit: bool):
-    """C3: the supply-temperature PI and its split into heating valve, economiser and cooling
-    valve.
+    """C3: the supply-temperature PI and its split into heating valve, economiser and cooling valve.
 
     Returns the baseline signals ``(y_hea, y_oa, y_coo)`` (before any override).
     """
@@ -221,9 +222,11 @@ def supply_air_loop(ops, p: MultizoneParams, st, tsup_set, m_tot, mode, fan_on, 
 
 
 def decays(params: MultizoneParams, dt: float) -> tuple[float, float, float, float, float]:
-    """Anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone cooling loops and the supply loop,
-    the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static), and the
-    anti-windup factor of the zone heating loops.
+    """Return the anti-windup and lag factors of one control step ``dt``.
+
+    These are the anti-windup factors ``exp(-dt / (Ni Ti))`` of the zone cooling loops and the
+    supply loop, the lag factors ``1 - exp(-dt / tau)`` of the AHU coil and the reheat (1: static),
+    and the anti-windup factor of the zone heating loops.
     """
     tau = params.coil_time_constant_s
     lag = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0

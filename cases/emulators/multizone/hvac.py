@@ -1,6 +1,7 @@
-"""HVAC of the ``multizone_office_simple_air`` emulator: supply fan and duct, VAV boxes, AHU
-mixing box and coils, terminal reheat (equations: the docstring of
-:mod:`cases.emulators.multizone_office_simple_air`).
+"""HVAC of the ``multizone_office_simple_air`` emulator.
+
+Supply fan and duct, VAV boxes, AHU mixing box and coils, terminal reheat (equations: the
+docstring of :mod:`cases.emulators.multizone_office_simple_air`).
 
 Functions work on one building or on a batch, as those of :mod:`cases.emulators.multizone.controls`.
 """
@@ -38,8 +39,10 @@ def _humidity_ratio(t_dew_k: np.ndarray | float) -> np.ndarray:
 
 
 def fan_and_boxes(ops, p: MultizoneParams, y_dam, dp_set, fan_sched, ov: Mapping[str, float]):
-    """Supply fan, duct and VAV boxes: returns ``(y_fan, dp, fan_on, vz)`` (fan speed, duct
-    pressure (Pa), whether the fan runs, the 5 zone supply flows (m3/s)).
+    """Supply fan, duct and VAV boxes: returns ``(y_fan, dp, fan_on, vz)``.
+
+    These are the fan speed, the duct pressure (Pa), whether the fan runs and the 5 zone supply
+    flows (m3/s).
     """
     W = ops.where
     dp_n = p.dp_nominal_pa
@@ -93,8 +96,9 @@ def fan_and_boxes(ops, p: MultizoneParams, y_dam, dp_set, fan_sched, ov: Mapping
 
 
 def return_air(ops, vz, ta, co2, t_mean):
-    """Return air: ``(v_tot, t_ret, c_ret)`` (total flow m3/s, temperature K, CO2 ppm; the zone
-    means when nothing flows).
+    """Return air: ``(v_tot, t_ret, c_ret)``.
+
+    Total flow m3/s, temperature K, CO2 ppm; the zone means when nothing flows.
     """
     W = ops.where
     div = ops.div
@@ -110,8 +114,7 @@ def return_air(ops, vz, ta, co2, t_mean):
 
 def ahu(ops, p: MultizoneParams, st, ov: Mapping[str, float], baseline, m_tot, fan_on,
         t_out, t_ret, w_out, lat_gain, decays, commit: bool):
-    """AHU mixing box and coils from the C3 signals ``baseline = (y_hea, y_oa, y_coo)`` and the
-    AHU overrides.
+    """AHU mixing box and coils from the C3 signals ``baseline = (y_hea, y_oa, y_coo)`` and overrides.
 
     Returns ``(signals, f_oa, t_mix, t_sup, q_hea, q_coo, q_lat_coil)`` with ``signals =
     (y_hea, y_oa, y_ret, y_coo, y_pum_hea, y_pum_coo)`` in effect; ``t_sup`` is the lagged supply
@@ -182,8 +185,10 @@ def ahu(ops, p: MultizoneParams, st, ov: Mapping[str, float], baseline, m_tot, f
 
 def terminal_units(ops, p: MultizoneParams, st, vz, y_rh, t_sup, ta, t_out, wind, decays,
                    commit: bool):
-    """Terminal reheat and infiltration: returns ``(q_zone, t_dis, q_rh_tot)`` (the 5 zone heat
-    inputs ``Q_hvac + Q_inf`` (W), the 5 discharge temperatures (K), the total reheat (W)).
+    """Terminal reheat and infiltration: returns ``(q_zone, t_dis, q_rh_tot)``.
+
+    These are the 5 zone heat inputs ``Q_hvac + Q_inf`` (W), the 5 discharge temperatures (K) and
+    the total reheat (W).
     """
     W = ops.where
     div = ops.div

@@ -1,6 +1,8 @@
-"""Time-stepping model of the ``multizone_office_simple_air`` emulator: the state, the linear
-thermal network (exact ZOH per sample), CO2 and the sample loop that calls the control, HVAC and
-plant functions (equations: the docstring of :mod:`cases.emulators.multizone_office_simple_air`).
+"""Time-stepping model of the ``multizone_office_simple_air`` emulator.
+
+The state, the linear thermal network (exact ZOH per sample), CO2 and the sample loop that calls
+the control, HVAC and plant functions (equations: the docstring of
+:mod:`cases.emulators.multizone_office_simple_air`).
 """
 
 from __future__ import annotations
@@ -218,7 +220,7 @@ class MultizoneModel:
         out = np.empty(np.shape(times_s) + (self.n_dist,))
         out[..., 0] = t_out
         sky_term = 0.9 * 0.5 * _H_R_OUT * (t_out - t_sky)
-        for f, (z, _length, az) in enumerate(_FACADES):
+        for f, (_zone, _length, az) in enumerate(_FACADES):
             cos_t = _cos_incidence(dec, hou, self.latitude_rad, az)
             beam = dni * cos_t
             diffuse = 0.5 * dif + 0.5 * 0.2 * ghi
@@ -376,8 +378,9 @@ class MultizoneModel:
     def outputs_at_state(self, state: MultizoneState, weather: Mapping[str, np.ndarray],
                          gains: Mapping[str, np.ndarray], overrides: Mapping[str, float]
                          ) -> dict[str, float]:
-        """Non-weather measurements and inputs in effect at ``state.time_s`` (one building;
-        weather and gains given as one-element arrays at that time).
+        """Return the non-weather measurements and inputs in effect at ``state.time_s``.
+
+        One building; weather and gains are given as one-element arrays at that time.
         """
         lat = float(sum(gains[g][0] for g in _LAT_POINTS))
         row, _, _, _ = self._evaluate(
@@ -494,8 +497,9 @@ class MultizoneModel:
 
     def outputs_at_batch_state(self, state: MultizoneState, weather: Mapping[str, np.ndarray],
                                gains: Mapping[str, np.ndarray]) -> np.ndarray:
-        """:meth:`outputs_at_state` (no override) of a batch: ``(B, 72)`` (columns :data:`ROW`);
-        weather and gains as ``(B, 1)`` arrays.
+        """Return :meth:`outputs_at_state` (no override) of a batch: ``(B, 72)`` (columns :data:`ROW`).
+
+        Weather and gains are given as ``(B, 1)`` arrays.
         """
         b = state.time_s.shape[0]
         lat = sum(gains[g][:, 0] for g in _LAT_POINTS)

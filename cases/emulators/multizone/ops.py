@@ -1,5 +1,6 @@
-"""Element-wise operations of the ``multizone_office_simple_air`` equations: one building
-(floats) or a batch (``(B,)`` arrays).
+"""Element-wise operations of the ``multizone_office_simple_air`` equations.
+
+They work on one building (floats) or on a batch (``(B,)`` arrays).
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
-"""Parameters of the ``multizone_office_simple_air`` emulator: point names, geometry, physical
-constants, the priors and :class:`MultizoneParams` (equations: the docstring of
-:mod:`cases.emulators.multizone_office_simple_air`).
+"""Parameters of the ``multizone_office_simple_air`` emulator.
+
+Point names, geometry, physical constants, the priors and :class:`MultizoneParams` (equations: the
+docstring of :mod:`cases.emulators.multizone_office_simple_air`).
 """
 
 from __future__ import annotations
@@ -129,7 +130,9 @@ _CAL = calibrated_values(PARAMS_PATH, PRIOR_PARAMS)
 
 @dataclass(frozen=True)
 class MultizoneParams:
-    """Physical parameters; defaults are the calibrated values of
+    """Physical parameters of the ``multizone_office_simple_air`` emulator.
+
+    The defaults are the calibrated values of
     ``cases/data/multizone_office_simple_air/calibration/params.json`` (:data:`PRIOR_PARAMS`
     are the priors).
 

@@ -1,6 +1,7 @@
-"""Plant of the ``multizone_office_simple_air`` emulator: heat pump, chiller (BOPTEST's York
-YCAL0033EE ElectricEIR curve), distribution and coil pumps, supply fan power (equations: the
-docstring of :mod:`cases.emulators.multizone_office_simple_air`).
+"""Plant of the ``multizone_office_simple_air`` emulator.
+
+Heat pump, chiller (BOPTEST's York YCAL0033EE ElectricEIR curve), distribution and coil pumps,
+supply fan power (equations: the docstring of :mod:`cases.emulators.multizone_office_simple_air`).
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from cases.emulators.multizone.params import (
 
 
 def _chiller_input_coefficients() -> tuple[float, ...]:
-    """Coefficients of ``1 / COP = EIR_T(x1, x2) / COP_nom``, a biquadratic in degC, through the
-    chiller's full-load table (``EIR_T = COP_nom p / -q``, normalised to 1 at the record's nominal
-    point).
+    """Return the coefficients of ``1 / COP = EIR_T(x1, x2) / COP_nom``, a biquadratic in degC.
+
+    It goes through the chiller's full-load table (``EIR_T = COP_nom p / -q``, normalised to 1 at
+    the record's nominal point).
 
     Least squares over the 4 x 4 table; the table itself is such a biquadratic (largest residual
     3e-5 against ``EIR_T`` values of 0.7-1.7, the rounding of its powers to 1 W).
@@ -83,8 +85,9 @@ def chiller_cop(t_out_k, t_chw_k=_T_CHW):
 
 def plant(ops, p: MultizoneParams, q_hea, q_rh_tot, q_coo, q_lat_coil, t_out, t_mix, t_sup,
           v_tot, dp, y_pum_coo, y_pum_hea):
-    """Plant and fan powers, flows and water temperatures: the first 17 values of an output row
-    (``chi_reaFloSup_y`` .. ``hvac_reaAhu_THeaCoiSup_y``, the order of ``_PHYS``).
+    """Plant and fan powers, flows and water temperatures: the first 17 values of an output row.
+
+    These are ``chi_reaFloSup_y`` .. ``hvac_reaAhu_THeaCoiSup_y``, in the order of ``_PHYS``.
     """
     W = ops.where
     q_hp = q_hea + q_rh_tot
