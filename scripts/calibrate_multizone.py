@@ -34,9 +34,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cases.boundary import BoundaryData
-from cases.emulators.base import EmbeddedEmulator
-from cases.emulators.multizone_office_simple_air import (
+# the repo's packages import after ROOT is on sys.path, so that the script runs from any directory
+from cases.boundary import BoundaryData  # noqa: E402 - needs ROOT on sys.path (above)
+from cases.emulators.base import EmbeddedEmulator  # noqa: E402 - needs ROOT on sys.path (above)
+from cases.emulators.multizone_office_simple_air import (  # noqa: E402 - needs ROOT on sys.path (above)
     PARAMS_PATH,
     PRIOR_PARAMS,
     ZONES,
@@ -44,7 +45,7 @@ from cases.emulators.multizone_office_simple_air import (
     MultizonePhysics,
     chiller_cop,
 )
-from cases.specs import DATA_DIR
+from cases.specs import DATA_DIR  # noqa: E402 - needs ROOT on sys.path (above)
 
 CASE = "multizone_office_simple_air"
 REF = DATA_DIR / CASE / "reference"
@@ -116,7 +117,7 @@ def residuals(params: MultizoneParams, refs: dict[str, dict[str, np.ndarray]],
               bd: BoundaryData) -> np.ndarray:
     """Fit residuals: zone temperatures (K) and plant powers (per 5 kW, 0.5 weight)."""
     out = []
-    for name, ref in refs.items():
+    for ref in refs.values():
         t0, t1 = _span(ref)
         sim = compare(ref, simulate(params, t0, t1, bd))
         for z in ZONES:

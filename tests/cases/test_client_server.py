@@ -680,10 +680,10 @@ def test_server_warning_gate_is_reference_counted() -> None:
         warnings.simplefilter("always")
         with _quiet_boptest_warnings():
             with _quiet_boptest_warnings():
-                warnings.warn("inner", BoptestWarning)
-            warnings.warn("outer", BoptestWarning)
-            warnings.warn("other", UserWarning)
-        warnings.warn("after", BoptestWarning)
+                warnings.warn("inner", BoptestWarning, stacklevel=2)
+            warnings.warn("outer", BoptestWarning, stacklevel=2)
+            warnings.warn("other", UserWarning, stacklevel=2)
+        warnings.warn("after", BoptestWarning, stacklevel=2)
     assert [str(w.message) for w in seen] == ["other", "after"]
 
 

@@ -55,7 +55,8 @@ def test_disturbance_points_are_forecast_points_and_the_clock() -> None:
 
 
 def test_unknown_names_and_bad_times_raise() -> None:
-    with pytest.raises(ValueError, match=r"names: expected clock signals \['tod_sin', 'tod_cos'\], received unknown \['TDryBul'\]"):
+    with pytest.raises(ValueError, match=r"names: expected clock signals \['tod_sin', 'tod_cos'\], "
+                                         r"received unknown \['TDryBul'\]"):
         clock_values(["tod_sin", "TDryBul"], [0.0])
     with pytest.raises(ValueError, match="time_s: expected finite times"):
         clock_values(TIME_OF_DAY, [0.0, np.nan])
