@@ -49,7 +49,7 @@ Example
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -82,7 +82,7 @@ _LIMITS: dict[str, tuple[float, float]] = {
     "HHorIR": (0.0, np.inf), "relHum": (0.0, 1.0), "nTot": (0.0, 1.0), "nOpa": (0.0, 1.0),
     "winSpe": (0.0, np.inf), "winDir": (0.0, 2 * math.pi), "ceiHei": (0.0, np.inf),
 }
-_MOS_POINT = {
+_MOS_POINT: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
     "TDryBul": ("TDryBul_degC", lambda v: v + 273.15),
     "TDewPoi": ("TDewPoi_degC", lambda v: v + 273.15),
     "relHum": ("relHum_percent", lambda v: v / 100.0),
@@ -403,7 +403,7 @@ class BoundaryData:
 
     def forecast(
         self, point_names: Sequence[str], t_now: float, horizon: float, interval: float
-    ) -> dict[str, list[float] | list[int]]:
+    ) -> dict[str, list[float]]:
         """Deterministic forecast exactly as BOPTEST's ``PUT /forecast`` payload.
 
         Parameters
@@ -430,7 +430,7 @@ class BoundaryData:
         for p in point_names:
             self._check_name(p)
         times = forecast_times(float(t_now), float(horizon), float(interval))
-        out: dict[str, list[float] | list[int]] = {"time": [int(x) for x in times]}
+        out: dict[str, list[float]] = {"time": [int(x) for x in times]}
         for p in point_names:
             out[p] = [float(x) for x in self.lookup(p, times.astype(float))]
         return out

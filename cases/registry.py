@@ -223,7 +223,7 @@ def resolve_factory(text: str, field: str = "emulator") -> Callable[..., Any]:
         obj = getattr(obj, part)
     if not callable(obj):
         raise CaseError(f"{field}: expected {text!r} to be callable, received a {type(obj).__name__}")
-    return obj  # type: ignore[no-any-return]
+    return obj
 
 
 # ---------------------------------------------------------------------------------- case files

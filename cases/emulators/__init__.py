@@ -76,7 +76,7 @@ def make_emulator(name: str) -> EmbeddedEmulator:
         if factory is None:
             raise NotImplementedError(f"registered case {name!r} has no emulator factory; register one "
                                       "(register_case(spec, factory), 'emulator' in its case file or --emulator)")
-        return factory()  # type: ignore[no-any-return]
+        return factory()
     if name not in list_cases():
         raise ValueError(f"name: expected one of {list(list_cases())}, received {name!r}")
     if name not in _PHYSICS:

@@ -72,7 +72,7 @@ import time as _time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, cast, runtime_checkable
 
 import numpy as np
 
@@ -165,6 +165,11 @@ class EmbeddedEmulator:
     default input value).
     """
 
+    # the time-major result store (``time`` then every stored signal) and its filled row count,
+    # set by every initialisation
+    _buf: np.ndarray
+    _n: int
+
     def __init__(
         self,
         physics: CasePhysics,
@@ -228,13 +233,15 @@ class EmbeddedEmulator:
         return t, {k: view[:, j] for j, k in enumerate(self._store_keys, start=1)}
 
     def _activate_values(self) -> dict[str, float]:
-        return {u[:-2] + "_activate": float(self._fmu[u[:-2] + "_activate"]) for u in self._u_names}
+        # the ``_activate`` entries are never None (0.0 from every initialisation, then 0.0 or 1.0)
+        return {u[:-2] + "_activate": float(cast(float, self._fmu[u[:-2] + "_activate"])) for u in self._u_names}
 
     def _overrides(self) -> dict[str, float]:
         out = {}
         for u in self._u_names:
-            if self._fmu[u[:-2] + "_activate"] == 1.0 and self._fmu[u] is not None:
-                out[u] = float(self._fmu[u])
+            value = self._fmu[u]
+            if self._fmu[u[:-2] + "_activate"] == 1.0 and value is not None:
+                out[u] = float(value)
         return out
 
     def _run(self, t0: float, t1: float, overrides: Mapping[str, float]) -> None:

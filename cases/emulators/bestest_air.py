@@ -599,10 +599,10 @@ class BestestAirModel:
         ed_u, gm_u = self._modal(SAMPLE_S)
         w = mid @ gm_u[:, :8].T  # (n, 7): 5 thermal modes + 2 CO2 states
         steps = [(ed_u, gm_u[:, 8])] * n
-        for k in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
-            ed_k, gm_k = self._modal(float(dts[k]))
-            w[k] = gm_k[:, :8] @ mid[k]
-            steps[k] = (ed_k, gm_k[:, 8])
+        for j in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
+            ed_j, gm_j = self._modal(float(dts[j]))
+            w[j] = gm_j[:, :8] @ mid[j]
+            steps[j] = (ed_j, gm_j[:, 8])
         t_hea_s, t_coo_s = self.schedule_setpoints(t_all)
         ov_hea = overrides.get("con_oveTSetHea_u")
         ov_coo = overrides.get("con_oveTSetCoo_u")

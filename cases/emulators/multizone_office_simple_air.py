@@ -364,16 +364,17 @@ class MultizoneBatch:
             ``(n, B, 72)`` outputs at the samples (columns :data:`ROW`).
         """
         st = self.state
-        t1 = np.broadcast_to(np.asarray(t1_s, dtype=float), st.time_s.shape)
-        if not np.all(np.isfinite(t1) & (t1 > st.time_s)):
+        t0 = np.asarray(st.time_s)  # a batch state holds (B,) arrays
+        t1 = np.broadcast_to(np.asarray(t1_s, dtype=float), t0.shape)
+        if not np.all(np.isfinite(t1) & (t1 > t0)):
             raise ValueError(f"t1_s: expected finite times after the current ones {st.time_s}, "
                              f"received {t1}")
-        per = [sample_times(a, b) for a, b in zip(st.time_s.tolist(), t1.tolist())]
+        per = [sample_times(a, b) for a, b in zip(t0.tolist(), t1.tolist())]
         if len({p.size for p in per}) != 1:
             raise ValueError("t1_s: the spans give the buildings different numbers of samples "
                              f"({sorted({p.size for p in per})})")
         times = np.stack(per)
-        t_all = np.concatenate([st.time_s[:, None], times], axis=1)
+        t_all = np.concatenate([t0[:, None], times], axis=1)
         rows = self.model.run_batch(st, times, self._weather(t_all), self._gains(t_all),
                                     overrides)
         return times, rows

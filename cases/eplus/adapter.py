@@ -354,7 +354,7 @@ class EnergyPlusEmulator:
             self._thread = None
             raise BoptestError(500, f"EnergyPlus stopped: {obs or 'end of the run period'} (see "
                                     f"{self._out_dir}/eplusout.err)")
-        return obs  # type: ignore[no-any-return]
+        return obs
 
     def _exchange(self) -> dict[str, float]:
         act = {k[:-2]: v for k, v in self._over.items()}
@@ -399,8 +399,12 @@ class EnergyPlusEmulator:
         t_w = max(86400.0, start - warm)
         # the first report of a run period is at the end of its first zone time step: begin the day before t_w
         first, last = int((t_w - 1.0) // 86400.0) + 1, min(365, int(math.ceil(end / 86400.0)))
-        self._tmp = tempfile.mkdtemp(prefix="qpmpc-eplus-") if self._workdir is None else None
-        self._out_dir = self._workdir or self._tmp
+        if self._workdir is None:
+            self._tmp = tempfile.mkdtemp(prefix="qpmpc-eplus-")
+            self._out_dir = self._tmp
+        else:
+            self._tmp = None
+            self._out_dir = self._workdir
         Path(self._out_dir).mkdir(parents=True, exist_ok=True)
         idf = self._write_idf(first, last, self._out_dir)
         self._api = EnergyPlusAPI()

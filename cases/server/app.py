@@ -56,9 +56,9 @@ def _check_options(max_tests: int, max_request_bytes: int, seconds: dict[str, fl
     for label, value in (("max_tests", max_tests), ("max_request_bytes", max_request_bytes)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{label}: expected an integer >= 1, received {value!r}")
-    for label, value in seconds.items():
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
-            raise ValueError(f"{label}: expected a number > 0 (seconds), received {value!r}")
+    for label, secs in seconds.items():
+        if not isinstance(secs, (int, float)) or isinstance(secs, bool) or not secs > 0:
+            raise ValueError(f"{label}: expected a number > 0 (seconds), received {secs!r}")
     if single_test_case is not None and not isinstance(single_test_case, str):
         raise ValueError(f"single_test_case: expected a test-case name or None, received {single_test_case!r}")
 

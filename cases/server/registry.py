@@ -37,7 +37,7 @@ EmulatorFactory = Callable[[str], Emulator]
 def default_factory(name: str) -> Emulator:
     """Build an embedded emulator through ``cases.emulators.make_emulator`` (lazy import)."""
     try:
-        from cases.emulators import make_emulator  # type: ignore[attr-defined]
+        from cases.emulators import make_emulator
     except ImportError as exc:  # pragma: no cover - depends on the emulator package state
         raise LookupError(
             "no emulator factory: cases.emulators.make_emulator is not available "
@@ -49,7 +49,7 @@ def default_factory(name: str) -> Emulator:
 def default_testcases() -> tuple[str, ...]:
     """Test cases with embedded physics (``cases.emulators.available_emulators``), if any."""
     try:
-        from cases.emulators import available_emulators  # type: ignore[attr-defined]
+        from cases.emulators import available_emulators
 
         names = tuple(available_emulators())
     except ImportError:  # pragma: no cover - depends on the emulator package state
@@ -83,7 +83,8 @@ def quiet_boptest_warnings() -> Iterator[None]:
             _WARN_GATE_DEPTH -= 1
             if _WARN_GATE_DEPTH == 0:
                 try:
-                    warnings.filters.remove(_WARN_GATE_ENTRY)  # type: ignore[arg-type]
+                    # typeshed declares ``warnings.filters`` a Sequence; at runtime it is the module's list
+                    warnings.filters.remove(_WARN_GATE_ENTRY)  # type: ignore[attr-defined]
                 except ValueError:  # filters were replaced meanwhile (catch_warnings elsewhere)
                     pass
                 mutated = getattr(warnings, "_filters_mutated", None)  # invalidates caches

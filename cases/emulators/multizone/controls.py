@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+import numpy as np
+
 from cases.emulators.multizone.params import _CAP, _R_HEA_MAX, _R_MIN, MultizoneParams
 
 # baseline controller
@@ -109,7 +111,7 @@ def select_mode(ops, st, t, ta, t_out, commit: bool):
     return new, mode0, held, t_mean
 
 
-def zone_loops(ops, p: MultizoneParams, st, ta, mode, ov: Mapping[str, float], dt, decays,
+def zone_loops(ops, p: MultizoneParams, st, ta, mode, ov: Mapping[str, float | np.ndarray], dt, decays,
                commit: bool):
     """C1: the cooling and heating PI of each zone, its airflow set point and reheat signal.
 
@@ -164,7 +166,7 @@ def zone_loops(ops, p: MultizoneParams, st, ta, mode, ov: Mapping[str, float], d
 
 
 def duct_pressure(ops, p: MultizoneParams, st, r_set, y_rh, mode0, held, fan_sched,
-                  ov: Mapping[str, float], dt, commit: bool):
+                  ov: Mapping[str, float | np.ndarray], dt, commit: bool):
     """C2: the duct-pressure set point and the damper signals.
 
     Applies the damper and reheat overrides (``y_rh`` is updated in place). Returns

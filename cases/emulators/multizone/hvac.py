@@ -38,7 +38,7 @@ def _humidity_ratio(t_dew_k: np.ndarray | float) -> np.ndarray:
     return 0.622 * p_v / (101325.0 - p_v)
 
 
-def fan_and_boxes(ops, p: MultizoneParams, y_dam, dp_set, fan_sched, ov: Mapping[str, float]):
+def fan_and_boxes(ops, p: MultizoneParams, y_dam, dp_set, fan_sched, ov: Mapping[str, float | np.ndarray]):
     """Supply fan, duct and VAV boxes: returns ``(y_fan, dp, fan_on, vz)``.
 
     These are the fan speed, the duct pressure (Pa), whether the fan runs and the 5 zone supply
@@ -112,7 +112,7 @@ def return_air(ops, vz, ta, co2, t_mean):
     return v_tot, t_ret, c_ret
 
 
-def ahu(ops, p: MultizoneParams, st, ov: Mapping[str, float], baseline, m_tot, fan_on,
+def ahu(ops, p: MultizoneParams, st, ov: Mapping[str, float | np.ndarray], baseline, m_tot, fan_on,
         t_out, t_ret, w_out, lat_gain, decays, commit: bool):
     """AHU mixing box and coils from the C3 signals ``baseline = (y_hea, y_oa, y_coo)`` and overrides.
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from scipy.linalg import expm
@@ -71,21 +72,21 @@ class MultizoneState:
     the per-zone fields are lists of 5 such values.
     """
 
-    time_s: float
+    time_s: float | np.ndarray
     x: np.ndarray
     co2: list
-    w_sup: float = 0.006
+    w_sup: float | np.ndarray = 0.006
     i_coo: list = field(default_factory=lambda: [0.0] * 5)
     i_hea: list = field(default_factory=lambda: [0.0] * 5)
-    mode: int = _OFF
-    mode_since_s: float = 0.0
-    i_sup: float = _C3_I_RESET
-    t_sup: float = 293.15
-    warmup_done_day: float = -1
-    dt_coil: float = 0.0
+    mode: int | np.ndarray = _OFF
+    mode_since_s: float | np.ndarray = 0.0
+    i_sup: float | np.ndarray = _C3_I_RESET
+    t_sup: float | np.ndarray = 293.15
+    warmup_done_day: float | np.ndarray = -1
+    dt_coil: float | np.ndarray = 0.0
     y_rh_act: list = field(default_factory=lambda: [0.0] * 5)
     hea_flow: list = field(default_factory=lambda: [0.0] * 5)
-    dp_reset: float = 410.0
+    dp_reset: float | np.ndarray = 410.0
 
     def copy(self) -> MultizoneState:
         """Deep copy."""
@@ -242,7 +243,7 @@ class MultizoneModel:
 
     # ------------------------------------------------------------------ controller + HVAC
     def _evaluate(self, ops, st: MultizoneState, t, t_out, w_out, wind, lat_gain,
-                  ov: Mapping[str, float], dt, decays, commit: bool):
+                  ov: Mapping[str, float | np.ndarray], dt, decays, commit: bool):
         """Baseline control and HVAC at the state ``st`` at time ``t``.
 
         ``ops`` is :class:`_FloatOps` (one building: floats) or :class:`_ArrayOps` (a batch:
@@ -254,6 +255,7 @@ class MultizoneModel:
         """
         p = self.params
         x = st.x
+        ta: list[float] | list[np.ndarray]
         if ops.batched:
             ta = [x[:, 0], x[:, 1], x[:, 2], x[:, 3], x[:, 4]]
         else:
@@ -333,14 +335,14 @@ class MultizoneModel:
         phi, gam_d, gam_q = self._discrete(SAMPLE_S)
         w = mid @ gam_d.T
         special = {}
-        for k in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
-            phi_k, gd_k, gq_k = self._discrete(float(dts[k]))
-            w[k] = gd_k @ mid[k]
-            special[int(k)] = (phi_k, gq_k)
+        for j in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
+            phi_j, gd_j, gq_j = self._discrete(float(dts[j]))
+            w[j] = gd_j @ mid[j]
+            special[int(j)] = (phi_j, gq_j)
         t_out_l = weather["TDryBul"].tolist()
         w_out_l = _humidity_ratio(weather["TDewPoi"]).tolist()
         wind_l = weather["winSpe"].tolist()
-        lat = sum(gains[g] for g in _LAT_POINTS)
+        lat = cast(np.ndarray, sum(gains[g] for g in _LAT_POINTS))  # arrays, _LAT_POINTS is not empty
         lat_l = lat.tolist()
         occ = [(gains[g] / 80.0 * _CO2_GEN).tolist() for g in _LAT_POINTS]
         t_l = t_all.tolist()
@@ -429,7 +431,8 @@ class MultizoneModel:
         numpy.ndarray
             ``(n, B, 72)`` outputs at ``times_s`` (columns :data:`ROW`).
         """
-        b = state.time_s.shape[0]
+        t0 = np.asarray(state.time_s)  # a batch state holds (B,) arrays
+        b = t0.shape[0]
         times = np.asarray(times_s, dtype=float)
         if times.ndim != 2 or times.shape[0] != b or times.shape[1] < 1:
             raise ValueError(f"times_s: expected shape ({b}, n >= 1), received {times.shape}")
@@ -444,7 +447,7 @@ class MultizoneModel:
                                  f"received shape {a.shape}")
             ov[key] = np.broadcast_to(a, (b,))
         n = times.shape[1]
-        t_all = np.concatenate([state.time_s[:, None], times], axis=1)
+        t_all = np.concatenate([t0[:, None], times], axis=1)
         dist = self.disturbances(t_all, weather, gains)
         mid = 0.5 * (dist[:, 1:] + dist[:, :-1])
         dts = np.diff(t_all, axis=1)
@@ -458,7 +461,7 @@ class MultizoneModel:
         t_out = weather["TDryBul"]
         w_out = _humidity_ratio(weather["TDewPoi"])
         wind = weather["winSpe"]
-        lat = sum(gains[g] for g in _LAT_POINTS)
+        lat = cast(np.ndarray, sum(gains[g] for g in _LAT_POINTS))  # arrays, _LAT_POINTS is not empty
         occ = [gains[g] / 80.0 * _CO2_GEN for g in _LAT_POINTS]
         rows = np.empty((n, b, _N_ROW))
         v_iz = self.params.interzone_w_k / (_RHO * _CP)
@@ -472,6 +475,7 @@ class MultizoneModel:
                 dt = dts[:, k]
                 # the factors of the one-building path (libm exp), per building only where the
                 # sample lengths differ
+                decays: tuple[float | np.ndarray, ...]
                 if (dt == dt[0]).all():
                     decays = self._decays(float(dt[0]))
                 else:
@@ -501,7 +505,7 @@ class MultizoneModel:
 
         Weather and gains are given as ``(B, 1)`` arrays.
         """
-        b = state.time_s.shape[0]
+        b = np.shape(state.time_s)[0]  # a batch state holds (B,) arrays
         lat = sum(gains[g][:, 0] for g in _LAT_POINTS)
         out = np.empty((b, _N_ROW))
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
