@@ -84,7 +84,7 @@ _LOOP_POINTS = ("TDryBul", "HGloHor")
 _SCENARIOS = ("constant", "dynamic", "highly_dynamic")
 _LOCK = threading.RLock()
 _SPECS: dict[str, CaseSpec] = {}
-_FACTORIES: dict[str, Callable[[], Any] | None] = {}
+_FACTORIES: dict[str, Callable[[], Any] | str | None] = {}  # a "module:factory" string until first use
 _FILES: dict[str, str] = {}
 
 
@@ -135,7 +135,7 @@ def register_case(spec: CaseSpec | Mapping[str, Any], emulator_factory: Callable
         if spec.name in _SPECS and not replace:
             raise CaseError(f"name: a case {spec.name!r} is already registered (pass replace=True to replace it)")
         _SPECS[spec.name] = spec
-        _FACTORIES[spec.name] = factory  # type: ignore[assignment]
+        _FACTORIES[spec.name] = factory
     return spec
 
 

@@ -24,7 +24,7 @@ import tempfile
 import threading
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,10 @@ def pyenergyplus_available() -> bool:
     except ImportError:
         return False
     return True
+
+
+def _default_prices() -> dict[str, tuple[float, float]]:
+    return {"constant": (0.20, 0.20), "dynamic": (0.28, 0.12), "highly_dynamic": (0.40, 0.06)}
 
 
 @dataclass(frozen=True)
@@ -87,13 +91,12 @@ class EnergyPlusBuilding:
     occupied: tuple[float, float] = (7.0, 19.0)
     comfort_occupied: tuple[float, float] = (294.15, 297.15)
     comfort_unoccupied: tuple[float, float] = (288.15, 303.15)
-    prices: Mapping[str, tuple[float, float]] = None  # type: ignore[assignment]
+    prices: Mapping[str, tuple[float, float]] = field(default_factory=_default_prices)
     holidays: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
-        if self.prices is None:
-            object.__setattr__(self, "prices", {"constant": (0.20, 0.20), "dynamic": (0.28, 0.12),
-                                                "highly_dynamic": (0.40, 0.06)})
+        if self.prices is None:  # an explicit None: the defaults as well
+            object.__setattr__(self, "prices", _default_prices())
 
     def zone_id(self, zone: str) -> str:
         """Signal id of an EnergyPlus zone: lower case, letters and digits."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from cases.server.handlers import TEST_ROUTES, make_caller
 from cases.server.registry import (
@@ -123,6 +123,7 @@ def create_app(
     [{'testcaseid': 'bestest_air'}]
     """
     from flask import Flask
+    from flask.json.provider import DefaultJSONProvider
 
     seconds = {"idle_timeout_s": idle_timeout_s, "queue_wait_s": queue_wait_s, "request_timeout_s": request_timeout_s}
     _check_options(max_tests, max_request_bytes, seconds, single_test_case)
@@ -135,7 +136,7 @@ def create_app(
 
     app = Flask("cases.server")
     app.config["MAX_CONTENT_LENGTH"] = max_request_bytes
-    app.json.sort_keys = False  # type: ignore[attr-defined]
+    cast(DefaultJSONProvider, app.json).sort_keys = False  # Flask's json_provider_class default
     registry = Registry(max_tests=max_tests, idle_timeout_s=float(idle_timeout_s))
     app.extensions["boptest"] = registry
     _error_pages(app, max_request_bytes)
