@@ -237,7 +237,7 @@ def check_emulator(emulator: Any, spec: Any = None, *, start_time: float | None 
     except BoptestError as exc:
         if exc.status != 400:
             problems.append(f"advance(<unknown input>): expected BoptestError status 400, received {exc.status}")
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - every failure is a finding of the check
         problems.append(f"advance(<unknown input>): expected BoptestError(400), raised {type(exc).__name__}: {exc}")
     kpis = _call(problems, "get_kpis()", emulator.get_kpis)
     if isinstance(kpis, Mapping):

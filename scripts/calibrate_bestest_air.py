@@ -42,8 +42,8 @@ from scipy.optimize import least_squares
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cases.boundary import BoundaryData  # noqa: E402
-from cases.emulators.bestest_air import (  # noqa: E402
+from cases.boundary import BoundaryData  # noqa: E402 - needs ROOT on sys.path (above)
+from cases.emulators.bestest_air import (  # noqa: E402 - needs ROOT on sys.path (above)
     PARAMS_PATH,
     PRIOR_PARAMS,
     BestestAirModel,

@@ -44,7 +44,7 @@ _WEEKDAYS = ("Sunday", "Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "
 def pyenergyplus_available() -> bool:
     """Whether ``pyenergyplus`` imports (the ``energyplus`` extra is installed)."""
     try:
-        import pyenergyplus.api  # noqa: F401
+        import pyenergyplus.api  # noqa: F401 - imported only to see whether it imports
     except ImportError:
         return False
     return True
@@ -526,5 +526,5 @@ class EnergyPlusEmulator:
     def __del__(self) -> None:  # pragma: no cover - interpreter shutdown order
         try:
             self.stop()
-        except Exception:  # noqa: BLE001, S110
+        except Exception:  # noqa: BLE001, S110 - nothing to report to at interpreter shutdown
             pass

@@ -115,7 +115,7 @@ class BoptestServer:
         while not self._stopping.wait(interval):
             try:
                 registry.reap()
-            except Exception:  # noqa: BLE001
+            except Exception:  # noqa: BLE001 - the reaper thread logs and keeps running
                 _log.exception("idle reaper failed")
 
     def start(self) -> BoptestServer:

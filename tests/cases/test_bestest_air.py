@@ -154,7 +154,7 @@ def test_free_floating_zone_follows_envelope() -> None:
     t_zone = out["zon_reaTRooAir_y"]
     # steady state of the linear network: T_out and the 10 degC ground, weighted by conductance
     u = np.array([t_out, t_out, t_out, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-    x_ss = -np.linalg.solve(model._a[:5, :5], model._b[:5] @ u)  # noqa: SLF001
+    x_ss = -np.linalg.solve(model._a[:5, :5], model._b[:5] @ u)  # noqa: SLF001 - checks the private network
     assert t_zone[-1] == pytest.approx(x_ss[0], abs=1e-3)
     assert t_out < x_ss[0] < 283.15
     assert np.all(np.diff(t_zone[24:]) < 1e-9)  # monotone cooling towards it

@@ -463,7 +463,7 @@ def test_concurrent_test_ids_run_in_parallel(server: BoptestServer, factory: Fac
     def run(client: BoptestClient) -> None:
         try:
             results.append(client.advance({"oveHea_u": 0.2, "oveHea_activate": 1})["time"])
-        except BaseException as exc:  # noqa: BLE001
+        except BaseException as exc:  # noqa: BLE001 - a worker thread's failure fails the test in the main thread
             errors.append(exc)
 
     t0 = time.monotonic()
@@ -656,7 +656,7 @@ def test_end_to_end_concurrent_embedded_tests_are_isolated() -> None:
         def run(i: int) -> None:
             try:
                 got[i] = [clients[i].advance(plans[i]) for _ in range(3)]
-            except BaseException as exc:  # noqa: BLE001
+            except BaseException as exc:  # noqa: BLE001 - a worker thread's failure fails the test in the main thread
                 errors.append(exc)
 
         threads = [threading.Thread(target=run, args=(i,)) for i in range(len(plans))]
