@@ -11,10 +11,10 @@ Reproduces BOPTEST's boundary-data pipeline (docs/boptest.md §2.3) from the dat
   ``w1 = |d_{i+1} - d_i|``, ``w2 = |d_{i-1} - d_{i-2}|`` and ``(d_{i-1} + d_i)/2`` only when
   ``w1 + w2 == 0`` exactly (no tolerance: with floating-point noise in the differences this picks
   one side, which BOPTEST's outputs show, and which ``scipy``'s Akima with its relative tolerance
-  does not reproduce); cubic Hermite between the knots, linear with the end slopes outside the table. The
-  short-wave radiation columns (``HGloHor``, ``HDirNor``, ``HDifHor``) are shifted 1800 s earlier. The reader's limiters clip radiation, ``HHorIR``,
-  ``winSpe``, ``ceiHei`` at 0, ``relHum``, ``nTot``, ``nOpa`` to [0, 1] and ``winDir`` to
-  [0, 2 pi]. Conversions (after the spline): K = degC + 273.15,
+  does not reproduce); cubic Hermite between the knots, linear with the end slopes outside the table.
+  The short-wave radiation columns (``HGloHor``, ``HDirNor``, ``HDifHor``) are shifted 1800 s earlier.
+  The reader's limiters clip radiation, ``HHorIR``, ``winSpe``, ``ceiHei`` at 0, ``relHum``, ``nTot``,
+  ``nOpa`` to [0, 1] and ``winDir`` to [0, 2 pi]. Conversions (after the spline): K = degC + 273.15,
   ``relHum`` % / 100, sky covers tenths / 10, ``winDir`` deg -> rad, ``pAtm`` = 101325 Pa. So a file
   starting after t = 0 (DRYCOLD, 3600 s) is linear over ``[0, t_first]`` (as BOPTEST's station
   outputs are). Derived quantities as the Modelica Buildings reader computes them:
@@ -49,9 +49,9 @@ Example
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +82,7 @@ _LIMITS: dict[str, tuple[float, float]] = {
     "HHorIR": (0.0, np.inf), "relHum": (0.0, 1.0), "nTot": (0.0, 1.0), "nOpa": (0.0, 1.0),
     "winSpe": (0.0, np.inf), "winDir": (0.0, 2 * math.pi), "ceiHei": (0.0, np.inf),
 }
-_MOS_POINT = {
+_MOS_POINT: dict[str, tuple[str, Callable[[np.ndarray], np.ndarray]]] = {
     "TDryBul": ("TDryBul_degC", lambda v: v + 273.15),
     "TDewPoi": ("TDewPoi_degC", lambda v: v + 273.15),
     "relHum": ("relHum_percent", lambda v: v / 100.0),
@@ -403,7 +403,7 @@ class BoundaryData:
 
     def forecast(
         self, point_names: Sequence[str], t_now: float, horizon: float, interval: float
-    ) -> dict[str, list[float] | list[int]]:
+    ) -> dict[str, list[float]]:
         """Deterministic forecast exactly as BOPTEST's ``PUT /forecast`` payload.
 
         Parameters
@@ -430,7 +430,7 @@ class BoundaryData:
         for p in point_names:
             self._check_name(p)
         times = forecast_times(float(t_now), float(horizon), float(interval))
-        out: dict[str, list[float] | list[int]] = {"time": [int(x) for x in times]}
+        out: dict[str, list[float]] = {"time": [int(x) for x in times]}
         for p in point_names:
             out[p] = [float(x) for x in self.lookup(p, times.astype(float))]
         return out

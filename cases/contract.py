@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 from cases.interface import BoptestError
 
@@ -64,7 +64,7 @@ class ContractReport:
         return f"{self.case}: {len(self.problems)} problem(s)\n" + "\n".join(f"  - {p}" for p in self.problems)
 
 
-def _finite(v: Any) -> bool:
+def _finite(v: Any) -> TypeGuard[float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
@@ -237,7 +237,7 @@ def check_emulator(emulator: Any, spec: Any = None, *, start_time: float | None 
     except BoptestError as exc:
         if exc.status != 400:
             problems.append(f"advance(<unknown input>): expected BoptestError status 400, received {exc.status}")
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # noqa: BLE001 - every failure is a finding of the check
         problems.append(f"advance(<unknown input>): expected BoptestError(400), raised {type(exc).__name__}: {exc}")
     kpis = _call(problems, "get_kpis()", emulator.get_kpis)
     if isinstance(kpis, Mapping):

@@ -84,7 +84,7 @@ _LOOP_POINTS = ("TDryBul", "HGloHor")
 _SCENARIOS = ("constant", "dynamic", "highly_dynamic")
 _LOCK = threading.RLock()
 _SPECS: dict[str, CaseSpec] = {}
-_FACTORIES: dict[str, Callable[[], Any] | None] = {}
+_FACTORIES: dict[str, Callable[[], Any] | str | None] = {}  # a "module:factory" string until first use
 _FILES: dict[str, str] = {}
 
 
@@ -135,13 +135,14 @@ def register_case(spec: CaseSpec | Mapping[str, Any], emulator_factory: Callable
         if spec.name in _SPECS and not replace:
             raise CaseError(f"name: a case {spec.name!r} is already registered (pass replace=True to replace it)")
         _SPECS[spec.name] = spec
-        _FACTORIES[spec.name] = factory  # type: ignore[assignment]
+        _FACTORIES[spec.name] = factory
     return spec
 
 
 def unregister_case(name: str) -> None:
-    """Remove a registered case (no error when it is not registered); its case file, if it came
-    from one, leaves ``QPMPC_CASE_FILES``.
+    """Remove a registered case (no error when it is not registered).
+
+    Its case file, if it came from one, leaves ``QPMPC_CASE_FILES``.
     """
     with _LOCK:
         _SPECS.pop(name, None)
@@ -162,13 +163,13 @@ def registered_cases() -> tuple[str, ...]:
 
 
 def registered_spec(name: str) -> CaseSpec | None:
-    """The spec of a registered case, ``None`` when ``name`` is not registered."""
+    """Return the spec of a registered case, ``None`` when ``name`` is not registered."""
     with _LOCK:
         return _SPECS.get(name)
 
 
 def emulator_factory(name: str) -> Callable[[], Any] | None:
-    """The emulator factory of a registered case (strings imported now), ``None`` without one.
+    """Return the emulator factory of a registered case (strings imported now), ``None`` without one.
 
     Raises
     ------
@@ -222,7 +223,7 @@ def resolve_factory(text: str, field: str = "emulator") -> Callable[..., Any]:
         obj = getattr(obj, part)
     if not callable(obj):
         raise CaseError(f"{field}: expected {text!r} to be callable, received a {type(obj).__name__}")
-    return obj  # type: ignore[no-any-return]
+    return obj
 
 
 # ---------------------------------------------------------------------------------- case files

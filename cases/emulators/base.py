@@ -72,7 +72,7 @@ import time as _time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, cast, runtime_checkable
 
 import numpy as np
 
@@ -165,6 +165,11 @@ class EmbeddedEmulator:
     default input value).
     """
 
+    # the time-major result store (``time`` then every stored signal) and its filled row count,
+    # set by every initialisation
+    _buf: np.ndarray
+    _n: int
+
     def __init__(
         self,
         physics: CasePhysics,
@@ -222,19 +227,21 @@ class EmbeddedEmulator:
         self._n = need
 
     def _stored(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Stored ``time`` and signals (read-only views of the first ``n`` rows)."""
+        """Return the stored ``time`` and signals (read-only views of the first ``n`` rows)."""
         view = self._buf[: self._n]
         t = view[:, 0]
         return t, {k: view[:, j] for j, k in enumerate(self._store_keys, start=1)}
 
     def _activate_values(self) -> dict[str, float]:
-        return {u[:-2] + "_activate": float(self._fmu[u[:-2] + "_activate"]) for u in self._u_names}
+        # the ``_activate`` entries are never None (0.0 from every initialisation, then 0.0 or 1.0)
+        return {u[:-2] + "_activate": float(cast(float, self._fmu[u[:-2] + "_activate"])) for u in self._u_names}
 
     def _overrides(self) -> dict[str, float]:
         out = {}
         for u in self._u_names:
-            if self._fmu[u[:-2] + "_activate"] == 1.0 and self._fmu[u] is not None:
-                out[u] = float(self._fmu[u])
+            value = self._fmu[u]
+            if self._fmu[u[:-2] + "_activate"] == 1.0 and value is not None:
+                out[u] = float(value)
         return out
 
     def _run(self, t0: float, t1: float, overrides: Mapping[str, float]) -> None:
@@ -290,7 +297,7 @@ class EmbeddedEmulator:
         return {"name": self.spec.name}
 
     def get_version(self) -> dict[str, str]:
-        """``{"version": BOPTEST_VERSION}``: BOPTEST's version file, untrimmed (``"1.0.0-dev\\n"``)."""
+        r"""``{"version": BOPTEST_VERSION}``: BOPTEST's version file, untrimmed (``"1.0.0-dev\n"``)."""
         self.last_message = "Queried the version number successfully."
         return {"version": BOPTEST_VERSION}
 
@@ -477,7 +484,7 @@ class EmbeddedEmulator:
     def get_results(
         self, point_names: Sequence[str] | str, start_time: float, final_time: float
     ) -> dict[str, list[float]]:
-        """Stored 30-s trajectories of measurements/inputs within ``[start_time, final_time]``."""
+        """Return the stored 30-s trajectories of measurements/inputs within ``[start_time, final_time]``."""
         self._check_alive()
         names = [point_names] if isinstance(point_names, str) else list(point_names)
         bounds = []
@@ -593,7 +600,7 @@ class EmbeddedEmulator:
             out["HGloHor"] = np.interp(times, index, st["solar"]).tolist()
 
     def get_scenario(self) -> dict[str, Any]:
-        """Current scenario dict (``time_period`` is the period name or ``None``)."""
+        """Return the current scenario dict (``time_period`` is the period name or ``None``)."""
         self._check_alive()
         self.last_message = "Queried current test case for scenario successfully."
         return dict(self.scenario)

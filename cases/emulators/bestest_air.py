@@ -206,8 +206,10 @@ _CAL = calibrated_values(PARAMS_PATH, PRIOR_PARAMS)
 
 @dataclass(frozen=True)
 class BestestAirParams:
-    """Physical parameters; the defaults are the calibrated values of
-    ``cases/data/bestest_air/calibration/params.json`` (:data:`PRIOR_PARAMS` are the priors).
+    """Physical parameters of the ``bestest_air`` emulator.
+
+    The defaults are the calibrated values of ``cases/data/bestest_air/calibration/params.json``
+    (:data:`PRIOR_PARAMS` are the priors).
 
     Attributes
     ----------
@@ -597,10 +599,10 @@ class BestestAirModel:
         ed_u, gm_u = self._modal(SAMPLE_S)
         w = mid @ gm_u[:, :8].T  # (n, 7): 5 thermal modes + 2 CO2 states
         steps = [(ed_u, gm_u[:, 8])] * n
-        for k in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
-            ed_k, gm_k = self._modal(float(dts[k]))
-            w[k] = gm_k[:, :8] @ mid[k]
-            steps[k] = (ed_k, gm_k[:, 8])
+        for j in np.nonzero(np.abs(dts - SAMPLE_S) > 1e-9)[0]:
+            ed_j, gm_j = self._modal(float(dts[j]))
+            w[j] = gm_j[:, :8] @ mid[j]
+            steps[j] = (ed_j, gm_j[:, 8])
         t_hea_s, t_coo_s = self.schedule_setpoints(t_all)
         ov_hea = overrides.get("con_oveTSetHea_u")
         ov_coo = overrides.get("con_oveTSetCoo_u")
@@ -793,7 +795,7 @@ class BestestAirPhysics:
         return self._cache.at(times)
 
     def reset(self, start_time_s: float, boundary: BoundaryData | None = None) -> dict[str, float]:
-        """Initial state (20 degC everywhere, CO2 sensor 0 ppm, controllers at rest) at ``start_time_s``.
+        """Set the initial state (20 degC everywhere, CO2 sensor 0 ppm, controllers at rest) at ``start_time_s``.
 
         Returns ``time``, every measurement and every ``_u`` input at ``start_time_s``
         (weather-station values from ``boundary``, default the vendored bestest_air data).

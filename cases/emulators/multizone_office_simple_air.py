@@ -209,7 +209,7 @@ class MultizonePhysics:
         return self._state
 
     def batch(self, boundary: BoundaryData | None = None) -> MultizoneBatch:
-        """Buildings of these parameters simulated in lockstep (:class:`MultizoneBatch`)."""
+        """Return buildings of these parameters simulated in lockstep (:class:`MultizoneBatch`)."""
         return MultizoneBatch(boundary, self.model.params)
 
     def _weather(self, boundary: BoundaryData, times: np.ndarray) -> dict[str, np.ndarray]:
@@ -224,7 +224,7 @@ class MultizonePhysics:
 
     def reset(self, start_time_s: float, boundary: BoundaryData | None = None
               ) -> dict[str, float]:
-        """Initial state at ``start_time_s``: every measurement and ``_u`` input there."""
+        """Set the initial state at ``start_time_s``; return every measurement and ``_u`` input there."""
         if boundary is None:
             boundary = BoundaryData.for_case(CASE)
         self._state = self.model.initial_state(float(start_time_s))
@@ -329,8 +329,9 @@ class MultizoneBatch:
                 for g in _GAIN_POINTS}
 
     def reset(self, start_times_s: np.ndarray) -> np.ndarray:
-        """Initial states at ``start_times_s`` ``(B,)``; returns the ``(B, 72)`` outputs there
-        (columns :data:`ROW`).
+        """Set the initial states at ``start_times_s`` ``(B,)``; return the ``(B, 72)`` outputs there.
+
+        The columns are :data:`ROW`.
         """
         t = np.asarray(start_times_s, dtype=float)
         if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
@@ -363,16 +364,17 @@ class MultizoneBatch:
             ``(n, B, 72)`` outputs at the samples (columns :data:`ROW`).
         """
         st = self.state
-        t1 = np.broadcast_to(np.asarray(t1_s, dtype=float), st.time_s.shape)
-        if not np.all(np.isfinite(t1) & (t1 > st.time_s)):
+        t0 = np.asarray(st.time_s)  # a batch state holds (B,) arrays
+        t1 = np.broadcast_to(np.asarray(t1_s, dtype=float), t0.shape)
+        if not np.all(np.isfinite(t1) & (t1 > t0)):
             raise ValueError(f"t1_s: expected finite times after the current ones {st.time_s}, "
                              f"received {t1}")
-        per = [sample_times(a, b) for a, b in zip(st.time_s.tolist(), t1.tolist())]
+        per = [sample_times(a, b) for a, b in zip(t0.tolist(), t1.tolist())]
         if len({p.size for p in per}) != 1:
             raise ValueError("t1_s: the spans give the buildings different numbers of samples "
                              f"({sorted({p.size for p in per})})")
         times = np.stack(per)
-        t_all = np.concatenate([st.time_s[:, None], times], axis=1)
+        t_all = np.concatenate([t0[:, None], times], axis=1)
         rows = self.model.run_batch(st, times, self._weather(t_all), self._gains(t_all),
                                     overrides)
         return times, rows

@@ -24,7 +24,7 @@ import tempfile
 import threading
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,10 +44,14 @@ _WEEKDAYS = ("Sunday", "Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "
 def pyenergyplus_available() -> bool:
     """Whether ``pyenergyplus`` imports (the ``energyplus`` extra is installed)."""
     try:
-        import pyenergyplus.api  # noqa: F401
+        import pyenergyplus.api  # noqa: F401 - imported only to see whether it imports
     except ImportError:
         return False
     return True
+
+
+def _default_prices() -> dict[str, tuple[float, float]]:
+    return {"constant": (0.20, 0.20), "dynamic": (0.28, 0.12), "highly_dynamic": (0.40, 0.06)}
 
 
 @dataclass(frozen=True)
@@ -87,13 +91,12 @@ class EnergyPlusBuilding:
     occupied: tuple[float, float] = (7.0, 19.0)
     comfort_occupied: tuple[float, float] = (294.15, 297.15)
     comfort_unoccupied: tuple[float, float] = (288.15, 303.15)
-    prices: Mapping[str, tuple[float, float]] = None  # type: ignore[assignment]
+    prices: Mapping[str, tuple[float, float]] = field(default_factory=_default_prices)
     holidays: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
-        if self.prices is None:
-            object.__setattr__(self, "prices", {"constant": (0.20, 0.20), "dynamic": (0.28, 0.12),
-                                                "highly_dynamic": (0.40, 0.06)})
+        if self.prices is None:  # an explicit None: the defaults as well
+            object.__setattr__(self, "prices", _default_prices())
 
     def zone_id(self, zone: str) -> str:
         """Signal id of an EnergyPlus zone: lower case, letters and digits."""
@@ -254,7 +257,7 @@ class EnergyPlusEmulator:
         for z in self._ids:
             out[f"LowerSetp[{z}]"] = {"Unit": "K"}
             out[f"UpperSetp[{z}]"] = {"Unit": "K"}
-        for sc, suffix in (("constant", "Constant"), ("dynamic", "Dynamic"), ("highly_dynamic", "HighlyDynamic")):
+        for suffix in ("Constant", "Dynamic", "HighlyDynamic"):
             out["PriceElectricPower" + suffix] = {"Unit": "EUR/kWh"}
         return {k: {"Description": "", **v} for k, v in out.items()}
 
@@ -354,7 +357,7 @@ class EnergyPlusEmulator:
             self._thread = None
             raise BoptestError(500, f"EnergyPlus stopped: {obs or 'end of the run period'} (see "
                                     f"{self._out_dir}/eplusout.err)")
-        return obs  # type: ignore[no-any-return]
+        return obs
 
     def _exchange(self) -> dict[str, float]:
         act = {k[:-2]: v for k, v in self._over.items()}
@@ -399,8 +402,12 @@ class EnergyPlusEmulator:
         t_w = max(86400.0, start - warm)
         # the first report of a run period is at the end of its first zone time step: begin the day before t_w
         first, last = int((t_w - 1.0) // 86400.0) + 1, min(365, int(math.ceil(end / 86400.0)))
-        self._tmp = tempfile.mkdtemp(prefix="qpmpc-eplus-") if self._workdir is None else None
-        self._out_dir = self._workdir or self._tmp
+        if self._workdir is None:
+            self._tmp = tempfile.mkdtemp(prefix="qpmpc-eplus-")
+            self._out_dir = self._tmp
+        else:
+            self._tmp = None
+            self._out_dir = self._workdir
         Path(self._out_dir).mkdir(parents=True, exist_ok=True)
         idf = self._write_idf(first, last, self._out_dir)
         self._api = EnergyPlusAPI()
@@ -474,8 +481,9 @@ class EnergyPlusEmulator:
         return out
 
     def get_kpis(self) -> dict[str, float | None]:
-        """``ener_tot`` (kWh/m²), ``cost_tot`` (currency/m²) and ``tdis_tot`` (K·h per zone) since the
-        start, from the control-step averages of power and end-of-step zone temperatures.
+        """Return ``ener_tot`` (kWh/m²), ``cost_tot`` (currency/m²) and ``tdis_tot`` (K·h per zone) since the start.
+
+        They come from the control-step averages of power and end-of-step zone temperatures.
         """
         if not self._log:
             return {"ener_tot": 0.0, "cost_tot": 0.0, "tdis_tot": 0.0, "idis_tot": None, "pele_tot": None,
@@ -518,5 +526,5 @@ class EnergyPlusEmulator:
     def __del__(self) -> None:  # pragma: no cover - interpreter shutdown order
         try:
             self.stop()
-        except Exception:  # noqa: BLE001, S110
+        except Exception:  # noqa: BLE001, S110 - nothing to report to at interpreter shutdown
             pass

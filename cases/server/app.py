@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from cases.server.handlers import TEST_ROUTES, make_caller
 from cases.server.registry import (
@@ -56,9 +56,9 @@ def _check_options(max_tests: int, max_request_bytes: int, seconds: dict[str, fl
     for label, value in (("max_tests", max_tests), ("max_request_bytes", max_request_bytes)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ValueError(f"{label}: expected an integer >= 1, received {value!r}")
-    for label, value in seconds.items():
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
-            raise ValueError(f"{label}: expected a number > 0 (seconds), received {value!r}")
+    for label, secs in seconds.items():
+        if not isinstance(secs, (int, float)) or isinstance(secs, bool) or not secs > 0:
+            raise ValueError(f"{label}: expected a number > 0 (seconds), received {secs!r}")
     if single_test_case is not None and not isinstance(single_test_case, str):
         raise ValueError(f"single_test_case: expected a test-case name or None, received {single_test_case!r}")
 
@@ -123,6 +123,7 @@ def create_app(
     [{'testcaseid': 'bestest_air'}]
     """
     from flask import Flask
+    from flask.json.provider import DefaultJSONProvider
 
     seconds = {"idle_timeout_s": idle_timeout_s, "queue_wait_s": queue_wait_s, "request_timeout_s": request_timeout_s}
     _check_options(max_tests, max_request_bytes, seconds, single_test_case)
@@ -135,7 +136,7 @@ def create_app(
 
     app = Flask("cases.server")
     app.config["MAX_CONTENT_LENGTH"] = max_request_bytes
-    app.json.sort_keys = False  # type: ignore[attr-defined]
+    cast(DefaultJSONProvider, app.json).sort_keys = False  # Flask's json_provider_class default
     registry = Registry(max_tests=max_tests, idle_timeout_s=float(idle_timeout_s))
     app.extensions["boptest"] = registry
     _error_pages(app, max_request_bytes)
@@ -169,7 +170,7 @@ def _error_pages(app: Flask, max_request_bytes: int) -> None:
 
 def _service_routes(app: Flask, registry: Registry, make: EmulatorFactory, names: tuple[str, ...],
                     call: Caller) -> None:
-    """The BOPTEST-Service routes: test cases, select, status, stop and every test endpoint."""
+    """Add the BOPTEST-Service routes: test cases, select, status, stop and every test endpoint."""
     from flask import request
 
     def listing(namespace: str = _IBPSA_NAMESPACE) -> Response:
