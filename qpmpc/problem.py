@@ -19,7 +19,8 @@ the :class:`StepData` of each step may change their values but not their finiten
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,9 +35,16 @@ __all__ = ["MPCProblem", "StepData", "ResolvedStep"]
 _INF = np.inf
 
 
+def _unvalidated(v: float | None) -> NDArray[np.float64]:
+    # A field's default before ``__post_init__`` replaces it by its validated array; the fields are declared as
+    # what they hold after construction, the constructor's parameter types are in ``MPCProblem.__init__`` below.
+    return cast("NDArray[np.float64]", v)
+
+
 def _psd(name: str, M: NDArray[np.float64]) -> None:
     if not np.allclose(M, M.T, atol=1e-12 * max(1.0, float(np.abs(M).max(initial=0.0)))):
-        raise ProblemError(f"{name}: expected a symmetric matrix, got an asymmetric one (max |M - Mᵀ| = {np.abs(M - M.T).max():.3g})")
+        raise ProblemError(f"{name}: expected a symmetric matrix, got an asymmetric one "
+                           f"(max |M - Mᵀ| = {np.abs(M - M.T).max():.3g})")
     w = np.linalg.eigvalsh(M)
     if w.min(initial=0.0) < -1e-10 * max(1.0, abs(w).max(initial=0.0)):
         raise ProblemError(f"{name}: expected a positive semidefinite matrix, got smallest eigenvalue {w.min():.3g}")
@@ -91,21 +99,50 @@ class MPCProblem:
     model: ARXModel
     horizon: int
     soft_outputs: tuple[int, ...] = ()
-    c_u: ArrayLike = 0.0
-    c_y: ArrayLike = 0.0
-    R: ArrayLike | None = None
-    Q: ArrayLike | None = None
-    gamma: ArrayLike = 100.0
-    rho: ArrayLike = 1.0
-    u_min: ArrayLike = -_INF
-    u_max: ArrayLike = _INF
-    y_lo: ArrayLike = -_INF
-    y_hi: ArrayLike = _INF
-    y_min: ArrayLike | None = None
-    y_max: ArrayLike | None = None
-    du_min: ArrayLike | None = None
-    du_max: ArrayLike | None = None
-    dense_coefficients: bool | None = None
+    c_u: NDArray[np.float64] = _unvalidated(0.0)
+    c_y: NDArray[np.float64] = _unvalidated(0.0)
+    R: NDArray[np.float64] = _unvalidated(None)
+    Q: NDArray[np.float64] | None = None
+    gamma: NDArray[np.float64] = _unvalidated(100.0)
+    rho: NDArray[np.float64] = _unvalidated(1.0)
+    u_min: NDArray[np.float64] = _unvalidated(-_INF)
+    u_max: NDArray[np.float64] = _unvalidated(_INF)
+    y_lo: NDArray[np.float64] = _unvalidated(-_INF)
+    y_hi: NDArray[np.float64] = _unvalidated(_INF)
+    y_min: NDArray[np.float64] | None = None
+    y_max: NDArray[np.float64] | None = None
+    du_min: NDArray[np.float64] | None = None
+    du_max: NDArray[np.float64] | None = None
+    dense_coefficients: bool = cast(bool, None)
+
+    if TYPE_CHECKING:
+        # After validation every per-step array is an ``(N, n)`` float64 array (``R`` is ``(nu, nu)``, ``Q``
+        # ``(N, ny, ny)`` or None, a pair of optional hard bounds None where both are absent) and
+        # ``dense_coefficients`` a bool; the constructor accepts array-likes. Type checkers see this signature;
+        # at run time the dataclass generates the same one from the fields above (keep the two in step).
+        _finite: dict[str, NDArray[np.bool_]] = field(init=False, repr=False)
+
+        def __init__(
+            self,
+            model: ARXModel,
+            horizon: int,
+            soft_outputs: tuple[int, ...] = (),
+            c_u: ArrayLike = 0.0,
+            c_y: ArrayLike = 0.0,
+            R: ArrayLike | None = None,
+            Q: ArrayLike | None = None,
+            gamma: ArrayLike = 100.0,
+            rho: ArrayLike = 1.0,
+            u_min: ArrayLike = -_INF,
+            u_max: ArrayLike = _INF,
+            y_lo: ArrayLike = -_INF,
+            y_hi: ArrayLike = _INF,
+            y_min: ArrayLike | None = None,
+            y_max: ArrayLike | None = None,
+            du_min: ArrayLike | None = None,
+            du_max: ArrayLike | None = None,
+            dense_coefficients: bool | None = None,
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, ARXModel):
@@ -131,7 +168,9 @@ class MPCProblem:
                 if v is not None and np.size(v) and np.isfinite(to_float_array(name, v)).any():
                     raise ProblemError(f"{name}: comfort bounds given but soft_outputs is empty, so they would be "
                                        f"discarded; expected soft_outputs=(indices of the soft outputs,) or no {name}")
-        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        def set_(k: str, v: object) -> None:
+            object.__setattr__(self, k, v)
+
         set_("soft_outputs", tuple(int(j) for j in soft))
         set_("c_u", broadcast_time("c_u", self.c_u, N, m.nu))
         set_("c_y", broadcast_time("c_y", self.c_y, N, m.ny))
@@ -140,17 +179,22 @@ class MPCProblem:
         set_("R", R)
         if self.Q is not None:
             Q = np.asarray(self.Q, dtype=np.float64)
-            Q = np.broadcast_to(as_array("Q", Q, (m.ny, m.ny)), (N, m.ny, m.ny)).copy() if Q.ndim == 2 else as_array("Q", Q, (N, m.ny, m.ny))
+            if Q.ndim == 2:
+                Q = np.broadcast_to(as_array("Q", Q, (m.ny, m.ny)), (N, m.ny, m.ny)).copy()
+            else:
+                Q = as_array("Q", Q, (N, m.ny, m.ny))
             for t in range(N):
                 _psd(f"Q[{t}]", Q[t])
             set_("Q", Q)
         gamma = broadcast_time("gamma", self.gamma, N, ns)
         rho = broadcast_time("rho", self.rho, N, ns)
         if (gamma < 0).any() or (rho < 0).any():
-            raise ProblemError(f"gamma/rho: expected non-negative slack weights, got min gamma {gamma.min(initial=0)}, min rho {rho.min(initial=0)}")
+            raise ProblemError(f"gamma/rho: expected non-negative slack weights, got min gamma {gamma.min(initial=0)}, "
+                               f"min rho {rho.min(initial=0)}")
         set_("gamma", gamma)
         set_("rho", rho)
-        for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", ns), ("y_min", "y_max", m.ny), ("du_min", "du_max", m.nu)):
+        pairs = (("u_min", "u_max", m.nu), ("y_lo", "y_hi", ns), ("y_min", "y_max", m.ny), ("du_min", "du_max", m.nu))
+        for lo, hi, width in pairs:
             lv, hv = getattr(self, lo), getattr(self, hi)
             if lv is None and hv is None:
                 continue
@@ -188,7 +232,8 @@ def _check_order(lo: str, hi: str, lv: NDArray[np.float64], hv: NDArray[np.float
     bad = lv > hv
     if bad.any():
         t, i = (int(v) for v in np.argwhere(bad)[0])
-        raise ProblemError(f"{lo}/{hi}: expected {lo} <= {hi}, got {lo}[{t}, {i}]={lv[t, i]} > {hi}[{t}, {i}]={hv[t, i]}")
+        raise ProblemError(f"{lo}/{hi}: expected {lo} <= {hi}, got {lo}[{t}, {i}]={lv[t, i]} > "
+                           f"{hi}[{t}, {i}]={hv[t, i]}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,7 +271,7 @@ class StepData:
     u_max: ArrayLike | None = None
     y_ref: ArrayLike | None = None
     gamma: ArrayLike | None = None
-    model: ARXModel | None = None
+    model: ARXModel | Prediction | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,7 +290,7 @@ class ResolvedStep:
     u_max: NDArray[np.float64]
     y_ref: NDArray[np.float64] | None
     gamma: NDArray[np.float64]
-    model: ARXModel
+    model: ARXModel | Prediction
 
     @property
     def u_prev(self) -> NDArray[np.float64]:
@@ -284,15 +329,17 @@ class ResolvedStep:
                 changed = np.isfinite(a) != np.isfinite(default)
                 if changed.any():
                     t, i = (int(k) for k in np.argwhere(changed)[0])
+                    want = "a finite value" if np.isfinite(default[t, i]) else "an infinite value"
                     raise ProblemError(
-                        f"{name}[{t}, {i}]: expected {'a finite value' if np.isfinite(default[t, i]) else 'an infinite value'} "
-                        f"as in the MPCProblem (which bounds exist fixes the QP's sparsity; build a new solver to change it), got {a[t, i]}"
+                        f"{name}[{t}, {i}]: expected {want} as in the MPCProblem (which bounds exist fixes the QP's "
+                        f"sparsity; build a new solver to change it), got {a[t, i]}"
                     )
             return a
 
         y_past = fixed("y_past", data.y_past, (m.p, m.ny))
         u_past = fixed("u_past", data.u_past, (max(m.q - 1, 1), m.nu))
-        d_past = fixed("d_past", np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past, (m.r - 1, m.nd))
+        d_past_in = np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past
+        d_past = fixed("d_past", d_past_in, (m.r - 1, m.nd))
         d = fixed("d_forecast", data.d_forecast, (N, m.nd))
         bounds = {}
         for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", pb.ns)):
@@ -321,7 +368,8 @@ class ResolvedStep:
         if data.y_ref is not None:
             y_ref = timed("y_ref", m.ny, np.zeros((N, m.ny)))
         elif pb.Q is not None:
-            raise ProblemError("y_ref: expected an (N, ny) reference because the problem has a tracking weight Q, got None")
+            raise ProblemError("y_ref: expected an (N, ny) reference because the problem has a tracking weight Q, "
+                               "got None")
         model = m if data.model is None or data.model is m else _check_model(pb, data.model)
         return cls(y_past, u_past, d_past, d, timed("c_u", m.nu, pb.c_u), timed("c_y", m.ny, pb.c_y),
                    bounds["y_lo"], bounds["y_hi"], bounds["u_min"], bounds["u_max"], y_ref, gamma, model)
@@ -339,12 +387,17 @@ def _check_model(pb: MPCProblem, new: ARXModel | Prediction) -> ARXModel | Predi
     ref = pb.model
     for attr in ("ny", "nu", "nd", "p", "q", "r"):
         if getattr(new, attr) != getattr(ref, attr):
-            raise ProblemError(f"model.{attr}: expected {getattr(ref, attr)} as in the MPCProblem, got {getattr(new, attr)}")
+            raise ProblemError(f"model.{attr}: expected {getattr(ref, attr)} as in the MPCProblem, "
+                               f"got {getattr(new, attr)}")
     if new.time_varying and new.horizon != pb.horizon:
         raise ProblemError(f"model: expected an LTV model with horizon {pb.horizon}, got {new.horizon} steps")
     if not pb.dense_coefficients:
         for name in ("A", "B"):
-            new_nz = np.abs(getattr(new, name)).reshape(-1, *getattr(new, name).shape[-3:]).max(axis=0) != 0 if new.time_varying else getattr(new, name) != 0
+            new_arr = getattr(new, name)
+            if new.time_varying:
+                new_nz = np.abs(new_arr).reshape(-1, *new_arr.shape[-3:]).max(axis=0) != 0
+            else:
+                new_nz = new_arr != 0
             ref_arr = getattr(ref, name)
             ref_nz = (np.abs(ref_arr).max(axis=0) != 0) if ref.time_varying else ref_arr != 0
             if (new_nz & ~ref_nz).any():
