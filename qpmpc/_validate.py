@@ -47,7 +47,9 @@ def as_array(
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ProblemError(f"{name}: expected a numeric array of shape {_shape_str(shape)}, got {type(value).__name__} ({exc})") from None
+        raise ProblemError(
+            f"{name}: expected a numeric array of shape {_shape_str(shape)}, got {type(value).__name__} ({exc})"
+        ) from None
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         raise ProblemError(f"{name}: expected shape {_shape_str(shape)}, got {arr.shape}")
     if not allow_nan and np.isnan(arr).any():
@@ -70,7 +72,8 @@ def broadcast_time(
     elif arr.ndim == 1:
         if arr.shape != (width,):
             raise ProblemError(
-                f"{name}: expected a scalar, shape ({width},) (constant over time) or time-major ({horizon}, {width}), got {arr.shape}"
+                f"{name}: expected a scalar, shape ({width},) (constant over time) or time-major "
+                f"({horizon}, {width}), got {arr.shape}"
             )
         arr = as_array(name, arr, (width,), allow_inf=allow_inf)
         arr = np.broadcast_to(arr, (horizon, width))

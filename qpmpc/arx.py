@@ -58,11 +58,17 @@ class ARXModel:
         A = as_array("A", A, (*lead, None, ny, ny))
         B = to_float_array("B", self.B)
         if B.ndim != A.ndim:
-            raise ProblemError(f"B: expected {A.ndim} dimensions like A ({'(N, q, ny, nu)' if ltv else '(q, ny, nu)'}), got shape {B.shape}")
+            raise ProblemError(
+                f"B: expected {A.ndim} dimensions like A ({'(N, q, ny, nu)' if ltv else '(q, ny, nu)'}), "
+                f"got shape {B.shape}"
+            )
         B = as_array("B", B, (*lead, None, ny, None))
         C = to_float_array("C", self.C)
         if C.ndim != A.ndim:
-            raise ProblemError(f"C: expected {A.ndim} dimensions like A ({'(N, r, ny, nd)' if ltv else '(r, ny, nd)'}), got shape {C.shape}")
+            raise ProblemError(
+                f"C: expected {A.ndim} dimensions like A ({'(N, r, ny, nd)' if ltv else '(r, ny, nd)'}), "
+                f"got shape {C.shape}"
+            )
         C = as_array("C", C, (*lead, None, ny, None))
         for name, arr in (("A", A), ("B", B), ("C", C)):
             if arr.shape[-3] < 1:

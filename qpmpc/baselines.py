@@ -28,8 +28,17 @@ from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
 from qpmpc.sqp import Linearizable, mpc_objective
 
-__all__ = ["GDM_PAPER", "GDMOptions", "GDMSolver", "SLSQPOptions", "SLSQPSolver", "SLSQP_CONVERGED", "objective_gradient",
-           "solve_gdm", "solve_slsqp"]
+__all__ = [
+    "GDM_PAPER",
+    "GDMOptions",
+    "GDMSolver",
+    "SLSQPOptions",
+    "SLSQPSolver",
+    "SLSQP_CONVERGED",
+    "objective_gradient",
+    "solve_gdm",
+    "solve_slsqp",
+]
 
 
 @dataclass(frozen=True)
@@ -82,7 +91,9 @@ GDM_PAPER = GDMOptions(iterations=100)
 SLSQP_CONVERGED = SLSQPOptions(maxiter=300, ftol=1e-9, relative=True)
 
 
-def _dJ(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _dJ(
+    problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Partial derivatives of :func:`mpc_objective` in ``u`` and ``y`` (ReLU subgradient 0 at the kink)."""
     pb = problem
     prev = np.vstack([st.u_past[-1:], u[:-1]])
@@ -227,8 +238,12 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
         scale[0] = max(abs(J0), 1e-12) if np.isfinite(J0) else 1.0
 
     lo, hi = st.u_min.ravel(), st.u_max.ravel()
-    bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b) for a, b in zip(lo, hi, strict=True)]
-    res = minimize(fun, u0.ravel(), jac=True, method="SLSQP", bounds=bounds, options={"maxiter": opt.maxiter, "ftol": opt.ftol})
+    bounds = [
+        (None if not np.isfinite(a) else a, None if not np.isfinite(b) else b) for a, b in zip(lo, hi, strict=True)
+    ]
+    res = minimize(
+        fun, u0.ravel(), jac=True, method="SLSQP", bounds=bounds, options={"maxiter": opt.maxiter, "ftol": opt.ftol}
+    )
     u = np.clip(res.x.reshape(shape), st.u_min, st.u_max)
     y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
     J = mpc_objective(problem, st, u, y)
@@ -245,9 +260,13 @@ class _Baseline:
 
     _solve = staticmethod(solve_gdm)
 
-    def __init__(self, problem: MPCProblem, model: Linearizable, options: GDMOptions | SLSQPOptions | None = None) -> None:
+    def __init__(
+        self, problem: MPCProblem, model: Linearizable, options: GDMOptions | SLSQPOptions | None = None
+    ) -> None:
         if not isinstance(model, Linearizable):
-            raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
+            raise ProblemError(
+                f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}"
+            )
         self.problem = problem
         self.model = model
         self.options = options

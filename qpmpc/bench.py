@@ -48,9 +48,16 @@ class Row:
         t = np.asarray(self.total_ms)
         s = np.asarray(self.solve_ms)
         g = np.asarray(self.gaps) if self.gaps else np.asarray([np.nan])
-        return {"median": float(np.median(t)), "p90": float(np.percentile(t, 90)), "solve_median": float(np.median(s)),
-                "solve_p90": float(np.percentile(s, 90)), "iters": float(np.median(self.iters)) if self.iters else float("nan"),
-                "gap_median": float(np.nanmedian(g)), "gap_max": float(np.nanmax(g)), "failures": self.failures}
+        return {
+            "median": float(np.median(t)),
+            "p90": float(np.percentile(t, 90)),
+            "solve_median": float(np.median(s)),
+            "solve_p90": float(np.percentile(s, 90)),
+            "iters": float(np.median(self.iters)) if self.iters else float("nan"),
+            "gap_median": float(np.nanmedian(g)),
+            "gap_max": float(np.nanmax(g)),
+            "failures": self.failures,
+        }
 
 
 def sequence(size: str, steps: int, seed: int = 0) -> tuple[MPCProblem, list[StepData]]:
@@ -81,7 +88,9 @@ def _run_mpc(size: str, name: str, make: Callable[[], MPCSolver], seq: Sequence[
     for data, r in zip(seq, ref):
         t0 = time.perf_counter()
         sol = solver.solve(data)
-        _record(row, time.perf_counter() - t0, sol.solve_time_s, sol.iterations, sol.status.has_solution, sol.objective, r)
+        _record(
+            row, time.perf_counter() - t0, sol.solve_time_s, sol.iterations, sol.status.has_solution, sol.objective, r
+        )
     return row
 
 
@@ -114,7 +123,9 @@ def _run_cvxpy(size: str, name: str, pb: MPCProblem, solver: str, options: Solve
         sol = cv.solve(data)
         total = time.perf_counter() - t0
         stats = cv._prob.solver_stats  # noqa: SLF001 - the solver's own time
-        _record(row, total, stats.solve_time or sol.solve_time_s, sol.iterations, sol.status.has_solution, sol.objective, r)
+        _record(
+            row, total, stats.solve_time or sol.solve_time_s, sol.iterations, sol.status.has_solution, sol.objective, r
+        )
     return row
 
 
@@ -134,20 +145,67 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
     op = SolverOptions(eps_abs=1e-3, eps_rel=1e-3, max_iter=4000, backend_options={**OSQP_TUNED, "polishing": True})
     backends = available_backends()
     plan: list[tuple[str, Callable[[], Row]]] = [
-        ("qpmpc osqp (tuned)", lambda: _run_mpc(size, "qpmpc osqp (tuned)", lambda: MPCSolver(pb, "osqp", options=oo), seq, ref)),
+        (
+            "qpmpc osqp (tuned)",
+            lambda: _run_mpc(size, "qpmpc osqp (tuned)", lambda: MPCSolver(pb, "osqp", options=oo), seq, ref),
+        ),
         ("cvxpy + OSQP", lambda: _run_cvxpy(size, "cvxpy + OSQP", pb, "OSQP", oo, seq, ref)),
     ]
     if not quick:
         plan += [
-            ("qpmpc osqp (defaults)", lambda: _run_mpc(size, "qpmpc osqp (defaults)", lambda: MPCSolver(pb, "osqp", options=osqp_options(eps, False), warm_start="previous"), seq, ref)),
-            ("qpmpc osqp condensed", lambda: _run_mpc(size, "qpmpc osqp condensed", lambda: MPCSolver(pb, "osqp", options=oo, form="condensed"), seq, ref)),
-            ("qpmpc osqp polished eps 1e-3", lambda: _run_mpc(size, "qpmpc osqp polished eps 1e-3", lambda: MPCSolver(pb, "osqp", options=op), seq, ref)),
-            ("qpmpc clarabel", lambda: _run_mpc(size, "qpmpc clarabel", lambda: MPCSolver(pb, "clarabel", options=ipm), seq, ref)),
+            (
+                "qpmpc osqp (defaults)",
+                lambda: _run_mpc(
+                    size,
+                    "qpmpc osqp (defaults)",
+                    lambda: MPCSolver(pb, "osqp", options=osqp_options(eps, False), warm_start="previous"),
+                    seq,
+                    ref,
+                ),
+            ),
+            (
+                "qpmpc osqp condensed",
+                lambda: _run_mpc(
+                    size, "qpmpc osqp condensed", lambda: MPCSolver(pb, "osqp", options=oo, form="condensed"), seq, ref
+                ),
+            ),
+            (
+                "qpmpc osqp polished eps 1e-3",
+                lambda: _run_mpc(
+                    size, "qpmpc osqp polished eps 1e-3", lambda: MPCSolver(pb, "osqp", options=op), seq, ref
+                ),
+            ),
+            (
+                "qpmpc clarabel",
+                lambda: _run_mpc(size, "qpmpc clarabel", lambda: MPCSolver(pb, "clarabel", options=ipm), seq, ref),
+            ),
             ("qpmpc piqp", lambda: _run_mpc(size, "qpmpc piqp", lambda: MPCSolver(pb, "piqp", options=ipm), seq, ref)),
-            ("qpmpc piqp multistage", lambda: _run_mpc(size, "qpmpc piqp multistage", lambda: MPCSolver(
-                pb, "piqp", options=dataclasses.replace(ipm, backend_options={"kkt_solver": "sparse_multistage"})), seq, ref)),
-            ("qpmpc piqp condensed", lambda: _run_mpc(size, "qpmpc piqp condensed", lambda: MPCSolver(pb, "piqp", options=ipm, form="condensed"), seq, ref)),
-            ("qpmpc daqp condensed", lambda: _run_mpc(size, "qpmpc daqp condensed", lambda: MPCSolver(pb, "daqp", form="condensed"), seq, ref)),
+            (
+                "qpmpc piqp multistage",
+                lambda: _run_mpc(
+                    size,
+                    "qpmpc piqp multistage",
+                    lambda: MPCSolver(
+                        pb,
+                        "piqp",
+                        options=dataclasses.replace(ipm, backend_options={"kkt_solver": "sparse_multistage"}),
+                    ),
+                    seq,
+                    ref,
+                ),
+            ),
+            (
+                "qpmpc piqp condensed",
+                lambda: _run_mpc(
+                    size, "qpmpc piqp condensed", lambda: MPCSolver(pb, "piqp", options=ipm, form="condensed"), seq, ref
+                ),
+            ),
+            (
+                "qpmpc daqp condensed",
+                lambda: _run_mpc(
+                    size, "qpmpc daqp condensed", lambda: MPCSolver(pb, "daqp", form="condensed"), seq, ref
+                ),
+            ),
             ("cvxpy + Clarabel", lambda: _run_cvxpy(size, "cvxpy + Clarabel", pb, "CLARABEL", ipm, seq, ref)),
             ("cvxpy + PIQP", lambda: _run_cvxpy(size, "cvxpy + PIQP", pb, "PIQP", ipm, seq, ref)),
             ("cvxpy + DAQP", lambda: _run_cvxpy(size, "cvxpy + DAQP", pb, "DAQP", SolverOptions(), seq, ref)),
@@ -167,7 +225,11 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
     import cvxpy
 
     installed = set(cvxpy.installed_solvers())
-    plan = [(label, fn) for label, fn in plan if not label.startswith("cvxpy + ") or label[8:].split()[0].upper() in installed]
+    plan = [
+        (label, fn)
+        for label, fn in plan
+        if not label.startswith("cvxpy + ") or label[8:].split()[0].upper() in installed
+    ]
     if size == "S3":  # dense forms (condensed QPs, DAQP) of a 1248-input horizon take seconds per step
         plan = [(label, fn) for label, fn in plan if "condensed" not in label and "daqp" not in label.lower()]
     rows = []
@@ -176,15 +238,22 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
         rows.append(fn())
         if progress:
             st = rows[-1].stats()
-            print(f"  {size} {label:28s} median {st['median']:8.3f} ms  p90 {st['p90']:8.3f} ms  gap {st['gap_max']:.1e}  "
-                  f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+            print(
+                f"  {size} {label:28s} median {st['median']:8.3f} ms  p90 {st['p90']:8.3f} ms  "
+                f"gap {st['gap_max']:.1e}  "
+                f"({time.perf_counter() - t0:.1f} s)",
+                file=sys.stderr,
+            )
     return rows
 
 
 def machine() -> str:
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
-        model = next((ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name")), platform.processor())
+        model = next(
+            (ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name")),
+            platform.processor(),
+        )
     except OSError:
         model = platform.processor()
     import os
@@ -193,10 +262,16 @@ def machine() -> str:
 
 
 def table(rows: Sequence[Row]) -> str:
-    lines = ["| size | configuration | update+solve median (ms) | p90 (ms) | solve median (ms) | solve p90 (ms) | iters | rel. gap median | rel. gap max | failures |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| size | configuration | update+solve median (ms) | p90 (ms) | solve median (ms) | solve p90 (ms) | iters "
+        "| rel. gap median | rel. gap max | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         s = r.stats()
-        lines.append(f"| {r.size} | {r.name} | {s['median']:.3f} | {s['p90']:.3f} | {s['solve_median']:.3f} | {s['solve_p90']:.3f} | "
-                     f"{s['iters']:.0f} | {s['gap_median']:.1e} | {s['gap_max']:.1e} | {s['failures']} |")
+        lines.append(
+            f"| {r.size} | {r.name} | {s['median']:.3f} | {s['p90']:.3f} | {s['solve_median']:.3f} "
+            f"| {s['solve_p90']:.3f} | "
+            f"{s['iters']:.0f} | {s['gap_median']:.1e} | {s['gap_max']:.1e} | {s['failures']} |"
+        )
     return "\n".join(lines)

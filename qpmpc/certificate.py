@@ -17,10 +17,11 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
   ``y₊ = max(y, 0)``, ``y₋ = min(y, 0)``, OSQP's sign convention), which bounds the
   suboptimality of ``x`` once the residuals are small.
 
-Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms each solver stops on. The cost is a
-few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR kernels of scipy
-without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
-skips the row-wise scales; one product with ``[x; y; u; l; q]`` gives every residual. Measured in ``benchmarks/results/qp_certificate.md``.
+Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the
+different norms each solver stops on. The cost is a few matrix-vector products: dense (BLAS)
+for small or dense QPs, the CSR kernels of scipy without their Python wrappers otherwise; the
+common case (all residuals below ``K·eps_abs``) skips the row-wise scales; one product with
+``[x; y; u; l; q]`` gives every residual. Measured in ``benchmarks/results/qp_certificate.md``.
 """
 
 from __future__ import annotations

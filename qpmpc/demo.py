@@ -44,7 +44,9 @@ def run_demo(*, zones: int = 1, inputs: int = 2, horizon: int = 24, steps: int =
     """
     sc = building_problem(zones, inputs, horizon, seed=seed)
     pb = sc.problem
-    solver = MPCSolver(pb, backend, options=SolverOptions(eps_abs=1e-4, eps_rel=1e-4, backend_options=_settings(backend)))
+    solver = MPCSolver(
+        pb, backend, options=SolverOptions(eps_abs=1e-4, eps_rel=1e-4, backend_options=_settings(backend))
+    )
     ctl = MPCController(solver, safe_input=pb.u_min[0])
     times: list[float] = []
     statuses: dict[str, int] = {}
@@ -65,12 +67,19 @@ def run_demo(*, zones: int = 1, inputs: int = 2, horizon: int = 24, steps: int =
         cost += float(np.asarray(data.c_u)[0] @ u0)
         if verbose and k % max(1, steps // 12) == 0:
             hour = (k * STEP_S / 3600.0) % 24
-            print(f"  {hour:5.2f} h  T = {np.array2string(y0, precision=2)} °C  band [{lo[0]:.0f}, {hi[0]:.0f}]  u = {np.array2string(u0, precision=2)}")
+            print(
+                f"  {hour:5.2f} h  T = {np.array2string(y0, precision=2)} °C  band [{lo[0]:.0f}, {hi[0]:.0f}]  "
+                f"u = {np.array2string(u0, precision=2)}"
+            )
     t = np.asarray(times)
     res = DemoResult(steps, viol, cost, float(np.median(t)), float(np.percentile(t, 90)), ctl.fallbacks, statuses)
     if verbose:
-        print(f"steps {res.steps}, comfort violation {res.comfort_violation_kh:.3f} K·h/zone, energy cost ${res.energy_cost:.2f}, "
-              f"solve median {res.solve_ms_median:.3f} ms (p90 {res.solve_ms_p90:.3f} ms), fallbacks {res.fallbacks}, statuses {res.statuses}")
+        print(
+            f"steps {res.steps}, comfort violation {res.comfort_violation_kh:.3f} K·h/zone, "
+            f"energy cost ${res.energy_cost:.2f}, "
+            f"solve median {res.solve_ms_median:.3f} ms (p90 {res.solve_ms_p90:.3f} ms), fallbacks {res.fallbacks}, "
+            f"statuses {res.statuses}"
+        )
     return res
 
 

@@ -206,7 +206,9 @@ class OffsetEstimator:
         self._pending = None
         if self.fixed_gain is not None:
             ok = np.isfinite(r)
-            self.filter.x = np.where(ok, self.filter.x + self.fixed_gain * (np.where(ok, r, 0.0) - self.filter.x), self.filter.x)
+            self.filter.x = np.where(
+                ok, self.filter.x + self.fixed_gain * (np.where(ok, r, 0.0) - self.filter.x), self.filter.x
+            )
         else:
             self.filter.predict()
             self.filter.update(r)

@@ -46,7 +46,9 @@ class BuildingScenario:
             "y_hi": np.where(occupied, 24.0, 30.0),
         }
 
-    def step_data(self, k: int, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64]) -> StepData:
+    def step_data(
+        self, k: int, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64]
+    ) -> StepData:
         """StepData of control step ``k`` (forecasts are exact)."""
         pb = self.problem
         N = pb.horizon
@@ -65,7 +67,9 @@ class BuildingScenario:
         d_past = np.repeat(self.signals(-m.r + 1, max(m.r - 1, 0))["d"], 1, axis=0) if m.r > 1 else np.zeros((0, m.nd))
         return y_past, u_past, d_past
 
-    def closed_loop(self, n_steps: int, policy, noise_k: float = 0.05) -> Iterator[tuple[StepData, NDArray[np.float64]]]:  # type: ignore[no-untyped-def]
+    def closed_loop(
+        self, n_steps: int, policy, noise_k: float = 0.05
+    ) -> Iterator[tuple[StepData, NDArray[np.float64]]]:  # type: ignore[no-untyped-def]
         """Yield ``(step data, applied input)`` of a closed loop where ``policy(data) -> u[0]``."""
         rng = np.random.default_rng(self.seed + 1)
         m = self.plant
@@ -81,8 +85,17 @@ class BuildingScenario:
             yield data, u0
 
 
-def building_problem(ny: int = 1, nu: int = 2, horizon: int = 10, *, seed: int = 0, lags: tuple[int, int, int] = (1, 1, 1),
-                     R_weight: float = 1e-3, gamma: float = 10.0, rho: float = 1.0) -> BuildingScenario:
+def building_problem(
+    ny: int = 1,
+    nu: int = 2,
+    horizon: int = 10,
+    *,
+    seed: int = 0,
+    lags: tuple[int, int, int] = (1, 1, 1),
+    R_weight: float = 1e-3,
+    gamma: float = 10.0,
+    rho: float = 1.0,
+) -> BuildingScenario:
     """A building-shaped MPC problem with ``ny`` zones and ``nu`` inputs.
 
     Examples

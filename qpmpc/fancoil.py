@@ -144,7 +144,9 @@ class FanCoil:
         t = float(t_zone)
         t1 = t if t_zone_end is None else float(t_zone_end)
         if not (math.isfinite(t) and math.isfinite(t1)):
-            raise ProblemError(f"t_zone, t_zone_end: expected finite zone temperatures (K), got {t_zone!r}, {t_zone_end!r}")
+            raise ProblemError(
+                f"t_zone, t_zone_end: expected finite zone temperatures (K), got {t_zone!r}, {t_zone_end!r}"
+            )
         net = float(q[0] - q[1])
         if net > 0:
             t_sup = self.t_sup_max
@@ -232,7 +234,9 @@ def fit_power_arx(dataset: Any, outputs: Sequence[str], disturbances: Sequence[s
         need += [("inputs", fc.supply_input, dataset.input_names), ("inputs", fc.fan_input, dataset.input_names)]
     for label, name, pool in need:
         if name not in pool:
-            raise ProblemError(f"dataset: expected {name!r} among its {label} (or inputs {POWER_INPUTS}), got {list(pool)}")
+            raise ProblemError(
+                f"dataset: expected {name!r} among its {label} (or inputs {POWER_INPUTS}), got {list(pool)}"
+            )
     if fc.zone_output not in outs:
         raise ProblemError(f"outputs: expected the zone temperature {fc.zone_output!r} among them, got {list(outs)}")
     known = {fc.zone_output, fc.heating_output, fc.cooling_output, fc.fan_output}
@@ -241,12 +245,16 @@ def fit_power_arx(dataset: Any, outputs: Sequence[str], disturbances: Sequence[s
         raise ProblemError(f"outputs: expected names among {sorted(known)}, got unknown {bad}")
     bad = [n for n in dists if n not in dataset.disturbance_names]
     if bad:
-        raise ProblemError(f"disturbances: expected names of the dataset's {list(dataset.disturbance_names)}, got {bad}")
+        raise ProblemError(
+            f"disturbances: expected names of the dataset's {list(dataset.disturbance_names)}, got {bad}"
+        )
     keep = [k for k, s in enumerate(dataset.split) if split is None or s == split]
     if not keep:
         raise ProblemError(f"split: no trajectory labelled {split!r} in the dataset")
     iz = dataset.output_names.index(fc.zone_output)
-    isup, ifan = (0, 1) if powers else (dataset.input_names.index(fc.supply_input), dataset.input_names.index(fc.fan_input))
+    isup, ifan = (
+        (0, 1) if powers else (dataset.input_names.index(fc.supply_input), dataset.input_names.index(fc.fan_input))
+    )
     idist = [dataset.disturbance_names.index(n) for n in dists]
     rows, target = [], []
     lag = max(p, q, r)

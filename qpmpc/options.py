@@ -1,15 +1,15 @@
 """One tolerance vocabulary, mapped onto each solver's own settings in one table.
 
-=========== ==================== ======================== ============== =============== ===============
-ours        osqp                 clarabel                 piqp           proxqp          daqp / highs
-=========== ==================== ======================== ============== =============== ===============
-eps_abs     eps_abs              tol_gap_abs, tol_feas    eps_abs        eps_abs+gap       (fixed) / dual/primal_feasibility_tolerance
-eps_rel     eps_rel              tol_gap_rel              eps_rel        eps_rel         (fixed) / –
-max_iter    max_iter             max_iter                 max_iter       max_iter        iter_limit / (refused)
-time_limit  time_limit           time_limit               (refused)      (refused)       time_limit / time_limit
-verbose     verbose              verbose                  verbose        verbose         – / output_flag
-warm_start  warm_starting        (interior point: none)   (none)         initial guess   –
-=========== ==================== ======================== ============== =============== ===============
+========== ============= ====================== ========= ============= ===============
+ours       osqp          clarabel               piqp      proxqp        daqp / highs
+========== ============= ====================== ========= ============= ===============
+eps_abs    eps_abs       tol_gap_abs, tol_feas  eps_abs   eps_abs+gap   (fixed) / dual/primal_feasibility_tolerance
+eps_rel    eps_rel       tol_gap_rel            eps_rel   eps_rel       (fixed) / –
+max_iter   max_iter      max_iter               max_iter  max_iter      iter_limit / (refused)
+time_limit time_limit    time_limit             (refused) (refused)     time_limit / time_limit
+verbose    verbose       verbose                verbose   verbose       – / output_flag
+warm_start warm_starting (interior point: none) (none)    initial guess –
+========== ============= ====================== ========= ============= ===============
 
 An option a solver cannot honour (``max_iter`` on HiGHS, ``time_limit_s`` on PIQP, ProxQP,
 SCS, ECOS) is refused with an :class:`~qpmpc.errors.OptionError` naming it, never dropped.
@@ -67,37 +67,93 @@ class SolverOptions:
         for name in ("eps_abs", "eps_rel"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
-                raise ProblemError(f"{name}: expected a positive number, got {v!r}" + (" (it must be finite)" if v == float("inf") else ""))
-        if self.max_iter is not None and (isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1):
+                raise ProblemError(
+                    f"{name}: expected a positive number, got {v!r}"
+                    + (" (it must be finite)" if v == float("inf") else "")
+                )
+        if self.max_iter is not None and (
+            isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1
+        ):
             raise ProblemError(f"max_iter: expected a positive integer or None, got {self.max_iter!r}")
         if self.time_limit_s is not None and not (isinstance(self.time_limit_s, (int, float))
                                                   and not isinstance(self.time_limit_s, bool)
                                                   and 0 < self.time_limit_s < float("inf")):
             raise ProblemError(f"time_limit_s: expected a positive number or None, got {self.time_limit_s!r}")
         if not isinstance(self.backend_options, Mapping):
-            raise ProblemError(f"backend_options: expected a mapping of setting name to value, got {type(self.backend_options).__name__}")
+            raise ProblemError(
+                "backend_options: expected a mapping of setting name to value, "
+                f"got {type(self.backend_options).__name__}"
+            )
         object.__setattr__(self, "backend_options", MappingProxyType(dict(self.backend_options)))
 
 
 #: our name -> native setting names, per solver (``None``: the solver has no such setting).
 TOLERANCE_TABLE: Mapping[str, Mapping[str, tuple[str, ...] | None]] = MappingProxyType(
     {
-        "osqp": {"eps_abs": ("eps_abs",), "eps_rel": ("eps_rel",), "max_iter": ("max_iter",),
-                 "time_limit_s": ("time_limit",), "verbose": ("verbose",), "warm_start": ("warm_starting",)},
-        "clarabel": {"eps_abs": ("tol_gap_abs", "tol_feas"), "eps_rel": ("tol_gap_rel",), "max_iter": ("max_iter",),
-                     "time_limit_s": ("time_limit",), "verbose": ("verbose",), "warm_start": None},
-        "piqp": {"eps_abs": ("eps_abs",), "eps_rel": ("eps_rel",), "max_iter": ("max_iter",),
-                 "time_limit_s": None, "verbose": ("verbose",), "warm_start": None},
-        "proxqp": {"eps_abs": ("eps_abs", "eps_duality_gap_abs"), "eps_rel": ("eps_rel", "eps_duality_gap_rel"), "max_iter": ("max_iter",),
-                   "time_limit_s": None, "verbose": ("verbose",), "warm_start": None},
-        "daqp": {"eps_abs": None, "eps_rel": None, "max_iter": ("iter_limit",), "time_limit_s": ("time_limit",),
-                 "verbose": None, "warm_start": None},
-        "highs": {"eps_abs": ("dual_feasibility_tolerance", "primal_feasibility_tolerance"), "eps_rel": None,
-                  "max_iter": None, "time_limit_s": ("time_limit",), "verbose": ("output_flag",), "warm_start": None},
-        "scs": {"eps_abs": ("eps_abs",), "eps_rel": ("eps_rel",), "max_iter": ("max_iters",), "time_limit_s": None,
-                "verbose": ("verbose",), "warm_start": None},
-        "ecos": {"eps_abs": ("abstol",), "eps_rel": ("reltol",), "max_iter": ("max_iters",), "time_limit_s": None,
-                 "verbose": ("verbose",), "warm_start": None},
+        "osqp": {
+            "eps_abs": ("eps_abs",),
+            "eps_rel": ("eps_rel",),
+            "max_iter": ("max_iter",),
+            "time_limit_s": ("time_limit",),
+            "verbose": ("verbose",),
+            "warm_start": ("warm_starting",),
+        },
+        "clarabel": {
+            "eps_abs": ("tol_gap_abs", "tol_feas"),
+            "eps_rel": ("tol_gap_rel",),
+            "max_iter": ("max_iter",),
+            "time_limit_s": ("time_limit",),
+            "verbose": ("verbose",),
+            "warm_start": None,
+        },
+        "piqp": {
+            "eps_abs": ("eps_abs",),
+            "eps_rel": ("eps_rel",),
+            "max_iter": ("max_iter",),
+            "time_limit_s": None,
+            "verbose": ("verbose",),
+            "warm_start": None,
+        },
+        "proxqp": {
+            "eps_abs": ("eps_abs", "eps_duality_gap_abs"),
+            "eps_rel": ("eps_rel", "eps_duality_gap_rel"),
+            "max_iter": ("max_iter",),
+            "time_limit_s": None,
+            "verbose": ("verbose",),
+            "warm_start": None,
+        },
+        "daqp": {
+            "eps_abs": None,
+            "eps_rel": None,
+            "max_iter": ("iter_limit",),
+            "time_limit_s": ("time_limit",),
+            "verbose": None,
+            "warm_start": None,
+        },
+        "highs": {
+            "eps_abs": ("dual_feasibility_tolerance", "primal_feasibility_tolerance"),
+            "eps_rel": None,
+            "max_iter": None,
+            "time_limit_s": ("time_limit",),
+            "verbose": ("output_flag",),
+            "warm_start": None,
+        },
+        "scs": {
+            "eps_abs": ("eps_abs",),
+            "eps_rel": ("eps_rel",),
+            "max_iter": ("max_iters",),
+            "time_limit_s": None,
+            "verbose": ("verbose",),
+            "warm_start": None,
+        },
+        "ecos": {
+            "eps_abs": ("abstol",),
+            "eps_rel": ("reltol",),
+            "max_iter": ("max_iters",),
+            "time_limit_s": None,
+            "verbose": ("verbose",),
+            "warm_start": None,
+        },
     }
 )
 

@@ -62,11 +62,19 @@ class QP:
     def __post_init__(self) -> None:
         n = self.q.shape[0]
         if not sp.issparse(self.P) or self.P.format != "csc" or self.P.shape != (n, n):
-            raise ProblemError(f"P: expected a CSC matrix of shape ({n}, {n}), got {type(self.P).__name__} {getattr(self.P, 'shape', None)}")
+            raise ProblemError(
+                f"P: expected a CSC matrix of shape ({n}, {n}), "
+                f"got {type(self.P).__name__} {getattr(self.P, 'shape', None)}"
+            )
         if sp.tril(self.P, k=-1).nnz:
-            raise ProblemError("P: expected the upper triangle only, got entries below the diagonal (use scipy.sparse.triu)")
+            raise ProblemError(
+                "P: expected the upper triangle only, got entries below the diagonal (use scipy.sparse.triu)"
+            )
         if not sp.issparse(self.A) or self.A.format != "csc" or self.A.shape[1] != n:
-            raise ProblemError(f"A: expected a CSC matrix with {n} columns, got {type(self.A).__name__} {getattr(self.A, 'shape', None)}")
+            raise ProblemError(
+                f"A: expected a CSC matrix with {n} columns, "
+                f"got {type(self.A).__name__} {getattr(self.A, 'shape', None)}"
+            )
         m = self.A.shape[0]
         for name in ("lower", "upper"):
             v = getattr(self, name)
@@ -76,21 +84,33 @@ class QP:
                 raise ProblemError(f"{name}: expected numbers or ±inf, got NaN")
         if (self.lower > self.upper).any():
             i = int(np.argmax(self.lower > self.upper))
-            raise ProblemError(f"lower/upper: expected lower <= upper, got lower[{i}]={self.lower[i]} > upper[{i}]={self.upper[i]}")
+            raise ProblemError(
+                f"lower/upper: expected lower <= upper, got lower[{i}]={self.lower[i]} > upper[{i}]={self.upper[i]}"
+            )
         if self.equality is not None:
             if self.equality.shape != (m,):
                 raise ProblemError(f"equality: expected shape ({m},), got {self.equality.shape}")
             bad = self.equality & (self.lower != self.upper)
             if bad.any():
                 i = int(np.argmax(bad))
-                raise ProblemError(f"equality: row {i} is marked equality but lower={self.lower[i]} != upper={self.upper[i]}")
+                raise ProblemError(
+                    f"equality: row {i} is marked equality but lower={self.lower[i]} != upper={self.upper[i]}"
+                )
 
     @classmethod
     def unchecked(cls, P: sp.csc_matrix, q: NDArray[np.float64], A: sp.csc_matrix, lower: NDArray[np.float64],
                   upper: NDArray[np.float64], equality: NDArray[np.bool_] | None = None, offset: float = 0.0) -> QP:
         """Construct without validation (for internal hot paths whose inputs are already checked)."""
         obj = object.__new__(cls)
-        for k, v in (("P", P), ("q", q), ("A", A), ("lower", lower), ("upper", upper), ("equality", equality), ("offset", offset)):
+        for k, v in (
+            ("P", P),
+            ("q", q),
+            ("A", A),
+            ("lower", lower),
+            ("upper", upper),
+            ("equality", equality),
+            ("offset", offset),
+        ):
             object.__setattr__(obj, k, v)
         return obj
 

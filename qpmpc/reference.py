@@ -55,7 +55,9 @@ class CvxpyReference:
                  *, raise_on_failure: bool = False) -> None:
         self.cp = import_optional("cvxpy", "cvxpy")
         if solver not in self.cp.installed_solvers():
-            raise ProblemError(f"solver: expected one of cvxpy's installed solvers {self.cp.installed_solvers()}, got {solver!r}")
+            raise ProblemError(
+                f"solver: expected one of cvxpy's installed solvers {self.cp.installed_solvers()}, got {solver!r}"
+            )
         self.problem = problem
         self.solver = solver
         self.options = SolverOptions(eps_abs=1e-8, eps_rel=1e-8) if options is None else options
@@ -65,7 +67,11 @@ class CvxpyReference:
 
     def _solver_settings(self) -> dict[str, Any]:
         name = self.solver.lower()
-        out = native_settings(name, self.options) if name in ("osqp", "clarabel", "scs", "ecos", "piqp", "proxqp", "highs") else dict(self.options.backend_options)
+        out = (
+            native_settings(name, self.options)
+            if name in ("osqp", "clarabel", "scs", "ecos", "piqp", "proxqp", "highs")
+            else dict(self.options.backend_options)
+        )
         out = {k: v for k, v in out.items() if v is not None}
         out.pop("verbose", None)
         if name == "osqp":
@@ -174,7 +180,9 @@ class CvxpyReference:
         ts = time.perf_counter()
         message = ""
         try:
-            self._prob.solve(solver=self.solver, warm_start=self.options.warm_start, verbose=self.options.verbose, **self._settings)
+            self._prob.solve(
+                solver=self.solver, warm_start=self.options.warm_start, verbose=self.options.verbose, **self._settings
+            )
             cv_status = self._prob.status
         except cp.error.SolverError as exc:
             cv_status, message = "solver_error", str(exc)
@@ -194,8 +202,23 @@ class CvxpyReference:
             obj = float("nan")
         stats = self._prob.solver_stats
         iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
-        sol = Solution(status, obj, uu, yy, ss, iters, setup, time.perf_counter() - t0 - solve_time - setup, solve_time,
-                       float("nan"), float("nan"), f"cvxpy:{self.solver}", np.zeros(0), np.zeros(0), message or str(cv_status))
+        sol = Solution(
+            status,
+            obj,
+            uu,
+            yy,
+            ss,
+            iters,
+            setup,
+            time.perf_counter() - t0 - solve_time - setup,
+            solve_time,
+            float("nan"),
+            float("nan"),
+            f"cvxpy:{self.solver}",
+            np.zeros(0),
+            np.zeros(0),
+            message or str(cv_status),
+        )
         if self.raise_on_failure and not status.has_solution:
             raise SolveFailed(f"cvxpy/{self.solver}: status {cv_status}", sol)
         return sol

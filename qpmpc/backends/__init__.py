@@ -52,7 +52,9 @@ def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
     if name in _NATIVE:
         mod, file, cls = _NATIVE[name]
         if importlib.util.find_spec(mod) is None:
-            raise BackendNotFound(f"backend {name!r} is not installed; install it with: pip install \"qpmpc-buildings[{mod}]\"")
+            raise BackendNotFound(
+                f'backend {name!r} is not installed; install it with: pip install "qpmpc-buildings[{mod}]"'
+            )
         module = importlib.import_module(f"qpmpc.backends.{file}")
         return getattr(module, cls)(options)
     if name == "hpipm":

@@ -36,9 +36,13 @@ def all_finite(x: NDArray[np.float64]) -> bool:
     return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
-def nan_result(status: Status, n: int, m: int, *, iterations: int = 0, solve_time_s: float = 0.0, message: str = "") -> QPResult:
+def nan_result(
+    status: Status, n: int, m: int, *, iterations: int = 0, solve_time_s: float = 0.0, message: str = ""
+) -> QPResult:
     """A result without a solution: NaN vectors, never stale values."""
-    return QPResult(status, np.full(n, np.nan), np.full(m, np.nan), float("nan"), iterations, solve_time_s, message=message)
+    return QPResult(
+        status, np.full(n, np.nan), np.full(m, np.nan), float("nan"), iterations, solve_time_s, message=message
+    )
 
 
 class Backend(abc.ABC):

@@ -156,12 +156,21 @@ class ClarabelBackend(Backend):
         try:
             r = self._solver.solve()
         except Exception as exc:  # noqa: BLE001
-            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"clarabel raised {exc!r}")
+            return nan_result(
+                Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"clarabel raised {exc!r}"
+            )
         status = _STATUS.get(str(r.status), Status.ERROR)
         x = np.array(r.x)
         if not status.has_solution or not np.all(np.isfinite(x)):
             status = status if not status.has_solution else Status.ERROR
-            return nan_result(status, qp.n, qp.m, iterations=int(r.iterations), solve_time_s=float(r.solve_time), message=str(r.status))
+            return nan_result(
+                status,
+                qp.n,
+                qp.m,
+                iterations=int(r.iterations),
+                solve_time_s=float(r.solve_time),
+                message=str(r.status),
+            )
         y = self._rows.dual(np.array(r.z), qp.m)
         return QPResult(status, x, y, float(r.obj_val) + qp.offset, int(r.iterations), float(r.solve_time),
                         float(r.r_prim), float(r.r_dual), str(r.status))

@@ -87,15 +87,35 @@ class DAQPBackend(Backend):
         try:
             x, fval, flag, info = self._model.solve()
         except Exception as exc:  # noqa: BLE001
-            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"daqp raised {exc!r}")
+            return nan_result(
+                Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"daqp raised {exc!r}"
+            )
         dt = time.perf_counter() - t0
-        status = Status.SOLVED if flag in (1, 2) else Status.INFEASIBLE if flag == -1 else Status.MAX_ITERATIONS if flag == -4 else Status.TIME_LIMIT if flag == -7 else Status.ERROR
+        if flag in (1, 2):
+            status = Status.SOLVED
+        elif flag == -1:
+            status = Status.INFEASIBLE
+        elif flag == -4:
+            status = Status.MAX_ITERATIONS
+        elif flag == -7:
+            status = Status.TIME_LIMIT
+        else:
+            status = Status.ERROR
         x = np.array(x, dtype=np.float64)
         if not status.has_solution or not all_finite(x):
             status = status if not status.has_solution else Status.ERROR
-            return nan_result(status, qp.n, qp.m, iterations=int(info.get("iterations", 0)), solve_time_s=dt, message=f"exitflag {flag}")
+            return nan_result(
+                status,
+                qp.n,
+                qp.m,
+                iterations=int(info.get("iterations", 0)),
+                solve_time_s=dt,
+                message=f"exitflag {flag}",
+            )
         y = np.array(info["lam"], dtype=np.float64) if "lam" in info else np.zeros(qp.m)
         # ½xᵀHx + qᵀx + offset with the dense H already at hand (DAQP's fval may include its
         # proximal term)
         obj = float(x @ (0.5 * (self._H @ x) + qp.q)) + qp.offset
-        return QPResult.of(status, x, y, obj, int(info.get("iterations", 0)), dt, float("nan"), float("nan"), f"exitflag {flag}")
+        return QPResult.of(
+            status, x, y, obj, int(info.get("iterations", 0)), dt, float("nan"), float("nan"), f"exitflag {flag}"
+        )

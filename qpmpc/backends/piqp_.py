@@ -2,9 +2,10 @@
 
 ``l ≤ Az ≤ u`` maps to PIQP's ``A_eq z = b`` (equality rows), ``x_l ≤ z ≤ x_u`` (rows with a
 single coefficient 1, at most one per variable: input boxes and slack signs, which PIQP treats
-more cheaply than general rows) and ``h_l ≤ G z ≤ h_u`` (all other rows, infinite sides allowed). Updates: vectors and the values of ``P``, ``A``, ``G`` on the same
-pattern. No warm start in PIQP's Python interface. ``backend_options`` may set
-``kkt_solver`` by name (e.g. ``"sparse_multistage"``).
+more cheaply than general rows) and ``h_l ≤ G z ≤ h_u`` (all other rows, infinite sides
+allowed). Updates: vectors and the values of ``P``, ``A``, ``G`` on the same pattern. No warm
+start in PIQP's Python interface. ``backend_options`` may set ``kkt_solver`` by name (e.g.
+``"sparse_multistage"``).
 """
 
 from __future__ import annotations
@@ -124,7 +125,9 @@ class PIQPBackend(Backend):
         try:
             st = self._solver.solve()
         except Exception as exc:  # noqa: BLE001
-            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"piqp raised {exc!r}")
+            return nan_result(
+                Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"piqp raised {exc!r}"
+            )
         dt = time.perf_counter() - t0  # PIQP reports run_time only with compute_timings on
         res = self._solver.result
         info = res.info

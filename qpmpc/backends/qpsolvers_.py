@@ -114,8 +114,9 @@ class QpsolversBackend(Backend):
         qpsolvers = import_optional("qpsolvers", "qpsolvers")
         if solver not in qpsolvers.available_solvers:
             raise BackendNotFound(
-                f"solver: expected one of the installed qpsolvers backends {sorted(qpsolvers.available_solvers)}, got {solver!r}; "
-                "install more with: pip install \"qpmpc-buildings[qpsolvers]\""
+                f"solver: expected one of the installed qpsolvers backends {sorted(qpsolvers.available_solvers)}, "
+                f"got {solver!r}; "
+                'install more with: pip install "qpmpc-buildings[qpsolvers]"'
             )
         self.solver = solver
         self._qpsolvers = qpsolvers
@@ -165,7 +166,8 @@ class QpsolversBackend(Backend):
 
     def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
         if (lower is not None or upper is not None) and not (
-            np.array_equal(np.isfinite(new.lower), self._fin[0]) and np.array_equal(np.isfinite(new.upper), self._fin[1])
+            np.array_equal(np.isfinite(new.lower), self._fin[0])
+            and np.array_equal(np.isfinite(new.upper), self._fin[1])
         ):
             raise ProblemError("lower/upper: the set of finite bounds changed since setup; build a new solver")
         if P_values is not None:
@@ -187,9 +189,13 @@ class QpsolversBackend(Backend):
         problem = self._qpsolvers.Problem(P, qp.q, G, h, A, b)
         t0 = time.perf_counter()
         try:
-            sol = self._qpsolvers.solve_problem(problem, solver=self.solver, initvals=self._x0, verbose=self.options.verbose, **self._settings())
+            sol = self._qpsolvers.solve_problem(
+                problem, solver=self.solver, initvals=self._x0, verbose=self.options.verbose, **self._settings()
+            )
         except Exception as exc:  # noqa: BLE001 - a solver failure is a status
-            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"{self.solver} raised {exc!r}")
+            return nan_result(
+                Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"{self.solver} raised {exc!r}"
+            )
         dt = time.perf_counter() - t0
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
             return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=dt, message=f"{self.solver}: no solution found")
@@ -205,5 +211,14 @@ class QpsolversBackend(Backend):
         r_dual = float(sol.dual_residual()) if sol.z is not None else float("nan")
         if self.options.warm_start:
             self._x0 = x
-        return QPResult(Status.SOLVED, x, y, qp.objective(x), int(sol.extras.get("iter", 0) or 0) if isinstance(sol.extras, dict) else 0,
-                        dt, r_prim, r_dual, "found")
+        return QPResult(
+            Status.SOLVED,
+            x,
+            y,
+            qp.objective(x),
+            int(sol.extras.get("iter", 0) or 0) if isinstance(sol.extras, dict) else 0,
+            dt,
+            r_prim,
+            r_dual,
+            "found",
+        )

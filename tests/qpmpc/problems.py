@@ -100,7 +100,8 @@ def property_problem(seed: int, family: str, *, max_horizon: int = 16) -> tuple[
 
     ``psd``: ``R`` absent or rank-deficient (a singular Hessian); ``ltv``: a time-varying model;
     ``hard``: hard output and rate bounds; ``units``: outputs in units 10²–10⁴ times smaller
-    (same optimum up to scaling); ``extreme``: inputs, outputs and bounds around 1e3–1e6 (the reference still solves them).
+    (same optimum up to scaling); ``extreme``: inputs, outputs and bounds around 1e3–1e6 (the reference still
+    solves them).
     """
     if family not in FAMILIES:
         raise ValueError(f"family: expected one of {FAMILIES}, got {family!r}")

@@ -16,7 +16,9 @@ from .test_sqp import DATA, N, Toy, ToyByPrediction, _problem
 
 @pytest.mark.parametrize("model", [Toy(), ToyByPrediction()], ids=["ltv-arx", "prediction"])
 def test_gradient_matches_finite_differences(model) -> None:  # type: ignore[no-untyped-def]
-    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = Toy().linearize(
+        np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast)
+    )
     pb = _problem(m0, R=0.05 * np.eye(2))
     st = ResolvedStep.from_data(pb, DATA)
     rng = np.random.default_rng(3)
@@ -42,7 +44,9 @@ def test_qp_is_never_worse_than_the_baselines_on_linear_models() -> None:
 
 
 def test_gdm_reports_the_paper_protocol_and_validates() -> None:
-    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = Toy().linearize(
+        np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast)
+    )
     res = solve_gdm(_problem(m0), Toy(), DATA)
     assert res.iterations == 100 and res.status is Status.SOLVED
     assert res.objective <= res.objectives[0]
@@ -72,7 +76,9 @@ class ToyWithVJP(Toy):
 def test_objective_gradient_uses_rollout_vjp_when_present() -> None:
     from qpmpc.baselines import GDMSolver, SLSQPSolver
 
-    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = Toy().linearize(
+        np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast)
+    )
     pb = _problem(m0)
     st = ResolvedStep.from_data(pb, DATA)
     u = np.random.default_rng(5).uniform(-0.9, 0.9, (N, 2))

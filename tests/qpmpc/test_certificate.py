@@ -114,7 +114,9 @@ def test_daqp_semidefinite_problem_is_solved_right() -> None:
         ("osqp", SolverOptions(backend_options={"alpha": "x"}), r"backend_options\['alpha'\]: expected a number"),
     ],
 )
-def test_options_a_backend_cannot_honour_are_refused_by_name(backend: str, options: SolverOptions, pattern: str) -> None:
+def test_options_a_backend_cannot_honour_are_refused_by_name(
+    backend: str, options: SolverOptions, pattern: str
+) -> None:
     import importlib.util
 
     if backend.startswith("qpsolvers:"):

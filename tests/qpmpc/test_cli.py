@@ -37,8 +37,8 @@ heavy = {HEAVY!r}
 # no command's help imports surrogates or cases: handlers import what they need
 allowed = {{}}
 out = {{}}
-for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}] + [["bench", "closed-loop", "--help"], ["bench", "kpis", "--help"],
-                                                                  ["surrogates", "table", "--help"]]:
+extra = [["bench", "closed-loop", "--help"], ["bench", "kpis", "--help"], ["surrogates", "table", "--help"]]
+for argv in [["--help"]] + [[c, "--help"] for c in {COMMANDS!r}] + extra:
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         try:
@@ -176,7 +176,12 @@ def test_collect_extra_disturbances_records_forecast_points(tmp_path: Path, caps
     assert main(["collect", *TINY, "--steps", "4", "--extra-disturbances", "TBlaSky", "solZen", "--time-of-day",
                  "--out", str(out)]) == 0
     ds = TrajectoryDataset.load(out / "dataset.npz")
-    assert ds.disturbance_names == tuple(get_spec("bestest_air").disturbances) + ("TBlaSky", "solZen", "tod_sin", "tod_cos")
+    assert ds.disturbance_names == tuple(get_spec("bestest_air").disturbances) + (
+        "TBlaSky",
+        "solZen",
+        "tod_sin",
+        "tod_cos",
+    )
     assert ds.units["TBlaSky"] == "K" and ds.units["solZen"] == "rad"
     bd = BoundaryData.for_case("bestest_air")
     for j, name in ((-4, "TBlaSky"), (-3, "solZen")):  # the case's forecast of the point at each step start
@@ -197,8 +202,22 @@ def test_collect_fixed_input_holds_a_constant_override(tmp_path: Path, capsys: p
     from surrogates import TrajectoryDataset
 
     out = tmp_path / "fan"
-    assert main(["collect", *TINY, "--steps", "4", "--fixed-input", "con_oveTSetHea_u=290.15", "con_oveTSetCoo_u=300.15",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "collect",
+                *TINY,
+                "--steps",
+                "4",
+                "--fixed-input",
+                "con_oveTSetHea_u=290.15",
+                "con_oveTSetCoo_u=300.15",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     ds = TrajectoryDataset.load(out / "dataset.npz")
     assert ds.metadata["generation"]["fixed_inputs"] == {"con_oveTSetCoo_u": 300.15, "con_oveTSetHea_u": 290.15}
     assert ds.input_names == ("fcu_oveTSup_u", "fcu_oveFan_u") and np.isfinite(ds.y).all()

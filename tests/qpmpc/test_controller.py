@@ -10,7 +10,9 @@ from qpmpc import ARXModel, MPCController, MPCProblem, MPCSolver, ProblemError, 
 
 def _problem(**kw) -> MPCProblem:  # type: ignore[no-untyped-def]
     m = ARXModel(A=[[[0.9]]], B=[[[0.5]]], C=[[[0.1]]])
-    return MPCProblem(m, horizon=3, soft_outputs=(0,), c_u=1.0, R=[[0.01]], u_min=0.0, u_max=5.0, y_lo=21.0, y_hi=24.0, **kw)
+    return MPCProblem(
+        m, horizon=3, soft_outputs=(0,), c_u=1.0, R=[[0.01]], u_min=0.0, u_max=5.0, y_lo=21.0, y_hi=24.0, **kw
+    )
 
 
 GOOD = StepData([[20.0]], [[0.0]], np.zeros((3, 1)))

@@ -7,10 +7,33 @@ import importlib
 
 import pytest
 
-MODULES = ["qpmpc.qp", "qpmpc.arx", "qpmpc.problem", "qpmpc.build", "qpmpc.options", "qpmpc.solver",
-           "qpmpc.backends", "qpmpc.backends.osqp_", "qpmpc.backends.clarabel_", "qpmpc.backends.piqp_", "qpmpc.backends.daqp_", "qpmpc.demo", "qpmpc.bench",
-           "qpmpc.backends.qpsolvers_", "qpmpc.reference", "qpmpc.controller", "qpmpc.sqp", "qpmpc.prediction", "qpmpc.baselines", "qpmpc.export", "qpmpc.examples",
-           "qpmpc.loop.formulation", "qpmpc.loop.planners", "qpmpc.loop.runner", "qpmpc.loop.scaling"]
+MODULES = [
+    "qpmpc.qp",
+    "qpmpc.arx",
+    "qpmpc.problem",
+    "qpmpc.build",
+    "qpmpc.options",
+    "qpmpc.solver",
+    "qpmpc.backends",
+    "qpmpc.backends.osqp_",
+    "qpmpc.backends.clarabel_",
+    "qpmpc.backends.piqp_",
+    "qpmpc.backends.daqp_",
+    "qpmpc.demo",
+    "qpmpc.bench",
+    "qpmpc.backends.qpsolvers_",
+    "qpmpc.reference",
+    "qpmpc.controller",
+    "qpmpc.sqp",
+    "qpmpc.prediction",
+    "qpmpc.baselines",
+    "qpmpc.export",
+    "qpmpc.examples",
+    "qpmpc.loop.formulation",
+    "qpmpc.loop.planners",
+    "qpmpc.loop.runner",
+    "qpmpc.loop.scaling",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -85,5 +85,7 @@ def test_negative_prices_are_floored_with_a_fan_coil():
     data = f.step_data(np.full((1, 4), 295.0), np.zeros((1, 2)), np.zeros((0, 1)), fc)
     c = np.asarray(data.c_y)
     assert (c >= 0).all() and c[:, 3].min() > 0  # gas still priced, the negative electricity price floored
-    plain = formulate("bestest_air", OUTS, ("fcu_oveTSup_u", "fcu_oveFan_u"), ("TDryBul",), electricity_price="highly_dynamic")
+    plain = formulate(
+        "bestest_air", OUTS, ("fcu_oveTSup_u", "fcu_oveFan_u"), ("TDryBul",), electricity_price="highly_dynamic"
+    )
     assert (np.asarray(plain.step_data(np.full((1, 4), 295.0), np.zeros((1, 2)), np.zeros((0, 1)), fc).c_y) < 0).any()

@@ -85,17 +85,26 @@ def test_formulation_payloads(form) -> None:
         form.advance_payload([np.nan, 0.0])
 
 
-@pytest.mark.parametrize(("kw", "match"), [
-    ({"outputs": ("zon_reaTRooAir_y", "nope_y")}, r"outputs: .*unknown \['nope_y'\]"),
-    ({"outputs": ("fcu_reaPHea_y",)}, r"outputs: expected every zone temperature.*zon_reaTRooAir_y"),
-    ({"disturbances": ("TDryBul", "TDryBul")}, "disturbances: expected distinct"),
-    ({"horizon": 0}, "horizon: expected a positive integer"),
-    ({"electricity_price": "cheap"}, "electricity_price: expected one of"),
-    ({"weights": Weights(comfort=2.0), "step_s": -1.0}, "step_s: expected a positive"),
-    ({"fixed_inputs": {"fcu_oveFann_u": 0.4}}, r"fixed_inputs: expected names of bestest_air's inputs, got unknown 'fcu_oveFann_u'"),
-    ({"fixed_inputs": {"fcu_oveFan_u": 0.4}}, r"fixed_inputs: 'fcu_oveFan_u' is also a planned input"),
-    ({"inputs": ("fcu_oveTSup_u",), "fixed_inputs": {"fcu_oveFan_u": 2.0}}, r"fixed_inputs: expected fcu_oveFan_u in \[0.0, 1.0\] \(1\), got 2.0"),
-])
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"outputs": ("zon_reaTRooAir_y", "nope_y")}, r"outputs: .*unknown \['nope_y'\]"),
+        ({"outputs": ("fcu_reaPHea_y",)}, r"outputs: expected every zone temperature.*zon_reaTRooAir_y"),
+        ({"disturbances": ("TDryBul", "TDryBul")}, "disturbances: expected distinct"),
+        ({"horizon": 0}, "horizon: expected a positive integer"),
+        ({"electricity_price": "cheap"}, "electricity_price: expected one of"),
+        ({"weights": Weights(comfort=2.0), "step_s": -1.0}, "step_s: expected a positive"),
+        (
+            {"fixed_inputs": {"fcu_oveFann_u": 0.4}},
+            r"fixed_inputs: expected names of bestest_air's inputs, got unknown 'fcu_oveFann_u'",
+        ),
+        ({"fixed_inputs": {"fcu_oveFan_u": 0.4}}, r"fixed_inputs: 'fcu_oveFan_u' is also a planned input"),
+        (
+            {"inputs": ("fcu_oveTSup_u",), "fixed_inputs": {"fcu_oveFan_u": 2.0}},
+            r"fixed_inputs: expected fcu_oveFan_u in \[0.0, 1.0\] \(1\), got 2.0",
+        ),
+    ],
+)
 def test_formulation_validates(kw: dict[str, Any], match: str) -> None:
     with pytest.raises(ProblemError, match=match):
         formulate(CASE, **kw)
@@ -331,7 +340,9 @@ def test_a_planner_that_raises_is_one_bad_step(form) -> None:
 
 
 def test_run_from_a_start_time(form) -> None:
-    res = run_closed_loop(make_emulator(CASE), form, _controller(form), start_time_s=10 * 86400.0, warmup_s=3600.0, steps=3)
+    res = run_closed_loop(
+        make_emulator(CASE), form, _controller(form), start_time_s=10 * 86400.0, warmup_s=3600.0, steps=3
+    )
     assert res.completed and res.time_s[0] == 10 * 86400.0 and res.steps == 3
     assert res.scenario["start_time_s"] == 10 * 86400.0
     with pytest.raises(ProblemError, match="steps: expected a number of steps"):
@@ -410,8 +421,11 @@ def test_clock_disturbances_are_derived_from_the_forecast_times(clock_form) -> N
 
 
 def test_unknown_disturbance_names_are_named() -> None:
-    with pytest.raises(ProblemError, match=r"disturbances: expected names of bestest_air's forecast points or clock signals "
-                                           r"\['tod_sin', 'tod_cos'\], got unknown \['tod_tan'\]"):
+    with pytest.raises(
+        ProblemError,
+        match=r"disturbances: expected names of bestest_air's forecast points or clock signals "
+        r"\['tod_sin', 'tod_cos'\], got unknown \['tod_tan'\]",
+    ):
         formulate(CASE, Y, None, ("TDryBul", "tod_tan"))
     with pytest.raises(ProblemError, match="disturbances: expected distinct"):
         formulate(CASE, Y, None, ("tod_sin", "tod_sin"))

@@ -47,10 +47,16 @@ def dataset(tmp_path_factory):  # type: ignore[no-untyped-def]
 
 @pytest.fixture(scope="module")
 def surrogates(dataset):  # type: ignore[no-untyped-def]
-    out = {"linear": Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(dataset, TrainConfig(progress=False, device="cpu", closed_form=True))}
+    out = {
+        "linear": Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(
+            dataset, TrainConfig(progress=False, device="cpu", closed_form=True)
+        )
+    }
     small = TrainConfig(epochs=2, progress=False, device="cpu", batch_size=64, patience=None)
     out["mlp"] = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=16, layers=2)).fit(dataset, small)
-    out["lstm"] = Surrogate(SurrogateConfig("lstm", lags=(1, 2, 2), hidden=8, lstm_hidden=8, enc_layers=1, dec_layers=1)).fit(dataset, small)
+    out["lstm"] = Surrogate(
+        SurrogateConfig("lstm", lags=(1, 2, 2), hidden=8, lstm_hidden=8, enc_layers=1, dec_layers=1)
+    ).fit(dataset, small)
     return out
 
 
@@ -85,7 +91,9 @@ def test_float32_planning_follows_float64(kind, surrogates) -> None:  # type: ig
         ctl = build_controller("sqp-clarabel", f, planning_model(sur, precision), sqp=SQPOptions(max_iter=3))
         assert ctl.solver.model.inner.dtype == precision
         runs[precision] = run_closed_loop(make_emulator(CASE), f, ctl, time_period=PERIOD, steps=3, name=precision)
-        assert runs[precision].completed and all(s == "solution" for s in runs[precision].source), runs[precision].messages
+        assert runs[precision].completed and all(s == "solution" for s in runs[precision].source), runs[
+            precision
+        ].messages
     span = f.u_max - f.u_min
     assert np.max(np.abs(runs["float32"].u - runs["float64"].u) / span) < 1e-3
     with pytest.raises(ValueError, match="precision: expected one of"):
@@ -117,14 +125,18 @@ def test_benchmark_case_tables(surrogates, tmp_path: Path) -> None:  # type: ign
     res = run_case(CASE, models, period=PERIOD, steps=s.steps, price=s.price, out_dir=s.out_dir,
                    offset_gain=s.offset_gain, sqp=loop_sqp(s.trust_radius), progress=False)
     rows = {(r["model"], r["solver"]) for r in res["rows"]}
-    assert rows == {("linear", p) for p in PLANNERS["linear"]} | {("mlp", p) for p in PLANNERS["mlp"]} | {("—", "baseline")}
+    assert rows == {("linear", p) for p in PLANNERS["linear"]} | {("mlp", p) for p in PLANNERS["mlp"]} | {
+        ("—", "baseline")
+    }
     assert set(res["side_by_side"]) == {"linear", "mlp"}
     x = speedup_min([res])
     assert math.isfinite(x) and x > 0
     text = tables([res], "test", s, 1.0)
     assert "surrogate arithmetic float32" in text and "paper:" not in text
     ref = {CASE: {("linear", "gdm"): (1.0, 2.0, 3.0)}}
-    assert "| linear | GDM |" in tables([res], "test", s, 1.0, ref) and "| 1 / 2 / 3 |" in tables([res], "test", s, 1.0, ref)
+    assert "| linear | GDM |" in tables([res], "test", s, 1.0, ref) and "| 1 / 2 / 3 |" in tables(
+        [res], "test", s, 1.0, ref
+    )
     assert "| linear | QP-Clarabel |" in text and text.rstrip().endswith(f"qp_speedup_vs_paper_solvers_min={x:.1f}")
     assert Path(res["plot"]).exists()
     assert (tmp_path / "out" / "runs" / CASE / "mlp-sqp-osqp" / "steps.csv").exists()
@@ -162,7 +174,9 @@ def test_surrogates_trained_with_the_clock_run_in_the_loop(dataset, tmp_path: Pa
     from surrogates import with_time_of_day
 
     tod = with_time_of_day(dataset)
-    lin = Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(tod, TrainConfig(progress=False, device="cpu", closed_form=True))
+    lin = Surrogate(SurrogateConfig("linear", lags=(1, 2, 2))).fit(
+        tod, TrainConfig(progress=False, device="cpu", closed_form=True)
+    )
     mlp = Surrogate(SurrogateConfig("mlp", lags=(1, 2, 2), hidden=16, layers=2)).fit(
         tod, TrainConfig(epochs=1, progress=False, device="cpu", batch_size=64, patience=None))
     f = formulation_for(planning_model(mlp), CASE, horizon=4, electricity_price="dynamic")
@@ -185,8 +199,22 @@ def test_surrogates_trained_with_the_clock_run_in_the_loop(dataset, tmp_path: Pa
         phase = 2 * np.pi * ((res.time_s[k] + f.step_s * np.arange(f.horizon)) % 86400.0) / 86400.0
         np.testing.assert_allclose(d[:, -2:], np.column_stack([np.sin(phase), np.cos(phase)]), rtol=0, atol=1e-12)
     model = lin.save(tmp_path / "lin-tod.pt")
-    code = main(["run", "--model", str(model), "--days", "0.03", "--out", str(tmp_path / "run"), "--quiet", "--horizon", "4",
-                 "--no-baseline", "--no-plot"])
+    code = main(
+        [
+            "run",
+            "--model",
+            str(model),
+            "--days",
+            "0.03",
+            "--out",
+            str(tmp_path / "run"),
+            "--quiet",
+            "--horizon",
+            "4",
+            "--no-baseline",
+            "--no-plot",
+        ]
+    )
     text = capsys.readouterr().out
     assert code == 0 and 'fallbacks 0 {"solution": 3}' in text, text
 

@@ -14,7 +14,13 @@ from qpmpc.loop.scoreboard import score_row, summary_line, write_results
 
 def _run(cost, tdis, fallbacks=0, steps=100):
     kpis = {"cost_tot": cost, "tdis_tot": tdis, "ener_tot": 1.0, "idis_tot": 0.0}
-    s = {"steps": steps, "fallbacks": fallbacks, "step_time_median_s": 1e-3, "step_time_p90_s": 2e-3, "wall_time_s": 1.0}
+    s = {
+        "steps": steps,
+        "fallbacks": fallbacks,
+        "step_time_median_s": 1e-3,
+        "step_time_p90_s": 2e-3,
+        "wall_time_s": 1.0,
+    }
     return SimpleNamespace(kpis=kpis, summary=lambda: s)
 
 

@@ -110,7 +110,8 @@ def test_unknown_and_missing_backends_name_the_fix() -> None:
 def test_import_is_lazy() -> None:
     code = (
         "import sys, qpmpc, qpmpc.examples, qpmpc.build, qpmpc.solver, qpmpc.backends; "
-        "heavy = [m for m in ('torch', 'cvxpy', 'clarabel', 'requests', 'qpsolvers', 'piqp', 'matplotlib') if m in sys.modules]; "
+        "heavy = [m for m in ('torch', 'cvxpy', 'clarabel', 'requests', 'qpsolvers', 'piqp', 'matplotlib') "
+        "if m in sys.modules]; "
         "print(','.join(heavy))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
