@@ -85,7 +85,7 @@ def broadcast_time(
 
 
 def check_side(name: str, value: NDArray[np.float64], lower: bool) -> None:
-    """A lower bound may be ``-inf`` (absent) but not ``+inf``; an upper bound the reverse."""
+    """Check the infinite sides: a lower bound may be ``-inf`` (absent) but not ``+inf``, an upper bound the reverse."""
     bad = value == (np.inf if lower else -np.inf)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])

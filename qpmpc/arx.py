@@ -124,10 +124,13 @@ class ARXModel:
         return self.A, self.B, self.C, self.e  # type: ignore[return-value]
 
     def as_ltv(self, horizon: int) -> ARXModel:
-        """The same model with an explicit time axis of length ``horizon``."""
+        """Return the same model with an explicit time axis of length ``horizon``."""
         if self.time_varying:
             return self
-        rep = lambda a: np.repeat(a[None], horizon, axis=0)  # noqa: E731
+
+        def rep(a: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.repeat(a[None], horizon, axis=0)
+
         return ARXModel(rep(self.A), rep(self.B), rep(self.C), rep(self.e))
 
     def simulate(

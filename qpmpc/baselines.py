@@ -254,8 +254,9 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
 
 
 class _Baseline:
-    """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver);
-    the warm start is the previous plan shifted by one step.
+    """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver).
+
+    The warm start is the previous plan shifted by one step.
     """
 
     _solve = staticmethod(solve_gdm)

@@ -61,7 +61,7 @@ class Row:
 
 
 def sequence(size: str, steps: int, seed: int = 0) -> tuple[MPCProblem, list[StepData]]:
-    """The closed-loop sequence of step data for one size (policy: Clarabel at 1e-9)."""
+    """Return the closed-loop sequence of step data for one size (policy: Clarabel at 1e-9)."""
     ny, nu, N = SIZES[size]
     sc = building_problem(ny, nu, N, seed=seed)
     policy = MPCSolver(sc.problem, "clarabel", options=SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
@@ -81,7 +81,7 @@ def _record(row: Row, total_s: float, solve_s: float, iterations: int, has_solut
 
 
 def _run_mpc(size: str, name: str, make: Callable[[], MPCSolver], seq: Sequence[StepData], ref: Sequence[float]) -> Row:
-    """A persistent MPCSolver through the closed-loop sequence (setup on the first step, untimed)."""
+    """Run a persistent MPCSolver through the closed-loop sequence (setup on the first step, untimed)."""
     solver = make()
     solver.solve(seq[0])
     row = Row(size, name, [], [], [], [], 0)
@@ -96,7 +96,7 @@ def _run_mpc(size: str, name: str, make: Callable[[], MPCSolver], seq: Sequence[
 
 def _run_resetup(size: str, name: str, pb: MPCProblem, backend: str, options: SolverOptions,
                  seq: Sequence[StepData], ref: Sequence[float]) -> Row:
-    """A new solver set up for every step (the builder is shared: only the solver is rebuilt)."""
+    """Set up a new solver for every step (the builder is shared: only the solver is rebuilt)."""
     base = MPCSolver(pb, backend, options=options)
     row = Row(size, name, [], [], [], [], 0)
     for data, r in zip(seq, ref):

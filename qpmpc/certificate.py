@@ -206,7 +206,7 @@ class Certifier:
 
     def _slow(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64], r_prim: float, r_dual: float,
               gap: float, xr: float, comp: float, pv: float) -> Certificate:
-        """The scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
+        """Run the scaled tests, for answers whose residuals exceed ``K·eps_abs``."""
         K, ea, er = self.factor, self.eps_abs, self.eps_rel
         if not (np.isfinite(r_prim) and np.isfinite(r_dual) and np.isfinite(gap)):
             return Certificate(False, r_prim, r_dual, gap, "residuals not finite (or a multiplier on an absent side)")

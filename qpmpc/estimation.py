@@ -103,7 +103,8 @@ class KalmanFilter:
         return self.x
 
     def update(self, z: ArrayLike, mask: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Measurement update with ``z``; entries that are NaN (or ``mask`` False) are skipped.
+        """Update with the measurement ``z``; entries that are NaN (or ``mask`` False) are skipped.
+
         Returns the innovation (NaN where skipped).
         """
         zz = np.asarray(z, dtype=np.float64).reshape(-1)
@@ -182,9 +183,11 @@ class OffsetEstimator:
 
     def predict(self, y_past: ArrayLike, u_past: ArrayLike, d_past: ArrayLike, u: ArrayLike, d: ArrayLike
                 ) -> NDArray[np.float64]:
-        """The model's one-step prediction ``ŷ[t+1 | t]`` (without ``δ̂``) for the applied input
-        ``u (nu,)`` and disturbance ``d (nd,)`` from the histories (as :meth:`ARXModel.simulate`);
-        kept for the next :meth:`update`. A non-finite entry anywhere leaves nothing pending.
+        """Predict ``ŷ[t+1 | t]`` with the model (without ``δ̂``), kept for the next :meth:`update`.
+
+        The one-step prediction for the applied input ``u (nu,)`` and disturbance ``d (nd,)`` from
+        the histories (as :meth:`ARXModel.simulate`). A non-finite entry anywhere leaves nothing
+        pending.
         """
         try:
             y1 = self.model.simulate(y_past, u_past, d_past, np.reshape(u, (1, -1)), np.reshape(d, (1, -1)))[0]
@@ -194,8 +197,9 @@ class OffsetEstimator:
         return y1
 
     def update(self, y: ArrayLike) -> NDArray[np.float64]:
-        """Filter the residual of the measurement ``y (ny,)`` against the pending prediction;
-        returns :attr:`delta` (unchanged when no prediction is pending or ``y`` is not finite).
+        """Filter the residual of the measurement ``y (ny,)`` against the pending prediction.
+
+        Returns :attr:`delta` (unchanged when no prediction is pending or ``y`` is not finite).
         """
         yy = np.asarray(y, dtype=np.float64).reshape(-1)
         if yy.shape != (self.model.ny,):
@@ -216,8 +220,9 @@ class OffsetEstimator:
         return self.delta
 
     def response(self, horizon: int) -> NDArray[np.float64]:
-        """``(N, ny)`` shift ``Δy[1..N]`` of the model's prediction by the constant ``δ̂``: the
-        free response of the output lags to ``δ̂`` added at every step (inputs do not enter).
+        """``(N, ny)`` shift ``Δy[1..N]`` of the model's prediction by the constant ``δ̂``.
+
+        The free response of the output lags to ``δ̂`` added at every step (inputs do not enter).
         """
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ProblemError(f"horizon: expected a positive integer, got {horizon!r}")

@@ -96,7 +96,7 @@ def building_problem(
     gamma: float = 10.0,
     rho: float = 1.0,
 ) -> BuildingScenario:
-    """A building-shaped MPC problem with ``ny`` zones and ``nu`` inputs.
+    """Build a building-shaped MPC problem with ``ny`` zones and ``nu`` inputs.
 
     Examples
     --------

@@ -45,7 +45,7 @@ def inequality_form(qp: QP) -> dict[str, Any]:
 
 
 def to_qpsolvers_problem(qp: QP, *, dense: bool = False):  # type: ignore[no-untyped-def]
-    """A ``qpsolvers.Problem`` of the same QP (sparse, or dense for dense solvers).
+    """Return a ``qpsolvers.Problem`` of the same QP (sparse, or dense for dense solvers).
 
     Note that ``Problem`` has no constant term: add ``qp.offset`` to its objective.
     """

@@ -75,8 +75,9 @@ POWER_INPUTS = ("fcu_qHea_kW", "fcu_qCoo_kW")
 
 @dataclass(frozen=True)
 class FanCoil:
-    """Catalogue data of the fan-coil and its BOPTEST signals (defaults: ``bestest_air``,
-    BOPTEST.md §2.1).
+    """Catalogue data of the fan-coil and its BOPTEST signals.
+
+    Defaults: ``bestest_air``, BOPTEST.md §2.1.
 
     Parameters
     ----------
@@ -130,8 +131,10 @@ class FanCoil:
         return np.array([max(self.t_sup_max - t, 0.0), max(t - self.t_sup_min, 0.0)]) * self.mcp_kw_k
 
     def signals(self, q_kw: ArrayLike, t_zone: float, t_zone_end: float | None = None) -> tuple[float, float]:
-        """BOPTEST ``(T_sup, fan)`` delivering ``q_kw = (q_hea, q_coo)`` over a step that starts at
-        zone temperature ``t_zone`` and is expected to end at ``t_zone_end`` (default: the same).
+        """BOPTEST ``(T_sup, fan)`` delivering ``q_kw = (q_hea, q_coo)`` over a step.
+
+        The step starts at zone temperature ``t_zone`` and is expected to end at ``t_zone_end``
+        (default: the same).
 
         The net power ``q_hea − q_coo`` is delivered against the logarithmic mean of the
         supply-zone differences at both ends (:meth:`step_energy_kw`); beyond the capacity the
@@ -160,8 +163,9 @@ class FanCoil:
         return t_sup, min(net / (self.mcp_kw_k * dt), 1.0)
 
     def delivered_kw(self, t_sup: ArrayLike, fan: ArrayLike, t_zone: ArrayLike) -> NDArray[np.float64]:
-        """``(..., 2)`` heating and cooling powers (kW) that ``(T_sup, fan)`` deliver at ``t_zone``
-        (the forward map; e.g. for the history of steps the case's own controller acted on).
+        """``(..., 2)`` heating and cooling powers (kW) that ``(T_sup, fan)`` deliver at ``t_zone``.
+
+        The forward map; e.g. for the history of steps the case's own controller acted on.
         """
         q = np.asarray(fan, dtype=np.float64) * self.mcp_kw_k * (np.asarray(t_sup, dtype=np.float64)
                                                                  - np.asarray(t_zone, dtype=np.float64))
@@ -169,11 +173,12 @@ class FanCoil:
 
     def step_energy_kw(self, t_sup: ArrayLike, fan: ArrayLike, t_start: ArrayLike, t_end: ArrayLike
                        ) -> NDArray[np.float64]:
-        """Mean net power (kW, heating positive) of steps held at ``(T_sup, fan)`` whose zone
-        temperature went from ``t_start`` to ``t_end``: ``f m_d c_p`` times the logarithmic mean of
-        the supply-zone differences (exact when the zone relaxes exponentially towards ``T_sup``,
-        as it does when the fan-coil dominates; the arithmetic mean where the differences are
-        close or of opposite signs).
+        """Mean net power (kW, heating positive) of steps held at ``(T_sup, fan)``.
+
+        For steps whose zone temperature went from ``t_start`` to ``t_end``: ``f m_d c_p`` times the
+        logarithmic mean of the supply-zone differences (exact when the zone relaxes exponentially
+        towards ``T_sup``, as it does when the fan-coil dominates; the arithmetic mean where the
+        differences are close or of opposite signs).
         """
         ts = np.asarray(t_sup, dtype=np.float64)
         a = ts - np.asarray(t_start, dtype=np.float64)
@@ -185,8 +190,9 @@ class FanCoil:
 
     @property
     def fan_w_per_kw(self) -> NDArray[np.float64]:
-        """``(2,)`` secant of the fan power (W per kW delivered) at ``f = 0.3``, heating and cooling
-        at the supply bounds against a 21 °C / 25 °C zone.
+        """``(2,)`` secant of the fan power (W per kW delivered) at ``f = 0.3``.
+
+        Heating and cooling at the supply bounds against a 21 °C / 25 °C zone.
         """
         f = 0.3
         dts = np.array([self.t_sup_max - 294.15, 298.15 - self.t_sup_min])
@@ -224,7 +230,7 @@ def fit_power_arx(dataset: Any, outputs: Sequence[str], disturbances: Sequence[s
     """
     fc = FanCoil() if fan_coil is None else fan_coil
     p, q, r = lags
-    for name, v in (("p", p), ("q", q), ("r", r)):
+    for v in (p, q, r):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ProblemError(f"lags: expected three positive integers (p, q, r), got {lags!r}")
     outs, dists = tuple(outputs), tuple(disturbances)

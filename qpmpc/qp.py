@@ -125,8 +125,9 @@ class QP:
         return int(self.A.shape[0])
 
     def objective(self, z: NDArray[np.float64]) -> float:
-        """Objective value ``½zᵀPz + qᵀz + offset`` (P stored as upper triangle ``U``:
-        ``½zᵀPz = zᵀUz - ½ Σ U_ii z_i²``).
+        """Objective value ``½zᵀPz + qᵀz + offset``.
+
+        P is stored as upper triangle ``U``: ``½zᵀPz = zᵀUz - ½ Σ U_ii z_i²``.
         """
         diag = self.__dict__.get("_diag")
         if diag is None:
@@ -135,7 +136,7 @@ class QP:
         return float(z @ (self.P @ z) - 0.5 * (diag * z) @ z + self.q @ z + self.offset)
 
     def full_P(self) -> sp.csc_matrix:
-        """The symmetric Hessian (both triangles)."""
+        """Return the symmetric Hessian (both triangles)."""
         return (self.P + sp.triu(self.P, k=1).T).tocsc()
 
     def with_vectors(
@@ -146,7 +147,7 @@ class QP:
         A_values: NDArray[np.float64] | None = None,
         offset: float | None = None,
     ) -> QP:
-        """A copy with new vectors (and new values of ``A`` on the same pattern)."""
+        """Return a copy with new vectors (and new values of ``A`` on the same pattern)."""
         A = self.A
         if A_values is not None:
             A = sp.csc_matrix((A_values, A.indices, A.indptr), shape=A.shape)

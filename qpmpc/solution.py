@@ -54,8 +54,9 @@ class QPResult:
 
     @classmethod
     def of(cls, *values: object) -> QPResult:
-        """Every field in order, positionally; the same object as ``QPResult(*values)``, built
-        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path).
+        """Build from every field in order, positionally; the same object as ``QPResult(*values)``.
+
+        Built without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path).
         """
         return _of(cls, values)
 
@@ -113,8 +114,9 @@ class Solution:
 
     @classmethod
     def of(cls, *values: object) -> Solution:
-        """Fields in order, positionally (trailing fields with defaults may be left out); the same
-        object as ``Solution(*values)``, built without the frozen dataclass's per-field
+        """Build from the fields in order, positionally (trailing fields with defaults may be left out).
+
+        The same object as ``Solution(*values)``, built without the frozen dataclass's per-field
         ``object.__setattr__`` (a per-step hot path).
         """
         return _of(cls, values)

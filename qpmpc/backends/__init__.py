@@ -40,7 +40,7 @@ def available_backends() -> list[str]:
 
 
 def make_backend(name: str, options: SolverOptions | None = None) -> Backend:
-    """A fresh backend by name.
+    """Return a fresh backend by name.
 
     Examples
     --------

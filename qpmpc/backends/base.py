@@ -30,8 +30,10 @@ def import_optional(module: str, extra: str) -> ModuleType:
 
 
 def all_finite(x: NDArray[np.float64]) -> bool:
-    """All entries finite: a finite sum says so in one reduction; otherwise the entries are
-    checked one by one (a sum of finite entries can overflow).
+    """Tell whether all entries are finite.
+
+    A finite sum says so in one reduction; otherwise the entries are checked one by one (a sum
+    of finite entries can overflow).
     """
     return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
@@ -39,7 +41,7 @@ def all_finite(x: NDArray[np.float64]) -> bool:
 def nan_result(
     status: Status, n: int, m: int, *, iterations: int = 0, solve_time_s: float = 0.0, message: str = ""
 ) -> QPResult:
-    """A result without a solution: NaN vectors, never stale values."""
+    """Return a result without a solution: NaN vectors, never stale values."""
     return QPResult(
         status, np.full(n, np.nan), np.full(m, np.nan), float("nan"), iterations, solve_time_s, message=message
     )
@@ -112,12 +114,15 @@ class Backend(abc.ABC):
         self._update(new, q=q, lower=lower, upper=upper, A_values=A_values, P_values=P_values)
         self._qp = new
 
-    def warm_start(self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None) -> None:
+    def warm_start(  # noqa: B027 - an optional hook: the no-op default is meant for backends without warm starts
+        self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None
+    ) -> None:
         """Offer a primal (and dual) guess; ignored by backends that cannot use one."""
 
     def refine(self) -> QPResult | None:
-        """Solve again from the current iterate at tighter tolerances, for an answer whose
-        certificate failed; ``None`` where the backend has no such continuation.
+        """Solve again from the current iterate at tighter tolerances.
+
+        For an answer whose certificate failed; ``None`` where the backend has no such continuation.
         """
         return None
 

@@ -16,6 +16,7 @@ warm start (interior-point methods restart from their own central point).
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from qpmpc.errors import ProblemError
 from qpmpc.options import native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["ClarabelBackend"]
 

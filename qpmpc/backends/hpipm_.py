@@ -118,7 +118,7 @@ def load_library() -> ctypes.CDLL:
 
 
 def available() -> bool:
-    """True when the HPIPM libraries load."""
+    """Tell whether the HPIPM libraries load."""
     try:
         load_library()
     except BackendNotFound:
@@ -628,16 +628,16 @@ class HPIPMBackend(Backend):
             self.f_b.buf[:nb] = rhs if self._b_identity else self._b_mat @ rhs
         rows, a = self._bu
         if rows.size:
-            l, u = lo[rows] / a, hi[rows] / a
+            lb, ub = lo[rows] / a, hi[rows] / a
             neg = a < 0
-            l[neg], u[neg] = u[neg], l[neg]
-            self.f_lbu.buf[: rows.size], self.f_ubu.buf[: rows.size] = l, u
+            lb[neg], ub[neg] = ub[neg], lb[neg]
+            self.f_lbu.buf[: rows.size], self.f_ubu.buf[: rows.size] = lb, ub
         if self._bx_coef.size:
             a = self._bx_coef
-            l, u = lo[self._bx_lo_rows] / a, hi[self._bx_hi_rows] / a
+            lb, ub = lo[self._bx_lo_rows] / a, hi[self._bx_hi_rows] / a
             neg = a < 0
-            l[neg], u[neg] = u[neg], l[neg]
-            self.f_lbx.buf[: a.size], self.f_ubx.buf[: a.size] = l, u
+            lb[neg], ub[neg] = ub[neg], lb[neg]
+            self.f_lbx.buf[: a.size], self.f_ubx.buf[: a.size] = lb, ub
         if self._g_rows.size:
             self.f_lg.buf[: self._g_rows.size] = lo[self._g_rows]
             self.f_ug.buf[: self._g_rows.size] = hi[self._g_rows]
@@ -749,7 +749,9 @@ class HPIPMBackend(Backend):
                     sx_s.append(sv)
                     sx_srow.append(self._slack_rows_of[sv])
             ix += len(self._boxx[k])
-        i64 = lambda v: np.array(v, np.int64)
+        def i64(v: list[int]) -> NDArray[np.int64]:
+            return np.array(v, np.int64)
+
         self._r_bu_pos = i64(bu_pos)
         self._r_hx = (i64(hx_rows), i64(hx_pos), np.array(hx_coef))
         lo, hi = i64(sx_lo), i64(sx_hi)
@@ -782,7 +784,7 @@ class HPIPMBackend(Backend):
             self._r_dyn_rows, self._r_dyn = np.zeros(0, np.int64), None
 
     def _recover(self, qp: QP) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The QP's primal and dual vectors from HPIPM's stage-wise solution."""
+        """Recover the QP's primal and dual vectors from HPIPM's stage-wise solution."""
         o = self._out
         z = np.zeros(qp.n)
         z[self._q_u] = o["u"].buf[: self._q_u.size]

@@ -115,8 +115,9 @@ class OSQPBackend(Backend):
             self._solver.warm_start(x=x, y=y)
 
     def refine(self) -> QPResult | None:
-        """Continue from the current iterate at a tenth of the tolerances (ADMM's "solved" is
-        judged on global norms; our certificate judges each row), then restore them.
+        """Continue from the current iterate at a tenth of the tolerances, then restore them.
+
+        ADMM's "solved" is judged on global norms; our certificate judges each row.
         """
         st = self._solver.settings
         ea, er = float(st.eps_abs), float(st.eps_rel)

@@ -77,7 +77,7 @@ _NAMES = {"osqp": _osqp_names, "clarabel": _clarabel_names, "piqp": _piqp_names,
 
 
 def _valid_names(solver: str) -> frozenset[str] | None:
-    """The setting names ``solver`` accepts through qpsolvers (``None``: not known here)."""
+    """Return the setting names ``solver`` accepts through qpsolvers (``None``: not known here)."""
     fn = _NAMES.get(solver)
     if fn is None:
         return None
