@@ -14,7 +14,7 @@ def _shape_str(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("?" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
 
-def _no_complex(name: str, value: object) -> None:
+def _no_complex(name: str, value: ArrayLike) -> None:
     try:
         cplx = np.iscomplexobj(value) and bool(np.iscomplex(value).any())
     except (TypeError, ValueError):

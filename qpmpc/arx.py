@@ -11,6 +11,7 @@ with a leading time axis of length ``N`` (the horizon).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,7 +47,12 @@ class ARXModel:
     A: NDArray[np.float64]
     B: NDArray[np.float64]
     C: NDArray[np.float64]
-    e: NDArray[np.float64] | None = None
+    e: NDArray[np.float64] = cast("NDArray[np.float64]", None)  # zero after validation when not given
+
+    if TYPE_CHECKING:
+        # The fields hold validated float64 arrays; the constructor accepts array-likes. Type checkers see this
+        # signature; at run time the dataclass generates the same one from the fields above (keep the two in step).
+        def __init__(self, A: ArrayLike, B: ArrayLike, C: ArrayLike, e: ArrayLike | None = None) -> None: ...
 
     def __post_init__(self) -> None:
         A = to_float_array("A", self.A)
@@ -120,8 +126,8 @@ class ARXModel:
     def at(self, t: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Coefficients ``(A, B, C, e)`` in effect at step ``t``."""
         if self.time_varying:
-            return self.A[t], self.B[t], self.C[t], self.e[t]  # type: ignore[index]
-        return self.A, self.B, self.C, self.e  # type: ignore[return-value]
+            return self.A[t], self.B[t], self.C[t], self.e[t]
+        return self.A, self.B, self.C, self.e
 
     def as_ltv(self, horizon: int) -> ARXModel:
         """Return the same model with an explicit time axis of length ``horizon``."""

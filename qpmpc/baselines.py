@@ -14,7 +14,9 @@ surrogate: one backward pass), else from its linearisation (``G`` of a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,7 +115,7 @@ def _dJ(
         sign = np.where(s > 0, np.where(below >= above, -1.0, 1.0), 0.0)
         for k, j in enumerate(soft):
             gy[:, j] += w[:, k] * sign[:, k]
-    if pb.y_min is not None:
+    if pb.y_min is not None and pb.y_max is not None:  # set together
         wh = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))
         gy += wh * (np.where(y > pb.y_max, 1.0, 0.0) - np.where(y < pb.y_min, 1.0, 0.0))
     return gu, gy
@@ -177,15 +179,16 @@ def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: 
     m2 = np.zeros_like(u)
     b1, b2 = opt.betas
     history = []
-    best = (np.inf, u, None)
+    best_J, best_u = np.inf, u
+    best_y: NDArray[np.float64] | None = None
     t_grad = 0.0
     for k in range(1, opt.iterations + 1):
         tg = time.perf_counter()
         J, g, y = objective_gradient(problem, model, st, u)
         t_grad += time.perf_counter() - tg
         history.append(J)
-        if J < best[0]:
-            best = (J, u, y)
+        if J < best_J:
+            best_J, best_u, best_y = J, u, y
         m1 = b1 * m1 + (1 - b1) * g
         m2 = b2 * m2 + (1 - b2) * g * g
         step = opt.lr * (m1 / (1 - b1**k)) / (np.sqrt(m2 / (1 - b2**k)) + opt.eps)
@@ -193,8 +196,8 @@ def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: 
     y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
     J = mpc_objective(problem, st, u, y)
     history.append(J)
-    if best[0] < J:  # report the best iterate seen
-        J, u, y = best
+    if best_y is not None and best_J < J:  # report the best iterate seen (best_y is set once best_J < inf)
+        J, u, y = best_J, best_u, best_y
     status = Status.SOLVED if np.isfinite(J) else Status.ERROR
     timings = Timings(linearize_s=t_grad, qp_s=0.0, total_s=time.perf_counter() - t0)
     return PlanResult(status=status, u=u, y=y, objective=float(J), iterations=opt.iterations, timings=timings,
@@ -253,24 +256,25 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
                       message=str(res.message), objectives=tuple(history))
 
 
-class _Baseline:
+_Options = TypeVar("_Options", GDMOptions, SLSQPOptions)
+
+
+class _Baseline(Generic[_Options]):
     """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver).
 
     The warm start is the previous plan shifted by one step.
     """
 
-    _solve = staticmethod(solve_gdm)
+    _solve: Callable[[MPCProblem, Linearizable, StepData, NDArray[np.float64] | None, _Options | None], PlanResult]
 
-    def __init__(
-        self, problem: MPCProblem, model: Linearizable, options: GDMOptions | SLSQPOptions | None = None
-    ) -> None:
+    def __init__(self, problem: MPCProblem, model: Linearizable, options: _Options | None = None) -> None:
         if not isinstance(model, Linearizable):
             raise ProblemError(
                 f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}"
             )
         self.problem = problem
         self.model = model
-        self.options = options
+        self.options: _Options | None = options
         self._last: NDArray[np.float64] | None = None
 
     def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> PlanResult:
@@ -281,13 +285,13 @@ class _Baseline:
         return res
 
 
-class GDMSolver(_Baseline):
+class GDMSolver(_Baseline[GDMOptions]):
     """:func:`solve_gdm` as a planner (options: :class:`GDMOptions`)."""
 
     _solve = staticmethod(solve_gdm)
 
 
-class SLSQPSolver(_Baseline):
+class SLSQPSolver(_Baseline[SLSQPOptions]):
     """:func:`solve_slsqp` as a planner (options: :class:`SLSQPOptions`)."""
 
     _solve = staticmethod(solve_slsqp)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from qpmpc.backends import available_backends, make_backend
+from qpmpc.build import Form
 from qpmpc.examples import building_problem
 from qpmpc.options import SolverOptions
 from qpmpc.problem import MPCProblem, StepData
@@ -218,10 +219,12 @@ def run_size(size: str, steps: int, *, quick: bool = False, eps: float = 1e-4, p
             if key not in backends or (name == "proxqp" and size == "S3"):
                 continue  # proxqp through qpsolvers takes seconds per S3 step (see RESULTS.md)
             opts = oo if name == "osqp" else ipm
-            form = "condensed" if name == "daqp" else "sparse"
+            form: Form = "condensed" if name == "daqp" else "sparse"
             label = f"qpsolvers {name}" + (" condensed" if form == "condensed" else "")
-            plan.append((label, lambda key=key, opts=opts, form=form, label=label: _run_mpc(
-                size, label, lambda: MPCSolver(pb, key, options=opts, form=form), seq, ref)))
+            def job(key: str = key, opts: SolverOptions = opts, form: Form = form, label: str = label) -> Row:
+                return _run_mpc(size, label, lambda: MPCSolver(pb, key, options=opts, form=form), seq, ref)
+
+            plan.append((label, job))
     import cvxpy
 
     installed = set(cvxpy.installed_solvers())

@@ -85,6 +85,9 @@ class _MatVec:
 
     __slots__ = ("dense", "csr", "shape")
 
+    dense: NDArray[np.float64] | None
+    csr: tuple[int, int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]] | None
+
     def __init__(self, M: sp.spmatrix) -> None:
         rows, cols = M.shape
         self.shape = (rows, cols)
@@ -101,7 +104,9 @@ class _MatVec:
     def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.dense is not None:
             return self.dense @ v
-        rows, cols, ip, ix, data = self.csr  # type: ignore[misc]
+        if self.csr is None:  # not reached: __init__ sets one of dense and csr
+            raise RuntimeError("_MatVec: neither a dense nor a CSR matrix")
+        rows, cols, ip, ix, data = self.csr
         out = np.zeros(rows)
         _csr_matvec(rows, cols, ip, ix, data, v, out)
         return out

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -129,7 +130,7 @@ class KalmanFilter:
         """The gain of the next :meth:`predict` + :meth:`update` cycle (all measurements)."""
         P = self.F @ self.P @ self.F.T + self.Q
         S = self.H @ P @ self.H.T + self.R
-        return np.linalg.solve(S.T, self.H @ P.T).T
+        return cast("NDArray[np.float64]", np.linalg.solve(S.T, self.H @ P.T).T)  # float64 operands
 
 
 class OffsetEstimator:

@@ -7,11 +7,11 @@ disturbances are outdoor temperature (°C), solar gain (kW) and internal gains (
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from qpmpc.arx import ARXModel
 from qpmpc.problem import MPCProblem, StepData
@@ -68,8 +68,8 @@ class BuildingScenario:
         return y_past, u_past, d_past
 
     def closed_loop(
-        self, n_steps: int, policy, noise_k: float = 0.05
-    ) -> Iterator[tuple[StepData, NDArray[np.float64]]]:  # type: ignore[no-untyped-def]
+        self, n_steps: int, policy: Callable[[StepData], ArrayLike], noise_k: float = 0.05
+    ) -> Iterator[tuple[StepData, NDArray[np.float64]]]:
         """Yield ``(step data, applied input)`` of a closed loop where ``policy(data) -> u[0]``."""
         rng = np.random.default_rng(self.seed + 1)
         m = self.plant

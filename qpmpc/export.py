@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,6 +18,9 @@ import scipy.sparse as sp
 from qpmpc.backends._rows import equality_rows
 from qpmpc.backends.base import import_optional
 from qpmpc.qp import QP
+
+if TYPE_CHECKING:
+    import qpsolvers
 
 __all__ = ["inequality_form", "save_qp", "save_qp_sequence", "to_qpsolvers_problem"]
 
@@ -44,7 +47,7 @@ def inequality_form(qp: QP) -> dict[str, Any]:
     return {"P": qp.full_P(), "q": qp.q.copy(), "G": G, "h": h, "A": A, "b": b}
 
 
-def to_qpsolvers_problem(qp: QP, *, dense: bool = False):  # type: ignore[no-untyped-def]
+def to_qpsolvers_problem(qp: QP, *, dense: bool = False) -> qpsolvers.Problem:
     """Return a ``qpsolvers.Problem`` of the same QP (sparse, or dense for dense solvers).
 
     Note that ``Problem`` has no constant term: add ``qp.offset`` to its objective.
@@ -66,7 +69,9 @@ def save_qp(qp: QP, file: str | Path) -> Path:
     if path.suffix != ".npz":
         path = path.with_suffix(".npz")
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **arrays)
+    # numpy's stub types the ``**kwds`` expansion against the keyword ``allow_pickle: bool``; the keys here are
+    # the array names P, q, G, h, A, b, lb, ub
+    np.savez(path, **arrays)  # type: ignore[arg-type]
     return path
 
 

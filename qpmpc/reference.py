@@ -124,7 +124,7 @@ class CvxpyReference:
                 P[name] = cp.Parameter((N, nu))
                 ti, ii = np.nonzero(mask)
                 cons.append(expr[ti, ii] >= P[name][ti, ii] if sense == ">=" else expr[ti, ii] <= P[name][ti, ii])
-        if ns:
+        if s is not None:  # ns > 0
             P["gamma"] = cp.Parameter((N, ns), nonneg=True)
             obj = obj + cp.sum(cp.multiply(P["gamma"], s)) + 0.5 * cp.sum(cp.multiply(pb.rho, cp.square(s)))
             ysoft = y[:, list(pb.soft_outputs)]
@@ -137,13 +137,13 @@ class CvxpyReference:
                         cons.append(ysoft[ti, ki] + s[ti, ki] >= P[name][ti, ki])
                     else:
                         cons.append(ysoft[ti, ki] - s[ti, ki] <= P[name][ti, ki])
-        if pb.du_min is not None:
+        if pb.du_min is not None and pb.du_max is not None:  # set together
             for bound, sense in ((pb.du_min, ">="), (pb.du_max, "<=")):
                 mask = fin(bound)
                 if mask.any():
                     ti, ii = np.nonzero(mask)
                     cons.append(du[ti, ii] >= bound[ti, ii] if sense == ">=" else du[ti, ii] <= bound[ti, ii])
-        if pb.y_min is not None:
+        if pb.y_min is not None and pb.y_max is not None:  # set together
             for bound, sense in ((pb.y_min, ">="), (pb.y_max, "<=")):
                 mask = fin(bound)
                 if mask.any():
@@ -161,6 +161,8 @@ class CvxpyReference:
         t0 = time.perf_counter()
         setup = 0.0
         if self._model is not st.model:
+            if not isinstance(st.model, ARXModel):
+                raise ProblemError(f"model: the cvxpy reference expects an ARXModel, got {type(st.model).__name__}")
             self._compile(st.model)
             setup = time.perf_counter() - t0
         P = self._params

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import MISSING, dataclass, field, fields
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +12,11 @@ from numpy.typing import NDArray
 from qpmpc.plan import Timings
 
 __all__ = ["QPResult", "Solution", "Status"]
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+_T = TypeVar("_T", bound="DataclassInstance")
 
 
 class Status(enum.Enum):
@@ -133,7 +139,7 @@ class Solution:
         return Timings(linearize_s=0.0, qp_s=qp, total_s=qp)
 
 
-def _of(cls: type, values: tuple[object, ...]) -> object:
+def _of(cls: type[_T], values: tuple[object, ...]) -> _T:
     spec = _FIELDS.get(cls)
     if spec is None:
         fs = fields(cls)

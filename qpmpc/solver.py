@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.arx import ARXModel
 from qpmpc.backends import Backend, make_backend
@@ -99,7 +100,8 @@ class MPCSolver:
         self._is_setup = False
         self._stage_w = self.builder.layout.n // problem.horizon
         # rows are grouped stage by stage; the dual shifts by one stage when every stage has as many
-        per_stage = sum(mask.sum(axis=1) for mask in self.builder._mask.values())  # noqa: SLF001 - same package
+        masks = self.builder._mask.values()  # noqa: SLF001 - same package
+        per_stage = cast("NDArray[np.int_]", sum(mask.sum(axis=1) for mask in masks))  # the masks are never empty
         self._stage_rows = int(per_stage[0]) if np.all(per_stage == per_stage[0]) else None
         # the shifted warm start as one gather each: stages 1..N-1, then the last stage again
         n, m, w = self.builder.layout.n, self.builder.layout.m, self._stage_w

@@ -130,7 +130,16 @@ class Backend(abc.ABC):
     def _setup(self, qp: QP) -> None: ...
 
     @abc.abstractmethod
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None: ...  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None: ...
 
     @abc.abstractmethod
     def solve(self) -> QPResult:

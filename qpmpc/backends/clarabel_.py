@@ -19,6 +19,7 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
@@ -135,7 +136,16 @@ class ClarabelBackend(Backend):
         self._solver = clarabel.DefaultSolver(P, qp.q, self._rows.sel.matrix(qp.A.data),
                                               self._rows.b(qp.lower, qp.upper), cones, settings)
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         kw = {}
         if q is not None:
             kw["q"] = np.asarray(q, dtype=np.float64)

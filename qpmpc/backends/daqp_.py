@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends._rows import equality_rows
 from qpmpc.backends.base import Backend, all_finite, import_optional, nan_result
@@ -63,7 +64,16 @@ class DAQPBackend(Backend):
         # DAQP's own copies of the vectors, rewritten in place at each update
         self._fbuf, self._lbuf, self._ubuf = np.empty(qp.n), np.empty(qp.m), np.empty(qp.m)
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         kw: dict[str, object] = {}
         if q is not None:
             np.copyto(self._fbuf, new.q)

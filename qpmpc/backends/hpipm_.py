@@ -670,7 +670,16 @@ class HPIPMBackend(Backend):
             for k, ptr in mf.ptrs():
                 fn(k, ptr, p)
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         if A_values is not None or P_values is not None:
             self._load_matrices(new)
         self._load_vectors(new)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends.base import Backend, all_finite, import_optional, nan_result
 from qpmpc.errors import OptionError
@@ -76,7 +77,16 @@ class OSQPBackend(Backend):
         self._inf = float(osqp.constant("OSQP_INFTY")) if self._ext is not None else np.inf
         self._lbuf, self._ubuf = np.empty(qp.m), np.empty(qp.m)  # clipped bounds handed to OSQP
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         ext = self._ext
         if ext is not None:
             inf = self._inf
@@ -106,7 +116,7 @@ class OSQPBackend(Backend):
             if rc:
                 raise OSQPUpdateRefused(f"osqp refused the update of {sorted(kw)} (exit code {rc})")
 
-    def warm_start(self, x, y=None) -> None:  # type: ignore[no-untyped-def]
+    def warm_start(self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None) -> None:
         if self._ext is not None:
             self._ext.warm_start(x, y)
         elif y is None:

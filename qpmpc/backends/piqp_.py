@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
@@ -111,7 +112,16 @@ class PIQPBackend(Backend):
             out["P"] = qp.P
         return out
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         if A_values is not None and not np.all(np.asarray(A_values)[self._box_nz] == 1.0):
             raise ProblemError("A_values: a coefficient of a bound row changed from 1; build a new PIQP solver")
         args = self._args(new, full=False, A_values=A_values is not None)

@@ -12,6 +12,7 @@ import time
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
@@ -164,7 +165,16 @@ class QpsolversBackend(Backend):
         self._P_full = qp.full_P()
         self._x0 = None
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         if (lower is not None or upper is not None) and not (
             np.array_equal(np.isfinite(new.lower), self._fin[0])
             and np.array_equal(np.isfinite(new.upper), self._fin[1])
@@ -173,7 +183,7 @@ class QpsolversBackend(Backend):
         if P_values is not None:
             self._P_full = new.full_P()
 
-    def warm_start(self, x, y=None) -> None:  # type: ignore[no-untyped-def]
+    def warm_start(self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None) -> None:
         self._x0 = np.asarray(x, dtype=np.float64)
 
     def solve(self) -> QPResult:
