@@ -163,7 +163,7 @@ def _declare(lib: ctypes.CDLL) -> None:
 
 
 def _ptr(a: NDArray[Any]) -> int:
-    return a.ctypes.data  # type: ignore[no-any-return]
+    return a.ctypes.data
 
 
 class _Mem:
@@ -365,9 +365,10 @@ class HPIPMBackend(Backend):
                     raise ProblemError(f"qp: state variable {v} of stage {k + 1} is neither carried nor predicted")
             self._dyn.append((rows, np.array(new, np.int64)))
         # constraints per stage
-        self._boxu = [[] for _ in range(N + 1)]  # (row, var)
-        self._boxx = [[] for _ in range(N + 1)]  # (lo row or -1, hi row or -1, var, slack var or -1, coef)
-        self._gen = [[] for _ in range(N + 1)]
+        self._boxu: list[list[tuple[int, int]]] = [[] for _ in range(N + 1)]  # (row, var)
+        # (lo row or -1, hi row or -1, var, slack var or -1)
+        self._boxx: list[list[tuple[int, int, int, int]]] = [[] for _ in range(N + 1)]
+        self._gen: list[list[int]] = [[] for _ in range(N + 1)]
         seen_u: set[int] = set()
         for r, v, s in boxu:
             if v in seen_u:
@@ -481,8 +482,8 @@ class HPIPMBackend(Backend):
         # which is singular when a state has no Hessian of its own (u_{k-1}, an output without tracking)
         self._set_arg("ric_alg", 0)
         self._set_arg("comp_res_exit", 1)  # the residuals at exit, also in the absolute mode (for the status)
-        for k, v in self._args.items():
-            self._set_arg(k, v)
+        for key, value in self._args.items():
+            self._set_arg(key, value)
         self._ws = _Mem(lib.d_ocp_qp_ipm_ws_strsize(), lib.d_ocp_qp_ipm_ws_memsize(self._dim.p, self._arg.p))
         lib.d_ocp_qp_ipm_ws_create(self._dim.p, self._arg.p, self._ws.p, self._ws.m)
         # index arrays (fixed)
@@ -695,9 +696,9 @@ class HPIPMBackend(Backend):
     def solve(self) -> QPResult:
         qp, lib = self.qp, self._lib
         t0 = time.perf_counter()
-        warm = self._warm is not None
-        if warm:
-            z = self._warm
+        z = self._warm
+        warm = z is not None
+        if z is not None:
             u, x = self._out["u"], self._out["x"]
             u.buf[: self._q_u.size] = z[self._q_u]
             x.buf[: self._r_xi.size] = z[self._r_xi]
