@@ -14,7 +14,9 @@ surrogate: one backward pass), else from its linearisation (``G`` of a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,8 +30,17 @@ from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import Status
 from qpmpc.sqp import Linearizable, mpc_objective
 
-__all__ = ["GDM_PAPER", "GDMOptions", "GDMSolver", "SLSQPOptions", "SLSQPSolver", "SLSQP_CONVERGED", "objective_gradient",
-           "solve_gdm", "solve_slsqp"]
+__all__ = [
+    "GDM_PAPER",
+    "GDMOptions",
+    "GDMSolver",
+    "SLSQPOptions",
+    "SLSQPSolver",
+    "SLSQP_CONVERGED",
+    "objective_gradient",
+    "solve_gdm",
+    "solve_slsqp",
+]
 
 
 @dataclass(frozen=True)
@@ -82,7 +93,9 @@ GDM_PAPER = GDMOptions(iterations=100)
 SLSQP_CONVERGED = SLSQPOptions(maxiter=300, ftol=1e-9, relative=True)
 
 
-def _dJ(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _dJ(
+    problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Partial derivatives of :func:`mpc_objective` in ``u`` and ``y`` (ReLU subgradient 0 at the kink)."""
     pb = problem
     prev = np.vstack([st.u_past[-1:], u[:-1]])
@@ -102,7 +115,7 @@ def _dJ(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArra
         sign = np.where(s > 0, np.where(below >= above, -1.0, 1.0), 0.0)
         for k, j in enumerate(soft):
             gy[:, j] += w[:, k] * sign[:, k]
-    if pb.y_min is not None:
+    if pb.y_min is not None and pb.y_max is not None:  # set together
         wh = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))
         gy += wh * (np.where(y > pb.y_max, 1.0, 0.0) - np.where(y < pb.y_min, 1.0, 0.0))
     return gu, gy
@@ -166,15 +179,16 @@ def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: 
     m2 = np.zeros_like(u)
     b1, b2 = opt.betas
     history = []
-    best = (np.inf, u, None)
+    best_J, best_u = np.inf, u
+    best_y: NDArray[np.float64] | None = None
     t_grad = 0.0
     for k in range(1, opt.iterations + 1):
         tg = time.perf_counter()
         J, g, y = objective_gradient(problem, model, st, u)
         t_grad += time.perf_counter() - tg
         history.append(J)
-        if J < best[0]:
-            best = (J, u, y)
+        if J < best_J:
+            best_J, best_u, best_y = J, u, y
         m1 = b1 * m1 + (1 - b1) * g
         m2 = b2 * m2 + (1 - b2) * g * g
         step = opt.lr * (m1 / (1 - b1**k)) / (np.sqrt(m2 / (1 - b2**k)) + opt.eps)
@@ -182,8 +196,8 @@ def solve_gdm(problem: MPCProblem, model: Linearizable, data: StepData, u_init: 
     y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
     J = mpc_objective(problem, st, u, y)
     history.append(J)
-    if best[0] < J:  # report the best iterate seen
-        J, u, y = best
+    if best_y is not None and best_J < J:  # report the best iterate seen (best_y is set once best_J < inf)
+        J, u, y = best_J, best_u, best_y
     status = Status.SOLVED if np.isfinite(J) else Status.ERROR
     timings = Timings(linearize_s=t_grad, qp_s=0.0, total_s=time.perf_counter() - t0)
     return PlanResult(status=status, u=u, y=y, objective=float(J), iterations=opt.iterations, timings=timings,
@@ -227,8 +241,12 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
         scale[0] = max(abs(J0), 1e-12) if np.isfinite(J0) else 1.0
 
     lo, hi = st.u_min.ravel(), st.u_max.ravel()
-    bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b) for a, b in zip(lo, hi, strict=True)]
-    res = minimize(fun, u0.ravel(), jac=True, method="SLSQP", bounds=bounds, options={"maxiter": opt.maxiter, "ftol": opt.ftol})
+    bounds = [
+        (None if not np.isfinite(a) else a, None if not np.isfinite(b) else b) for a, b in zip(lo, hi, strict=True)
+    ]
+    res = minimize(
+        fun, u0.ravel(), jac=True, method="SLSQP", bounds=bounds, options={"maxiter": opt.maxiter, "ftol": opt.ftol}
+    )
     u = np.clip(res.x.reshape(shape), st.u_min, st.u_max)
     y = model.rollout(st.y_past, st.u_past, st.d_past, u, st.d)
     J = mpc_objective(problem, st, u, y)
@@ -238,19 +256,25 @@ def solve_slsqp(problem: MPCProblem, model: Linearizable, data: StepData, u_init
                       message=str(res.message), objectives=tuple(history))
 
 
-class _Baseline:
-    """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver);
-    the warm start is the previous plan shifted by one step.
+_Options = TypeVar("_Options", GDMOptions, SLSQPOptions)
+
+
+class _Baseline(Generic[_Options]):
+    """A baseline as a planner with ``solve(data, u_init=None)`` (the interface of SQPSolver).
+
+    The warm start is the previous plan shifted by one step.
     """
 
-    _solve = staticmethod(solve_gdm)
+    _solve: Callable[[MPCProblem, Linearizable, StepData, NDArray[np.float64] | None, _Options | None], PlanResult]
 
-    def __init__(self, problem: MPCProblem, model: Linearizable, options: GDMOptions | SLSQPOptions | None = None) -> None:
+    def __init__(self, problem: MPCProblem, model: Linearizable, options: _Options | None = None) -> None:
         if not isinstance(model, Linearizable):
-            raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
+            raise ProblemError(
+                f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}"
+            )
         self.problem = problem
         self.model = model
-        self.options = options
+        self.options: _Options | None = options
         self._last: NDArray[np.float64] | None = None
 
     def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> PlanResult:
@@ -261,13 +285,13 @@ class _Baseline:
         return res
 
 
-class GDMSolver(_Baseline):
+class GDMSolver(_Baseline[GDMOptions]):
     """:func:`solve_gdm` as a planner (options: :class:`GDMOptions`)."""
 
     _solve = staticmethod(solve_gdm)
 
 
-class SLSQPSolver(_Baseline):
+class SLSQPSolver(_Baseline[SLSQPOptions]):
     """:func:`solve_slsqp` as a planner (options: :class:`SLSQPOptions`)."""
 
     _solve = staticmethod(solve_slsqp)

@@ -55,7 +55,9 @@ class CvxpyReference:
                  *, raise_on_failure: bool = False) -> None:
         self.cp = import_optional("cvxpy", "cvxpy")
         if solver not in self.cp.installed_solvers():
-            raise ProblemError(f"solver: expected one of cvxpy's installed solvers {self.cp.installed_solvers()}, got {solver!r}")
+            raise ProblemError(
+                f"solver: expected one of cvxpy's installed solvers {self.cp.installed_solvers()}, got {solver!r}"
+            )
         self.problem = problem
         self.solver = solver
         self.options = SolverOptions(eps_abs=1e-8, eps_rel=1e-8) if options is None else options
@@ -65,7 +67,11 @@ class CvxpyReference:
 
     def _solver_settings(self) -> dict[str, Any]:
         name = self.solver.lower()
-        out = native_settings(name, self.options) if name in ("osqp", "clarabel", "scs", "ecos", "piqp", "proxqp", "highs") else dict(self.options.backend_options)
+        out = (
+            native_settings(name, self.options)
+            if name in ("osqp", "clarabel", "scs", "ecos", "piqp", "proxqp", "highs")
+            else dict(self.options.backend_options)
+        )
         out = {k: v for k, v in out.items() if v is not None}
         out.pop("verbose", None)
         if name == "osqp":
@@ -118,7 +124,7 @@ class CvxpyReference:
                 P[name] = cp.Parameter((N, nu))
                 ti, ii = np.nonzero(mask)
                 cons.append(expr[ti, ii] >= P[name][ti, ii] if sense == ">=" else expr[ti, ii] <= P[name][ti, ii])
-        if ns:
+        if s is not None:  # ns > 0
             P["gamma"] = cp.Parameter((N, ns), nonneg=True)
             obj = obj + cp.sum(cp.multiply(P["gamma"], s)) + 0.5 * cp.sum(cp.multiply(pb.rho, cp.square(s)))
             ysoft = y[:, list(pb.soft_outputs)]
@@ -131,13 +137,13 @@ class CvxpyReference:
                         cons.append(ysoft[ti, ki] + s[ti, ki] >= P[name][ti, ki])
                     else:
                         cons.append(ysoft[ti, ki] - s[ti, ki] <= P[name][ti, ki])
-        if pb.du_min is not None:
+        if pb.du_min is not None and pb.du_max is not None:  # set together
             for bound, sense in ((pb.du_min, ">="), (pb.du_max, "<=")):
                 mask = fin(bound)
                 if mask.any():
                     ti, ii = np.nonzero(mask)
                     cons.append(du[ti, ii] >= bound[ti, ii] if sense == ">=" else du[ti, ii] <= bound[ti, ii])
-        if pb.y_min is not None:
+        if pb.y_min is not None and pb.y_max is not None:  # set together
             for bound, sense in ((pb.y_min, ">="), (pb.y_max, "<=")):
                 mask = fin(bound)
                 if mask.any():
@@ -155,6 +161,8 @@ class CvxpyReference:
         t0 = time.perf_counter()
         setup = 0.0
         if self._model is not st.model:
+            if not isinstance(st.model, ARXModel):
+                raise ProblemError(f"model: the cvxpy reference expects an ARXModel, got {type(st.model).__name__}")
             self._compile(st.model)
             setup = time.perf_counter() - t0
         P = self._params
@@ -174,7 +182,9 @@ class CvxpyReference:
         ts = time.perf_counter()
         message = ""
         try:
-            self._prob.solve(solver=self.solver, warm_start=self.options.warm_start, verbose=self.options.verbose, **self._settings)
+            self._prob.solve(
+                solver=self.solver, warm_start=self.options.warm_start, verbose=self.options.verbose, **self._settings
+            )
             cv_status = self._prob.status
         except cp.error.SolverError as exc:
             cv_status, message = "solver_error", str(exc)
@@ -194,8 +204,23 @@ class CvxpyReference:
             obj = float("nan")
         stats = self._prob.solver_stats
         iters = int(stats.num_iters) if stats is not None and stats.num_iters is not None else 0
-        sol = Solution(status, obj, uu, yy, ss, iters, setup, time.perf_counter() - t0 - solve_time - setup, solve_time,
-                       float("nan"), float("nan"), f"cvxpy:{self.solver}", np.zeros(0), np.zeros(0), message or str(cv_status))
+        sol = Solution(
+            status,
+            obj,
+            uu,
+            yy,
+            ss,
+            iters,
+            setup,
+            time.perf_counter() - t0 - solve_time - setup,
+            solve_time,
+            float("nan"),
+            float("nan"),
+            f"cvxpy:{self.solver}",
+            np.zeros(0),
+            np.zeros(0),
+            message or str(cv_status),
+        )
         if self.raise_on_failure and not status.has_solution:
             raise SolveFailed(f"cvxpy/{self.solver}: status {cv_status}", sol)
         return sol

@@ -16,8 +16,10 @@ warm start (interior-point methods restart from their own central point).
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
@@ -25,6 +27,9 @@ from qpmpc.errors import ProblemError
 from qpmpc.options import native_settings
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["ClarabelBackend"]
 
@@ -131,7 +136,16 @@ class ClarabelBackend(Backend):
         self._solver = clarabel.DefaultSolver(P, qp.q, self._rows.sel.matrix(qp.A.data),
                                               self._rows.b(qp.lower, qp.upper), cones, settings)
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         kw = {}
         if q is not None:
             kw["q"] = np.asarray(q, dtype=np.float64)
@@ -156,12 +170,21 @@ class ClarabelBackend(Backend):
         try:
             r = self._solver.solve()
         except Exception as exc:  # noqa: BLE001
-            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"clarabel raised {exc!r}")
+            return nan_result(
+                Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"clarabel raised {exc!r}"
+            )
         status = _STATUS.get(str(r.status), Status.ERROR)
         x = np.array(r.x)
         if not status.has_solution or not np.all(np.isfinite(x)):
             status = status if not status.has_solution else Status.ERROR
-            return nan_result(status, qp.n, qp.m, iterations=int(r.iterations), solve_time_s=float(r.solve_time), message=str(r.status))
+            return nan_result(
+                status,
+                qp.n,
+                qp.m,
+                iterations=int(r.iterations),
+                solve_time_s=float(r.solve_time),
+                message=str(r.status),
+            )
         y = self._rows.dual(np.array(r.z), qp.m)
         return QPResult(status, x, y, float(r.obj_val) + qp.offset, int(r.iterations), float(r.solve_time),
                         float(r.r_prim), float(r.r_dual), str(r.status))

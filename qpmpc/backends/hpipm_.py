@@ -118,7 +118,7 @@ def load_library() -> ctypes.CDLL:
 
 
 def available() -> bool:
-    """True when the HPIPM libraries load."""
+    """Tell whether the HPIPM libraries load."""
     try:
         load_library()
     except BackendNotFound:
@@ -163,7 +163,7 @@ def _declare(lib: ctypes.CDLL) -> None:
 
 
 def _ptr(a: NDArray[Any]) -> int:
-    return a.ctypes.data  # type: ignore[no-any-return]
+    return a.ctypes.data
 
 
 class _Mem:
@@ -365,9 +365,10 @@ class HPIPMBackend(Backend):
                     raise ProblemError(f"qp: state variable {v} of stage {k + 1} is neither carried nor predicted")
             self._dyn.append((rows, np.array(new, np.int64)))
         # constraints per stage
-        self._boxu = [[] for _ in range(N + 1)]  # (row, var)
-        self._boxx = [[] for _ in range(N + 1)]  # (lo row or -1, hi row or -1, var, slack var or -1, coef)
-        self._gen = [[] for _ in range(N + 1)]
+        self._boxu: list[list[tuple[int, int]]] = [[] for _ in range(N + 1)]  # (row, var)
+        # (lo row or -1, hi row or -1, var, slack var or -1)
+        self._boxx: list[list[tuple[int, int, int, int]]] = [[] for _ in range(N + 1)]
+        self._gen: list[list[int]] = [[] for _ in range(N + 1)]
         seen_u: set[int] = set()
         for r, v, s in boxu:
             if v in seen_u:
@@ -481,8 +482,8 @@ class HPIPMBackend(Backend):
         # which is singular when a state has no Hessian of its own (u_{k-1}, an output without tracking)
         self._set_arg("ric_alg", 0)
         self._set_arg("comp_res_exit", 1)  # the residuals at exit, also in the absolute mode (for the status)
-        for k, v in self._args.items():
-            self._set_arg(k, v)
+        for key, value in self._args.items():
+            self._set_arg(key, value)
         self._ws = _Mem(lib.d_ocp_qp_ipm_ws_strsize(), lib.d_ocp_qp_ipm_ws_memsize(self._dim.p, self._arg.p))
         lib.d_ocp_qp_ipm_ws_create(self._dim.p, self._arg.p, self._ws.p, self._ws.m)
         # index arrays (fixed)
@@ -628,16 +629,16 @@ class HPIPMBackend(Backend):
             self.f_b.buf[:nb] = rhs if self._b_identity else self._b_mat @ rhs
         rows, a = self._bu
         if rows.size:
-            l, u = lo[rows] / a, hi[rows] / a
+            lb, ub = lo[rows] / a, hi[rows] / a
             neg = a < 0
-            l[neg], u[neg] = u[neg], l[neg]
-            self.f_lbu.buf[: rows.size], self.f_ubu.buf[: rows.size] = l, u
+            lb[neg], ub[neg] = ub[neg], lb[neg]
+            self.f_lbu.buf[: rows.size], self.f_ubu.buf[: rows.size] = lb, ub
         if self._bx_coef.size:
             a = self._bx_coef
-            l, u = lo[self._bx_lo_rows] / a, hi[self._bx_hi_rows] / a
+            lb, ub = lo[self._bx_lo_rows] / a, hi[self._bx_hi_rows] / a
             neg = a < 0
-            l[neg], u[neg] = u[neg], l[neg]
-            self.f_lbx.buf[: a.size], self.f_ubx.buf[: a.size] = l, u
+            lb[neg], ub[neg] = ub[neg], lb[neg]
+            self.f_lbx.buf[: a.size], self.f_ubx.buf[: a.size] = lb, ub
         if self._g_rows.size:
             self.f_lg.buf[: self._g_rows.size] = lo[self._g_rows]
             self.f_ug.buf[: self._g_rows.size] = hi[self._g_rows]
@@ -670,7 +671,16 @@ class HPIPMBackend(Backend):
             for k, ptr in mf.ptrs():
                 fn(k, ptr, p)
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         if A_values is not None or P_values is not None:
             self._load_matrices(new)
         self._load_vectors(new)
@@ -686,9 +696,9 @@ class HPIPMBackend(Backend):
     def solve(self) -> QPResult:
         qp, lib = self.qp, self._lib
         t0 = time.perf_counter()
-        warm = self._warm is not None
-        if warm:
-            z = self._warm
+        z = self._warm
+        warm = z is not None
+        if z is not None:
             u, x = self._out["u"], self._out["x"]
             u.buf[: self._q_u.size] = z[self._q_u]
             x.buf[: self._r_xi.size] = z[self._r_xi]
@@ -749,7 +759,9 @@ class HPIPMBackend(Backend):
                     sx_s.append(sv)
                     sx_srow.append(self._slack_rows_of[sv])
             ix += len(self._boxx[k])
-        i64 = lambda v: np.array(v, np.int64)
+        def i64(v: list[int]) -> NDArray[np.int64]:
+            return np.array(v, np.int64)
+
         self._r_bu_pos = i64(bu_pos)
         self._r_hx = (i64(hx_rows), i64(hx_pos), np.array(hx_coef))
         lo, hi = i64(sx_lo), i64(sx_hi)
@@ -782,7 +794,7 @@ class HPIPMBackend(Backend):
             self._r_dyn_rows, self._r_dyn = np.zeros(0, np.int64), None
 
     def _recover(self, qp: QP) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The QP's primal and dual vectors from HPIPM's stage-wise solution."""
+        """Recover the QP's primal and dual vectors from HPIPM's stage-wise solution."""
         o = self._out
         z = np.zeros(qp.n)
         z[self._q_u] = o["u"].buf[: self._q_u.size]
