@@ -14,7 +14,7 @@ def _shape_str(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("?" if s is None else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
 
 
-def _no_complex(name: str, value: object) -> None:
+def _no_complex(name: str, value: ArrayLike) -> None:
     try:
         cplx = np.iscomplexobj(value) and bool(np.iscomplex(value).any())
     except (TypeError, ValueError):
@@ -47,7 +47,9 @@ def as_array(
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ProblemError(f"{name}: expected a numeric array of shape {_shape_str(shape)}, got {type(value).__name__} ({exc})") from None
+        raise ProblemError(
+            f"{name}: expected a numeric array of shape {_shape_str(shape)}, got {type(value).__name__} ({exc})"
+        ) from None
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         raise ProblemError(f"{name}: expected shape {_shape_str(shape)}, got {arr.shape}")
     if not allow_nan and np.isnan(arr).any():
@@ -70,7 +72,8 @@ def broadcast_time(
     elif arr.ndim == 1:
         if arr.shape != (width,):
             raise ProblemError(
-                f"{name}: expected a scalar, shape ({width},) (constant over time) or time-major ({horizon}, {width}), got {arr.shape}"
+                f"{name}: expected a scalar, shape ({width},) (constant over time) or time-major "
+                f"({horizon}, {width}), got {arr.shape}"
             )
         arr = as_array(name, arr, (width,), allow_inf=allow_inf)
         arr = np.broadcast_to(arr, (horizon, width))
@@ -82,7 +85,7 @@ def broadcast_time(
 
 
 def check_side(name: str, value: NDArray[np.float64], lower: bool) -> None:
-    """A lower bound may be ``-inf`` (absent) but not ``+inf``; an upper bound the reverse."""
+    """Check the infinite sides: a lower bound may be ``-inf`` (absent) but not ``+inf``, an upper bound the reverse."""
     bad = value == (np.inf if lower else -np.inf)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])

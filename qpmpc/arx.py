@@ -11,6 +11,7 @@ with a leading time axis of length ``N`` (the horizon).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,7 +47,12 @@ class ARXModel:
     A: NDArray[np.float64]
     B: NDArray[np.float64]
     C: NDArray[np.float64]
-    e: NDArray[np.float64] | None = None
+    e: NDArray[np.float64] = cast("NDArray[np.float64]", None)  # zero after validation when not given
+
+    if TYPE_CHECKING:
+        # The fields hold validated float64 arrays; the constructor accepts array-likes. Type checkers see this
+        # signature; at run time the dataclass generates the same one from the fields above (keep the two in step).
+        def __init__(self, A: ArrayLike, B: ArrayLike, C: ArrayLike, e: ArrayLike | None = None) -> None: ...
 
     def __post_init__(self) -> None:
         A = to_float_array("A", self.A)
@@ -58,11 +64,17 @@ class ARXModel:
         A = as_array("A", A, (*lead, None, ny, ny))
         B = to_float_array("B", self.B)
         if B.ndim != A.ndim:
-            raise ProblemError(f"B: expected {A.ndim} dimensions like A ({'(N, q, ny, nu)' if ltv else '(q, ny, nu)'}), got shape {B.shape}")
+            raise ProblemError(
+                f"B: expected {A.ndim} dimensions like A ({'(N, q, ny, nu)' if ltv else '(q, ny, nu)'}), "
+                f"got shape {B.shape}"
+            )
         B = as_array("B", B, (*lead, None, ny, None))
         C = to_float_array("C", self.C)
         if C.ndim != A.ndim:
-            raise ProblemError(f"C: expected {A.ndim} dimensions like A ({'(N, r, ny, nd)' if ltv else '(r, ny, nd)'}), got shape {C.shape}")
+            raise ProblemError(
+                f"C: expected {A.ndim} dimensions like A ({'(N, r, ny, nd)' if ltv else '(r, ny, nd)'}), "
+                f"got shape {C.shape}"
+            )
         C = as_array("C", C, (*lead, None, ny, None))
         for name, arr in (("A", A), ("B", B), ("C", C)):
             if arr.shape[-3] < 1:
@@ -114,14 +126,17 @@ class ARXModel:
     def at(self, t: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Coefficients ``(A, B, C, e)`` in effect at step ``t``."""
         if self.time_varying:
-            return self.A[t], self.B[t], self.C[t], self.e[t]  # type: ignore[index]
-        return self.A, self.B, self.C, self.e  # type: ignore[return-value]
+            return self.A[t], self.B[t], self.C[t], self.e[t]
+        return self.A, self.B, self.C, self.e
 
     def as_ltv(self, horizon: int) -> ARXModel:
-        """The same model with an explicit time axis of length ``horizon``."""
+        """Return the same model with an explicit time axis of length ``horizon``."""
         if self.time_varying:
             return self
-        rep = lambda a: np.repeat(a[None], horizon, axis=0)  # noqa: E731
+
+        def rep(a: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.repeat(a[None], horizon, axis=0)
+
         return ARXModel(rep(self.A), rep(self.B), rep(self.C), rep(self.e))
 
     def simulate(

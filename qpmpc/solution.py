@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import MISSING, dataclass, field, fields
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +12,11 @@ from numpy.typing import NDArray
 from qpmpc.plan import Timings
 
 __all__ = ["QPResult", "Solution", "Status"]
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+_T = TypeVar("_T", bound="DataclassInstance")
 
 
 class Status(enum.Enum):
@@ -54,8 +60,9 @@ class QPResult:
 
     @classmethod
     def of(cls, *values: object) -> QPResult:
-        """Every field in order, positionally; the same object as ``QPResult(*values)``, built
-        without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path).
+        """Build from every field in order, positionally; the same object as ``QPResult(*values)``.
+
+        Built without the frozen dataclass's per-field ``object.__setattr__`` (a per-step hot path).
         """
         return _of(cls, values)
 
@@ -113,8 +120,9 @@ class Solution:
 
     @classmethod
     def of(cls, *values: object) -> Solution:
-        """Fields in order, positionally (trailing fields with defaults may be left out); the same
-        object as ``Solution(*values)``, built without the frozen dataclass's per-field
+        """Build from the fields in order, positionally (trailing fields with defaults may be left out).
+
+        The same object as ``Solution(*values)``, built without the frozen dataclass's per-field
         ``object.__setattr__`` (a per-step hot path).
         """
         return _of(cls, values)
@@ -131,7 +139,7 @@ class Solution:
         return Timings(linearize_s=0.0, qp_s=qp, total_s=qp)
 
 
-def _of(cls: type, values: tuple[object, ...]) -> object:
+def _of(cls: type[_T], values: tuple[object, ...]) -> _T:
     spec = _FIELDS.get(cls)
     if spec is None:
         fs = fields(cls)

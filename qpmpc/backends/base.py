@@ -30,15 +30,21 @@ def import_optional(module: str, extra: str) -> ModuleType:
 
 
 def all_finite(x: NDArray[np.float64]) -> bool:
-    """All entries finite: a finite sum says so in one reduction; otherwise the entries are
-    checked one by one (a sum of finite entries can overflow).
+    """Tell whether all entries are finite.
+
+    A finite sum says so in one reduction; otherwise the entries are checked one by one (a sum
+    of finite entries can overflow).
     """
     return math.isfinite(x.sum()) or bool(np.isfinite(x).all())
 
 
-def nan_result(status: Status, n: int, m: int, *, iterations: int = 0, solve_time_s: float = 0.0, message: str = "") -> QPResult:
-    """A result without a solution: NaN vectors, never stale values."""
-    return QPResult(status, np.full(n, np.nan), np.full(m, np.nan), float("nan"), iterations, solve_time_s, message=message)
+def nan_result(
+    status: Status, n: int, m: int, *, iterations: int = 0, solve_time_s: float = 0.0, message: str = ""
+) -> QPResult:
+    """Return a result without a solution: NaN vectors, never stale values."""
+    return QPResult(
+        status, np.full(n, np.nan), np.full(m, np.nan), float("nan"), iterations, solve_time_s, message=message
+    )
 
 
 class Backend(abc.ABC):
@@ -108,12 +114,15 @@ class Backend(abc.ABC):
         self._update(new, q=q, lower=lower, upper=upper, A_values=A_values, P_values=P_values)
         self._qp = new
 
-    def warm_start(self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None) -> None:
+    def warm_start(  # noqa: B027 - an optional hook: the no-op default is meant for backends without warm starts
+        self, x: NDArray[np.float64], y: NDArray[np.float64] | None = None
+    ) -> None:
         """Offer a primal (and dual) guess; ignored by backends that cannot use one."""
 
     def refine(self) -> QPResult | None:
-        """Solve again from the current iterate at tighter tolerances, for an answer whose
-        certificate failed; ``None`` where the backend has no such continuation.
+        """Solve again from the current iterate at tighter tolerances.
+
+        For an answer whose certificate failed; ``None`` where the backend has no such continuation.
         """
         return None
 
@@ -121,7 +130,16 @@ class Backend(abc.ABC):
     def _setup(self, qp: QP) -> None: ...
 
     @abc.abstractmethod
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None: ...  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None: ...
 
     @abc.abstractmethod
     def solve(self) -> QPResult:

@@ -2,9 +2,10 @@
 
 ``l ≤ Az ≤ u`` maps to PIQP's ``A_eq z = b`` (equality rows), ``x_l ≤ z ≤ x_u`` (rows with a
 single coefficient 1, at most one per variable: input boxes and slack signs, which PIQP treats
-more cheaply than general rows) and ``h_l ≤ G z ≤ h_u`` (all other rows, infinite sides allowed). Updates: vectors and the values of ``P``, ``A``, ``G`` on the same
-pattern. No warm start in PIQP's Python interface. ``backend_options`` may set
-``kkt_solver`` by name (e.g. ``"sparse_multistage"``).
+more cheaply than general rows) and ``h_l ≤ G z ≤ h_u`` (all other rows, infinite sides
+allowed). Updates: vectors and the values of ``P``, ``A``, ``G`` on the same pattern. No warm
+start in PIQP's Python interface. ``backend_options`` may set ``kkt_solver`` by name (e.g.
+``"sparse_multistage"``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qpmpc.backends._rows import RowSelection, equality_rows
 from qpmpc.backends.base import Backend, import_optional, nan_result
@@ -110,7 +112,16 @@ class PIQPBackend(Backend):
             out["P"] = qp.P
         return out
 
-    def _update(self, new: QP, *, q, lower, upper, A_values, P_values) -> None:  # type: ignore[no-untyped-def]
+    def _update(
+        self,
+        new: QP,
+        *,
+        q: NDArray[np.float64] | None,
+        lower: NDArray[np.float64] | None,
+        upper: NDArray[np.float64] | None,
+        A_values: NDArray[np.float64] | None,
+        P_values: NDArray[np.float64] | None,
+    ) -> None:
         if A_values is not None and not np.all(np.asarray(A_values)[self._box_nz] == 1.0):
             raise ProblemError("A_values: a coefficient of a bound row changed from 1; build a new PIQP solver")
         args = self._args(new, full=False, A_values=A_values is not None)
@@ -124,7 +135,9 @@ class PIQPBackend(Backend):
         try:
             st = self._solver.solve()
         except Exception as exc:  # noqa: BLE001
-            return nan_result(Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"piqp raised {exc!r}")
+            return nan_result(
+                Status.ERROR, qp.n, qp.m, solve_time_s=time.perf_counter() - t0, message=f"piqp raised {exc!r}"
+            )
         dt = time.perf_counter() - t0  # PIQP reports run_time only with compute_timings on
         res = self._solver.result
         info = res.info
