@@ -197,7 +197,9 @@ def with_roles(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 if r["case"] == case and r["kind"] == kind and r["role"] in ("baseline", "better baseline")]
         for r in base:
             r["role"] = "baseline"
-        mean = lambda r: r["objective_mean"] if math.isfinite(r["objective_mean"]) else math.inf
+        def mean(r: dict) -> float:
+            return r["objective_mean"] if math.isfinite(r["objective_mean"]) else math.inf
+
         max(base, key=lambda r: (r["le_better_baseline"], -mean(r)))["role"] = "better baseline"
     return out
 
@@ -232,7 +234,9 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float, csv_path: Path | None = None) -> str:
     """The result tables (generated from the CSV rows); with ``csv_path`` (under ``benchmarks/results``)
     also the CSV itself as a generated table of :mod:`render` (``python benchmarks/render.py`` keeps it)."""
-    f = lambda v, fmt=".3g": "—" if isinstance(v, float) and not math.isfinite(v) else format(v, fmt)
+    def f(v: object, fmt: str = ".3g") -> str:
+        return "—" if isinstance(v, float) and not math.isfinite(v) else format(v, fmt)
+
     lines = ["# Planners side by side (same step data and warm start at every step)", "",
              "Machine: 2-core AMD EPYC VM, no GPU, `OMP_NUM_THREADS=1`, shared with other jobs.", "",
              f"Command: `{command}` ({wall_s:.0f} s). Period `{PERIOD}`, price `dynamic`, horizon 10, 900 s. "
@@ -262,8 +266,8 @@ def markdown(rows: Sequence[dict[str, Any]], command: str, wall_s: float, csv_pa
 
     if csv_path is not None and csv_path.resolve().parent == render.BENCHMARKS / "results":
         rel = f"results/{csv_path.name}"
-        lines += ["The CSV:", "", f"<!-- table: {rel} -->", render.render(render.BENCHMARKS / rel), "<!-- end table -->",
-                  ""]
+        lines += ["The CSV:", "", f"<!-- table: {rel} -->", render.render(render.BENCHMARKS / rel),
+                  "<!-- end table -->", ""]
     return "\n".join(lines)
 
 

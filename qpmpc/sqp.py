@@ -54,14 +54,16 @@ class Linearizable(Protocol):
 
     def rollout(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
                 u: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Outputs ``y[1..N]`` ``(N, ny)``."""
+        """Return the outputs ``y[1..N]`` ``(N, ny)``."""
         ...
 
     def linearize(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
                   u: NDArray[np.float64], d: NDArray[np.float64]) -> ARXModel | Prediction:
-        """Exact (value and first derivatives) along the rollout of ``u``: an LTV-ARX model with
-        horizon ``N`` (sparse or condensed QP form), or a :class:`~qpmpc.prediction.Prediction`
-        ``Y ≈ Ȳ + G (U - Ū)`` (condensed form only)."""
+        """Linearise exactly (value and first derivatives) along the rollout of ``u``.
+
+        Return an LTV-ARX model with horizon ``N`` (sparse or condensed QP form), or a
+        :class:`~qpmpc.prediction.Prediction` ``Y ≈ Ȳ + G (U - Ū)`` (condensed form only).
+        """
         ...
 
 
@@ -131,12 +133,13 @@ class SQPOptions:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or v < 0:
                 raise ProblemError(f"{name}: expected a non-negative number, got {v!r}")
-        if self.trust_radius is not None and not (isinstance(self.trust_radius, (int, float)) and self.trust_radius > 0):
+        tr = self.trust_radius
+        if tr is not None and not (isinstance(tr, (int, float)) and tr > 0):
             raise ProblemError(f"trust_radius: expected a positive number or None, got {self.trust_radius!r}")
 
 
 def rti_options(qps: int = 1, *, safeguard: bool = True, first_max_iter: int | None = 10) -> SQPOptions:
-    r"""The real-time-iteration (RTI) mode of :class:`SQPSolver`: one linearisation and one QP per step.
+    r"""Build the real-time-iteration (RTI) mode of :class:`SQPSolver`: one linearisation, one QP a step.
 
     At control step ``k`` the previous plan :math:`U_{k-1}` is shifted by one stage (its last input
     repeated), :math:`\bar U = (u_{k-1}[1], \dots, u_{k-1}[N-1], u_{k-1}[N-1])`, clipped to the box.
@@ -182,7 +185,7 @@ def rti_options(qps: int = 1, *, safeguard: bool = True, first_max_iter: int | N
 
 
 def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
-    """The problem the QP backend is built on: with a trust region, every input box finite.
+    """Return the problem the QP backend is built on: with a trust region, every input box finite.
 
     The trust region makes each iteration's box ``max(u_min, Ū-Δ) ≤ u ≤ min(u_max, Ū+Δ)`` finite, so
     the QP needs those rows even where the problem has no bound; the placeholder values here are
@@ -200,7 +203,9 @@ def _qp_problem(problem: MPCProblem, opt: SQPOptions) -> MPCProblem:
 
 
 def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64], y: NDArray[np.float64]) -> float:
-    """The MPC objective of docs/design.md §3 at ``(u, y)`` with optimal slacks ``s = max(y_lo-y, y-y_hi, 0)``.
+    """Evaluate the MPC objective of docs/design.md §3 at ``(u, y)``.
+
+    The slacks are the optimal ones, ``s = max(y_lo-y, y-y_hi, 0)``.
 
     Hard output bounds, if any, enter as an L1 penalty with weight ``1e3·max(1, max γ)`` (they
     are hard in each QP, but a line-search point of a nonlinear model may violate them).
@@ -267,9 +272,11 @@ class SQPSolver:
         if not isinstance(problem, MPCProblem):
             raise ProblemError(f"problem: expected an MPCProblem, got {type(problem).__name__}")
         if not isinstance(model, Linearizable):
-            raise ProblemError(f"model: expected an object with rollout() and linearize() (Linearizable), got {type(model).__name__}")
+            raise ProblemError("model: expected an object with rollout() and linearize() (Linearizable), "
+                               f"got {type(model).__name__}")
         if not problem.dense_coefficients:
-            raise ProblemError("problem: expected dense_coefficients=True so that every linearisation fits the QP pattern")
+            raise ProblemError("problem: expected dense_coefficients=True so that every linearisation "
+                               "fits the QP pattern")
         if sqp is not None and not isinstance(sqp, SQPOptions):
             raise ProblemError(f"sqp: expected an SQPOptions, got {type(sqp).__name__}")
         model_form = getattr(model, "form", None)

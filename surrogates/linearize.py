@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from torch.func import jacfwd, jacrev, vmap
 
 from surrogates.errors import SurrogateError
@@ -39,7 +39,7 @@ __all__ = ["Linearization", "ltv_arx", "prediction_matrix", "prediction_matrix_f
 
 @dataclass(frozen=True, eq=False)
 class Linearization:
-    """Result of a linearisation along ``(Ū, d)``.
+    r"""Result of a linearisation along ``(Ū, d)``.
 
     Attributes
     ----------
@@ -138,7 +138,9 @@ def ltv_arx(
     p, q, r, ny, nu, nd = net.p, net.q, net.r, net.ny, net.nu, net.nd
     N = u.shape[0]
     dtype = model.y_offset.dtype
-    cv = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=dtype)
+    def cv(a: ArrayLike) -> torch.Tensor:
+        return torch.as_tensor(np.ascontiguousarray(a), dtype=dtype)
+
     with torch.no_grad():
         layers, delta = _fused_layers(model)
         W1, b1 = layers[0]

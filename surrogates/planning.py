@@ -96,7 +96,8 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         :meth:`surrogates.Surrogate.prediction_matrix`).
     derivatives : {"numpy", "torch"}
         ``"numpy"`` (default): :meth:`linearize` (linear, MLP: the LTV-ARX model; LSTM: ``G``) and
-        :meth:`rollout_vjp` analytically in numpy; several times faster. ``"torch"``: :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``),
+        :meth:`rollout_vjp` analytically in numpy; several times faster. ``"torch"``:
+        :func:`surrogates.linearize.ltv_arx` (``vmap(jacrev)``),
         :func:`surrogates.linearize.prediction_matrix` (``jacrev``/``jacfwd`` of the LSTM rollout)
         and autograd through the rollout. Both agree to rounding (about 1e-13 relative). The
         rollout itself always runs in numpy.
@@ -142,7 +143,8 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
     def __init__(self, surrogate: Surrogate, dtype: str = "float64", *, lstm_mode: str = "auto",
                  derivatives: str = "numpy") -> None:
         if not isinstance(surrogate, Surrogate):
-            raise SurrogateError(f"surrogate: expected a fitted surrogates.Surrogate, received {type(surrogate).__name__}")
+            raise SurrogateError("surrogate: expected a fitted surrogates.Surrogate, "
+                                 f"received {type(surrogate).__name__}")
         if dtype not in _DTYPES:
             raise SurrogateError(f"dtype: expected 'float64' or 'float32', received {dtype!r}")
         if lstm_mode not in ("auto", "rev", "fwd"):
@@ -173,7 +175,8 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         self._ltv_cache: dict[int, Any] = {}
         self._window_index: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
         self._y_window_index: dict[int, NDArray[np.intp]] = {}
-        self._last_forward: tuple[tuple[int, bytes], tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]] | None = None
+        self._last_forward: (
+            tuple[tuple[int, bytes], tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]] | None) = None
         self._skeleton: Any = None
         m64 = s._module_as("float64")
         self._offsets = tuple(getattr(m64, k).numpy().copy() for k in ("y_offset", "u_offset", "d_offset"))
@@ -187,7 +190,9 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
             p, q, r = self.lags
             yo, uo, do = self._offsets
             self._off_z = np.concatenate((np.tile(yo, p), np.tile(uo, q), np.tile(do, r)))
-            cast = lambda a: np.ascontiguousarray(a, dtype=self._np_dtype)
+            def cast(a: ArrayLike) -> NDArray[Any]:
+                return np.ascontiguousarray(a, dtype=self._np_dtype)
+
             p, ny = self.lags[0], self.sizes[0]
             ky = p * ny
             ku = self.lags[1] * self.sizes[1]
@@ -226,15 +231,18 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         return self.sizes[2]
 
     def __repr__(self) -> str:
-        return f"SurrogatePredictor(kind={self.kind!r}, sizes={self.sizes}, lags={self.lags}, dtype={self.dtype!r}, form={self.form!r})"
+        return (f"SurrogatePredictor(kind={self.kind!r}, sizes={self.sizes}, lags={self.lags}, "
+                f"dtype={self.dtype!r}, form={self.form!r})")
 
     # -------------------------------------------------------------------------- validation
-    def _hist(self, name: str, v: ArrayLike | None, width: int, rows: int, off: NDArray[np.float64] | None = None) -> NDArray[Any]:
-        """The last ``rows`` rows of a history, validated (fast path for float64 arrays), minus ``off``."""
+    def _hist(self, name: str, v: ArrayLike | None, width: int, rows: int,
+              off: NDArray[np.float64] | None = None) -> NDArray[Any]:
+        """Return the last ``rows`` rows of a history, validated, minus ``off`` (fast path for float64 arrays)."""
         if v is None:
             if rows == 0:
                 return np.zeros((0, width), self._np_dtype)
-            raise SurrogateError(f"{name}: expected an array of at least {rows} rows of history for lags, received None")
+            raise SurrogateError(f"{name}: expected an array of at least {rows} rows of history for lags, "
+                                 "received None")
         if not (type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 2 and v.shape[1] == width
                 and v.shape[0] >= rows and math.isfinite(v.sum())):
             v = _arr(name, v, 2, width, min_rows=rows)
@@ -243,7 +251,8 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
             out = out - off
         return out if self._np_dtype is np.float64 else out.astype(self._np_dtype)
 
-    def _future(self, name: str, v: ArrayLike, width: int, rows: int | None, off: NDArray[np.float64] | None = None) -> NDArray[Any]:
+    def _future(self, name: str, v: ArrayLike, width: int, rows: int | None,
+                off: NDArray[np.float64] | None = None) -> NDArray[Any]:
         if not (type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 2 and v.shape[1] == width
                 and (rows is None or v.shape[0] == rows) and math.isfinite(v.sum())):
             v = _arr(name, v, 2, width, rows=rows)
@@ -255,7 +264,7 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
 
     def _args(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
               d: ArrayLike | None, centered: bool = False) -> tuple[NDArray[Any], ...]:
-        """Validated ``(y_past, u_past, d_past, u, d)`` in the compute dtype.
+        """Return the validated ``(y_past, u_past, d_past, u, d)`` in the compute dtype.
 
         ``centered``: minus the normalisation offsets (in float64, before a cast to float32), the
         coordinates of the numpy paths, which keeps float32 rounding relative to the signals'
@@ -277,7 +286,7 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
     # ----------------------------------------------------------------------------- rollout
     def rollout(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
                 d: ArrayLike | None) -> NDArray[np.float64]:
-        """Outputs ``y[1..N]`` ``(N, ny)`` of the surrogate driven by ``u`` and ``d`` (physical units)."""
+        """Return the outputs ``y[1..N]`` ``(N, ny)`` of the surrogate driven by ``u``, ``d`` (physical units)."""
         args = self._args(y_past, u_past, d_past, u, d, centered=True)
         if self.kind == "lstm":
             return self._forward_lstm(*args)[0].astype(np.float64) + self._offsets[0]
@@ -286,7 +295,9 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
     # -------------------------------------------------------------------------------- VJP
     def rollout_vjp(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
                     d: ArrayLike | None, gy: ArrayLike) -> NDArray[np.float64]:
-        r"""Vector-Jacobian product of the rollout: :math:`(\partial\,\mathrm{vec} Y/\partial\,\mathrm{vec} U)^\top g_y`.
+        r"""Return the vector-Jacobian product of the rollout.
+
+        That is :math:`(\partial\,\mathrm{vec} Y/\partial\,\mathrm{vec} U)^\top g_y`.
 
         Parameters
         ----------
@@ -351,7 +362,7 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
 
     # ---------------------------------------------------------------------- qpmpc problem
     def arx_skeleton(self) -> Any:
-        """An LTI ``qpmpc.ARXModel`` with the surrogate's sizes and lags, to build the ``MPCProblem`` with.
+        """Return an LTI ``qpmpc.ARXModel`` with the surrogate's sizes and lags, to build the ``MPCProblem`` with.
 
         Linear surrogates: their own ARX model (:meth:`surrogates.Surrogate.to_arx`). MLP: the
         one-step linearisation at the training means (a local model; SQP replaces it every
@@ -368,7 +379,9 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
                 m = self.surrogate.to_arx()
             elif self.kind == "mlp":
                 n = self.surrogate.normalizer_
-                at = lambda off, rows: np.repeat(np.asarray(off, np.float64)[None], rows, 0)
+                def at(off: ArrayLike, rows: int) -> NDArray[np.float64]:
+                    return np.repeat(np.asarray(off, np.float64)[None], rows, 0)
+
                 lin = ltv_arx(self.surrogate._module64(), at(n.y_offset, p), at(n.u_offset, q - 1),
                               at(n.d_offset, r - 1), at(n.u_offset, 1), at(n.d_offset, 1)).model
                 m = ARXModel(lin.A[0], lin.B[0], lin.C[0], lin.e[0])  # type: ignore[union-attr]
@@ -378,17 +391,19 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         return self._skeleton
 
     def make_problem(self, horizon: int, **kwargs: Any) -> Any:
-        """A ``qpmpc.MPCProblem`` on :meth:`arx_skeleton` with ``dense_coefficients=True``.
+        """Return a ``qpmpc.MPCProblem`` on :meth:`arx_skeleton` with ``dense_coefficients=True``.
 
         ``kwargs`` are those of ``qpmpc.MPCProblem`` (weights, bounds, ``soft_outputs`` ...).
         """
         from qpmpc import MPCProblem
 
         if "model" in kwargs:
-            raise SurrogateError("model: expected no model argument (the predictor supplies arx_skeleton()), received one")
+            raise SurrogateError("model: expected no model argument (the predictor supplies arx_skeleton()), "
+                                 "received one")
         dense = kwargs.pop("dense_coefficients", True)
         if dense is not True:
-            raise SurrogateError(f"dense_coefficients: expected True (every linearisation must fit the QP pattern), received {dense!r}")
+            raise SurrogateError("dense_coefficients: expected True (every linearisation must fit the QP pattern), "
+                                 f"received {dense!r}")
         return MPCProblem(self.arx_skeleton(), horizon, dense_coefficients=True, **kwargs)
 
     def step_shapes(self) -> dict[str, tuple[int, int]]:

@@ -62,7 +62,7 @@ class ARXKernels:
 
     def _forward_arx(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
                      d: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any], list[NDArray[Any]]]:
-        """The rollout in centered coordinates (:meth:`_args`), keeping what the derivatives need.
+        """Roll out in centered coordinates (:meth:`_args`), keeping what the derivatives need.
 
         Returns ``Y (p + N, ny)`` (``y[-p+1..N]``: the history then the rollout), the input and
         disturbance windows ``X (N, q nu + r nd)`` and the tanh activations ``H[l] (N, width)``
@@ -98,8 +98,9 @@ class ARXKernels:
         self._last_forward = (key, (Y, X, H))
         return Y, X, H
 
-    def _rollout_arx_torch(self, yp: torch.Tensor, up: torch.Tensor, dp: torch.Tensor, u: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-        """The same rollout in torch (differentiable in ``u``; ``addmv`` keeps the graph small)."""
+    def _rollout_arx_torch(self, yp: torch.Tensor, up: torch.Tensor, dp: torch.Tensor, u: torch.Tensor,
+                           d: torch.Tensor) -> torch.Tensor:
+        """Roll out the same way in torch (differentiable in ``u``; ``addmv`` keeps the graph small)."""
         p, q, r = self.lags
         layers, mask = self._torch_layers, self._torch_mask
         W1, b1 = layers[0]
@@ -204,8 +205,11 @@ def _centered_layers(model: PhysicalModel) -> list[tuple[NDArray[np.float64], ND
     """
     net = model.net
     p, q, r = net.p, net.q, net.r
-    f64 = lambda t: t.detach().to(torch.float64).numpy().copy()
-    sc_z = np.concatenate((np.tile(f64(model.y_scale), p), np.tile(f64(model.u_scale), q), np.tile(f64(model.d_scale), r)))
+    def f64(t: torch.Tensor) -> NDArray[np.float64]:
+        return t.detach().to(torch.float64).numpy().copy()
+
+    sc_z = np.concatenate((np.tile(f64(model.y_scale), p), np.tile(f64(model.u_scale), q),
+                           np.tile(f64(model.d_scale), r)))
     layers = [(f64(m.weight), f64(m.bias)) for m in net.net.modules() if isinstance(m, torch.nn.Linear)]
     W, b = layers[0]
     layers[0] = (W / sc_z, b)
@@ -216,7 +220,10 @@ def _centered_layers(model: PhysicalModel) -> list[tuple[NDArray[np.float64], ND
 
 
 def _check_tanh_chain(model: PhysicalModel) -> None:
-    """The numpy paths (and :func:`surrogates.linearize._fused_layers`) assume ``Linear (Tanh Linear)*``."""
+    """Check that the network is ``Linear (Tanh Linear)*``.
+
+    The numpy paths (and :func:`surrogates.linearize._fused_layers`) assume that shape.
+    """
     net = getattr(model.net, "net", None)
     mods = list(net) if isinstance(net, torch.nn.Sequential) else [net]
     ok = bool(mods) and len(mods) % 2 == 1 and all(
@@ -260,7 +267,7 @@ class BlockDiagonal:
         return BlockDiagonal(self.blocks.transpose(0, 2, 1))
 
     def toarray(self) -> NDArray[Any]:
-        """The dense ``(K h, K h)`` matrix."""
+        """Return the dense ``(K h, K h)`` matrix."""
         out = np.zeros(self.shape, self.dtype)
         for k in range(self.K):
             out[k * self.h:(k + 1) * self.h, k * self.h:(k + 1) * self.h] = self.blocks[k]

@@ -34,9 +34,10 @@ class LSTMKernels:
 
     def _forward_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
                       d: NDArray[Any]) -> tuple[NDArray[Any], ...]:
-        r"""The LSTM rollout in numpy (centered coordinates, see :meth:`_args`), keeping what ``G`` needs.
+        r"""Roll out the LSTM in numpy (centered coordinates, see :meth:`_args`), keeping what ``G`` needs.
 
-        Returns ``Y (N, ny)`` (centered, ``y - o_y``), the states ``Hs, Cs (N + 1, hs)`` (``h[0], c[0]`` from the encoder),
+        Returns ``Y (N, ny)`` (centered, ``y - o_y``), the states ``Hs, Cs (N + 1, hs)`` (``h[0], c[0]``
+        from the encoder),
         the gate activations ``S (N, 4 hs)`` (:math:`\sigma(i), \sigma(f), \tanh(g), \sigma(o)` of
         every step, :math:`\sigma(x) = (1 + \tanh(x/2))/2`), ``Tc (N, hs)`` = :math:`\tanh c[k+1]`
         and the decoder's tanh activations ``A[l] (N, width)``. The cell runs step by step, the
@@ -90,7 +91,8 @@ class LSTMKernels:
         return out
 
     def _g_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
-                d: NDArray[Any], split: int | None = None, phi_rows: int | None = None) -> tuple[NDArray[Any], NDArray[Any]]:
+                d: NDArray[Any], split: int | None = None,
+                phi_rows: int | None = None) -> tuple[NDArray[Any], NDArray[Any]]:
         r"""``Ȳ`` (centered) and ``G = ∂ vec Y / ∂ vec U`` ``(N ny, N nu)`` of the LSTM, in numpy.
 
         With ``dec_k = dec(h[k+1])`` (centered units, ``y~[k+1] = m y~[k] + dec_k``),
@@ -111,7 +113,8 @@ class LSTMKernels:
         ``(hs, hs)`` block :math:`\Phi_c = \sum_{x=i,f,g} W_{h,x}^\top \operatorname{diag}(a_x)` once, so that
         a row costs one ``hs x 2 hs`` product instead of ``hs x 4 hs``:
         :math:`\dot c' = \dot h \Phi_c + \sigma_f \dot c`, :math:`\dot h' = b \dot c' + a_o (\dot h W_{h,o}^\top)`
-        (rows as row vectors, one product with ``[Φ_c | W_h,o^T]``), and in reverse :math:`\bar h = \bar c_{tot} \Phi_c^\top + \bar h' (W_{h,o}^\top \operatorname{diag}(a_o))^\top`.
+        (rows as row vectors, one product with ``[Φ_c | W_h,o^T]``), and in reverse
+        :math:`\bar h = \bar c_{tot} \Phi_c^\top + \bar h' (W_{h,o}^\top \operatorname{diag}(a_o))^\top`.
         ``split`` overrides ``m`` (``0 <= m <= N``); ``split`` and ``phi_rows`` change the cost, not ``G``.
         """
         Y, _, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
@@ -196,7 +199,9 @@ class _LSTMLayers:
         net = model.net
         if not isinstance(net, LSTMNet):
             raise SurrogateError("model: expected an lstm surrogate")
-        f64 = lambda t: t.detach().to(torch.float64).numpy().copy()
+        def f64(t: torch.Tensor) -> NDArray[np.float64]:
+            return t.detach().to(torch.float64).numpy().copy()
+
         ys, us, ds = (f64(getattr(model, k)) for k in ("y_scale", "u_scale", "d_scale"))
         p, q, r = net.p, net.q, net.r
         enc = _linear_tanh_chain(net.encoder, "encoder")
@@ -208,7 +213,9 @@ class _LSTMLayers:
         mask = f64(net.delta_mask)
         W, b = dec[-1]
         dec[-1] = (ys[:, None] * W, ys * b)
-        cast = lambda a: np.ascontiguousarray(a, dtype=dtype)
+        def cast(a: NDArray[Any]) -> NDArray[Any]:
+            return np.ascontiguousarray(a, dtype=dtype)
+
         nu = net.nu
         self.hs: int = net.hs
         self.enc = [(cast(W), cast(b)) for W, b in enc]
@@ -238,7 +245,8 @@ def _linear_tanh_chain(seq: torch.nn.Module, name: str) -> list[tuple[NDArray[np
             for m in mods[::2]]
 
 
-def _lstm_coefficients(S: NDArray[Any], Cs: NDArray[Any], Tc: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
+def _lstm_coefficients(S: NDArray[Any], Cs: NDArray[Any],
+                       Tc: NDArray[Any]) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any]]:
     """``(a_i, a_f, a_g, a_o)`` ``(N, 4, hs)``, ``b`` and ``σ_f`` ``(N, hs)`` of every step (see ``_g_lstm``)."""
     N, hs = Tc.shape
     S4 = S.reshape(N, 4, hs)
@@ -252,8 +260,10 @@ def _lstm_coefficients(S: NDArray[Any], Cs: NDArray[Any], Tc: NDArray[Any]) -> t
 
 
 class _Phi:
-    """``[Φ_c | W_h,o^T]`` of step ``k`` (forward) or ``[Φ_c | W_h,o^T diag(a_o)]`` (reverse), ``(hs, 2 hs)``,
-    in one reused buffer (see :meth:`LSTMKernels._g_lstm`)."""
+    """Hold ``[Φ_c | W_h,o^T]`` of step ``k`` (forward) or ``[Φ_c | W_h,o^T diag(a_o)]`` (reverse).
+
+    The ``(hs, 2 hs)`` matrix lives in one reused buffer (see :meth:`LSTMKernels._g_lstm`).
+    """
 
     def __init__(self, L: _LSTMLayers, coef: NDArray[Any], dt: Any) -> None:
         hs = L.hs
@@ -271,7 +281,9 @@ class _Phi:
 
 def _g_forward(L: _LSTMLayers, coef: NDArray[Any], bc: NDArray[Any], sf: NDArray[Any], D: NDArray[Any],
                Gout: NDArray[Any], m: int, phi: _Phi, phi_rows: int) -> tuple[NDArray[Any], NDArray[Any]]:
-    """Forward tangents of ``u[s]``, ``s < m``, through states ``1..m``; writes ``Gout[k < m]``; returns ``(dH, dC)``.
+    """Propagate forward tangents of ``u[s]``, ``s < m``, through states ``1..m``.
+
+    Write ``Gout[k < m]`` and return ``(dH, dC)``.
     """
     hs, dt = L.hs, Gout.dtype
     nu = L.Wxu.shape[0]

@@ -108,7 +108,7 @@ class QPBuilder:
         return self.formulas.vectors(self.resolve(data))
 
     def _fast_vectors(self, data: StepData) -> StepVectors | None:
-        """The fast path alone (``None`` where it does not apply)."""
+        """Return the fast path alone (``None`` where it does not apply)."""
         return self.fast.vectors(data)
 
     def step_vectors(self, data: StepData | ResolvedStep) -> tuple[StepVectors, ARXModel]:
@@ -145,7 +145,7 @@ class QPBuilder:
         return self.form == "condensed" and self.problem.Q is not None
 
     def build(self, data: StepData | ResolvedStep) -> QP:
-        """A fresh QP for ``data`` (same pattern as every other step)."""
+        """Build a fresh QP for ``data`` (same pattern as every other step)."""
         st = self.resolve(data)
         v = self.formulas.vectors(st)
         Ap, Pp = self._A.pattern, self._P_pattern

@@ -114,7 +114,7 @@ class AffineStepMap:
         self._theta_get = operator.attrgetter(*self._theta_names)
 
     def _theta_defaults(self) -> None:
-        """The problem's defaults in θ, and the entries at bounds it declares absent (±inf)."""
+        """Return the problem's defaults in θ, and the entries at bounds it declares absent (±inf)."""
         pb, off, o = self.problem, self._theta_off, self._theta_len
         absent = np.zeros(o, bool)
         theta0 = np.zeros(o)
@@ -183,8 +183,11 @@ class AffineStepMap:
         self._dyn_l, self._dyn_u = n + dyn, n + mm + dyn
 
     def _probe_condensed(self) -> None:
-        """Condensed form: ``[q; lower; upper]`` is affine in θ too (ψ is linear in the history);
-        probe the direct formulas once per θ entry to get the map (small problems only)."""
+        """Probe the condensed form's map: ``[q; lower; upper]`` is affine in θ too.
+
+        ψ is linear in the history; probe the direct formulas once per θ entry to get the map
+        (small problems only).
+        """
         pb, lay = self.problem, self.layout
         n, mm, o = lay.n, lay.m, self._theta_len
         theta0 = np.where(self._theta_absent, self._theta0, 0.0)
@@ -216,7 +219,7 @@ class AffineStepMap:
         self.enabled = True
 
     def _full_map(self) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
-        """The whole per-step map of the problem's own model as ``F θ + c``.
+        """Return the whole per-step map of the problem's own model as ``F θ + c``.
 
         Output rows: ``[q; lower; upper]`` and, in the condensed form, ``ψ`` after them. Columns
         of absent bounds are zero; the ±inf they stand for is in ``c``.
@@ -261,7 +264,7 @@ class AffineStepMap:
         return plan
 
     def _compile(self, given: tuple[bool, ...], sizes: dict[str, int]) -> _FastPlan:
-        """The plan's matrix: the map on the provided columns, offset rows, checks, constant column."""
+        """Return the plan's matrix: the map on the provided columns, offset rows, checks, constant column."""
         pb, shapes, off = self.problem, self._theta_shapes, self._theta_off
         F, c = self._full_map()
         named = dict(zip(self._theta_names, given))
@@ -316,8 +319,11 @@ class AffineStepMap:
 
     def _check_rows(self, named: dict[str, bool], sizes: dict[str, int], pos: NDArray[np.int64],
                     theta0: NDArray[np.float64], width: int) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
-        """Checks as rows that must be ≥ 0: ``hi - lo`` on bounds both finite (when either is
-        provided) and a provided ``γ``; a default (not provided) entry is a constant."""
+        """Return the checks as rows that must be ≥ 0.
+
+        The rows are ``hi - lo`` on bounds both finite (when either is provided) and a provided
+        ``γ``; a default (not provided) entry is a constant.
+        """
         off, fin = self._theta_off, self.problem._finite  # noqa: SLF001
         rows: list[NDArray[np.int64]] = []
         ccols: list[NDArray[np.int64]] = []
@@ -352,8 +358,10 @@ class AffineStepMap:
 
     # --- per step -----------------------------------------------------------------------------
     def vectors(self, data: StepData) -> StepVectors | None:
-        """``[q; lower; upper] = F θ + c`` in one product, with the checks of θ; ``None`` when
-        the data need the general path (conversions, or an error to explain)."""
+        """Compute ``[q; lower; upper] = F θ + c`` in one product, with the checks of θ.
+
+        Return ``None`` when the data need the general path (conversions, or an error to explain).
+        """
         vals = self._theta_get(data)
         given = tuple([v is not None for v in vals])
         plan = self._plans.get(given, False)
@@ -381,7 +389,7 @@ class AffineStepMap:
         return self._unpack(plan, theta, out)
 
     def _unpack(self, plan: _FastPlan, theta: NDArray[np.float64], out: NDArray[np.float64]) -> StepVectors | None:
-        """The vectors and the offset from the product (``None`` when a check fails)."""
+        """Return the vectors and the offset from the product (``None`` when a check fails)."""
         n, mm, no = self.layout.n, self.layout.m, plan.n_out
         nl = no + plan.n_lin
         nc = nl + plan.n_ru

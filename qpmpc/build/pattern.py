@@ -161,7 +161,7 @@ def _bound_entries(e: _Entries, pb: MPCProblem, lay: Layout, masks: Mapping[str,
 
 def A_source(pb: MPCProblem, form: str, model: ARXModel | Prediction,
              phi: Callable[[ARXModel | Prediction], NDArray[np.float64]]) -> NDArray[np.float64]:
-    """The source vector ``V(model)`` whose entries :class:`APattern` gathers into ``A.data``.
+    """Return the source vector ``V(model)`` whose entries :class:`APattern` gathers into ``A.data``.
 
     ``phi`` gives ``Φ`` of a model (cached by the caller for its own model).
     """

@@ -57,7 +57,7 @@ def dynamics_rhs(step: ResolvedStep, N: int) -> NDArray[np.float64]:
 
 
 def free_response(step: ResolvedStep, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The outputs under zero inputs, ``ψ`` ``(N, ny)``, from the dynamics right-hand side."""
+    """Return the outputs under zero inputs, ``ψ`` ``(N, ny)``, from the dynamics right-hand side."""
     m = step.model
     N = rhs.shape[0]
     psi = rhs.copy()
@@ -90,7 +90,7 @@ class HistoryMap:
         self._last_model: ARXModel | None = None
 
     def worthwhile(self, model: ARXModel) -> bool:
-        """True when ``model`` has its map already or was used by the previous call too."""
+        """Return True when ``model`` has its map already or was used by the previous call too."""
         cached = self.maps.get(id(model))
         if cached is not None and cached[0] is model:
             return True
@@ -183,7 +183,7 @@ class VectorFormulas:
             self.soft_lin[fam] = t * pb.ny + soft[k]
 
     def lin(self, st: ResolvedStep) -> NDArray[np.float64]:
-        """The history-dependent part, flattened ``(N·ny,)``: dynamics rhs (sparse) or ``ψ`` (condensed)."""
+        """Return the history-dependent part, flattened ``(N·ny,)``: dynamics rhs (sparse) or ``ψ`` (condensed)."""
         if isinstance(st.model, Prediction):
             if self.form != "condensed":
                 raise ProblemError("model: a Prediction (Y = G U + ψ) needs the condensed form; "

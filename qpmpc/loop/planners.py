@@ -45,8 +45,9 @@ RTI_SOLVERS = ("rti-osqp", "rti-clarabel", "rti2-osqp", "rti2-clarabel")
 PAPER_SOLVERS = ("gdm", "slsqp")
 
 #: Tolerances of the closed-loop QPs: tight enough that QP, SQP and the baselines can be compared
-#: to 1e-6 relative on objectives of about 1e-3 (currency per step). OSQP (first order) converges slowly on these LP-like QPs
-#: (linear energy costs, small quadratic terms): moderate tolerances, then solution polishing.
+#: to 1e-6 relative on objectives of about 1e-3 (currency per step). OSQP (first order) converges
+#: slowly on these LP-like QPs (linear energy costs, small quadratic terms): moderate tolerances,
+#: then solution polishing.
 LOOP_OPTIONS = SolverOptions(eps_abs=1e-10, eps_rel=1e-9, max_iter=200)
 OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
 #: Clarabel in the closed loop: :data:`LOOP_OPTIONS` without iterative refinement of the KKT solves, which
@@ -61,8 +62,10 @@ LOOP_SQP = SQPOptions(max_iter=6, tol_decrease=1e-6)
 
 
 def loop_sqp(trust_radius: float = 0.0, max_iter: int = LOOP_SQP.max_iter) -> SQPOptions:
-    """:data:`LOOP_SQP` with an iteration cap and, when ``trust_radius > 0``, the adaptive trust
-    region of that fraction of each input range (the one place the loop's SQP settings are made).
+    """Return :data:`LOOP_SQP` with an iteration cap and, optionally, an adaptive trust region.
+
+    When ``trust_radius > 0`` the trust region is that fraction of each input range (the one place
+    the loop's SQP settings are made).
 
     >>> loop_sqp(0.05, max_iter=3).trust_relative, loop_sqp().trust_radius is None
     (True, True)
@@ -76,7 +79,7 @@ def loop_sqp(trust_radius: float = 0.0, max_iter: int = LOOP_SQP.max_iter) -> SQ
 def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = None, *,
                  options: SolverOptions | None = None, sqp: SQPOptions | None = None,
                  baseline_options: Any = None) -> Any:
-    """A planner (``problem`` + ``solve(data)``) by benchmark name.
+    """Return a planner (``problem`` + ``solve(data)``) by benchmark name.
 
     Parameters
     ----------
@@ -104,7 +107,8 @@ def make_planner(name: str, problem: MPCProblem, model: Linearizable | None = No
     lin = ARXLinearizable(problem.model) if model is None else model
     if name.startswith("qp-"):
         if model is not None:
-            raise ProblemError("model: a qp-* planner solves the problem's own linear model; pass model only for sqp-*, gdm, slsqp")
+            raise ProblemError("model: a qp-* planner solves the problem's own linear model; "
+                               "pass model only for sqp-*, gdm, slsqp")
         from qpmpc.solver import MPCSolver
 
         return MPCSolver(problem, name[3:], options=opts)

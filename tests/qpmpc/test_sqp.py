@@ -49,7 +49,8 @@ class Toy:
 
 def _problem(model: ARXModel, **kw) -> MPCProblem:  # type: ignore[no-untyped-def]
     args = dict(soft_outputs=(0,), c_u=[0.3, 0.2], R=0.05 * np.eye(2), gamma=5.0, rho=1.0, u_min=[-1.0, -1.0],
-                u_max=[1.0, 1.0], y_lo=np.r_[np.full(4, 1.0), np.full(4, 2.0)][:, None], y_hi=3.0, dense_coefficients=True)
+                u_max=[1.0, 1.0], y_lo=np.r_[np.full(4, 1.0), np.full(4, 2.0)][:, None], y_hi=3.0,
+                dense_coefficients=True)
     args.update(kw)
     return MPCProblem(model, N, **args)
 
@@ -62,7 +63,8 @@ def test_toy_linearisation_matches_finite_differences() -> None:
     u = rng.uniform(-1, 1, (N, 2))
     lin = toy.linearize(np.array([[0.3]]), np.zeros((1, 2)), np.zeros((0, 1)), u, np.asarray(DATA.d_forecast))
     y_lin = lin.simulate([[0.3]], np.zeros((1, 2)), np.zeros((0, 1)), u, DATA.d_forecast)
-    np.testing.assert_allclose(y_lin, toy.rollout(np.array([[0.3]]), None, None, u, np.asarray(DATA.d_forecast)), atol=1e-12)
+    np.testing.assert_allclose(y_lin, toy.rollout(np.array([[0.3]]), None, None, u, np.asarray(DATA.d_forecast)),
+                               atol=1e-12)
     h = 1e-6
     du = rng.uniform(-1, 1, (N, 2))
     fd = (toy.rollout(np.array([[0.3]]), None, None, u + h * du, np.asarray(DATA.d_forecast))
@@ -86,22 +88,26 @@ def test_sqp_on_a_linear_model_is_the_qp_solution() -> None:
 @pytest.mark.parametrize("backend", ["osqp", "clarabel"])
 def test_sqp_beats_or_matches_slsqp_on_a_nonlinear_model(backend: str) -> None:
     toy = Toy()
-    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     pb = _problem(m0)
     st = ResolvedStep.from_data(pb, DATA)
-    opts = SolverOptions(eps_abs=1e-8, eps_rel=1e-8, max_iter=100000, backend_options={"polishing": True} if backend == "osqp" else {})
+    opts = SolverOptions(eps_abs=1e-8, eps_rel=1e-8, max_iter=100000,
+                         backend_options={"polishing": True} if backend == "osqp" else {})
     res = SQPSolver(pb, toy, backend, options=opts, sqp=SQPOptions(max_iter=30)).solve(DATA)
     assert res.status is Status.SOLVED
     assert all(b <= a + 1e-12 for a, b in zip(res.objectives, res.objectives[1:]))  # monotone
     J = lambda x: mpc_objective(pb, st, x.reshape(N, 2), toy.rollout(st.y_past, None, None, x.reshape(N, 2), st.d))  # noqa: E731
-    ref = minimize(J, np.zeros(2 * N), method="SLSQP", bounds=[(-1, 1)] * (2 * N), options={"maxiter": 500, "ftol": 1e-12})
+    ref = minimize(J, np.zeros(2 * N), method="SLSQP", bounds=[(-1, 1)] * (2 * N),
+                   options={"maxiter": 500, "ftol": 1e-12})
     assert res.objective <= ref.fun + 1e-6 * max(1.0, abs(ref.fun))
     assert res.objective == pytest.approx(J(res.u.ravel()), rel=1e-12)
 
 
 def test_real_time_iteration_and_trust_region() -> None:
     toy = Toy()
-    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     solver = SQPSolver(_problem(m0), toy, "clarabel", sqp=SQPOptions(max_iter=1, trust_radius=0.1))
     u0 = np.zeros((N, 2))
     res = solver.solve(DATA, u_init=u0)
@@ -139,7 +145,8 @@ class ToyByPrediction(Toy):
 
 def test_prediction_matrix_linearisation_gives_the_same_sqp() -> None:
     toy = Toy()
-    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     opts = SolverOptions(eps_abs=1e-9, eps_rel=1e-9)
     a = SQPSolver(_problem(m0), toy, "clarabel", options=opts, form="condensed").solve(DATA)
     b = SQPSolver(_problem(m0), ToyByPrediction(), "clarabel", options=opts, form="condensed").solve(DATA)
@@ -161,7 +168,8 @@ def test_prediction_validation() -> None:
 
 def test_trust_region_with_unbounded_inputs() -> None:
     toy = Toy()
-    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     pb = _problem(m0, u_min=[-1.0, -np.inf], u_max=[np.inf, 1.0])
     u0 = np.zeros((N, 2))
     res = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=3, trust_radius=0.1)).solve(DATA, u_init=u0)
@@ -184,7 +192,8 @@ class ToyCondensed(ToyByPrediction):
 
 def test_form_follows_the_model_and_prediction_with_trust_region() -> None:
     toy = ToyCondensed()
-    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     opts = SolverOptions(eps_abs=1e-9, eps_rel=1e-9)
     solver = SQPSolver(_problem(m0), toy, "clarabel", options=opts)
     assert solver.form == "condensed"
@@ -197,7 +206,8 @@ def test_form_follows_the_model_and_prediction_with_trust_region() -> None:
     with pytest.raises(ProblemError, match="form: expected 'sparse' or 'condensed'"):
         SQPSolver(_problem(m0), Toy(), form="dense")
     u0 = np.zeros((N, 2))
-    tr = SQPSolver(_problem(m0, u_max=[np.inf, 1.0]), toy, "clarabel", sqp=SQPOptions(max_iter=2, trust_radius=0.05)).solve(DATA, u_init=u0)
+    tr = SQPSolver(_problem(m0, u_max=[np.inf, 1.0]), toy, "clarabel",
+                   sqp=SQPOptions(max_iter=2, trust_radius=0.05)).solve(DATA, u_init=u0)
     assert tr.status is Status.SOLVED and np.max(np.abs(tr.u - u0)) <= 0.1 + 1e-5
     assert tr.objective <= tr.objectives[0]
 
@@ -207,22 +217,26 @@ def test_linearisation_of_the_wrong_type_is_reported() -> None:
         def linearize(self, *a):  # type: ignore[no-untyped-def]
             return np.zeros(3)
 
-    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = Toy().linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     with pytest.raises(ProblemError, match="model.linearize: expected an ARXModel or a Prediction, got ndarray"):
         SQPSolver(_problem(m0), Bad()).solve(DATA)
 
 
 def test_relative_and_adaptive_trust_region() -> None:
     toy = Toy()
-    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)), np.asarray(DATA.d_forecast))
+    m0 = toy.linearize(np.array([[0.0]]), np.zeros((1, 2)), np.zeros((0, 1)), np.zeros((N, 2)),
+                   np.asarray(DATA.d_forecast))
     # input 1 has a range of 4, input 0 of 2: a relative radius of 0.05 is 0.1 and 0.2
     pb = _problem(m0, u_min=[-1.0, -2.0], u_max=[1.0, 2.0])
     u0 = np.zeros((N, 2))
-    rel = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=1, trust_radius=0.05, trust_relative=True)).solve(DATA, u_init=u0)
+    rel = SQPSolver(pb, toy, "clarabel",
+                    sqp=SQPOptions(max_iter=1, trust_radius=0.05, trust_relative=True)).solve(DATA, u_init=u0)
     step = np.max(np.abs(rel.u - u0), axis=0)
     assert step[0] <= 0.1 + 1e-5 and step[1] <= 0.2 + 1e-5 and step[1] > 0.1 + 1e-3
     # adaptive: the radius grows after full steps on the boundary, so a few iterations go further
-    fixed = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=4, trust_radius=0.05, trust_relative=True)).solve(DATA, u_init=u0)
+    fixed = SQPSolver(pb, toy, "clarabel",
+                      sqp=SQPOptions(max_iter=4, trust_radius=0.05, trust_relative=True)).solve(DATA, u_init=u0)
     adapt = SQPSolver(pb, toy, "clarabel", sqp=SQPOptions(max_iter=4, trust_radius=0.05, trust_relative=True,
                                                             trust_adapt=True)).solve(DATA, u_init=u0)
     assert adapt.objective <= fixed.objective + 1e-12

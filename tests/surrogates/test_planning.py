@@ -7,8 +7,6 @@ import doctest
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch", reason="torch not installed (extra: torch)")
-
 from qpmpc import ARXModel, Prediction, ProblemError, Status, StepData
 from qpmpc.baselines import (
     GDMOptions,
@@ -20,7 +18,11 @@ from qpmpc.baselines import (
 from qpmpc.build import prediction_matrix
 from qpmpc.problem import ResolvedStep
 from qpmpc.sqp import Linearizable, SQPOptions, SQPSolver, mpc_objective
-from surrogates import (
+
+torch = pytest.importorskip("torch", reason="torch not installed (extra: torch)")
+
+# surrogates (and the conftest helpers built on it) import torch: only after the skip above
+from surrogates import (  # noqa: E402 (needs the torch skip above)
     NotFittedError,
     Surrogate,
     SurrogateConfig,
@@ -29,7 +31,7 @@ from surrogates import (
     TrainConfig,
 )
 
-from .conftest import TINY, history
+from .conftest import TINY, history  # noqa: E402 (needs the torch skip above)
 
 KINDS = ["linear", "mlp", "lstm"]
 N = 6
@@ -400,10 +402,12 @@ def test_numpy_derivatives_of_a_linear_surrogate_and_in_float32(fitted, tiny_ds)
     np.testing.assert_allclose(fast.rollout_vjp(*args, gy), slow.rollout_vjp(*args, gy), rtol=1e-10, atol=1e-10)
     ref = ltv_arx(fast._module, *fast._args(*args)).model
     for a in "ABCe":  # linear: the numpy Jacobian (no hidden layer) is the ARX model too
-        np.testing.assert_allclose(getattr(fast._ltv_arx(*fast._args(*args, centered=True)), a), getattr(ref, a), rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(getattr(fast._ltv_arx(*fast._args(*args, centered=True)), a), getattr(ref, a),
+                                   rtol=1e-10, atol=1e-9)
     # float32 arithmetic: close to float64 and to the float32 torch path
     s = fitted["mlp"]
-    p32, t32, p64 = SurrogatePredictor(s, "float32"), SurrogatePredictor(s, "float32", derivatives="torch"), SurrogatePredictor(s)
+    p32, t32 = SurrogatePredictor(s, "float32"), SurrogatePredictor(s, "float32", derivatives="torch")
+    p64 = SurrogatePredictor(s)
     l32, lt32, l64 = p32.linearize(*args), t32.linearize(*args), p64.linearize(*args)
     for a in "ABCe":
         x = getattr(l32, a)
@@ -431,7 +435,9 @@ def test_forward_pass_reuse_is_exact_and_safe(fitted, tiny_ds) -> None:  # type:
     args = _point(tiny_ds, s.config.lags)
     yp, up, dp, u, d = (a.copy() for a in args)
     gy = np.random.default_rng(8).standard_normal((N, 2))
-    fresh = lambda: SurrogatePredictor(s)
+    def fresh() -> SurrogatePredictor:
+        return SurrogatePredictor(s)
+
     ref_lin, ref_g, ref_y = fresh().linearize(*args), fresh().rollout_vjp(*args, gy), fresh().rollout(*args)
     pred = fresh()
     y = pred.rollout(yp, up, dp, u, d)
@@ -466,7 +472,8 @@ def _lstm_surrogate(tiny_ds, lags, delta, norm, randomise, dec_layers):  # type:
 
 
 @pytest.mark.parametrize("lags, delta, norm, randomise, dec_layers", _LSTM_CASES)
-def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, delta, norm, randomise, dec_layers) -> None:  # type: ignore[no-untyped-def]
+def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(  # type: ignore[no-untyped-def]
+        tiny_ds, lags, delta, norm, randomise, dec_layers) -> None:
     from surrogates.linearize import prediction_matrix as torch_G
 
     s = _lstm_surrogate(tiny_ds, lags, delta, norm, randomise, dec_layers)
@@ -481,7 +488,8 @@ def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, 
     np.testing.assert_allclose(lin.G, ref.G, rtol=0, atol=1e-12 * scale)
     y = pred.rollout(*args)
     np.testing.assert_allclose(y, ref.y_bar, rtol=1e-12, atol=1e-10)
-    np.testing.assert_allclose((lin.G @ args[3].ravel()).reshape(N, -1) + lin.psi, y, rtol=1e-12, atol=1e-9)  # exact at Ū
+    # exact at Ū
+    np.testing.assert_allclose((lin.G @ args[3].ravel()).reshape(N, -1) + lin.psi, y, rtol=1e-12, atol=1e-9)
     # the upper block triangle (an output before an input) is exactly zero
     G4 = lin.G.reshape(N, 2, N, 2)
     assert all(np.all(G4[k, :, s_] == 0.0) for k in range(N) for s_ in range(k + 1, N))
@@ -490,8 +498,8 @@ def test_numpy_lstm_G_equals_torch_jacrev_and_finite_differences(tiny_ds, lags, 
     ca = pred._args(*args, centered=True)
     for m in range(N + 1):
         for phi_rows in (0, 3, 10**9):
-            np.testing.assert_allclose(pred._g_lstm(*ca, split=m, phi_rows=phi_rows)[1], ref.G, rtol=0, atol=1e-12 * scale,
-                                       err_msg=f"split {m}, phi_rows {phi_rows}")
+            np.testing.assert_allclose(pred._g_lstm(*ca, split=m, phi_rows=phi_rows)[1], ref.G, rtol=0,
+                                       atol=1e-12 * scale, err_msg=f"split {m}, phi_rows {phi_rows}")
     # the earlier torch path is still there
     slow = SurrogatePredictor(s, derivatives="torch").linearize(*args)
     np.testing.assert_allclose(slow.G, ref.G, rtol=0, atol=1e-12 * scale)
@@ -545,7 +553,8 @@ def test_numpy_lstm_forward_pass_reuse_and_network_check(fitted, tiny_ds) -> Non
     np.testing.assert_array_equal(lin.G, ref.G)
     np.testing.assert_array_equal(lin.psi, ref.psi)
     u[1, 0] += 0.5  # changed in place: a new pass
-    np.testing.assert_array_equal(pred.linearize(yp, up, dp, u, d).G, SurrogatePredictor(s).linearize(yp, up, dp, u, d).G)
+    np.testing.assert_array_equal(pred.linearize(yp, up, dp, u, d).G,
+                                  SurrogatePredictor(s).linearize(yp, up, dp, u, d).G)
     assert not np.array_equal(pred.rollout(*args), pred.rollout(yp, up, dp, u, d))
     bad = Surrogate(s.config).fit(tiny_ds, TrainConfig(epochs=1, batch_size=64, progress=False))
     bad.module_.net.decoder[1] = torch.nn.ReLU()
