@@ -73,10 +73,12 @@ class ARXLinearizable:
 
     model: ARXModel
 
-    def rollout(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+    def rollout(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                u: NDArray[np.float64], d: NDArray[np.float64]) -> NDArray[np.float64]:
         return self.model.simulate(y_past, u_past, d_past, u, d)
 
-    def linearize(self, y_past, u_past, d_past, u, d):  # type: ignore[no-untyped-def]
+    def linearize(self, y_past: NDArray[np.float64], u_past: NDArray[np.float64], d_past: NDArray[np.float64],
+                  u: NDArray[np.float64], d: NDArray[np.float64]) -> ARXModel:
         return self.model.as_ltv(np.asarray(u).shape[0])
 
 
@@ -223,7 +225,7 @@ def mpc_objective(problem: MPCProblem, st: ResolvedStep, u: NDArray[np.float64],
             s = np.maximum(np.maximum(st.y_lo - ys, ys - st.y_hi), 0.0)
         s = np.where(np.isfinite(s), s, 0.0)  # NaN or +inf (an unbounded side): no penalty
         J += float(np.sum(st.gamma * s) + 0.5 * np.sum(pb.rho * s**2))
-    if pb.y_min is not None:
+    if pb.y_min is not None and pb.y_max is not None:  # validation sets both or neither
         w = 1e3 * max(1.0, float(np.max(pb.gamma, initial=0.0)))
         J += w * float(np.sum(np.maximum(pb.y_min - y, 0.0) + np.maximum(y - pb.y_max, 0.0)))
     return J

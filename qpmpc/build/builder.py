@@ -111,7 +111,7 @@ class QPBuilder:
         """Return the fast path alone (``None`` where it does not apply)."""
         return self.fast.vectors(data)
 
-    def step_vectors(self, data: StepData | ResolvedStep) -> tuple[StepVectors, ARXModel]:
+    def step_vectors(self, data: StepData | ResolvedStep) -> tuple[StepVectors, ARXModel | Prediction]:
         """Per-step vectors and the model in effect; the fast path for plain arrays.
 
         Equal to :meth:`vectors` (a test checks it); invalid data raise the same errors.
@@ -123,12 +123,12 @@ class QPBuilder:
         st = self.resolve(data)
         return self.formulas.vectors(st), st.model
 
-    def A_values(self, model: ARXModel | None = None) -> NDArray[np.float64]:
+    def A_values(self, model: ARXModel | Prediction | None = None) -> NDArray[np.float64]:
         """Values of ``A`` on the fixed pattern (CSC data order) for ``model``."""
         m = self._model if model is None else model
         return A_source(self.problem, self.form, m, self._prediction_matrix)[self._A.source]
 
-    def P_values(self, model: ARXModel | None = None) -> NDArray[np.float64]:
+    def P_values(self, model: ARXModel | Prediction | None = None) -> NDArray[np.float64]:
         """Values of the upper triangle of ``P`` on the fixed pattern (CSC data order)."""
         m = self._model if model is None else model
         if m is self._model or not self.P_depends_on_model:
@@ -154,7 +154,7 @@ class QPBuilder:
         return QP(P, v.q, A, v.lower, v.upper, self._equality.copy(), v.offset)
 
     def split(
-        self, z: NDArray[np.float64], vectors: StepVectors, model: ARXModel | None = None
+        self, z: NDArray[np.float64], vectors: StepVectors, model: ARXModel | Prediction | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(u (N, nu), y (N, ny), s (N, ns))`` from a QP solution ``z``."""
         lay = self.layout

@@ -24,6 +24,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpmpc.build.vectors import StepVectors, VectorFormulas
+from qpmpc.errors import ProblemError
 from qpmpc.problem import ResolvedStep, StepData
 
 __all__ = ["AffineStepMap"]
@@ -31,6 +32,9 @@ __all__ = ["AffineStepMap"]
 _ONE = np.ones(1)
 _THETA_SOURCES = ("y_past", "u_past", "d_forecast", "y_ref")  # fields without a problem default
 _PROBE_LIMIT = 3000  # condensed form: largest θ probed entry by entry
+
+
+_NO_Q = "internal: a fast-path plan with y_ref for a problem without a tracking weight Q"
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,9 +256,8 @@ class AffineStepMap:
     # --- one plan per combination of provided fields ------------------------------------------
     def _plan(self, given: tuple[bool, ...]) -> _FastPlan | None:
         """Compile the fast path for one combination of provided step-data fields."""
-        plan = self._plans.get(given, False)
-        if plan is not False:
-            return plan  # type: ignore[return-value]
+        if given in self._plans:
+            return self._plans[given]
         plan = None
         sizes = {k: s[0] * s[1] for k, s in self._theta_shapes.items()}
         ok = all(g or k not in _THETA_SOURCES or sizes[k] == 0 for k, g in zip(self._theta_names, given))
@@ -364,9 +367,7 @@ class AffineStepMap:
         """
         vals = self._theta_get(data)
         given = tuple([v is not None for v in vals])
-        plan = self._plans.get(given, False)
-        if plan is False:
-            plan = self._plan(given)
+        plan = self._plans[given] if given in self._plans else self._plan(given)
         if plan is None:
             return None
         parts = []
@@ -385,7 +386,7 @@ class AffineStepMap:
             tf = theta[plan.finite]
         if not math.isfinite(tf.sum()):  # a finite sum means finite entries (overflow: general path)
             return None
-        out = plan.matrix @ tf  # type: ignore[operator]
+        out = plan.matrix @ tf
         return self._unpack(plan, theta, out)
 
     def _unpack(self, plan: _FastPlan, theta: NDArray[np.float64], out: NDArray[np.float64]) -> StepVectors | None:
@@ -401,15 +402,20 @@ class AffineStepMap:
         psi = None
         if plan.y_ref is not None or self.form == "condensed":
             pb = self.problem
+            Q = pb.Q
             if self.form == "sparse":
+                if Q is None:  # pragma: no cover - a y_ref plan is compiled only with Q
+                    raise ProblemError(_NO_Q)
                 ref = theta[plan.y_ref].reshape(pb.horizon, pb.ny)
-                offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
+                offset += float(np.einsum("ta,tab,tb->", ref, Q, ref))
             else:
                 lin = out[n + 2 * mm:no]
                 if plan.c_y is not None:
                     offset += float(theta[plan.c_y] @ lin)
                 if plan.y_ref is not None:
+                    if Q is None:  # pragma: no cover - a y_ref plan is compiled only with Q
+                        raise ProblemError(_NO_Q)
                     dev = (lin - theta[plan.y_ref]).reshape(pb.horizon, pb.ny)
-                    offset += float(np.einsum("ta,tab,tb->", dev, pb.Q, dev))
+                    offset += float(np.einsum("ta,tab,tb->", dev, Q, dev))
                 psi = lin.reshape(pb.horizon, pb.ny)
         return StepVectors(out[:n], out[n:n + mm], out[n + mm:n + 2 * mm], offset, psi)

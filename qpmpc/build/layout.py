@@ -67,8 +67,11 @@ def row_masks(problem: MPCProblem, form: Form) -> dict[str, NDArray[np.bool_]]:
     N, nu, ny, ns = pb.horizon, pb.nu, pb.ny, pb.ns
     return {
         "input_box": fin(pb.u_min) | fin(pb.u_max),
-        "input_rate": (fin(pb.du_min) | fin(pb.du_max)) if pb.du_min is not None else np.zeros((N, nu), bool),
-        "output_hard": (fin(pb.y_min) | fin(pb.y_max)) if pb.y_min is not None else np.zeros((N, ny), bool),
+        # validation sets both sides of a bound pair or neither
+        "input_rate": (fin(pb.du_min) | fin(pb.du_max)) if pb.du_min is not None and pb.du_max is not None
+        else np.zeros((N, nu), bool),
+        "output_hard": (fin(pb.y_min) | fin(pb.y_max)) if pb.y_min is not None and pb.y_max is not None
+        else np.zeros((N, ny), bool),
         "soft_lower": fin(pb.y_lo),
         "soft_upper": fin(pb.y_hi),
         "slack": np.ones((N, ns), bool),

@@ -35,9 +35,18 @@ class StepVectors:
     psi: NDArray[np.float64] | None = field(default=None, repr=False)  # (N, ny) free response, condensed form
 
 
+def _arx(step: ResolvedStep) -> ARXModel:
+    """Return the step's model, which must be an ARX model (a Prediction has no dynamics rows)."""
+    m = step.model
+    if isinstance(m, Prediction):
+        raise ProblemError("model: a Prediction (Y = G U + ψ) has no ARX dynamics; "
+                           "it gives the free response ψ itself (condensed form)")
+    return m
+
+
 def dynamics_rhs(step: ResolvedStep, N: int) -> NDArray[np.float64]:
     """Known part of each dynamics row: offset, history terms and disturbances, ``(N, ny)``."""
-    m = step.model
+    m = _arx(step)
     ltv = m.time_varying
     rhs = np.array(np.broadcast_to(m.e, (N, m.ny)), dtype=np.float64)
     dd = np.concatenate((step.d_past, step.d), axis=0)
@@ -58,7 +67,7 @@ def dynamics_rhs(step: ResolvedStep, N: int) -> NDArray[np.float64]:
 
 def free_response(step: ResolvedStep, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return the outputs under zero inputs, ``ψ`` ``(N, ny)``, from the dynamics right-hand side."""
-    m = step.model
+    m = _arx(step)
     N = rhs.shape[0]
     psi = rhs.copy()
     for t in range(N):
@@ -133,11 +142,12 @@ class HistoryMap:
 
     def lin(self, step: ResolvedStep) -> NDArray[np.float64]:
         """``lin`` of one step: through the map when worthwhile, else by the direct formulas."""
-        if not self.worthwhile(step.model):
+        model = _arx(step)
+        if not self.worthwhile(model):
             return direct_lin(self.form, step, self.problem.horizon)
-        op, base = self.get(step.model)
+        op, base = self.get(model)
         theta = np.concatenate((step.y_past.ravel(), step.u_past.ravel(), step.d_past.ravel(), step.d.ravel()))
-        return op @ theta + base  # type: ignore[operator, no-any-return]
+        return op @ theta + base  # type: ignore[operator]
 
 
 class VectorFormulas:
@@ -220,9 +230,12 @@ class VectorFormulas:
         Qr = None
         if pb.Q is not None:
             ref = st.y_ref
+            if ref is None:  # resolve() requires y_ref with Q
+                raise ProblemError("y_ref: expected an (N, ny) reference because the problem has a tracking weight Q, "
+                                   "got None")
             Qr = np.einsum("tab,tb->ta", pb.Q, ref)
             cy = cy - 2.0 * Qr.ravel()
-            offset += float(ref.ravel() @ Qr.ravel())  # type: ignore[union-attr]
+            offset += float(ref.ravel() @ Qr.ravel())
         q[self.s_flat] = st.gamma.ravel()
         if self.form == "sparse":
             q[self.u_flat] = cu
