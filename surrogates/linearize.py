@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -33,6 +34,9 @@ from torch.func import jacfwd, jacrev, vmap
 
 from surrogates.errors import SurrogateError
 from surrogates.models import ARXNet, PhysicalModel
+
+if TYPE_CHECKING:  # qpmpc is imported where a model is built
+    from qpmpc.arx import ARXModel
 
 __all__ = ["Linearization", "ltv_arx", "prediction_matrix", "prediction_matrix_from_ltv"]
 
@@ -56,7 +60,7 @@ class Linearization:
 
     y_bar: NDArray[np.float64]
     u_bar: NDArray[np.float64]
-    model: object | None = None
+    model: ARXModel | None = None
     G: NDArray[np.float64] | None = None
 
 
@@ -96,7 +100,7 @@ def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.
     sc_z = torch.cat([model.y_scale.repeat(p), model.u_scale.repeat(q), model.d_scale.repeat(r)])
     off_z = torch.cat([model.y_offset.repeat(p), model.u_offset.repeat(q), model.d_offset.repeat(r)])
     linears = [mod for mod in net.net.modules() if isinstance(mod, torch.nn.Linear)]
-    layers = [(lin.weight, lin.bias) for lin in linears]
+    layers: list[tuple[torch.Tensor, torch.Tensor]] = [(lin.weight, lin.bias) for lin in linears]
     W, b = layers[0]
     W = W / sc_z
     layers[0] = (W, b - W @ off_z)
@@ -104,7 +108,9 @@ def _fused_layers(model: PhysicalModel) -> tuple[list[tuple[torch.Tensor, torch.
     mask = net.delta_mask.to(W.dtype)
     b = model.y_scale * b + (1.0 - mask) * model.y_offset
     layers[-1] = (model.y_scale[:, None] * W, b)
-    model._fused_cache = (key, layers, mask)  # valid while no weight or buffer changes (version counters)
+    # valid while no weight or buffer changes (version counters); torch's stub types Module.__setattr__'s
+    # value as Tensor | Module, though a Module takes any plain attribute
+    model._fused_cache = (key, layers, mask)  # type: ignore[assignment]
     return layers, mask
 
 
@@ -195,7 +201,7 @@ def prediction_matrix_from_ltv(lin: Linearization) -> Linearization:
     m = lin.model
     if m is None:
         raise SurrogateError("lin: expected a Linearization with an LTV-ARX model (from ltv_arx)")
-    A, B = m.A, m.B  # type: ignore[attr-defined]
+    A, B = m.A, m.B
     N, p, ny, _ = A.shape
     q, nu = B.shape[1], B.shape[3]
     G = np.zeros((N, ny, N, nu))

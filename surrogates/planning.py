@@ -263,7 +263,8 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         return v if self._np_dtype is np.float64 else v.astype(self._np_dtype)
 
     def _args(self, y_past: ArrayLike, u_past: ArrayLike | None, d_past: ArrayLike | None, u: ArrayLike,
-              d: ArrayLike | None, centered: bool = False) -> tuple[NDArray[Any], ...]:
+              d: ArrayLike | None, centered: bool = False,
+              ) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any]]:
         """Return the validated ``(y_past, u_past, d_past, u, d)`` in the compute dtype.
 
         ``centered``: minus the normalisation offsets (in float64, before a cast to float32), the
@@ -384,7 +385,9 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
 
                 lin = ltv_arx(self.surrogate._module64(), at(n.y_offset, p), at(n.u_offset, q - 1),
                               at(n.d_offset, r - 1), at(n.u_offset, 1), at(n.d_offset, 1)).model
-                m = ARXModel(lin.A[0], lin.B[0], lin.C[0], lin.e[0])  # type: ignore[union-attr]
+                if lin is None:  # pragma: no cover - ltv_arx always returns its model
+                    raise SurrogateError("surrogate: the LTV-ARX linearisation returned no model")
+                m = ARXModel(lin.A[0], lin.B[0], lin.C[0], lin.e[0])
             else:
                 m = ARXModel(np.zeros((p, ny, ny)), np.zeros((q, ny, nu)), np.zeros((r, ny, nd)))
             self._skeleton = _readonly(m)

@@ -14,7 +14,7 @@ import torch
 from numpy.typing import NDArray
 
 from surrogates.errors import SurrogateError
-from surrogates.models import PhysicalModel
+from surrogates.models import ARXNet, PhysicalModel
 
 __all__ = ["ARXKernels", "BlockDiagonal", "block_diagonal"]
 
@@ -37,8 +37,8 @@ class ARXKernels:
     _W1u: NDArray[Any]
     _W1x_T: NDArray[Any]
     _b1: NDArray[Any]
-    _rest: list[tuple[NDArray[Any], NDArray[Any]]]
-    _rest_T: list[NDArray[Any]]
+    _rest: list[tuple[NDArray[Any] | BlockDiagonal, NDArray[Any]]]
+    _rest_T: list[NDArray[Any] | BlockDiagonal]
     _diag: tuple[NDArray[np.intp], NDArray[np.intp]]
     _mask: NDArray[Any]
     _off_z: NDArray[np.float64]
@@ -204,7 +204,10 @@ def _centered_layers(model: PhysicalModel) -> list[tuple[NDArray[np.float64], ND
     ``y~[t+1] = m y~[t] + f~(z~)`` with ``y~ = y - o_y``, ``z~ = z - o_z``.
     """
     net = model.net
+    if not isinstance(net, ARXNet):
+        raise SurrogateError("model: expected a linear or mlp surrogate")
     p, q, r = net.p, net.q, net.r
+
     def f64(t: torch.Tensor) -> NDArray[np.float64]:
         return t.detach().to(torch.float64).numpy().copy()
 

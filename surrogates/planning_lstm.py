@@ -19,6 +19,10 @@ from surrogates.models import LSTMNet, PhysicalModel
 __all__ = ["LSTMKernels"]
 
 
+#: ``(Y, Hs, Cs, S, Tc, A)`` of :meth:`LSTMKernels._forward_lstm` (``A`` one array per decoder layer)
+LSTMForward = tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], list[NDArray[Any]]]
+
+
 class LSTMKernels:
     """Rollout, ``G`` and VJP of an LSTM network (mixed into :class:`~surrogates.SurrogatePredictor`).
 
@@ -33,7 +37,7 @@ class LSTMKernels:
 
 
     def _forward_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
-                      d: NDArray[Any]) -> tuple[NDArray[Any], ...]:
+                      d: NDArray[Any]) -> LSTMForward:
         r"""Roll out the LSTM in numpy (centered coordinates, see :meth:`_args`), keeping what ``G`` needs.
 
         Returns ``Y (N, ny)`` (centered, ``y - o_y``), the states ``Hs, Cs (N + 1, hs)`` (``h[0], c[0]``
@@ -47,7 +51,7 @@ class LSTMKernels:
         key = (u.shape[0], b"".join((yp.tobytes(), up.tobytes(), dp.tobytes(), u.tobytes(), d.tobytes())))
         last = self._last_forward
         if last is not None and last[0] == key:
-            return last[1]  # type: ignore[return-value]
+            return last[1]
         L = self._lstm
         hs, dt = L.hs, self._np_dtype
         a = np.concatenate((yp.ravel(), up.ravel(), dp.ravel()))
@@ -87,7 +91,7 @@ class LSTMKernels:
         if L.delta.any():  # y[k+1] = y[k] + dec(h[k+1]) for the increments
             Y = np.where(L.delta, np.cumsum(np.concatenate((yp[-1:], a)), axis=0)[1:], a)
         out = (Y, Hs, Cs, S, Tc, A)
-        self._last_forward = (key, out)  # type: ignore[assignment]
+        self._last_forward = (key, out)
         return out
 
     def _g_lstm(self, yp: NDArray[Any], up: NDArray[Any], dp: NDArray[Any], u: NDArray[Any],
@@ -241,8 +245,9 @@ def _linear_tanh_chain(seq: torch.nn.Module, name: str) -> list[tuple[NDArray[np
     if not ok:
         raise SurrogateError(f"surrogate: expected a Linear/Tanh chain for the lstm {name}, "
                              f"received {[type(m).__name__ for m in mods]}")
+    linears = [m for m in mods[::2] if isinstance(m, torch.nn.Linear)]  # all of them (checked above)
     return [(m.weight.detach().to(torch.float64).numpy().copy(), m.bias.detach().to(torch.float64).numpy().copy())
-            for m in mods[::2]]
+            for m in linears]
 
 
 def _lstm_coefficients(S: NDArray[Any], Cs: NDArray[Any],
