@@ -94,7 +94,7 @@ class QPBuilder:
         return prediction_matrix(model, self.problem.horizon)
 
     @property
-    def _maps(self) -> dict[int, tuple[ARXModel, object, NDArray[np.float64]]]:
+    def _maps(self) -> dict[int, tuple[ARXModel, NDArray[np.float64] | sp.csr_matrix, NDArray[np.float64]]]:
         """The cached history map (model id → (model, K, base)); at most one model."""
         return self.formulas.history.maps
 

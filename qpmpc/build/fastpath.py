@@ -51,7 +51,7 @@ class _FastPlan:
     """
 
     fields: tuple[tuple[int, tuple[int, int]], ...]
-    matrix: object
+    matrix: NDArray[np.float64] | sp.csr_matrix
     n_out: int
     n_lin: int
     n_ru: int

@@ -95,7 +95,7 @@ class HistoryMap:
 
     def __init__(self, problem: MPCProblem, form: Form) -> None:
         self.problem, self.form = problem, form
-        self.maps: dict[int, tuple[ARXModel, object, NDArray[np.float64]]] = {}
+        self.maps: dict[int, tuple[ARXModel, NDArray[np.float64] | sp.csr_matrix, NDArray[np.float64]]] = {}
         self._last_model: ARXModel | None = None
 
     def worthwhile(self, model: ARXModel) -> bool:
@@ -107,7 +107,7 @@ class HistoryMap:
         self._last_model = model
         return last is model
 
-    def get(self, model: ARXModel) -> tuple[object, NDArray[np.float64]]:
+    def get(self, model: ARXModel) -> tuple[NDArray[np.float64] | sp.csr_matrix, NDArray[np.float64]]:
         """``(K, base)`` with ``lin = K θ + base`` (``K`` dense, or CSR when large and sparse)."""
         cached = self.maps.get(id(model))
         if cached is not None and cached[0] is model:
@@ -136,7 +136,8 @@ class HistoryMap:
             unit[k] = 0.0
         M[np.abs(M) < 1e-300] = 0.0
         # dense for small maps (scipy's per-call overhead dominates there), CSR for large sparse ones
-        op: object = sp.csr_matrix(M) if M.size > 20000 and np.count_nonzero(M) < 0.3 * M.size else M
+        sparse = M.size > 20000 and np.count_nonzero(M) < 0.3 * M.size
+        op: NDArray[np.float64] | sp.csr_matrix = sp.csr_matrix(M) if sparse else M
         self.maps = {id(model): (model, op, base)}  # keep only the current model
         return op, base
 
@@ -147,7 +148,7 @@ class HistoryMap:
             return direct_lin(self.form, step, self.problem.horizon)
         op, base = self.get(model)
         theta = np.concatenate((step.y_past.ravel(), step.u_past.ravel(), step.d_past.ravel(), step.d.ravel()))
-        return op @ theta + base  # type: ignore[operator]
+        return op @ theta + base
 
 
 class VectorFormulas:
