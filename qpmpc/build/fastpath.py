@@ -24,6 +24,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from qpmpc.build.vectors import StepVectors, VectorFormulas
+from qpmpc.errors import ProblemError
 from qpmpc.problem import ResolvedStep, StepData
 
 __all__ = ["AffineStepMap"]
@@ -31,6 +32,9 @@ __all__ = ["AffineStepMap"]
 _ONE = np.ones(1)
 _THETA_SOURCES = ("y_past", "u_past", "d_forecast", "y_ref")  # fields without a problem default
 _PROBE_LIMIT = 3000  # condensed form: largest θ probed entry by entry
+
+
+_NO_Q = "internal: a fast-path plan with y_ref for a problem without a tracking weight Q"
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +51,7 @@ class _FastPlan:
     """
 
     fields: tuple[tuple[int, tuple[int, int]], ...]
-    matrix: object
+    matrix: NDArray[np.float64] | sp.csr_matrix
     n_out: int
     n_lin: int
     n_ru: int
@@ -114,7 +118,7 @@ class AffineStepMap:
         self._theta_get = operator.attrgetter(*self._theta_names)
 
     def _theta_defaults(self) -> None:
-        """The problem's defaults in θ, and the entries at bounds it declares absent (±inf)."""
+        """Return the problem's defaults in θ, and the entries at bounds it declares absent (±inf)."""
         pb, off, o = self.problem, self._theta_off, self._theta_len
         absent = np.zeros(o, bool)
         theta0 = np.zeros(o)
@@ -183,8 +187,11 @@ class AffineStepMap:
         self._dyn_l, self._dyn_u = n + dyn, n + mm + dyn
 
     def _probe_condensed(self) -> None:
-        """Condensed form: ``[q; lower; upper]`` is affine in θ too (ψ is linear in the history);
-        probe the direct formulas once per θ entry to get the map (small problems only)."""
+        """Probe the condensed form's map: ``[q; lower; upper]`` is affine in θ too.
+
+        ψ is linear in the history; probe the direct formulas once per θ entry to get the map
+        (small problems only).
+        """
         pb, lay = self.problem, self.layout
         n, mm, o = lay.n, lay.m, self._theta_len
         theta0 = np.where(self._theta_absent, self._theta0, 0.0)
@@ -216,7 +223,7 @@ class AffineStepMap:
         self.enabled = True
 
     def _full_map(self) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
-        """The whole per-step map of the problem's own model as ``F θ + c``.
+        """Return the whole per-step map of the problem's own model as ``F θ + c``.
 
         Output rows: ``[q; lower; upper]`` and, in the condensed form, ``ψ`` after them. Columns
         of absent bounds are zero; the ±inf they stand for is in ``c``.
@@ -249,9 +256,8 @@ class AffineStepMap:
     # --- one plan per combination of provided fields ------------------------------------------
     def _plan(self, given: tuple[bool, ...]) -> _FastPlan | None:
         """Compile the fast path for one combination of provided step-data fields."""
-        plan = self._plans.get(given, False)
-        if plan is not False:
-            return plan  # type: ignore[return-value]
+        if given in self._plans:
+            return self._plans[given]
         plan = None
         sizes = {k: s[0] * s[1] for k, s in self._theta_shapes.items()}
         ok = all(g or k not in _THETA_SOURCES or sizes[k] == 0 for k, g in zip(self._theta_names, given))
@@ -261,7 +267,7 @@ class AffineStepMap:
         return plan
 
     def _compile(self, given: tuple[bool, ...], sizes: dict[str, int]) -> _FastPlan:
-        """The plan's matrix: the map on the provided columns, offset rows, checks, constant column."""
+        """Return the plan's matrix: the map on the provided columns, offset rows, checks, constant column."""
         pb, shapes, off = self.problem, self._theta_shapes, self._theta_off
         F, c = self._full_map()
         named = dict(zip(self._theta_names, given))
@@ -316,8 +322,11 @@ class AffineStepMap:
 
     def _check_rows(self, named: dict[str, bool], sizes: dict[str, int], pos: NDArray[np.int64],
                     theta0: NDArray[np.float64], width: int) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
-        """Checks as rows that must be ≥ 0: ``hi - lo`` on bounds both finite (when either is
-        provided) and a provided ``γ``; a default (not provided) entry is a constant."""
+        """Return the checks as rows that must be ≥ 0.
+
+        The rows are ``hi - lo`` on bounds both finite (when either is provided) and a provided
+        ``γ``; a default (not provided) entry is a constant.
+        """
         off, fin = self._theta_off, self.problem._finite  # noqa: SLF001
         rows: list[NDArray[np.int64]] = []
         ccols: list[NDArray[np.int64]] = []
@@ -352,13 +361,13 @@ class AffineStepMap:
 
     # --- per step -----------------------------------------------------------------------------
     def vectors(self, data: StepData) -> StepVectors | None:
-        """``[q; lower; upper] = F θ + c`` in one product, with the checks of θ; ``None`` when
-        the data need the general path (conversions, or an error to explain)."""
+        """Compute ``[q; lower; upper] = F θ + c`` in one product, with the checks of θ.
+
+        Return ``None`` when the data need the general path (conversions, or an error to explain).
+        """
         vals = self._theta_get(data)
         given = tuple([v is not None for v in vals])
-        plan = self._plans.get(given, False)
-        if plan is False:
-            plan = self._plan(given)
+        plan = self._plans[given] if given in self._plans else self._plan(given)
         if plan is None:
             return None
         parts = []
@@ -377,11 +386,11 @@ class AffineStepMap:
             tf = theta[plan.finite]
         if not math.isfinite(tf.sum()):  # a finite sum means finite entries (overflow: general path)
             return None
-        out = plan.matrix @ tf  # type: ignore[operator]
+        out = plan.matrix @ tf
         return self._unpack(plan, theta, out)
 
     def _unpack(self, plan: _FastPlan, theta: NDArray[np.float64], out: NDArray[np.float64]) -> StepVectors | None:
-        """The vectors and the offset from the product (``None`` when a check fails)."""
+        """Return the vectors and the offset from the product (``None`` when a check fails)."""
         n, mm, no = self.layout.n, self.layout.m, plan.n_out
         nl = no + plan.n_lin
         nc = nl + plan.n_ru
@@ -393,15 +402,20 @@ class AffineStepMap:
         psi = None
         if plan.y_ref is not None or self.form == "condensed":
             pb = self.problem
+            Q = pb.Q
             if self.form == "sparse":
+                if Q is None:  # pragma: no cover - a y_ref plan is compiled only with Q
+                    raise ProblemError(_NO_Q)
                 ref = theta[plan.y_ref].reshape(pb.horizon, pb.ny)
-                offset += float(np.einsum("ta,tab,tb->", ref, pb.Q, ref))
+                offset += float(np.einsum("ta,tab,tb->", ref, Q, ref))
             else:
                 lin = out[n + 2 * mm:no]
                 if plan.c_y is not None:
                     offset += float(theta[plan.c_y] @ lin)
                 if plan.y_ref is not None:
+                    if Q is None:  # pragma: no cover - a y_ref plan is compiled only with Q
+                        raise ProblemError(_NO_Q)
                     dev = (lin - theta[plan.y_ref]).reshape(pb.horizon, pb.ny)
-                    offset += float(np.einsum("ta,tab,tb->", dev, pb.Q, dev))
+                    offset += float(np.einsum("ta,tab,tb->", dev, Q, dev))
                 psi = lin.reshape(pb.horizon, pb.ny)
         return StepVectors(out[:n], out[n:n + mm], out[n + mm:n + 2 * mm], offset, psi)

@@ -35,9 +35,18 @@ class StepVectors:
     psi: NDArray[np.float64] | None = field(default=None, repr=False)  # (N, ny) free response, condensed form
 
 
+def _arx(step: ResolvedStep) -> ARXModel:
+    """Return the step's model, which must be an ARX model (a Prediction has no dynamics rows)."""
+    m = step.model
+    if isinstance(m, Prediction):
+        raise ProblemError("model: a Prediction (Y = G U + ψ) has no ARX dynamics; "
+                           "it gives the free response ψ itself (condensed form)")
+    return m
+
+
 def dynamics_rhs(step: ResolvedStep, N: int) -> NDArray[np.float64]:
     """Known part of each dynamics row: offset, history terms and disturbances, ``(N, ny)``."""
-    m = step.model
+    m = _arx(step)
     ltv = m.time_varying
     rhs = np.array(np.broadcast_to(m.e, (N, m.ny)), dtype=np.float64)
     dd = np.concatenate((step.d_past, step.d), axis=0)
@@ -57,8 +66,8 @@ def dynamics_rhs(step: ResolvedStep, N: int) -> NDArray[np.float64]:
 
 
 def free_response(step: ResolvedStep, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The outputs under zero inputs, ``ψ`` ``(N, ny)``, from the dynamics right-hand side."""
-    m = step.model
+    """Return the outputs under zero inputs, ``ψ`` ``(N, ny)``, from the dynamics right-hand side."""
+    m = _arx(step)
     N = rhs.shape[0]
     psi = rhs.copy()
     for t in range(N):
@@ -86,11 +95,11 @@ class HistoryMap:
 
     def __init__(self, problem: MPCProblem, form: Form) -> None:
         self.problem, self.form = problem, form
-        self.maps: dict[int, tuple[ARXModel, object, NDArray[np.float64]]] = {}
+        self.maps: dict[int, tuple[ARXModel, NDArray[np.float64] | sp.csr_matrix, NDArray[np.float64]]] = {}
         self._last_model: ARXModel | None = None
 
     def worthwhile(self, model: ARXModel) -> bool:
-        """True when ``model`` has its map already or was used by the previous call too."""
+        """Return True when ``model`` has its map already or was used by the previous call too."""
         cached = self.maps.get(id(model))
         if cached is not None and cached[0] is model:
             return True
@@ -98,7 +107,7 @@ class HistoryMap:
         self._last_model = model
         return last is model
 
-    def get(self, model: ARXModel) -> tuple[object, NDArray[np.float64]]:
+    def get(self, model: ARXModel) -> tuple[NDArray[np.float64] | sp.csr_matrix, NDArray[np.float64]]:
         """``(K, base)`` with ``lin = K θ + base`` (``K`` dense, or CSR when large and sparse)."""
         cached = self.maps.get(id(model))
         if cached is not None and cached[0] is model:
@@ -127,17 +136,19 @@ class HistoryMap:
             unit[k] = 0.0
         M[np.abs(M) < 1e-300] = 0.0
         # dense for small maps (scipy's per-call overhead dominates there), CSR for large sparse ones
-        op: object = sp.csr_matrix(M) if M.size > 20000 and np.count_nonzero(M) < 0.3 * M.size else M
+        sparse = M.size > 20000 and np.count_nonzero(M) < 0.3 * M.size
+        op: NDArray[np.float64] | sp.csr_matrix = sp.csr_matrix(M) if sparse else M
         self.maps = {id(model): (model, op, base)}  # keep only the current model
         return op, base
 
     def lin(self, step: ResolvedStep) -> NDArray[np.float64]:
         """``lin`` of one step: through the map when worthwhile, else by the direct formulas."""
-        if not self.worthwhile(step.model):
+        model = _arx(step)
+        if not self.worthwhile(model):
             return direct_lin(self.form, step, self.problem.horizon)
-        op, base = self.get(step.model)
+        op, base = self.get(model)
         theta = np.concatenate((step.y_past.ravel(), step.u_past.ravel(), step.d_past.ravel(), step.d.ravel()))
-        return op @ theta + base  # type: ignore[operator, no-any-return]
+        return op @ theta + base
 
 
 class VectorFormulas:
@@ -183,7 +194,7 @@ class VectorFormulas:
             self.soft_lin[fam] = t * pb.ny + soft[k]
 
     def lin(self, st: ResolvedStep) -> NDArray[np.float64]:
-        """The history-dependent part, flattened ``(N·ny,)``: dynamics rhs (sparse) or ``ψ`` (condensed)."""
+        """Return the history-dependent part, flattened ``(N·ny,)``: dynamics rhs (sparse) or ``ψ`` (condensed)."""
         if isinstance(st.model, Prediction):
             if self.form != "condensed":
                 raise ProblemError("model: a Prediction (Y = G U + ψ) needs the condensed form; "
@@ -220,9 +231,12 @@ class VectorFormulas:
         Qr = None
         if pb.Q is not None:
             ref = st.y_ref
+            if ref is None:  # resolve() requires y_ref with Q
+                raise ProblemError("y_ref: expected an (N, ny) reference because the problem has a tracking weight Q, "
+                                   "got None")
             Qr = np.einsum("tab,tb->ta", pb.Q, ref)
             cy = cy - 2.0 * Qr.ravel()
-            offset += float(ref.ravel() @ Qr.ravel())  # type: ignore[union-attr]
+            offset += float(ref.ravel() @ Qr.ravel())
         q[self.s_flat] = st.gamma.ravel()
         if self.form == "sparse":
             q[self.u_flat] = cu
