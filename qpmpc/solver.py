@@ -14,6 +14,7 @@ from qpmpc.build import Form, QPBuilder
 from qpmpc.certificate import Certifier
 from qpmpc.errors import ProblemError, QPMPCError, SolveFailed
 from qpmpc.options import SolverOptions
+from qpmpc.prediction import Prediction
 from qpmpc.problem import MPCProblem, ResolvedStep, StepData
 from qpmpc.solution import QPResult, Solution, Status
 
@@ -94,7 +95,7 @@ class MPCSolver:
         self.backend.bind(self.builder.layout)  # structure-exploiting backends read the stages
         self.warm_start = warm_start
         self.raise_on_failure = raise_on_failure
-        self._model: ARXModel = problem.model
+        self._model: ARXModel | Prediction = problem.model
         self._last: QPResult | None = None
         self._setup_time = 0.0
         self._is_setup = False
