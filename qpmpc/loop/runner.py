@@ -21,7 +21,7 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from functools import partial
 from typing import Any
 
@@ -30,81 +30,45 @@ from numpy.typing import NDArray
 
 from qpmpc.controller import MPCController, StepReport
 from qpmpc.errors import ProblemError
+from qpmpc.loop.estimate import BandShift
+from qpmpc.loop.forecast import ForecastSource, retry
 from qpmpc.loop.formulation import CaseFormulation
+from qpmpc.loop.recorder import Recorder, RunResult, measure
 
-__all__ = ["RunResult", "run_closed_loop", "run_baseline"]
+__all__ = ["LoopOptions", "RunResult", "run_closed_loop", "run_baseline"]
 
-#: Forecast and weather points recorded for the plots (when the case has them).
-_PLOT_POINTS = ("TDryBul", "HGloHor")
+# older names (tests and callers import them from here)
+_retry, _measure = retry, measure
 
 
-@dataclass(eq=False)
-class RunResult:
-    """Trajectories, per-step solver statistics and KPIs of one closed-loop run.
+@dataclass(frozen=True)
+class LoopOptions:
+    """Tuning and robustness knobs of a closed-loop run (see :func:`run_closed_loop`).
 
-    Arrays are time-major: ``time_s (T+1,)``, ``y (T+1, ny)`` measured outputs at each step's
-    start (row 0 the initial state), ``u (T, nu)`` the inputs applied during step ``t``, the
-    per-step statistics ``(T,)``, ``lower/upper (T+1, nz)`` comfort band at ``time_s``,
-    ``weather (T, 2)`` outdoor dry-bulb temperature (K) and global horizontal radiation (W/m²)
-    and ``price (T, len(price_points))`` from the forecast at each step.
+    Parameters
+    ----------
+    progress : bool
+        Show a progress bar (tqdm) on stderr.
+    retries, retry_wait_s : int, float
+        Retries (exponential backoff from ``retry_wait_s``) of a request lost to a connection error.
+    offset_gain : float
+        Gain in [0, 1] of the filtered comfort-band shift (0 = off).
+
+    Raises
+    ------
+    ProblemError
+        ``offset_gain`` is not a number in [0, 1].
     """
 
-    case: str
-    planner: str
-    scenario: dict[str, Any]
-    outputs: tuple[str, ...]
-    inputs: tuple[str, ...]
-    comfort_outputs: tuple[str, ...]
-    time_s: NDArray[np.float64]
-    y: NDArray[np.float64]
-    u: NDArray[np.float64]
-    source: list[str]
-    status: list[str]
-    objective: NDArray[np.float64]
-    iterations: NDArray[np.int64]
-    step_time_s: NDArray[np.float64]
-    linearize_time_s: NDArray[np.float64]
-    solve_time_s: NDArray[np.float64]
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
-    weather: NDArray[np.float64]
-    price: NDArray[np.float64]
-    kpis: dict[str, float | None]
-    faults: Counter[str] = field(default_factory=Counter)
-    messages: list[str] = field(default_factory=list)
-    wall_time_s: float = 0.0
-    completed: bool = True
+    progress: bool = False
+    retries: int = 3
+    retry_wait_s: float = 0.5
+    offset_gain: float = 0.0
 
-    @property
-    def steps(self) -> int:
-        return len(self.source)
-
-    @property
-    def fallbacks(self) -> int:
-        """Steps whose input did not come from the plan just solved."""
-        return sum(1 for s in self.source if s not in ("solution", "baseline"))
-
-    def summary(self) -> dict[str, Any]:
-        """KPIs, step-time median/p90 (s), fallbacks and fault counts in one flat dict."""
-        planned = self.step_time_s[np.isfinite(self.step_time_s)]
-        out: dict[str, Any] = {"case": self.case, "planner": self.planner, "steps": self.steps,
-                               "completed": self.completed}
-        out.update({k: v for k, v in self.kpis.items()})
-        out["step_time_median_s"] = float(np.median(planned)) if planned.size else math.nan
-        out["step_time_p90_s"] = float(np.percentile(planned, 90)) if planned.size else math.nan
-        obj = self.objective[np.isfinite(self.objective)]
-        out["objective_mean"] = float(obj.mean()) if obj.size else math.nan
-        out["fallbacks"] = self.fallbacks
-        out["sources"] = dict(Counter(self.source))
-        out["faults"] = dict(self.faults)
-        out["wall_time_s"] = self.wall_time_s
-        return out
-
-    def save(self, folder: Any) -> Any:
-        """Write ``run.json``, ``steps.csv`` and ``trajectories.csv`` into ``folder``."""
-        from qpmpc.loop.artifacts import save_run
-
-        return save_run(self, folder)
+    def __post_init__(self) -> None:
+        g = self.offset_gain
+        if not (isinstance(g, (int, float)) and 0.0 <= g <= 1.0):
+            raise ProblemError(f"offset_gain: expected a number in [0, 1], got {g!r}")
 
 
 class _History:
@@ -164,19 +128,6 @@ class _History:
         return y, u, d
 
 
-def _retry(call: Callable[[], Any], faults: Counter[str], key: str, retries: int, wait_s: float) -> Any:
-    """Call, retrying on connection errors (``OSError``, incl. requests' and our client's)."""
-    for attempt in range(retries + 1):
-        try:
-            return call()
-        except OSError:
-            faults[key] += 1
-            if attempt == retries:
-                raise
-            time.sleep(wait_s * 2**attempt)
-    raise AssertionError("unreachable")  # pragma: no cover
-
-
 def _start(emulator: Any, formulation: CaseFormulation, time_period: str | None, start_time_s: float | None,
            warmup_s: float, scenario_extra: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     emulator.set_step(formulation.step_s)
@@ -198,15 +149,112 @@ def _start(emulator: Any, formulation: CaseFormulation, time_period: str | None,
     return dict(state), scenario
 
 
-def _measure(state: Mapping[str, Any], names: tuple[str, ...]) -> NDArray[np.float64]:
-    out = np.empty(len(names))
-    for i, n in enumerate(names):
-        v = state.get(n)
+def _resolve_lags(formulation: CaseFormulation, controller: MPCController | None,
+                  lags: tuple[int, int, int] | None) -> tuple[int, int, int]:
+    """Check the controller against the formulation; return the lags (default: its model's)."""
+    f = formulation
+    if controller is not None:
+        pb = controller.solver.problem
+        if (pb.ny, pb.nu, pb.nd, pb.horizon) != (f.ny, f.nu, f.nd, f.horizon):
+            raise ProblemError(f"controller: expected a problem with (ny, nu, nd, N) = {(f.ny, f.nu, f.nd, f.horizon)} "
+                               f"of the formulation, got {(pb.ny, pb.nu, pb.nd, pb.horizon)}")
+        if lags is None:
+            m = pb.model
+            lags = (m.p, m.q, m.r)
+    p, q, r = lags if lags is not None else (1, 1, 1)
+    return p, q, r
+
+
+def _options(options: LoopOptions | None, **knobs: Any) -> LoopOptions:
+    """Return ``options``, or the options of the keyword ``knobs`` (not both)."""
+    if options is None:
+        return LoopOptions(**knobs)
+    if not isinstance(options, LoopOptions):
+        raise ProblemError(f"options: expected a LoopOptions, got {type(options).__name__}")
+    defaults = {fl.name: fl.default for fl in fields(LoopOptions)}
+    given = sorted(k for k, v in knobs.items() if v != defaults[k])
+    if given:
+        raise ProblemError(f"options: expected either options or the keywords {given}, got both")
+    return options
+
+
+def _initial_input(formulation: CaseFormulation, state: Mapping[str, Any]) -> NDArray[np.float64]:
+    """Return the input history's stand-in before the first step (the measured inputs, clipped)."""
+    f = formulation
+    if f.fan_coil is not None:
+        return np.zeros(f.nu)
+    return np.clip(np.nan_to_num(measure(state, f.inputs), nan=0.0), f.u_min, f.u_max)
+
+
+class _Log:
+    """The run's fault counts and messages."""
+
+    def __init__(self) -> None:
+        self.faults: Counter[str] = Counter()
+        self.messages: list[str] = []
+
+    def add(self, fault: str | None, message: str) -> None:
+        if fault is not None:
+            self.faults[fault] += 1
+        self.messages.append(message)
+
+
+def _disturbance(f: CaseFormulation, fc: Mapping[str, NDArray[np.float64]], hist: _History, log: _Log,
+                 t: int) -> tuple[NDArray[np.float64], bool]:
+    """Return ``d[0]`` of the forecast and whether the forecast is valid (else the last ``d``)."""
+    try:
+        return (f.disturbance_forecast(fc, steps=1)[0] if f.nd else np.zeros(0)), True
+    except ProblemError as exc:  # e.g. a non-finite time: this step falls back
+        log.add("invalid_forecast", f"step {t}: {exc}")
+        return (hist.d[-1].copy() if hist.d else np.full(f.nd, np.nan)), False
+
+
+def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: tuple[NDArray[np.float64], ...],
+          fc: Mapping[str, NDArray[np.float64]], valid: bool, y_now: NDArray[np.float64], log: _Log, t: int
+          ) -> tuple[StepReport, dict[str, float]]:
+    """Solve step ``t`` (or fall back) and return its report and the ``/advance`` payload.
+
+    The controller shifts its plan as the next step's warm start (and fallback).
+    """
+    data = None
+    if valid:
         try:
-            out[i] = float(v) if v is not None else math.nan
-        except (TypeError, ValueError):
-            out[i] = math.nan
-    return out
+            y_arr, u_arr, d_arr = lags
+            data = f.step_data(y_arr, u_arr, d_arr, fc, band.shift())
+        except ProblemError as exc:  # a malformed forecast: the controller falls back
+            log.add("invalid_forecast", f"step {t}: {exc}")
+    rep = controller.step(data) if data is not None else controller.fallback("invalid forecast")
+    if rep.source != "solution":
+        solver_side = data is not None and np.isfinite(y_now).all()
+        log.faults["solver_fallback" if solver_side else "data_fallback"] += 1
+        if rep.message:
+            log.messages.append(f"step {t}: {rep.source}: {rep.message}")
+    band.predicted = None if rep.y_next is None else rep.y_next / f.output_scale
+    try:
+        if rep.source == "safe":
+            return rep, f.release_payload()
+        return rep, f.advance_payload(rep.u, y_now, band.predicted)
+    except ProblemError as exc:  # e.g. no zone temperature to map the powers with
+        log.add("data_fallback", f"step {t}: {exc}")
+        rep = controller.fallback(str(exc))
+        rep = StepReport(f.u_min.copy(), "safe", rep.status, rep.objective, 0, rep.wall_time_s, str(exc))
+        return rep, f.release_payload()
+
+
+def _applied_input(f: CaseFormulation, rep: StepReport, state: Mapping[str, Any], y_now: NDArray[np.float64],
+                   u_last: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return the input for the lag history and the one recorded (NaN: the case's controller acted)."""
+    if rep.source in ("baseline", "safe"):
+        # the case's controller acted: its input is not measured; BOPTEST echoes the
+        # inactive override values, which stand in for the lag history
+        echoed = measure(state, f.case_inputs)
+        if f.fan_coil is not None and np.isfinite(echoed).all():
+            echoed = f.inputs_from_signals(echoed, y_now, measure(state, f.outputs))
+        elif f.fan_coil is not None:
+            echoed = np.full(f.nu, np.nan)
+        return np.where(np.isfinite(echoed), echoed, u_last), np.full(f.nu, np.nan)
+    u = np.asarray(rep.u, dtype=np.float64)
+    return u, u
 
 
 def run_closed_loop(
@@ -226,6 +274,7 @@ def run_closed_loop(
     retry_wait_s: float = 0.5,
     offset_gain: float = 0.0,
     estimator: Any = None,
+    options: LoopOptions | None = None,
 ) -> RunResult:
     """Run MPC in closed loop on ``emulator`` and return trajectories, statistics and KPIs.
 
@@ -256,6 +305,9 @@ def run_closed_loop(
         measured ones, filtered with this gain (``b ← b + g·(error − b)``, 0 = off, clipped to
         ±3 K), shift the comfort band the model must respect
         (:meth:`~qpmpc.loop.formulation.CaseFormulation.step_data`). Superseded by ``estimator``.
+    options : LoopOptions, optional
+        The tuning and robustness knobs (``progress``, ``retries``, ``retry_wait_s``,
+        ``offset_gain``) in one object; not combined with those keywords.
     estimator : qpmpc.estimation.OffsetEstimator, optional
         Offset-free estimation on a physical-units ARX model of the formulation's signals: each
         step it filters the residual of the last one-step prediction (from the applied input,
@@ -272,34 +324,13 @@ def run_closed_loop(
     (4, 'baseline', ['cost_tot', 'emis_tot', 'ener_tot'])
     """
     f = formulation
-    if controller is not None:
-        pb = controller.solver.problem
-        if (pb.ny, pb.nu, pb.nd, pb.horizon) != (f.ny, f.nu, f.nd, f.horizon):
-            raise ProblemError(f"controller: expected a problem with (ny, nu, nd, N) = {(f.ny, f.nu, f.nd, f.horizon)} "
-                               f"of the formulation, got {(pb.ny, pb.nu, pb.nd, pb.horizon)}")
-        if lags is None:
-            m = pb.model
-            lags = (m.p, m.q, m.r)
-    p, q, r = lags if lags is not None else (1, 1, 1)
+    p, q, r = _resolve_lags(f, controller, lags)
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1):
         raise ProblemError(f"steps: expected a positive integer, got {steps!r}")
-    if not (isinstance(offset_gain, (int, float)) and 0.0 <= offset_gain <= 1.0):
-        raise ProblemError(f"offset_gain: expected a number in [0, 1], got {offset_gain!r}")
-    if estimator is not None:
-        from qpmpc.estimation import OffsetEstimator
-
-        if not isinstance(estimator, OffsetEstimator):
-            raise ProblemError(
-                f"estimator: expected a qpmpc.estimation.OffsetEstimator, got {type(estimator).__name__}")
-        em = estimator.model
-        if (em.ny, em.nu, em.nd) != (f.ny, f.nu, f.nd) or (em.p, em.q, em.r) != (p, q, r):
-            raise ProblemError(f"estimator: expected a model with (ny, nu, nd) = {(f.ny, f.nu, f.nd)} and lags "
-                               f"{(p, q, r)}, got {(em.ny, em.nu, em.nd)} and {(em.p, em.q, em.r)}")
-        if offset_gain > 0:
-            raise ProblemError("offset_gain: expected 0 with an estimator (the estimator replaces the filtered shift)")
+    opt = _options(options, progress=progress, retries=retries, retry_wait_s=retry_wait_s, offset_gain=offset_gain)
+    band = BandShift(f, (p, q, r), opt.offset_gain, estimator)
     t_wall = time.perf_counter()
-    faults: Counter[str] = Counter()
-    messages: list[str] = []
+    log = _Log()
     state, scen = _start(emulator, f, time_period, start_time_s, warmup_s, scenario or {})
     end = getattr(emulator, "end_time", None)
     if steps is None:
@@ -308,170 +339,62 @@ def run_closed_loop(
                 raise ProblemError("steps: expected a number of steps for a run without a time_period, got None")
             end = float(state["time"]) + 14 * 86400.0
         steps = int(round((float(end) - float(state["time"])) / f.step_s))
-    y0 = _measure(state, f.outputs)
-    u0 = np.clip(np.nan_to_num(_measure(state, f.inputs), nan=0.0), f.u_min, f.u_max)
-    if f.fan_coil is not None:
-        u0 = np.zeros(f.nu)
+    rec = Recorder(f, state)
     clock = ([f.disturbances.index(n) for n in f.clock_disturbances], f.clock_disturbances)
-    hist = _History(p, q, r, np.nan_to_num(y0, nan=0.0), u0, f.nd, clock, f.step_s)
-    comfort = tuple(s for s in f.soft if s.kind == "comfort")
-    nz = len(comfort)
-    rec_t = [float(state["time"])]
-    rec_y = [y0]
-    rec_u: list[NDArray[np.float64]] = []
-    rec_lo: list[NDArray[np.float64]] = []
-    rec_hi: list[NDArray[np.float64]] = []
-    rec_w: list[NDArray[np.float64]] = []
-    rec_p: list[NDArray[np.float64]] = []
-    reports: list[StepReport] = []
-    points = list(f.forecast_points) + [n for n in _PLOT_POINTS if n not in f.forecast_points]
-    has_clock = bool(f.clock_disturbances)
-    last_fc: dict[str, NDArray[np.float64]] | None = None
-    comfort_idx = list(f.comfort_indices)
-    bias = np.zeros(len(comfort_idx))
-    predicted: NDArray[np.float64] | None = None  # last plan's y[1], physical units
-    bar = _progress(steps, name or "baseline", progress)
+    hist = _History(p, q, r, np.nan_to_num(rec.y0, nan=0.0), _initial_input(f, state), f.nd, clock, f.step_s)
+    forecasts = ForecastSource(emulator, f, log.faults, log.messages, opt.retries, opt.retry_wait_s)
+    bar = _progress(steps, name or "baseline", opt.progress)
     completed = True
     try:
         for t in range(steps):
-            y_now = _measure(state, f.outputs)
+            # 1. read the measurements
+            y_now = measure(state, f.outputs)
             if not np.isfinite(y_now).all():
-                faults["nan_measurement"] += 1
+                log.faults["nan_measurement"] += 1
             if t > 0:
                 hist.push_y(y_now)
-            if estimator is not None and t > 0:
-                estimator.update(y_now)
-            if offset_gain > 0 and predicted is not None:
-                err = predicted[comfort_idx] - y_now[comfort_idx]
-                if np.isfinite(err).all():
-                    bias = np.clip(bias + offset_gain * (err - bias), -3.0, 3.0)
-            try:
-                fc_raw = _retry(lambda: emulator.get_forecast(points, f.forecast_horizon_s, f.step_s), faults,
-                                "forecast_connection_error", retries, retry_wait_s)
-                fc = {k: np.asarray(v, dtype=np.float64) for k, v in fc_raw.items()}
-                if has_clock and "time" not in fc:
-                    fc["time"] = rec_t[-1] + f.step_s * np.arange(f.horizon + 1)
-            except OSError as exc:
-                if last_fc is None:
-                    raise
-                faults["forecast_reused"] += 1
-                messages.append(f"step {t}: forecast lost ({exc}); previous forecast shifted")
-                # values repeat the last one; the time axis moves on (the clock signals stay exact)
-                fc = {k: np.concatenate([v[1:], v[-1:] + f.step_s if k == "time" else v[-1:]])
-                      for k, v in last_fc.items()}
-            last_fc = fc
-            try:
-                d0 = f.disturbance_forecast(fc, steps=1)[0] if f.nd else np.zeros(0)
-                bad_fc = None
-            except ProblemError as exc:  # e.g. a non-finite time: this step falls back
-                faults["invalid_forecast"] += 1
-                messages.append(f"step {t}: {exc}")
-                bad_fc = exc
-                d0 = hist.d[-1].copy() if hist.d else np.full(f.nd, np.nan)
-            rec_lo.append(np.array([fc[s.lower][0] if isinstance(s.lower, str) else np.nan for s in comfort])
-                          if nz else np.zeros(0))
-            rec_hi.append(np.array([fc[s.upper][0] if isinstance(s.upper, str) else np.nan for s in comfort])
-                          if nz else np.zeros(0))
-            rec_w.append(np.array([fc[n][0] if n in fc else np.nan for n in _PLOT_POINTS]))
-            rec_p.append(np.array([fc[n][0] for n in f.price_points]))
+            # 2. update the estimate
+            band.update(t, y_now)
+            # 3. get the forecasts
+            fc = forecasts.get(t, rec.t_s)
+            d0, valid = _disturbance(f, fc, hist, log, t)
+            rec.forecast(fc)
+            # 4. solve (the controller shifts its plan as the next warm start)
             if controller is None:
                 payload: dict[str, float] = {}
-                u_applied = np.full(f.nu, np.nan)
-                rep = StepReport(u_applied, "baseline", "baseline", math.nan, 0, math.nan, "")
+                rep = StepReport(np.full(f.nu, np.nan), "baseline", "baseline", math.nan, 0, math.nan, "")
             else:
-                y_arr, u_arr, d_arr = hist.arrays(y_now, d0, r, rec_t[-1])
-                data = None
-                if bad_fc is None:
-                    try:
-                        shift = bias if offset_gain > 0 else None
-                        if estimator is not None:
-                            shift = -estimator.response(f.horizon)[:, comfort_idx]
-                        data = f.step_data(y_arr, u_arr, d_arr, fc, shift)
-                    except ProblemError as exc:  # a malformed forecast: the controller falls back
-                        faults["invalid_forecast"] += 1
-                        messages.append(f"step {t}: {exc}")
-                rep = controller.step(data) if data is not None else controller.fallback("invalid forecast")
-                if rep.source != "solution":
-                    solver_side = data is not None and np.isfinite(y_now).all()
-                    faults["solver_fallback" if solver_side else "data_fallback"] += 1
-                    if rep.message:
-                        messages.append(f"step {t}: {rep.source}: {rep.message}")
-                predicted = None if rep.y_next is None else rep.y_next / f.output_scale
-                try:
-                    if rep.source == "safe":
-                        payload = f.release_payload()
-                    else:
-                        payload = f.advance_payload(rep.u, y_now, predicted)
-                except ProblemError as exc:  # e.g. no zone temperature to map the powers with
-                    faults["data_fallback"] += 1
-                    messages.append(f"step {t}: {exc}")
-                    rep = controller.fallback(str(exc))
-                    rep = StepReport(f.u_min.copy(), "safe", rep.status, rep.objective, 0, rep.wall_time_s, str(exc))
-                    payload = f.release_payload()
-                u_applied = rep.u
+                rep, payload = _plan(controller, f, band, hist.arrays(y_now, d0, r, rec.t_s), fc, valid, y_now, log, t)
+            # 5. apply the first input and advance
             try:
-                state = _retry(partial(emulator.advance, payload), faults, "advance_connection_error", retries,
-                               retry_wait_s)
+                state = retry(partial(emulator.advance, payload), log.faults, "advance_connection_error",
+                              opt.retries, opt.retry_wait_s)
             except OSError as exc:
-                messages.append(f"step {t}: advance failed after {retries} retries ({exc}); run ended")
+                log.messages.append(f"step {t}: advance failed after {opt.retries} retries ({exc}); run ended")
                 completed = False
                 break
-            expected = rec_t[-1] + f.step_s
+            expected = rec.t_s + f.step_s
             if abs(float(state.get("time", expected)) - expected) > 1e-6 * f.step_s:
-                faults["time_skew"] += 1
-                messages.append(f"step {t}: emulator time {state.get('time')} s, expected {expected} s")
-            if rep.source in ("baseline", "safe"):
-                # the case's controller acted: its input is not measured; BOPTEST echoes the
-                # inactive override values, which stand in for the lag history
-                echoed = _measure(state, f.case_inputs)
-                if f.fan_coil is not None and np.isfinite(echoed).all():
-                    echoed = f.inputs_from_signals(echoed, y_now, _measure(state, f.outputs))
-                elif f.fan_coil is not None:
-                    echoed = np.full(f.nu, np.nan)
-                u_hist = np.where(np.isfinite(echoed), echoed, hist.u[-1])
-                u_rec = np.full(f.nu, np.nan)
-            else:
-                u_hist = u_rec = np.asarray(u_applied, dtype=np.float64)
-            if estimator is not None:
-                y_e, u_e, d_e = hist.arrays(y_now, d0, r, rec_t[-1])
-                estimator.predict(y_e, u_e, d_e, np.clip(u_hist, f.u_min, f.u_max), d0)
-            hist.push_ud(np.clip(u_hist, f.u_min, f.u_max), d0, rec_t[-1])
-            rec_u.append(u_rec)
-            rec_t.append(float(state.get("time", expected)))
-            rec_y.append(_measure(state, f.outputs))
-            reports.append(rep)
+                log.add("time_skew", f"step {t}: emulator time {state.get('time')} s, expected {expected} s")
+            u_hist, u_rec = _applied_input(f, rep, state, y_now, hist.u[-1])
+            u_hist = np.clip(u_hist, f.u_min, f.u_max)
+            if band.has_estimator:
+                band.predict(hist.arrays(y_now, d0, r, rec.t_s), u_hist, d0)
+            hist.push_ud(u_hist, d0, rec.t_s)
+            rec.step(u_rec, state, float(state.get("time", expected)), rep)
             bar(t + 1)
-            if end is not None and math.isfinite(end) and rec_t[-1] >= float(end) - 1e-6:
+            if end is not None and math.isfinite(end) and rec.t_s >= float(end) - 1e-6:
                 break
     finally:
         bar(None)
     try:
-        kpis = dict(_retry(emulator.get_kpis, faults, "kpi_connection_error", retries, retry_wait_s))
+        kpis = dict(retry(emulator.get_kpis, log.faults, "kpi_connection_error", opt.retries, opt.retry_wait_s))
     except OSError as exc:
-        messages.append(f"kpi: {exc}")
+        log.messages.append(f"kpi: {exc}")
         kpis = {}
-    # the comfort band at the final time (for plots) repeats the last forecast's next value
-    if last_fc is not None and nz:
-        rec_lo.append(np.array([last_fc[s.lower][1] if isinstance(s.lower, str) else np.nan for s in comfort]))
-        rec_hi.append(np.array([last_fc[s.upper][1] if isinstance(s.upper, str) else np.nan for s in comfort]))
-    else:
-        rec_lo.append(np.full(nz, np.nan))
-        rec_hi.append(np.full(nz, np.nan))
-    T = len(reports)
-    return RunResult(
-        case=f.case, planner=name or ("baseline" if controller is None else "mpc"), scenario=scen,
-        outputs=f.outputs, inputs=f.inputs, comfort_outputs=tuple(s.output for s in comfort),
-        time_s=np.array(rec_t), y=np.array(rec_y).reshape(T + 1, f.ny), u=np.array(rec_u).reshape(T, f.nu),
-        source=[rp.source for rp in reports], status=[rp.status for rp in reports],
-        objective=np.array([rp.objective for rp in reports], dtype=np.float64),
-        iterations=np.array([rp.iterations for rp in reports], dtype=np.int64),
-        step_time_s=np.array([rp.wall_time_s for rp in reports], dtype=np.float64),
-        linearize_time_s=np.array([rp.linearize_time_s for rp in reports], dtype=np.float64),
-        solve_time_s=np.array([rp.solve_time_s for rp in reports], dtype=np.float64),
-        lower=np.array(rec_lo[: T + 1]).reshape(T + 1, nz), upper=np.array(rec_hi[: T + 1]).reshape(T + 1, nz),
-        weather=np.array(rec_w[:T]).reshape(T, len(_PLOT_POINTS)),
-        price=np.array(rec_p[:T]).reshape(T, len(f.price_points)),
-        kpis=kpis, faults=faults, messages=messages, wall_time_s=time.perf_counter() - t_wall, completed=completed)
+    return rec.result(planner=name or ("baseline" if controller is None else "mpc"), scenario=scen,
+                      last_forecast=forecasts.last, kpis=kpis, faults=log.faults, messages=log.messages,
+                      wall_time_s=time.perf_counter() - t_wall, completed=completed)
 
 
 def run_baseline(emulator: Any, formulation: CaseFormulation, **kwargs: Any) -> RunResult:
