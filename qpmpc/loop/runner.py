@@ -13,6 +13,14 @@ Each control step at time ``τ``:
 5. the applied input and ``d[0]`` enter the histories.
 
 Every fault and fallback is counted in :attr:`RunResult.faults` and the per-step ``source``.
+
+The parts: :class:`~qpmpc.loop.forecast.ForecastSource` (step 2: the request and its bridge),
+:class:`~qpmpc.loop.estimate.BandShift` (the offset-free comfort-band shift of ``offset_gain`` or an
+``estimator``), :class:`~qpmpc.loop.recorder.Recorder` (what each step records into the
+:class:`RunResult`) and :class:`LoopOptions` (the tuning and robustness knobs). The loop body of
+:func:`run_closed_loop` reads as design §6: read the measurements, update the estimate, get the
+forecasts, solve, apply the first input and advance; the controller shifts its plan as the next
+step's warm start.
 """
 
 from __future__ import annotations
@@ -36,10 +44,6 @@ from qpmpc.loop.formulation import CaseFormulation
 from qpmpc.loop.recorder import Recorder, RunResult, measure
 
 __all__ = ["LoopOptions", "RunResult", "run_closed_loop", "run_baseline"]
-
-# older names (tests and callers import them from here)
-_retry, _measure = retry, measure
-
 
 @dataclass(frozen=True)
 class LoopOptions:
