@@ -69,7 +69,9 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
         raise ValueError(f"outputs: expected the zone temperature {fc.zone_output!r} among them, got {outs}")
     iz = outs.index(fc.zone_output)
     rng = np.random.default_rng(seed)
-    starts = np.sort(rng.uniform(10 * 86400.0, 350 * 86400.0, size=n_trajectories)).round(-2)
+    # starts on the control grid (multiples of step_s), as in a closed loop: a schedule change (the
+    # internal gains at 08:00) then falls on a step boundary, where the step's disturbance sample sees it
+    starts = np.sort(np.round(rng.uniform(10 * 86400.0, 350 * 86400.0, size=n_trajectories) / step_s) * step_s)
     points = _forecast_names(dists)
     Y, U, D, TT = [], [], [], []
     for k in range(n_trajectories):
@@ -101,7 +103,8 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
                                  fc.fan_input: fan, fc.fan_input[:-2] + "_activate": 1.0})
             y[t + 1] = [state[n] for n in outs]
             # the power delivered over the step, from the applied signals and both zone temperatures
-            qd = float(fc.step_energy_kw(state.get(fc.supply_input, t_sup), state.get(fc.fan_input, fan), tz, y[t + 1, iz]))
+            qd = float(fc.step_energy_kw(state.get(fc.supply_input, t_sup), state.get(fc.fan_input, fan), tz,
+                                         y[t + 1, iz]))
             u[t] = [max(qd, 0.0), max(-qd, 0.0)]
             times[t + 1] = state["time"]
         d, _ = _forecast_arrays(fcst, dists, [], times[:-1])
@@ -118,7 +121,7 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
 
 
 def power_dataset(cache_dir: str | os.PathLike[str], config: Any, *, progress: bool = False) -> TrajectoryDataset:
-    """The delivered-power excitation data of a closed-loop configuration, collected once and cached.
+    """Return the delivered-power excitation data of a closed-loop configuration, collected once and cached.
 
     Parameters
     ----------
@@ -135,7 +138,7 @@ def power_dataset(cache_dir: str | os.PathLike[str], config: Any, *, progress: b
         What :func:`generate_power_dataset` returns for those settings.
     """
     path = Path(cache_dir) / (f"{config.case}-power-data-{config.n_trajectories}x{config.n_steps}"
-                              f"-s{config.data_seed}.npz")
+                              f"-s{config.data_seed}-grid.npz")
     if path.exists():
         return TrajectoryDataset.load(path)
     if progress:

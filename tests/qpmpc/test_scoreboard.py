@@ -14,7 +14,8 @@ from qpmpc.loop.scoreboard import score_row, summary_line, write_results
 
 def _run(cost, tdis, fallbacks=0, steps=100):
     kpis = {"cost_tot": cost, "tdis_tot": tdis, "ener_tot": 1.0, "idis_tot": 0.0}
-    s = {"steps": steps, "fallbacks": fallbacks, "step_time_median_s": 1e-3, "step_time_p90_s": 2e-3, "wall_time_s": 1.0}
+    s = {"steps": steps, "fallbacks": fallbacks, "step_time_median_s": 1e-3, "step_time_p90_s": 2e-3,
+         "wall_time_s": 1.0}
     return SimpleNamespace(kpis=kpis, summary=lambda: s)
 
 
@@ -45,3 +46,11 @@ def test_default_configuration_runs_closed_loop_with_its_estimator():
     assert res.source == ["solution"] * 6 and not res.faults
     assert np.isfinite(res.u).all() and (res.u >= -1e-9).all()
     assert math.isfinite(built.estimator.delta[0])
+
+
+def test_power_excitation_starts_on_the_control_grid():
+    # a schedule change (internal gains at 08:00) must fall on a step boundary, as in the closed loop
+    from surrogates.control_data import generate_power_dataset
+
+    ds = generate_power_dataset(n_trajectories=3, n_steps=2, seed=5, warmup_s=900.0, step_s=900.0)
+    assert np.allclose(np.asarray(ds.time_s)[:, 0] % 900.0, 0.0)
