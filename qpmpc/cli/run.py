@@ -88,7 +88,8 @@ def register(sub: Any) -> None:
     ap.add_argument("--price", default="dynamic", choices=("constant", "dynamic", "highly_dynamic"),
                     help="BOPTEST electricity price scenario")
     ap.add_argument("--days", type=positive_float, default=None, help="days to run (default: the whole 14-day test)")
-    ap.add_argument("--horizon", type=positive_int, default=10, help="MPC horizon (control steps)")
+    ap.add_argument("--horizon", type=positive_int, default=None,
+                    help="MPC horizon (control steps; default 10, with --kind power the default configuration's)")
     ap.add_argument("--step", type=positive_float, default=900.0, help="control step (s)")
     ap.add_argument("--url", default=None, help="BOPTEST service URL (default: the embedded emulator)")
     ap.add_argument("--out", default=None, help="artefact folder (default runs/<case>-<period>-<planner>)")
@@ -173,7 +174,8 @@ def _run(args: argparse.Namespace) -> int:
     planner = args.planner or ("qp-clarabel" if surrogate.config.kind == "linear" else "sqp-clarabel")
     try:
         model = planning_model(surrogate, args.precision)
-        f = formulation_for(model, args.case, horizon=args.horizon, step_s=args.step, electricity_price=args.price)
+        f = formulation_for(model, args.case, horizon=args.horizon or 10, step_s=args.step,
+                            electricity_price=args.price)
         sqp = loop_sqp(args.trust_radius, max_iter=args.sqp_iterations)
         ctl = build_controller(planner, f, model, sqp=sqp)
     except ProblemError as exc:
@@ -209,7 +211,7 @@ def _run_power(args: argparse.Namespace, period: str | None, start_s: float | No
         ap.error("--offset-gain: the 'power' controller removes offsets with its Kalman estimator; "
                  "use --kind linear for the filtered band shift")
     planner = args.planner or DEFAULT_CONFIG.planner
-    cfg = replace(DEFAULT_CONFIG, horizon=args.horizon, step_s=args.step, planner=planner)
+    cfg = replace(DEFAULT_CONFIG, horizon=args.horizon or DEFAULT_CONFIG.horizon, step_s=args.step, planner=planner)
     progress = not args.quiet
     try:
         ds = power_dataset(args.models_dir, cfg, progress=progress)

@@ -9,20 +9,39 @@ price is held out, ``benchmarks/results/scoreboard_bestest_air.md``):
   the linear QP exact in the powers and linear in the zone temperature;
 * model: the zone temperature's ARX in the delivered power, lags ``(3, 3, 3)``, fitted in closed
   form on delivered-power excitation data (``surrogates.control_data``, about 20–40 s to collect
-  on one core, cached);
+  on one core, cached) whose trajectories start on the control grid, so that the 08:00
+  internal-gain step falls on a step boundary as it does in the closed loop (off the grid the
+  step's disturbance sample missed it and the fit smeared the gains' fast response);
 * disturbances: outdoor temperature, direct-normal and diffuse radiation, radiant and convective
   gains; not the global horizontal radiation, which is nearly their combination (collinear
   regressors with large opposite coefficients) and the only solar forecast BOPTEST perturbs
   under forecast uncertainty (with it the zone discomfort under ``medium`` uncertainty was 3-8x
   the baseline's; without it the nominal discomfort also fell on both tuning scenarios);
 * offset-free estimation: :class:`~qpmpc.estimation.OffsetEstimator` on the zone temperature
-  (``noise_ratio`` 0.3, ``|δ̂| ≤ 3 K``) replacing the filtered band shift;
-* weights: :class:`~qpmpc.loop.formulation.Weights` with a 0.05 K comfort margin, planner
-  ``qp-clarabel``, horizon 10 steps of 900 s (20 steps gave the same KPIs on both tuning
-  scenarios).
+  (``noise_ratio`` 1.0, ``|δ̂| ≤ 3 K``) replacing the filtered band shift;
+* weights: :class:`~qpmpc.loop.formulation.Weights` with a 0.06 K comfort margin, planner
+  ``qp-clarabel``, horizon 40 steps of 900 s (10 h: on ``typical_cool_day`` the QP then shifts
+  cooling ahead of the 16:00–18:00 price peak, cost ratio 0.975 -> 0.968; 10 and 20 steps give
+  identical KPIs because over 2.5–5 h tracking the band's edge is already the optimum).
 
-Tuning record (tuning scenarios only): comfort margin 0.03 / 0.05 / 0.08 K, estimator noise
-ratio 0.1 / 0.3, lags (3, 3, 3) / (4, 4, 4), horizon 10 / 20, with and without ``HGloHor``. One structural fix was found by
+Tuning record (tuning scenarios only, cost / tdis ratios peak_heat_day | typical_cool_day):
+
+* before the grid-aligned data: comfort margin 0.03 / 0.05 / 0.08 K, estimator noise ratio
+  0.1 / 0.3, lags (3, 3, 3) / (4, 4, 4), horizon 10 / 20, with and without ``HGloHor``;
+* grid-aligned data, margin 0.05, noise 0.3, horizon 10: 0.994 / 0.525 | 0.975 / 0.679;
+  margin 0.08: 1.005 / 0.358 | 0.978 / 0.579; noise 1.0: 0.991 / 0.599 | 0.975 / 0.609;
+  noise 0.1: 0.999 / 0.426 | 0.975 / 0.769; 40 trajectories: 0.996 / 0.526 | 0.975 / 0.664;
+* noise 1.0, horizon 40, margin 0.05: 0.991 / 0.599 | 0.967 / 0.612; margin 0.06 (chosen):
+  0.995 / 0.533 | 0.968 / 0.580; margin 0.08: 1.002 / 0.419 | 0.970 / 0.537; separate lower /
+  upper margins 0.08 / 0.06: 0.998 / 0.449 | 0.968 / 0.571, 0.10 / 0.06: 1.001 / 0.382 |
+  0.968 / 0.565 (an upper margin costs afternoon cooling on the heating day too);
+* an extra margin on the plan's steps after a forecast set-point change (0.1–0.4 K) changed
+  nothing (0.993 / 0.666 | 0.974 / 0.768 at 0.1 K): the morning error is the gains' response,
+  not the set-point step.
+
+The margin is the cost-discomfort trade-off: on the heating scenario every 0.01 K costs about
+0.2–0.3 % of cost, and 0.06 K is the largest that keeps a margin of 0.5 % to the baseline's cost.
+One structural fix was found by
 diagnosing a held-out row (``typical_heat_day``, highly dynamic price, 33 steps heating and
 cooling at once to "earn" from negative electricity prices): the formulation floors prices at
 0 with a fan-coil (:class:`~qpmpc.loop.formulation.CaseFormulation`); no parameter was changed
@@ -69,13 +88,14 @@ class ControlConfig:
 
     case: str = "bestest_air"
     lags: tuple[int, int, int] = (3, 3, 3)
-    weights: Weights = field(default_factory=lambda: Weights(comfort_margin_K=0.05))
-    noise_ratio: float = 0.3
+    weights: Weights = field(default_factory=lambda: Weights(comfort_margin_K=0.06))
+    noise_ratio: float = 1.0
     estimator_limit_K: float = 3.0
     planner: str = "qp-clarabel"
-    horizon: int = 10
+    horizon: int = 40
     step_s: float = 900.0
-    disturbances: tuple[str, ...] | None = ("TDryBul", "HDirNor", "HDifHor", "InternalGainsRad[1]", "InternalGainsCon[1]")
+    disturbances: tuple[str, ...] | None = ("TDryBul", "HDirNor", "HDifHor", "InternalGainsRad[1]",
+                                            "InternalGainsCon[1]")
     n_trajectories: int = 20
     n_steps: int = 400
     data_seed: int = 0
@@ -91,8 +111,9 @@ DEFAULT_CONFIG = ControlConfig()
 
 @dataclass(eq=False)
 class DefaultController:
-    """What :func:`build_default` returns: pass ``formulation``, ``controller`` and
-    ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`.
+    """What :func:`build_default` returns.
+
+    Pass ``formulation``, ``controller`` and ``estimator`` to :func:`~qpmpc.loop.runner.run_closed_loop`.
     """
 
     formulation: CaseFormulation
