@@ -21,7 +21,7 @@ Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) a
 each solver stops on. The cost is a few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR
 kernels of scipy without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
 skips the row-wise scales; one product with ``[x; y; u; l; q]`` gives every residual. Measured in
-``benchmarks/results/qp_certificate.md``.
+``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations

@@ -52,7 +52,7 @@ class MPCSolver:
         10× the requested ``eps_abs``/``eps_rel``, the gap's parts at 5×). A failing answer of a
         backend that can continue (OSQP: from its iterate at a tenth of the tolerances) is
         refined once; one that still fails is returned as ``inaccurate`` with the reason in
-        ``message``. On by default; its cost is in ``benchmarks/results/qp_certificate.md``.
+        ``message``. On by default; its cost is in ``benchmarks/RESULTS.md``.
 
     A solver that raises, or refuses a setup or an update (extreme data it cannot take),
     gives a ``Solution`` with status ``error`` and NaN arrays: never the previous step's plan.

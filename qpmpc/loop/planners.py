@@ -52,7 +52,7 @@ LOOP_OPTIONS = SolverOptions(eps_abs=1e-10, eps_rel=1e-9, max_iter=200)
 OSQP_LOOP_OPTIONS = SolverOptions(eps_abs=1e-5, eps_rel=1e-5, max_iter=100000, backend_options={"polishing": True})
 #: Clarabel in the closed loop: :data:`LOOP_OPTIONS` without iterative refinement of the KKT solves, which
 #: took a large share of Clarabel's time on the multizone QPs at the same iteration count and objective
-#: (benchmarks/results/planners_quick_clarabel_refinement.md); Clarabel's stopping test is on the
+#: (benchmarks/RESULTS_planners.md); Clarabel's stopping test is on the
 #: unregularised residuals, so a ``Solved`` status still meets the tolerances.
 CLARABEL_LOOP_OPTIONS = replace(LOOP_OPTIONS, backend_options={"iterative_refinement_enable": False})
 #: SQP in the closed loop: a few iterations from the shifted plan (the warm start is good). An

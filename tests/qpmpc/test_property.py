@@ -2,7 +2,7 @@
 forms, judged against the independent cvxpy formulation. A "solved" outside tolerance fails.
 
 The CI part runs a few seeded problems per family; the ≥1,000-problem sweep per backend and form
-is ``benchmarks/property_sweep.py`` (results in ``benchmarks/results/property_sweep.md``).
+is ``benchmarks/property_sweep.py`` (results in ``benchmarks/RESULTS.md``).
 """
 
 from __future__ import annotations
