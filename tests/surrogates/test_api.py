@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-MODULES = ["surrogates.models", "surrogates.data", "surrogates.training", "surrogates.surrogate",
+MODULES = ["surrogates.models", "surrogates.data", "surrogates.dataset", "surrogates.training", "surrogates.surrogate",
            "surrogates.persist", "surrogates.evaluate", "surrogates.linearize", "surrogates.ensemble"]
 
 
