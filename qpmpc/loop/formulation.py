@@ -493,7 +493,7 @@ def formulate(
         signals (:mod:`qpmpc.fancoil`); ``inputs`` must then be
         :data:`~qpmpc.fancoil.POWER_INPUTS` or ``None``.
     """
-    from cases.clock import CLOCK_SIGNALS, disturbance_points, is_clock_signal
+    from cases.clock import is_clock_signal
     from cases.specs import get_spec
 
     try:
@@ -508,6 +508,30 @@ def formulate(
     w = Weights() if weights is None else weights
     if not isinstance(w, Weights):
         raise ProblemError(f"weights: expected a Weights, got {type(w).__name__}")
+    ys, us, ds = _formulation_signals(spec, case, outputs, inputs, disturbances, fan_coil)
+    price_of = _price_points(spec, electricity_price)
+    soft, power_idx = _soft_bounds(spec, ys, price_of)
+    prices = tuple(price_of[ys[i]] for i in power_idx)
+    points: list[str] = [n for n in ds if not is_clock_signal(n)]
+    for s in soft:
+        for b in (s.lower, s.upper):
+            if isinstance(b, str):
+                points.append(b)
+    points += list(prices)
+    u_min, u_max = _input_bounds(spec, us, fan_coil)
+    fixed = _fixed_inputs(spec, case, us, fixed_inputs)
+    scale = np.ones(len(ys))
+    scale[list(power_idx)] = 1e-3  # W -> kW
+    return CaseFormulation(case, ys, us, ds, int(horizon), step, electricity_price, w, u_min, u_max,
+                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)), fixed, fan_coil)
+
+
+def _formulation_signals(spec: Any, case: str, outputs: Sequence[str] | None, inputs: Sequence[str] | None,
+                         disturbances: Sequence[str] | None, fan_coil: Any
+                         ) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """Return the validated ``(outputs, inputs, disturbances)`` names of :func:`formulate` (defaults: the spec's)."""
+    from cases.clock import CLOCK_SIGNALS, disturbance_points
+
     ys = tuple(spec.outputs if outputs is None else outputs)
     ds = tuple(spec.disturbances if disturbances is None else disturbances)
     if fan_coil is not None:
@@ -541,6 +565,11 @@ def formulate(
     missing = [c.measurement for c in spec.comfort if c.measurement not in ys]
     if missing:
         raise ProblemError(f"outputs: expected every zone temperature of {case} among the outputs, missing {missing}")
+    return ys, us, ds
+
+
+def _price_points(spec: Any, electricity_price: str) -> dict[str, str]:
+    """Return ``{power signal: price forecast point}`` of the case's power signals under ``electricity_price``."""
     price_of = {}
     for source, sigs in spec.power_signals.items():
         try:
@@ -549,6 +578,12 @@ def formulate(
             raise ProblemError(str(exc)) from None
         for sig in sigs:
             price_of[sig] = point
+    return price_of
+
+
+def _soft_bounds(spec: Any, ys: tuple[str, ...], price_of: Mapping[str, str]
+                 ) -> tuple[list[SoftBound], tuple[int, ...]]:
+    """Return the soft output bounds (comfort, power floors, output bounds) and the priced outputs' indices."""
     soft: list[SoftBound] = []
     for c in spec.comfort:
         soft.append(SoftBound(c.measurement, ys.index(c.measurement), "comfort", c.lower_bound, c.upper_bound))
@@ -558,13 +593,11 @@ def formulate(
     for name, (lo, hi) in spec.output_bounds.items():
         if name in ys:
             soft.append(SoftBound(name, ys.index(name), "output_bound", float(lo), float(hi)))
-    prices = tuple(price_of[ys[i]] for i in power_idx)
-    points: list[str] = [n for n in ds if not is_clock_signal(n)]
-    for s in soft:
-        for b in (s.lower, s.upper):
-            if isinstance(b, str):
-                points.append(b)
-    points += list(prices)
+    return soft, power_idx
+
+
+def _input_bounds(spec: Any, us: tuple[str, ...], fan_coil: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Return the input boxes ``(u_min, u_max)``; a fan-coil's are its powers' capacities."""
     if fan_coil is not None:  # capacity at a 17 °C / 29 °C zone; each step tightens it (step_data)
         u_min = np.zeros(2)
         u_max = np.array([fan_coil.capacity_kw(290.15)[0], fan_coil.capacity_kw(302.15)[1]])
@@ -573,6 +606,12 @@ def formulate(
         u_max = np.array([spec.inputs[n].maximum for n in us])
     if not (u_max > u_min).all():
         raise ProblemError(f"inputs: expected inputs with a range (max > min), got bounds {list(zip(u_min, u_max))}")
+    return u_min, u_max
+
+
+def _fixed_inputs(spec: Any, case: str, us: tuple[str, ...], fixed_inputs: Mapping[str, float] | None
+                  ) -> tuple[tuple[str, float], ...]:
+    """Return the validated constant inputs as sorted ``(name, value)`` pairs."""
     fixed: list[tuple[str, float]] = []
     for name, value in sorted(dict(fixed_inputs or {}).items()):
         if name not in spec.inputs:
@@ -585,7 +624,4 @@ def formulate(
             raise ProblemError(
                 f"fixed_inputs: expected {name} in [{lo}, {hi}] ({spec.inputs[name].unit}), got {value!r}")
         fixed.append((name, v))
-    scale = np.ones(len(ys))
-    scale[list(power_idx)] = 1e-3  # W -> kW
-    return CaseFormulation(case, ys, us, ds, int(horizon), step, electricity_price, w, u_min, u_max,
-                           tuple(soft), power_idx, prices, scale, tuple(dict.fromkeys(points)), tuple(fixed), fan_coil)
+    return tuple(fixed)
