@@ -53,10 +53,8 @@ OSQP = SolverOptions(eps_abs=1e-4, eps_rel=1e-4, max_iter=4000, backend_options=
 
 
 def _hpipm(pb: MPCProblem, mode: str = "speed") -> MPCSolver:
-    from qpmpc.backends.hpipm_ import HPIPMSolver
-
     opts = dataclasses.replace(IPM, backend_options={"mode": mode})
-    return HPIPMSolver(pb, options=opts)  # type: ignore[no-any-return]
+    return MPCSolver(pb, "hpipm", options=opts)
 
 
 def native_configs() -> dict[str, Callable[[MPCProblem], MPCSolver]]:

@@ -7,7 +7,7 @@ name                      backend
 ``"clarabel"``            native Clarabel (interior point), in-place data updates
 ``"piqp"``                native PIQP (proximal interior point), in-place updates
 ``"daqp"``                native DAQP (dense dual active set), best with ``form="condensed"``
-``"hpipm"``               HPIPM (stage-wise OCP), only when libhpipm loads; sparse form, via ``HPIPMSolver``
+``"hpipm"``               HPIPM (stage-wise OCP), only when libhpipm loads; sparse form
 ``"qpsolvers:<solver>"``  any installed qpsolvers solver (a new solver per call)
 ========================= ==================================================================
 

@@ -19,7 +19,7 @@ rows. Receding-horizon steps write only the vectors (``b, q, r``, bounds, slack 
 model (``A_values``) rewrites the stage matrices on the same dimensions.
 
 The backend needs the layout: ``MPCSolver(problem, "hpipm")`` hands over its builder's layout
-(:meth:`Backend.bind`; :class:`HPIPMSolver` is the same), or call :meth:`HPIPMBackend.bind` before
+(:meth:`Backend.bind`), or call :meth:`HPIPMBackend.bind` before
 ``setup``. The shared libraries are found in ``$QPMPC_HPIPM_LIB`` (a folder), else in the
 active virtual environment's ``lib`` (``scripts/build_hpipm.sh`` puts them there), else on
 the loader's path. :func:`available` tells whether they load.
@@ -61,7 +61,7 @@ from qpmpc.options import SolverOptions
 from qpmpc.qp import QP
 from qpmpc.solution import QPResult, Status
 
-__all__ = ["HPIPMBackend", "HPIPMSolver", "available", "library_dirs", "load_library"]
+__all__ = ["HPIPMBackend", "available", "library_dirs", "load_library"]
 
 _MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 #: HPIPM status code → (our status, HPIPM's name)
@@ -198,7 +198,7 @@ class _Stages:
 class HPIPMBackend(Backend):
     """HPIPM on the stage-wise form of a sparse MPC QP (see the module docstring).
 
-    Call :meth:`bind` with the builder's layout before :meth:`setup` (or use :class:`HPIPMSolver`).
+    Call :meth:`bind` with the builder's layout before :meth:`setup` (:class:`~qpmpc.solver.MPCSolver` does).
     """
 
     name = "hpipm"
@@ -232,7 +232,7 @@ class HPIPMBackend(Backend):
         lib = load_library()
         L = self._layout
         if L is None:
-            raise ProblemError("hpipm backend: no stage layout; use qpmpc.backends.hpipm_.HPIPMSolver, "
+            raise ProblemError("hpipm backend: no stage layout; use MPCSolver(problem, 'hpipm'), "
                                "or call backend.bind(solver.builder.layout) before the first solve")
         if (L.n, L.m) != (qp.n, qp.m):
             raise ProblemError(f"qp: expected {L.n} variables and {L.m} rows as in the bound layout, "
@@ -824,36 +824,3 @@ class HPIPMBackend(Backend):
         if self._r_dyn is not None:
             y[self._r_dyn_rows] = self._r_dyn @ o["pi"].buf
         return z, y
-
-
-class HPIPMSolver:
-    """An :class:`~qpmpc.solver.MPCSolver` on the HPIPM backend (sparse form, layout bound).
-
-    Parameters
-    ----------
-    problem : MPCProblem
-    options : SolverOptions, optional
-    warm_start : {"shift", "previous", "none"}
-    raise_on_failure : bool
-
-    Returns
-    -------
-    MPCSolver
-        Constructing this class returns the configured :class:`~qpmpc.solver.MPCSolver`.
-    """
-
-    def __new__(cls, problem: Any, *, options: SolverOptions | None = None, warm_start: str = "shift",
-                raise_on_failure: bool = False) -> Any:
-        from dataclasses import replace
-
-        from qpmpc.solver import MPCSolver
-
-        opts = options if options is not None else SolverOptions()
-        if warm_start == "none" and opts.warm_start:
-            opts = replace(opts, warm_start=False)
-        backend = HPIPMBackend(opts)
-        solver = MPCSolver(problem, backend, form="sparse", warm_start=warm_start,  # type: ignore[arg-type]
-                           raise_on_failure=raise_on_failure)
-        backend.bind(solver.builder.layout)
-        return solver
-

@@ -26,7 +26,7 @@ REF = SolverOptions(eps_abs=1e-10, eps_rel=1e-10)
 
 
 def _solver(pb, options=TIGHT, **kw):  # type: ignore[no-untyped-def]
-    return hpipm_.HPIPMSolver(pb, options=options, **kw)
+    return MPCSolver(pb, "hpipm", options=options, **kw)
 
 
 def _assert_agree(sol, ref, pb, data, label):  # type: ignore[no-untyped-def]
@@ -117,10 +117,10 @@ def test_unbound_backend_and_condensed_form_are_refused() -> None:
 
 
 def test_mpc_solver_by_name_binds_the_layout() -> None:
-    """``MPCSolver(problem, "hpipm")`` hands the builder's layout over (Backend.bind), as HPIPMSolver does."""
+    """``MPCSolver`` hands the builder's layout over (Backend.bind), to a backend by name or given."""
     pb, data = random_problem(3, N=6)
     by_name = MPCSolver(pb, "hpipm", options=TIGHT).solve(data)
-    wrapped = hpipm_.HPIPMSolver(pb, options=TIGHT).solve(data)
+    wrapped = MPCSolver(pb, hpipm_.HPIPMBackend(TIGHT)).solve(data)
     assert by_name.status is Status.SOLVED and wrapped.status is Status.SOLVED
     np.testing.assert_allclose(by_name.u, wrapped.u, atol=1e-9)
 
