@@ -18,10 +18,14 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
   suboptimality of ``x`` once the residuals are small.
 
 Tolerances are floored at :data:`EPS_FLOOR` (1e-9). ``K`` (:data:`FACTOR`, 10) allows for the different norms
-each solver stops on. The cost is a few matrix-vector products: dense (BLAS) for small or dense QPs, the CSR
-kernels of scipy without their Python wrappers otherwise; the common case (all residuals below ``K·eps_abs``)
-skips the row-wise scales; one product with ``[x; y; u; l; q]`` gives every residual. Measured in
-``benchmarks/RESULTS.md``.
+each solver stops on.
+
+Cost. The common case (every residual below ``K·eps_abs``, each part of the gap below ``½K·(eps_abs + eps_rel)``)
+is one CSR product ``M·[x; y; u; l; q]`` and four reductions: ``M`` is built once per sparsity pattern, stores
+only the finite sides (so the absent sides' ±inf are never read) and no explicit zeros, and takes new values
+of ``A``/``P`` (an LTV step) by one gather; a multiplier on an absent side is a row of the same product.
+Only an answer the common case does not accept runs the full row-wise tests (with ``y`` projected onto its
+cone). Measured in ``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ _DENSE_ENTRIES = 40_000
 _DENSE_FILL = 0.25
 _BIG = 1e300
 _max, _min = np.maximum.reduce, np.minimum.reduce
+_max_at = np.maximum.reduceat
 
 
 class Certificate(NamedTuple):
@@ -83,7 +88,7 @@ except ImportError:  # pragma: no cover - scipy moved it
 class _MatVec:
     """``M @ v`` for a fixed matrix: dense BLAS or the raw CSR kernel."""
 
-    __slots__ = ("dense", "csr", "shape")
+    __slots__ = ("csr", "dense", "shape")
 
     dense: NDArray[np.float64] | None
     csr: tuple[int, int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]] | None
@@ -107,9 +112,36 @@ class _MatVec:
         if self.csr is None:  # not reached: __init__ sets one of ``dense`` and ``csr``
             raise RuntimeError("_MatVec holds neither a dense nor a CSR matrix")
         rows, cols, ip, ix, data = self.csr
+        if _csr_matvec is None:  # pragma: no cover - scipy moved its kernel
+            return sp.csr_matrix((data, ix, ip), shape=(rows, cols)) @ v
         out = np.zeros(rows)
         _csr_matvec(rows, cols, ip, ix, data, v, out)
         return out
+
+
+_CSR = tuple[int, int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]]
+#: the common case's matrix (CSR: rows, cols, indptr, indices, data), its row counts k and kd, n, the cuts
+_Fast = tuple[int, int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], int, int, int, NDArray[np.intp]]
+
+
+def _csr_pattern(rows: NDArray[np.int64], cols: NDArray[np.int64], shape: tuple[int, int]) -> _CSR:
+    """Return a CSR matrix with non-zeros at ``(rows, cols)`` (sorted by row, then column), values zero.
+
+    Only stored entries multiply a vector in the CSR product, so the vector may hold ±inf where no
+    entry reads it (a dense product would make them ``0·inf = nan``).
+    """
+    nr, nc = shape
+    indptr = np.concatenate(([0], np.cumsum(np.bincount(rows, minlength=nr)))).astype(np.int32)
+    return nr, nc, indptr, cols.astype(np.int32), np.zeros(rows.size)
+
+
+def _same_pattern(M: sp.spmatrix, old: object) -> bool:
+    """``M`` has the sparsity pattern of ``old`` (the same index arrays, or equal ones)."""
+    if not isinstance(old, sp.spmatrix | sp.sparray) or M.shape != old.shape or M.nnz != old.nnz:
+        return False
+    if M.indices is old.indices and M.indptr is old.indptr:
+        return True
+    return bool(np.array_equal(M.indptr, old.indptr) and np.array_equal(M.indices, old.indices))
 
 
 class Certifier:
@@ -137,6 +169,12 @@ class Certifier:
         self.factor = float(factor)
         self._A_key: object = None
         self._P_key: object = None
+        self._fast: _Fast | None = None
+        # the common case's thresholds: bounds and dual residual at K·eps_abs, each part of the gap at
+        # ½K·(eps_abs + eps_rel) (its tolerance with the objective's scale at its floor, 1)
+        self._tol_fast = (self.factor * self.eps_abs, 0.5 * self.factor * (self.eps_abs + self.eps_rel))
+        self._fast_A: object = None
+        self._fast_P: object = None
 
     def _matrices(self, qp: QP) -> None:
         if qp.A is self._A_key and qp.P is self._P_key:
@@ -174,7 +212,9 @@ class Certifier:
         Parameters
         ----------
         qp : QP
-            The QP as solved (after updates).
+            The QP as solved (after updates). The Certifier assumes one sparsity pattern and one
+            pattern of finite sides for all the QPs it checks (the builder guarantees both); new
+            values of ``A``/``P`` on the same pattern are taken up without rebuilding anything.
         x, y : ndarray
             Primal ``(n,)`` and dual ``(m,)`` vectors in OSQP's sign convention.
 
@@ -182,6 +222,124 @@ class Certifier:
         -------
         Certificate
         """
+        fast = self._fast
+        if fast is None or qp.A is not self._fast_A or qp.P is not self._fast_P:
+            fast = self._fast_setup(qp)
+        rows, cols, ip, ix, data, k, kd, n, cuts = fast
+        # t = [Ax - u (finite u); l - Ax (finite l); -r; r; cone violations of y; y (finite u); -y (finite l)]
+        # (r = Px + Aᵀy + q); the CSR product never reads an absent side's ±inf (no stored entry there)
+        w = np.concatenate((x, y, qp.upper, qp.lower, qp.q))
+        t = np.zeros(rows)
+        if _csr_matvec is not None:
+            _csr_matvec(rows, cols, ip, ix, data, w, t)
+        else:  # pragma: no cover - scipy moved its kernel
+            t = sp.csr_matrix((data, ix, ip), shape=(rows, cols)) @ w
+        if k:
+            r_prim, r_dual = _max_at(t[:kd], cuts)
+        else:  # no finite side at all
+            r_prim, r_dual = 0.0, _max(t[:kd])
+        Y = np.maximum(t[kd:], 0.0)  # y₊ on the finite upper sides, -y₋ on the finite lower sides
+        e = t[:k]
+        comp = -float(Y @ e)  # y₊ᵀ(u - Ax) + y₋ᵀ(l - Ax)
+        xr = float(x @ t[k + n:k + 2 * n])
+        tp, tg = self._tol_fast
+        if r_prim <= tp and r_dual <= tp and -tg <= xr <= tg and -tg <= comp <= tg:
+            # what the violations cost, Σ|y_i|·viol_i ≤ r_prim·ΣY: the exact sum only where the bound fails
+            if r_prim <= 0.0 or r_prim * float(Y.sum()) <= tg or float(Y @ np.maximum(e, 0.0)) <= tg:
+                return Certificate(True, max(float(r_prim), 0.0), max(float(r_dual), 0.0), xr + comp, "")
+        return self._full_check(qp, x, y)
+
+    def _fast_setup(self, qp: QP) -> _Fast:
+        """One matrix for every residual of the common case; its values follow ``A``/``P`` on their patterns.
+
+        ``t = M w`` with ``w = [x; y; u; l; q]``; no entry of ``M`` multiplies an absent side's ±inf.
+        """
+        A, P = qp.A, qp.P
+        n, m = qp.n, qp.m
+        same = (self._fast is not None and self._fast_shape == (n, m, A.nnz, P.nnz)
+                and _same_pattern(A, self._fast_A) and _same_pattern(P, self._fast_P))
+        if same:  # an entry left out as an explicit zero that is now a value: build again
+            za, zp = self._fast_zeros
+            same = not (A.data[za].any() or P.data[zp].any())
+        if not same:
+            self._fast_build(qp)
+        src = self._fast_src
+        vals = np.concatenate((A.data, P.data, (1.0,)))[src[0]] * src[1]
+        nr, nc, ip, ix, data = self._fast_csr
+        data[:] = vals
+        self._fast_A, self._fast_P = A, P
+        fast = (nr, nc, ip, ix, data, self._fast_k, self._fast_kd, n, np.array([0, self._fast_k], dtype=np.intp))
+        self._fast = fast
+        return fast
+
+    def _fast_build(self, qp: QP) -> None:
+        A, P = qp.A, qp.P
+        n, m = qp.n, qp.m
+        fu, fl = np.flatnonzero(np.isfinite(qp.upper)), np.flatnonzero(np.isfinite(qp.lower))
+        nu_, nl_ = fu.size, fl.size
+        # columns of M: x (n), y (m), u (m), l (m), q (n); rows of M: see check()
+        cy, cu, cl, cq = n, n + m, n + 2 * m, n + 3 * m
+        ncol = cq + n
+        one = A.nnz + P.nnz  # index of the constant 1 in [A.data; P.data; 1]
+        # explicit zeros are left out (the builder reserves whole blocks of P, mostly zeros); a later value
+        # in one of them rebuilds M (_fast_setup)
+        nz_a, nz_p = A.data != 0.0, P.data != 0.0
+        self._fast_zeros = (np.flatnonzero(~nz_a), np.flatnonzero(~nz_p))
+        a_col = np.repeat(np.arange(n), np.diff(A.indptr))[nz_a]
+        a_row, a_k = A.indices[nz_a], np.flatnonzero(nz_a)
+        p_col = np.repeat(np.arange(n), np.diff(P.indptr))[nz_p]
+        p_row, p_k = P.indices[nz_p], A.nnz + np.flatnonzero(nz_p)
+        off = p_row != p_col
+        # the symmetric P: the upper triangle and its mirror (below the diagonal)
+        ps_row, ps_col, ps_k = np.concatenate((p_row, p_col[off])), np.concatenate((p_col, p_row[off])), \
+            np.concatenate((p_k, p_k[off]))
+        inv_u, inv_l = np.full(m, -1), np.full(m, -1)
+        inv_u[fu], inv_l[fl] = np.arange(nu_), np.arange(nl_)
+        rows: list[NDArray[np.int64]] = []
+        cols: list[NDArray[np.int64]] = []
+        srcs: list[NDArray[np.int64]] = []
+        signs: list[NDArray[np.float64]] = []
+
+        def add(r: NDArray[np.int64], c: NDArray[np.int64], k: NDArray[np.int64], sgn: float) -> None:
+            """Entries ``M[r, c] = sgn·[A.data; P.data; 1][k]``."""
+            rows.append(np.asarray(r, dtype=np.int64))
+            cols.append(np.asarray(c, dtype=np.int64))
+            srcs.append(np.asarray(k, dtype=np.int64))
+            signs.append(np.full(np.shape(k), sgn))
+
+        # block 1: Ax - u on finite-upper rows (rows 0..nu_-1), l - Ax on finite-lower rows (nu_..nu_+nl_-1)
+        sel = inv_u[a_row] >= 0
+        add(inv_u[a_row[sel]], a_col[sel], a_k[sel], 1.0)
+        add(np.arange(nu_), cu + fu, np.full(nu_, one), -1.0)
+        sel = inv_l[a_row] >= 0
+        add(nu_ + inv_l[a_row[sel]], a_col[sel], a_k[sel], -1.0)
+        add(nu_ + np.arange(nl_), cl + fl, np.full(nl_, one), 1.0)
+        k = nu_ + nl_
+        # block 2: -r then r, r = Px + Aᵀy + q
+        for base, sgn in ((k, -1.0), (k + n, 1.0)):
+            add(base + ps_row, ps_col, ps_k, sgn)
+            add(base + a_col, cy + a_row, a_k, sgn)
+            add(base + np.arange(n), cq + np.arange(n), np.full(n, one), sgn)
+        # block 3: a multiplier on an absent side (y > 0 without u, y < 0 without l) is a dual violation
+        no_u, no_l = np.flatnonzero(~np.isfinite(qp.upper)), np.flatnonzero(~np.isfinite(qp.lower))
+        base = k + 2 * n
+        add(base + np.arange(no_u.size), cy + no_u, np.full(no_u.size, one), 1.0)
+        add(base + no_u.size + np.arange(no_l.size), cy + no_l, np.full(no_l.size, one), -1.0)
+        kd = base + no_u.size + no_l.size
+        # block 4: y on finite-upper rows, -y on finite-lower rows (aligned with block 1)
+        add(kd + np.arange(nu_), cy + fu, np.full(nu_, one), 1.0)
+        add(kd + nu_ + np.arange(nl_), cy + fl, np.full(nl_, one), -1.0)
+        nrow = kd + k
+        r, c = np.concatenate(rows).astype(np.int64), np.concatenate(cols).astype(np.int64)
+        order = np.lexsort((c, r))
+        self._fast_src = (np.concatenate(srcs)[order].astype(np.intp), np.concatenate(signs)[order])
+        self._fast_csr = _csr_pattern(r[order], c[order], (nrow, ncol))
+        self._fast_k, self._fast_kd = k, kd
+        self._fast_shape = (n, m, A.nnz, P.nnz)
+        self._pattern(qp)
+
+    def _full_check(self, qp: QP, x: NDArray[np.float64], y: NDArray[np.float64]) -> Certificate:
+        """Every test, with ``y`` projected onto its cone (answers the common case did not accept)."""
         self._matrices(qp)
         fin = self.__dict__.get("_fin")
         if fin is None or fin[0].shape != qp.lower.shape:

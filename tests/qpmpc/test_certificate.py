@@ -148,3 +148,36 @@ def test_solution_of_keeps_its_positional_order() -> None:
     assert b.duality_gap == 0.5
     with pytest.raises(TypeError, match="expected 14 to 16 values"):
         Solution.of(*values[:10])
+
+
+def test_common_case_agrees_with_the_full_tests_and_follows_new_values() -> None:
+    """The one-product common case accepts only what the full row-wise tests accept; new values of
+    ``A``/``P`` on the same pattern (an LTV step), an explicit zero that gets a value included, are taken up."""
+    from qpmpc.build import QPBuilder
+
+    pb, data = random_problem(8, rate=True, hard_y=True)
+    qp = QPBuilder(pb).build(data)
+    ref = MPCSolver(pb, "clarabel", options=SolverOptions(eps_abs=1e-10, eps_rel=1e-10), certify=False).solve(data)
+    assert ref.status is Status.SOLVED
+    c = Certifier(1e-7, 1e-7)
+    rng = np.random.default_rng(0)
+    for scale in (0.0, 1e-9, 1e-7, 1e-6, 1e-4):
+        x = ref.z + scale * rng.standard_normal(ref.z.shape)
+        y = ref.dual + scale * rng.standard_normal(ref.dual.shape)
+        fast = c.check(qp, x, y)
+        full = c._full_check(qp, x, y)  # noqa: SLF001
+        assert fast.ok == full.ok, (scale, fast, full)
+        if fast.ok:
+            assert fast.primal_residual == pytest.approx(full.primal_residual, abs=1e-12)
+    assert c.check(qp, ref.z, ref.dual).ok
+    # new values on the same pattern: the same answer is now wrong, and the certificate sees it
+    A2 = sp.csc_matrix((qp.A.data * 1.01, qp.A.indices, qp.A.indptr), shape=qp.A.shape)
+    assert not c.check(qp.with_vectors(A_values=A2.data), ref.z, ref.dual).ok
+    assert c.check(qp, ref.z, ref.dual).ok  # and back
+    # an explicit zero of P (left out of the product) that later gets a value
+    Pd = qp.P.data.copy()
+    Pd[:] = 0.0
+    Pz = sp.csc_matrix((Pd, qp.P.indices, qp.P.indptr), shape=qp.P.shape)
+    c2 = Certifier(1e-7, 1e-7)
+    assert not c2.check(QP.unchecked(Pz, qp.q, qp.A, qp.lower, qp.upper, qp.equality, qp.offset), ref.z, ref.dual).ok
+    assert c2.check(qp, ref.z, ref.dual).ok
