@@ -250,7 +250,8 @@ class StepData:
     d_forecast : array_like
         ``(N, nd)`` disturbance forecast ``d[0..N-1]``.
     d_past : array_like, optional
-        ``(r-1, nd)`` past disturbances, chronological; the last row is ``d[-1]``.
+        ``(r-1, nd)`` past disturbances, chronological; the last row is ``d[-1]``. Required when the
+        model has disturbance lags (``r > 1`` and ``nd > 0``): a missing history is an error, never zeros.
     c_u, c_y, y_lo, y_hi, u_min, u_max, y_ref, gamma : array_like, optional
         Per-step overrides of the problem's defaults (same shapes; ``y_ref`` is ``(N, ny)``).
     model : ARXModel or Prediction, optional
@@ -338,8 +339,10 @@ class ResolvedStep:
 
         y_past = fixed("y_past", data.y_past, (m.p, m.ny))
         u_past = fixed("u_past", data.u_past, (max(m.q - 1, 1), m.nu))
-        d_past_in = np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past
-        d_past = fixed("d_past", d_past_in, (m.r - 1, m.nd))
+        if data.d_past is None and (m.r - 1) * m.nd:
+            raise ProblemError(f"d_past: expected the past disturbances, shape ({m.r - 1}, {m.nd}) (the model has "
+                               f"{m.r} disturbance lags), got None; pass zeros explicitly for a zero history")
+        d_past = fixed("d_past", np.zeros((m.r - 1, m.nd)) if data.d_past is None else data.d_past, (m.r - 1, m.nd))
         d = fixed("d_forecast", data.d_forecast, (N, m.nd))
         bounds = {}
         for lo, hi, width in (("u_min", "u_max", m.nu), ("y_lo", "y_hi", pb.ns)):

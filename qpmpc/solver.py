@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from qpmpc.arx import ARXModel
 from qpmpc.backends import Backend, make_backend
+from qpmpc.backends._base_scaled import ScaledBackend, scaled_seam
 from qpmpc.build import Form, QPBuilder
 from qpmpc.certificate import Certifier
 from qpmpc.errors import ProblemError, QPMPCError, SolveFailed
@@ -53,6 +54,11 @@ class MPCSolver:
         backend that can continue (OSQP: from its iterate at a tenth of the tolerances) is
         refined once; one that still fails is returned as ``inaccurate`` with the reason in
         ``message``. On by default; its cost is in ``benchmarks/RESULTS.md``.
+    scale : bool, optional
+        Hand the backend the row- and column-scaled QP (:mod:`qpmpc.build.scaling`, Ruiz
+        equilibration fixed at setup); answers, duals and the certificate stay in the user's units.
+        Default: on for ``"osqp"`` (its convergence depends on the units, measured in
+        ``benchmarks/RESULTS.md``), off for the other backends and for a backend instance.
 
     A solver that raises, or refuses a setup or an update (extreme data it cannot take),
     gives a ``Solution`` with status ``error`` and NaN arrays: never the previous step's plan.
@@ -78,6 +84,7 @@ class MPCSolver:
         warm_start: WarmStart = "shift",
         raise_on_failure: bool = False,
         certify: bool = True,
+        scale: bool | None = None,
     ) -> None:
         if warm_start not in ("shift", "previous", "none"):
             raise ProblemError(f"warm_start: expected 'shift', 'previous' or 'none', got {warm_start!r}")
@@ -92,6 +99,7 @@ class MPCSolver:
 
                 opts = replace(opts, warm_start=False)
             self.backend = make_backend(backend, opts)
+        self.backend = scaled_seam(self.backend, backend if isinstance(backend, str) else None, scale)
         self.backend.bind(self.builder.layout)  # structure-exploiting backends read the stages
         self.warm_start = warm_start
         self.raise_on_failure = raise_on_failure
@@ -118,7 +126,7 @@ class MPCSolver:
 
     @property
     def backend_name(self) -> str:
-        b = self.backend
+        b = self.backend.inner if isinstance(self.backend, ScaledBackend) else self.backend
         return f"qpsolvers:{b.solver}" if b.name == "qpsolvers" else b.name  # type: ignore[attr-defined]
 
     def solve(self, data: StepData, u_init: object = None) -> Solution:

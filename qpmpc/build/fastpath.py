@@ -30,7 +30,8 @@ from qpmpc.problem import ResolvedStep, StepData
 __all__ = ["AffineStepMap"]
 
 _ONE = np.ones(1)
-_THETA_SOURCES = ("y_past", "u_past", "d_forecast", "y_ref")  # fields without a problem default
+# fields without a problem default (a missing one with entries: the general path names it)
+_THETA_SOURCES = ("y_past", "u_past", "d_past", "d_forecast", "y_ref")
 _PROBE_LIMIT = 3000  # condensed form: largest θ probed entry by entry
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -219,6 +221,12 @@ def test_fast_path_for_every_combination_of_provided_fields(kw, drop, form) -> N
     rng = np.random.default_rng(3)
     for _ in range(2):
         d = _all_fields_step(pb, rng, **drop)
+        if drop.get("d_past") and (pb.model.r - 1) * pb.model.nd:
+            # a missing disturbance history is refused by name on both paths (issue 22), never zeros
+            assert b._fast_vectors(d) is None  # noqa: SLF001
+            with pytest.raises(ProblemError, match=r"d_past: expected the past disturbances"):
+                b.step_vectors(d)
+            d = dataclasses.replace(d, d_past=np.zeros((pb.model.r - 1, pb.model.nd)))
         fast = b._fast_vectors(d)  # noqa: SLF001
         assert fast is not None
         slow = b.vectors(ResolvedStep.from_data(pb, d))
