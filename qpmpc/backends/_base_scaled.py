@@ -126,7 +126,7 @@ class ScaledBackend(Backend):
         return self.scaling
 
     def _out(self, r: QPResult) -> QPResult:
-        """The answer in the user's units (NaN results stay NaN; the objective is unscaled already)."""
+        """Return the answer in the user's units (NaN results stay NaN; the objective is unscaled already)."""
         if not r.status.has_solution:
             return r
         s = self._scale()

@@ -137,7 +137,7 @@ class SeamScaling:
         return self.D * b
 
     def qp(self, qp: QP) -> QP:
-        """The backend's QP for ``qp`` (same patterns, equality rows, finite sides and offset)."""
+        """Return the backend's QP for ``qp`` (same patterns, equality rows, finite sides and offset)."""
         P = sp.csc_matrix((self.P_values(qp.P.data), qp.P.indices, qp.P.indptr), shape=qp.P.shape)
         A = sp.csc_matrix((self.A_values(qp.A.data), qp.A.indices, qp.A.indptr), shape=qp.A.shape)
         return QP.unchecked(P, self.q(qp.q), A, self.bound(qp.lower), self.bound(qp.upper), qp.equality, qp.offset)
