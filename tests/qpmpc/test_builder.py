@@ -267,3 +267,17 @@ def test_fast_path_is_a_swappable_strategy(form) -> None:  # type: ignore[no-unt
         assert a.offset == pytest.approx(b.offset, rel=1e-10, abs=1e-10)
     with pytest.raises(ProblemError, match=r"fast_path: expected 'affine' or 'none', got 'fast'"):
         QPBuilder(pb, fast_path="fast")  # type: ignore[arg-type]
+
+
+def test_a_missing_disturbance_history_is_refused_by_name_and_none_is_needed_without_lags() -> None:
+    """``d_past`` is required when the model has disturbance lags (never silently zeros); with one
+    lag (``r = 1``) there is no history and ``None`` is the empty one."""
+    pb, data = random_problem(41, lags=(2, 2, 3))
+    missing = dataclasses.replace(data, d_past=None)
+    for form in ("sparse", "condensed"):
+        with pytest.raises(ProblemError, match=r"d_past: expected the past disturbances, shape \(2, 1\).*got None"):
+            QPBuilder(pb, form).build(missing)
+    pb1, data1 = random_problem(42, lags=(2, 2, 1))
+    b = QPBuilder(pb1)
+    a, _ = b.step_vectors(dataclasses.replace(data1, d_past=None))
+    np.testing.assert_array_equal(a.q, b.vectors(data1).q)
