@@ -58,7 +58,8 @@ class ScaledBackend(Backend):
     ----------
     inner : Backend
         The solver; its options (tolerances included) apply to the scaled QP, the certificate
-        judges the answer on the user's QP.
+        judges the answer on the user's QP. The residuals a result carries are the solver's, on
+        the scaled QP (``MPCSolver`` replaces them by the certificate's unless ``certify=False``).
 
     Examples
     --------
