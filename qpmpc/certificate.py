@@ -234,20 +234,30 @@ class Certifier:
             _csr_matvec(rows, cols, ip, ix, data, w, t)
         else:  # pragma: no cover - scipy moved its kernel
             t = sp.csr_matrix((data, ix, ip), shape=(rows, cols)) @ w
-        if k:
-            r_prim, r_dual = _max_at(t[:kd], cuts)
-        else:  # no finite side at all
-            r_prim, r_dual = 0.0, _max(t[:kd])
+        # the largest bound violation, dual residual and (where y has absent sides) cone violation
+        red = _max_at(t[:kd], cuts) if k else np.concatenate(((0.0,), _max_at(t[:kd], cuts[1:] - k)))
+        r_prim, r_dual = red[0], red[1]
+        cone = red[2] if red.size > 2 else -np.inf
         Y = np.maximum(t[kd:], 0.0)  # y₊ on the finite upper sides, -y₋ on the finite lower sides
         e = t[:k]
         comp = -float(Y @ e)  # y₊ᵀ(u - Ax) + y₋ᵀ(l - Ax)
         xr = float(x @ t[k + n:k + 2 * n])
         tp, tg = self._tol_fast
-        if r_prim <= tp and r_dual <= tp and -tg <= xr <= tg and -tg <= comp <= tg:
+        pv = None
+        if r_prim <= tp and r_dual <= tp and cone <= tp and -tg <= xr <= tg and -tg <= comp <= tg:
             # what the violations cost, Σ|y_i|·viol_i ≤ r_prim·ΣY: the exact sum only where the bound fails
-            if r_prim <= 0.0 or r_prim * float(Y.sum()) <= tg or float(Y @ np.maximum(e, 0.0)) <= tg:
+            if r_prim <= 0.0 or r_prim * float(Y.sum()) <= tg:
                 return Certificate(True, max(float(r_prim), 0.0), max(float(r_dual), 0.0), xr + comp, "")
-        return self._full_check(qp, x, y)
+            pv = float(Y @ np.maximum(e, 0.0))
+            if pv <= tg:
+                return Certificate(True, float(r_prim), max(float(r_dual), 0.0), xr + comp, "")
+        if cone > 0.0:  # a multiplier on an absent side: every test again with y projected onto its cone
+            return self._full_check(qp, x, y)
+        # y is in its cone: the values above are those of the full tests, which only add the scales
+        self._matrices(qp)
+        if pv is None:
+            pv = float(Y @ np.maximum(e, 0.0)) if k else 0.0
+        return self._slow(qp, x, y, max(float(r_prim), 0.0), max(float(r_dual), 0.0), xr + comp, xr, comp, pv)
 
     def _fast_setup(self, qp: QP) -> _Fast:
         """One matrix for every residual of the common case; its values follow ``A``/``P`` on their patterns.
@@ -268,7 +278,7 @@ class Certifier:
         nr, nc, ip, ix, data = self._fast_csr
         data[:] = vals
         self._fast_A, self._fast_P = A, P
-        fast = (nr, nc, ip, ix, data, self._fast_k, self._fast_kd, n, np.array([0, self._fast_k], dtype=np.intp))
+        fast = (nr, nc, ip, ix, data, self._fast_k, self._fast_kd, n, self._fast_cuts)
         self._fast = fast
         return fast
 
@@ -335,6 +345,9 @@ class Certifier:
         self._fast_src = (np.concatenate(srcs)[order].astype(np.intp), np.concatenate(signs)[order])
         self._fast_csr = _csr_pattern(r[order], c[order], (nrow, ncol))
         self._fast_k, self._fast_kd = k, kd
+        # segments of t[:kd] for one reduction: bounds, dual residual, cone (when y has absent sides)
+        cuts = [0, k, k + 2 * n] if kd > k + 2 * n else [0, k]
+        self._fast_cuts = np.array(cuts, dtype=np.intp)
         self._fast_shape = (n, m, A.nnz, P.nnz)
         self._pattern(qp)
 
