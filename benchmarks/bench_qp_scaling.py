@@ -9,7 +9,8 @@ Two sections, every configuration with ``SolverOptions()`` (eps 1e-5) and the ce
   ``other``: an honest non-solved status);
 * ``sequence``: the S1/S2 closed-loop sequences of the QP benchmark in °C and the same problems in K
   (outputs, their bounds and history + 273.15, the model's intercept shifted to match: the same
-  optimum); status counts, median step time and iterations of a persistent solver.
+  optimum); status counts, median step time and iterations of a persistent solver (the scaled and
+  the unscaled solver run side by side, step by step, alternating which goes first).
 
 Written: ``benchmarks/results/qp_scaling.csv``. Command::
 
@@ -53,13 +54,13 @@ def kelvin(pb: MPCProblem, seq: list[StepData]) -> tuple[MPCProblem, list[StepDa
             kw[k] = kw[k] + T0
     if pb.Q is not None:
         raise ValueError("kelvin: a tracking reference would need shifting too")  # not in these sequences
-    shift = {k: None for k in ("y_lo", "y_hi", "y_ref")}
     out = []
     for d in seq:
-        for k in shift:
+        shift: dict[str, object] = {}
+        for k in ("y_lo", "y_hi", "y_ref"):
             v = getattr(d, k)
             shift[k] = None if v is None else np.asarray(v) + T0
-        out.append(dataclasses.replace(d, y_past=np.asarray(d.y_past) + T0, **shift))
+        out.append(dataclasses.replace(d, y_past=np.asarray(d.y_past) + T0, **shift))  # type: ignore[arg-type]
     return MPCProblem(**kw), out
 
 
@@ -98,24 +99,29 @@ def sequence_rows(steps: int) -> list[dict[str, object]]:
         pb, seq = sequence(size, steps)
         for unit, (p, s) in (("°C", (pb, seq)), ("K", kelvin(pb, seq))):
             for form in ("sparse", "condensed"):
-                for scaled in (False, True):
-                    solver = MPCSolver(p, "osqp", form=form, scale=scaled)
+                # the two solvers side by side, step by step, alternating which goes first
+                solvers = {False: MPCSolver(p, "osqp", form=form, scale=False),
+                           True: MPCSolver(p, "osqp", form=form, scale=True)}
+                stats: dict[bool, tuple[Counter, list[float], list[int]]] = {}
+                for scaled, solver in solvers.items():
                     solver.solve(s[0])
-                    c: Counter = Counter()
-                    ts, its = [], []
-                    for d in s:
+                    stats[scaled] = (Counter(), [], [])
+                for k, d in enumerate(s):
+                    for scaled in ((False, True) if k % 2 == 0 else (True, False)):
+                        c, ts, its = stats[scaled]
                         t0 = time.perf_counter()
-                        sol = solver.solve(d)
+                        sol = solvers[scaled].solve(d)
                         ts.append(time.perf_counter() - t0)
                         its.append(sol.iterations)
                         c["solved" if sol.status is Status.SOLVED else "other"] += 1
-                    rows.append(_row("sequence", f"{size} in {unit}", form, scaled, c, ts, its))
+                for scaled in (False, True):
+                    rows.append(_row("sequence", f"{size} in {unit}", form, scaled, *stats[scaled]))
     return rows
 
 
 def _row(section: str, case: str, form: str, scaled: bool, c: Counter, ts: list[float],
          its: list[int]) -> dict[str, object]:
-    row = {"section": section, "case": case, "form": form, "scaled": "yes" if scaled else "no",
+    row: dict[str, object] = {"section": section, "case": case, "form": form, "scaled": "yes" if scaled else "no",
            "problems": sum(v for k, v in c.items() if k in ("solved", "other")), "solved": c["solved"],
            "right": c["right"] if section == "property" else "", "wrong": c["wrong"] if section == "property" else "",
            "other": c["other"], "step_median_ms": f"{np.median(ts) * 1e3:.3f}",
@@ -128,9 +134,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="problems per family (property section)")
     ap.add_argument("--steps", type=int, default=100, help="closed-loop steps per sequence")
+    ap.add_argument("--sections", default="property,sequence", help="comma-separated: property, sequence")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
-    rows = property_rows(args.seeds) + sequence_rows(args.steps)
+    sections = args.sections.split(",")
+    rows = (property_rows(args.seeds) if "property" in sections else []) + (
+        sequence_rows(args.steps) if "sequence" in sections else [])
     OUT.mkdir(exist_ok=True)
     with open(OUT / "qp_scaling.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=list(FIELDS))

@@ -52,7 +52,7 @@ def _polish_ok(solver: MPCSolver) -> bool:
 
 def run_polished(pb, seq, ref, eps: float, *, cascade: bool) -> Row:  # type: ignore[no-untyped-def]
     """OSQP polished at ``eps``; with ``cascade``, PIQP multistage re-solves the steps whose polish failed."""
-    osqp = MPCSolver(pb, "osqp", options=polished(eps))
+    osqp = MPCSolver(pb, "osqp", options=polished(eps), scale=False)  # the study reads the native OSQP object
     piqp = MPCSolver(pb, "piqp", options=MULTISTAGE) if cascade else None
     osqp.solve(seq[0])
     if piqp is not None:
