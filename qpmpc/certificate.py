@@ -5,7 +5,7 @@ problem. :class:`Certifier` checks the returned primal ``x`` and dual ``y`` agai
 ``min ½xᵀPx + qᵀx  s.t.  l ≤ Ax ≤ u`` as we built it:
 
 * **hard bounds, row by row**: ``viol_i = max(l_i - (Ax)_i, (Ax)_i - u_i, 0)`` must stay within
-  ``K·(eps_abs + eps_rel·max(|(Ax)_i|, |l_i|, |u_i|))`` (finite sides only). A row-wise test,
+  ``K·(eps_abs + eps_rel·max(|(Ax)_i|, |b_i|))``, ``b_i`` the side it breaks. A row-wise test,
   unlike a norm over all rows, cannot hide a broken input box behind a large dynamics row;
 * **dual residual**: ``‖Px + q + Aᵀy‖∞ ≤ K·(eps_abs + eps_rel·max(‖Px‖∞, ‖Aᵀy‖∞, ‖q‖∞))``,
   with ``y`` first projected onto its cone (no multiplier on an absent side);
@@ -390,9 +390,12 @@ class Certifier:
         Ax = self._A(x)
         viol = np.maximum(np.maximum(lo - Ax, Ax - up), 0.0)
         if r_prim > K * ea:
+            # each side judged at its own size: a far lower bound must not widen the tolerance of the upper
+            # one (a row in [-0.82, 0.198] broken by 1.4e-5 at its upper side, measured)
             fin_lo, fin_up = self._fin
-            bscale = np.maximum(np.where(fin_lo, np.abs(lo), 0.0), np.where(fin_up, np.abs(up), 0.0))
-            tol = K * (ea + er * np.maximum(np.abs(Ax), bscale))
+            aAx = np.abs(Ax)
+            tol = np.where(Ax > up, K * (ea + er * np.maximum(aAx, np.where(fin_up, np.abs(up), 0.0))),
+                           K * (ea + er * np.maximum(aAx, np.where(fin_lo, np.abs(lo), 0.0))))
             if (viol > tol).any():
                 i = int(np.argmax(viol - tol))
                 return Certificate(False, r_prim, r_dual, gap,

@@ -181,3 +181,16 @@ def test_common_case_agrees_with_the_full_tests_and_follows_new_values() -> None
     c2 = Certifier(1e-7, 1e-7)
     assert not c2.check(QP.unchecked(Pz, qp.q, qp.A, qp.lower, qp.upper, qp.equality, qp.offset), ref.z, ref.dual).ok
     assert c2.check(qp, ref.z, ref.dual).ok
+
+
+def test_each_side_of_a_row_is_judged_at_its_own_size() -> None:
+    """A row in [-0.82, 0.198] broken by 1.44e-5 at its upper side fails at eps 1e-6 (tolerance
+    10·(1e-6 + 1e-6·0.198)); the far lower bound must not widen it to 10·(1e-6 + 1e-6·0.82)."""
+    qp = QP(sp.csc_matrix(np.eye(1)), np.array([-0.3]), sp.csc_matrix(np.eye(1)), np.array([-0.82]), np.array([0.198]))
+    c = Certifier(1e-6, 1e-6)
+    x = np.array([0.198 + 1.44e-5])
+    y = np.array([0.3 - x[0]])  # stationary: x + q + y = 0
+    bad = c.check(qp, x, y)
+    assert not bad.ok and "row 0" in bad.reason, bad
+    x_ok = np.array([0.198 + 1.0e-5])
+    assert c.check(qp, x_ok, np.array([0.3 - x_ok[0]])).ok
