@@ -32,12 +32,16 @@ without HPIPM's own success.
 ``backend_options``: ``mode`` (``"speed_abs"``, ``"speed"``, ``"balance"``, ``"robust"``;
 default ``"speed"``), and any of HPIPM's ``d_ocp_qp_ipm_arg_set_*`` names that take one number
 (``mu0``, ``alpha_min``, ``reg_prim``, ``pred_corr``, ``ric_alg``, ``tol_comp``, …). The Riccati
-recursion is the classical one (``ric_alg=0``) unless set: HPIPM's square-root recursion factors
-the cost-to-go, which is singular here (the carried input ``u_{k-1}`` and an output without
-tracking have no Hessian of their own); with it the relative modes end at the minimum step and the
-absolute mode may report success with a stationarity residual of 1e24 (measured). The residuals at
-exit are computed in every mode (``comp_res_exit=1``): a success whose residuals exceed
-``max(1e-5, 1000·eps_abs)·max(1, ‖q‖∞)`` is reported as inaccurate, not solved.
+recursion: HPIPM's square-root one (``ric_alg=1``, the faster) factors every stage's Hessian block
+with the cost-to-go, so each block must be PSD on its own. P is split between the stages so that
+they are where possible: a cross-stage entry ``a`` (a move weight ``W(u_k - u_{k-1})²``) takes
+``|a|`` of the earlier variable's diagonal to the later stage (:meth:`HPIPMBackend._split_diagonal`).
+When every block is PSD the square-root recursion runs, and a solve that it does not bring to
+success (a nearly singular block: an output without a Hessian of its own and an inactive one-sided
+bound) is repeated with the classical recursion (``ric_alg=0``) from the same start; when a block
+is not PSD the classical recursion runs alone. Setting ``ric_alg`` fixes the recursion (no repeat).
+The residuals at exit are computed in every mode (``comp_res_exit=1``): a success whose residuals
+exceed ``max(1e-5, 1000·eps_abs)·max(1, ‖q‖∞)`` is reported as inaccurate, not solved.
 Warm start: HPIPM's primal warm start (``warm_start=1``) from the shifted plan.
 """
 
@@ -150,6 +154,7 @@ def _declare(lib: ctypes.CDLL) -> None:
                  "d_ocp_qp_ipm_get_max_res_eq", "d_ocp_qp_ipm_get_max_res_ineq", "d_ocp_qp_ipm_get_max_res_comp"):
         getattr(lib, name).argtypes = [vp, vp]
     lib.d_ocp_qp_sol_get_all.argtypes = [vp] * 12
+    lib.d_ocp_qp_sol_set_all.argtypes = [vp] * 12
     for name in ("A", "B", "b", "Q", "S", "R", "q", "r", "lbx", "ubx", "lbu", "ubu", "lbx_mask", "ubx_mask",
                  "lbu_mask", "ubu_mask", "C", "D", "lg", "ug", "lg_mask", "ug_mask", "Zl", "Zu", "zl", "zu", "idxbx",
                  "idxbu", "idxs"):
@@ -478,14 +483,10 @@ class HPIPMBackend(Backend):
         for name in ("tol_stat", "tol_eq", "tol_ineq", "tol_comp"):
             self._set_arg(name, tol)
         self._set_arg("iter_max", int(o.max_iter) if o.max_iter is not None else 100)
-        # the classical Riccati recursion: the square-root one (HPIPM's default) factors the cost-to-go,
-        # which is singular when a state has no Hessian of its own (u_{k-1}, an output without tracking)
-        self._set_arg("ric_alg", 0)
         self._set_arg("comp_res_exit", 1)  # the residuals at exit, also in the absolute mode (for the status)
         for key, value in self._args.items():
             self._set_arg(key, value)
-        self._ws = _Mem(lib.d_ocp_qp_ipm_ws_strsize(), lib.d_ocp_qp_ipm_ws_memsize(self._dim.p, self._arg.p))
-        lib.d_ocp_qp_ipm_ws_create(self._dim.p, self._arg.p, self._ws.p, self._ws.m)
+        self._ric: int | None = None
         # index arrays (fixed)
         self._keep: list[NDArray[Any]] = []
         for k in range(N + 1):
@@ -577,20 +578,20 @@ class HPIPMBackend(Backend):
         self._b_mat = sp.block_diag([sp.csr_matrix(B) for B in self._bmaps], format="csr") if rows_all.size else None
         self._b_identity = self._b_mat is not None and self._b_mat.shape[0] == self._b_mat.shape[1] and \
             abs(self._b_mat - sp.identity(self._b_mat.shape[0])).sum() == 0
-        # costs
+        # costs: the split of P whose stage blocks are all PSD allows the square-root Riccati recursion
+        costs, psd = self._stage_costs(Pf, split=True)
+        if not psd:
+            costs, _ = self._stage_costs(Pf, split=False)
+        ric = int(self._args.get("ric_alg", 1 if psd else 0))
+        if ric != self._ric:
+            self._set_arg("ric_alg", ric)
+            self._ws = self._new_ws()
+            self._ws_classic: _Mem | None = None
+            self._ric = ric
         for k in range(N + 1):
             xk, uk = self._xs[k], self._us[k]
             nxk, nuk = xk.size, uk.size
-            Rk = Pf[uk][:, uk].toarray() if nuk else np.zeros((0, 0))
-            Qk = np.zeros((nxk, nxk))
-            Sk = np.zeros((nuk, nxk))
-            if nxk:
-                blk = Pf[xk][:, xk].toarray()
-                # an entry between two states belongs to the stage where the later one appears
-                later = np.maximum.outer(self._avail[xk], self._avail[xk]) == k
-                Qk = np.where(later, blk, 0.0)
-                if nuk:
-                    Sk = Pf[uk][:, xk].toarray()
+            Rk, Qk, Sk = costs[k]
             for name, M in (("R", Rk), ("Q", Qk), ("S", Sk)):
                 if M.size:
                     M = np.asfortranarray(M)
@@ -615,10 +616,78 @@ class HPIPMBackend(Backend):
             lib.d_ocp_qp_set_Zu(k, ptr, p)
         self._check_A = A
 
+    def _stage_costs(self, Pf: sp.csr_matrix, *, split: bool) -> tuple[list[tuple[NDArray[Any], ...]], bool]:
+        """``(R_k, Q_k, S_k)`` of every stage, and whether every stage block ``[[R, S], [Sᵀ, Q]]`` is PSD.
+
+        ``split``: the diagonal split of :meth:`_split_diagonal`; else every diagonal entry stays
+        at the stage where its variable first exists (the sum over the stages is P either way).
+        """
+        if split:
+            home, carried = self._split_diagonal(Pf)
+        else:
+            home, carried = Pf.diagonal(), {}
+        out: list[tuple[NDArray[Any], ...]] = []
+        psd = True
+        for k in range(self.N + 1):
+            xk, uk = self._xs[k], self._us[k]
+            nxk, nuk = xk.size, uk.size
+            Rk = Pf[uk][:, uk].toarray() if nuk else np.zeros((0, 0))
+            if nuk:
+                Rk[np.diag_indices(nuk)] = home[uk]
+            Qk = np.zeros((nxk, nxk))
+            Sk = np.zeros((nuk, nxk))
+            if nxk:
+                blk = Pf[xk][:, xk].toarray()
+                # an entry between two states belongs to the stage where the later one appears
+                later = np.maximum.outer(self._avail[xk], self._avail[xk]) == k
+                Qk = np.where(later, blk, 0.0)
+                extra = carried[k] if k in carried else np.zeros(nxk)
+                Qk[np.diag_indices(nxk)] = np.where(self._avail[xk] == k, home[xk], 0.0) + extra
+                if nuk:
+                    Sk = Pf[uk][:, xk].toarray()
+            out.append((Rk, Qk, Sk))
+            if psd and nuk + nxk:
+                H = np.block([[Rk, Sk], [Sk.T, Qk]])
+                scale = max(1.0, float(np.abs(H).max()))
+                psd = bool(np.linalg.eigvalsh(H)[0] >= -1e-12 * scale)
+        return out, psd
+
+    def _split_diagonal(self, Pf: sp.csr_matrix) -> tuple[NDArray[np.float64], dict[int, NDArray[np.float64]]]:
+        """Split P's diagonal between the stages so that every stage's Hessian block is PSD.
+
+        An entry ``a`` between a variable ``i`` and a later one lives at the later one's stage ``s``;
+        ``|a|`` of ``i``'s diagonal moves with it to stage ``s`` (where ``i`` is a carried state),
+        so the stage holds ``[[P_jj, a], [a, |a|]]`` (a move weight ``W (u_k - u_{k-1})²`` gives
+        ``[[R + W, -W], [-W, W]]``, not the indefinite ``[[R + 2W, -W], [-W, 0]]``). The sum over
+        the stages is P, as before; the split lets HPIPM's square-root Riccati recursion (which
+        factors each stage's block with the cost-to-go) run without regularization. A variable
+        whose diagonal would go negative keeps its whole diagonal at home.
+
+        Returns the home diagonal (per variable) and, per stage, the diagonal added to ``Q_s``.
+        """
+        d = Pf.diagonal().copy()
+        av, kind = self._avail, self._kind
+        C = sp.triu(Pf, k=1).tocoo()
+        keep = (kind[C.row] != 2) & (kind[C.col] != 2) & (av[C.row] != av[C.col]) & (C.data != 0.0)
+        r, c, w = C.row[keep], C.col[keep], np.abs(C.data[keep])
+        early = np.where(av[r] < av[c], r, c)
+        stage = np.maximum(av[r], av[c])
+        moved = np.bincount(early, w, minlength=d.size)
+        ok = d - moved >= 0.0
+        sel = ok[early]
+        home = np.where(ok, d - moved, d)
+        carried: dict[int, NDArray[np.float64]] = {}
+        for kk in np.unique(stage[sel]):
+            k = int(kk)
+            at = sel & (stage == k)
+            carried[k] = np.bincount(early[at], w[at], minlength=d.size)[self._xs[k]].astype(np.float64)
+        return home, carried
+
     def _load_vectors(self, qp: QP) -> None:
         """Per-step vectors: b, q, r, bounds, linear slack weights."""
         lib, p = self._lib, self._qpm.p
         qz = np.append(qp.q, 0.0)
+        self._q_scale = float(np.abs(qp.q).max(initial=0.0))
         lo = np.append(qp.lower, -np.inf)
         hi = np.append(qp.upper, np.inf)
         self.f_q.buf[: self._q_x.size] = qz[self._q_x]
@@ -694,46 +763,77 @@ class HPIPMBackend(Backend):
 
     # ------------------------------------------------------------------ solve
     def solve(self) -> QPResult:
-        qp, lib = self.qp, self._lib
+        qp = self.qp
         t0 = time.perf_counter()
         z = self._warm
-        warm = z is not None
+        self._warm = None
         if z is not None:
-            u, x = self._out["u"], self._out["x"]
-            u.buf[: self._q_u.size] = z[self._q_u]
-            x.buf[: self._r_xi.size] = z[self._r_xi]
-            for k, ptr in u.ptrs():
-                lib.d_ocp_qp_sol_set_u(k, ptr, self._sol.p)
-            for k, ptr in x.ptrs():
-                lib.d_ocp_qp_sol_set_x(k, ptr, self._sol.p)
-            self._warm = None
-        self._set_arg("warm_start", 1 if warm else 0)
-        lib.d_ocp_qp_ipm_solve(self._qpm.p, self._sol.p, self._arg.p, self._ws.p)
+            self._out["u"].buf[: self._q_u.size] = z[self._q_u]
+            self._out["x"].buf[: self._r_xi.size] = z[self._r_xi]
+        st, it, res = self._run(self._ws, z is not None)
+        if st != 0 and self._ric == 1 and "ric_alg" not in self._args:
+            # the square-root recursion met a (nearly) singular stage block: the classical one, from the same start
+            if self._ws_classic is None:
+                self._set_arg("ric_alg", 0)
+                self._ws_classic = self._new_ws()
+                self._set_arg("ric_alg", 1)
+            if z is not None:
+                self._out["u"].buf[: self._q_u.size] = z[self._q_u]
+                self._out["x"].buf[: self._r_xi.size] = z[self._r_xi]
+            it0 = it
+            st, it, res = self._run(self._ws_classic, z is not None)
+            it += it0
         dt = time.perf_counter() - t0
-        st, it = ctypes.c_int(0), ctypes.c_int(0)
-        lib.d_ocp_qp_ipm_get_status(self._ws.p, ctypes.addressof(st))
-        lib.d_ocp_qp_ipm_get_iter(self._ws.p, ctypes.addressof(it))
-        res = {}
-        for name in ("stat", "eq", "ineq", "comp"):
-            v = ctypes.c_double(0.0)
-            getattr(lib, f"d_ocp_qp_ipm_get_max_res_{name}")(self._ws.p, ctypes.addressof(v))
-            res[name] = v.value
-        status, label = _STATUS.get(st.value, (Status.ERROR, f"status {st.value}"))
-        tol = float(self.options.eps_abs)
-        worst = max(res["stat"], res["eq"], res["ineq"])
-        if st.value == 2 and max(res.values()) <= 10 * tol:
-            status = Status.INACCURATE  # stalled at the minimum step, but within ten times the tolerances
-        elif st.value == 0 and not worst <= max(1e-5, 1e3 * tol) * max(1.0, float(np.abs(qp.q).max(initial=0.0))):
-            status = Status.INACCURATE  # a success on the duality measure alone, with large residuals
+        status, label = _STATUS.get(st, (Status.ERROR, f"status {st}"))
+        if st == -1:
+            status, label = Status.INACCURATE, "SUCCESS with large residuals"
+        elif st == -2:
+            status, label = Status.INACCURATE, "MIN_STEP"
         msg = (f"{label} (res stat {res['stat']:.1e}, eq {res['eq']:.1e}, ineq {res['ineq']:.1e}, "
                f"comp {res['comp']:.1e})")
         if not status.has_solution:
-            return nan_result(status, qp.n, qp.m, iterations=it.value, solve_time_s=dt, message=msg)
-        lib.d_ocp_qp_sol_get_all(self._sol.p, *self._out_ptrs)
+            return nan_result(status, qp.n, qp.m, iterations=it, solve_time_s=dt, message=msg)
         z, y = self._recover(qp)
         if not (all_finite(z) and all_finite(y)):
-            return nan_result(Status.ERROR, qp.n, qp.m, iterations=it.value, solve_time_s=dt, message="NaN in solution")
-        return QPResult(status, z, y, qp.objective(z), it.value, dt, max(res["eq"], res["ineq"]), res["stat"], msg)
+            return nan_result(Status.ERROR, qp.n, qp.m, iterations=it, solve_time_s=dt, message="NaN in solution")
+        return QPResult(status, z, y, qp.objective(z), it, dt, max(res["eq"], res["ineq"]), res["stat"], msg)
+
+    def _run(self, ws: _Mem, warm: bool) -> tuple[int, int, dict[str, float]]:
+        """One HPIPM solve on workspace ``ws``: (status, iterations, residuals), the solution in ``_out``.
+
+        The status is HPIPM's, except -1: a success whose residuals exceed
+        ``max(1e-5, 1000·eps_abs)·max(1, ‖q‖∞)`` (on the duality measure alone), and -2: a
+        minimum-step exit within ten times the tolerances; both are reported as inaccurate.
+        """
+        lib = self._lib
+        if warm:
+            lib.d_ocp_qp_sol_set_all(*self._out_ptrs, self._sol.p)
+        self._set_arg("warm_start", 1 if warm else 0)
+        lib.d_ocp_qp_ipm_solve(self._qpm.p, self._sol.p, self._arg.p, ws.p)
+        st, it = ctypes.c_int(0), ctypes.c_int(0)
+        lib.d_ocp_qp_ipm_get_status(ws.p, ctypes.addressof(st))
+        lib.d_ocp_qp_ipm_get_iter(ws.p, ctypes.addressof(it))
+        v = ctypes.c_double(0.0)
+        res = {}
+        for name in ("stat", "eq", "ineq", "comp"):
+            getattr(lib, f"d_ocp_qp_ipm_get_max_res_{name}")(ws.p, ctypes.addressof(v))
+            res[name] = v.value
+        code = st.value
+        tol = float(self.options.eps_abs)
+        worst = max(res["stat"], res["eq"], res["ineq"])
+        if code == 2 and max(res.values()) <= 10 * tol:
+            code = -2  # stalled at the minimum step, but within ten times the tolerances
+        elif code == 0 and not worst <= max(1e-5, 1e3 * tol) * max(1.0, self._q_scale):
+            code = -1  # a success on the duality measure alone, with large residuals
+        if code in (0, -1, -2):
+            lib.d_ocp_qp_sol_get_all(self._sol.p, *self._out_ptrs)
+        return code, it.value, res
+
+    def _new_ws(self) -> _Mem:
+        lib = self._lib
+        ws = _Mem(lib.d_ocp_qp_ipm_ws_strsize(), lib.d_ocp_qp_ipm_ws_memsize(self._dim.p, self._arg.p))
+        lib.d_ocp_qp_ipm_ws_create(self._dim.p, self._arg.p, ws.p, ws.m)
+        return ws
 
     def _recover_maps(self) -> None:
         """Index arrays that turn HPIPM's stage-wise solution into the QP's vectors (built once)."""

@@ -150,3 +150,49 @@ def test_registered_by_name_when_the_library_loads() -> None:
     assert "hpipm" in available_backends()
     b = make_backend("hpipm", TIGHT)
     assert isinstance(b, hpipm_.HPIPMBackend) and b.supports_warm_start
+
+
+def _assemble(backend, costs, n):  # type: ignore[no-untyped-def]
+    """The QP Hessian (without the slacks) from the stage blocks (R_k, Q_k, S_k)."""
+    P = np.zeros((n, n))
+    for k, (R, Q, S) in enumerate(costs):
+        xk, uk = backend._xs[k], backend._us[k]
+        P[np.ix_(uk, uk)] += R
+        P[np.ix_(xk, xk)] += Q
+        P[np.ix_(uk, xk)] += S
+        P[np.ix_(xk, uk)] += S.T
+    return P
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_stage_blocks_sum_to_the_hessian(split: bool) -> None:
+    """Either split of P between the stages sums to P; with a diagonal move weight every stage block
+    of the split is PSD (the square-root recursion's condition), and without it some block is not."""
+    from qpmpc.examples import building_problem
+
+    sc = building_problem(2, 3, 6, seed=4)
+    s = _solver(sc.problem)
+    s.solve(sc.step_data(0, *sc.initial_history()))
+    b = s.backend
+    Pf = b.qp.full_P().toarray()
+    costs, psd = b._stage_costs(b.qp.full_P().tocsr(), split=split)
+    slack = b._kind == 2
+    np.testing.assert_allclose(_assemble(b, costs, b.qp.n)[np.ix_(~slack, ~slack)], Pf[np.ix_(~slack, ~slack)],
+                               atol=1e-12)
+    assert psd is split
+    assert b._ric == 1
+
+
+@settings(max_examples=10, deadline=None)
+@given(case=problems())
+def test_square_root_and_classical_recursions_agree(case) -> None:  # type: ignore[no-untyped-def]
+    """The default (square-root recursion where the stage blocks allow it, the classical one as the
+    repeat) and the classical recursion alone give the same plan."""
+    pb, data = case
+    a = _solver(pb).solve(data)
+    opts = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200, backend_options={"ric_alg": 0})
+    b = _solver(pb, opts).solve(data)
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED, (a.message, b.message)
+    scale = max(1.0, abs(b.objective))
+    assert abs(a.objective - b.objective) <= 1e-7 * scale
+    np.testing.assert_allclose(a.u, b.u, atol=1e-5)
