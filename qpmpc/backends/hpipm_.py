@@ -247,6 +247,7 @@ class HPIPMBackend(Backend):
         self._create()
         self._recover_maps()
         self._load_matrices(qp)
+        self._locate_vectors()
         self._load_vectors(qp)
 
     def _structure(self, qp: QP, L: Layout) -> None:
@@ -713,14 +714,67 @@ class HPIPMBackend(Backend):
             self.f_ug.buf[: self._g_rows.size] = hi[self._g_rows]
         self.f_z.buf[: self._z_slack.size] = qp.q[self._z_slack]
         self._apply_masks()
-        for name, f in (("q", self.f_q), ("r", self.f_r), ("b", self.f_b), ("lbu", self.f_lbu), ("ubu", self.f_ubu),
-                        ("lbx", self.f_lbx), ("ubx", self.f_ubx), ("lg", self.f_lg), ("ug", self.f_ug)):
+        if self._direct is not None:
+            pos, src, sign = self._direct
+            self._mem[pos] = np.concatenate(self._vec_views)[src] * sign
+            return
+        for name, f in self._vec_fields():
             fn = getattr(lib, f"d_ocp_qp_set_{name}")
             for k, ptr in f.ptrs():
                 fn(k, ptr, p)
-        for k, ptr in self.f_z.ptrs():
-            lib.d_ocp_qp_set_zl(k, ptr, p)
-            lib.d_ocp_qp_set_zu(k, ptr, p)
+
+    def _vec_fields(self) -> list[tuple[str, _Stages]]:
+        """Return the per-step vectors: HPIPM's setter name and our buffer (the slack weight on both sides)."""
+        return [("q", self.f_q), ("r", self.f_r), ("b", self.f_b), ("lbu", self.f_lbu), ("ubu", self.f_ubu),
+                ("lbx", self.f_lbx), ("ubx", self.f_ubx), ("lg", self.f_lg), ("ug", self.f_ug), ("zl", self.f_z),
+                ("zu", self.f_z)]
+
+    def _locate_vectors(self) -> None:
+        """Find once where HPIPM keeps every entry of the per-step vectors (for a one-scatter write).
+
+        A step then writes them all with one scatter into HPIPM's QP memory instead of one setter
+        call per stage and field. Each field is written through HPIPM's own setters with distinct
+        markers, and the markers are looked up in the memory: HPIPM stores upper bounds negated (the
+        sign is kept); ``q``, ``r`` and ``b`` also go into the last row of the stage matrices, which
+        the solve then uses as scratch (every place is kept). Where an entry is not found, the
+        setters stay in use (``_direct`` is None).
+        """
+        lib, p = self._lib, self._qpm.p
+        mem = np.frombuffer(self._qpm.mem, np.float64, count=len(self._qpm.mem) // 8)
+        backup = mem.copy()
+        pos, src, sign, views = [], [], [], []
+        start = 0
+        ok = True
+        for name, f in self._vec_fields():
+            n = int(f.off[-1])
+            if n == 0:
+                continue
+            saved = f.buf.copy()
+            marks = 1e200 * (1.0 + np.arange(1, n + 1) * 2.0**-30)
+            f.buf[:n] = marks
+            fn = getattr(lib, f"d_ocp_qp_set_{name}")
+            for k, ptr in f.ptrs():
+                fn(k, ptr, p)
+            hit = np.flatnonzero(np.abs(mem) >= 0.5e200)
+            written = mem[hit].copy()
+            mem[:] = backup
+            f.buf[:] = saved
+            idx = {float(v): i for i, v in enumerate(marks)}
+            found = np.array([idx.get(float(abs(v)), -1) for v in written], np.int64)
+            if found.size == 0 or found.min() < 0 or np.unique(found).size != n:
+                ok = False
+                break
+            pos.append(hit)
+            src.append(start + found)
+            sign.append(np.sign(written))
+            views.append(f.buf[:n])
+            start += n
+        if not ok:
+            self._direct: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]] | None = None
+            return
+        self._mem = mem
+        self._vec_views = views
+        self._direct = (np.concatenate(pos), np.concatenate(src), np.concatenate(sign))
 
     def _apply_masks(self) -> None:
         """Infinite sides: HPIPM drops them through its masks (the bound holds 0, never a big number)."""

@@ -196,3 +196,38 @@ def test_square_root_and_classical_recursions_agree(case) -> None:  # type: igno
     scale = max(1.0, abs(b.objective))
     assert abs(a.objective - b.objective) <= 1e-7 * scale
     np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+
+
+def test_direct_vector_writes_equal_the_setters() -> None:
+    """A step's vectors written by one scatter into HPIPM's memory leave it exactly as HPIPM's setters do."""
+    pb, data = random_problem(6, ny=2, nu=3, lags=(2, 2, 1), N=7, tracking=True, rate=True, hard_y=True)
+    s = _solver(pb)
+    s.solve(data)
+    b = s.backend
+    assert b._direct is not None
+    s.solve(random_step(pb, np.random.default_rng(3)))
+    b._load_vectors(b.qp)  # the solve uses the last row of the stage matrices as scratch: write again
+    direct = b._mem.copy()
+    fast = b._direct
+    b._mem[fast[0]] = np.nan  # every place the scatter writes (the memory also holds HPIPM's own pointers)
+    b._direct = None
+    b._load_vectors(b.qp)
+    b._direct = fast
+    np.testing.assert_array_equal(b._mem, direct)
+
+
+@needs_cvxpy
+def test_updated_solver_equals_a_fresh_one() -> None:
+    """Receding-horizon steps through the value updates give the plan of a solver set up on that step alone."""
+    from qpmpc.examples import building_problem
+
+    sc = building_problem(3, 5, 12, seed=2)
+    s = _solver(sc.problem)
+    for k, (d, _) in enumerate(sc.closed_loop(5, lambda d: s.solve(d).u[0])):
+        if k == 0:
+            continue
+        updated = s.solve(d)
+        fresh = _solver(sc.problem).solve(d)
+        assert updated.status is Status.SOLVED and fresh.status is Status.SOLVED
+        assert abs(updated.objective - fresh.objective) <= 1e-7 * max(1.0, abs(fresh.objective))
+        np.testing.assert_allclose(updated.u, fresh.u, atol=1e-6)
