@@ -740,7 +740,7 @@ class HPIPMBackend(Backend):
         setters stay in use (``_direct`` is None).
         """
         lib, p = self._lib, self._qpm.p
-        mem = np.frombuffer(self._qpm.mem, np.float64, count=len(self._qpm.mem) // 8)
+        mem = np.frombuffer(memoryview(self._qpm.mem), np.float64, count=len(self._qpm.mem) // 8)
         backup = mem.copy()
         pos, src, sign, views = [], [], [], []
         start = 0
