@@ -410,25 +410,47 @@ class HPIPMBackend(StageForm, Backend):
 
     # ------------------------------------------------------------------ solve
     def solve(self) -> QPResult:
-        qp = self.qp
-        t0 = time.perf_counter()
         z = self._warm
         self._warm = None
         if z is not None:
             self._out["u"].buf[: self._q_u.size] = z[self._q_u]
             self._out["x"].buf[: self._r_xi.size] = z[self._r_xi]
-        st, it, res = self._run(self._ws, z is not None)
+        return self._solve(z is not None)
+
+    def refine(self) -> QPResult | None:
+        """Continue from the current solution at a tenth of the tolerances, then restore them.
+
+        For an answer that our certificate rejects (it judges every row and the duality gap, HPIPM its
+        residuals' max-norms): HPIPM's primal warm start from the solution it returned.
+        """
+        tol = float(self.options.eps_abs)
+        for name in ("tol_stat", "tol_eq", "tol_ineq", "tol_comp"):
+            self._set_arg(name, tol / 10.0)
+        try:
+            return self._solve(True)
+        finally:
+            for name in ("tol_stat", "tol_eq", "tol_ineq", "tol_comp"):
+                self._set_arg(name, tol)
+            for key in ("tol_stat", "tol_eq", "tol_ineq", "tol_comp"):
+                if key in self._args:
+                    self._set_arg(key, self._args[key])
+
+    def _solve(self, warm: bool) -> QPResult:
+        """Solve from the start in ``_out`` (``warm``) or HPIPM's own; repeat with the classical recursion."""
+        qp = self.qp
+        t0 = time.perf_counter()
+        start = (self._out["u"].buf.copy(), self._out["x"].buf.copy()) if warm else None
+        st, it, res = self._run(self._ws, warm)
         if st != 0 and self._ric == 1 and "ric_alg" not in self._args:
             # the square-root recursion met a (nearly) singular stage block: the classical one, from the same start
             if self._ws_classic is None:
                 self._set_arg("ric_alg", 0)
                 self._ws_classic = self._new_ws()
                 self._set_arg("ric_alg", 1)
-            if z is not None:
-                self._out["u"].buf[: self._q_u.size] = z[self._q_u]
-                self._out["x"].buf[: self._r_xi.size] = z[self._r_xi]
+            if start is not None:
+                self._out["u"].buf[:], self._out["x"].buf[:] = start
             it0 = it
-            st, it, res = self._run(self._ws_classic, z is not None)
+            st, it, res = self._run(self._ws_classic, warm)
             it += it0
         dt = time.perf_counter() - t0
         status, label = _STATUS.get(st, (Status.ERROR, f"status {st}"))

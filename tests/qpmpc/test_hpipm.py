@@ -231,3 +231,18 @@ def test_updated_solver_equals_a_fresh_one() -> None:
         assert updated.status is Status.SOLVED and fresh.status is Status.SOLVED
         assert abs(updated.objective - fresh.objective) <= 1e-7 * max(1.0, abs(fresh.objective))
         np.testing.assert_allclose(updated.u, fresh.u, atol=1e-6)
+
+
+def test_refine_continues_at_tighter_tolerances_and_restores_them() -> None:
+    """``refine`` (called when our certificate rejects an answer) solves again from the returned solution at a
+    tenth of the tolerances; the tolerances are restored afterwards."""
+    pb, data = random_problem(3, ny=2, nu=2, N=8, rate=True)
+    opts = SolverOptions(eps_abs=1e-5, eps_rel=1e-5)
+    s = _solver(pb, opts, warm_start="none")
+    first = s.solve(data)
+    again = s.backend.refine()
+    assert first.status is Status.SOLVED and again is not None and again.status is Status.SOLVED
+    qp = s.backend.qp
+    scale = max(1.0, float(np.abs(qp.q).max()))
+    assert max(kkt_residuals(qp, again.x, again.y)) <= 1e-5 * scale
+    assert s.backend.solve().iterations == first.iterations  # a cold solve at the restored tolerances
