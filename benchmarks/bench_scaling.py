@@ -11,7 +11,9 @@ generated once per size and fed identically to every configuration:
   a backend stops growing along an axis once one of its points takes longer than ``--cap-s``.
 
 Time per step: the whole ``MPCSolver.solve`` call (value update + warm start + solve), the first
-step (setup) untimed. Results: ``--output`` CSV (or Markdown) per section, ``--figure`` the log-log
+step (setup) untimed; wall time (median, p90) and the process's CPU time (median: on a shared
+machine the wall time also counts the time the process waits for a core). Results: ``--output``
+CSV (or Markdown) per section, ``--figure`` the log-log
 PNG of the sweep (from the sweep CSV: ``--figure-only`` redraws it).
 
     OMP_NUM_THREADS=1 nice -n 5 taskset -c 0 .venv/bin/python benchmarks/bench_scaling.py sizes \
@@ -88,12 +90,13 @@ def run(make: Callable[[], object], seq: Sequence[StepData], cap_s: float) -> di
     solver = make()
     first = solver.solve(seq[0])  # type: ignore[attr-defined]
     setup_s = time.perf_counter() - t_setup
-    times, objs, iters, fails = [], [], [], 0
+    times, cpu, objs, iters, fails = [], [], [], [], 0
     start = time.perf_counter()
     for data in seq:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = solver.solve(data)  # type: ignore[attr-defined]
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         iters.append(sol.iterations)
         ok = sol.status.has_solution and sol.status.value == "solved"
         fails += 0 if ok else 1
@@ -101,8 +104,8 @@ def run(make: Callable[[], object], seq: Sequence[StepData], cap_s: float) -> di
         if time.perf_counter() - start > cap_s and len(times) >= 2:
             break
     del first
-    return {"times": np.array(times), "objs": np.array(objs), "iters": np.array(iters), "fails": fails,
-            "setup_s": setup_s}
+    return {"times": np.array(times), "cpu": np.array(cpu), "objs": np.array(objs), "iters": np.array(iters),
+            "fails": fails, "setup_s": setup_s}
 
 
 def _gap(objs: np.ndarray, ref: np.ndarray) -> float:
@@ -144,17 +147,17 @@ def section_sizes(sizes: Sequence[str], steps: dict[str, int], cap_s: float, pro
             r = run(make, seq, cap_s)
             t = r["times"]
             rows.append([size, str(ny), str(nu), str(N), str(nvar), label, f"{np.median(t):.3f}",
-                         f"{np.percentile(t, 90):.3f}", f"{np.median(r['iters']):.0f}", f"{_gap(r['objs'], ref):.1e}",
-                         str(r["fails"]), str(t.size)])
+                         f"{np.percentile(t, 90):.3f}", f"{np.median(r['cpu']):.3f}", f"{np.median(r['iters']):.0f}",
+                         f"{_gap(r['objs'], ref):.1e}", str(r["fails"]), str(t.size)])
             if progress:
                 print("  " + " ".join(rows[-1]), file=sys.stderr)
     return rows
 
 
-SIZE_HEADER = ["size", "zones", "inputs", "N", "variables", "configuration", "median (ms)", "p90 (ms)", "iters",
-               "rel. gap max", "not solved", "steps"]
-SWEEP_HEADER = ["axis", "zones", "inputs", "N", "variables", "backend", "median (ms)", "p90 (ms)", "iters",
-                "rel. gap max", "not solved", "steps"]
+SIZE_HEADER = ["size", "zones", "inputs", "N", "variables", "configuration", "median (ms)", "p90 (ms)",
+               "CPU median (ms)", "iters", "rel. gap max", "not solved", "steps"]
+SWEEP_HEADER = ["axis", "zones", "inputs", "N", "variables", "backend", "median (ms)", "p90 (ms)", "CPU median (ms)",
+                "iters", "rel. gap max", "not solved", "steps"]
 
 
 def section_sweep(steps: int, cap_s: float, progress: bool, horizons: Sequence[int],
@@ -177,8 +180,8 @@ def section_sweep(steps: int, cap_s: float, progress: bool, horizons: Sequence[i
             wall = time.perf_counter() - t0
             t = r["times"]
             rows.append([axis, str(ny), str(nu), str(N), str(nvar), label, f"{np.median(t):.3f}",
-                         f"{np.percentile(t, 90):.3f}", f"{np.median(r['iters']):.0f}", f"{_gap(r['objs'], ref):.1e}",
-                         str(r["fails"]), str(t.size)])
+                         f"{np.percentile(t, 90):.3f}", f"{np.median(r['cpu']):.3f}", f"{np.median(r['iters']):.0f}",
+                         f"{_gap(r['objs'], ref):.1e}", str(r["fails"]), str(t.size)])
             if progress:
                 print("  " + " ".join(rows[-1]) + f"  ({wall:.1f} s)", file=sys.stderr)
             if wall > cap_s:
@@ -195,21 +198,22 @@ def figure(csv_path: Path, png: Path) -> None:
 
     with csv_path.open(encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
+    col = "CPU median (ms)" if rows and "CPU median (ms)" in rows[0] else "median (ms)"
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, axis, xkey, xlabel in ((axes[0], "N", "N", "horizon N (5 zones, 13 inputs)"),
                                    (axes[1], "zones", "zones", "zones (N = 96; inputs ≈ 2.4 × zones)")):
         sel = [r for r in rows if r["axis"] == axis]
         for b in dict.fromkeys(r["backend"] for r in sel):
-            pts = sorted((float(r[xkey]), float(r["median (ms)"])) for r in sel if r["backend"] == b)
+            pts = sorted((float(r[xkey]), float(r[col])) for r in sel if r["backend"] == b)
             ax.loglog([p[0] for p in pts], [p[1] for p in pts], "o-", label=b)
         xs = sorted({float(r[xkey]) for r in sel})
         if axis == "N" and xs:
             ref = [r for r in sel if r["backend"] == "hpipm"]
             if ref:
-                x0, y0 = min((float(r[xkey]), float(r["median (ms)"])) for r in ref)
+                x0, y0 = min((float(r[xkey]), float(r[col])) for r in ref)
                 ax.loglog(xs, [y0 * x / x0 for x in xs], "k:", lw=1, label="∝ N (from hpipm's first point)")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("median step time (ms)")
+        ax.set_ylabel("median CPU time per step (ms)" if col.startswith("CPU") else "median step time (ms)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("qpmpc: receding-horizon step time (update + solve), 2-core AMD EPYC VM")

@@ -33,8 +33,9 @@ sys.path.insert(0, str(ROOT))
 import bench_scaling as bs  # noqa: E402
 from render import markdown, write_table  # noqa: E402
 
-HEADER = ["zones", "inputs", "N", "nx", "nu", "steps", "step median (ms)", "C solve median (ms)",
-          "rest median (ms)", "iters", "C per iter (ms)", "C per iter and stage (µs)"]
+HEADER = ["zones", "inputs", "N", "nx", "nu", "steps", "step wall median (ms)", "step CPU median (ms)",
+          "C solve CPU median (ms)", "rest CPU median (ms)", "iters", "C CPU per iter (ms)",
+          "C CPU per iter and stage (µs)"]
 POINTS = [(5, 48), (5, 96), (5, 192), (5, 288), (1, 96), (10, 96), (25, 96)]
 
 
@@ -49,30 +50,31 @@ def measure(ny: int, N: int, steps: int) -> list[str]:
     c_times: list[float] = []
 
     def timed(*args: object) -> None:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         solve_c(*args)
-        c_times.append(time.perf_counter() - t0)
+        c_times.append(time.process_time() - t0)
 
     lib.d_ocp_qp_ipm_solve = timed
-    step, c_step, iters = [], [], []
+    wall, step, c_step, iters = [], [], [], []
     for d in seq:
         n0 = len(c_times)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = s.solve(d)
-        step.append(time.perf_counter() - t0)
+        step.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - t0)
         c_step.append(sum(c_times[n0:]))  # a repeat (classical recursion, refine) counts in the step
         iters.append(sol.iterations)
     lib.d_ocp_qp_ipm_solve = solve_c
     st, c, it = np.array(step) * 1e3, np.array(c_step) * 1e3, np.array(iters)
     per_it = c / np.maximum(it, 1)
     b = s.backend
-    return [str(ny), str(nu), str(N), str(int(b.nx[1])), str(int(b.nu[1])), str(st.size), f"{np.median(st):.3f}",
-            f"{np.median(c):.3f}", f"{np.median(st - c):.3f}", f"{np.median(it):.0f}", f"{np.median(per_it):.3f}",
-            f"{np.median(per_it) / N * 1e3:.2f}"]
+    return [str(ny), str(nu), str(N), str(int(b.nx[1])), str(int(b.nu[1])), str(st.size),
+            f"{np.median(wall) * 1e3:.3f}", f"{np.median(st):.3f}", f"{np.median(c):.3f}", f"{np.median(st - c):.3f}",
+            f"{np.median(it):.0f}", f"{np.median(per_it):.3f}", f"{np.median(per_it) / N * 1e3:.2f}"]
 
 
-RATIO_HEADER = ["size", "configuration", "steps", "median (ms)", "p90 (ms)", "iters", "rel. gap max",
-                "median ratio to hpipm"]
+RATIO_HEADER = ["size", "configuration", "steps", "median (ms)", "p90 (ms)", "CPU median (ms)", "iters",
+                "rel. gap max", "median ratio to hpipm", "CPU median ratio to hpipm"]
 
 
 def ratios(size: str, steps: int) -> list[list[str]]:
@@ -93,23 +95,26 @@ def ratios(size: str, steps: int) -> list[list[str]]:
     solvers = {k: f() for k, f in make.items()}
     for s in solvers.values():
         s.solve(seq[0])  # set-up, untimed
-    t = {k: [] for k in solvers}
+    t: dict[str, list[float]] = {k: [] for k in solvers}
+    cpu: dict[str, list[float]] = {k: [] for k in solvers}
     objs: dict[str, list[float]] = {k: [] for k in solvers}
     iters: dict[str, list[int]] = {k: [] for k in solvers}
     for d in seq:
         for k, s in solvers.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             sol = s.solve(d)
             t[k].append((time.perf_counter() - t0) * 1e3)
+            cpu[k].append((time.process_time() - c0) * 1e3)
             objs[k].append(sol.objective)
             iters[k].append(sol.iterations)
-    base = np.array(t["hpipm"])
+    base, cbase = np.array(t["hpipm"]), np.array(cpu["hpipm"])
     rows = []
     for k in solvers:
-        tk = np.array(t[k])
+        tk, ck = np.array(t[k]), np.array(cpu[k])
         gap = bs._gap(np.array(objs[k]), np.array(refs))
         rows.append([size, k, str(tk.size), f"{np.median(tk):.3f}", f"{np.percentile(tk, 90):.3f}",
-                     f"{np.median(iters[k]):.0f}", f"{gap:.1e}", f"{np.median(tk / base):.2f}"])
+                     f"{np.median(ck):.3f}", f"{np.median(iters[k]):.0f}", f"{gap:.1e}", f"{np.median(tk / base):.2f}",
+                     f"{np.median(ck / cbase):.2f}"])
     return rows
 
 
