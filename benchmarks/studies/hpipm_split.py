@@ -16,6 +16,13 @@ median of the per-step ratios to ``hpipm``::
         --output benchmarks/results/hpipm_split.csv
     OMP_NUM_THREADS=1 nice -n 5 taskset -c 0 .venv/bin/python benchmarks/studies/hpipm_split.py \
         --section ratios --output benchmarks/results/hpipm_ratios.csv
+
+``--section before-after --old-commit REV``: the ``hpipm`` backend of an earlier commit (its
+``qpmpc/backends/hpipm_.py``, read with ``git show`` and loaded beside the current package) against
+the current one, step by step in turn on the same S3 and S4 sequences::
+
+    OMP_NUM_THREADS=1 nice -n 5 taskset -c 0 .venv/bin/python benchmarks/studies/hpipm_split.py \
+        --section before-after --old-commit 332194f --output benchmarks/results/hpipm_before_after.csv
 """
 
 from __future__ import annotations
@@ -118,9 +125,63 @@ def ratios(size: str, steps: int) -> list[list[str]]:
     return rows
 
 
+def _old_backend(rev: str) -> type:
+    """The ``HPIPMBackend`` class of ``qpmpc/backends/hpipm_.py`` at commit ``rev`` (a single-file backend)."""
+    import importlib.util
+    import subprocess
+    import tempfile
+
+    src = subprocess.run(["git", "show", f"{rev}:qpmpc/backends/hpipm_.py"], cwd=ROOT.parent, check=True,
+                         capture_output=True, text=True).stdout
+    path = Path(tempfile.mkdtemp()) / f"hpipm_{rev}.py"
+    path.write_text(src, encoding="utf-8")
+    spec = importlib.util.spec_from_file_location(f"hpipm_{rev}", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.HPIPMBackend  # type: ignore[no-any-return]
+
+
+def before_after(size: str, steps: int, rev: str) -> list[list[str]]:
+    """The backend of commit ``rev`` and the current one, step by step in turn on one sequence of ``size``."""
+    import dataclasses
+
+    from qpmpc.solver import MPCSolver
+
+    ny, nu, N = bs.SIZES[size]
+    pb, seq = bs.sequence(ny, nu, N, steps)
+    opts = dataclasses.replace(bs.IPM, backend_options={"mode": "speed"})
+    old = _old_backend(rev)
+    solvers = {f"hpipm at {rev}": MPCSolver(pb, old(opts), options=opts), "hpipm": bs._hpipm(pb)}
+    for s in solvers.values():
+        s.solve(seq[0])
+    t: dict[str, list[float]] = {k: [] for k in solvers}
+    cpu: dict[str, list[float]] = {k: [] for k in solvers}
+    objs: dict[str, list[float]] = {k: [] for k in solvers}
+    iters: dict[str, list[int]] = {k: [] for k in solvers}
+    for d in seq:
+        for k, s in solvers.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            sol = s.solve(d)
+            t[k].append((time.perf_counter() - t0) * 1e3)
+            cpu[k].append((time.process_time() - c0) * 1e3)
+            objs[k].append(sol.objective)
+            iters[k].append(sol.iterations)
+    base, cbase = np.array(t["hpipm"]), np.array(cpu["hpipm"])
+    ref = np.array(objs[f"hpipm at {rev}"])
+    rows = []
+    for k in solvers:
+        tk, ck = np.array(t[k]), np.array(cpu[k])
+        rows.append([size, k, str(tk.size), f"{np.median(tk):.3f}", f"{np.percentile(tk, 90):.3f}",
+                     f"{np.median(ck):.3f}", f"{np.median(iters[k]):.0f}", f"{bs._gap(np.array(objs[k]), ref):.1e}",
+                     f"{np.median(tk / base):.2f}", f"{np.median(ck / cbase):.2f}"])
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--section", choices=["split", "ratios"], default="split")
+    ap.add_argument("--section", choices=["split", "ratios", "before-after"], default="split")
+    ap.add_argument("--old-commit", default="332194f", help="before-after: the commit of the earlier backend")
     ap.add_argument("--steps", type=int, default=8, help="steps per sequence (ratios: S3 this, S4 a third)")
     ap.add_argument("--output", type=Path, default=None, help="CSV (.csv) or Markdown table")
     a = ap.parse_args(argv)
@@ -130,11 +191,16 @@ def main(argv: list[str] | None = None) -> int:
         for ny, N in POINTS:
             rows.append(measure(ny, N, a.steps if ny < 25 else max(3, a.steps // 2)))
             print("  " + " ".join(rows[-1]), file=sys.stderr)
-    else:
+    elif a.section == "ratios":
         header = RATIO_HEADER
         for size, n in (("S3", a.steps), ("S4", max(3, a.steps // 3))):
             rows += ratios(size, n)
             print("\n".join("  " + " ".join(r) for r in rows[-3:]), file=sys.stderr)
+    else:
+        header = [*RATIO_HEADER[:7], "rel. gap max to the earlier", *RATIO_HEADER[8:]]
+        for size, n in (("S3", a.steps), ("S4", max(3, a.steps // 3))):
+            rows += before_after(size, n, a.old_commit)
+            print("\n".join("  " + " ".join(r) for r in rows[-2:]), file=sys.stderr)
     if a.output is None:
         print(markdown(header, rows))
     else:

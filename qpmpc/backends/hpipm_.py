@@ -15,8 +15,10 @@ measured past is in ``b_0``). The comfort slack ``s`` of the QP becomes HPIPM's 
 ``y`` (linear weight ``γ`` and quadratic weight ``ρ`` on each side; one slack serves both sides,
 and two slacks give the same optimum because only one side can be violated). The dynamics rows
 give ``A_k, B_k, b_k``; the input boxes, hard output bounds and rate rows give boxes and general
-rows. Receding-horizon steps write only the vectors (``b, q, r``, bounds, slack weights); a new
-model (``A_values``) rewrites the stage matrices on the same dimensions.
+rows. Receding-horizon steps write only the vectors (``b, q, r``, bounds, slack weights), all of
+them in one scatter into HPIPM's QP memory at the places its setters use (found once at set-up,
+:meth:`HPIPMBackend._locate_vectors`); a new model (``A_values``) rewrites the stage matrices on the
+same dimensions.
 
 The backend needs the layout: ``MPCSolver(problem, "hpipm")`` hands over its builder's layout
 (:meth:`Backend.bind`), or call :meth:`HPIPMBackend.bind` before
@@ -42,7 +44,9 @@ bound) is repeated with the classical recursion (``ric_alg=0``) from the same st
 is not PSD the classical recursion runs alone. Setting ``ric_alg`` fixes the recursion (no repeat).
 The residuals at exit are computed in every mode (``comp_res_exit=1``): a success whose residuals
 exceed ``max(1e-5, 1000·eps_abs)·max(1, ‖q‖∞)`` is reported as inaccurate, not solved.
-Warm start: HPIPM's primal warm start (``warm_start=1``) from the shifted plan.
+Warm start: HPIPM's primal warm start (``warm_start=1``) from the shifted plan (a primal-dual start,
+``warm_start=2``, saved one of 13 iterations at S3: not used). :meth:`HPIPMBackend.refine` (after a
+rejected certificate) continues from the returned solution at a tenth of the tolerances.
 
 Parts: :mod:`qpmpc.backends.hpipm_lib` (the libraries through ctypes), :mod:`qpmpc.backends.hpipm_layout`
 (the stage-wise form of the QP and the way back); this module holds the backend (HPIPM's data, solve, status).
