@@ -390,6 +390,10 @@ class HPIPMBackend(StageForm, Backend):
             fn = getattr(lib, f"d_ocp_qp_set_{name}_mask")
             for k, ptr in mf.ptrs():
                 fn(k, ptr, p)
+        if "var_init_scheme" not in self._args:
+            # HPIPM's initial point tailored to soft constraints (11 instead of 13 iterations at S3) reads the
+            # bounds without their masks: only where every side is finite (with an absent side it can stall)
+            self._set_arg("var_init_scheme", 1 if all(bool(ok.all()) for ok in fin) else 0)
 
     def _update(
         self,

@@ -246,3 +246,20 @@ def test_refine_continues_at_tighter_tolerances_and_restores_them() -> None:
     scale = max(1.0, float(np.abs(qp.q).max()))
     assert max(kkt_residuals(qp, again.x, again.y)) <= 1e-5 * scale
     assert s.backend.solve().iterations == first.iterations  # a cold solve at the restored tolerances
+
+
+@needs_cvxpy
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_tailored_initial_point_with_finite_bounds_agrees(seed: int) -> None:
+    """Where every bound is finite HPIPM starts from its point tailored to soft constraints
+    (``var_init_scheme=1``); the answer is the reference's, as from the default start."""
+    pb, data = random_problem(seed, ny=3, nu=2, lags=(2, 1, 1), N=10, tracking=bool(seed % 2), rate=seed > 1,
+                              inf_bounds=False)
+    ref = CvxpyReference(pb, "CLARABEL", REF).solve(data)
+    s = _solver(pb)
+    tailored = s.solve(data)
+    assert all(m.buf.all() for m in s.backend.f_mask.values())  # no absent side: the tailored start ran
+    plain = _solver(pb, SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200,
+                                      backend_options={"var_init_scheme": 0})).solve(data)
+    _assert_agree(tailored, ref, pb, data, "tailored start")
+    _assert_agree(plain, ref, pb, data, "default start")
