@@ -44,6 +44,9 @@ bound) is repeated with the classical recursion (``ric_alg=0``) from the same st
 is not PSD the classical recursion runs alone. Setting ``ric_alg`` fixes the recursion (no repeat).
 The residuals at exit are computed in every mode (``comp_res_exit=1``): a success whose residuals
 exceed ``max(1e-5, 1000·eps_abs)·max(1, ‖q‖∞)`` is reported as inaccurate, not solved.
+Initial point: HPIPM's point tailored to soft constraints (``var_init_scheme=1``: 11 instead of 13
+iterations at S3) where every bound is finite; it reads the bounds without their masks, so with an
+absent side the default point (``var_init_scheme=0``) is used.
 Warm start: HPIPM's primal warm start (``warm_start=1``) from the shifted plan (a primal-dual start,
 ``warm_start=2``, saved one of 13 iterations at S3: not used). :meth:`HPIPMBackend.refine` (after a
 rejected certificate) continues from the returned solution at a tenth of the tolerances.
