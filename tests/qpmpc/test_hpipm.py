@@ -150,3 +150,116 @@ def test_registered_by_name_when_the_library_loads() -> None:
     assert "hpipm" in available_backends()
     b = make_backend("hpipm", TIGHT)
     assert isinstance(b, hpipm_.HPIPMBackend) and b.supports_warm_start
+
+
+def _assemble(backend, costs, n):  # type: ignore[no-untyped-def]
+    """The QP Hessian (without the slacks) from the stage blocks (R_k, Q_k, S_k)."""
+    P = np.zeros((n, n))
+    for k, (R, Q, S) in enumerate(costs):
+        xk, uk = backend._xs[k], backend._us[k]
+        P[np.ix_(uk, uk)] += R
+        P[np.ix_(xk, xk)] += Q
+        P[np.ix_(uk, xk)] += S
+        P[np.ix_(xk, uk)] += S.T
+    return P
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_stage_blocks_sum_to_the_hessian(split: bool) -> None:
+    """Either split of P between the stages sums to P; with a diagonal move weight every stage block
+    of the split is PSD (the square-root recursion's condition), and without it some block is not."""
+    from qpmpc.examples import building_problem
+
+    sc = building_problem(2, 3, 6, seed=4)
+    s = _solver(sc.problem)
+    s.solve(sc.step_data(0, *sc.initial_history()))
+    b = s.backend
+    Pf = b.qp.full_P().toarray()
+    costs, psd = b._stage_costs(b.qp.full_P().tocsr(), split=split)
+    slack = b._kind == 2
+    np.testing.assert_allclose(_assemble(b, costs, b.qp.n)[np.ix_(~slack, ~slack)], Pf[np.ix_(~slack, ~slack)],
+                               atol=1e-12)
+    assert psd is split
+    assert b._ric == 1
+
+
+@settings(max_examples=10, deadline=None)
+@given(case=problems())
+def test_square_root_and_classical_recursions_agree(case) -> None:  # type: ignore[no-untyped-def]
+    """The default (square-root recursion where the stage blocks allow it, the classical one as the
+    repeat) and the classical recursion alone give the same plan."""
+    pb, data = case
+    a = _solver(pb).solve(data)
+    opts = SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200, backend_options={"ric_alg": 0})
+    b = _solver(pb, opts).solve(data)
+    assert a.status is Status.SOLVED and b.status is Status.SOLVED, (a.message, b.message)
+    scale = max(1.0, abs(b.objective))
+    assert abs(a.objective - b.objective) <= 1e-7 * scale
+    np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+
+
+def test_direct_vector_writes_equal_the_setters() -> None:
+    """A step's vectors written by one scatter into HPIPM's memory leave it exactly as HPIPM's setters do."""
+    pb, data = random_problem(6, ny=2, nu=3, lags=(2, 2, 1), N=7, tracking=True, rate=True, hard_y=True)
+    s = _solver(pb)
+    s.solve(data)
+    b = s.backend
+    assert b._direct is not None
+    s.solve(random_step(pb, np.random.default_rng(3)))
+    b._load_vectors(b.qp)  # the solve uses the last row of the stage matrices as scratch: write again
+    direct = b._mem.copy()
+    fast = b._direct
+    b._mem[fast[0]] = np.nan  # every place the scatter writes (the memory also holds HPIPM's own pointers)
+    b._direct = None
+    b._load_vectors(b.qp)
+    b._direct = fast
+    np.testing.assert_array_equal(b._mem, direct)
+
+
+@needs_cvxpy
+def test_updated_solver_equals_a_fresh_one() -> None:
+    """Receding-horizon steps through the value updates give the plan of a solver set up on that step alone."""
+    from qpmpc.examples import building_problem
+
+    sc = building_problem(3, 5, 12, seed=2)
+    s = _solver(sc.problem)
+    for k, (d, _) in enumerate(sc.closed_loop(5, lambda d: s.solve(d).u[0])):
+        if k == 0:
+            continue
+        updated = s.solve(d)
+        fresh = _solver(sc.problem).solve(d)
+        assert updated.status is Status.SOLVED and fresh.status is Status.SOLVED
+        assert abs(updated.objective - fresh.objective) <= 1e-7 * max(1.0, abs(fresh.objective))
+        np.testing.assert_allclose(updated.u, fresh.u, atol=1e-6)
+
+
+def test_refine_continues_at_tighter_tolerances_and_restores_them() -> None:
+    """``refine`` (called when our certificate rejects an answer) solves again from the returned solution at a
+    tenth of the tolerances; the tolerances are restored afterwards."""
+    pb, data = random_problem(3, ny=2, nu=2, N=8, rate=True)
+    opts = SolverOptions(eps_abs=1e-5, eps_rel=1e-5)
+    s = _solver(pb, opts, warm_start="none")
+    first = s.solve(data)
+    again = s.backend.refine()
+    assert first.status is Status.SOLVED and again is not None and again.status is Status.SOLVED
+    qp = s.backend.qp
+    scale = max(1.0, float(np.abs(qp.q).max()))
+    assert max(kkt_residuals(qp, again.x, again.y)) <= 1e-5 * scale
+    assert s.backend.solve().iterations == first.iterations  # a cold solve at the restored tolerances
+
+
+@needs_cvxpy
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_tailored_initial_point_with_finite_bounds_agrees(seed: int) -> None:
+    """Where every bound is finite HPIPM starts from its point tailored to soft constraints
+    (``var_init_scheme=1``); the answer is the reference's, as from the default start."""
+    pb, data = random_problem(seed, ny=3, nu=2, lags=(2, 1, 1), N=10, tracking=bool(seed % 2), rate=seed > 1,
+                              inf_bounds=False)
+    ref = CvxpyReference(pb, "CLARABEL", REF).solve(data)
+    s = _solver(pb)
+    tailored = s.solve(data)
+    assert all(m.buf.all() for m in s.backend.f_mask.values())  # no absent side: the tailored start ran
+    plain = _solver(pb, SolverOptions(eps_abs=1e-10, eps_rel=1e-10, max_iter=200,
+                                      backend_options={"var_init_scheme": 0})).solve(data)
+    _assert_agree(tailored, ref, pb, data, "tailored start")
+    _assert_agree(plain, ref, pb, data, "default start")
