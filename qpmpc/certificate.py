@@ -74,10 +74,11 @@ class Certificate(NamedTuple):
     reason: str = ""
 
 
-try:  # the CSR kernel behind ``csr_matrix @ vector``, without the wrapper's checks (a few µs a call)
+try:  # the CSR/CSC kernels behind ``matrix @ vector``, without the wrapper's checks (a few µs a call)
+    from scipy.sparse._sparsetools import csc_matvec as _csc_matvec
     from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
 except ImportError:  # pragma: no cover - scipy moved it
-    _csr_matvec = None
+    _csr_matvec = _csc_matvec = None
 
 
 class _MatVec:
@@ -112,6 +113,35 @@ class _MatVec:
         return out
 
 
+class _CSCProducts:
+    """``A @ x`` and ``Aᵀ @ y`` straight from a CSC matrix's arrays (no conversion, nothing cached).
+
+    For a QP whose ``A`` takes new values every solve (the linearisations of SQP): building the
+    one stacked matrix of :meth:`Certifier._matrices` again for each would cost more than the solve.
+    """
+
+    __slots__ = ("A",)
+
+    def __init__(self, A: sp.csc_matrix) -> None:
+        self.A = A
+
+    def ax(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        A = self.A
+        if _csc_matvec is None:  # pragma: no cover - scipy moved it
+            return np.asarray(A @ x, dtype=np.float64)
+        out = np.zeros(A.shape[0])
+        _csc_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, out)
+        return out
+
+    def aty(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
+        A = self.A
+        if _csr_matvec is None:  # pragma: no cover - scipy moved it
+            return np.asarray(A.T @ y, dtype=np.float64)
+        out = np.zeros(A.shape[1])
+        _csr_matvec(A.shape[1], A.shape[0], A.indptr, A.indices, A.data, y, out)  # Aᵀ in CSR is A in CSC
+        return out
+
+
 class Certifier:
     """Check answers to the QPs of one sparsity pattern (matrices cached by identity).
 
@@ -137,10 +167,19 @@ class Certifier:
         self.factor = float(factor)
         self._A_key: object = None
         self._P_key: object = None
+        self._split: _CSCProducts | None = None
 
     def _matrices(self, qp: QP) -> None:
         if qp.A is self._A_key and qp.P is self._P_key:
             return
+        if self._A_key is not None and qp.A is not self._A_key and qp.P is self._P_key \
+                and isinstance(qp.A, sp.csc_matrix) and qp.A.shape == self._A_shape:
+            # new values of A (a new linearisation each solve): the products come from A's own
+            # arrays instead of a rebuilt stacked matrix
+            self._split = _CSCProducts(qp.A)
+            self._A_key = qp.A
+            return
+        self._split = None
         A, P = qp.A, qp.full_P()
         n, m = qp.n, qp.m
         I_m, I_n = sp.identity(m, format="csr"), sp.identity(n, format="csr")
@@ -153,6 +192,7 @@ class Certifier:
         self._P = _MatVec(P)
         self._AT = _MatVec(A.T)
         self._A_key, self._P_key = qp.A, qp.P
+        self._A_shape = A.shape
         self._m = m
 
     def _pattern(self, qp: QP) -> None:
@@ -189,8 +229,16 @@ class Certifier:
         m, n = self._m, x.shape[0]
         w = np.concatenate((x, y, qp.upper, qp.lower, qp.q))
         np.minimum(np.maximum(w, self._wlo, out=w), self._whi, out=w)
-        t = self._K(w)
         yc = w[n:n + m]
+        split = self._split
+        if split is None:
+            t = self._K(w)
+        else:  # the same t = [Ax - u; l - Ax; -r; r] in three products
+            Ax = split.ax(w[:n])
+            r = self._P(w[:n])
+            r += split.aty(yc)
+            r += w[n + 3 * m:]
+            t = np.concatenate((Ax - w[n + m:n + 2 * m], w[n + 2 * m:n + 3 * m] - Ax, -r, r))
         m2 = 2 * m
         r_prim = max(float(_max(t[:m2])), 0.0) if m else 0.0
         r_dual = max(float(_max(t[m2:])), 0.0) if n else 0.0
@@ -216,7 +264,8 @@ class Certifier:
         if not (np.isfinite(r_prim) and np.isfinite(r_dual) and np.isfinite(gap)):
             return Certificate(False, r_prim, r_dual, gap, "residuals not finite (or a multiplier on an absent side)")
         lo, up = qp.lower, qp.upper
-        Ax = self._A(x)
+        split = self._split
+        Ax = self._A(x) if split is None else split.ax(x)
         viol = np.maximum(np.maximum(lo - Ax, Ax - up), 0.0)
         if r_prim > K * ea:
             fin_lo, fin_up = self._fin
@@ -227,7 +276,7 @@ class Certifier:
                 return Certificate(False, r_prim, r_dual, gap,
                                    f"row {i} violates its bounds by {viol[i]:.3g} (tolerance {tol[i]:.3g})")
         Px = self._P(x)
-        ATy = self._AT(y)
+        ATy = self._AT(y) if split is None else split.aty(y)
         if r_dual > K * ea:
             scale = max(float(np.abs(Px).max(initial=0.0)), float(np.abs(ATy).max(initial=0.0)),
                         float(np.abs(qp.q).max(initial=0.0)))

@@ -7,6 +7,7 @@ import pytest
 import scipy.sparse as sp
 
 from qpmpc import QP, MPCSolver, SolverOptions, Status
+from qpmpc.backends.clarabel_ import ClarabelBackend
 from qpmpc.certificate import Certifier
 from qpmpc.errors import OptionError
 from qpmpc.solution import Solution
@@ -148,3 +149,23 @@ def test_solution_of_keeps_its_positional_order() -> None:
     assert b.duality_gap == 0.5
     with pytest.raises(TypeError, match="expected 14 to 16 values"):
         Solution.of(*values[:10])
+
+
+def test_new_values_of_A_are_certified_as_by_a_fresh_certifier() -> None:
+    # an SQP solver's QP takes new values of A every solve: the certificate must judge the new matrix
+    qp = _box_qp()
+    c = Certifier(1e-7, 1e-7)
+    assert c.check(qp, np.array([1.0, 0.0]), np.array([0.0, -2.0, 1.0])).ok
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        new = qp.with_vectors(A_values=qp.A.data * rng.uniform(0.5, 2.0, qp.A.nnz))
+        b = ClarabelBackend(SolverOptions(eps_abs=1e-9, eps_rel=1e-9))
+        b.setup(new)
+        r = b.solve()
+        for x, y in ((r.x, r.y), (r.x + 0.05, r.y), (r.x, r.y * 1.5)):
+            mine, fresh = c.check(new, x, y), Certifier(1e-7, 1e-7).check(new, x, y)
+            assert mine.ok == fresh.ok and mine.reason == fresh.reason
+            assert mine.primal_residual == pytest.approx(fresh.primal_residual, rel=1e-12, abs=1e-15)
+            assert mine.dual_residual == pytest.approx(fresh.dual_residual, rel=1e-12, abs=1e-15)
+        assert c.check(new, r.x, r.y).ok
+        assert not c.check(new, r.x + 0.05, r.y).ok
