@@ -13,8 +13,11 @@ plus the case's own baseline controller, :func:`run_case` runs
   objective on the nonlinear model (:func:`qpmpc.sqp.mpc_objective`). Reported: the share of
   steps where a planner's objective is within 1e-6 (relative) of the best planner's, the share
   where it is ≤ the better paper baseline's (within 1e-9 relative), and the median/p90 step
-  time measured there, in the same process, on the same data. :func:`speedup_min` is computed
-  from these side-by-side times.
+  time measured there, in the same process, on the same data. The side by side also runs each
+  kind's default planner (:data:`DEFAULT_PLANNER`: the exact QP of a linear model, two real-time
+  iterations otherwise). :func:`speedup_min` is computed from these side-by-side times: the
+  smallest ratio, over cases and kinds, of the better paper baseline's median step time to the
+  default planner's.
 
 The models come in as :class:`~qpmpc.loop.pipeline.PlanningModel` (``qpmpc bench closed-loop``
 trains surrogates for them); the command and its report are :mod:`qpmpc.cli.closed_loop`.
@@ -41,7 +44,7 @@ from qpmpc.plan import Plan
 from qpmpc.problem import ResolvedStep, StepData
 from qpmpc.sqp import Linearizable, SQPOptions, mpc_objective
 
-__all__ = ["LABEL", "PAPER", "PLANNERS", "SideBySide", "run_case", "speedup_min"]
+__all__ = ["DEFAULT_PLANNER", "LABEL", "PAPER", "PLANNERS", "SideBySide", "run_case", "speedup_min"]
 
 #: Planners of each model kind, in table order.
 PLANNERS = {"linear": ("gdm", "slsqp", "qp-osqp", "qp-clarabel"),
@@ -49,9 +52,12 @@ PLANNERS = {"linear": ("gdm", "slsqp", "qp-osqp", "qp-clarabel"),
             "lstm": ("gdm", "slsqp", "sqp-osqp", "sqp-clarabel")}
 #: The paper's planners (the baselines ours are compared with).
 PAPER = ("gdm", "slsqp")
+#: Our default planner of each model kind, the one :func:`speedup_min` times: the exact QP of a linear
+#: model, two real-time iterations (:func:`qpmpc.sqp.rti_options`) of a nonlinear one.
+DEFAULT_PLANNER = {"linear": "qp-clarabel", "mlp": "rti2-clarabel", "lstm": "rti2-clarabel"}
 #: Display name of each planner.
 LABEL = {"gdm": "GDM", "slsqp": "SLSQP", "qp-osqp": "QP-OSQP", "qp-clarabel": "QP-Clarabel",
-         "sqp-osqp": "SQP-OSQP", "sqp-clarabel": "SQP-Clarabel"}
+         "sqp-osqp": "SQP-OSQP", "sqp-clarabel": "SQP-Clarabel", "rti2-clarabel": "RTI2-Clarabel"}
 
 
 @dataclass
@@ -193,7 +199,8 @@ def run_case(case: str, models: Mapping[str, PlanningModel], *, period: str, ste
                 runs_for_plot.append(res)
         # side by side on the same data and warm start, driven by the model's first QP/SQP planner
         ours = [p for p in PLANNERS[kind] if p not in PAPER]
-        planners = {p: build_controller(p, f, model, sqp=sqp).solver for p in PLANNERS[kind]}
+        names = dict.fromkeys((*PLANNERS[kind], DEFAULT_PLANNER[kind]))
+        planners = {p: build_controller(p, f, model, sqp=sqp).solver for p in names}
         sbs = SideBySide(planners, driver=ours[-1], model=f.scaled(model.predictor()))
         ctl = MPCController(sbs, safe_input=f.u_min)
         run_closed_loop(make_emulator(case), f, ctl, time_period=period, steps=steps,
@@ -210,14 +217,27 @@ def run_case(case: str, models: Mapping[str, PlanningModel], *, period: str, ste
 
 
 def speedup_min(results: Sequence[dict[str, Any]]) -> float:
-    """Smallest ratio, over cases and models, of a paper solver's median side-by-side step time to one of ours."""
+    """Return ``qp_speedup_vs_paper_solvers_min`` of side-by-side results (:func:`run_case`).
+
+    Per case and model kind, the ratio of the *better* paper baseline's median step time to that of
+    the kind's default planner (:data:`DEFAULT_PLANNER`), not the slowest of our backends; the
+    better baseline is the paper solver whose objective is the lowest of the paper solvers' on the
+    most steps (``le_best_paper``), ties to the lower mean objective. The smallest ratio over cases
+    and kinds; NaN when no kind has both its default planner and a paper solver.
+    """
     ratios = []
     for r in results:
-        for shares in r["side_by_side"].values():
-            for ours in (p for p in shares if p not in PAPER):
-                for paper in PAPER:
-                    if paper in shares:
-                        ratios.append(shares[paper]["time_median_s"] / shares[ours]["time_median_s"])
+        for kind, shares in r["side_by_side"].items():
+            ours = shares.get(DEFAULT_PLANNER.get(kind, ""))
+            paper = [shares[p] for p in PAPER if p in shares]
+            if ours is None or not paper:
+                continue
+            def rank(v: dict[str, float]) -> tuple[float, float]:
+                J = v["objective_mean"]
+                return (v["le_best_paper"], -J if math.isfinite(J) else -math.inf)
+
+            better = max(paper, key=rank)
+            ratios.append(better["time_median_s"] / ours["time_median_s"])
     return float(min(ratios)) if ratios else math.nan
 
 

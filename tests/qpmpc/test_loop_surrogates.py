@@ -18,7 +18,7 @@ from cases.emulators import make_emulator  # noqa: E402
 from qpmpc.cli.closed_loop import Settings, tables  # noqa: E402
 from qpmpc.controller import MPCController  # noqa: E402
 from qpmpc.loop import run_closed_loop  # noqa: E402
-from qpmpc.loop.benchmark import PLANNERS, SideBySide, run_case, speedup_min  # noqa: E402
+from qpmpc.loop.benchmark import DEFAULT_PLANNER, PLANNERS, SideBySide, run_case, speedup_min  # noqa: E402
 from qpmpc.loop.pipeline import PlanningModel, build_controller, formulation_for  # noqa: E402
 from qpmpc.loop.planners import loop_sqp  # noqa: E402
 from qpmpc.sqp import SQPOptions  # noqa: E402
@@ -140,6 +140,20 @@ def test_benchmark_case_tables(surrogates, tmp_path: Path) -> None:  # type: ign
     assert "| linear | QP-Clarabel |" in text and text.rstrip().endswith(f"qp_speedup_vs_paper_solvers_min={x:.1f}")
     assert Path(res["plot"]).exists()
     assert (tmp_path / "out" / "runs" / CASE / "mlp-sqp-osqp" / "steps.csv").exists()
+
+
+def test_speedup_min_times_the_default_planner_against_the_better_baseline() -> None:
+    def v(t: float, le: float, J: float = 1.0) -> dict[str, float]:
+        return {"time_median_s": t, "le_best_paper": le, "objective_mean": J}
+
+    # mlp: SLSQP is the better baseline (lowest objective on most steps) though GDM is faster;
+    # the slow SQP-OSQP does not count, the default planner does
+    res = {"side_by_side": {
+        "mlp": {"gdm": v(1.0, 0.2), "slsqp": v(4.0, 0.8), "sqp-osqp": v(2.0, 1.0),
+                DEFAULT_PLANNER["mlp"]: v(0.02, 1.0)},
+        "linear": {"gdm": v(3.0, 0.5, 2.0), "slsqp": v(6.0, 0.5, 1.0), DEFAULT_PLANNER["linear"]: v(0.01, 1.0)}}}
+    assert speedup_min([res]) == pytest.approx(min(4.0 / 0.02, 6.0 / 0.01))
+    assert math.isnan(speedup_min([{"side_by_side": {"mlp": {"gdm": v(1.0, 1.0)}}}]))
 
 
 def test_qpmpc_run_command(surrogates, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
