@@ -288,7 +288,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
     ap.add_argument("--steps", type=int, default=None, help="steps per loop (default 12 quick, 96 otherwise)")
     ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
-    ap.add_argument("--precision", choices=("float64", "float32"), default="float64")
+    ap.add_argument("--precision", choices=("float64", "float32", "mixed"), default="float64",
+                    help="surrogate arithmetic of every planner (mixed: float64 rollouts, float32 Jacobians)")
     ap.add_argument("--extra-backends", nargs="+", default=[], metavar="BACKEND",
                     help="also run qp-<backend> (linear) and rti2-<backend> (mlp, lstm) side by side, e.g. piqp; "
                     "clarabel-refined: Clarabel with iterative refinement (the loop's default has none)")

@@ -41,8 +41,9 @@ __all__ = ["PRECISIONS", "SurrogateModel", "benchmark_surrogate", "default_datas
 _WARMUP_S = 86400.0
 _HOLD_STEPS = (1, 4)
 
-#: Arithmetic of a surrogate's rollouts and derivatives (:func:`predictor_for`).
-PRECISIONS = ("float64", "float32")
+#: Arithmetic of a surrogate's rollouts and derivatives (:func:`predictor_for`); ``mixed``: float64 rollouts,
+#: float32 Jacobians of the linearisations.
+PRECISIONS = ("float64", "float32", "mixed")
 
 
 def default_dataset(case: str, folder: str | os.PathLike[str], *, n_trajectories: int = 30, n_steps: int = 500,
@@ -188,14 +189,18 @@ def predictor_for(surrogate: Surrogate, precision: str = "float64") -> Surrogate
     precision : str
         Arithmetic of its rollouts and derivatives: ``"float64"`` (exact to rounding) or
         ``"float32"`` (about twice as fast on CPUs; deviates from float64 by about 1e-6 of each
-        block's largest entry, ``benchmarks/RESULTS_surrogates.md``). Results are float64
-        arrays either way.
+        block's largest entry, ``benchmarks/RESULTS_surrogates.md``) or ``"mixed"`` (float64
+        rollouts, gradients and linearisation values; the Jacobians of :meth:`linearize` in
+        float32: ``jacobian_dtype`` of :class:`~surrogates.SurrogatePredictor`). Results are
+        float64 arrays either way.
 
     Returns
     -------
     SurrogatePredictor
     """
     _check_precision(precision)
+    if precision == "mixed":
+        return SurrogatePredictor(surrogate, dtype="float64", jacobian_dtype="float32")
     return SurrogatePredictor(surrogate, dtype=precision)
 
 

@@ -94,6 +94,13 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
     lstm_mode : {"auto", "rev", "fwd"}
         How ``G`` of an LSTM is computed with ``derivatives="torch"`` (see
         :meth:`surrogates.Surrogate.prediction_matrix`).
+    jacobian_dtype : {"float64", "float32"}, optional
+        Arithmetic of the derivative passes of :meth:`linearize` (numpy derivatives of MLP and LSTM
+        surrogates) when it differs from ``dtype`` (default: ``dtype``). With ``dtype="float64"``
+        and ``jacobian_dtype="float32"`` the rollout, ``Ȳ`` and the offsets ``e`` (``ψ``) stay
+        float64, so the linearisation is exact in value at the point and its derivatives are
+        float32-accurate (about 1e-6 of each block's largest entry); :meth:`rollout_vjp` stays in
+        ``dtype``.
     derivatives : {"numpy", "torch"}
         ``"numpy"`` (default): :meth:`linearize` (linear, MLP: the LTV-ARX model; LSTM: ``G``) and
         :meth:`rollout_vjp` analytically in numpy; several times faster. ``"torch"``:
@@ -141,7 +148,7 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
     """
 
     def __init__(self, surrogate: Surrogate, dtype: str = "float64", *, lstm_mode: str = "auto",
-                 derivatives: str = "numpy") -> None:
+                 derivatives: str = "numpy", jacobian_dtype: str | None = None) -> None:
         if not isinstance(surrogate, Surrogate):
             raise SurrogateError("surrogate: expected a fitted surrogates.Surrogate, "
                                  f"received {type(surrogate).__name__}")
@@ -151,11 +158,14 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
             raise SurrogateError(f"lstm_mode: expected 'auto', 'rev' or 'fwd', received {lstm_mode!r}")
         if derivatives not in ("numpy", "torch"):
             raise SurrogateError(f"derivatives: expected 'numpy' or 'torch', received {derivatives!r}")
+        if jacobian_dtype is not None and jacobian_dtype not in _DTYPES:
+            raise SurrogateError(f"jacobian_dtype: expected 'float64', 'float32' or None, received {jacobian_dtype!r}")
         surrogate._check_fitted()
         self.surrogate = surrogate
         self.dtype = dtype
         self.lstm_mode = lstm_mode
         self.derivatives = derivatives
+        self.jacobian_dtype = dtype if jacobian_dtype is None else jacobian_dtype
         self._refresh()
 
     # ------------------------------------------------------------------------------- state
@@ -180,8 +190,10 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         self._skeleton: Any = None
         m64 = s._module_as("float64")
         self._offsets = tuple(getattr(m64, k).numpy().copy() for k in ("y_offset", "u_offset", "d_offset"))
+        self._jac_dtype = _DTYPES[self.jacobian_dtype][0]
         if self.kind == "lstm":
             self._lstm = _LSTMLayers(m64, self._np_dtype)
+            self._lstm_jac = self._lstm if self._jac_dtype is self._np_dtype else _LSTMLayers(m64, self._jac_dtype)
         else:
             _check_tanh_chain(self._module)
             with torch.no_grad():
@@ -209,6 +221,13 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
                           for i, (W, b) in enumerate(folded[1:])]
             self._rest_T = [W.T if isinstance(W, BlockDiagonal) else np.ascontiguousarray(W.T)
                             for W, _ in self._rest]               # for the VJP
+            if self._jac_dtype is self._np_dtype:                 # the Jacobian's layers (jacobian_dtype)
+                self._jac_W1, self._jac_rest = self._W1, self._rest
+            else:
+                jd = self._jac_dtype
+                self._jac_W1 = np.ascontiguousarray(folded[0][0], dtype=jd)
+                self._jac_rest = [(block_diagonal(np.ascontiguousarray(W, dtype=jd), K) if i < len(folded) - 2
+                                   else np.ascontiguousarray(W, dtype=jd), b) for i, (W, b) in enumerate(folded[1:])]
             self._diag = (np.arange(ny), np.arange(ky - ny, ky))  # J entries of the identity term m * y[t]
             self._mask = mask.numpy().astype(self._np_dtype)
             self._torch_layers = layers
@@ -231,8 +250,9 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         return self.sizes[2]
 
     def __repr__(self) -> str:
+        jac = f", jacobian_dtype={self.jacobian_dtype!r}" if self.jacobian_dtype != self.dtype else ""
         return (f"SurrogatePredictor(kind={self.kind!r}, sizes={self.sizes}, lags={self.lags}, "
-                f"dtype={self.dtype!r}, form={self.form!r})")
+                f"dtype={self.dtype!r}{jac}, form={self.form!r})")
 
     # -------------------------------------------------------------------------- validation
     def _hist(self, name: str, v: ArrayLike | None, width: int, rows: int,

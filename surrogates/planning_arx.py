@@ -23,7 +23,8 @@ class ARXKernels:
     """Rollout, linearisation and VJP of an ARX network (mixed into :class:`~surrogates.SurrogatePredictor`).
 
     Uses the predictor's state: ``lags``, ``sizes``, ``_np_dtype``, ``_offsets``, the folded layers
-    ``_W1, _W1y, _W1y_T, _W1u, _W1x_T, _b1, _rest, _rest_T, _diag, _mask, _off_z`` and the caches
+    ``_W1, _W1y, _W1y_T, _W1u, _W1x_T, _b1, _rest, _rest_T, _diag, _mask, _off_z`` (``_jac_W1, _jac_rest``: the
+    first two in the Jacobian's dtype) and the caches
     ``_window_index, _y_window_index, _last_forward`` (set by ``SurrogatePredictor._refresh``).
     """
 
@@ -39,6 +40,8 @@ class ARXKernels:
     _b1: NDArray[Any]
     _rest: list[tuple[NDArray[Any] | BlockDiagonal, NDArray[Any]]]
     _rest_T: list[NDArray[Any] | BlockDiagonal]
+    _jac_W1: NDArray[Any]
+    _jac_rest: list[tuple[NDArray[Any] | BlockDiagonal, NDArray[Any]]]
     _diag: tuple[NDArray[np.intp], NDArray[np.intp]]
     _mask: NDArray[Any]
     _off_z: NDArray[np.float64]
@@ -130,16 +133,18 @@ class ARXKernels:
         Y, X, H = self._forward_arx(yp, up, dp, u, d)
         N = u.shape[0]
         rows = N * ny
-        rest = self._rest
+        rest, W1 = self._jac_rest, self._jac_W1                      # in jacobian_dtype
+        if H and H[0].dtype != W1.dtype:
+            H = [Hl.astype(W1.dtype) for Hl in H]
         if rest:
             # output side first: M[t] = W_L' D_{L-1}[t] ... stays (N, ny, width)
             M = rest[-1][0] * (1.0 - H[-1] * H[-1])[:, None, :]
             for (W, _), Hl in zip(reversed(rest[:-1]), reversed(H[:-1])):
                 M = (M.reshape(rows, -1) @ W).reshape(N, ny, -1)
                 M *= (1.0 - Hl * Hl)[:, None, :]
-            J = (M.reshape(rows, -1) @ self._W1).reshape(N, ny, -1)  # (N, ny, nz)
+            J = (M.reshape(rows, -1) @ W1).reshape(N, ny, -1)        # (N, ny, nz)
         else:
-            J = np.repeat(self._W1[None], N, 0)
+            J = np.repeat(W1[None], N, 0)
         J[:, self._diag[0], self._diag[1]] += self._mask            # y[t+1] = m * y[t] + f(z[t])
         Yw = Y[self._y_index(N)].reshape(N, p * ny)
         Z = np.concatenate((Yw, X), axis=1)                         # (N, nz), ltv_arx's window layout

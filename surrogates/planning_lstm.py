@@ -26,13 +26,15 @@ LSTMForward = tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], NDAr
 class LSTMKernels:
     """Rollout, ``G`` and VJP of an LSTM network (mixed into :class:`~surrogates.SurrogatePredictor`).
 
-    Uses the predictor's ``sizes``, ``_np_dtype``, ``_lstm`` (:class:`_LSTMLayers`) and the cache
+    Uses the predictor's ``sizes``, ``_np_dtype``, ``_lstm`` (:class:`_LSTMLayers`; ``_lstm_jac`` the same in the
+    Jacobian's dtype) and the cache
     ``_last_forward`` (set by ``SurrogatePredictor._refresh``).
     """
 
     sizes: tuple[int, int, int]
     _np_dtype: Any
     _lstm: _LSTMLayers
+    _lstm_jac: _LSTMLayers
     _last_forward: Any
 
 
@@ -122,8 +124,10 @@ class LSTMKernels:
         ``split`` overrides ``m`` (``0 <= m <= N``); ``split`` and ``phi_rows`` change the cost, not ``G``.
         """
         Y, _, Cs, S, Tc, A = self._forward_lstm(yp, up, dp, u, d)
-        L = self._lstm
-        hs, dt = L.hs, self._np_dtype
+        L = self._lstm_jac                                           # the layers in jacobian_dtype
+        hs, dt = L.hs, L.Wh.dtype
+        if S.dtype != dt:
+            Cs, S, Tc, A = Cs.astype(dt), S.astype(dt), Tc.astype(dt), [a.astype(dt) for a in A]
         N, nu = u.shape
         ny = self.sizes[0]
         dec = L.dec

@@ -583,3 +583,35 @@ def test_float32_numpy_paths_within_stated_tolerance_of_float64(tiny_ds, kind, l
         assert x.dtype == np.float64 and x.shape == ref.shape
         dev = np.abs(x - ref).max() / np.abs(ref).max()
         assert 0 < dev <= 5e-5, (a, dev)  # float32 arithmetic indeed (not the float64 path), within the bound
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm"])
+@pytest.mark.parametrize("lags, delta, norm, randomise", _DERIV_CASES[:2])
+def test_float32_jacobian_is_exact_in_value_and_close_in_derivatives(tiny_ds, kind, lags, delta, norm,
+                                                                     randomise) -> None:  # type: ignore[no-untyped-def]
+    """``jacobian_dtype="float32"`` on a float64 predictor: the linear model reproduces the float64 rollout at
+    the point (to float64 rounding), its derivatives are float32-accurate, the rollout and VJP are float64's."""
+    s = _deriv_surrogate(tiny_ds, lags, delta, norm, randomise, kind=kind)
+    args = history(tiny_ds, 1, 7, lags, N)
+    gy = np.random.default_rng(5).standard_normal((N, 2))
+    p64, mix = SurrogatePredictor(s), SurrogatePredictor(s, jacobian_dtype="float32")
+    assert "jacobian_dtype='float32'" in repr(mix)
+    y = p64.rollout(*args)
+    np.testing.assert_array_equal(mix.rollout(*args), y)
+    np.testing.assert_array_equal(mix.rollout_vjp(*args, gy), p64.rollout_vjp(*args, gy))
+    l64, lmix = p64.linearize(*args), mix.linearize(*args)
+    if kind == "mlp":
+        # value: the LTV-ARX model driven by the point's inputs gives the rollout back
+        y_lin = lmix.simulate(args[0], args[1], args[2], args[3], args[4])
+        np.testing.assert_allclose(y_lin, y, rtol=1e-12, atol=1e-10 * np.abs(y).max())
+        blocks = "ABC"
+    else:
+        np.testing.assert_allclose(lmix.psi.ravel() + lmix.G @ args[3].ravel(), y.ravel(), rtol=1e-12,
+                                   atol=1e-10 * np.abs(y).max())
+        blocks = "G"
+    for a in blocks:
+        x, ref = getattr(lmix, a), getattr(l64, a)
+        dev = np.abs(x - ref).max() / np.abs(ref).max()
+        assert 0 < dev <= 5e-5, (a, dev)  # float32 arithmetic indeed, within the bound of the float32 paths
+    with pytest.raises(SurrogateError, match="jacobian_dtype: expected 'float64', 'float32' or None, received 'half'"):
+        SurrogatePredictor(s, jacobian_dtype="half")
