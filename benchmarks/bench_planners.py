@@ -2,8 +2,9 @@
 
 For each case (``bestest_air``, ``multizone_office_simple_air``) and surrogate kind (``linear``,
 ``mlp``, ``lstm``) one closed loop on the embedded emulator is driven by our default planner
-(``qp-clarabel`` for a linear surrogate, whose QP is exact; ``rti2-clarabel`` otherwise: two real-time
-iterations); at every step
+(``qp-piqp`` for a linear surrogate, whose QP is exact; ``rti2-piqp`` otherwise: two real-time
+iterations; PIQP takes two-sided rows as they are, where Clarabel needs a row per finite side, which
+doubles the dense rows of an LSTM's condensed QP); at every step
 every planner solves the same step data from the same warm start (the driver's previous plan shifted
 by one step), and its plan's true objective (nonlinear rollout, :func:`qpmpc.sqp.mpc_objective`) and
 wall time are kept. The baselines run twice where that differs: SLSQP as configured today
@@ -22,6 +23,10 @@ Run (the result committed under ``benchmarks/results/``)::
 
     OMP_NUM_THREADS=1 PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_planners.py --quick \\
         --models runs/bench-planners-models --out benchmarks/results/planners_quick
+
+The surrogates' arithmetic (``--precision``) is by default ``mixed``: float64 rollouts and
+vector-Jacobian products (every objective and every baseline exactly as in float64), float32
+Jacobians in the linearisations of our planners (exact in value at the linearisation point).
 
 Surrogates are small and quickly trained (a few epochs on a small generated dataset, cached in
 ``--models``; a file ``<case>-<kind>.pt`` there is used as it is).
@@ -50,11 +55,12 @@ from qpmpc.sqp import mpc_objective
 CASES = ("bestest_air", "multizone_office_simple_air")
 KINDS = ("linear", "mlp", "lstm")
 #: Our planners per kind, the default first: label -> (planner name, SQP options or None for the name's default).
-_NONLINEAR: dict[str, tuple[str, Any]] = {"rti2-clarabel": ("rti2-clarabel", None),
-                                          "rti-clarabel": ("rti-clarabel", None),
+_NONLINEAR: dict[str, tuple[str, Any]] = {"rti2-piqp": ("rti2-piqp", None),
+                                          "rti2-clarabel": ("rti2-clarabel", None),
+                                          "rti-piqp": ("rti-piqp", None),
                                           "sqp-clarabel": ("sqp-clarabel", None)}
 OURS: dict[str, dict[str, tuple[str, Any]]] = {
-    "linear": {"qp-clarabel": ("qp-clarabel", None), "qp-osqp": ("qp-osqp", None)},
+    "linear": {"qp-piqp": ("qp-piqp", None), "qp-clarabel": ("qp-clarabel", None), "qp-osqp": ("qp-osqp", None)},
     "mlp": dict(_NONLINEAR), "lstm": dict(_NONLINEAR)}
 #: Baselines: (planner name, options) per label.
 BASELINES: dict[str, tuple[str, Any]] = {"gdm": ("gdm", GDM_PAPER), "slsqp": ("slsqp", SLSQPOptions()),
@@ -288,7 +294,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
     ap.add_argument("--steps", type=int, default=None, help="steps per loop (default 12 quick, 96 otherwise)")
     ap.add_argument("--hidden", type=int, default=256, help="width of trained MLP / LSTM surrogates")
-    ap.add_argument("--precision", choices=("float64", "float32", "mixed"), default="float64",
+    ap.add_argument("--precision", choices=("float64", "float32", "mixed"), default="mixed",
                     help="surrogate arithmetic of every planner (mixed: float64 rollouts, float32 Jacobians)")
     ap.add_argument("--extra-backends", nargs="+", default=[], metavar="BACKEND",
                     help="also run qp-<backend> (linear) and rti2-<backend> (mlp, lstm) side by side, e.g. piqp; "

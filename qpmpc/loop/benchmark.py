@@ -15,7 +15,7 @@ plus the case's own baseline controller, :func:`run_case` runs
   where it is ≤ the better paper baseline's (within 1e-9 relative), and the median/p90 step
   time measured there, in the same process, on the same data. The side by side also runs each
   kind's default planner (:data:`DEFAULT_PLANNER`: the exact QP of a linear model, two real-time
-  iterations otherwise). :func:`speedup_min` is computed from these side-by-side times: the
+  iterations otherwise, both on PIQP). :func:`speedup_min` is computed from these side-by-side times: the
   smallest ratio, over cases and kinds, of the better paper baseline's median step time to the
   default planner's.
 
@@ -54,10 +54,10 @@ PLANNERS = {"linear": ("gdm", "slsqp", "qp-osqp", "qp-clarabel"),
 PAPER = ("gdm", "slsqp")
 #: Our default planner of each model kind, the one :func:`speedup_min` times: the exact QP of a linear
 #: model, two real-time iterations (:func:`qpmpc.sqp.rti_options`) of a nonlinear one.
-DEFAULT_PLANNER = {"linear": "qp-clarabel", "mlp": "rti2-clarabel", "lstm": "rti2-clarabel"}
+DEFAULT_PLANNER = {"linear": "qp-piqp", "mlp": "rti2-piqp", "lstm": "rti2-piqp"}
 #: Display name of each planner.
 LABEL = {"gdm": "GDM", "slsqp": "SLSQP", "qp-osqp": "QP-OSQP", "qp-clarabel": "QP-Clarabel",
-         "sqp-osqp": "SQP-OSQP", "sqp-clarabel": "SQP-Clarabel", "rti2-clarabel": "RTI2-Clarabel"}
+         "sqp-osqp": "SQP-OSQP", "sqp-clarabel": "SQP-Clarabel", "qp-piqp": "QP-PIQP", "rti2-piqp": "RTI2-PIQP"}
 
 
 @dataclass
