@@ -7,8 +7,10 @@ iterations; PIQP takes two-sided rows as they are, where Clarabel needs a row pe
 doubles the dense rows of an LSTM's condensed QP); at every step
 every planner solves the same step data from the same warm start (the driver's previous plan shifted
 by one step), and its plan's true objective (nonlinear rollout, :func:`qpmpc.sqp.mpc_objective`) and
-wall time are kept. The baselines run twice where that differs: SLSQP as configured today
-(``ftol=1e-6`` absolute) and converged (``ftol`` relative to the objective,
+wall time are kept. The predictor's kept forward pass is dropped before each planner
+(``SurrogatePredictor.forget_last_pass``): a planner that starts from the same plan as the one
+before it would otherwise get its first rollout for free. The baselines run twice where that
+differs: SLSQP as configured today (``ftol=1e-6`` absolute) and converged (``ftol`` relative to the objective,
 :data:`qpmpc.baselines.SLSQP_CONVERGED`); GDM has the paper's stopping rule (100 projected Adam
 iterations), which is also today's configuration.
 
@@ -78,6 +80,8 @@ class SideBySide:
     planners: dict[str, Any]
     driver: str
     model: Any
+    #: called before every planner: the predictor's ``forget_last_pass`` (no planner reuses another's rollout)
+    reset: Any = None
     objectives: dict[str, list[float]] = field(default_factory=dict)
     times: dict[str, list[float]] = field(default_factory=dict)
     lin: dict[str, list[float]] = field(default_factory=dict)
@@ -95,6 +99,8 @@ class SideBySide:
         warm = None if self._last is None else np.vstack([self._last[1:], self._last[-1:]])
         out = None
         for name, planner in self.planners.items():
+            if self.reset is not None:
+                self.reset()
             t0 = time.perf_counter()
             try:
                 res = planner.solve(data, u_init=warm)
@@ -168,7 +174,7 @@ def run_one(case: str, kind: str, sur: Any, steps: int, precision: str,
     for label, (name, opts) in BASELINES.items():
         planners[label] = build_controller(name, f, model, baseline_options=opts).solver
     default = next(iter(OURS[kind]))
-    sbs = SideBySide(planners, driver=default, model=f.scaled(pred))
+    sbs = SideBySide(planners, driver=default, model=f.scaled(pred), reset=getattr(pred, "forget_last_pass", None))
     run_closed_loop(make_emulator(case), f, MPCController(sbs, safe_input=f.u_min), time_period=PERIOD, steps=steps,
                     offset_gain=0.3)
     J = {n: np.where(np.isfinite(v), v, np.inf) for n, v in ((n, np.array(v)) for n, v in sbs.objectives.items())}

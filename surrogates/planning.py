@@ -237,6 +237,14 @@ class SurrogatePredictor(ARXKernels, LSTMKernels):
         if self.surrogate.__dict__.get("module_") is not self._source:
             self._refresh()
 
+    def forget_last_pass(self) -> None:
+        """Drop the kept forward pass (see :meth:`rollout_vjp`), so that the next call computes its own.
+
+        Results do not change; a benchmark that times several planners on the same inputs calls it
+        between them, so that a planner does not reuse the pass of the one before it.
+        """
+        self._last_forward = None
+
     @property
     def ny(self) -> int:
         return self.sizes[0]

@@ -453,6 +453,12 @@ def test_forward_pass_reuse_is_exact_and_safe(fitted, tiny_ds) -> None:  # type:
     yp[-1, 0] -= 1.0
     np.testing.assert_array_equal(pred.rollout_vjp(yp, up, dp, u, d, gy), fresh().rollout_vjp(yp, up, dp, u, d, gy))
     assert not np.array_equal(pred.rollout(*args), pred.rollout(yp, up, dp, u, d))
+    pred.rollout(*args)
+    kept = pred._last_forward
+    pred.forget_last_pass()  # the next call computes its own pass, with the same result
+    assert pred._last_forward is None
+    np.testing.assert_array_equal(pred.rollout(*args), ref_y)
+    assert pred._last_forward is not kept
 
 
 # ------------------------------------------------------------------------- numpy derivatives (LSTM)
