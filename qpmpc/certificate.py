@@ -168,6 +168,7 @@ class Certifier:
         self._A_key: object = None
         self._P_key: object = None
         self._split: _CSCProducts | None = None
+        self._A_shape: tuple[int, int] = (-1, -1)
 
     def _matrices(self, qp: QP) -> None:
         if qp.A is self._A_key and qp.P is self._P_key:
@@ -192,7 +193,7 @@ class Certifier:
         self._P = _MatVec(P)
         self._AT = _MatVec(A.T)
         self._A_key, self._P_key = qp.A, qp.P
-        self._A_shape = A.shape
+        self._A_shape = (int(A.shape[0]), int(A.shape[1]))
         self._m = m
 
     def _pattern(self, qp: QP) -> None:
