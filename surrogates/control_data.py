@@ -16,6 +16,7 @@ and the zone temperatures at both ends, :meth:`~qpmpc.fancoil.FanCoil.step_energ
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from collections.abc import Sequence
@@ -131,24 +132,44 @@ def power_dataset(cache_dir: str | os.PathLike[str], config: Any, *, progress: b
     cache_dir : path
         Folder of the cached ``.npz`` files.
     config : qpmpc.loop.defaults.ControlConfig
-        Its ``case``, ``n_trajectories``, ``n_steps``, ``data_seed`` and ``step_s`` fix the data.
+        Its ``case``, ``n_trajectories``, ``n_steps``, ``data_seed`` and ``step_s`` fix the excitation
+        data; its ``refit_iterations`` and ``refit_runs`` the closed-loop refits.
     progress : bool
         Say on stderr when the data are collected.
 
     Returns
     -------
     TrajectoryDataset
-        What :func:`generate_power_dataset` returns for those settings.
+        What :func:`generate_power_dataset` returns for those settings, followed by
+        ``config.refit_iterations`` rounds of the configuration's own closed-loop data
+        (:func:`surrogates.refit.refit_dataset`; cached under a key of the whole configuration).
     """
     path = Path(cache_dir) / (f"{config.case}-power-data-{config.n_trajectories}x{config.n_steps}"
                               f"-s{config.data_seed}-grid.npz")
     if path.exists():
-        return TrajectoryDataset.load(path)
+        ds = TrajectoryDataset.load(path)
+    else:
+        if progress:
+            print(f"[data] delivered-power excitation of {config.case}: {config.n_trajectories} trajectories of "
+                  f"{config.n_steps} steps …", file=sys.stderr)
+        ds = generate_power_dataset(config.case, n_trajectories=config.n_trajectories, n_steps=config.n_steps,
+                                    seed=config.data_seed, step_s=config.step_s)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        ds.save(path)
+    iterations = int(getattr(config, "refit_iterations", 0))
+    if iterations <= 0:
+        return ds
+    from surrogates.refit import refit_dataset
+
+    runs = max(1, min(int(config.refit_runs), config.n_trajectories))
+    # the closed-loop data depend on the whole configuration (its controller collects them)
+    key = hashlib.sha1(repr(config).encode()).hexdigest()[:10]
+    rpath = path.with_name(f"{path.stem}-refit{iterations}x{runs}-{key}.npz")
+    if rpath.exists():
+        return TrajectoryDataset.load(rpath)
     if progress:
-        print(f"[data] delivered-power excitation of {config.case}: {config.n_trajectories} trajectories of "
-              f"{config.n_steps} steps …", file=sys.stderr)
-    ds = generate_power_dataset(config.case, n_trajectories=config.n_trajectories, n_steps=config.n_steps,
-                                seed=config.data_seed, step_s=config.step_s)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ds.save(path)
+        print(f"[data] closed-loop refits: {iterations} rounds of {runs} runs of {config.n_steps} steps on training "
+              "periods outside the test windows …", file=sys.stderr)
+    ds = refit_dataset(ds, config, iterations=iterations, runs=runs, seed=config.data_seed)
+    ds.save(rpath)
     return ds

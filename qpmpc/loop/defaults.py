@@ -84,6 +84,9 @@ class ControlConfig:
         The model's disturbances (default all of the data's).
     n_trajectories, n_steps, data_seed : int
         Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``).
+    refit_iterations, refit_runs : int
+        Rounds of closed-loop refits on training periods outside every test window and runs per round
+        (at most ``n_trajectories``; ``surrogates.refit.refit_dataset``; 0 rounds: excitation data only).
     """
 
     case: str = "bestest_air"
@@ -99,6 +102,8 @@ class ControlConfig:
     n_trajectories: int = 20
     n_steps: int = 400
     data_seed: int = 0
+    refit_iterations: int = 0
+    refit_runs: int = 8
 
     @property
     def label(self) -> str:

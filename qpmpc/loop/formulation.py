@@ -90,6 +90,10 @@ class Weights:
         coefficient of the horizon (so it always exceeds what negative power would earn).
     output_bounds : float
         L1 penalty per unit of violation of the spec's constant output bounds, per step.
+    band_envelope : bool
+        Bound ``y[t+1]`` by the tighter of the comfort band at ``t`` and ``t+1`` (the band is
+        piecewise constant on a grid finer than the step: a change sampled at ``t+1`` may fall
+        anywhere in the step, and the KPI counts the band until then).
     """
 
     comfort: float = 1.0
@@ -98,10 +102,13 @@ class Weights:
     move: float = 1e-3
     power_floor: float = 10.0
     output_bounds: float = 1.0
+    band_envelope: bool = False
 
     def __post_init__(self) -> None:
         for name in ("comfort", "comfort_quadratic", "comfort_margin_K", "move", "power_floor", "output_bounds"):
             _positive(name, getattr(self, name))
+        if not isinstance(self.band_envelope, bool):
+            raise ProblemError(f"band_envelope: expected a bool, got {self.band_envelope!r}")
 
 
 @dataclass(frozen=True)
@@ -361,10 +368,13 @@ class CaseFormulation:
         for j, s in enumerate(self.soft):
             if s.kind == "power_floor":
                 gamma[:, j] = floor_gamma
+            env = self.weights.band_envelope and s.kind == "comfort"
             if isinstance(s.lower, str):
-                lo[:, j] = rows[s.lower][1:] * self.output_scale[s.index]
+                v = rows[s.lower]
+                lo[:, j] = (np.maximum(v[1:], v[:-1]) if env else v[1:]) * self.output_scale[s.index]
             if isinstance(s.upper, str):
-                hi[:, j] = rows[s.upper][1:] * self.output_scale[s.index]
+                v = rows[s.upper]
+                hi[:, j] = (np.minimum(v[1:], v[:-1]) if env else v[1:]) * self.output_scale[s.index]
             if s.kind == "comfort":
                 if margin > 0:
                     mid = 0.5 * (lo[:, j] + hi[:, j])
