@@ -83,6 +83,8 @@ class Weights:
     comfort_margin_K : float
         The comfort band is shrunk by this much on each side (model error allowance); a band
         narrower than twice the margin is shrunk to its midpoint.
+    comfort_margin_upper_K : float, optional
+        A different margin below the upper bound (default ``comfort_margin_K`` on both sides).
     move : float
         Cost of one full-range input change (``R = move·diag(1/range²)``).
     power_floor : float
@@ -103,10 +105,13 @@ class Weights:
     power_floor: float = 10.0
     output_bounds: float = 1.0
     band_envelope: bool = False
+    comfort_margin_upper_K: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("comfort", "comfort_quadratic", "comfort_margin_K", "move", "power_floor", "output_bounds"):
             _positive(name, getattr(self, name))
+        if self.comfort_margin_upper_K is not None:
+            _positive("comfort_margin_upper_K", self.comfort_margin_upper_K)
         if not isinstance(self.band_envelope, bool):
             raise ProblemError(f"band_envelope: expected a bool, got {self.band_envelope!r}")
 
@@ -356,6 +361,7 @@ class CaseFormulation:
         lo, hi, gamma = self._default_bounds()
         floor_gamma = self.weights.power_floor * float(np.max(c_y, initial=0.0))
         margin = self.weights.comfort_margin_K
+        margin_hi = margin if self.weights.comfort_margin_upper_K is None else self.weights.comfort_margin_upper_K
         offsets = None
         if comfort_offset is not None:
             nz = len(self.comfort_indices)
@@ -376,10 +382,10 @@ class CaseFormulation:
                 v = rows[s.upper]
                 hi[:, j] = (np.minimum(v[1:], v[:-1]) if env else v[1:]) * self.output_scale[s.index]
             if s.kind == "comfort":
-                if margin > 0:
+                if margin > 0 or margin_hi > 0:
                     mid = 0.5 * (lo[:, j] + hi[:, j])
                     lo[:, j] = np.minimum(lo[:, j] + margin, mid)
-                    hi[:, j] = np.maximum(hi[:, j] - margin, mid)
+                    hi[:, j] = np.maximum(hi[:, j] - margin_hi, mid)
                 if offsets is not None:
                     lo[:, j] += offsets[:, kz] * self.output_scale[s.index]
                     hi[:, j] += offsets[:, kz] * self.output_scale[s.index]

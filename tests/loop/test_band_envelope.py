@@ -11,9 +11,9 @@ from qpmpc.loop import Weights, formulate
 Y = ("zon_reaTRooAir_y", "fcu_reaPCoo_y", "fcu_reaPFan_y", "fcu_reaPHea_y")
 
 
-def _data(envelope: bool, margin: float = 0.0):  # type: ignore[no-untyped-def]
+def _data(envelope: bool, margin: float = 0.0, upper: float | None = None):  # type: ignore[no-untyped-def]
     form = formulate("bestest_air", Y, None, ("TDryBul",), horizon=6, electricity_price="dynamic",
-                     weights=Weights(comfort_margin_K=margin, band_envelope=envelope))
+                     weights=Weights(comfort_margin_K=margin, band_envelope=envelope, comfort_margin_upper_K=upper))
     N = form.horizon
     fc = {p: np.ones(N + 1) for p in form.forecast_points}
     # occupied until the sample at index 2, unoccupied after: the change falls inside step 2
@@ -36,6 +36,16 @@ def test_envelope_bounds_each_step_by_the_tighter_end() -> None:
     np.testing.assert_allclose(_data(True, 0.1).y_lo[:, 0], env.y_lo[:, 0] + 0.1)
 
 
-def test_envelope_flag_must_be_a_bool() -> None:
+def test_upper_margin_apart_from_the_lower_one() -> None:
+    env = _data(True)
+    both = _data(True, 0.02, 0.06)
+    np.testing.assert_allclose(both.y_lo[:, 0], env.y_lo[:, 0] + 0.02)
+    np.testing.assert_allclose(both.y_hi[:, 0], env.y_hi[:, 0] - 0.06)
+    np.testing.assert_allclose(_data(True, 0.05).y_hi[:, 0], env.y_hi[:, 0] - 0.05)  # default: the same margin
+
+
+def test_bad_band_options_name_the_field() -> None:
     with pytest.raises(ProblemError, match="band_envelope: expected a bool"):
         Weights(band_envelope=1)  # type: ignore[arg-type]
+    with pytest.raises(ProblemError, match="comfort_margin_upper_K: expected a non-negative"):
+        Weights(comfort_margin_upper_K=-0.1)
