@@ -91,6 +91,11 @@ class FanCoil:
         ``η`` of the heater and ``COP`` of the chiller.
     fan_power_w : float
         ``k_f``: fan power at ``f = 1`` (``P_fan = k_f f³``).
+    full_flow_at_negative_price : bool
+        Where the fan's electricity price is negative, run the fan at full flow with the supply
+        temperature that delivers the planned power (consuming is paid; the delivered power is the same):
+        :meth:`signals` with ``fan=1``, which :meth:`~qpmpc.loop.formulation.CaseFormulation.input_signals`
+        passes when it is given the price.
     """
 
     supply_input: str = "fcu_oveTSup_u"
@@ -106,12 +111,16 @@ class FanCoil:
     heating_efficiency: float = 0.9
     cooling_cop: float = 3.0
     fan_power_w: float = 173.04
+    full_flow_at_negative_price: bool = False
 
     def __post_init__(self) -> None:
         for name in ("design_flow_kg_s", "cp_j_kgk", "heating_efficiency", "cooling_cop", "fan_power_w"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ProblemError(f"{name}: expected a positive finite number, got {v!r}")
+        if not isinstance(self.full_flow_at_negative_price, bool):
+            raise ProblemError(
+                f"full_flow_at_negative_price: expected a bool, got {self.full_flow_at_negative_price!r}")
         if not (math.isfinite(self.t_sup_min) and math.isfinite(self.t_sup_max) and self.t_sup_max > self.t_sup_min):
             raise ProblemError(f"t_sup_min, t_sup_max: expected finite bounds with max > min, got "
                                f"{self.t_sup_min!r}, {self.t_sup_max!r}")
@@ -128,14 +137,16 @@ class FanCoil:
             raise ProblemError(f"t_zone: expected a finite zone temperature (K), got {t_zone!r}")
         return np.array([max(self.t_sup_max - t, 0.0), max(t - self.t_sup_min, 0.0)]) * self.mcp_kw_k
 
-    def signals(self, q_kw: ArrayLike, t_zone: float, t_zone_end: float | None = None) -> tuple[float, float]:
+    def signals(self, q_kw: ArrayLike, t_zone: float, t_zone_end: float | None = None, *,
+                fan: float | None = None) -> tuple[float, float]:
         """Return the BOPTEST ``(T_sup, fan)`` delivering ``q_kw = (q_hea, q_coo)`` over one step.
 
         The step starts at zone temperature ``t_zone`` and is expected to end at ``t_zone_end`` (default: the
         same). The net power ``q_hea − q_coo`` is delivered against the logarithmic mean of the
         supply-zone differences at both ends (:meth:`step_energy_kw`); beyond the capacity the
         fan saturates at 1. With no power the fan stops (``T_sup`` is then the zone temperature,
-        clipped to its bounds).
+        clipped to its bounds). With ``fan`` in ``(0, 1]`` the flow is that one and the supply temperature
+        delivers the power (the least-flow map where the supply bounds do not allow it).
         """
         q = np.asarray(q_kw, dtype=np.float64).reshape(-1)
         if q.shape != (2,) or not np.isfinite(q).all():
@@ -146,6 +157,20 @@ class FanCoil:
             raise ProblemError(
                 f"t_zone, t_zone_end: expected finite zone temperatures (K), got {t_zone!r}, {t_zone_end!r}")
         net = float(q[0] - q[1])
+        if fan is not None:
+            f = float(fan)
+            if not (math.isfinite(f) and 0.0 < f <= 1.0):
+                raise ProblemError(f"fan: expected a flow in (0, 1], got {fan!r}")
+            lo, hi = self.t_sup_min, self.t_sup_max
+
+            def gap(ts: float) -> float:
+                return float(self.step_energy_kw(ts, f, t, t1)) - net
+
+            if gap(lo) <= 0.0 <= gap(hi):  # the power is monotone in T_sup: bisect for it
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if gap(mid) < 0.0 else (lo, mid)
+                return 0.5 * (lo + hi), f
         if net > 0:
             t_sup = self.t_sup_max
         elif net < 0:

@@ -84,6 +84,9 @@ class ControlConfig:
         The model's disturbances (default all of the data's).
     n_trajectories, n_steps, data_seed : int
         Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``).
+    full_flow_at_negative_price : bool
+        The fan-coil's map runs the fan at full flow where electricity is paid for
+        (:class:`~qpmpc.fancoil.FanCoil`).
     refit_iterations, refit_runs : int
         Rounds of closed-loop refits on training periods outside every test window and runs per round
         (at most ``n_trajectories``; ``surrogates.refit.refit_dataset``; 0 rounds: excitation data only).
@@ -91,7 +94,7 @@ class ControlConfig:
 
     case: str = "bestest_air"
     lags: tuple[int, int, int] = (3, 3, 3)
-    weights: Weights = field(default_factory=lambda: Weights(comfort_margin_K=0.06))
+    weights: Weights = field(default_factory=lambda: Weights(comfort_margin_K=0.04, band_envelope=True))
     noise_ratio: float = 1.0
     estimator_limit_K: float = 3.0
     planner: str = "qp-clarabel"
@@ -102,6 +105,7 @@ class ControlConfig:
     n_trajectories: int = 20
     n_steps: int = 400
     data_seed: int = 0
+    full_flow_at_negative_price: bool = True
     refit_iterations: int = 0
     refit_runs: int = 8
 
@@ -155,7 +159,7 @@ def build_default(dataset: Any, *, electricity_price: str = "dynamic",
     if not cfg.planner.startswith("qp-"):
         raise ProblemError(f"config.planner: expected 'qp-<backend>' (the model is linear), got {cfg.planner!r}")
     ds = dataset
-    fc = FanCoil()
+    fc = FanCoil(full_flow_at_negative_price=cfg.full_flow_at_negative_price)
     dists = tuple(ds.disturbance_names) if cfg.disturbances is None else tuple(cfg.disturbances)
     model = fit_power_arx(ds, ds.output_names, dists, fan_coil=fc, lags=cfg.lags)
     f = formulate(cfg.case, ds.output_names, None, dists, horizon=cfg.horizon, step_s=cfg.step_s,

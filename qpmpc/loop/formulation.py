@@ -400,12 +400,14 @@ class CaseFormulation:
         return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
                         y_lo=lo, y_hi=hi, gamma=gamma, u_max=u_max)
 
-    def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
-                      ) -> NDArray[np.float64]:
+    def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None,
+                      forecast: Mapping[str, ArrayLike] | None = None) -> NDArray[np.float64]:
         """Return the ``(nu_case,)`` BOPTEST values of the planned input ``u`` (:attr:`case_inputs` order).
 
         They are ``u`` itself, or with a :attr:`fan_coil` the supply temperature and fan signals delivering it
-        between the measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units).
+        between the measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units); with the
+        step's ``forecast`` and a fan-coil with ``full_flow_at_negative_price``, at full flow where the fan's
+        electricity price now is negative.
         """
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         if uu.shape != (self.nu,) or not np.isfinite(uu).all():
@@ -420,7 +422,12 @@ class CaseFormulation:
         t0 = float(np.asarray(y_now, dtype=np.float64).reshape(-1)[iz])
         t1 = None if y_next is None else float(np.asarray(y_next, dtype=np.float64).reshape(-1)[iz])
         t1 = t1 if t1 is not None and math.isfinite(t1) else None
-        return np.array(self.fan_coil.signals(uu, t0, t1))
+        fan = None
+        if forecast is not None and self.fan_coil.full_flow_at_negative_price:
+            point = dict(zip(self.power_indices, self.price_points)).get(self.outputs.index(self.fan_coil.fan_output))
+            price = float(np.asarray(forecast[point], dtype=np.float64).reshape(-1)[0]) if point in forecast else 0.0
+            fan = 1.0 if price < 0 else None
+        return np.array(self.fan_coil.signals(uu, t0, t1, fan=fan))
 
     @property
     def case_inputs(self) -> tuple[str, ...]:
@@ -448,14 +455,14 @@ class CaseFormulation:
         q = float(self.fan_coil.step_energy_kw(sig[0], sig[1], t0, t1))
         return np.array([max(q, 0.0), max(-q, 0.0)])
 
-    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
-                        ) -> dict[str, float]:
+    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None,
+                        forecast: Mapping[str, ArrayLike] | None = None) -> dict[str, float]:
         """Return the ``/advance`` body overriding every MPC input with ``u`` and every fixed input with its value.
 
         The inputs go through :meth:`input_signals` (which needs ``y_now`` with a fan-coil); each override sets
         ``_activate = 1``.
         """
-        sig = self.input_signals(u, y_now, y_next)
+        sig = self.input_signals(u, y_now, y_next, forecast)
         out: dict[str, float] = {}
         for name, value in self.fixed_inputs:
             out[name] = value

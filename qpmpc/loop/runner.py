@@ -237,7 +237,7 @@ def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: 
     try:
         if rep.source == "safe":
             return rep, f.release_payload()
-        return rep, f.advance_payload(rep.u, y_now, band.predicted)
+        return rep, f.advance_payload(rep.u, y_now, band.predicted, fc)
     except ProblemError as exc:  # e.g. no zone temperature to map the powers with
         log.add("data_fallback", f"step {t}: {exc}")
         rep = controller.fallback(str(exc))
