@@ -12,6 +12,11 @@ power over each step from the applied supply temperature and fan signal and the 
 temperatures at both ends, :meth:`qpmpc.fancoil.FanCoil.step_energy_kw`), appends them to the
 data and refits; ``iterations`` times.
 
+How much the refits change the model: ``python -m surrogates.refit`` prints the zone
+temperature's open-loop prediction RMSE at 1, 4 and 16 steps of the default configuration's
+model fitted on the excitation data alone and with two closed-loop rounds, on fresh closed-loop
+data (other training periods, seed 11) and on the excitation data's validation trajectories.
+
 >>> starts = training_starts("bestest_air", 4, 400 * 900.0, seed=0)  # doctest: +SKIP
 """
 
@@ -28,7 +33,8 @@ from numpy.typing import NDArray
 from surrogates.dataset import TrajectoryDataset
 from surrogates.forecasts import _forecast_arrays, _forecast_names
 
-__all__ = ["closed_loop_dataset", "concatenate", "refit_dataset", "scenario_windows", "training_starts"]
+__all__ = ["closed_loop_dataset", "concatenate", "prediction_errors", "refit_dataset", "scenario_windows",
+           "training_starts"]
 
 _WARMUP_S = 7 * 86400.0
 _TEST_S = 14 * 86400.0
@@ -227,3 +233,71 @@ def refit_dataset(excitation: TrajectoryDataset, config: Any, *, iterations: int
         new = closed_loop_dataset(ds, config, starts, n, electricity_price=electricity_price, progress=progress)
         ds = concatenate(ds, new)
     return ds
+
+
+def prediction_errors(model: Any, dataset: TrajectoryDataset, disturbances: Sequence[str], output: str,
+                      steps: Sequence[int] = (1, 4, 16), stride: int = 2) -> dict[int, float]:
+    """Return the RMSE of ``output``'s open-loop prediction ``steps`` ahead over every start of ``dataset``.
+
+    Parameters
+    ----------
+    model : qpmpc.ARXModel
+        A model of ``dataset``'s outputs (in order) with inputs its inputs and ``disturbances``.
+    dataset : TrajectoryDataset
+    disturbances : sequence of str
+        The model's disturbances among the dataset's.
+    output : str
+        The output scored.
+    steps : sequence of int
+        Prediction lengths.
+    stride : int
+        Every ``stride``-th start of each trajectory.
+    """
+    H = max(steps)
+    p, q, r = model.p, model.q, model.r
+    lag = max(p, q, r)
+    io = list(dataset.output_names).index(output)
+    idist = [list(dataset.disturbance_names).index(n) for n in disturbances]
+    err: dict[int, list[float]] = {h: [] for h in steps}
+    for k in range(dataset.n_trajectories):
+        y, u = np.asarray(dataset.y[k]), np.asarray(dataset.u[k])
+        d = np.asarray(dataset.d[k])[:, idist]
+        for t in range(lag - 1, y.shape[0] - H - 1, stride):
+            sim = model.simulate(y[t - p + 1:t + 1], u[t - max(q - 1, 1):t], d[t - (r - 1):t] if r > 1 else d[:0],
+                                 u[t:t + H], d[t:t + H])
+            for h in steps:
+                err[h].append(float(sim[h - 1, io] - y[t + h, io]))
+    return {h: float(np.sqrt(np.mean(np.square(v)))) for h, v in err.items()}
+
+
+def main(cache_dir: str = "runs/models") -> None:
+    """Print the prediction errors of the module docstring (collects and caches what it needs)."""
+    from qpmpc.fancoil import FanCoil, fit_power_arx
+    from qpmpc.loop.defaults import DEFAULT_CONFIG
+    from surrogates.control_data import power_dataset
+
+    cfg = dataclasses.replace(DEFAULT_CONFIG, refit_iterations=0)
+    ex = power_dataset(cache_dir, cfg, progress=True)
+    rf = power_dataset(cache_dir, dataclasses.replace(cfg, refit_iterations=2), progress=True)
+    from pathlib import Path
+
+    path = Path(cache_dir) / f"{cfg.case}-closed-loop-check-8x{cfg.n_steps}-s11.npz"
+    if path.exists():
+        val = TrajectoryDataset.load(path)
+    else:
+        starts = training_starts(cfg.case, 8, cfg.n_steps * cfg.step_s, seed=11, step_s=cfg.step_s)
+        val = closed_loop_dataset(ex, cfg, starts, cfg.n_steps)
+        val.save(path)
+    fc = FanCoil()
+    dists = tuple(cfg.disturbances or ex.disturbance_names)
+    print("| data | closed-loop check RMSE (K) at 1 / 4 / 16 steps | excitation val RMSE (K) at 1 / 4 / 16 steps |")
+    print("|---|---|---|")
+    for name, ds in (("excitation", ex), ("excitation + 2 closed-loop rounds", rf)):
+        m = fit_power_arx(ds, ds.output_names, dists, fan_coil=fc, lags=cfg.lags)
+        a = prediction_errors(m, val, dists, fc.zone_output)
+        b = prediction_errors(m, ex.select("val"), dists, fc.zone_output)
+        print(f"| {name} | {' / '.join(f'{v:.3f}' for v in a.values())} | {' / '.join(f'{v:.3f}' for v in b.values())} |")
+
+
+if __name__ == "__main__":  # pragma: no cover - a measurement, run by hand
+    main()

@@ -79,3 +79,24 @@ def test_refit_appends_rounds_and_fits(small) -> None:  # type: ignore[no-untype
     bad = dataclasses.replace(out, disturbance_names=tuple(reversed(out.disturbance_names)))
     with pytest.raises(ValueError, match="disturbance_names: expected the same signals"):
         concatenate(ds, bad)
+
+
+def test_prediction_errors_are_zero_for_the_data_generating_model() -> None:
+    from qpmpc import ARXModel
+    from surrogates.dataset import TrajectoryDataset
+    from surrogates.refit import prediction_errors
+
+    m = ARXModel(A=[[[0.7]], [[0.2]]], B=[[[0.3, -0.3]], [[0.1, -0.1]]], C=[[[0.05]], [[0.02]]], e=[0.5])
+    rng = np.random.default_rng(0)
+    K, T = 2, 30
+    u = rng.uniform(0, 1, (K, T, 2))
+    d = rng.normal(size=(K, T, 1))
+    y = np.zeros((K, T + 1, 1))
+    y[:, :2] = 1.0
+    for k in range(K):
+        y[k, 2:] = m.simulate(y[k, :2], u[k, :1], d[k, :1], u[k, 1:T], d[k, 1:T])
+    ds = TrajectoryDataset(y, u, d, np.zeros((K, T + 1)), ("train",) * K, ("T",), ("a", "b"), ("d",))
+    err = prediction_errors(m, ds, ("d",), "T", steps=(1, 4), stride=1)
+    assert err[1] < 1e-9 and err[4] < 1e-9
+    biased = ARXModel(A=m.A, B=m.B, C=m.C, e=[0.6])
+    assert prediction_errors(biased, ds, ("d",), "T", steps=(1,), stride=1)[1] == pytest.approx(0.1, rel=1e-6)
