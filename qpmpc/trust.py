@@ -70,7 +70,7 @@ class InputTrustRegion:
 
     @classmethod
     def from_data(cls, u: ArrayLike, *, quantile: float = 0.0, pad: float = 0.0) -> InputTrustRegion:
-        """The box of the inputs ``u`` of a training set.
+        """Return the box of the inputs ``u`` of a training set.
 
         Parameters
         ----------
@@ -102,7 +102,7 @@ class InputTrustRegion:
         return self.excess(u) <= tol
 
     def excess(self, u: ArrayLike) -> float:
-        """The largest distance of ``u (..., nu)`` outside the box, as a share of each input's range (0 inside)."""
+        """Return the largest distance of ``u (..., nu)`` outside the box (a share of each input's range; 0 inside)."""
         a = np.asarray(u, dtype=np.float64)
         if a.shape[-1:] != (self.nu,):
             raise ProblemError(f"u: expected (..., {self.nu}) inputs, got shape {a.shape}")
@@ -158,7 +158,8 @@ class TrustRegionPlanner:
 
     @property
     def problem(self) -> MPCProblem:
-        return self.planner.problem  # type: ignore[no-any-return]
+        problem: MPCProblem = self.planner.problem
+        return problem
 
     def solve(self, data: StepData, u_init: NDArray[np.float64] | None = None) -> Any:
         """Solve ``data`` restricted to the region (``u_init`` is clipped into it)."""

@@ -121,7 +121,8 @@ class _Recording:
         return state
 
 
-def closed_loop_dataset(fit_data: TrajectoryDataset, config: Any, starts: Sequence[float], n_steps: int, *,
+def closed_loop_dataset(fit_data: TrajectoryDataset, config: Any, starts: Sequence[float] | NDArray[np.float64],
+                        n_steps: int, *,
                         electricity_price: str = "dynamic", warmup_s: float = 86400.0,
                         disturbances: Sequence[str] | None = None, progress: bool = False) -> TrajectoryDataset:
     """Run the controller of ``config`` fitted on ``fit_data`` from each of ``starts``; return the trajectories.
@@ -296,7 +297,8 @@ def main(cache_dir: str = "runs/models") -> None:
         m = fit_power_arx(ds, ds.output_names, dists, fan_coil=fc, lags=cfg.lags)
         a = prediction_errors(m, val, dists, fc.zone_output)
         b = prediction_errors(m, ex.select("val"), dists, fc.zone_output)
-        print(f"| {name} | {' / '.join(f'{v:.3f}' for v in a.values())} | {' / '.join(f'{v:.3f}' for v in b.values())} |")
+        ra, rb = (" / ".join(f"{v:.3f}" for v in e.values()) for e in (a, b))
+        print(f"| {name} | {ra} | {rb} |")
 
 
 if __name__ == "__main__":  # pragma: no cover - a measurement, run by hand

@@ -424,9 +424,12 @@ class CaseFormulation:
         t1 = t1 if t1 is not None and math.isfinite(t1) else None
         fan = None
         if forecast is not None and self.fan_coil.full_flow_at_negative_price:
-            point = dict(zip(self.power_indices, self.price_points)).get(self.outputs.index(self.fan_coil.fan_output))
-            price = float(np.asarray(forecast[point], dtype=np.float64).reshape(-1)[0]) if point in forecast else 0.0
-            fan = 1.0 if price < 0 else None
+            # the fan's price point (none without a priced fan output: then no full flow)
+            prices = {self.outputs[i]: pt for i, pt in zip(self.power_indices, self.price_points)}
+            point = prices.get(self.fan_coil.fan_output)
+            if point is not None and point in forecast:
+                price = float(np.asarray(forecast[point], dtype=np.float64).reshape(-1)[0])
+                fan = 1.0 if price < 0 else None
         return np.array(self.fan_coil.signals(uu, t0, t1, fan=fan))
 
     @property
