@@ -61,7 +61,10 @@ Second round (same rows; envelope and refits new):
   0.977 / 0.096, 0.995 / 0.443 | 0.980 / 0.090. The refits move the cooling row along the same
   trade-off (lower discomfort for higher cost) and leave the heating row where it was: within
   the data-seed spread, so they stay off (``refit_iterations = 0``: a minute less on a fresh
-  machine);
+  machine). They do make the model control-oriented, by a little: the zone temperature's
+  open-loop RMSE at 1 / 4 / 16 steps on fresh closed-loop data falls from 0.187 / 0.409 /
+  1.218 K to 0.182 / 0.387 / 1.181 K and rises on the excitation data's validation trajectories
+  from 0.218 / 0.462 / 1.252 K to 0.225 / 0.487 / 1.373 K (``python -m surrogates.refit``);
 * separate lower / upper margins with the envelope: 0.03 / 0.06: 0.993 / 0.537 | 0.979 / 0.095;
   0.02 / 0.06: 0.991 / 0.604 | 0.979 / 0.101; 0.04 / 0.03: 0.988 / 0.531 | 0.975 / 0.177.
 
