@@ -12,7 +12,7 @@ power over each step from the applied supply temperature and fan signal and the 
 temperatures at both ends, :meth:`qpmpc.fancoil.FanCoil.step_energy_kw`), appends them to the
 data and refits; ``iterations`` times.
 
-How much the refits change the model: ``python -m surrogates.refit`` prints the zone
+How much the refits change the model: ``python benchmarks/refit_errors.py`` prints the zone
 temperature's open-loop prediction RMSE at 1, 4 and 16 steps of the default configuration's
 model fitted on the excitation data alone and with two closed-loop rounds, on fresh closed-loop
 data (other training periods, seed 11) and on the excitation data's validation trajectories.
@@ -130,8 +130,9 @@ def closed_loop_dataset(fit_data: TrajectoryDataset, config: Any, starts: Sequen
     Parameters
     ----------
     fit_data : TrajectoryDataset
-        Delivered-power data the controller is built on (:func:`qpmpc.loop.defaults.build_default`).
+        Delivered-power data the controller is built on (``config.closed_loop`` builds it).
     config : qpmpc.loop.defaults.ControlConfig
+        Its ``closed_loop`` runs the controller (this package never imports the closed loop's).
     starts : sequence of float
         Start times (s of the year) of the runs, e.g. :func:`training_starts`.
     n_steps : int
@@ -152,18 +153,20 @@ def closed_loop_dataset(fit_data: TrajectoryDataset, config: Any, starts: Sequen
         trajectory labelled ``train``.
     """
     from cases.emulators import make_emulator
-    from qpmpc.loop.defaults import build_default
-    from qpmpc.loop.runner import run_closed_loop
+    from qpmpc.fancoil import FanCoil
 
+    run = getattr(config, "closed_loop", None)
+    if not callable(run):
+        raise ValueError("config: expected a configuration with closed_loop(dataset, emulator, ...) "
+                         f"(qpmpc.loop.defaults.ControlConfig), got {type(config).__name__}")
     outs = tuple(fit_data.output_names)
     dists = tuple(fit_data.disturbance_names if disturbances is None else disturbances)
     Y, U, D, TT = [], [], [], []
     for start in starts:
-        built = build_default(fit_data, electricity_price=electricity_price, config=config)
-        fc = built.formulation.fan_coil
+        fc = FanCoil()  # its signal names: what the recording reads
         emu = _Recording(make_emulator(config.case), fc)
-        res = run_closed_loop(emu, built.formulation, built.controller, start_time_s=float(start), warmup_s=warmup_s,
-                              steps=int(n_steps), estimator=built.estimator, name=config.label)
+        res = run(fit_data, emu, start_time_s=float(start), warmup_s=warmup_s, steps=int(n_steps),
+                  electricity_price=electricity_price)
         states = emu.states
         if len(states) != n_steps + 1:
             raise RuntimeError(f"closed loop from {start} s: expected {n_steps} steps, got {len(states) - 1}")
@@ -270,36 +273,3 @@ def prediction_errors(model: Any, dataset: TrajectoryDataset, disturbances: Sequ
                 err[h].append(float(sim[h - 1, io] - y[t + h, io]))
     return {h: float(np.sqrt(np.mean(np.square(v)))) for h, v in err.items()}
 
-
-def main(cache_dir: str = "runs/models") -> None:
-    """Print the prediction errors of the module docstring (collects and caches what it needs)."""
-    from qpmpc.fancoil import FanCoil, fit_power_arx
-    from qpmpc.loop.defaults import DEFAULT_CONFIG
-    from surrogates.control_data import power_dataset
-
-    cfg = dataclasses.replace(DEFAULT_CONFIG, refit_iterations=0)
-    ex = power_dataset(cache_dir, cfg, progress=True)
-    rf = power_dataset(cache_dir, dataclasses.replace(cfg, refit_iterations=2), progress=True)
-    from pathlib import Path
-
-    path = Path(cache_dir) / f"{cfg.case}-closed-loop-check-8x{cfg.n_steps}-s11.npz"
-    if path.exists():
-        val = TrajectoryDataset.load(path)
-    else:
-        starts = training_starts(cfg.case, 8, cfg.n_steps * cfg.step_s, seed=11, step_s=cfg.step_s)
-        val = closed_loop_dataset(ex, cfg, starts, cfg.n_steps)
-        val.save(path)
-    fc = FanCoil()
-    dists = tuple(cfg.disturbances or ex.disturbance_names)
-    print("| data | closed-loop check RMSE (K) at 1 / 4 / 16 steps | excitation val RMSE (K) at 1 / 4 / 16 steps |")
-    print("|---|---|---|")
-    for name, ds in (("excitation", ex), ("excitation + 2 closed-loop rounds", rf)):
-        m = fit_power_arx(ds, ds.output_names, dists, fan_coil=fc, lags=cfg.lags)
-        a = prediction_errors(m, val, dists, fc.zone_output)
-        b = prediction_errors(m, ex.select("val"), dists, fc.zone_output)
-        ra, rb = (" / ".join(f"{v:.3f}" for v in e.values()) for e in (a, b))
-        print(f"| {name} | {ra} | {rb} |")
-
-
-if __name__ == "__main__":  # pragma: no cover - a measurement, run by hand
-    main()

@@ -64,7 +64,7 @@ Second round (same rows; envelope and refits new):
   machine). They do make the model control-oriented, by a little: the zone temperature's
   open-loop RMSE at 1 / 4 / 16 steps on fresh closed-loop data falls from 0.187 / 0.409 /
   1.218 K to 0.182 / 0.387 / 1.181 K and rises on the excitation data's validation trajectories
-  from 0.218 / 0.462 / 1.252 K to 0.225 / 0.487 / 1.373 K (``python -m surrogates.refit``);
+  from 0.218 / 0.462 / 1.252 K to 0.225 / 0.487 / 1.373 K (``python benchmarks/refit_errors.py``);
 * separate lower / upper margins with the envelope: 0.03 / 0.06: 0.993 / 0.537 | 0.979 / 0.095;
   0.02 / 0.06: 0.991 / 0.604 | 0.979 / 0.101; 0.04 / 0.03: 0.988 / 0.531 | 0.975 / 0.177.
 
@@ -157,6 +157,19 @@ class ControlConfig:
     @property
     def label(self) -> str:
         return f"power-arx{''.join(map(str, self.lags))} {self.planner}"
+
+    def closed_loop(self, dataset: Any, emulator: Any, *, start_time_s: float, warmup_s: float, steps: int,
+                    electricity_price: str = "dynamic") -> Any:
+        """Run this configuration's controller fitted on ``dataset`` in closed loop on ``emulator``.
+
+        What the closed-loop refits (``surrogates.refit``) call, so that the data package never
+        imports the loop. Returns the :class:`~qpmpc.loop.runner.RunResult`.
+        """
+        from qpmpc.loop.runner import run_closed_loop
+
+        built = build_default(dataset, electricity_price=electricity_price, config=self)
+        return run_closed_loop(emulator, built.formulation, built.controller, start_time_s=start_time_s,
+                               warmup_s=warmup_s, steps=steps, estimator=built.estimator, name=self.label)
 
 
 #: The configuration ``qpmpc run`` uses by default.
