@@ -23,7 +23,8 @@ price is held out, ``benchmarks/results/scoreboard_bestest_air.md``):
   the tighter band of the step's two ends. BOPTEST's KPI holds the occupied band on its own
   600-s grid (until 18:10 on ``peak_heat_day``) while the 15-min forecast shows the change at
   the next sample (18:15): without the envelope the plan stopped heating at 18:00 and the zone
-  fell 2 K within ten minutes (1.12 of the 2.92 Kh of ``peak_heat_day``);
+  fell 2 K within ten minutes (1.12 of the 2.92 Kh of ``peak_heat_day``;
+  ``benchmarks/discomfort_split.py``);
 * weights: :class:`~qpmpc.loop.formulation.Weights` with a 0.04 K comfort margin, planner
   ``qp-clarabel``, horizon 40 steps of 900 s (10 h: on ``typical_cool_day`` the QP then shifts
   cooling ahead of the 16:00–18:00 price peak, cost ratio 0.975 -> 0.968; 10 and 20 steps give
@@ -84,13 +85,18 @@ Structural fixes found by diagnosing held-out rows (no parameter was changed for
 * ``typical_heat_day`` and ``mix_day``, highly dynamic price, cost above the baseline's (1.013
   and 1.006 with this configuration otherwise): the price is negative on 17 % of
   ``typical_heat_day``'s steps, where the least-flow map left the fan nearly idle while
-  consuming is paid; at full flow there (the same delivered power) 0.951 and 0.966, energy
-  +10 %. The tuning rows (dynamic price, never negative) are unchanged by it.
+  consuming is paid; at full flow there (the same delivered power) 0.951 and 0.965, energy
+  +11 % and +9 % (the committed scoreboard). The tuning rows (dynamic price, never negative)
+  are unchanged by it.
 
 What is left (measured on ``peak_heat_day`` at the chosen setting): 2.23 Kh below the band's
 lower edge integrated at BOPTEST's 30-s samples, of which 0.64 Kh at the control steps'
 boundaries: most of it is within the steps (the zone dips ~0.1 K after each step's power
-change while the morning gains ramp), which a 15-min model does not see.
+change while the morning gains ramp), which a 15-min model does not see
+(``benchmarks/discomfort_split.py``). The data-seed spread of the tuning rows (seeds 0 / 1 / 2,
+``benchmarks/results/scoreboard_spread``): cost 0.990 / 0.993 / 0.993 | 0.976 / 0.977 / 0.976,
+discomfort 0.511 / 0.441 / 0.463 | 0.137 / 0.255 / 0.110; two threads instead of one collect
+bit-identical data here and give identical KPIs.
 
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
