@@ -83,6 +83,8 @@ class Weights:
     comfort_margin_K : float
         The comfort band is shrunk by this much on each side (model error allowance); a band
         narrower than twice the margin is shrunk to its midpoint.
+    comfort_margin_upper_K : float, optional
+        A different margin below the upper bound (default ``comfort_margin_K`` on both sides).
     move : float
         Cost of one full-range input change (``R = move·diag(1/range²)``).
     power_floor : float
@@ -90,6 +92,10 @@ class Weights:
         coefficient of the horizon (so it always exceeds what negative power would earn).
     output_bounds : float
         L1 penalty per unit of violation of the spec's constant output bounds, per step.
+    band_envelope : bool
+        Bound ``y[t+1]`` by the tighter of the comfort band at ``t`` and ``t+1`` (the band is
+        piecewise constant on a grid finer than the step: a change sampled at ``t+1`` may fall
+        anywhere in the step, and the KPI counts the band until then).
     """
 
     comfort: float = 1.0
@@ -98,10 +104,16 @@ class Weights:
     move: float = 1e-3
     power_floor: float = 10.0
     output_bounds: float = 1.0
+    band_envelope: bool = False
+    comfort_margin_upper_K: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("comfort", "comfort_quadratic", "comfort_margin_K", "move", "power_floor", "output_bounds"):
             _positive(name, getattr(self, name))
+        if self.comfort_margin_upper_K is not None:
+            _positive("comfort_margin_upper_K", self.comfort_margin_upper_K)
+        if not isinstance(self.band_envelope, bool):
+            raise ProblemError(f"band_envelope: expected a bool, got {self.band_envelope!r}")
 
 
 @dataclass(frozen=True)
@@ -349,6 +361,7 @@ class CaseFormulation:
         lo, hi, gamma = self._default_bounds()
         floor_gamma = self.weights.power_floor * float(np.max(c_y, initial=0.0))
         margin = self.weights.comfort_margin_K
+        margin_hi = margin if self.weights.comfort_margin_upper_K is None else self.weights.comfort_margin_upper_K
         offsets = None
         if comfort_offset is not None:
             nz = len(self.comfort_indices)
@@ -361,15 +374,18 @@ class CaseFormulation:
         for j, s in enumerate(self.soft):
             if s.kind == "power_floor":
                 gamma[:, j] = floor_gamma
+            env = self.weights.band_envelope and s.kind == "comfort"
             if isinstance(s.lower, str):
-                lo[:, j] = rows[s.lower][1:] * self.output_scale[s.index]
+                v = rows[s.lower]
+                lo[:, j] = (np.maximum(v[1:], v[:-1]) if env else v[1:]) * self.output_scale[s.index]
             if isinstance(s.upper, str):
-                hi[:, j] = rows[s.upper][1:] * self.output_scale[s.index]
+                v = rows[s.upper]
+                hi[:, j] = (np.minimum(v[1:], v[:-1]) if env else v[1:]) * self.output_scale[s.index]
             if s.kind == "comfort":
-                if margin > 0:
+                if margin > 0 or margin_hi > 0:
                     mid = 0.5 * (lo[:, j] + hi[:, j])
                     lo[:, j] = np.minimum(lo[:, j] + margin, mid)
-                    hi[:, j] = np.maximum(hi[:, j] - margin, mid)
+                    hi[:, j] = np.maximum(hi[:, j] - margin_hi, mid)
                 if offsets is not None:
                     lo[:, j] += offsets[:, kz] * self.output_scale[s.index]
                     hi[:, j] += offsets[:, kz] * self.output_scale[s.index]
@@ -384,12 +400,14 @@ class CaseFormulation:
         return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
                         y_lo=lo, y_hi=hi, gamma=gamma, u_max=u_max)
 
-    def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
-                      ) -> NDArray[np.float64]:
+    def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None,
+                      forecast: Mapping[str, ArrayLike] | None = None) -> NDArray[np.float64]:
         """Return the ``(nu_case,)`` BOPTEST values of the planned input ``u`` (:attr:`case_inputs` order).
 
         They are ``u`` itself, or with a :attr:`fan_coil` the supply temperature and fan signals delivering it
-        between the measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units).
+        between the measured ``y_now`` and predicted ``y_next`` zone temperatures (physical units); with the
+        step's ``forecast`` and a fan-coil with ``full_flow_at_negative_price``, at full flow where the fan's
+        electricity price now is negative.
         """
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         if uu.shape != (self.nu,) or not np.isfinite(uu).all():
@@ -404,7 +422,15 @@ class CaseFormulation:
         t0 = float(np.asarray(y_now, dtype=np.float64).reshape(-1)[iz])
         t1 = None if y_next is None else float(np.asarray(y_next, dtype=np.float64).reshape(-1)[iz])
         t1 = t1 if t1 is not None and math.isfinite(t1) else None
-        return np.array(self.fan_coil.signals(uu, t0, t1))
+        fan = None
+        if forecast is not None and self.fan_coil.full_flow_at_negative_price:
+            # the fan's price point (none without a priced fan output: then no full flow)
+            prices = {self.outputs[i]: pt for i, pt in zip(self.power_indices, self.price_points)}
+            point = prices.get(self.fan_coil.fan_output)
+            if point is not None and point in forecast:
+                price = float(np.asarray(forecast[point], dtype=np.float64).reshape(-1)[0])
+                fan = 1.0 if price < 0 else None
+        return np.array(self.fan_coil.signals(uu, t0, t1, fan=fan))
 
     @property
     def case_inputs(self) -> tuple[str, ...]:
@@ -432,14 +458,14 @@ class CaseFormulation:
         q = float(self.fan_coil.step_energy_kw(sig[0], sig[1], t0, t1))
         return np.array([max(q, 0.0), max(-q, 0.0)])
 
-    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
-                        ) -> dict[str, float]:
+    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None,
+                        forecast: Mapping[str, ArrayLike] | None = None) -> dict[str, float]:
         """Return the ``/advance`` body overriding every MPC input with ``u`` and every fixed input with its value.
 
         The inputs go through :meth:`input_signals` (which needs ``y_now`` with a fan-coil); each override sets
         ``_activate = 1``.
         """
-        sig = self.input_signals(u, y_now, y_next)
+        sig = self.input_signals(u, y_now, y_next, forecast)
         out: dict[str, float] = {}
         for name, value in self.fixed_inputs:
             out[name] = value
