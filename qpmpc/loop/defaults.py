@@ -59,7 +59,8 @@ from typing import Any
 from qpmpc.errors import ProblemError
 from qpmpc.loop.formulation import CaseFormulation, Weights, formulate
 
-__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "build_default"]
+__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "MULTIZONE_CONFIG", "build_default",
+           "default_config"]
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,8 @@ class ControlConfig:
     Parameters
     ----------
     case : str
-        Only ``bestest_air`` (the fan-coil parametrisation) so far.
+        ``bestest_air`` (the fan-coil parametrisation) or ``multizone_office_simple_air`` (the VAV
+        zone powers, :mod:`qpmpc.vav`).
     lags : (p, q, r)
         Lags of the zone temperature's ARX model.
     weights : Weights
@@ -83,7 +85,10 @@ class ControlConfig:
     disturbances : tuple of str, optional
         The model's disturbances (default all of the data's).
     n_trajectories, n_steps, data_seed : int
-        Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``).
+        Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``, multizone:
+        ``surrogates.control_data_mz.generate_vav_dataset``).
+    vav : qpmpc.vav.VAVMap, optional
+        Multizone only: the actuator map's settings (its capacities are refitted on the data).
     """
 
     case: str = "bestest_air"
@@ -99,14 +104,40 @@ class ControlConfig:
     n_trajectories: int = 20
     n_steps: int = 400
     data_seed: int = 0
+    vav: Any = None
 
     @property
     def label(self) -> str:
-        return f"power-arx{''.join(map(str, self.lags))} {self.planner}"
+        kind = "vav-arx" if self.case == MULTIZONE_CASE else "power-arx"
+        return f"{kind}{''.join(map(str, self.lags))} {self.planner}"
 
 
 #: The configuration ``qpmpc run`` uses by default.
 DEFAULT_CONFIG = ControlConfig()
+
+MULTIZONE_CASE = "multizone_office_simple_air"
+
+
+def _multizone_config() -> ControlConfig:
+    from qpmpc.vav import VAVMap
+
+    return ControlConfig(case=MULTIZONE_CASE, lags=(3, 3, 2),
+                         weights=Weights(comfort=5.0, comfort_quadratic=5.0, comfort_margin_K=0.2, move=0.0),
+                         noise_ratio=0.0, horizon=32, disturbances=None, n_trajectories=15, n_steps=384,
+                         vav=VAVMap())
+
+
+#: The default configuration of ``multizone_office_simple_air`` (the supervisory zone-power MPC).
+MULTIZONE_CONFIG = _multizone_config()
+
+
+def default_config(case: str) -> ControlConfig:
+    """The default configuration of ``case`` (``bestest_air`` or ``multizone_office_simple_air``)."""
+    if case == MULTIZONE_CASE:
+        return MULTIZONE_CONFIG
+    if case == "bestest_air":
+        return DEFAULT_CONFIG
+    raise ProblemError(f"case: expected 'bestest_air' or {MULTIZONE_CASE!r} (a default configuration), got {case!r}")
 
 
 @dataclass(eq=False)
@@ -145,10 +176,13 @@ def build_default(dataset: Any, *, electricity_price: str = "dynamic",
     cfg = DEFAULT_CONFIG if config is None else config
     if not isinstance(cfg, ControlConfig):
         raise ProblemError(f"config: expected a ControlConfig, got {type(cfg).__name__}")
-    if cfg.case != "bestest_air":
-        raise ProblemError(f"config.case: expected 'bestest_air' (the fan-coil parametrisation), got {cfg.case!r}")
+    if cfg.case not in ("bestest_air", MULTIZONE_CASE):
+        raise ProblemError(f"config.case: expected 'bestest_air' (the fan-coil parametrisation) or {MULTIZONE_CASE!r}"
+                           f" (the VAV zone powers), got {cfg.case!r}")
     if not cfg.planner.startswith("qp-"):
         raise ProblemError(f"config.planner: expected 'qp-<backend>' (the model is linear), got {cfg.planner!r}")
+    if cfg.case == MULTIZONE_CASE:
+        return _build_multizone(dataset, electricity_price, cfg)
     ds = dataset
     fc = FanCoil()
     dists = tuple(ds.disturbance_names) if cfg.disturbances is None else tuple(cfg.disturbances)
@@ -159,5 +193,25 @@ def build_default(dataset: Any, *, electricity_price: str = "dynamic",
     est = None
     if cfg.noise_ratio > 0:
         est = OffsetEstimator(model, [f.outputs.index(fc.zone_output)], noise_ratio=cfg.noise_ratio,
+                              limit=cfg.estimator_limit_K)
+    return DefaultController(f, ctl, est, model, cfg)
+
+
+def _build_multizone(dataset: Any, electricity_price: str, cfg: ControlConfig) -> DefaultController:
+    """:func:`build_default` of the multizone case: the zone-power ARX, the VAV map, QP and estimator."""
+    from qpmpc.controller import MPCController
+    from qpmpc.estimation import OffsetEstimator
+    from qpmpc.loop.planners import make_planner
+    from qpmpc.vav import VAVMap, fit_capacities, fit_zone_arx
+
+    vav = fit_capacities(dataset, cfg.vav if cfg.vav is not None else VAVMap())
+    dists = vav.disturbances if cfg.disturbances is None else tuple(cfg.disturbances)
+    model = fit_zone_arx(dataset, lags=cfg.lags, vav=vav, disturbances=dists)
+    f = formulate(cfg.case, vav.zone_outputs, None, dists, horizon=cfg.horizon, step_s=cfg.step_s,
+                  electricity_price=electricity_price, weights=cfg.weights, actuator=vav)
+    ctl = MPCController(make_planner(cfg.planner, f.problem(model)), safe_input=f.u_min)
+    est = None
+    if cfg.noise_ratio > 0:
+        est = OffsetEstimator(model, list(range(len(vav.zone_outputs))), noise_ratio=cfg.noise_ratio,
                               limit=cfg.estimator_limit_K)
     return DefaultController(f, ctl, est, model, cfg)

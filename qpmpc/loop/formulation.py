@@ -152,6 +152,11 @@ class CaseFormulation:
         BOPTEST's supply temperature and fan signals (:mod:`qpmpc.fancoil`), and negative
         prices are floored at 0 (the unit delivers only the net power, so a plan that heats and
         cools at once to "earn" from a negative price would not be what happens).
+    actuator : ActuatorMap or None
+        A static map from planned virtual inputs to BOPTEST signals (e.g. :class:`qpmpc.vav.VAVMap`):
+        the inputs are its ``input_names``, priced per step by its ``input_cost`` and bounded by its
+        ``capacity_kw``; :meth:`advance_payload` realises the first input through its ``payload``
+        and the lag history holds the inputs it measures (``delivered_kw``).
     """
 
     case: str
@@ -171,6 +176,7 @@ class CaseFormulation:
     _points: tuple[str, ...] = field(repr=False, default=())
     fixed_inputs: tuple[tuple[str, float], ...] = ()
     fan_coil: Any = None
+    actuator: Any = None
 
     @property
     def ny(self) -> int:
@@ -376,13 +382,22 @@ class CaseFormulation:
                 kz += 1
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
         u_max = None
+        c_u = None
+        if self.actuator is not None:
+            t_s = _step_times(forecast, N, self.step_s)
+            c_u = self.actuator.input_cost(t_s, rows["TDryBul"][:N], rows[self._price_point][:N], self.step_s)
+            u_max = np.minimum(self.actuator.capacity_kw(t_s), self.u_max)
         if self.fan_coil is not None:
             iz = self.outputs.index(self.fan_coil.zone_output)
             tz = float(np.asarray(y_past, dtype=np.float64).reshape(-1, self.ny)[-1, iz])
             if math.isfinite(tz):
                 u_max = np.tile(np.minimum(self.fan_coil.capacity_kw(tz), self.u_max), (N, 1))
-        return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y,
+        return StepData(y_past=y_scaled, u_past=u_past, d_forecast=d, d_past=d_past, c_y=c_y, c_u=c_u,
                         y_lo=lo, y_hi=hi, gamma=gamma, u_max=u_max)
+
+    @property
+    def _price_point(self) -> str:
+        return "PriceElectricPower" + _PRICE_SUFFIX[self.electricity_price]
 
     def input_signals(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
                       ) -> NDArray[np.float64]:
@@ -412,6 +427,8 @@ class CaseFormulation:
 
         They are :attr:`inputs`, or the fan-coil's supply temperature and fan signals.
         """
+        if self.actuator is not None:
+            return tuple(self.actuator.case_inputs)
         if self.fan_coil is None:
             return self.inputs
         return (self.fan_coil.supply_input, self.fan_coil.fan_input)
@@ -432,13 +449,16 @@ class CaseFormulation:
         q = float(self.fan_coil.step_energy_kw(sig[0], sig[1], t0, t1))
         return np.array([max(q, 0.0), max(-q, 0.0)])
 
-    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None
-                        ) -> dict[str, float]:
+    def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None,
+                        forecast: Mapping[str, ArrayLike] | None = None) -> dict[str, float]:
         """Return the ``/advance`` body overriding every MPC input with ``u`` and every fixed input with its value.
 
         The inputs go through :meth:`input_signals` (which needs ``y_now`` with a fan-coil); each override sets
-        ``_activate = 1``.
+        ``_activate = 1``. With an :attr:`actuator`, its ``payload`` realises ``u`` from the plan's outputs at
+        the end of the step ``y_next`` and the step's ``forecast`` (its start time and comfort band).
         """
+        if self.actuator is not None:
+            return self._actuator_payload(u, y_now, y_next, forecast)
         sig = self.input_signals(u, y_now, y_next)
         out: dict[str, float] = {}
         for name, value in self.fixed_inputs:
@@ -449,8 +469,27 @@ class CaseFormulation:
             out[name[:-2] + "_activate"] = 1.0
         return out
 
+    def _actuator_payload(self, u: ArrayLike, y_now: ArrayLike | None, y_next: ArrayLike | None,
+                          forecast: Mapping[str, ArrayLike] | None) -> dict[str, float]:
+        """The :attr:`actuator`'s ``/advance`` body of the planned input ``u`` (see :meth:`advance_payload`)."""
+        uu = np.clip(np.asarray(u, dtype=np.float64).reshape(-1), self.u_min, self.u_max)
+        if forecast is None:
+            raise ProblemError("forecast: expected the step's forecast (time and comfort band) to map the plan "
+                               f"onto {self.case_inputs}, got None")
+        ref = y_next if y_next is not None else y_now
+        if ref is None:
+            raise ProblemError("y_next: expected the plan's outputs at the end of the step, got None")
+        yz = np.asarray(ref, dtype=np.float64).reshape(-1)[list(self.comfort_indices)]
+        pts = self.actuator.bound_points()
+        n = len(pts) // 2
+        rows = self._forecast_rows(forecast, pts, 2)
+        t_s = float(_step_times(forecast, 1, self.step_s)[0])
+        return dict(self.actuator.payload(uu, t_s, yz, [rows[b][1] for b in pts[:n]], [rows[b][1] for b in pts[n:]]))
+
     def release_payload(self) -> dict[str, float]:
         """``/advance`` body that hands every MPC input and every fixed input back to the case's own controller."""
+        if self.actuator is not None:
+            return dict(self.actuator.release_payload())
         return {name[:-2] + "_activate": 0.0 for name in (*self.case_inputs, *(n for n, _ in self.fixed_inputs))}
 
 
@@ -466,6 +505,7 @@ def formulate(
     weights: Weights | None = None,
     fixed_inputs: Mapping[str, float] | None = None,
     fan_coil: Any = None,
+    actuator: Any = None,
 ) -> CaseFormulation:
     """Build the :class:`CaseFormulation` of a BOPTEST case from its spec.
 
@@ -492,6 +532,9 @@ def formulate(
         Plan the delivered heating and cooling powers (kW) of this fan-coil instead of its BOPTEST
         signals (:mod:`qpmpc.fancoil`); ``inputs`` must then be
         :data:`~qpmpc.fancoil.POWER_INPUTS` or ``None``.
+    actuator : ActuatorMap, optional
+        Plan the virtual inputs of this map (e.g. :class:`qpmpc.vav.VAVMap`, the multizone zone powers) instead
+        of BOPTEST signals; ``inputs`` must then be its ``input_names`` or ``None``.
     """
     from cases.clock import is_clock_signal
     from cases.specs import get_spec
@@ -508,6 +551,11 @@ def formulate(
     w = Weights() if weights is None else weights
     if not isinstance(w, Weights):
         raise ProblemError(f"weights: expected a Weights, got {type(w).__name__}")
+    if actuator is not None:
+        if fan_coil is not None:
+            raise ProblemError("actuator, fan_coil: expected at most one of them, got both")
+        return _formulate_actuator(spec, case, outputs, inputs, disturbances, int(horizon), step, electricity_price,
+                                   w, actuator)
     ys, us, ds = _formulation_signals(spec, case, outputs, inputs, disturbances, fan_coil)
     price_of = _price_points(spec, electricity_price)
     soft, power_idx = _soft_bounds(spec, ys, price_of)
@@ -625,3 +673,47 @@ def _fixed_inputs(spec: Any, case: str, us: tuple[str, ...], fixed_inputs: Mappi
                 f"fixed_inputs: expected {name} in [{lo}, {hi}] ({spec.inputs[name].unit}), got {value!r}")
         fixed.append((name, v))
     return tuple(fixed)
+
+
+def _step_times(forecast: Mapping[str, ArrayLike], n: int, step_s: float) -> NDArray[np.float64]:
+    """``(n,)`` start times (s) of the forecast's first ``n`` steps (``forecast['time']``)."""
+    t = np.asarray(forecast.get("time", []), dtype=np.float64).reshape(-1)
+    if t.size < 1 or not math.isfinite(float(t[0])):
+        raise ProblemError(f"forecast['time']: expected the step start times (s), got {t[:3].tolist()}")
+    if t.size >= n and np.isfinite(t[:n]).all():
+        return t[:n]
+    return float(t[0]) + step_s * np.arange(n)
+
+
+def _formulate_actuator(spec: Any, case: str, outputs: Sequence[str] | None, inputs: Sequence[str] | None,
+                        disturbances: Sequence[str] | None, horizon: int, step: float, electricity_price: str,
+                        w: Weights, actuator: Any) -> CaseFormulation:
+    """:func:`formulate` with an actuator map: outputs the zone temperatures, inputs its virtual ones, costs on u."""
+    from cases.clock import disturbance_points
+
+    us = tuple(actuator.input_names)
+    if inputs is not None and tuple(inputs) != us:
+        raise ProblemError(f"inputs: with an actuator expected {list(us)} or None, got {list(inputs)}")
+    ys = tuple(actuator.zone_outputs if outputs is None else outputs)
+    ds = tuple(actuator.disturbances if disturbances is None else disturbances)
+    missing = [c.measurement for c in spec.comfort if c.measurement not in ys]
+    if missing:
+        raise ProblemError(f"outputs: expected every zone temperature of {case} among the outputs, missing {missing}")
+    bad = [n for n in ys if n not in spec.measurements]
+    if bad:
+        raise ProblemError(f"outputs: expected names of {case}'s measurements, got unknown {bad}")
+    bad = [n for n in ds if n not in disturbance_points(spec)]
+    if bad:
+        raise ProblemError(f"disturbances: expected forecast points of {case}, got unknown {bad}")
+    bad = [n for n in actuator.case_inputs if n not in spec.inputs]
+    if bad:
+        raise ProblemError(f"actuator: expected {case}'s inputs, got unknown {bad}")
+    soft = [SoftBound(c.measurement, ys.index(c.measurement), "comfort", c.lower_bound, c.upper_bound)
+            for c in spec.comfort]
+    price = "PriceElectricPower" + _PRICE_SUFFIX[electricity_price]
+    points: list[str] = list(ds) + [b for s in soft for b in (s.lower, s.upper) if isinstance(b, str)]
+    points += ["TDryBul", price, *actuator.bound_points()]
+    u_max = np.asarray(actuator.max_capacity_kw, dtype=np.float64)
+    u_max = np.maximum(u_max, 1e-6)
+    return CaseFormulation(case, ys, us, ds, horizon, step, electricity_price, w, np.zeros(len(us)), u_max,
+                           tuple(soft), (), (), np.ones(len(ys)), tuple(dict.fromkeys(points)), (), None, actuator)

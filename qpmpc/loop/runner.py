@@ -185,6 +185,8 @@ def _options(options: LoopOptions | None, **knobs: Any) -> LoopOptions:
 def _initial_input(formulation: CaseFormulation, state: Mapping[str, Any]) -> NDArray[np.float64]:
     """Return the input history's stand-in before the first step (the measured inputs, clipped)."""
     f = formulation
+    if f.actuator is not None:
+        return np.nan_to_num(f.actuator.delivered_kw(state), nan=0.0)
     if f.fan_coil is not None:
         return np.zeros(f.nu)
     return np.clip(np.nan_to_num(measure(state, f.inputs), nan=0.0), f.u_min, f.u_max)
@@ -237,6 +239,8 @@ def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: 
     try:
         if rep.source == "safe":
             return rep, f.release_payload()
+        if f.actuator is not None:
+            return rep, f.advance_payload(rep.u, y_now, band.predicted, forecast=fc)
         return rep, f.advance_payload(rep.u, y_now, band.predicted)
     except ProblemError as exc:  # e.g. no zone temperature to map the powers with
         log.add("data_fallback", f"step {t}: {exc}")
@@ -247,7 +251,16 @@ def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: 
 
 def _applied_input(f: CaseFormulation, rep: StepReport, state: Mapping[str, Any], y_now: NDArray[np.float64],
                    u_last: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return the input for the lag history and the one recorded (NaN: the case's controller acted)."""
+    """Return the input for the lag history and the one recorded (NaN: the case's controller acted).
+
+    With an actuator map the history holds the inputs it measures (what the plant received), whoever acted.
+    """
+    if f.actuator is not None:
+        measured = f.actuator.delivered_kw(state)
+        u_hist = np.where(np.isfinite(measured), measured, u_last)
+        if rep.source in ("baseline", "safe"):
+            return u_hist, np.full(f.nu, np.nan)
+        return u_hist, np.asarray(rep.u, dtype=np.float64)
     if rep.source in ("baseline", "safe"):
         # the case's controller acted: its input is not measured; BOPTEST echoes the
         # inactive override values, which stand in for the lag history
