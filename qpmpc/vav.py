@@ -125,6 +125,19 @@ class VAVMap:
         Chiller: ``1/COP = eir_ref + slope (T_out − 24 °C)``.
     occupied_start_h, occupied_end_h : float
         The baseline's occupied schedule (hours of the day).
+    start_margin_K, start_window_h : float
+        The plan's comfort lower bound is raised by ``start_margin_K`` at the times within
+        ``start_window_h`` after the occupied start (:meth:`lower_offset_K`): at 06:00 the
+        baseline's occupied mode supplies 12 °C air before the zone heating loops have wound up,
+        and the zones dip by up to 1 K over the first half hour, which the zone model does not see.
+    co2_limit_ppm, co2_margin_ppm, co2_damper_min : float
+        CO2 soft bound (BOPTEST's ``UpperCO2[z]``, 894 ppm in this case): in occupancy a zone whose
+        measured CO2 is within ``co2_margin_ppm`` of the limit and that the plan does not cool gets
+        its damper overridden at ``co2_damper_min`` rising linearly to 1 at the limit (more supply air at
+        the AHU's outdoor-air fraction dilutes it), :meth:`payload`.
+    occupied_cooling_plan : bool
+        In occupancy, set a cooled zone's cooling set point at the plan's temperature (``True``) or
+        always at ``hi − m_c`` (``False``: the plan then decides heating and pre-conditioning only).
     t_sup_heat, t_sup_cool : float
         AHU supply-air set points of pre-heating and pre-cooling (K).
     """
@@ -148,13 +161,19 @@ class VAVMap:
     occupied_end_h: float = 19.0
     t_sup_heat: float = 308.15
     t_sup_cool: float = 285.15
+    start_margin_K: float = 0.8
+    start_window_h: float = 1.0
+    co2_limit_ppm: float = 894.0
+    co2_margin_ppm: float = 150.0
+    co2_damper_min: float = 0.3
+    occupied_cooling_plan: bool = True
 
     def __post_init__(self) -> None:
         for name in ("heat_capacity_kw", "cool_capacity_kw", "preheat_capacity_kw", "precool_capacity_kw"):
             v = getattr(self, name)
             if len(v) != len(ZONES) or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in v):
                 raise ProblemError(f"{name}: expected {len(ZONES)} finite capacities >= 0 (kW), got {v!r}")
-        for name in ("fan_power_kw", "heat_margin_K", "cool_margin_K", "dead_band_K", "threshold_kw",
+        for name in ("fan_power_kw", "start_margin_K", "start_window_h", "heat_margin_K", "cool_margin_K", "dead_band_K", "threshold_kw",
                      "chiller_eir_slope"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -185,6 +204,7 @@ class VAVMap:
         """The BOPTEST ``_u`` signals the map may override."""
         return (tuple(f"hvac_oveZonSup{z}_TZonHeaSet_u" for z in ZONES)
                 + tuple(f"hvac_oveZonSup{z}_TZonCooSet_u" for z in ZONES)
+                + tuple(f"hvac_oveZonAct{z}_yDam_u" for z in ZONES)
                 + ("hvac_oveAhu_yFan_u", "hvac_oveAhu_TSupSet_u"))
 
     @property
@@ -211,6 +231,12 @@ class VAVMap:
         """Whether steps starting at simulation times ``t_s`` (s) fall in the baseline's occupied schedule."""
         tod = np.mod(np.asarray(t_s, dtype=np.float64), 86400.0) / 3600.0
         return (tod >= self.occupied_start_h - 1e-9) & (tod < self.occupied_end_h - 1e-9)
+
+    def lower_offset_K(self, t_s: ArrayLike) -> NDArray[np.float64]:
+        """Raise (K) of the comfort lower bound at times ``t_s`` (s): :attr:`start_margin_K` in the start window."""
+        tod = np.mod(np.asarray(t_s, dtype=np.float64), 86400.0) / 3600.0
+        inside = (tod >= self.occupied_start_h - 1e-9) & (tod <= self.occupied_start_h + self.start_window_h + 1e-9)
+        return np.where(inside, self.start_margin_K, 0.0)
 
     def capacity_kw(self, t_s: ArrayLike) -> NDArray[np.float64]:
         """``(n, 10)`` input upper bounds of steps starting at ``t_s`` (occupied or pre-conditioning capacities)."""
@@ -260,8 +286,8 @@ class VAVMap:
         return out
 
     # ----------------------------------------------------------------------------- inverse map
-    def payload(self, u: ArrayLike, t_s: float, t_next: ArrayLike, lower: ArrayLike, upper: ArrayLike
-                ) -> dict[str, float]:
+    def payload(self, u: ArrayLike, t_s: float, t_next: ArrayLike, lower: ArrayLike, upper: ArrayLike,
+                measurements: Mapping[str, Any] | None = None) -> dict[str, float]:
         """Return the ``/advance`` body realising the planned first input ``u`` (module docstring).
 
         Parameters
@@ -272,6 +298,8 @@ class VAVMap:
             ``(5,)`` the plan's zone temperatures at the end of the step (K).
         lower, upper : array_like
             ``(5,)`` comfort band at the end of the step (K).
+        measurements : mapping, optional
+            The last measurements; their zone CO2 (``hvac_reaZon<Z>_CO2Zon_y``) drives the CO2 bound.
         """
         uu = np.asarray(u, dtype=np.float64).reshape(-1)
         n = len(ZONES)
@@ -291,10 +319,17 @@ class VAVMap:
                 th, tc = h_lo, c_hi
                 if qh[k] > eps:
                     th = min(max(tp[k], h_lo), c_hi - self.dead_band_K)
-                if qc[k] > eps:
+                if qc[k] > eps and self.occupied_cooling_plan:
                     tc = max(min(tp[k], c_hi), h_lo + self.dead_band_K)
                 th = min(th, tc - self.dead_band_K)
                 self._set(out, z, th, tc)
+                co2 = math.nan if measurements is None else float(measurements.get(f"hvac_reaZon{z}_CO2Zon_y", math.nan))
+                excess = co2 - (self.co2_limit_ppm - self.co2_margin_ppm)
+                if math.isfinite(co2) and excess > 0 and qc[k] <= eps:
+                    y = min(self.co2_damper_min + (1.0 - self.co2_damper_min) * excess / max(self.co2_margin_ppm, 1.0),
+                            1.0)
+                    key = f"hvac_oveZonAct{z}_yDam_u"
+                    out[key], out[key[:-2] + "_activate"] = y, 1.0
             return out
         heat, cool = float(qh.sum()), float(qc.sum())
         if max(heat, cool) <= self.threshold_kw:

@@ -35,7 +35,8 @@ examples:
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """Add the flags of ``qpmpc bench kpis``."""
-    ap.add_argument("--case", default="bestest_air", choices=("bestest_air",), help="BOPTEST case")
+    ap.add_argument("--case", default="bestest_air", choices=("bestest_air", "multizone_office_simple_air"),
+                    help="BOPTEST case")
     ap.add_argument("--scenarios", nargs="*", default=None, help="time periods (default: all five)")
     ap.add_argument("--prices", nargs="*", default=list(_PRICES), choices=_PRICES, help="electricity price profiles")
     ap.add_argument("--days", type=positive_float, default=None, help="days per run (default: the 14-day test)")
@@ -58,15 +59,18 @@ def register(sub: Any) -> None:
 
 
 def _kpis(args: argparse.Namespace) -> int:
-    from qpmpc.loop.defaults import DEFAULT_CONFIG
+    from qpmpc.loop.defaults import default_config
     from qpmpc.loop.scoreboard import run_scoreboard, summary_line, write_results
     from surrogates.control_data import power_dataset
+    from surrogates.control_data_mz import vav_dataset
 
-    cfg = DEFAULT_CONFIG if args.data_seed is None else replace(DEFAULT_CONFIG, data_seed=args.data_seed)
+    base_cfg = default_config(args.case)
+    cfg = base_cfg if args.data_seed is None else replace(base_cfg, data_seed=args.data_seed)
     if args.quick:
         cfg = replace(cfg, n_trajectories=4, n_steps=200)
         args.scenarios, args.prices, args.days = args.scenarios or ["peak_heat_day"], ["dynamic"], args.days or 1.0
-    ds = power_dataset(args.models_dir, cfg, progress=not args.quiet)
+    collect = vav_dataset if args.case == "multizone_office_simple_air" else power_dataset
+    ds = collect(args.models_dir, cfg, progress=not args.quiet)
     rows = run_scoreboard(ds, args.case, config=cfg, scenarios=args.scenarios, prices=args.prices, days=args.days,
                           uncertainty=args.uncertainty, seeds=args.seeds, progress=not args.quiet)
     command = getattr(args, "command_line", None) or " ".join(["qpmpc", *sys.argv[1:]])

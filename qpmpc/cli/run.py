@@ -34,8 +34,9 @@ if TYPE_CHECKING:
 
 __all__ = ["add_nonlinear_arguments", "add_planner_argument", "register"]
 
-#: The case of the delivered-power default controller, and the kinds of model ``--kind`` takes.
+#: The cases of the delivered-power default controllers, and the kinds of model ``--kind`` takes.
 POWER_CASE = "bestest_air"
+POWER_CASES = (POWER_CASE, "multizone_office_simple_air")
 KINDS = ("power", "linear", "mlp", "lstm")
 #: Filter gain of the band shift of the surrogate kinds (``--offset-gain``).
 OFFSET_GAIN = 0.3
@@ -157,7 +158,7 @@ def _run(args: argparse.Namespace) -> int:
     resolve_case(args, args.parser)
     period, start_s, where = _start(args, args.parser)
     progress = not args.quiet
-    kind = args.kind or ("power" if args.case == POWER_CASE and not args.model else "linear")
+    kind = args.kind or ("power" if args.case in POWER_CASES and not args.model else "linear")
     if kind == "power":
         return _run_power(args, period, start_s, where)
     if args.model:
@@ -200,23 +201,27 @@ def _run_power(args: argparse.Namespace, period: str | None, start_s: float | No
     from dataclasses import replace
 
     from qpmpc.errors import ProblemError
-    from qpmpc.loop.defaults import DEFAULT_CONFIG, build_default
+    from qpmpc.loop.defaults import build_default, default_config
     from qpmpc.loop.runner import run_closed_loop
     from surrogates.control_data import power_dataset
+    from surrogates.control_data_mz import vav_dataset
 
     ap: argparse.ArgumentParser = args.parser
     if args.model:
         ap.error("--kind power: the delivered-power model is fitted by the command; --model takes a surrogate")
-    if args.case != POWER_CASE:
-        ap.error(f"--kind power: expected --case {POWER_CASE} (a fan-coil unit), got {args.case!r}")
+    if args.case not in POWER_CASES:
+        ap.error(f"--kind power: expected --case among {list(POWER_CASES)} (a fan-coil unit or the VAV zone "
+                 f"powers), got {args.case!r}")
     if args.offset_gain is not None:
         ap.error("--offset-gain: the 'power' controller removes offsets with its Kalman estimator; "
                  "use --kind linear for the filtered band shift")
-    planner = args.planner or DEFAULT_CONFIG.planner
-    cfg = replace(DEFAULT_CONFIG, horizon=args.horizon or DEFAULT_CONFIG.horizon, step_s=args.step, planner=planner)
+    base_cfg = default_config(args.case)
+    planner = args.planner or base_cfg.planner
+    cfg = replace(base_cfg, horizon=args.horizon or base_cfg.horizon, step_s=args.step, planner=planner)
     progress = not args.quiet
+    collect = vav_dataset if args.case != POWER_CASE else power_dataset
     try:
-        ds = power_dataset(args.models_dir, cfg, progress=progress)
+        ds = collect(args.models_dir, cfg, progress=progress)
         built = build_default(ds, electricity_price=args.price, config=cfg)
     except ProblemError as exc:
         print(f"qpmpc run: error: {exc}", file=sys.stderr)

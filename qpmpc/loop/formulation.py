@@ -372,6 +372,8 @@ class CaseFormulation:
             if isinstance(s.upper, str):
                 hi[:, j] = rows[s.upper][1:] * self.output_scale[s.index]
             if s.kind == "comfort":
+                if self.actuator is not None:  # e.g. the VAV map's allowance for the occupied start-up transient
+                    lo[:, j] += self.actuator.lower_offset_K(_step_times(forecast, N, self.step_s) + self.step_s)
                 if margin > 0:
                     mid = 0.5 * (lo[:, j] + hi[:, j])
                     lo[:, j] = np.minimum(lo[:, j] + margin, mid)
@@ -450,15 +452,17 @@ class CaseFormulation:
         return np.array([max(q, 0.0), max(-q, 0.0)])
 
     def advance_payload(self, u: ArrayLike, y_now: ArrayLike | None = None, y_next: ArrayLike | None = None,
-                        forecast: Mapping[str, ArrayLike] | None = None) -> dict[str, float]:
+                        forecast: Mapping[str, ArrayLike] | None = None,
+                        measurements: Mapping[str, Any] | None = None) -> dict[str, float]:
         """Return the ``/advance`` body overriding every MPC input with ``u`` and every fixed input with its value.
 
         The inputs go through :meth:`input_signals` (which needs ``y_now`` with a fan-coil); each override sets
         ``_activate = 1``. With an :attr:`actuator`, its ``payload`` realises ``u`` from the plan's outputs at
-        the end of the step ``y_next`` and the step's ``forecast`` (its start time and comfort band).
+        the end of the step ``y_next`` and the step's ``forecast`` (its start time and comfort band), and may read
+        further ``measurements`` (the last ``/advance`` payload, e.g. zone CO2).
         """
         if self.actuator is not None:
-            return self._actuator_payload(u, y_now, y_next, forecast)
+            return self._actuator_payload(u, y_now, y_next, forecast, measurements)
         sig = self.input_signals(u, y_now, y_next)
         out: dict[str, float] = {}
         for name, value in self.fixed_inputs:
@@ -470,7 +474,8 @@ class CaseFormulation:
         return out
 
     def _actuator_payload(self, u: ArrayLike, y_now: ArrayLike | None, y_next: ArrayLike | None,
-                          forecast: Mapping[str, ArrayLike] | None) -> dict[str, float]:
+                          forecast: Mapping[str, ArrayLike] | None, measurements: Mapping[str, Any] | None
+                          ) -> dict[str, float]:
         """The :attr:`actuator`'s ``/advance`` body of the planned input ``u`` (see :meth:`advance_payload`)."""
         uu = np.clip(np.asarray(u, dtype=np.float64).reshape(-1), self.u_min, self.u_max)
         if forecast is None:
@@ -484,7 +489,8 @@ class CaseFormulation:
         n = len(pts) // 2
         rows = self._forecast_rows(forecast, pts, 2)
         t_s = float(_step_times(forecast, 1, self.step_s)[0])
-        return dict(self.actuator.payload(uu, t_s, yz, [rows[b][1] for b in pts[:n]], [rows[b][1] for b in pts[n:]]))
+        return dict(self.actuator.payload(uu, t_s, yz, [rows[b][1] for b in pts[:n]], [rows[b][1] for b in pts[n:]],
+                                          measurements=measurements))
 
     def release_payload(self) -> dict[str, float]:
         """``/advance`` body that hands every MPC input and every fixed input back to the case's own controller."""

@@ -216,8 +216,8 @@ def _disturbance(f: CaseFormulation, fc: Mapping[str, NDArray[np.float64]], hist
 
 
 def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: tuple[NDArray[np.float64], ...],
-          fc: Mapping[str, NDArray[np.float64]], valid: bool, y_now: NDArray[np.float64], log: _Log, t: int
-          ) -> tuple[StepReport, dict[str, float]]:
+          fc: Mapping[str, NDArray[np.float64]], valid: bool, y_now: NDArray[np.float64], log: _Log, t: int,
+          state: Mapping[str, Any] | None = None) -> tuple[StepReport, dict[str, float]]:
     """Solve step ``t`` (or fall back) and return its report and the ``/advance`` payload.
 
     The controller shifts its plan as the next step's warm start (and fallback).
@@ -240,7 +240,7 @@ def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: 
         if rep.source == "safe":
             return rep, f.release_payload()
         if f.actuator is not None:
-            return rep, f.advance_payload(rep.u, y_now, band.predicted, forecast=fc)
+            return rep, f.advance_payload(rep.u, y_now, band.predicted, forecast=fc, measurements=state)
         return rep, f.advance_payload(rep.u, y_now, band.predicted)
     except ProblemError as exc:  # e.g. no zone temperature to map the powers with
         log.add("data_fallback", f"step {t}: {exc}")
@@ -381,7 +381,8 @@ def run_closed_loop(
                 payload: dict[str, float] = {}
                 rep = StepReport(np.full(f.nu, np.nan), "baseline", "baseline", math.nan, 0, math.nan, "")
             else:
-                rep, payload = _plan(controller, f, band, hist.arrays(y_now, d0, r, rec.t_s), fc, valid, y_now, log, t)
+                rep, payload = _plan(controller, f, band, hist.arrays(y_now, d0, r, rec.t_s), fc, valid, y_now, log, t,
+                                     state)
             # 5. apply the first input and advance
             try:
                 state = retry(partial(emulator.advance, payload), log.faults, "advance_connection_error",

@@ -39,6 +39,7 @@ __all__ = ["PRICES", "TUNED", "run_scoreboard", "score_row", "summary_line", "wr
 PRICES = ("constant", "dynamic", "highly_dynamic")
 #: The only scenario × price combinations tuned on.
 TUNED = (("peak_heat_day", "dynamic"), ("typical_cool_day", "dynamic"))
+_CONFIG_NAME = {"multizone_office_simple_air": "MULTIZONE_CONFIG"}
 _KPI_ORDER = ("cost_tot", "tdis_tot", "ener_tot", "idis_tot", "emis_tot", "pele_tot", "pgas_tot", "pdih_tot",
               "time_rat")
 
@@ -107,10 +108,10 @@ def run_scoreboard(dataset: Any, case: str = "bestest_air", *, config: Any = Non
     which ``qpmpc bench kpis`` passes); ``days`` shortens every run (default: the 14-day test).
     """
     from cases.emulators import make_emulator
-    from qpmpc.loop.defaults import DEFAULT_CONFIG, build_default
+    from qpmpc.loop.defaults import build_default, default_config
     from qpmpc.loop.runner import run_baseline, run_closed_loop
 
-    cfg = DEFAULT_CONFIG if config is None else config
+    cfg = default_config(case) if config is None else config
     periods = _scenarios(case) if scenarios is None else tuple(scenarios)
     steps = None if days is None else max(1, int(round(days * 86400.0 / cfg.step_s)))
     rows: list[dict[str, Any]] = []
@@ -160,7 +161,7 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
     head = ("| scenario | price | set | cost | base cost | cost ratio | tdis (Kh/zone) | base tdis | tdis ratio "
             "| energy ratio | idis | base idis | step median / p90 (ms) | fallbacks | dominates |")
     lines = [f"# Scoreboard: {case}", "",
-             f"Configuration `{rows[0]['config'] if rows else ''}` (qpmpc.loop.defaults.DEFAULT_CONFIG) against the "
+             f"Configuration `{rows[0]['config'] if rows else ''}` (qpmpc.loop.defaults.{_CONFIG_NAME.get(case, 'DEFAULT_CONFIG')}) against the "
              "case's own controller on the same embedded emulator, 14-day BOPTEST tests. Tuned only on "
              "`peak_heat_day` and `typical_cool_day` with the dynamic price (`set = tuned`); every other row is "
              "**held out** (never tuned on; structural fixes found by diagnosing a held-out row are listed in "
