@@ -138,6 +138,11 @@ class VAVMap:
     occupied_cooling_plan : bool
         In occupancy, set a cooled zone's cooling set point at the plan's temperature (``True``) or
         always at ``hi − m_c`` (``False``: the plan then decides heating and pre-conditioning only).
+    economizer_dt_K : float
+        Pre-cooling outside occupancy runs on outdoor air (``yOA = 1``, ``yRet = 0``, ``yHea = 0``; the cooling coil
+        only tops up to the 12 °C supply set point) when the measured outdoor temperature is this much
+        below the zones' mean; the chiller's price of pre-cooling is then scaled by
+        ``clip((T_out − T_sup,coo) / (24 °C − T_sup,coo), 0, 1)``, the share of the coil in the cooling.
     t_sup_heat, t_sup_cool : float
         AHU supply-air set points of pre-heating and pre-cooling (K).
     """
@@ -167,13 +172,14 @@ class VAVMap:
     co2_margin_ppm: float = 150.0
     co2_damper_min: float = 0.3
     occupied_cooling_plan: bool = True
+    economizer_dt_K: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("heat_capacity_kw", "cool_capacity_kw", "preheat_capacity_kw", "precool_capacity_kw"):
             v = getattr(self, name)
             if len(v) != len(ZONES) or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in v):
                 raise ProblemError(f"{name}: expected {len(ZONES)} finite capacities >= 0 (kW), got {v!r}")
-        for name in ("fan_power_kw", "start_margin_K", "start_window_h", "heat_margin_K", "cool_margin_K", "dead_band_K", "threshold_kw",
+        for name in ("fan_power_kw", "economizer_dt_K", "start_margin_K", "start_window_h", "heat_margin_K", "cool_margin_K", "dead_band_K", "threshold_kw",
                      "chiller_eir_slope"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -205,7 +211,8 @@ class VAVMap:
         return (tuple(f"hvac_oveZonSup{z}_TZonHeaSet_u" for z in ZONES)
                 + tuple(f"hvac_oveZonSup{z}_TZonCooSet_u" for z in ZONES)
                 + tuple(f"hvac_oveZonAct{z}_yDam_u" for z in ZONES)
-                + ("hvac_oveAhu_yFan_u", "hvac_oveAhu_TSupSet_u"))
+                + ("hvac_oveAhu_yFan_u", "hvac_oveAhu_TSupSet_u", "hvac_oveAhu_yOA_u", "hvac_oveAhu_yRet_u",
+                   "hvac_oveAhu_yHea_u"))
 
     @property
     def disturbances(self) -> tuple[str, ...]:
@@ -265,7 +272,10 @@ class VAVMap:
         fan_h = np.where(occ, 0.0, self.fan_power_kw / pre_h)
         fan_c = np.where(occ, 0.0, self.fan_power_kw / pre_c)
         hea = pr * (1.0 / self.hp_cop(t_out_k) + fan_h)
-        coo = pr * (self.chiller_eir(t_out_k) + fan_c)
+        to = np.asarray(t_out_k, dtype=np.float64)
+        share = np.where(~occ & (to < 297.15 - self.economizer_dt_K),
+                         np.clip((to - self.t_sup_cool) / (297.15 - self.t_sup_cool), 0.0, 1.0), 1.0)
+        coo = pr * (self.chiller_eir(t_out_k) * share + fan_c)
         n = len(ZONES)
         return np.concatenate([np.tile(hea[:, None], (1, n)), np.tile(coo[:, None], (1, n))], axis=1)
 
@@ -343,8 +353,12 @@ class VAVMap:
                 tc = max(min(tp[k], hi[k]), lo[k] + self.dead_band_K) if qc[k] > eps else _UNOCC_COO
                 th = _UNOCC_HEA
             self._set(out, z, min(th, tc - self.dead_band_K), tc)
-        for name, v in (("hvac_oveAhu_yFan_u", self.fan_speed),
-                        ("hvac_oveAhu_TSupSet_u", self.t_sup_heat if heating else self.t_sup_cool)):
+        sets: list[tuple[str, float]] = [("hvac_oveAhu_yFan_u", self.fan_speed),
+                                          ("hvac_oveAhu_TSupSet_u", self.t_sup_heat if heating else self.t_sup_cool)]
+        t_out = math.nan if measurements is None else float(measurements.get("weaSta_reaWeaTDryBul_y", math.nan))
+        if not heating and math.isfinite(t_out) and t_out < float(tp.mean()) - self.economizer_dt_K:
+            sets += [("hvac_oveAhu_yOA_u", 1.0), ("hvac_oveAhu_yRet_u", 0.0), ("hvac_oveAhu_yHea_u", 0.0)]
+        for name, v in sets:
             out[name], out[name[:-2] + "_activate"] = float(v), 1.0
         return out
 

@@ -122,9 +122,10 @@ def _multizone_config() -> ControlConfig:
     from qpmpc.vav import VAVMap
 
     return ControlConfig(case=MULTIZONE_CASE, lags=(3, 3, 2),
-                         weights=Weights(comfort=5.0, comfort_quadratic=5.0, comfort_margin_K=0.2, move=0.0),
+                         weights=Weights(comfort=5.0, comfort_quadratic=5.0, comfort_margin_K=0.05, move=0.0),
                          noise_ratio=0.0, horizon=8, disturbances=None, n_trajectories=15, n_steps=384,
-                         vav=VAVMap(co2_margin_ppm=50.0, occupied_cooling_plan=False))
+                         vav=VAVMap(heat_margin_K=0.05, cool_margin_K=0.1, start_margin_K=1.6, start_window_h=2.0,
+                                    co2_margin_ppm=50.0, occupied_cooling_plan=False))
 
 
 #: The default configuration of ``multizone_office_simple_air`` (the supervisory zone-power MPC).
