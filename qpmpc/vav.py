@@ -177,9 +177,11 @@ class VAVMap:
     def __post_init__(self) -> None:
         for name in ("heat_capacity_kw", "cool_capacity_kw", "preheat_capacity_kw", "precool_capacity_kw"):
             v = getattr(self, name)
-            if len(v) != len(ZONES) or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in v):
+            ok = len(v) == len(ZONES) and all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in v)
+            if not ok:
                 raise ProblemError(f"{name}: expected {len(ZONES)} finite capacities >= 0 (kW), got {v!r}")
-        for name in ("fan_power_kw", "economizer_dt_K", "start_margin_K", "start_window_h", "heat_margin_K", "cool_margin_K", "dead_band_K", "threshold_kw",
+        for name in ("fan_power_kw", "economizer_dt_K", "start_margin_K", "start_window_h", "heat_margin_K",
+                     "cool_margin_K", "dead_band_K", "threshold_kw",
                      "chiller_eir_slope"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -288,7 +290,8 @@ class VAVMap:
         for k, z in enumerate(ZONES):
             try:
                 v = float(state[f"hvac_reaZon{z}_V_flow_y"])
-                q = _RHO_CP_KJ_M3K * v * (float(state[f"hvac_reaZon{z}_TSup_y"]) - float(state[f"hvac_reaZon{z}_TZon_y"]))
+                dt = float(state[f"hvac_reaZon{z}_TSup_y"]) - float(state[f"hvac_reaZon{z}_TZon_y"])
+                q = _RHO_CP_KJ_M3K * v * dt
             except (KeyError, TypeError, ValueError):
                 continue
             if math.isfinite(q):
@@ -333,7 +336,8 @@ class VAVMap:
                     tc = max(min(tp[k], c_hi), h_lo + self.dead_band_K)
                 th = min(th, tc - self.dead_band_K)
                 self._set(out, z, th, tc)
-                co2 = math.nan if measurements is None else float(measurements.get(f"hvac_reaZon{z}_CO2Zon_y", math.nan))
+                co2 = (math.nan if measurements is None
+                       else float(measurements.get(f"hvac_reaZon{z}_CO2Zon_y", math.nan)))
                 excess = co2 - (self.co2_limit_ppm - self.co2_margin_ppm)
                 if math.isfinite(co2) and excess > 0 and qc[k] <= eps:
                     y = min(self.co2_damper_min + (1.0 - self.co2_damper_min) * excess / max(self.co2_margin_ppm, 1.0),
@@ -473,9 +477,10 @@ def fit_capacities(dataset: Any, vav: VAVMap | None = None, *, quantile: float =
     U = np.concatenate([np.asarray(u) for u in dataset.u])
     T = np.concatenate([np.asarray(t)[:-1] for t in dataset.time_s])
     occ = m.occupied(T)
-    caps = {}
+    caps: dict[str, tuple[float, ...]] = {}
     for name, mask, cols in (("heat_capacity_kw", occ, slice(0, n)), ("cool_capacity_kw", occ, slice(n, 2 * n)),
-                             ("preheat_capacity_kw", ~occ, slice(0, n)), ("precool_capacity_kw", ~occ, slice(n, 2 * n))):
+                             ("preheat_capacity_kw", ~occ, slice(0, n)),
+                             ("precool_capacity_kw", ~occ, slice(n, 2 * n))):
         sub = U[mask][:, cols]
         old = getattr(m, name)
         vals = []
@@ -484,4 +489,5 @@ def fit_capacities(dataset: Any, vav: VAVMap | None = None, *, quantile: float =
             col = col[np.isfinite(col) & (col > 0.05)]
             vals.append(float(np.quantile(col, quantile)) if col.size >= 10 else old[k])
         caps[name] = tuple(vals)
-    return replace(m, **caps)
+    return replace(m, heat_capacity_kw=caps["heat_capacity_kw"], cool_capacity_kw=caps["cool_capacity_kw"],
+                   preheat_capacity_kw=caps["preheat_capacity_kw"], precool_capacity_kw=caps["precool_capacity_kw"])

@@ -47,6 +47,40 @@ cooling at once to "earn" from negative electricity prices): the formulation flo
 0 with a fan-coil (:class:`~qpmpc.loop.formulation.CaseFormulation`); no parameter was changed
 for it.
 
+:data:`MULTIZONE_CONFIG` (``multizone_office_simple_air``) is the supervisory zone-power MPC of
+:mod:`qpmpc.vav`, tuned on the same two rows only (``peak_heat_day`` and ``typical_cool_day``,
+dynamic price; ``benchmarks/results/scoreboard_multizone_office_simple_air.md``):
+
+* planned inputs: per zone the delivered heating and cooling power (kW, 10 inputs), priced by the
+  electricity price over the heat pump's / chiller's efficiency at the forecast outdoor temperature,
+  realised through the baseline's own local loops (zone set points at the plan's temperature;
+  outside occupancy the AHU fan at 0.5 and the supply air at 35 / 12 °C only while the plan
+  pre-conditions, pre-cooling on outdoor air when it is 2 K below the zones);
+* model: the zones' MIMO ARX in the net delivered powers, lags ``(3, 3, 2)``, closed-form least
+  squares on 15 × 384 steps of set-point / pre-conditioning excitation of the baseline's loops
+  (``surrogates.control_data_mz``, about 75 s on one core, cached); one-step error on the held-out
+  trajectories 0.18–0.25 K (mean absolute), 8 steps 0.42–0.49 K;
+* weights: comfort ``γ = ρ = 5``, plan margin 0.05 K, set-point margins 0.05 K (heating) and 0.1 K
+  (cooling), occupied start-up margin 1.6 K over the first 2 h of occupancy, CO2 damper guard 50 ppm
+  below the limit, horizon 8 steps (2 h), no offset estimator (the local loops close the error).
+
+Tuning record (cost / tdis ratios to the baseline, peak_heat_day | typical_cool_day):
+
+* first working map (horizon 32, margins 0.2 K, no start margin, no CO2 guard, fan and supply overrides
+  not released in occupancy): 2.1 / 4.5 on one day (the 35 °C supply stayed active all day: BOPTEST keeps
+  an override until it is released, so every payload now carries every signal of the map);
+* with the release fix, horizon 32: 0.997 / 0.891 | 1.038 / 0.009 (idis 14 vs 25);
+* start margin 0.8 K over 1 h: 0.944 / 0.557 (idis 62: warm zones ran the boxes at minimum flow) |
+  1.038 / 0.008; with the CO2 guard (150 ppm band): horizon 16 1.029 / 0.560 | 1.100 / 0.002;
+  horizon 8 with a 50 ppm band and occupied cooling set points at the band edge rather than the plan
+  (the plan's pre-cooling for the 14–19 h price peak cost more than it saved): 0.984 / 0.547 |
+  1.012 / 0.046;
+* outdoor-air pre-cooling: typical_cool_day 1.002 / 0.05; cooling margin 0.0 / 0.1 K: 0.973 / 0.661 |
+  0.985 / 0.069 (0.1 chosen);
+* margins 0.05 K: 0.982 / 0.658 | 0.991 / 0.088; start margin 1.2 / 1.6 / 2.2 K over 1 h: 0.975 / 0.437,
+  0.971 / 0.386, 0.907 / 0.433; 1.6 K over 0.5 h / 2 h: 0.976 / 0.440, 0.892 / 0.382 (chosen; warmer
+  zones in the first hours keep the boxes off the heating airflow, which brings in outdoor air to heat).
+
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
 """
@@ -133,7 +167,7 @@ MULTIZONE_CONFIG = _multizone_config()
 
 
 def default_config(case: str) -> ControlConfig:
-    """The default configuration of ``case`` (``bestest_air`` or ``multizone_office_simple_air``)."""
+    """Return the default configuration of ``case`` (``bestest_air`` or ``multizone_office_simple_air``)."""
     if case == MULTIZONE_CASE:
         return MULTIZONE_CONFIG
     if case == "bestest_air":

@@ -47,7 +47,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,7 +56,7 @@ from qpmpc.arx import ARXModel
 from qpmpc.errors import ProblemError
 from qpmpc.problem import MPCProblem, StepData
 
-__all__ = ["CaseFormulation", "SoftBound", "Weights", "formulate"]
+__all__ = ["ActuatorMap", "CaseFormulation", "SoftBound", "Weights", "formulate"]
 
 _PRICE_SUFFIX = {"constant": "Constant", "dynamic": "Dynamic", "highly_dynamic": "HighlyDynamic"}
 _J_PER_KWH = 3.6e6
@@ -102,6 +102,40 @@ class Weights:
     def __post_init__(self) -> None:
         for name in ("comfort", "comfort_quadratic", "comfort_margin_K", "move", "power_floor", "output_bounds"):
             _positive(name, getattr(self, name))
+
+
+@runtime_checkable
+class ActuatorMap(Protocol):
+    """A static map between planned virtual inputs and a case's BOPTEST signals (e.g. :class:`qpmpc.vav.VAVMap`).
+
+    :func:`formulate` with ``actuator=`` plans ``input_names`` (``≥ 0``, bounded per step by
+    ``capacity_kw`` of the steps' start times and priced per step by ``input_cost``) for the
+    model's ``zone_outputs``; the runner realises the first planned input through ``payload``
+    (from the plan's outputs at the end of the step and the comfort band ``bound_points`` at that
+    time), hands the case back with ``release_payload`` and keeps what ``delivered_kw`` measures
+    in the lag history. ``lower_offset_K`` raises the plan's comfort lower bound at given times.
+    (The fan-coil of ``bestest_air`` keeps its own ``fan_coil=`` path, unchanged.)
+    """
+
+    @property
+    def input_names(self) -> tuple[str, ...]: ...
+    @property
+    def zone_outputs(self) -> tuple[str, ...]: ...
+    @property
+    def disturbances(self) -> tuple[str, ...]: ...
+    @property
+    def case_inputs(self) -> tuple[str, ...]: ...
+    @property
+    def max_capacity_kw(self) -> NDArray[np.float64]: ...
+    def bound_points(self) -> tuple[str, ...]: ...
+    def capacity_kw(self, t_s: ArrayLike) -> NDArray[np.float64]: ...
+    def input_cost(self, t_s: ArrayLike, t_out_k: ArrayLike, price: ArrayLike, step_s: float
+                   ) -> NDArray[np.float64]: ...
+    def lower_offset_K(self, t_s: ArrayLike) -> NDArray[np.float64]: ...
+    def delivered_kw(self, state: Mapping[str, Any]) -> NDArray[np.float64]: ...
+    def payload(self, u: ArrayLike, t_s: float, t_next: ArrayLike, lower: ArrayLike, upper: ArrayLike,
+                measurements: Mapping[str, Any] | None = None) -> dict[str, float]: ...
+    def release_payload(self) -> dict[str, float]: ...
 
 
 @dataclass(frozen=True)
@@ -476,7 +510,7 @@ class CaseFormulation:
     def _actuator_payload(self, u: ArrayLike, y_now: ArrayLike | None, y_next: ArrayLike | None,
                           forecast: Mapping[str, ArrayLike] | None, measurements: Mapping[str, Any] | None
                           ) -> dict[str, float]:
-        """The :attr:`actuator`'s ``/advance`` body of the planned input ``u`` (see :meth:`advance_payload`)."""
+        """Return the :attr:`actuator`'s ``/advance`` body of the planned input ``u`` (:meth:`advance_payload`)."""
         uu = np.clip(np.asarray(u, dtype=np.float64).reshape(-1), self.u_min, self.u_max)
         if forecast is None:
             raise ProblemError("forecast: expected the step's forecast (time and comfort band) to map the plan "
@@ -697,6 +731,8 @@ def _formulate_actuator(spec: Any, case: str, outputs: Sequence[str] | None, inp
     """:func:`formulate` with an actuator map: outputs the zone temperatures, inputs its virtual ones, costs on u."""
     from cases.clock import disturbance_points
 
+    if not isinstance(actuator, ActuatorMap):
+        raise ProblemError(f"actuator: expected an ActuatorMap (e.g. qpmpc.vav.VAVMap), got {type(actuator).__name__}")
     us = tuple(actuator.input_names)
     if inputs is not None and tuple(inputs) != us:
         raise ProblemError(f"inputs: with an actuator expected {list(us)} or None, got {list(inputs)}")

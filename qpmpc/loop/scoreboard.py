@@ -161,7 +161,8 @@ def write_results(rows: Sequence[dict[str, Any]], out: Path, case: str, command:
     head = ("| scenario | price | set | cost | base cost | cost ratio | tdis (Kh/zone) | base tdis | tdis ratio "
             "| energy ratio | idis | base idis | step median / p90 (ms) | fallbacks | dominates |")
     lines = [f"# Scoreboard: {case}", "",
-             f"Configuration `{rows[0]['config'] if rows else ''}` (qpmpc.loop.defaults.{_CONFIG_NAME.get(case, 'DEFAULT_CONFIG')}) against the "
+             f"Configuration `{rows[0]['config'] if rows else ''}` "
+             f"(qpmpc.loop.defaults.{_CONFIG_NAME.get(case, 'DEFAULT_CONFIG')}) against the "
              "case's own controller on the same embedded emulator, 14-day BOPTEST tests. Tuned only on "
              "`peak_heat_day` and `typical_cool_day` with the dynamic price (`set = tuned`); every other row is "
              "**held out** (never tuned on; structural fixes found by diagnosing a held-out row are listed in "

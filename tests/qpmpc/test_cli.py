@@ -402,8 +402,8 @@ def test_shared_helpers_do_what_their_examples_say() -> None:
 def test_run_power_controller_refuses_what_it_does_not_use(capsys: pytest.CaptureFixture[str]) -> None:
     err = _usage_error(capsys, ["run", "--kind", "power", "--offset-gain", "0.3"])
     assert "--offset-gain" in err and "Kalman" in err
-    err = _usage_error(capsys, ["run", "--kind", "power", "--case", "multizone_office_simple_air"])
-    assert "--kind power" in err and "bestest_air" in err
+    err = _usage_error(capsys, ["run", "--kind", "power", "--model", "m.pt"])
+    assert "--kind power" in err and "--model" in err
 
 
 def test_bench_kpis_is_a_bench_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
