@@ -378,7 +378,7 @@ class VAVMap:
 
 def fit_zone_arx(dataset: Any, *, lags: tuple[int, int, int] = (2, 2, 1), ridge: float = 1e-6,
                  split: str | None = "train", vav: VAVMap | None = None,
-                 disturbances: Sequence[str] | None = None) -> ARXModel:
+                 disturbances: Sequence[str] | None = None, monotone: bool = False) -> ARXModel:
     """Closed-form least-squares MIMO ARX of the zone temperatures in the delivered net powers.
 
     Row of zone ``z`` (target ``T_z[t+1]``): its own temperature at lags ``0..p-1``, the other
@@ -398,6 +398,12 @@ def fit_zone_arx(dataset: Any, *, lags: tuple[int, int, int] = (2, 2, 1), ridge:
     vav : VAVMap, optional
     disturbances : sequence of str, optional
         Disturbance order of the model (default ``VAVMap.disturbances``).
+    monotone : bool
+        Keep only non-negative lag coefficients of the net power (refit without the negative ones until
+        none is left): heating then never lowers a zone's temperature at a later step. A free fit's
+        alternating lags (e.g. ``+0.053, +0.005, −0.038`` K/kW on the core) let a plan cool now to be
+        warmer three steps later, which outside occupancy, where pre-cooling on outdoor air is nearly
+        free, a QP exploits.
 
     Returns
     -------
@@ -448,9 +454,18 @@ def fit_zone_arx(dataset: Any, *, lags: tuple[int, int, int] = (2, 2, 1), ridge:
         if X.shape[0] <= X.shape[1]:
             raise ProblemError(f"dataset: expected more than {X.shape[1]} finite samples of zone {ZONES[z]}, "
                                f"got {X.shape[0]}")
-        scale = np.sqrt(np.mean(X**2, axis=0)) + 1e-12
-        Xs = X / scale
-        theta = np.linalg.solve(Xs.T @ Xs + ridge * X.shape[0] * np.eye(Xs.shape[1]), Xs.T @ yv) / scale
+        q_cols = list(range(p + n - 1, p + n - 1 + q))
+        active = np.ones(X.shape[1], dtype=bool)
+        while True:
+            theta = np.zeros(X.shape[1])
+            Xa = X[:, active]
+            scale = np.sqrt(np.mean(Xa**2, axis=0)) + 1e-12
+            Xs = Xa / scale
+            theta[active] = np.linalg.solve(Xs.T @ Xs + ridge * X.shape[0] * np.eye(Xs.shape[1]), Xs.T @ yv) / scale
+            neg = [c for c in q_cols if active[c] and theta[c] < 0]
+            if not monotone or not neg or sum(active[c] for c in q_cols) <= 1:
+                break
+            active[min(neg, key=lambda c: theta[c])] = False
         A[:, z, z] = theta[:p]
         A[0, z, others] = theta[p:p + n - 1]
         o = p + n - 1

@@ -79,7 +79,11 @@ Tuning record (cost / tdis ratios to the baseline, peak_heat_day | typical_cool_
   0.985 / 0.069 (0.1 chosen);
 * margins 0.05 K: 0.982 / 0.658 | 0.991 / 0.088; start margin 1.2 / 1.6 / 2.2 K over 1 h: 0.975 / 0.437,
   0.971 / 0.386, 0.907 / 0.433; 1.6 K over 0.5 h / 2 h: 0.976 / 0.440, 0.892 / 0.382 (chosen; warmer
-  zones in the first hours keep the boxes off the heating airflow, which brings in outdoor air to heat).
+  zones in the first hours keep the boxes off the heating airflow, which brings in outdoor air to heat);
+* ``monotone=True`` (non-negative power lags; the free fit's core lags ``+0.053, +0.005, −0.038`` K/kW let
+  the plan cool the core at 05:15 on outdoor air to be warmer at 06:00): 0.867 / 0.427 | 1.016 / 0.173,
+  not taken (worse discomfort on both rows and cost on the cooling row); the artefact is listed in the
+  scoreboard's notes.
 
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
@@ -123,6 +127,8 @@ class ControlConfig:
         ``surrogates.control_data_mz.generate_vav_dataset``).
     vav : qpmpc.vav.VAVMap, optional
         Multizone only: the actuator map's settings (its capacities are refitted on the data).
+    monotone : bool
+        Multizone only: non-negative lag coefficients of the zone powers (:func:`qpmpc.vav.fit_zone_arx`).
     """
 
     case: str = "bestest_air"
@@ -139,6 +145,7 @@ class ControlConfig:
     n_steps: int = 400
     data_seed: int = 0
     vav: Any = None
+    monotone: bool = False
 
     @property
     def label(self) -> str:
@@ -241,7 +248,7 @@ def _build_multizone(dataset: Any, electricity_price: str, cfg: ControlConfig) -
 
     vav = fit_capacities(dataset, cfg.vav if cfg.vav is not None else VAVMap())
     dists = vav.disturbances if cfg.disturbances is None else tuple(cfg.disturbances)
-    model = fit_zone_arx(dataset, lags=cfg.lags, vav=vav, disturbances=dists)
+    model = fit_zone_arx(dataset, lags=cfg.lags, vav=vav, disturbances=dists, monotone=cfg.monotone)
     f = formulate(cfg.case, vav.zone_outputs, None, dists, horizon=cfg.horizon, step_s=cfg.step_s,
                   electricity_price=electricity_price, weights=cfg.weights, actuator=vav)
     ctl = MPCController(make_planner(cfg.planner, f.problem(model)), safe_input=f.u_min)

@@ -181,3 +181,10 @@ def test_vav_map_is_an_actuator_map():
     assert isinstance(VAVMap(), ActuatorMap)
     with pytest.raises(ProblemError, match="actuator"):
         formulate(CASE, actuator=FanCoil())
+
+
+def test_monotone_fit_keeps_non_negative_power_lags(data):
+    model = fit_zone_arx(data, lags=(3, 3, 2), monotone=True)
+    for z in range(N):
+        assert (model.B[:, z, z] >= 0).all() and model.B[0, z, z] > 0
+        assert np.allclose(model.B[:, z, N + z], -model.B[:, z, z])
