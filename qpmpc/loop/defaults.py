@@ -85,6 +85,14 @@ Tuning record (cost / tdis ratios to the baseline, peak_heat_day | typical_cool_
   not taken (worse discomfort on both rows and cost on the cooling row); the artefact is listed in the
   scoreboard's notes.
 
+Scoreboard of :data:`MULTIZONE_CONFIG` (``qpmpc bench kpis --case multizone_office_simple_air``):
+``kpi_dominated=12/15 cost_ratio_mean=1.0204 tdis_ratio_mean=0.2110``, no fallback; tuning rows
+0.892 / 0.382 | 0.992 / 0.088. The three held-out ``mix_day`` rows miss dominance on cost (×1.35
+constant, ×1.11 dynamic, ×1.37 highly dynamic; discomfort ×0.16): measured on the dynamic row, the heat
+pump draws 3.1 kW on average over 03–06 h (baseline 0.3) and 8.2 kW over 06–09 h (baseline 4.2), and the
+zones sit 0.5–1 K above the baseline's all morning, because the start-up margin (1.6 K over the first
+2 h of occupancy) asks for heat on mild mornings where the baseline's zones stay at 20 °C unaided.
+
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
 """
