@@ -61,7 +61,7 @@ Example
 >>> len(vav.input_names), vav.input_names[0], vav.input_names[5]
 (10, 'vav_qHeaCor_kW', 'vav_qCooCor_kW')
 >>> round(float(vav.hp_cop(273.15)), 2)
-2.06
+2.05
 """
 
 from __future__ import annotations

@@ -188,3 +188,12 @@ def test_monotone_fit_keeps_non_negative_power_lags(data):
     for z in range(N):
         assert (model.B[:, z, z] >= 0).all() and model.B[0, z, z] > 0
         assert np.allclose(model.B[:, z, N + z], -model.B[:, z, z])
+
+
+def test_doctests():
+    import doctest
+
+    import qpmpc.vav
+
+    result = doctest.testmod(qpmpc.vav)
+    assert result.attempted > 0 and result.failed == 0
