@@ -98,6 +98,52 @@ change while the morning gains ramp), which a 15-min model does not see
 discomfort 0.511 / 0.441 / 0.463 | 0.137 / 0.255 / 0.110; two threads instead of one collect
 bit-identical data here and give identical KPIs.
 
+:data:`MULTIZONE_CONFIG` (``multizone_office_simple_air``) is the supervisory zone-power MPC of
+:mod:`qpmpc.vav`, tuned on the same two rows only (``peak_heat_day`` and ``typical_cool_day``,
+dynamic price; ``benchmarks/results/scoreboard_multizone_office_simple_air.md``):
+
+* planned inputs: per zone the delivered heating and cooling power (kW, 10 inputs), priced by the
+  electricity price over the heat pump's / chiller's efficiency at the forecast outdoor temperature,
+  realised through the baseline's own local loops (zone set points at the plan's temperature;
+  outside occupancy the AHU fan at 0.5 and the supply air at 35 / 12 °C only while the plan
+  pre-conditions, pre-cooling on outdoor air when it is 2 K below the zones);
+* model: the zones' MIMO ARX in the net delivered powers, lags ``(3, 3, 2)``, closed-form least
+  squares on 15 × 384 steps of set-point / pre-conditioning excitation of the baseline's loops
+  (``surrogates.control_data_mz``, about 75 s on one core, cached); one-step error on the held-out
+  trajectories 0.18–0.25 K (mean absolute), 8 steps 0.42–0.49 K;
+* weights: comfort ``γ = ρ = 5``, plan margin 0.05 K, set-point margins 0.05 K (heating) and 0.1 K
+  (cooling), occupied start-up margin 1.6 K over the first 2 h of occupancy, CO2 damper guard 50 ppm
+  below the limit, horizon 8 steps (2 h), no offset estimator (the local loops close the error).
+
+Tuning record (cost / tdis ratios to the baseline, peak_heat_day | typical_cool_day):
+
+* first working map (horizon 32, margins 0.2 K, no start margin, no CO2 guard, fan and supply overrides
+  not released in occupancy): 2.1 / 4.5 on one day (the 35 °C supply stayed active all day: BOPTEST keeps
+  an override until it is released, so every payload now carries every signal of the map);
+* with the release fix, horizon 32: 0.997 / 0.891 | 1.038 / 0.009 (idis 14 vs 25);
+* start margin 0.8 K over 1 h: 0.944 / 0.557 (idis 62: warm zones ran the boxes at minimum flow) |
+  1.038 / 0.008; with the CO2 guard (150 ppm band): horizon 16 1.029 / 0.560 | 1.100 / 0.002;
+  horizon 8 with a 50 ppm band and occupied cooling set points at the band edge rather than the plan
+  (the plan's pre-cooling for the 14–19 h price peak cost more than it saved): 0.984 / 0.547 |
+  1.012 / 0.046;
+* outdoor-air pre-cooling: typical_cool_day 1.002 / 0.05; cooling margin 0.0 / 0.1 K: 0.973 / 0.661 |
+  0.985 / 0.069 (0.1 chosen);
+* margins 0.05 K: 0.982 / 0.658 | 0.991 / 0.088; start margin 1.2 / 1.6 / 2.2 K over 1 h: 0.975 / 0.437,
+  0.971 / 0.386, 0.907 / 0.433; 1.6 K over 0.5 h / 2 h: 0.976 / 0.440, 0.892 / 0.382 (chosen; warmer
+  zones in the first hours keep the boxes off the heating airflow, which brings in outdoor air to heat);
+* ``monotone=True`` (non-negative power lags; the free fit's core lags ``+0.053, +0.005, −0.038`` K/kW let
+  the plan cool the core at 05:15 on outdoor air to be warmer at 06:00): 0.867 / 0.427 | 1.016 / 0.173,
+  not taken (worse discomfort on both rows and cost on the cooling row); the artefact is listed in the
+  scoreboard's notes.
+
+Scoreboard of :data:`MULTIZONE_CONFIG` (``qpmpc bench kpis --case multizone_office_simple_air``):
+``kpi_dominated=12/15 cost_ratio_mean=1.0204 tdis_ratio_mean=0.2110``, no fallback; tuning rows
+0.892 / 0.382 | 0.992 / 0.088. The three held-out ``mix_day`` rows miss dominance on cost (×1.35
+constant, ×1.11 dynamic, ×1.37 highly dynamic; discomfort ×0.16): measured on the dynamic row, the heat
+pump draws 3.1 kW on average over 03–06 h (baseline 0.3) and 8.2 kW over 06–09 h (baseline 4.2), and the
+zones sit 0.5–1 K above the baseline's all morning, because the start-up margin (1.6 K over the first
+2 h of occupancy) asks for heat on mild mornings where the baseline's zones stay at 20 °C unaided.
+
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
 """
@@ -110,7 +156,8 @@ from typing import Any
 from qpmpc.errors import ProblemError
 from qpmpc.loop.formulation import CaseFormulation, Weights, formulate
 
-__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "build_default"]
+__all__ = ["ControlConfig", "DEFAULT_CONFIG", "DefaultController", "MULTIZONE_CONFIG", "build_default",
+           "default_config"]
 
 
 @dataclass(frozen=True)
@@ -120,7 +167,8 @@ class ControlConfig:
     Parameters
     ----------
     case : str
-        Only ``bestest_air`` (the fan-coil parametrisation) so far.
+        ``bestest_air`` (the fan-coil parametrisation) or ``multizone_office_simple_air`` (the VAV
+        zone powers, :mod:`qpmpc.vav`).
     lags : (p, q, r)
         Lags of the zone temperature's ARX model.
     weights : Weights
@@ -134,13 +182,18 @@ class ControlConfig:
     disturbances : tuple of str, optional
         The model's disturbances (default all of the data's).
     n_trajectories, n_steps, data_seed : int
-        Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``).
+        Delivered-power excitation data (``surrogates.control_data.generate_power_dataset``, multizone:
+        ``surrogates.control_data_mz.generate_vav_dataset``).
     full_flow_at_negative_price : bool
         The fan-coil's map runs the fan at full flow where electricity is paid for
         (:class:`~qpmpc.fancoil.FanCoil`).
     refit_iterations, refit_runs : int
         Rounds of closed-loop refits on training periods outside every test window and runs per round
         (at most ``n_trajectories``; ``surrogates.refit.refit_dataset``; 0 rounds: excitation data only).
+    vav : qpmpc.vav.VAVMap, optional
+        Multizone only: the actuator map's settings (its capacities are refitted on the data).
+    monotone : bool
+        Multizone only: non-negative lag coefficients of the zone powers (:func:`qpmpc.vav.fit_zone_arx`).
     """
 
     case: str = "bestest_air"
@@ -159,10 +212,13 @@ class ControlConfig:
     full_flow_at_negative_price: bool = True
     refit_iterations: int = 0
     refit_runs: int = 8
+    vav: Any = None
+    monotone: bool = False
 
     @property
     def label(self) -> str:
-        return f"power-arx{''.join(map(str, self.lags))} {self.planner}"
+        kind = "vav-arx" if self.case == MULTIZONE_CASE else "power-arx"
+        return f"{kind}{''.join(map(str, self.lags))} {self.planner}"
 
     def closed_loop(self, dataset: Any, emulator: Any, *, start_time_s: float, warmup_s: float, steps: int,
                     electricity_price: str = "dynamic") -> Any:
@@ -180,6 +236,31 @@ class ControlConfig:
 
 #: The configuration ``qpmpc run`` uses by default.
 DEFAULT_CONFIG = ControlConfig()
+
+MULTIZONE_CASE = "multizone_office_simple_air"
+
+
+def _multizone_config() -> ControlConfig:
+    from qpmpc.vav import VAVMap
+
+    return ControlConfig(case=MULTIZONE_CASE, lags=(3, 3, 2),
+                         weights=Weights(comfort=5.0, comfort_quadratic=5.0, comfort_margin_K=0.05, move=0.0),
+                         noise_ratio=0.0, horizon=8, disturbances=None, n_trajectories=15, n_steps=384,
+                         vav=VAVMap(heat_margin_K=0.05, cool_margin_K=0.1, start_margin_K=1.6, start_window_h=2.0,
+                                    co2_margin_ppm=50.0, occupied_cooling_plan=False))
+
+
+#: The default configuration of ``multizone_office_simple_air`` (the supervisory zone-power MPC).
+MULTIZONE_CONFIG = _multizone_config()
+
+
+def default_config(case: str) -> ControlConfig:
+    """Return the default configuration of ``case`` (``bestest_air`` or ``multizone_office_simple_air``)."""
+    if case == MULTIZONE_CASE:
+        return MULTIZONE_CONFIG
+    if case == "bestest_air":
+        return DEFAULT_CONFIG
+    raise ProblemError(f"case: expected 'bestest_air' or {MULTIZONE_CASE!r} (a default configuration), got {case!r}")
 
 
 @dataclass(eq=False)
@@ -218,10 +299,13 @@ def build_default(dataset: Any, *, electricity_price: str = "dynamic",
     cfg = DEFAULT_CONFIG if config is None else config
     if not isinstance(cfg, ControlConfig):
         raise ProblemError(f"config: expected a ControlConfig, got {type(cfg).__name__}")
-    if cfg.case != "bestest_air":
-        raise ProblemError(f"config.case: expected 'bestest_air' (the fan-coil parametrisation), got {cfg.case!r}")
+    if cfg.case not in ("bestest_air", MULTIZONE_CASE):
+        raise ProblemError(f"config.case: expected 'bestest_air' (the fan-coil parametrisation) or {MULTIZONE_CASE!r}"
+                           f" (the VAV zone powers), got {cfg.case!r}")
     if not cfg.planner.startswith("qp-"):
         raise ProblemError(f"config.planner: expected 'qp-<backend>' (the model is linear), got {cfg.planner!r}")
+    if cfg.case == MULTIZONE_CASE:
+        return _build_multizone(dataset, electricity_price, cfg)
     ds = dataset
     fc = FanCoil(full_flow_at_negative_price=cfg.full_flow_at_negative_price)
     dists = tuple(ds.disturbance_names) if cfg.disturbances is None else tuple(cfg.disturbances)
@@ -232,5 +316,25 @@ def build_default(dataset: Any, *, electricity_price: str = "dynamic",
     est = None
     if cfg.noise_ratio > 0:
         est = OffsetEstimator(model, [f.outputs.index(fc.zone_output)], noise_ratio=cfg.noise_ratio,
+                              limit=cfg.estimator_limit_K)
+    return DefaultController(f, ctl, est, model, cfg)
+
+
+def _build_multizone(dataset: Any, electricity_price: str, cfg: ControlConfig) -> DefaultController:
+    """:func:`build_default` of the multizone case: the zone-power ARX, the VAV map, QP and estimator."""
+    from qpmpc.controller import MPCController
+    from qpmpc.estimation import OffsetEstimator
+    from qpmpc.loop.planners import make_planner
+    from qpmpc.vav import VAVMap, fit_capacities, fit_zone_arx
+
+    vav = fit_capacities(dataset, cfg.vav if cfg.vav is not None else VAVMap())
+    dists = vav.disturbances if cfg.disturbances is None else tuple(cfg.disturbances)
+    model = fit_zone_arx(dataset, lags=cfg.lags, vav=vav, disturbances=dists, monotone=cfg.monotone)
+    f = formulate(cfg.case, vav.zone_outputs, None, dists, horizon=cfg.horizon, step_s=cfg.step_s,
+                  electricity_price=electricity_price, weights=cfg.weights, actuator=vav)
+    ctl = MPCController(make_planner(cfg.planner, f.problem(model)), safe_input=f.u_min)
+    est = None
+    if cfg.noise_ratio > 0:
+        est = OffsetEstimator(model, list(range(len(vav.zone_outputs))), noise_ratio=cfg.noise_ratio,
                               limit=cfg.estimator_limit_K)
     return DefaultController(f, ctl, est, model, cfg)
