@@ -147,9 +147,8 @@ def test_ltv_linearization_drives_a_qpmpc_solve(fitted, tiny_ds):
     lin = m.linearize(y_past, u_past, d_past, u, d)
     pb = MPCProblem(lin.model, horizon=N, soft_outputs=(0,), c_u=[0.0, 1.0], u_min=[285.0, 0.0], u_max=[313.0, 1.0],
                     y_lo=293.0, y_hi=294.0)
-    # an interior-point backend: the certificate finds OSQP's default 1e-5 answer on outputs in K
-    # inaccurate in its objective (the builder does not scale rows yet), which is honest but not this test
-    sol = MPCSolver(pb, "clarabel").solve(StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past))
+    # OSQP at its defaults on outputs in K: the QP it solves is scaled at the seam (qpmpc.build.scaling)
+    sol = MPCSolver(pb, "osqp").solve(StepData(y_past=y_past, u_past=u_past, d_forecast=d, d_past=d_past))
     assert sol.status.value == "solved", sol.message
     np.testing.assert_allclose(sol.y, lin.model.simulate(y_past, u_past, d_past, sol.u, d), atol=1e-3)
 
