@@ -143,6 +143,9 @@ constant, ×1.11 dynamic, ×1.37 highly dynamic; discomfort ×0.16): measured on
 pump draws 3.1 kW on average over 03–06 h (baseline 0.3) and 8.2 kW over 06–09 h (baseline 4.2), and the
 zones sit 0.5–1 K above the baseline's all morning, because the start-up margin (1.6 K over the first
 2 h of occupancy) asks for heat on mild mornings where the baseline's zones stay at 20 °C unaided.
+The data-seed spread of the tuning rows (seeds 0 / 1 / 2,
+``benchmarks/results/scoreboard_spread_multizone``): cost 0.892 / 0.850 / 0.892 | 0.992 / 0.987 /
+0.989, discomfort 0.382 / 0.427 / 0.409 | 0.088 / 0.068 / 0.074.
 
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
