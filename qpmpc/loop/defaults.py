@@ -145,7 +145,10 @@ zones sit 0.5–1 K above the baseline's all morning, because the start-up margi
 2 h of occupancy) asks for heat on mild mornings where the baseline's zones stay at 20 °C unaided.
 The data-seed spread of the tuning rows (seeds 0 / 1 / 2,
 ``benchmarks/results/scoreboard_spread_multizone``): cost 0.892 / 0.850 / 0.892 | 0.992 / 0.987 /
-0.989, discomfort 0.382 / 0.427 / 0.409 | 0.088 / 0.068 / 0.074.
+0.989, discomfort 0.382 / 0.427 / 0.409 | 0.088 / 0.068 / 0.074. Under BOPTEST's ``medium``
+forecast uncertainty (temperature and solar, seeds 1 2 3, the tuning scenarios,
+``benchmarks/results/scoreboard_uncertainty_multizone``): 6/6 dominated, cost 0.909 / 0.893 / 0.908 |
+0.992 / 0.994 / 0.994, discomfort 0.384 / 0.397 / 0.384 | 0.106 / 0.079 / 0.092.
 
 :func:`build_default` returns everything a run needs; the whole job (data, fit, 14-day run and
 the baseline) takes well under five minutes on a fresh machine.
