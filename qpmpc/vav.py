@@ -335,7 +335,7 @@ class VAVMap:
                 if qc[k] > eps and self.occupied_cooling_plan:
                     tc = max(min(tp[k], c_hi), h_lo + self.dead_band_K)
                 th = min(th, tc - self.dead_band_K)
-                self._set(out, z, th, tc)
+                self.set_zone_setpoints(out, z, th, tc)
                 co2 = (math.nan if measurements is None
                        else float(measurements.get(f"hvac_reaZon{z}_CO2Zon_y", math.nan)))
                 excess = co2 - (self.co2_limit_ppm - self.co2_margin_ppm)
@@ -356,7 +356,7 @@ class VAVMap:
             else:
                 tc = max(min(tp[k], hi[k]), lo[k] + self.dead_band_K) if qc[k] > eps else _UNOCC_COO
                 th = _UNOCC_HEA
-            self._set(out, z, min(th, tc - self.dead_band_K), tc)
+            self.set_zone_setpoints(out, z, min(th, tc - self.dead_band_K), tc)
         sets: list[tuple[str, float]] = [("hvac_oveAhu_yFan_u", self.fan_speed),
                                           ("hvac_oveAhu_TSupSet_u", self.t_sup_heat if heating else self.t_sup_cool)]
         t_out = math.nan if measurements is None else float(measurements.get("weaSta_reaWeaTDryBul_y", math.nan))
@@ -367,7 +367,8 @@ class VAVMap:
         return out
 
     @staticmethod
-    def _set(out: dict[str, float], zone: str, th: float, tc: float) -> None:
+    def set_zone_setpoints(out: dict[str, float], zone: str, th: float, tc: float) -> None:
+        """Write zone ``zone``'s heating and cooling set points ``th``, ``tc`` (K), activated, into ``out``."""
         for key, v in ((f"hvac_oveZonSup{zone}_TZonHeaSet_u", th), (f"hvac_oveZonSup{zone}_TZonCooSet_u", tc)):
             out[key], out[key[:-2] + "_activate"] = float(v), 1.0
 

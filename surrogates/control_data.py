@@ -60,9 +60,7 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
     from qpmpc.fancoil import POWER_INPUTS, FanCoil
 
     fc = FanCoil() if fan_coil is None else fan_coil
-    for name, v in (("n_trajectories", n_trajectories), ("n_steps", n_steps)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {v!r}")
+    _check_counts(n_trajectories, n_steps)
     if factory_missing := emulator_factory is None:
         from cases.emulators import make_emulator
     outs, dists = list(outputs), list(disturbances)
@@ -74,7 +72,7 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
     # internal gains at 08:00) then falls on a step boundary, where the step's disturbance sample sees it
     starts = np.sort(np.round(rng.uniform(10 * 86400.0, 350 * 86400.0, size=n_trajectories) / step_s) * step_s)
     points = _forecast_names(dists)
-    Y, U, D, TT = [], [], [], []
+    acc: _Trajectories = ([], [], [], [])
     for k in range(n_trajectories):
         emu = make_emulator(case) if factory_missing else emulator_factory()
         emu.set_step(step_s)
@@ -108,20 +106,39 @@ def generate_power_dataset(case: str = "bestest_air", *, n_trajectories: int = 2
                                          y[t + 1, iz]))
             u[t] = [max(qd, 0.0), max(-qd, 0.0)]
             times[t + 1] = state["time"]
-        d, _ = _forecast_arrays(fcst, dists, [], times[:-1])
-        Y.append(y)
-        U.append(u)
-        D.append(d)
-        TT.append(times)
-        stop = getattr(emu, "stop", None)
-        if callable(stop):
-            stop()
-    split = tuple("val" if k % 5 == 4 else "train" for k in range(n_trajectories))
+        _record(acc, emu, fcst, dists, y, u, times)
     meta = {"case": case, "step_s": step_s, "seed": seed, "generation": {
         "kind": "delivered-power excitation", "n_trajectories": n_trajectories, "n_steps": n_steps,
         "heat_kw": heat_kw, "cool_kw": cool_kw, "warmup_s": warmup_s, "fixed_inputs": {}}}
-    return TrajectoryDataset(np.array(Y), np.array(U), np.array(D), np.array(TT), split, tuple(outs), POWER_INPUTS,
-                             tuple(dists), metadata=meta)
+    return _assemble(acc, outs, POWER_INPUTS, dists, meta)
+
+
+_Trajectories = tuple[list[Any], list[Any], list[Any], list[Any]]
+
+
+def _check_counts(n_trajectories: object, n_steps: object) -> None:
+    for name, v in (("n_trajectories", n_trajectories), ("n_steps", n_steps)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name}: expected a positive integer, got {v!r}")
+
+
+def _record(acc: _Trajectories, emu: Any, forecast: Any, disturbances: Sequence[str], y: np.ndarray, u: np.ndarray,
+            times: np.ndarray) -> None:
+    """Append one trajectory (its disturbances from ``forecast`` at the step times) and stop its emulator."""
+    d, _ = _forecast_arrays(forecast, list(disturbances), [], times[:-1])
+    for store, v in zip(acc, (y, u, d, times)):
+        store.append(v)
+    stop = getattr(emu, "stop", None)
+    if callable(stop):
+        stop()
+
+
+def _assemble(acc: _Trajectories, outputs: Sequence[str], inputs: Sequence[str], disturbances: Sequence[str],
+              meta: dict[str, Any]) -> TrajectoryDataset:
+    """Return the dataset of the recorded trajectories, every fifth one labelled ``val``."""
+    split = tuple("val" if k % 5 == 4 else "train" for k in range(len(acc[0])))
+    Y, U, D, TT = (np.array(a) for a in acc)
+    return TrajectoryDataset(Y, U, D, TT, split, tuple(outputs), tuple(inputs), tuple(disturbances), metadata=meta)
 
 
 def power_dataset(cache_dir: str | os.PathLike[str], config: Any, *, progress: bool = False) -> TrajectoryDataset:

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from surrogates.data import TrajectoryDataset, _forecast_arrays, _forecast_names
+from surrogates.control_data import _assemble, _check_counts, _record, _Trajectories
+from surrogates.data import TrajectoryDataset, _forecast_names
 
 __all__ = ["generate_vav_dataset", "vav_dataset"]
 
@@ -51,9 +52,7 @@ def generate_vav_dataset(*, n_trajectories: int = 12, n_steps: int = 384, seed: 
     from qpmpc.vav import ZONES, VAVMap
 
     m = VAVMap() if vav is None else vav
-    for name, v in (("n_trajectories", n_trajectories), ("n_steps", n_steps)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {v!r}")
+    _check_counts(n_trajectories, n_steps)
     if emulator_factory is None:
         from cases.emulators import make_emulator
 
@@ -66,7 +65,7 @@ def generate_vav_dataset(*, n_trajectories: int = 12, n_steps: int = 384, seed: 
     starts = np.sort(np.round(rng.uniform(10 * 86400.0, 350 * 86400.0, size=n_trajectories) / 86400.0) * 86400.0
                      + np.round(rng.uniform(0.0, 86400.0, size=n_trajectories) / step_s) * step_s)
     points = _forecast_names(dists + bounds)
-    Y, U, D, TT = [], [], [], []
+    acc: _Trajectories = ([], [], [], [])
     for k in range(n_trajectories):
         if progress:
             print(f"[data] multizone excitation {k + 1}/{n_trajectories} (day {starts[k] / 86400.0:.1f})",
@@ -94,20 +93,11 @@ def generate_vav_dataset(*, n_trajectories: int = 12, n_steps: int = 384, seed: 
             y[t + 1] = [state[o] for o in outs]
             u[t] = m.delivered_kw(state)
             times[t + 1] = state["time"]
-        d, _ = _forecast_arrays(fc, dists, [], times[:-1])
-        Y.append(y)
-        U.append(u)
-        D.append(d)
-        TT.append(times)
-        stop = getattr(emu, "stop", None)
-        if callable(stop):
-            stop()
-    split = tuple("val" if k % 5 == 4 else "train" for k in range(n_trajectories))
+        _record(acc, emu, fc, dists, y, u, times)
     meta = {"case": CASE, "step_s": step_s, "seed": seed, "generation": {
         "kind": "set-point and pre-conditioning excitation of the baseline's loops",
         "n_trajectories": n_trajectories, "n_steps": n_steps, "warmup_s": warmup_s, "fan_speed": m.fan_speed}}
-    return TrajectoryDataset(np.array(Y), np.array(U), np.array(D), np.array(TT), split, tuple(outs),
-                             m.input_names, tuple(dists), metadata=meta)
+    return _assemble(acc, outs, m.input_names, dists, meta)
 
 
 def _excitation(m: Any, rng: np.random.Generator, t_s: float, tz: np.ndarray, lo: np.ndarray, hi: np.ndarray
@@ -121,7 +111,7 @@ def _excitation(m: Any, rng: np.random.Generator, t_s: float, tz: np.ndarray, lo
         for k, z in enumerate(ZONES):
             th = lo[k] + rng.uniform(0.0, 2.5)
             tc = rng.uniform(min(th + 1.0, hi[k]), hi[k] + 1e-9)
-            m._set(out, z, th, max(tc, th + 0.5))
+            m.set_zone_setpoints(out, z, th, max(tc, th + 0.5))
         return out
     r = rng.uniform()
     if r < 0.4 or tz.min() < 286.0 or tz.max() > 302.0:

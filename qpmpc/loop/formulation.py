@@ -410,6 +410,9 @@ class CaseFormulation:
             if offsets.shape != (N, nz) or not np.isfinite(offsets).all():
                 raise ProblemError(f"comfort_offset: expected {nz} finite values (K) or an ({N}, {nz}) array, "
                                    f"got shape {np.shape(comfort_offset)}")
+        t_s = None if self.actuator is None else _step_times(forecast, N, self.step_s)
+        # e.g. the VAV map's allowance for the occupied start-up transient, at the end of each step
+        lo_offset = None if t_s is None else self.actuator.lower_offset_K(t_s + self.step_s)
         kz = 0
         for j, s in enumerate(self.soft):
             if s.kind == "power_floor":
@@ -422,8 +425,8 @@ class CaseFormulation:
                 v = rows[s.upper]
                 hi[:, j] = (np.minimum(v[1:], v[:-1]) if env else v[1:]) * self.output_scale[s.index]
             if s.kind == "comfort":
-                if self.actuator is not None:  # e.g. the VAV map's allowance for the occupied start-up transient
-                    lo[:, j] += self.actuator.lower_offset_K(_step_times(forecast, N, self.step_s) + self.step_s)
+                if lo_offset is not None:
+                    lo[:, j] += lo_offset
                 if margin > 0 or margin_hi > 0:
                     mid = 0.5 * (lo[:, j] + hi[:, j])
                     lo[:, j] = np.minimum(lo[:, j] + margin, mid)
@@ -435,8 +438,7 @@ class CaseFormulation:
         y_scaled = np.asarray(y_past, dtype=np.float64) * self.output_scale
         u_max = None
         c_u = None
-        if self.actuator is not None:
-            t_s = _step_times(forecast, N, self.step_s)
+        if self.actuator is not None and t_s is not None:
             c_u = self.actuator.input_cost(t_s, rows["TDryBul"][:N], rows[self._price_point][:N], self.step_s)
             u_max = np.minimum(self.actuator.capacity_kw(t_s), self.u_max)
         if self.fan_coil is not None:
