@@ -239,9 +239,7 @@ def _plan(controller: MPCController, f: CaseFormulation, band: BandShift, lags: 
     try:
         if rep.source == "safe":
             return rep, f.release_payload()
-        if f.actuator is not None:
-            return rep, f.advance_payload(rep.u, y_now, band.predicted, forecast=fc, measurements=state)
-        return rep, f.advance_payload(rep.u, y_now, band.predicted, fc)
+        return rep, f.advance_payload(rep.u, y_now, band.predicted, forecast=fc, measurements=state)
     except ProblemError as exc:  # e.g. no zone temperature to map the powers with
         log.add("data_fallback", f"step {t}: {exc}")
         rep = controller.fallback(str(exc))
